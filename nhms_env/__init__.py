@@ -1,0 +1,1 @@
+"""nhms_env package."""
