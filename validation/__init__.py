@@ -1,1 +1,29 @@
-"""validation package."""
+"""Is a residual white Gaussian noise? Whiteness and normality tests, one report and figure.
+
+Works on plain arrays (1-D, or 2-D shaped (samples, residuals)) and never imports
+``nhms_env``. See docs/validation.md for the lag choice, the combination rules and their
+measured false-rejection rates, and the handling of the DC level.
+"""
+
+from ._combine import simes_pvalue
+from ._files import validate_file
+from ._normality import Estimate, NormalityResult, normality
+from ._periodogram import CumulativePeriodogramResult, cumulative_periodogram_test
+from ._report import ResidualReport, ResidualReports, validate_residual
+from ._whiteness import WelchPSD, WhitenessResult, whiteness
+
+__all__ = [
+    "CumulativePeriodogramResult",
+    "Estimate",
+    "NormalityResult",
+    "ResidualReport",
+    "ResidualReports",
+    "WelchPSD",
+    "WhitenessResult",
+    "cumulative_periodogram_test",
+    "normality",
+    "simes_pvalue",
+    "validate_file",
+    "validate_residual",
+    "whiteness",
+]

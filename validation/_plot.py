@@ -1,0 +1,155 @@
+"""Figures of the validation results (matplotlib.figure.Figure only, no pyplot)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+import scipy.stats
+from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
+
+    from ._report import ResidualReport
+    from ._whiteness import WhitenessResult
+
+#: Above this many samples the time record is drawn as a min/max envelope per pixel-sized
+#: block: a million-point line is slow to render and shows nothing more.
+_ENVELOPE_ABOVE = 20_000
+_ENVELOPE_BLOCKS = 2_000
+#: Points drawn for the Q-Q plot and the cumulative periodogram of long records.
+_MAX_CURVE_POINTS = 2_000
+
+
+def _new_figure(width: float, height: float) -> Figure:
+    from matplotlib.figure import Figure
+
+    return Figure(figsize=(width, height), layout="constrained")
+
+
+def _draw_time(ax: Axes, samples: NDArray[np.float64], fs: float, mean: float) -> None:
+    n = samples.size
+    if n > _ENVELOPE_ABOVE:
+        blocks = np.array_split(samples, _ENVELOPE_BLOCKS)
+        sizes = np.array([b.size for b in blocks])
+        starts = np.concatenate(([0], np.cumsum(sizes)[:-1]))
+        t = (starts + sizes / 2.0) / fs
+        lo = np.array([b.min() for b in blocks])
+        hi = np.array([b.max() for b in blocks])
+        ax.fill_between(t, lo, hi, color="C0", linewidth=0.0, label="min/max envelope")
+    else:
+        ax.plot(np.arange(n) / fs, samples, color="C0", linewidth=0.5)
+    ax.axhline(mean, color="k", linewidth=0.8, linestyle="--", label=f"mean {mean:.3g}")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("residual")
+    ax.set_title("Time record")
+    ax.legend(loc="upper right", fontsize="small")
+
+
+def _draw_histogram(ax: Axes, samples: NDArray[np.float64], mean: float, sigma: float) -> None:
+    bins = int(np.clip(np.sqrt(samples.size), 10, 100))
+    ax.hist(samples, bins=bins, density=True, color="C0", alpha=0.6, label="data")
+    grid = np.linspace(samples.min(), samples.max(), 400)
+    pdf = scipy.stats.norm.pdf(grid, loc=mean, scale=sigma)
+    ax.plot(grid, pdf, color="C3", label=f"N({mean:.3g}, {sigma:.3g}²)")
+    ax.set_xlabel("residual")
+    ax.set_ylabel("probability density")
+    ax.set_title("Histogram and fitted Gaussian PDF")
+    ax.legend(loc="upper right", fontsize="small")
+
+
+def _draw_qq(ax: Axes, samples: NDArray[np.float64], mean: float, sigma: float) -> None:
+    n = samples.size
+    ranks = np.unique(np.linspace(0, n - 1, min(n, _MAX_CURVE_POINTS)).round().astype(np.int64))
+    ordered = np.partition(samples, ranks)[ranks] if n > _MAX_CURVE_POINTS else np.sort(samples)
+    # Blom plotting positions.
+    theoretical = scipy.stats.norm.ppf((ranks + 1 - 0.375) / (n + 0.25))
+    ax.plot(theoretical, (ordered - mean) / sigma, ".", markersize=2, color="C0")
+    lim = float(np.max(np.abs(theoretical)))
+    ax.plot([-lim, lim], [-lim, lim], color="C3", linewidth=0.8)
+    ax.set_xlabel("standard normal quantile")
+    ax.set_ylabel("standardised sample quantile")
+    ax.set_title("Normal Q-Q plot")
+
+
+def _draw_psd(ax: Axes, w: WhitenessResult) -> None:
+    psd = w.psd
+    ax.semilogy(psd.frequencies, psd.power, color="C0", linewidth=0.8, label="Welch PSD")
+    ax.axhline(psd.white_level, color="C3", linestyle="--", linewidth=0.8, label="white level")
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("PSD [units²/Hz]")
+    ax.set_title(f"Power spectral density (flatness {psd.flatness:.3f})")
+    ax.legend(loc="upper right", fontsize="small")
+
+
+def _draw_acf(ax: Axes, w: WhitenessResult) -> None:
+    lags = w.acf_lags
+    ax.vlines(lags, 0.0, w.acf, color="C0", linewidth=1.0)
+    ax.plot(lags, w.acf, "o", color="C0", markersize=2)
+    ax.fill_between(lags, w.confint[:, 0], w.confint[:, 1], color="C3", alpha=0.2, linewidth=0.0)
+    ax.axhline(0.0, color="k", linewidth=0.5)
+    ax.set_xlabel("lag [samples]")
+    ax.set_ylabel("normalised autocorrelation")
+    ax.set_title(
+        f"ACF, {100 * w.acf_fraction_outside:.1f} % outside ±{w.band:.2g}; "
+        f"Ljung-Box p = {w.ljung_box_pvalue:.3g}"
+    )
+
+
+def _draw_cumulative(ax: Axes, w: WhitenessResult) -> None:
+    cp = w.cumulative_periodogram
+    m = cp.n_frequencies
+    step = max(1, m // _MAX_CURVE_POINTS)
+    f = cp.frequencies[::step]
+    c = cp.cumulative[::step]
+    line = np.arange(1, m + 1)[::step] / m
+    ax.plot(f, c, color="C0", linewidth=0.8, label="cumulative periodogram")
+    ax.plot(f, line, color="k", linewidth=0.8, label="white noise")
+    ax.fill_between(
+        f,
+        line - cp.critical_value,
+        line + cp.critical_value,
+        color="C3",
+        alpha=0.2,
+        linewidth=0.0,
+        label=f"KS band, alpha = {cp.alpha:g}",
+    )
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel("normalised cumulative periodogram")
+    ax.set_title(f"Cumulative periodogram, KS p = {cp.pvalue:.3g}")
+    ax.legend(loc="lower right", fontsize="small")
+
+
+def report_figure(report: ResidualReport) -> Figure:
+    """Build the six-panel figure of a :class:`ResidualReport`."""
+    fig = _new_figure(15.0, 8.5)
+    axes = fig.subplots(2, 3)
+    mean = report.mean.value
+    sigma = report.sigma.value
+    _draw_time(axes[0, 0], report.samples, report.fs, mean)
+    _draw_histogram(axes[0, 1], report.samples, mean, sigma)
+    _draw_qq(axes[0, 2], report.samples, mean, sigma)
+    _draw_psd(axes[1, 0], report.whiteness)
+    _draw_acf(axes[1, 1], report.whiteness)
+    _draw_cumulative(axes[1, 2], report.whiteness)
+    white = "white" if report.is_white else "NOT white"
+    normal = "Gaussian" if report.is_normal else "NOT Gaussian"
+    fig.suptitle(
+        f"Residual {report.name!r}: {white} (p = {report.whiteness.pvalue:.3g}), "
+        f"{normal} (p = {report.normality.pvalue:.3g}), N = {report.n}, fs = {report.fs:g} Hz"
+    )
+    return fig
+
+
+def whiteness_figure(w: WhitenessResult) -> Figure:
+    """Build the three-panel figure of a :class:`WhitenessResult`."""
+    fig = _new_figure(15.0, 4.5)
+    axes = fig.subplots(1, 3)
+    _draw_psd(axes[0], w)
+    _draw_acf(axes[1], w)
+    _draw_cumulative(axes[2], w)
+    verdict = "white" if w.is_white else "NOT white"
+    fig.suptitle(f"Whiteness of {w.name!r}: {verdict} (Simes p = {w.pvalue:.3g}), N = {w.n}")
+    return fig

@@ -1,0 +1,322 @@
+"""Whiteness of a residual: Ljung-Box, autocorrelation bands, Welch PSD, cumulative periodogram."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pandas as pd
+import scipy.signal
+import scipy.stats
+from numpy.typing import ArrayLike, NDArray
+from statsmodels.tsa.stattools import acf as sm_acf
+from statsmodels.tsa.stattools import q_stat
+
+from ._combine import simes_pvalue
+from ._input import as_columns, check_alpha, check_fs, resolve_lags
+from ._periodogram import CumulativePeriodogramResult, cumulative_periodogram_test
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+#: Welch segment length (samples): scipy's default, so that a 1 kHz record of a few seconds
+#: still averages tens of segments and the PSD estimate is smooth enough to judge flatness.
+WELCH_NPERSEG = 256
+#: Most autocorrelation lags shown and counted against the white-noise bands.
+ACF_MAX_LAGS = 100
+
+__all__ = ["WelchPSD", "WhitenessResult", "whiteness"]
+
+
+@dataclass(frozen=True, eq=False)
+class WelchPSD:
+    """Welch estimate of the one-sided power spectral density of a residual.
+
+    Attributes
+    ----------
+    frequencies : ndarray
+        Frequencies in Hz, 0 .. fs/2.
+    power : ndarray
+        One-sided PSD in (units of x)^2/Hz.
+    flatness : float
+        Spectral flatness (Wiener entropy): geometric over arithmetic mean of ``power``,
+        leaving out the 0 Hz and Nyquist bins. 1 for a perfectly flat spectrum, near 0 for a
+        peaked one. Descriptive: the Welch estimate's own scatter keeps it a little below 1
+        for white noise, and it does not enter the verdict.
+    nperseg : int
+        Segment length in samples (Hann window, 50 % overlap).
+    dc_level : float
+        Mean of the record, in units of x, subtracted once from the whole record before the
+        PSD (see Notes of :func:`whiteness`).
+    variance : float
+        Variance of the record (1/N), in (units of x)^2.
+    fs : float
+        Sampling frequency in Hz.
+    """
+
+    frequencies: NDArray[np.float64]
+    power: NDArray[np.float64]
+    flatness: float
+    nperseg: int
+    dc_level: float
+    variance: float
+    fs: float
+
+    @property
+    def white_level(self) -> float:
+        """One-sided PSD ``2 * variance / fs`` of white noise with the record's variance."""
+        return 2.0 * self.variance / self.fs
+
+    def to_frame(self) -> pd.DataFrame:
+        """Return the PSD as a DataFrame indexed by frequency in Hz."""
+        return pd.DataFrame(
+            {"power": self.power}, index=pd.Index(self.frequencies, name="frequency_hz")
+        )
+
+
+@dataclass(frozen=True, eq=False)
+class WhitenessResult:
+    """Result of :func:`whiteness` for one residual.
+
+    Attributes
+    ----------
+    name : str
+        Residual name.
+    n : int
+        Number of samples tested.
+    fs : float
+        Sampling frequency in Hz.
+    alpha : float
+        Significance level of the verdict and of the autocorrelation bands.
+    ljung_box : pandas.DataFrame
+        Ljung-Box statistics, columns ``lb_stat``, ``lb_pvalue``, indexed by lag (samples);
+        identical to ``statsmodels.stats.diagnostic.acorr_ljungbox`` on the same lags.
+    ljung_box_lag : int
+        The lag whose Ljung-Box p-value enters the verdict: the largest lag of the table.
+    acf : ndarray
+        Sample autocorrelation at lags 0 .. m (``acf[0] == 1``), biased (1/N) estimator.
+    confint : ndarray
+        Shape (m + 1, 2): the white-noise band ``[-z/sqrt(N), +z/sqrt(N)]`` at every lag,
+        with ``z`` the standard normal ``1 - alpha/2`` quantile. These are the bands for
+        the hypothesis that *every* lag is zero, not Bartlett's bands for an MA(k-1)
+        process, which widen with the lag.
+    band : float
+        The band half-width ``z/sqrt(N)``.
+    acf_fraction_outside : float
+        Fraction of lags 1 .. m whose autocorrelation lies outside the band; about
+        ``alpha`` for white noise. Descriptive, not part of the verdict.
+    psd : WelchPSD
+        Welch PSD and spectral flatness.
+    cumulative_periodogram : CumulativePeriodogramResult
+        Bartlett's cumulative-periodogram Kolmogorov-Smirnov test.
+    pvalue : float
+        Simes' combination of the Ljung-Box p-value at ``ljung_box_lag`` and the
+        cumulative-periodogram p-value.
+    is_white : bool
+        ``pvalue > alpha``.
+    """
+
+    name: str
+    n: int
+    fs: float
+    alpha: float
+    ljung_box: pd.DataFrame
+    ljung_box_lag: int
+    acf: NDArray[np.float64]
+    confint: NDArray[np.float64]
+    band: float
+    acf_fraction_outside: float
+    psd: WelchPSD
+    cumulative_periodogram: CumulativePeriodogramResult
+    pvalue: float
+    is_white: bool
+
+    @property
+    def acf_lags(self) -> NDArray[np.int64]:
+        """Lags 0 .. m of :attr:`acf`, in samples."""
+        return np.arange(self.acf.size, dtype=np.int64)
+
+    @property
+    def ljung_box_pvalue(self) -> float:
+        """Ljung-Box p-value at :attr:`ljung_box_lag`."""
+        return float(self.ljung_box["lb_pvalue"].loc[self.ljung_box_lag])
+
+    @property
+    def spectral_flatness(self) -> float:
+        """Spectral flatness of the Welch PSD (see :class:`WelchPSD`)."""
+        return self.psd.flatness
+
+    def to_frame(self) -> pd.DataFrame:
+        """Return the tests behind the verdict and their combination.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Indexed by test, columns ``statistic``, ``pvalue``, ``reject``.
+        """
+        cp = self.cumulative_periodogram
+        rows = {
+            f"Ljung-Box (lag {self.ljung_box_lag})": (
+                float(self.ljung_box["lb_stat"].loc[self.ljung_box_lag]),
+                self.ljung_box_pvalue,
+            ),
+            "Cumulative periodogram (KS)": (cp.statistic, cp.pvalue),
+            "Simes combination": (np.nan, self.pvalue),
+        }
+        frame = pd.DataFrame.from_dict(rows, orient="index", columns=["statistic", "pvalue"])
+        frame.index.name = "test"
+        frame["reject"] = frame["pvalue"] <= self.alpha
+        return frame
+
+    def plot(self) -> Figure:
+        """Plot the PSD, the normalised ACF with its bands and the cumulative periodogram.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from ._plot import whiteness_figure
+
+        return whiteness_figure(self)
+
+
+def _welch(col: NDArray[np.float64], fs: float) -> WelchPSD:
+    n = col.size
+    nperseg = min(WELCH_NPERSEG, n)
+    dc = float(col.mean())
+    centred = col - dc
+    # detrend=False on the globally demeaned record: scipy's default per-segment "constant"
+    # detrending would also remove every segment's own mean, i.e. hide slow wander below
+    # fs/nperseg; the DC level itself is reported separately (dc_level, and the mean's CI).
+    freqs, power = scipy.signal.welch(
+        centred, fs=fs, window="hann", nperseg=nperseg, detrend=False, scaling="density"
+    )
+    interior = power[1:-1] if nperseg % 2 == 0 else power[1:]
+    with np.errstate(divide="ignore"):
+        log_mean = float(np.mean(np.log(interior)))
+    arith = float(np.mean(interior))
+    flatness = float(np.exp(log_mean) / arith) if arith > 0.0 else 0.0
+    return WelchPSD(
+        frequencies=freqs,
+        power=power,
+        flatness=flatness,
+        nperseg=nperseg,
+        dc_level=dc,
+        variance=float(np.mean(centred * centred)),
+        fs=fs,
+    )
+
+
+def _whiteness_1d(
+    col: NDArray[np.float64],
+    fs: float,
+    lags: int | Sequence[int] | None,
+    alpha: float,
+    name: str,
+) -> WhitenessResult:
+    n = col.size
+    lb_lags = resolve_lags(lags, n, name)
+    max_lag = int(lb_lags[-1])
+    n_acf = max(max_lag, min(ACF_MAX_LAGS, n // 5))
+    # FFT autocorrelation: O(N log N) whatever the number of lags. acorr_ljungbox would
+    # recompute it by one dot product per lag, O(N * lags).
+    r = np.asarray(sm_acf(col, nlags=n_acf, fft=True), dtype=np.float64)
+    q, q_p = q_stat(r[1 : max_lag + 1], n)
+    ljung_box = pd.DataFrame(
+        {"lb_stat": np.asarray(q)[lb_lags - 1], "lb_pvalue": np.asarray(q_p)[lb_lags - 1]},
+        index=pd.Index(lb_lags, name="lag"),
+    )
+    z = float(scipy.stats.norm.ppf(1.0 - alpha / 2.0))
+    band = z / np.sqrt(n)
+    confint = np.tile(np.array([-band, band]), (n_acf + 1, 1))
+    outside = float(np.mean(np.abs(r[1:]) > band))
+    psd = _welch(col, fs)
+    cp = cumulative_periodogram_test(col, fs, alpha=alpha)
+    lb_p = float(ljung_box["lb_pvalue"].loc[max_lag])
+    combined = simes_pvalue([lb_p, cp.pvalue])
+    return WhitenessResult(
+        name=name,
+        n=n,
+        fs=fs,
+        alpha=alpha,
+        ljung_box=ljung_box,
+        ljung_box_lag=max_lag,
+        acf=r,
+        confint=confint,
+        band=float(band),
+        acf_fraction_outside=outside,
+        psd=psd,
+        cumulative_periodogram=cp,
+        pvalue=combined,
+        is_white=bool(combined > alpha),
+    )
+
+
+def whiteness(
+    x: ArrayLike,
+    fs: float = 1.0,
+    *,
+    lags: int | Sequence[int] | None = None,
+    alpha: float = 0.05,
+    nan_policy: str = "raise",
+) -> WhitenessResult | tuple[WhitenessResult, ...]:
+    """Test whether a residual is white noise.
+
+    Parameters
+    ----------
+    x : array_like
+        1-D series of at least 20 samples, or 2-D (samples, residuals) to test each column.
+    fs : float
+        Sampling frequency in Hz; sets the PSD's frequency axis and its units, (units of x)^2/Hz.
+    lags : int or sequence of int, optional
+        Ljung-Box lags in samples. An int h tests lags 1 .. h; a sequence tests exactly those
+        lags. The verdict uses the largest. Default ``min(20, N // 5)``; every lag must be at
+        most ``N // 5``.
+    alpha : float
+        Significance level, 0 < alpha < 1.
+    nan_policy : {"raise", "omit"}
+        What to do with NaN or inf samples: ValueError, or drop them.
+
+    Returns
+    -------
+    WhitenessResult or tuple of WhitenessResult
+        One result for 1-D input, one per column for 2-D input.
+
+    Raises
+    ------
+    ValueError
+        Non-finite samples (with ``nan_policy="raise"``), fewer than 20 samples, a constant
+        series, lags beyond ``N // 5``, a 2-D array with more columns than rows (transposed),
+        or an invalid ``fs``, ``alpha`` or ``nan_policy``.
+
+    Notes
+    -----
+    Lag choice: 20 lags reach twice as far as statsmodels' default ``min(10, N // 5)`` and
+    cover the short-range correlation a filtered sensor or an unmodelled fast dynamic leaves
+    in a residual, while the chi-square approximation of the Ljung-Box statistic stays good
+    (h << N) and the test keeps its power against correlation at the first lags (power is
+    diluted when h grows far beyond the correlation range). Lags are capped at ``N // 5``.
+
+    Verdict: Simes' combination of two complementary tests -- Ljung-Box at the largest lag
+    (correlation at short lags) and the cumulative periodogram (any departure from a flat
+    spectrum, including slow wander the first lags miss). The residual is white when the
+    combined p-value exceeds ``alpha``. The size is at most ``alpha`` for positively
+    dependent tests and measured close to it (docs/validation.md).
+
+    DC level: the mean is subtracted from the whole record once and Welch runs with
+    ``detrend=False``. scipy's default per-segment detrending would silently discard the DC
+    level and any wander slower than ``fs / nperseg``; instead the DC level is reported as
+    ``psd.dc_level`` (and as the mean with its confidence interval by :func:`normality`),
+    and is deliberately not part of the whiteness verdict: the paper's GLRT treats the
+    pre-fault DC level as unknown.
+    """
+    alpha = check_alpha(alpha)
+    fs = check_fs(fs)
+    columns, _, names, is_2d = as_columns(x, nan_policy)
+    results = tuple(
+        _whiteness_1d(col, fs, lags, alpha, label)
+        for col, label in zip(columns, names, strict=True)
+    )
+    return results if is_2d else results[0]
