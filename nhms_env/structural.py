@@ -443,7 +443,11 @@ class StructuralReport:
         model = structural_model(self.kind)
         with _quiet_toolbox():
             im = model.IsolabilityAnalysisFSM(fsm, permute=False)
-        return pd.DataFrame(np.asarray(im, dtype=np.int64), index=list(FAULTS), columns=FAULTS)
+        return pd.DataFrame(
+            np.asarray(im, dtype=np.int64),
+            index=pd.Index(FAULTS, name="fault"),
+            columns=pd.Index(FAULTS, name="from"),
+        )
 
     def to_frame(self) -> pd.DataFrame:
         """One row per MSO: its residual label, constraints and fault signature."""
@@ -533,6 +537,16 @@ def structural_analysis(kind: str, *, causality: str = "mixed") -> StructuralRep
     ValueError
         If ``kind`` is not one of :data:`KINDS` or ``causality`` not one of
         :data:`CAUSALITIES`.
+
+    Notes
+    -----
+    The toolbox's free function ``faultdiagnosistoolbox.IsolabilityMatrix`` (0.12.5) uses
+    ``np.int``, which NumPy removed in 1.24, and raises ``AttributeError``; its method
+    ``DiagnosisModel.IsolabilityAnalysisFSM`` applies the same rule (fault i is isolable from
+    fault j when some residual is sensitive to i and not to j) and is used instead. Its
+    docstring reads "1 if fault i can be isolated from fault j", but the code (and the
+    diagonal of ones) give 1 when fault i *cannot* be isolated from fault j; this module uses
+    the code's meaning.
     """
     kind = _check_kind(kind)
     if not isinstance(causality, str) or causality not in CAUSALITIES:
