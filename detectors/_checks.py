@@ -1,0 +1,80 @@
+"""Input validation shared by the detectors (private)."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def as_signal(x: Any, name: str = "x", *, allow_2d: bool = True, min_len: int = 1) -> NDArray:
+    """Return ``x`` as a C-contiguous float64 array, 1-D or (runs, samples) 2-D.
+
+    Raises ValueError naming ``name`` for wrong dimensions, too few samples or
+    non-finite values.
+    """
+    try:
+        arr = np.asarray(x, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{name} must be an array of real numbers, got {type(x).__name__}"
+        ) from exc
+    allowed = "1-D (samples,) or 2-D (runs, samples)" if allow_2d else "1-D (samples,)"
+    if arr.ndim == 0 or arr.ndim > (2 if allow_2d else 1):
+        raise ValueError(f"{name} must be {allowed}, got an array with {arr.ndim} dimension(s)")
+    if arr.shape[-1] < min_len:
+        raise ValueError(
+            f"{name} must have at least {min_len} sample(s) along its last axis, "
+            f"got {arr.shape[-1]}"
+        )
+    if not np.all(np.isfinite(arr)):
+        bad = int(np.count_nonzero(~np.isfinite(arr)))
+        raise ValueError(f"{name} must be finite (no NaN or inf), got {bad} non-finite value(s)")
+    return np.ascontiguousarray(arr)
+
+
+def as_sample(x: Any, name: str = "x") -> float:
+    """Return one finite sample as a Python float, else raise ValueError."""
+    try:
+        v = float(x)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be one real number, got {x!r}") from exc
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number (no NaN or inf), got {v}")
+    return v
+
+
+def positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
+    """Validate a finite positive (or non-negative) real parameter."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a real number, got {value!r}") from exc
+    ok = math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
+    if not ok:
+        what = "non-negative" if allow_zero else "positive"
+        raise ValueError(f"{name} must be a finite {what} number, got {value!r}")
+    return v
+
+
+def finite(value: Any, name: str) -> float:
+    """Validate a finite real parameter."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a real number, got {value!r}") from exc
+    if not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return v
+
+
+def integer(value: Any, name: str, *, minimum: int | None = None) -> int:
+    """Validate an integer parameter (bools are refused)."""
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name} must be an integer, got {value!r}")
+    v = int(value)
+    if minimum is not None and v < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {v}")
+    return v

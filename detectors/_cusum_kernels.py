@@ -1,0 +1,144 @@
+"""Compiled kernels of the CUSUM family (private).
+
+Each ``*_step`` is the one definition of a detector's per-sample recursion: the
+array kernels call it in their loops and the detectors' ``update`` calls it
+directly, so batch and streaming results are identical.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def cusum_step(sp, sn, x, mu0, sigma, k, h, two_sided):
+    z = (x - mu0) / sigma
+    sp = sp + z - k
+    if sp < 0.0:
+        sp = 0.0
+    if two_sided:
+        sn = sn - z - k
+        if sn < 0.0:
+            sn = 0.0
+        stat = sp if sp > sn else sn
+    else:
+        stat = sp
+    alarm = stat > h
+    if alarm:
+        sp = 0.0
+        sn = 0.0
+    return sp, sn, stat, alarm
+
+
+@numba.njit(cache=True)
+def cusum_process(x, st, mu0, sigma, k, h, two_sided, stat, alarm):
+    sp = st[0]
+    sn = st[1]
+    for t in range(x.shape[0]):
+        sp, sn, s, a = cusum_step(sp, sn, x[t], mu0, sigma, k, h, two_sided)
+        stat[t] = s
+        alarm[t] = a
+    st[0] = sp
+    st[1] = sn
+
+
+@numba.njit(cache=True)
+def variance_step(su, sd, x, mu0, sigma, a_up, b_up, a_dn, b_dn, h, two_sided):
+    # log-likelihood ratio of N(mu0, (r sigma)^2) against N(mu0, sigma^2): a + b z^2
+    z = (x - mu0) / sigma
+    z2 = z * z
+    su = su + a_up + b_up * z2
+    if su < 0.0:
+        su = 0.0
+    if two_sided:
+        sd = sd + a_dn + b_dn * z2
+        if sd < 0.0:
+            sd = 0.0
+        stat = su if su > sd else sd
+    else:
+        stat = su
+    alarm = stat > h
+    if alarm:
+        su = 0.0
+        sd = 0.0
+    return su, sd, stat, alarm
+
+
+@numba.njit(cache=True)
+def variance_process(x, st, mu0, sigma, a_up, b_up, a_dn, b_dn, h, two_sided, stat, alarm):
+    su = st[0]
+    sd = st[1]
+    for t in range(x.shape[0]):
+        su, sd, s, a = variance_step(su, sd, x[t], mu0, sigma, a_up, b_up, a_dn, b_dn, h, two_sided)
+        stat[t] = s
+        alarm[t] = a
+    st[0] = su
+    st[1] = sd
+
+
+@numba.njit(cache=True)
+def ewma_step(z, q, x, mu0, sigma, lam, L, exact):
+    # q = (1 - lam)^(2 i) after i samples since the last restart
+    u = (x - mu0) / sigma
+    z = lam * u + (1.0 - lam) * z
+    q = q * (1.0 - lam) * (1.0 - lam)
+    var = lam / (2.0 - lam)
+    if exact:
+        var = var * (1.0 - q)
+    stat = abs(z) / np.sqrt(var)
+    alarm = stat > L
+    if alarm:
+        z = 0.0
+        q = 1.0
+    return z, q, stat, alarm
+
+
+@numba.njit(cache=True)
+def ewma_process(x, st, mu0, sigma, lam, L, exact, stat, alarm):
+    z = st[0]
+    q = st[1]
+    for t in range(x.shape[0]):
+        z, q, s, a = ewma_step(z, q, x[t], mu0, sigma, lam, L, exact)
+        stat[t] = s
+        alarm[t] = a
+    st[0] = z
+    st[1] = q
+
+
+@numba.njit(cache=True)
+def glr_mean_process(x, buf, st, mu0, sigma, window, h, stat, alarm):
+    """Windowed GLR for a mean shift of unknown size and sign, known sigma.
+
+    g_k = max over the last ``window`` change times j of (sum_{i=j..k} z_i)^2 / (2 (k-j+1)).
+    st = [ring position, samples since restart].
+    """
+    m = window
+    for t in range(x.shape[0]):
+        z = (x[t] - mu0) / sigma
+        pos = int(st[0])
+        buf[pos] = z
+        cnt = int(st[1]) + 1
+        if cnt > m:
+            cnt = m
+        st[1] = cnt
+        g = 0.0
+        s = 0.0
+        i = pos
+        for n in range(1, cnt + 1):
+            s += buf[i]
+            v = s * s / (2.0 * n)
+            if v > g:
+                g = v
+            i -= 1
+            if i < 0:
+                i = m - 1
+        pos += 1
+        if pos == m:
+            pos = 0
+        st[0] = pos
+        a = g > h
+        if a:
+            st[1] = 0.0
+        stat[t] = g
+        alarm[t] = a

@@ -1,0 +1,211 @@
+"""The paper's recursive cumulative GLRT with adaptive threshold and reversion (Eq. 41).
+
+Eq. (41) reuses ``g_k`` for two quantities; following MODEL_NOTES note 4 it is
+read as
+
+.. math::
+    e_k = x_k - \\gamma_{k-1},\\quad
+    \\gamma_k = x_k - \\mathrm{sign}(e_k)\\min(|e_k|, \\Delta),\\quad
+    g_k = \\min(h, \\max(0, g_{k-1} + e_k)),
+
+with :math:`\\gamma_{-1} = \\gamma_0` and :math:`g_{-1} = 0`. The threshold
+:math:`\\gamma` follows the GLRT statistic :math:`x` inside a dead band of
+half-width :math:`\\Delta`, and :math:`g` is a CUSUM of :math:`x - \\gamma`
+clipped to :math:`[0, h]`. A two-threshold (hysteresis) alarm rises when
+:math:`g > h_1` and falls when :math:`g < h_2` (default :math:`h_1/2`), so the
+disappearance of a fault is detected too.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _glrt_kernels as _k
+from ._checks import as_signal, finite, positive
+from .base import Detector
+from .glrt import DEFAULT_VAR_FLOOR
+from .windowed import WindowedGLRT
+
+__all__ = ["AdaptiveGLRT", "HysteresisAlarm", "adaptive_cusum"]
+
+
+def _check_eq41(delta: Any, h: Any, gamma0: Any) -> tuple[float, float, float]:
+    return (
+        positive(delta, "delta"),
+        positive(h, "h"),
+        finite(gamma0, "gamma0"),
+    )
+
+
+def _check_h1h2(h1: Any, h2: Any) -> tuple[float, float]:
+    a = positive(h1, "h1")
+    b = a / 2.0 if h2 is None else positive(h2, "h2", allow_zero=True)
+    if b > a:
+        raise ValueError(f"h2 (falling threshold) must not exceed h1 = {a}, got {b}")
+    return a, b
+
+
+def adaptive_cusum(
+    statistic: ArrayLike, *, delta: float = 50.0, h: float = 90.0, gamma0: float = 30.0
+) -> NDArray:
+    """Eq. (41) on a given statistic sequence; returns g per sample.
+
+    Parameters
+    ----------
+    statistic : array_like, shape (samples,) or (runs, samples)
+        The test statistic x_k (e.g. Eq. 40 per sample), dimensionless.
+    delta : float
+        Dead-band half-width Delta of the adaptive threshold (> 0).
+    h : float
+        Upper bound of g (> 0).
+    gamma0 : float
+        Initial threshold.
+
+    Returns
+    -------
+    ndarray
+        g_k, shaped like ``statistic`` (each row of a 2-D input independently).
+    """
+    x = as_signal(statistic, "statistic")
+    d, hh, g0 = _check_eq41(delta, h, gamma0)
+    if x.ndim == 1:
+        return _k.adaptive_cusum_kernel(x, d, hh, g0)
+    return np.stack([_k.adaptive_cusum_kernel(row, d, hh, g0) for row in x])
+
+
+class HysteresisAlarm(Detector):
+    """Two-threshold alarm on a statistic stream: rises above h1, falls below h2.
+
+    ``update(g)`` returns ``g`` itself; ``alarm`` switches on when g > h1 and
+    off when g < h2 (default h1/2), and holds its state in between.
+
+    Parameters
+    ----------
+    h1 : float
+        Rising threshold (> 0).
+    h2 : float, optional
+        Falling threshold, 0 <= h2 <= h1; default h1 / 2.
+    """
+
+    def __init__(self, h1: float = 30.0, h2: float | None = None) -> None:
+        self.h1 = h1
+        self.h2 = h2
+        _check_h1h2(h1, h2)
+
+    def _new_state(self) -> Any:
+        return np.zeros(1)
+
+    def _process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
+        h1, h2 = _check_h1h2(self.h1, self.h2)
+        alarm = np.empty(x.shape[0], dtype=np.bool_)
+        _k.hysteresis_process(x, state, h1, h2, alarm)
+        return x.copy(), alarm
+
+
+class AdaptiveGLRT(Detector):
+    """Windowed GLRT (Eq. 40) -> Eq. (41) -> hysteresis alarm: the paper's Fig. 9 detector.
+
+    The statistic is g_k of Eq. (41) (see the module docstring); the alarm is
+    the hysteresis state. During the windowed GLRT's warm-up (the first
+    ``window - 1`` samples) Eq. (41) is not advanced: g stays 0 and gamma
+    stays gamma0.
+
+    Parameters
+    ----------
+    delta, h, gamma0 : float
+        Eq. (41) parameters (paper: 50, 90, 30).
+    h1, h2 : float
+        Rising and falling alarm thresholds on g (paper: 30 and 15; h2 defaults to h1/2).
+    window, n0_min, n0_max, mode, var_floor
+        Parameters of the feeding :class:`WindowedGLRT` (default: 1200 samples,
+        candidates over the whole window, as in the paper's Fig. 7).
+
+    Attributes
+    ----------
+    glrt : WindowedGLRT
+        A detector built from the window parameters (for inspection).
+    """
+
+    _last_glrt: Any = None
+
+    def __init__(
+        self,
+        delta: float = 50.0,
+        h: float = 90.0,
+        gamma0: float = 30.0,
+        h1: float = 30.0,
+        h2: float | None = None,
+        window: int = 1200,
+        n0_min: int = 2,
+        n0_max: int | None = None,
+        mode: str = "sliding",
+        var_floor: float = DEFAULT_VAR_FLOOR,
+    ) -> None:
+        self.delta = delta
+        self.h = h
+        self.gamma0 = gamma0
+        self.h1 = h1
+        self.h2 = h2
+        self.window = window
+        self.n0_min = n0_min
+        self.n0_max = n0_max
+        self.mode = mode
+        self.var_floor = var_floor
+        self._validated()
+
+    @property
+    def glrt(self) -> WindowedGLRT:
+        """The feeding windowed GLRT's configuration (a fresh detector)."""
+        return WindowedGLRT(self.window, self.n0_min, self.n0_max, self.mode, None, self.var_floor)
+
+    def _validated(self) -> tuple[Any, ...]:
+        w, lo, hi, growing, vf, _ = self.glrt._validated()
+        d, hh, g0 = _check_eq41(self.delta, self.h, self.gamma0)
+        h1, h2 = _check_h1h2(self.h1, self.h2)
+        return w, lo, hi, growing, vf, d, hh, g0, h1, h2
+
+    def _new_state(self) -> Any:
+        w = self._validated()[0]
+        g0 = self._validated()[7]
+        return {
+            "buf": np.zeros(2 * w),
+            "meta": np.zeros(_k.META_SIZE),
+            "ad": np.array([g0, 0.0, 0.0]),
+        }
+
+    def _process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
+        w, lo, hi, growing, vf, d, hh, _, h1, h2 = self._validated()
+        n = x.shape[0]
+        stat = np.empty(n)
+        alarm = np.empty(n, dtype=np.bool_)
+        glrt = np.empty(n)
+        _k.adaptive_process(
+            x,
+            state["buf"],
+            state["meta"],
+            state["ad"],
+            w,
+            lo,
+            hi,
+            growing,
+            vf,
+            d,
+            hh,
+            h1,
+            h2,
+            stat,
+            alarm,
+            glrt,
+        )
+        self._last_glrt = glrt
+        return stat, alarm
+
+    def run_with_glrt(self, x: ArrayLike) -> tuple[Any, NDArray]:
+        """Like ``run`` for a 1-D stream, also returning the Eq. (40) statistic per sample."""
+        arr = as_signal(x, allow_2d=False)
+        res = self.run(arr)
+        glrt, self._last_glrt = self._last_glrt, None
+        return res, glrt

@@ -1,0 +1,129 @@
+"""The detector protocol and a base class implementing it.
+
+Every detector in this package (and any third-party one that wants to pass
+:func:`detectors.check_detector`) offers:
+
+``update(x) -> float``
+    Feed one sample; return the decision statistic after it.
+``alarm``
+    The current alarm state (bool).
+``reset()``
+    Return to the state before the first sample.
+``run(x) -> DetectionResult``
+    Feed a whole 1-D array (continuing from the current state, exactly as
+    calling ``update`` sample by sample would), or a 2-D (runs, samples) array
+    whose rows are independent runs, each started from the current state
+    (the detector's own state is then left unchanged).
+
+Constructors only store and validate parameters (scikit-learn style); the
+streaming state is created lazily on the first sample or by ``reset()``.
+"""
+
+from __future__ import annotations
+
+import copy
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from ._checks import as_sample, as_signal
+from ._result import DetectionResult
+
+__all__ = ["Detector"]
+
+
+class Detector:
+    """Base class: subclasses implement ``_new_state`` and ``_process``.
+
+    ``_process(x, state)`` runs a validated 1-D float64 chunk through the
+    detector, mutating ``state`` in place, and returns ``(statistic, alarm)``
+    arrays. ``_step(v, state)`` may be overridden for a faster single-sample
+    path, but must compute exactly what ``_process`` computes.
+    """
+
+    _state: Any = None
+    _alarm_now: bool = False
+
+    # -- to be provided by subclasses -------------------------------------------------
+    def _new_state(self) -> Any:
+        raise NotImplementedError
+
+    def _process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
+        raise NotImplementedError
+
+    def _step(self, v: float, state: Any) -> tuple[float, bool]:
+        stat, alarm = self._process(np.array([v]), state)
+        return float(stat[0]), bool(alarm[0])
+
+    # -- the protocol -----------------------------------------------------------------
+    def get_params(self) -> dict[str, Any]:
+        """The constructor parameters (as stored)."""
+        return {k: v for k, v in vars(self).items() if not k.startswith("_")}
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({args})"
+
+    def reset(self) -> Detector:
+        """Forget all samples; return ``self``."""
+        self._state = self._new_state()
+        self._alarm_now = False
+        return self
+
+    @property
+    def alarm(self) -> bool:
+        """The alarm state after the last sample (False before any sample)."""
+        return bool(self._alarm_now)
+
+    def update(self, x: float) -> float:
+        """Feed one sample and return the decision statistic after it.
+
+        Raises
+        ------
+        ValueError
+            If ``x`` is not one finite real number.
+        """
+        v = as_sample(x)
+        if self._state is None:
+            self.reset()
+        stat, alarm = self._step(v, self._state)
+        self._alarm_now = alarm
+        return stat
+
+    def run(self, x: ArrayLike) -> DetectionResult:
+        """Feed an array of samples.
+
+        Parameters
+        ----------
+        x : array_like
+            1-D stream (continues from the current state) or 2-D (runs, samples)
+            batch whose rows are run independently from the current state.
+
+        Returns
+        -------
+        DetectionResult
+            ``statistic`` and ``alarm`` shaped like ``x``.
+
+        Raises
+        ------
+        ValueError
+            For non-finite values, an empty array or more than 2 dimensions. The
+            input is validated before any sample is processed, so a bad array
+            leaves the detector unchanged.
+        """
+        arr = as_signal(x)
+        if self._state is None:
+            self.reset()
+        init = self._alarm_now
+        if arr.ndim == 1:
+            stat, alarm = self._process(arr, self._state)
+            self._alarm_now = bool(alarm[-1])
+            return DetectionResult(stat, alarm, init)
+        stat = np.empty(arr.shape)
+        alarm = np.empty(arr.shape, dtype=bool)
+        for i in range(arr.shape[0]):
+            s, a = self._process(arr[i], copy.deepcopy(self._state))
+            stat[i] = s
+            alarm[i] = a
+        return DetectionResult(stat, alarm, np.full(arr.shape[0], init))

@@ -1,0 +1,145 @@
+"""Tools to test detectors: the conformance check and hypothesis strategies.
+
+``check_detector`` runs any detector through the protocol checks. The
+strategies draw Gaussian signals with and without changes of mean and/or
+variance at known change points, for property-based tests of your own
+detectors::
+
+    from hypothesis import given
+    from detectors.testing import signals
+
+    @given(signals(changes="mean"))
+    def test_my_detector(sig):
+        ...  # sig.x, sig.change_points, sig.means, sig.stds
+
+Needs the ``hypothesis`` package (a test dependency).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ._check import DetectorCheckError, check_detector
+
+try:
+    from hypothesis import strategies as st
+except ImportError as exc:  # pragma: no cover - depends on the environment
+    raise ImportError(
+        "detectors.testing needs hypothesis: pip install hypothesis (or nhms[test])"
+    ) from exc
+
+__all__ = ["ChangeSignal", "DetectorCheckError", "check_detector", "signals"]
+
+_KINDS = ("none", "mean", "variance", "both")
+
+
+@dataclass(frozen=True)
+class ChangeSignal:
+    """A drawn signal: ``x`` with segments of constant mean and standard deviation.
+
+    Attributes
+    ----------
+    x : ndarray
+    change_points : tuple of int
+        Indices of the first sample of each new segment (empty for no change).
+    means, stds : tuple of float
+        Per segment (one more than change points).
+    kind : str
+        "none", "mean", "variance" or "both".
+    """
+
+    x: NDArray
+    change_points: tuple[int, ...]
+    means: tuple[float, ...]
+    stds: tuple[float, ...]
+    kind: str
+
+
+@st.composite
+def _signals(
+    draw: Any,
+    min_size: int,
+    max_size: int,
+    changes: Any,
+    max_changes: int,
+    min_segment: int,
+    level: float,
+    min_jump: float,
+) -> ChangeSignal:
+    kinds = (changes,) if isinstance(changes, str) else tuple(changes)
+    kind = draw(st.sampled_from(kinds))
+    n = draw(st.integers(min_size, max_size))
+    most = max(1, min(max_changes, n // min_segment - 1))
+    n_ch = 0 if kind == "none" else draw(st.integers(1, most))
+    cps: list[int] = []
+    if n_ch:
+        lo = min_segment
+        for j in range(n_ch):
+            hi = n - min_segment * (n_ch - j)
+            if hi < lo:
+                break
+            c = draw(st.integers(lo, hi))
+            cps.append(c)
+            lo = c + min_segment
+    base_mean = draw(st.floats(-level, level, allow_nan=False))
+    base_std = draw(st.floats(0.1, 10.0))
+    means = [base_mean]
+    stds = [base_std]
+    for _ in cps:
+        m, s = means[-1], stds[-1]
+        if kind in ("mean", "both"):
+            jump = draw(st.floats(min_jump, 10.0)) * draw(st.sampled_from((-1.0, 1.0)))
+            m = m + jump * s
+        if kind in ("variance", "both"):
+            s = s * draw(st.sampled_from((0.25, 0.5, 2.0, 4.0)))
+        means.append(m)
+        stds.append(s)
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    x = rng.standard_normal(n)
+    edges = [0, *cps, n]
+    for i in range(len(edges) - 1):
+        x[edges[i] : edges[i + 1]] = means[i] + stds[i] * x[edges[i] : edges[i + 1]]
+    return ChangeSignal(x, tuple(cps), tuple(means), tuple(stds), kind)
+
+
+def signals(
+    *,
+    min_size: int = 50,
+    max_size: int = 2000,
+    changes: str | tuple[str, ...] = _KINDS,
+    max_changes: int = 2,
+    min_segment: int = 10,
+    level: float = 1e3,
+    min_jump: float = 0.5,
+) -> Any:
+    """Hypothesis strategy for :class:`ChangeSignal` values.
+
+    Parameters
+    ----------
+    min_size, max_size : int
+        Signal length range.
+    changes : str or tuple of str
+        Kinds to draw from: "none", "mean", "variance", "both".
+    max_changes : int
+        Maximum number of change points.
+    min_segment : int
+        Minimum samples per segment.
+    level : float
+        Base DC level drawn from [-level, level].
+    min_jump : float
+        Minimum size of a mean jump in units of the segment's standard deviation.
+    """
+    kinds = (changes,) if isinstance(changes, str) else tuple(changes)
+    for k in kinds:
+        if k not in _KINDS:
+            raise ValueError(f"changes must be among {_KINDS}, got {k!r}")
+    if not 1 <= min_size <= max_size:
+        raise ValueError(f"need 1 <= min_size <= max_size, got {min_size}, {max_size}")
+    if min_segment < 1:
+        raise ValueError(f"min_segment must be >= 1, got {min_segment}")
+    return _signals(min_size, max_size, kinds, max_changes, min_segment, level, min_jump)
