@@ -152,14 +152,20 @@ def check_length(col: NDArray[np.float64], label: str) -> None:
         )
 
 
+def default_lag(n: int) -> int:
+    """Default Ljung-Box lag for ``n`` samples: ``min(round(ln n), 20, n // 5)``, at least 1."""
+    return max(1, min(round(math.log(n)), 20, n // 5))
+
+
 def resolve_lags(lags: int | Sequence[int] | None, n: int, label: str = "x") -> NDArray[np.int64]:
     """Return the Ljung-Box lags to report, checked against the series length.
 
-    The default is ``min(20, n // 5)``; every requested lag must lie in ``1 .. n // 5``.
+    The default is ``min(round(ln n), 20, n // 5)`` (see :func:`validation.whiteness`);
+    every requested lag must lie in ``1 .. n // 5``.
     """
     max_allowed = n // 5
     if lags is None:
-        return np.arange(1, min(20, max_allowed) + 1, dtype=np.int64)
+        return np.arange(1, default_lag(n) + 1, dtype=np.int64)
     if isinstance(lags, (bool, np.bool_)):
         raise ValueError(f"lags must be a positive integer or a sequence of them, got {lags!r}")
     if isinstance(lags, (int, np.integer)):

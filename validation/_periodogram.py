@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pandas as pd
@@ -26,9 +27,6 @@ class CumulativePeriodogramResult:
         Its p-value (scipy's one-sample KS distribution with ``n_frequencies - 1`` points).
     n_frequencies : int
         Number m of Fourier frequencies used, ``k = 1 .. m`` with ``m = (N - 1) // 2``.
-    critical_value : float
-        The statistic's critical value at ``alpha``: the half-width of the acceptance band
-        around the straight line.
     alpha : float
         Significance level the critical value belongs to.
     frequencies : ndarray
@@ -40,10 +38,18 @@ class CumulativePeriodogramResult:
     statistic: float
     pvalue: float
     n_frequencies: int
-    critical_value: float
     alpha: float
     frequencies: NDArray[np.float64]
     cumulative: NDArray[np.float64]
+
+    @cached_property
+    def critical_value(self) -> float:
+        """Critical value of the statistic at :attr:`alpha`.
+
+        The half-width of the acceptance band around the straight line. Computed on first
+        use: inverting the exact Kolmogorov-Smirnov distribution costs milliseconds.
+        """
+        return float(scipy.stats.kstwo.ppf(1.0 - self.alpha, self.n_frequencies - 1))
 
     def to_frame(self) -> pd.DataFrame:
         """Return the cumulative periodogram as a DataFrame indexed by frequency in Hz."""
@@ -107,13 +113,11 @@ def cumulative_periodogram_test(
     cumulative = np.cumsum(periodogram) / total
     points = cumulative[:-1]
     ks = scipy.stats.kstest(points, "uniform")
-    critical = float(scipy.stats.kstwo.ppf(1.0 - alpha, points.size))
     frequencies = np.arange(1, m + 1, dtype=np.float64) * (fs / n)
     return CumulativePeriodogramResult(
         statistic=float(ks.statistic),
         pvalue=float(ks.pvalue),
         n_frequencies=m,
-        critical_value=critical,
         alpha=alpha,
         frequencies=frequencies,
         cumulative=cumulative,

@@ -272,8 +272,8 @@ def whiteness(
         Sampling frequency in Hz; sets the PSD's frequency axis and its units, (units of x)^2/Hz.
     lags : int or sequence of int, optional
         Ljung-Box lags in samples. An int h tests lags 1 .. h; a sequence tests exactly those
-        lags. The verdict uses the largest. Default ``min(20, N // 5)``; every lag must be at
-        most ``N // 5``.
+        lags. The verdict uses the largest. Default ``min(round(ln N), 20, N // 5)``; every
+        lag must be at most ``N // 5``.
     alpha : float
         Significance level, 0 < alpha < 1.
     nan_policy : {"raise", "omit"}
@@ -293,11 +293,13 @@ def whiteness(
 
     Notes
     -----
-    Lag choice: 20 lags reach twice as far as statsmodels' default ``min(10, N // 5)`` and
-    cover the short-range correlation a filtered sensor or an unmodelled fast dynamic leaves
-    in a residual, while the chi-square approximation of the Ljung-Box statistic stays good
-    (h << N) and the test keeps its power against correlation at the first lags (power is
-    diluted when h grows far beyond the correlation range). Lags are capped at ``N // 5``.
+    Lag choice: ``h = min(round(ln N), 20, N // 5)`` (Tsay's ln N rule, with statsmodels'
+    ``N // 5`` bound for short records): 7 lags at N = 1000, 14 at N = 1e6. The chi-square
+    approximation of the Ljung-Box statistic is oversized when h is large for N (measured:
+    h = 20 rejects 6.7 % of white noise at N = 100-200 for a nominal 5 %), and power against
+    correlation at the first lags is diluted as h grows; ln N keeps the size within a few
+    tenths of a percent of alpha from N = 20 on (docs/validation.md). Larger lags can be
+    requested; they cost nothing extra since the ACF is computed by FFT.
 
     Verdict: Simes' combination of two complementary tests -- Ljung-Box at the largest lag
     (correlation at short lags) and the cumulative periodogram (any departure from a flat
