@@ -1,1 +1,63 @@
-"""nhms_env package."""
+"""nhms_env: the NHMS model, simulator, faults and residual generators.
+
+Units are the paper's hydraulic units: positions m, velocities m/s, pressures bar, valve
+opening m, leakage coefficient cm^3/s/bar, flows cm^3/s, forces N, time s.
+"""
+
+from .faults import ActuatorFault, Fault, FrictionFault, LeakageFault, SensorFault
+from .model import friction_steady, rhs, steady_state, valve_flow
+from .params import EXPERIMENT_BASE_LEAKAGE, PARAMETER_NAMES, NHMSParameters
+from .residuals import Residual, estimate_velocity, friction_residual, leakage_residual
+from .simulator import (
+    BatchTrajectory,
+    SensorNoise,
+    SimulationError,
+    Trajectory,
+    simulate,
+    simulate_batch,
+    simulate_reference,
+)
+from .stepper import NHMSStepper
+from .structural import (
+    CAUSALITIES,
+    FAULT_LOCATIONS,
+    FAULTS,
+    KINDS,
+    StructuralReport,
+    structural_analysis,
+    structural_model,
+)
+
+__all__ = [
+    "CAUSALITIES",
+    "EXPERIMENT_BASE_LEAKAGE",
+    "FAULTS",
+    "FAULT_LOCATIONS",
+    "KINDS",
+    "PARAMETER_NAMES",
+    "ActuatorFault",
+    "BatchTrajectory",
+    "Fault",
+    "FrictionFault",
+    "LeakageFault",
+    "NHMSParameters",
+    "NHMSStepper",
+    "Residual",
+    "SensorFault",
+    "SensorNoise",
+    "SimulationError",
+    "StructuralReport",
+    "Trajectory",
+    "estimate_velocity",
+    "friction_residual",
+    "friction_steady",
+    "leakage_residual",
+    "rhs",
+    "simulate",
+    "simulate_batch",
+    "simulate_reference",
+    "steady_state",
+    "structural_analysis",
+    "structural_model",
+    "valve_flow",
+]

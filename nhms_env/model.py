@@ -1,0 +1,257 @@
+"""The NHMS dynamic model, paper Eqs. (1)-(14), and its steady state.
+
+State ``x = (y, ydot, pL, z)``: position [m], velocity [m/s], load pressure [bar] and LuGre
+bristle deflection [m]. Inputs: valve opening ``x_v`` [m] and supply pressure ``p`` [bar].
+
+The orifice law uses the physically reversing flow ``sign(dp) * sqrt(|dp|)`` with
+``dp = p - sign(x_v) * pL`` (MODEL_NOTES 5), so the right-hand side is defined for every state.
+The compiled kernels take the parameters as a vector ``P`` in
+:data:`nhms_env.params.PARAMETER_NAMES` order; the effective (fault-modified) leakage and
+friction values are passed separately so that the same kernel serves faulty plants.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from .params import NHMSParameters
+
+__all__ = [
+    "friction_steady",
+    "rhs",
+    "steady_state",
+    "valve_flow",
+]
+
+# Indices into the parameter vector (PARAMETER_NAMES order).
+I_M, I_K, I_D, I_A, I_BETA, I_VT, I_RHO, I_W, I_CD, I_CL = range(10)
+I_S0, I_S1, I_S2, I_FC, I_FS, I_VS = range(10, 16)
+
+# The orifice Jacobian 1/sqrt(|dp|) is unbounded at dp = 0; the integrator's Jacobian (only the
+# Jacobian, never the model) uses |dp| >= this floor, bar.
+_JAC_DP_FLOOR = 1e-10
+
+
+@numba.njit(cache=True, inline="always")
+def _sign(a: float) -> float:
+    if a > 0.0:
+        return 1.0
+    if a < 0.0:
+        return -1.0
+    return 0.0
+
+
+@numba.njit(cache=True)
+def flow_gain(P: np.ndarray) -> float:
+    """``1e5 sqrt(10) Cd w / sqrt(rho)`` in cm^3/s per m per sqrt(bar) (Eq. 1 times 50/3)."""
+    return 1e5 * math.sqrt(10.0) * P[I_CD] * P[I_W] / math.sqrt(P[I_RHO])
+
+
+@numba.njit(cache=True)
+def _valve_flow(xv: float, p: float, pL: float, kq: float) -> float:
+    dp = p - _sign(xv) * pL
+    return kq * xv * _sign(dp) * math.sqrt(abs(dp))
+
+
+@numba.njit(cache=True)
+def rhs_kernel(
+    x: np.ndarray,
+    xv: float,
+    p: float,
+    P: np.ndarray,
+    cL: float,
+    Fc: float,
+    Fs: float,
+    s2: float,
+    out: np.ndarray,
+) -> None:
+    """Time derivative of the state, written into ``out`` (compiled, allocation-free)."""
+    y, v, pL, z = x[0], x[1], x[2], x[3]
+    kq = flow_gain(P)
+    q = _valve_flow(xv, p, pL, kq)
+    s0 = P[I_S0]
+    av = abs(v)
+    gs = Fc + (Fs - Fc) * math.exp(-av / P[I_VS])  # sigma0 * g(ydot), N
+    zdot = v - av * s0 * z / gs
+    f_fric = s0 * z + P[I_S1] * zdot + s2 * v
+    out[0] = v
+    out[1] = (P[I_A] * pL / 10.0 - P[I_K] * y - P[I_D] * v - f_fric) / P[I_M]
+    out[2] = 4.0 * P[I_BETA] / P[I_VT] * (q - P[I_A] * v - cL * pL)
+    out[3] = zdot
+
+
+@numba.njit(cache=True)
+def jacobian_kernel(
+    x: np.ndarray,
+    xv: float,
+    p: float,
+    P: np.ndarray,
+    cL: float,
+    Fc: float,
+    Fs: float,
+    s2: float,
+    J: np.ndarray,
+) -> None:
+    """Analytic Jacobian of :func:`rhs_kernel` with respect to the state, into ``J`` (4x4)."""
+    _y, v, pL, z = x[0], x[1], x[2], x[3]
+    kq = flow_gain(P)
+    s0 = P[I_S0]
+    s1 = P[I_S1]
+    M = P[I_M]
+    av = abs(v)
+    sv = _sign(v)
+    ex = math.exp(-av / P[I_VS])
+    gs = Fc + (Fs - Fc) * ex
+    dgs_dv = -(Fs - Fc) / P[I_VS] * ex * sv
+    dzd_dz = -av * s0 / gs
+    dzd_dv = 1.0 - sv * s0 * z / gs + av * s0 * z * dgs_dv / (gs * gs)
+    dF_dz = s0 + s1 * dzd_dz
+    dF_dv = s1 * dzd_dv + s2
+    dp = p - _sign(xv) * pL
+    dq_dpl = -kq * abs(xv) / (2.0 * math.sqrt(max(abs(dp), _JAC_DP_FLOOR)))
+    cp = 4.0 * P[I_BETA] / P[I_VT]
+    J[:, :] = 0.0
+    J[0, 1] = 1.0
+    J[1, 0] = -P[I_K] / M
+    J[1, 1] = (-P[I_D] - dF_dv) / M
+    J[1, 2] = P[I_A] / (10.0 * M)
+    J[1, 3] = -dF_dz / M
+    J[2, 1] = -cp * P[I_A]
+    J[2, 2] = cp * (dq_dpl - cL)
+    J[3, 1] = dzd_dv
+    J[3, 3] = dzd_dz
+
+
+def _params(params: NHMSParameters | None) -> NHMSParameters:
+    if params is None:
+        return NHMSParameters()
+    if not isinstance(params, NHMSParameters):
+        raise ValueError(f"params must be an NHMSParameters instance or None, got {type(params)!r}")
+    return params
+
+
+def rhs(
+    t: float,
+    state: np.ndarray,
+    x_v: float,
+    p: float,
+    params: NHMSParameters | None = None,
+) -> np.ndarray:
+    """Right-hand side of Eqs. (1)-(14) for a fault-free plant.
+
+    Parameters
+    ----------
+    t : float
+        Time, s (the model is autonomous; kept for ``solve_ivp``-style signatures).
+    state : array_like, shape (4,)
+        ``(y [m], ydot [m/s], pL [bar], z [m])``.
+    x_v : float
+        Valve opening, m.
+    p : float
+        Supply pressure, bar.
+    params : NHMSParameters, optional
+        Defaults to Table I.
+
+    Returns
+    -------
+    numpy.ndarray, shape (4,)
+        ``(ydot [m/s], yddot [m/s^2], pLdot [bar/s], zdot [m/s])``.
+    """
+    prm = _params(params)
+    x = np.asarray(state, dtype=np.float64)
+    out = np.empty(4)
+    rhs_kernel(x, float(x_v), float(p), prm.as_array(), prm.cL, prm.Fc, prm.Fs, prm.sigma2, out)
+    return out
+
+
+def valve_flow(
+    x_v: np.ndarray | float,
+    p: np.ndarray | float,
+    pL: np.ndarray | float,
+    params: NHMSParameters | None = None,
+) -> np.ndarray:
+    """Orifice flow ``Q_L * 50/3`` of Eq. (1), cm^3/s, with reversing flow for ``dp < 0``.
+
+    Parameters
+    ----------
+    x_v : array_like
+        Valve opening, m.
+    p : array_like
+        Supply pressure, bar.
+    pL : array_like
+        Load pressure, bar.
+    params : NHMSParameters, optional
+        Defaults to Table I.
+    """
+    prm = _params(params)
+    xv = np.asarray(x_v, dtype=np.float64)
+    dp = np.asarray(p, dtype=np.float64) - np.sign(xv) * np.asarray(pL, dtype=np.float64)
+    return np.asarray(prm.flow_gain * xv * np.sign(dp) * np.sqrt(np.abs(dp)))
+
+
+def steady_pressure(x_v: float, p: float, cL: float, kq: float) -> float:
+    """Load pressure at rest solving ``kq x_v sqrt(p - sign(x_v) pL) = cL pL``, bar.
+
+    With ``u = sqrt(p - |pL|)`` the balance is the quadratic ``cL u^2 + kq |x_v| u - cL p = 0``,
+    solved in the cancellation-free form ``u = 2 cL p / (kq |x_v| + sqrt((kq x_v)^2 + 4 cL^2 p))``.
+    ``cL = 0`` gives ``pL = sign(x_v) p``; a closed valve gives ``pL = 0``.
+    """
+    if x_v == 0.0:
+        return 0.0
+    a = kq * abs(x_v)
+    u = 2.0 * cL * p / (a + math.sqrt(a * a + 4.0 * cL * cL * p))
+    return math.copysign(p - u * u, x_v)
+
+
+def steady_state(
+    x_v: float, p: float, params: NHMSParameters | None = None
+) -> tuple[float, float, float, float]:
+    """Rest equilibrium ``(y, ydot, pL, z)`` for constant valve opening and supply pressure.
+
+    At rest (``ydot = 0``, ``z = 0``) the flow balance Eq. (21) fixes ``pL`` and the force
+    balance Eq. (20) ``y = A pL / (10 k)``. This equilibrium is exact for the dynamic model.
+
+    Parameters
+    ----------
+    x_v : float
+        Valve opening, m.
+    p : float
+        Supply pressure, bar (>= 0).
+    params : NHMSParameters, optional
+        Defaults to Table I (note: ``cL = 0`` then gives ``pL = p``).
+
+    Returns
+    -------
+    tuple of float
+        ``(y [m], 0.0 [m/s], pL [bar], 0.0 [m])``.
+    """
+    prm = _params(params)
+    if not (math.isfinite(x_v) and math.isfinite(p)) or p < 0.0:
+        raise ValueError(f"steady_state needs finite x_v [m] and p >= 0 [bar], got {x_v}, {p}")
+    pL = steady_pressure(float(x_v), float(p), prm.cL, prm.flow_gain)
+    if prm.k == 0.0:
+        raise ValueError("steady_state needs a spring (params.k > 0) to fix the rest position")
+    return (prm.A * pL / (10.0 * prm.k), 0.0, pL, 0.0)
+
+
+def friction_steady(
+    v: np.ndarray | float,
+    params: NHMSParameters | None = None,
+    *,
+    Fc: float | None = None,
+    Fs: float | None = None,
+    sigma2: float | None = None,
+) -> np.ndarray:
+    """Steady-state LuGre friction force at constant velocity, N (Eq. 18, MODEL_NOTES 1).
+
+    ``F = (Fc + (Fs - Fc) exp(-|v|/vs)) sign(v) + sigma2 v``.
+    """
+    prm = _params(params)
+    fc = prm.Fc if Fc is None else Fc
+    fs = prm.Fs if Fs is None else Fs
+    s2 = prm.sigma2 if sigma2 is None else sigma2
+    vv = np.asarray(v, dtype=np.float64)
+    return np.asarray((fc + (fs - fc) * np.exp(-np.abs(vv) / prm.vs)) * np.sign(vv) + s2 * vv)

@@ -1,0 +1,281 @@
+"""Residual generators of the paper, Sec. III, from measurements and inputs.
+
+Which faults each residual responds to (structural analysis, docs/structural.md):
+
+* :func:`leakage_residual` (Eq. 21/28, flow balance at rest): leakage, valve and supply
+  actuator faults, the pressure sensor; the position sensor only through the rest
+  assumption (it does not use y1). Zero-mean under H0 only when the plant's base leakage equals
+  the ``params.cL`` used here; otherwise it carries a DC level, which the paper's GLRT treats as
+  unknown (MODEL_NOTES 6).
+* :func:`friction_residual` (Eq. 20, force balance at constant velocity): friction, the
+  position and pressure sensors; not leakage nor actuators.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .params import NHMSParameters
+
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.figure import Figure
+
+__all__ = ["Residual", "friction_residual", "leakage_residual"]
+
+
+@dataclass(frozen=True)
+class Residual:
+    """A residual signal with its validity diagnostics.
+
+    Attributes
+    ----------
+    values : numpy.ndarray
+        The residual, in ``unit``; defined (finite) for every sample.
+    valid : numpy.ndarray of bool
+        Samples where the residual's assumptions hold; use ``values[valid]`` for detection.
+    validity_ratio : numpy.ndarray
+        Per-sample diagnostic: for the leakage residual ``sigma / (p - y2)`` (MODEL_NOTES 7;
+        the Euler approximation of Eq. 29 needs it << 1, ``inf`` where ``y2 >= p``); for the
+        friction residual ``v_min / |v|`` (the constant-velocity assumption needs it < 1).
+    unit : str
+    name : str
+    invalid_reason : numpy.ndarray of str
+        "" for valid samples, else why the sample is flagged.
+    """
+
+    values: np.ndarray
+    valid: np.ndarray
+    validity_ratio: np.ndarray
+    unit: str
+    name: str
+    invalid_reason: np.ndarray
+
+    @property
+    def valid_fraction(self) -> float:
+        return float(self.valid.mean()) if self.valid.size else 0.0
+
+    def to_frame(self) -> pd.DataFrame:
+        import pandas as pd
+
+        return pd.DataFrame(
+            {
+                "value": self.values,
+                "valid": self.valid,
+                "validity_ratio": self.validity_ratio,
+                "invalid_reason": self.invalid_reason,
+            }
+        )
+
+    def plot(self, t: np.ndarray | None = None) -> Figure:
+        """The residual against time (s, or sample index), invalid samples marked."""
+        from matplotlib.figure import Figure
+
+        x = np.arange(self.values.size) if t is None else np.asarray(t)
+        fig = Figure(figsize=(8, 3.5), layout="constrained")
+        ax = fig.subplots()
+        ax.plot(x, self.values, lw=0.5)
+        bad = ~self.valid
+        if bad.any():
+            ax.plot(x[bad], self.values[bad], "r.", ms=2, label="invalid")
+            ax.legend(loc="best")
+        ax.set_xlabel("time [s]" if t is not None else "sample")
+        ax.set_ylabel(f"{self.name} [{self.unit}]")
+        return fig
+
+
+def _as_array(name: str, value: object, n: int | None = None) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim > 1:
+        raise ValueError(f"{name} must be 1-D (one value per sample), got shape {arr.shape}")
+    if n is not None:
+        if arr.ndim == 0:
+            arr = np.full(n, float(arr))
+        elif arr.size != n:
+            raise ValueError(f"{name} must have {n} samples like y2, got {arr.size}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        k = int(np.argmax(np.atleast_1d(bad)))
+        raise ValueError(f"{name} must be finite; sample {k} is {np.atleast_1d(arr)[k]}")
+    return np.atleast_1d(arr)
+
+
+def leakage_residual(
+    y2: np.ndarray,
+    u1: np.ndarray | float,
+    u2: np.ndarray | float,
+    params: NHMSParameters | None = None,
+    *,
+    linearized: bool = False,
+    noise_std: float = 0.0963,
+    operating_pressure: float | None = None,
+    max_ratio: float = 0.3,
+) -> Residual:
+    """Leakage residual, Eq. (28) (or its linearisation Eq. 29), cm^3/s.
+
+    ``r = Kq u1 sign(dp) sqrt(|dp|) - cL y2`` with ``dp = u2 - sign(u1) y2`` and
+    ``Kq = 1e5 sqrt(10) Cd w / sqrt(rho)`` (Eq. 28 generalised to both valve directions).
+
+    Parameters
+    ----------
+    y2 : array_like
+        Measured load pressure, bar.
+    u1 : array_like or float
+        Valve opening, m.
+    u2 : array_like or float
+        Supply pressure, bar.
+    params : NHMSParameters, optional
+        Nominal model of the residual (its ``cL`` is the assumed nominal leakage).
+    linearized : bool
+        Eq. (29): first-order expansion of Eq. (28) in the pressure noise around
+        ``operating_pressure`` (default: the median of ``y2``); the residual is then exactly
+        linear in the measurement noise, as the paper's Gaussian analysis assumes.
+    noise_std : float
+        Pressure noise standard deviation used for the validity ratio, bar.
+    operating_pressure : float, optional
+        Linearisation point, bar.
+    max_ratio : float
+        Samples with ``noise_std / (u2 - |y2|) > max_ratio`` are flagged invalid (the Euler
+        approximation behind the Gaussian residual model fails there); ``y2 >= p`` always is.
+
+    Returns
+    -------
+    Residual
+        Values in cm^3/s; ``values`` stays finite where ``y2 >= p`` (reversed-flow formula),
+        and those samples are flagged, never NaN.
+    """
+    prm = NHMSParameters() if params is None else params
+    if not isinstance(prm, NHMSParameters):
+        raise ValueError(f"params must be an NHMSParameters instance or None, got {params!r}")
+    y = _as_array("y2", y2)
+    n = y.size
+    if n == 0:
+        raise ValueError("y2 must hold at least one sample")
+    x = _as_array("u1", u1, n)
+    p = _as_array("u2", u2, n)
+    if not (math.isfinite(noise_std) and noise_std >= 0):
+        raise ValueError(f"noise_std must be finite and >= 0 bar, got {noise_std}")
+    if not (math.isfinite(max_ratio) and max_ratio > 0):
+        raise ValueError(f"max_ratio must be a positive finite number, got {max_ratio}")
+    kq = prm.flow_gain
+    sgn = np.sign(x)
+    dp = p - sgn * y
+    if linearized:
+        pbar = float(np.median(y)) if operating_pressure is None else float(operating_pressure)
+        if not math.isfinite(pbar):
+            raise ValueError(f"operating_pressure must be finite, got {operating_pressure}")
+        dpb = p - sgn * pbar
+        root = np.sign(dpb) * np.sqrt(np.abs(dpb))
+        with np.errstate(divide="ignore"):
+            slope = np.where(np.abs(dpb) > 0, kq * np.abs(x) / (2.0 * np.sqrt(np.abs(dpb))), 0.0)
+        values = kq * x * root - prm.cL * pbar - (slope + prm.cL) * (y - pbar)
+    else:
+        values = kq * x * np.sign(dp) * np.sqrt(np.abs(dp)) - prm.cL * y
+    with np.errstate(divide="ignore"):
+        ratio = np.where(dp > 0, noise_std / np.where(dp > 0, dp, 1.0), np.inf)
+    reason = np.full(n, "", dtype=object)
+    reason[ratio > max_ratio] = "noise_std/(p - y2) above max_ratio"
+    reason[dp <= 0] = "y2 >= p (no forward orifice flow)"
+    reason[x == 0] = "valve closed (residual carries no leakage information)"
+    valid = reason == ""
+    return Residual(
+        values=np.asarray(values, dtype=np.float64),
+        valid=np.asarray(valid),
+        validity_ratio=np.asarray(ratio),
+        unit="cm^3/s",
+        name="leakage residual",
+        invalid_reason=reason.astype(str),
+    )
+
+
+def estimate_velocity(
+    y1: np.ndarray, dt: float, *, window: float = 0.05, polyorder: int = 2
+) -> np.ndarray:
+    """Velocity from a noisy position by a Savitzky-Golay derivative filter, m/s.
+
+    Parameters
+    ----------
+    y1 : array_like
+        Measured position, m.
+    dt : float
+        Sample interval, s.
+    window : float
+        Filter window length, s (rounded to an odd number of samples >= polyorder + 2).
+    polyorder : int
+        Local polynomial order.
+    """
+    from scipy.signal import savgol_filter
+
+    y = _as_array("y1", y1)
+    if not (math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt must be a positive finite number of seconds, got {dt}")
+    m = max(round(window / dt) | 1, polyorder + 2 + (polyorder % 2 == 0))
+    if m % 2 == 0:
+        m += 1
+    if y.size < m:
+        raise ValueError(f"y1 needs at least {m} samples for a {window} s velocity filter")
+    return np.asarray(savgol_filter(y, m, polyorder, deriv=1, delta=dt, mode="interp"))
+
+
+def friction_residual(
+    y1: np.ndarray,
+    y2: np.ndarray,
+    *,
+    dt: float = 1e-3,
+    velocity: np.ndarray | None = None,
+    params: NHMSParameters | None = None,
+    v_min: float = 5e-3,
+    window: float = 0.05,
+) -> Residual:
+    """Friction residual, Eq. (20) with the steady LuGre force of MODEL_NOTES 1, N.
+
+    ``r = A y2 / 10 - k y1 - d v - (Fc + (Fs - Fc) exp(-|v|/vs)) sign(v) - sigma2 v``.
+
+    Parameters
+    ----------
+    y1 : array_like
+        Measured position, m.
+    y2 : array_like
+        Measured load pressure, bar.
+    dt : float
+        Sample interval, s.
+    velocity : array_like, optional
+        Measured velocity, m/s (the test rig has a tachometer). Default: the Savitzky-Golay
+        derivative of ``y1`` (:func:`estimate_velocity`, ``window`` seconds).
+    params : NHMSParameters, optional
+        Nominal model.
+    v_min : float
+        Samples with ``|v| < v_min`` m/s are flagged invalid: at rest the friction force is
+        anywhere in [-Fs, Fs] (stiction), so Eq. (20) only holds in constant-velocity phases.
+    window : float
+        Velocity filter window, s.
+    """
+    prm = NHMSParameters() if params is None else params
+    if not isinstance(prm, NHMSParameters):
+        raise ValueError(f"params must be an NHMSParameters instance or None, got {params!r}")
+    a = _as_array("y1", y1)
+    b = _as_array("y2", y2, a.size)
+    if not (math.isfinite(v_min) and v_min > 0):
+        raise ValueError(f"v_min must be a positive finite velocity in m/s, got {v_min}")
+    v = (
+        estimate_velocity(a, dt, window=window)
+        if velocity is None
+        else _as_array("velocity", velocity, a.size)
+    )
+    f_ss = (prm.Fc + (prm.Fs - prm.Fc) * np.exp(-np.abs(v) / prm.vs)) * np.sign(v) + prm.sigma2 * v
+    values = prm.A * b / 10.0 - prm.k * a - prm.d * v - f_ss
+    with np.errstate(divide="ignore"):
+        ratio = v_min / np.abs(v)
+    reason = np.where(np.abs(v) < v_min, "|v| < v_min (stiction: friction undetermined)", "")
+    return Residual(
+        values=np.asarray(values),
+        valid=np.asarray(reason == ""),
+        validity_ratio=np.asarray(ratio),
+        unit="N",
+        name="friction residual",
+        invalid_reason=reason.astype(str),
+    )

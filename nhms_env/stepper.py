@@ -1,0 +1,186 @@
+"""Sample-by-sample batched stepping of many NHMS plants (the engine behind the envs).
+
+Same compiled integrator, tolerances and fault schedules as :func:`nhms_env.simulate`: a plant
+stepped here with the commands of a simulated run reproduces that run's states exactly.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from . import _integrator as _ig
+from ._schedule import (
+    N_SEG_COLS,
+    SEG_BS,
+    SEG_BV,
+    SEG_CL,
+    SEG_CL_SLOPE,
+    SEG_FC,
+    SEG_FS,
+    SEG_GS,
+    SEG_GV,
+    SEG_S2,
+    check_faults,
+    compile_schedule,
+)
+from .faults import Fault
+from .params import NHMSParameters
+from .simulator import ATOL, RTOL, SimulationError, _initial_state, _raise_failure
+
+__all__ = ["NHMSStepper"]
+
+#: Horizon over which a plant's fault schedule is compiled, s.
+HORIZON = 1e7
+
+
+class NHMSStepper:
+    """``n`` independent NHMS plants advanced one sample at a time, all at once.
+
+    Parameters
+    ----------
+    n : int
+        Number of plants.
+    dt : float
+        Sample interval, s.
+
+    Notes
+    -----
+    Call :meth:`configure` for each plant (parameters, faults, initial state), then
+    :meth:`step` with one valve command [m] and one supply command [bar] per plant. ``state``
+    is the (n, 4) array ``(y [m], ydot [m/s], pL [bar], z [m])`` at sample ``k``.
+    """
+
+    def __init__(self, n: int, dt: float = 1e-3) -> None:
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
+            raise ValueError(f"n must be a positive integer number of plants, got {n!r}")
+        if not (isinstance(dt, int | float) and np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
+        self.n = int(n)
+        self.dt = float(dt)
+        self.state = np.zeros((self.n, 4))
+        self.k = np.zeros(self.n, dtype=np.int64)
+        self.P = np.tile(NHMSParameters().as_array(), (self.n, 1))
+        self.params: list[NHMSParameters] = [NHMSParameters()] * self.n
+        self.faults: list[tuple[Fault, ...]] = [()] * self.n
+        self._seg_t = np.full((self.n, 1), np.inf)
+        self._seg_t[:, 0] = 0.0
+        self._seg_v = np.zeros((self.n, 1, N_SEG_COLS))
+        self._seg_v[:, 0, [SEG_FC, SEG_FS, SEG_S2, SEG_GV, SEG_GS]] = 1.0
+        self._nseg = np.ones(self.n, dtype=np.int64)
+        self._jseg = np.zeros(self.n, dtype=np.int64)
+        self._h = np.full(self.n, self.dt)
+        self._status = np.zeros(self.n, dtype=np.int64)
+        self._fail_t = np.zeros(self.n)
+
+    def configure(
+        self,
+        i: int,
+        *,
+        params: NHMSParameters | None = None,
+        faults: Sequence[Fault] = (),
+        valve: float = 0.0,
+        supply: float = 80.0,
+        initial_state: Sequence[float] | np.ndarray | None = None,
+    ) -> None:
+        """(Re)start plant ``i`` at sample 0.
+
+        ``valve`` [m] and ``supply`` [bar] define the default initial state: the rest
+        equilibrium of those commands (with the faults active at t = 0).
+        """
+        prm = NHMSParameters() if params is None else params
+        if not isinstance(prm, NHMSParameters):
+            raise ValueError(f"params must be an NHMSParameters instance or None, got {params!r}")
+        fl = check_faults(faults)
+        seg_t, seg_v = compile_schedule(fl, self.dt, HORIZON, prm.cL)
+        m = seg_t.size
+        if m > self._seg_t.shape[1]:
+            grow = m - self._seg_t.shape[1]
+            self._seg_t = np.pad(self._seg_t, ((0, 0), (0, grow)), constant_values=np.inf)
+            self._seg_v = np.pad(self._seg_v, ((0, 0), (0, grow), (0, 0)))
+        self._seg_t[i, :] = np.inf
+        self._seg_t[i, :m] = seg_t
+        self._seg_v[i, :m] = seg_v
+        self._nseg[i] = m
+        self._jseg[i] = 0
+        self._h[i] = self.dt
+        self.k[i] = 0
+        self.P[i] = prm.as_array()
+        self.params[i] = prm
+        self.faults[i] = fl
+        self.state[i] = _initial_state(initial_state, float(valve), float(supply), prm, seg_v[0])
+
+    @property
+    def t(self) -> np.ndarray:
+        """Current time of each plant, s."""
+        return np.asarray(self.k * self.dt)
+
+    def step(self, valve: np.ndarray, supply: np.ndarray) -> np.ndarray:
+        """Advance every plant by one sample under held commands; returns the new states.
+
+        Parameters
+        ----------
+        valve : array_like, shape (n,)
+            Valve opening commands, m.
+        supply : array_like, shape (n,)
+            Supply pressure commands, bar.
+
+        Raises
+        ------
+        SimulationError
+            If a plant's state diverges (names the plant, the time and the state).
+        """
+        u1 = np.ascontiguousarray(valve, dtype=np.float64).reshape(self.n)
+        u2 = np.ascontiguousarray(supply, dtype=np.float64).reshape(self.n)
+        _ig.step_kernel(
+            self.state,
+            self.k,
+            u1,
+            u2,
+            self.P,
+            self._seg_t,
+            self._seg_v,
+            self._nseg,
+            self._jseg,
+            self._h,
+            self.dt,
+            self.dt,
+            RTOL,
+            ATOL,
+            self._status,
+            self._fail_t,
+        )
+        if self._status.any():
+            r = int(np.flatnonzero(self._status)[0])
+            _raise_failure(int(self._status[r]), float(self._fail_t[r]), self.state[r], r)
+        self.k += 1
+        return self.state
+
+    def effective(self) -> dict[str, np.ndarray]:
+        """Fault-modified quantities at the current sample of each plant.
+
+        Keys: ``cL`` (cm^3/s/bar), ``Fc``, ``Fs`` (N), ``sigma2`` (N s/m), ``valve_gain``,
+        ``valve_bias`` (m), ``supply_gain``, ``supply_bias`` (bar).
+        """
+        t = self.t
+        rows = np.empty((self.n, N_SEG_COLS))
+        for i in range(self.n):
+            m = self._nseg[i]
+            j = int(np.searchsorted(self._seg_t[i, :m], t[i], side="right") - 1)
+            rows[i] = self._seg_v[i, j]
+            rows[i, SEG_CL] += rows[i, SEG_CL_SLOPE] * (t[i] - self._seg_t[i, j])
+        return {
+            "cL": self.P[:, 9] + rows[:, SEG_CL],
+            "Fc": self.P[:, 13] * rows[:, SEG_FC],
+            "Fs": self.P[:, 14] * rows[:, SEG_FS],
+            "sigma2": self.P[:, 12] * rows[:, SEG_S2],
+            "valve_gain": rows[:, SEG_GV],
+            "valve_bias": rows[:, SEG_BV],
+            "supply_gain": rows[:, SEG_GS],
+            "supply_bias": rows[:, SEG_BS],
+        }
+
+
+# Re-exported so that env code can catch integration failures without importing simulator.
+__all__ += ["SimulationError"]
