@@ -1,0 +1,151 @@
+"""GLRT statistic, scan and the streaming windowed GLRT."""
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from detectors import FixedThresholdGLRT, WindowedGLRT, glrt_scan, glrt_statistic
+from detectors.testing import signals
+
+
+def naive(x, n0):
+    n = len(x)
+    return n * np.log(x.var()) - n0 * np.log(x[:n0].var()) - (n - n0) * np.log(x[n0:].var())
+
+
+def test_scan_equals_direct_formula_eq36():
+    rng = np.random.default_rng(3)
+    x = rng.normal(size=300)
+    x[120:] = 1.0 + 2.0 * x[120:]
+    r = glrt_scan(x, 5, 290)
+    ref = np.array([naive(x, k) for k in range(5, 291)])
+    np.testing.assert_allclose(r.statistic, ref, rtol=1e-10)
+    assert r.best == int(np.argmax(ref)) + 5
+    assert abs(r.best - 120) <= 5
+    assert r.max == pytest.approx(ref.max(), rel=1e-12)
+    assert glrt_statistic(x, 120) == pytest.approx(naive(x, 120), rel=1e-10)
+    assert list(r.candidates[[0, -1]]) == [5, 290]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    sig=signals(min_size=20, max_size=1500, level=0.0),
+    a=st.floats(1e-3, 1e3) | st.floats(-1e3, -1e-3),
+    b_over_noise=st.floats(-1e6, 1e6),
+)
+def test_affine_invariance(sig, a, b_over_noise):
+    x = sig.x
+    y = a * x + b_over_noise * abs(a) * float(np.std(x))
+    r0 = glrt_scan(x)
+    r1 = glrt_scan(y)
+    scale = max(1.0, float(np.max(np.abs(r0.statistic))))
+    np.testing.assert_allclose(r1.statistic, r0.statistic, rtol=1e-9, atol=1e-9 * scale)
+    assert r1.max == pytest.approx(r0.max, rel=1e-9)
+
+
+def test_constant_segments_use_the_variance_floor():
+    x = np.concatenate([np.full(50, 3.0), np.random.default_rng(0).normal(size=50)])
+    r = glrt_scan(x)
+    assert np.all(np.isfinite(r.statistic))
+    assert r.best == 50
+    # a constant segment of n samples is worth n ln(1/var_floor) at most
+    assert r.max < 50 * np.log(1e12) + 100
+    assert glrt_scan(np.full(30, 7.5)).max == 0.0
+    # a coarser floor lowers the constant segment's contribution
+    assert glrt_scan(x, var_floor=1e-4).max < r.max
+
+
+@pytest.mark.parametrize(
+    ("args", "match"),
+    [
+        (([1.0, 2.0, np.nan, 4.0, 5.0],), "finite"),
+        (([1.0, 2.0, np.inf, 4.0, 5.0],), "finite"),
+        ((np.zeros((3, 10)),), "1-D"),
+        (([1.0, 2.0, 3.0],), "at least 4"),
+        ((np.arange(10.0), 1), "n0_min"),
+        ((np.arange(10.0), 2, 9), "n0_max"),
+        ((np.arange(10.0), 6, 5), "n0_min <= n0_max"),
+        ((np.arange(10.0), 2.5), "integer"),
+    ],
+)
+def test_scan_bad_input(args, match):
+    with pytest.raises(ValueError, match=match):
+        glrt_scan(*args)
+
+
+def test_statistic_bad_n0():
+    with pytest.raises(ValueError, match="n0"):
+        glrt_statistic(np.arange(10.0), 9)
+    with pytest.raises(ValueError, match="n0"):
+        glrt_statistic(np.arange(10.0), 1)
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    sig=signals(min_size=60, max_size=400),
+    window=st.integers(8, 50),
+    data=st.data(),
+)
+def test_windowed_equals_scan_of_the_window(sig, window, data):
+    lo = data.draw(st.integers(2, window - 2))
+    hi = data.draw(st.integers(lo, window - 2))
+    x = sig.x
+    for mode in ("sliding", "growing"):
+        r = WindowedGLRT(window, lo, hi, mode=mode).run(x)
+        assert np.all(r.statistic[: window - 1] == 0.0)
+        for k in range(window - 1, len(x), max(1, len(x) // 15)):
+            if mode == "sliding":
+                ref = glrt_scan(x[k - window + 1 : k + 1], lo, hi)
+            else:
+                off = k + 1 - window
+                ref = glrt_scan(x[: k + 1], lo + off, hi + off)
+            scale = max(1.0, abs(ref.max))
+            assert abs(r.statistic[k] - ref.max) <= 1e-9 * scale
+
+
+def test_windowed_best_jump_and_memory_bound():
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=3000)
+    x[2500:] += 1.5
+    d = WindowedGLRT(window=400)
+    d.run(x[:2700])
+    assert abs(d.best_jump - 2500) <= 10
+    # state size depends on the window only
+    size = sum(a.nbytes for a in d._state.values())
+    d.run(rng.normal(size=20000))
+    assert sum(a.nbytes for a in d._state.values()) == size <= 2 * 400 * 8 + 200
+
+
+def test_windowed_detects_mean_shift_of_the_paper_kind():
+    # a DC level far above the noise, as for the leakage residual
+    rng = np.random.default_rng(11)
+    x = 5.0e3 + 0.1 * rng.normal(size=6000)
+    x[4000:5000] += 0.05
+    r = FixedThresholdGLRT(threshold=40.0, window=1200).run(x)
+    assert not r.alarm[:4000].any()
+    assert r.alarm[4000:5200].any()
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"window": 3}, "window"),
+        ({"window": 100, "n0_min": 1}, "n0_min"),
+        ({"window": 100, "n0_max": 99}, "n0_max"),
+        ({"window": 100, "mode": "expanding"}, "mode"),
+        ({"window": 100, "threshold": np.nan}, "threshold"),
+        ({"window": 100, "var_floor": 0.0}, "var_floor"),
+    ],
+)
+def test_windowed_parameter_validation(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        WindowedGLRT(**kwargs)
+    with pytest.raises(ValueError, match="threshold"):
+        FixedThresholdGLRT(None)  # type: ignore[arg-type]
+
+
+def test_scan_plot_headless():
+    r = glrt_scan(np.random.default_rng(0).normal(size=200))
+    fig = r.plot(dt=1e-3, t0=13.1)
+    assert fig.axes and r.to_frame().shape == (197, 2)
