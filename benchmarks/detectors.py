@@ -1,0 +1,210 @@
+"""Benchmarks of the detectors package (issue 3, section 7): ours vs the alternative.
+
+Run:  python benchmarks/detectors.py            (24-hour stream shortened to 1 hour)
+      python benchmarks/detectors.py --full     (the full 8.64e7-sample stream)
+
+Times are best-of-repeats wall-clock (time.perf_counter) and process CPU time
+(time.process_time); the machine is shared, so the 1-minute load is printed too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import resource
+import sys
+import time
+
+import numpy as np
+
+# This script's own name would shadow the package when run as a script.
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(__file__)]
+from detectors import CUSUM, WindowedGLRT, glrt_scan  # noqa: E402
+
+
+def rss_mib() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def peak_rss_mib() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def best_of(fn, repeats=3):
+    wall, cpu = [], []
+    out = None
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), time.process_time()
+        out = fn()
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return min(wall), min(cpu), out
+
+
+def row(name, ours, alt, unit, target=None):
+    ratio = ours / alt
+    tgt = (
+        ""
+        if target is None
+        else f"  target {target:.3g} {unit}: {'met' if ours >= target else 'NOT met'}"
+    )
+    print(f"{name:<44s} ours {ours:10.4g} {unit}  alternative {alt:10.4g} {unit}", end="")
+    print(f"  ratio {ratio:8.1f}x{tgt}")
+
+
+def naive_scan(x, lo, hi):
+    # what generic change-point code does: recompute both segment variances per candidate
+    n = len(x)
+    v0 = np.var(x)
+    stat = np.array(
+        [
+            n * np.log(v0) - k * np.log(np.var(x[:k])) - (n - k) * np.log(np.var(x[k:]))
+            for k in range(lo, hi + 1)
+        ]
+    )
+    return stat
+
+
+class PyCUSUM:
+    """Pure-Python tabular CUSUM (the alternative)."""
+
+    def __init__(self, k=0.5, h=4.0):
+        self.k, self.h, self.sp, self.sn = k, h, 0.0, 0.0
+
+    def update(self, x):
+        self.sp = max(0.0, self.sp + x - self.k)
+        self.sn = max(0.0, self.sn - x - self.k)
+        s = max(self.sp, self.sn)
+        if s > self.h:
+            self.sp = self.sn = 0.0
+        return s
+
+
+def bench_scan(rng):
+    n = 20_000
+    x = 1e3 + rng.normal(size=n)
+    x[12_345:] += 0.05
+    x[12_345:] *= 1.05
+    glrt_scan(x[:100])
+    w_ours, _, ours = best_of(lambda: glrt_scan(x), 5)
+    w_alt, _, alt = best_of(lambda: naive_scan(x, 2, n - 2), 1)
+    same = ours.best == int(np.argmax(alt)) + 2
+    print(
+        f"glrt_scan N=2e4: best n0 ours {ours.best}, O(N^2) {int(np.argmax(alt)) + 2} "
+        f"(same: {same}); max difference / max "
+        f"{np.max(np.abs(ours.statistic - alt)) / np.abs(alt).max():.1e}"
+    )
+    row("glrt_scan N=2e4 (runs per second)", 1 / w_ours, 1 / w_alt, "1/s", None)
+    print(f"{'':44s} speed-up {w_alt / w_ours:.0f}x (target >= 200x)")
+
+
+def bench_windowed(rng):
+    n = 100_000
+    x = 1e3 + 0.1 * rng.normal(size=n)
+    for mode in ("sliding", "growing"):
+        det = WindowedGLRT(window=1202, mode=mode)
+        assert det.n_candidates == 1199
+        det.run(x[:2000])
+
+        def ours(det=det):
+            det.reset()
+            det.run(x)
+
+        w, c, _ = best_of(ours, 3)
+        m = 300
+        seg = x[: 1202 + m]
+
+        def alt(seg=seg, m=m):
+            return [glrt_scan(seg[k - 1201 : k + 1]).max for k in range(1201, 1201 + m)]
+
+        wa, ca, _ = best_of(alt, 3)
+        row(f"WindowedGLRT {mode}, 1199 candidates (wall)", n / w, m / wa, "samples/s", 2e5)
+        row(f"WindowedGLRT {mode}, 1199 candidates (CPU)", n / c, m / ca, "samples/s", 2e5)
+    print(f"{'':44s} alternative: glrt_scan of the window at every sample")
+
+
+def bench_cusum(rng):
+    x = rng.normal(size=1_000_000)
+    det = CUSUM()
+    det.run(x[:10])
+    w, c, _ = best_of(lambda: det.run(x), 7)
+    xs = x[:200_000].tolist()
+    py = PyCUSUM()
+    wa, _, _ = best_of(lambda: [py.update(v) for v in xs], 3)
+    row("CUSUM.run, 1e6-sample chunks (wall)", len(x) / w, len(xs) / wa, "samples/s", 5e7)
+    row("CUSUM.run, 1e6-sample chunks (CPU)", len(x) / c, len(xs) / wa, "samples/s", 5e7)
+    det.reset()
+    upd = det.update
+
+    def loop():
+        for v in xs:
+            upd(v)
+
+    wu, _, _ = best_of(loop, 3)
+    row("CUSUM.update in a Python loop", len(xs) / wu, len(xs) / wa, "samples/s", 5e5)
+    print(f"{'':44s} alternative: a pure-Python CUSUM class, update per sample")
+
+
+def bench_stream(full):
+    n_total = 86_400_000 if full else 3_600_000
+    chunk = 100_000
+    rng = np.random.default_rng(2024)
+    glrt = WindowedGLRT(window=1202)
+    cus = CUSUM(mu0=1e3, sigma=0.1)
+    rss = []
+    t0 = time.perf_counter()
+    alarms = 0
+    for i in range(n_total // chunk):
+        x = 1e3 + 0.1 * rng.standard_normal(chunk)
+        glrt.run(x)
+        alarms += int(cus.run(x).alarm.sum())
+        if i % max(1, (n_total // chunk) // 8) == 0:
+            rss.append(rss_mib())
+    wall = time.perf_counter() - t0
+    rss.append(rss_mib())
+    print(
+        f"stream of {n_total:.3g} samples ({n_total / 3.6e6:.2f} h at 1 kHz), {chunk}-sample "
+        f"chunks, WindowedGLRT(1202) + CUSUM: {wall:.1f} s, {n_total / wall:.3g} samples/s"
+    )
+    print(f"  RSS during the run [MiB]: {', '.join(f'{r:.0f}' for r in rss)}")
+    print(f"  peak RSS {peak_rss_mib():.0f} MiB; CUSUM alarms {alarms}")
+
+
+def main():
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument(
+        "--full", action="store_true", help="run the full 24-hour (8.64e7-sample) stream"
+    )
+    ap.add_argument("--only", choices=["scan", "windowed", "cusum", "stream"], default=None)
+    args = ap.parse_args()
+    cpu = next(
+        (
+            ln.split(":", 1)[1].strip()
+            for ln in open("/proc/cpuinfo")
+            if ln.startswith("model name")
+        ),
+        "?",
+    )
+    print(
+        f"machine: {os.cpu_count()} cores, {cpu}, Python {platform.python_version()}, "
+        f"load {os.getloadavg()[0]:.2f} (1 min), {time.strftime('%Y-%m-%d %H:%M')}"
+    )
+    rng = np.random.default_rng(0)
+    parts = {
+        "scan": lambda: bench_scan(rng),
+        "windowed": lambda: bench_windowed(rng),
+        "cusum": lambda: bench_cusum(rng),
+        "stream": lambda: bench_stream(args.full),
+    }
+    for name, fn in parts.items():
+        if args.only in (None, name):
+            fn()
+    print(f"load at the end: {os.getloadavg()[0]:.2f} (1 min)")
+
+
+if __name__ == "__main__":
+    main()
