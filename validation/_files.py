@@ -75,8 +75,8 @@ def _numeric(series: pd.Series, column: str, kind: str, *, allow_nan: bool) -> N
             row = int(np.flatnonzero(nonfinite)[0])
             raise ValueError(
                 f"column {column!r} has {int(nonfinite.sum())} missing or non-finite value(s), "
-                f"the first at {_row_label(kind, row)} ({values[row]!r}); clean the recording "
-                "or pass nan_policy='omit'"
+                f"the first at {_row_label(kind, row)} ({float(values[row])!r}); clean the "
+                "recording or pass nan_policy='omit'"
             )
     return values
 
@@ -103,7 +103,7 @@ def _infer_fs(t: NDArray[np.float64], column: str, kind: str, rtol: float) -> fl
         row = int(np.flatnonzero(decreasing)[0]) + 1
         raise ValueError(
             f"time column {column!r} must be strictly increasing, but {_row_label(kind, row)} "
-            f"has t = {t[row]!r} after t = {t[row - 1]!r}"
+            f"has t = {float(t[row])!r} after t = {float(t[row - 1])!r}"
         )
     dt = (t[-1] - t[0]) / (t.size - 1)
     off = np.abs(steps - dt) > rtol * dt
@@ -111,8 +111,9 @@ def _infer_fs(t: NDArray[np.float64], column: str, kind: str, rtol: float) -> fl
         row = int(np.flatnonzero(off)[0]) + 1
         raise ValueError(
             f"time column {column!r} must be uniformly sampled to infer fs, but the step to "
-            f"{_row_label(kind, row)} is {steps[row - 1]!r} s against a mean step of {dt!r} s "
-            f"(allowed relative deviation {rtol:g}); resample the recording or pass fs"
+            f"{_row_label(kind, row)} is {float(steps[row - 1])!r} s against a mean step of "
+            f"{float(dt)!r} s (allowed relative deviation {rtol:g}); resample the recording or "
+            "pass fs"
         )
     return float(1.0 / dt)
 

@@ -128,15 +128,16 @@ def as_columns(
                 first = int(np.flatnonzero(~finite)[0])
                 raise ValueError(
                     f"{label} contains {n_bad} non-finite sample(s) (NaN or inf), the first at "
-                    f"index {first} ({col[first]!r}); clean the data or pass nan_policy='omit'"
+                    f"index {first} ({float(col[first])!r}); clean the data or pass "
+                    "nan_policy='omit'"
                 )
             col = col[finite]
         col = np.ascontiguousarray(col, dtype=np.float64)
         check_length(col, label)
         if col[0] == col[-1] and np.all(col == col[0]):
             raise ValueError(
-                f"{label} is constant (every sample equals {col[0]!r}); whiteness and normality "
-                "are undefined for a series without variance"
+                f"{label} is constant (every sample equals {float(col[0])!r}); whiteness and "
+                "normality are undefined for a series without variance"
             )
         columns.append(col)
         omitted.append(n_bad)
@@ -166,7 +167,7 @@ def resolve_lags(lags: int | Sequence[int] | None, n: int, label: str = "x") -> 
     max_allowed = n // 5
     if lags is None:
         return np.arange(1, default_lag(n) + 1, dtype=np.int64)
-    if isinstance(lags, (bool, np.bool_)):
+    if isinstance(lags, (bool, np.bool_, str, bytes)):
         raise ValueError(f"lags must be a positive integer or a sequence of them, got {lags!r}")
     if isinstance(lags, (int, np.integer)):
         requested = [int(lags)]
