@@ -28,7 +28,10 @@ def test_steady_state_is_an_equilibrium(xv: float, p: float, cL: float) -> None:
     d = rhs(0.0, x0, xv, p, prm)
     # Relative to the scale of each balance: flows ~ kq |x_v| sqrt(p), forces ~ A p / 10.
     flow_scale = prm.flow_gain * max(abs(xv), 1e-9) * math.sqrt(p) + cL * p + 1e-12
-    assert abs(d[2]) <= 1e-12 * prm.pressure_gain * flow_scale
+    # Near pL = p the rounding of pL (~eps p) enters the orifice flow as sqrt(eps p): that much
+    # flow imbalance is the floating-point floor of any steady state (tiny cL, open valve).
+    root_floor = prm.flow_gain * abs(xv) * math.sqrt(4 * np.finfo(float).eps * p)
+    assert abs(d[2]) <= prm.pressure_gain * (1e-12 * flow_scale + root_floor)
     assert abs(d[1]) <= 1e-12 * prm.A * p / 10.0 / prm.M
     assert d[0] == 0.0 and d[3] == 0.0
     # The pressure is on the physical side: |pL| <= p, with the sign of the valve.
