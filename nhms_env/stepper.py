@@ -27,7 +27,15 @@ from ._schedule import (
 )
 from .faults import Fault
 from .params import NHMSParameters
-from .simulator import ATOL, RTOL, SimulationError, _initial_state, _raise_failure
+from .simulator import (
+    ATOL,
+    RTOL,
+    SUPPLY_LIMIT,
+    VALVE_LIMIT,
+    SimulationError,
+    _initial_state,
+    _raise_failure,
+)
 
 __all__ = ["NHMSStepper"]
 
@@ -131,8 +139,8 @@ class NHMSStepper:
         SimulationError
             If a plant's state diverges (names the plant, the time and the state).
         """
-        u1 = np.ascontiguousarray(valve, dtype=np.float64).reshape(self.n)
-        u2 = np.ascontiguousarray(supply, dtype=np.float64).reshape(self.n)
+        u1 = self._command("valve", valve, VALVE_LIMIT, -VALVE_LIMIT, "m")
+        u2 = self._command("supply", supply, SUPPLY_LIMIT, 0.0, "bar")
         _ig.step_kernel(
             self.state,
             self.k,
@@ -156,6 +164,21 @@ class NHMSStepper:
             _raise_failure(int(self._status[r]), float(self._fail_t[r]), self.state[r], r)
         self.k += 1
         return self.state
+
+    def _command(self, name: str, value: object, hi: float, lo: float, unit: str) -> np.ndarray:
+        u = np.ascontiguousarray(value, dtype=np.float64)
+        if u.size != self.n:
+            raise ValueError(f"{name} must hold one command per plant ({self.n}), got {u.size}")
+        u = u.reshape(self.n)
+        bad = ~(np.isfinite(u) & (u >= lo) & (u <= hi))
+        if bad.any():
+            i = int(np.argmax(bad))
+            hint = " (x_v is in metres, not millimetres)" if name == "valve" else ""
+            raise ValueError(
+                f"{name} commands must be finite and in [{lo:g}, {hi:g}] {unit}{hint}; "
+                f"plant {i} got {u[i]}"
+            )
+        return u
 
     def effective(self) -> dict[str, np.ndarray]:
         """Fault-modified quantities at the current sample of each plant.
