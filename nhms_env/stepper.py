@@ -141,6 +141,8 @@ class NHMSStepper:
         """
         u1 = self._command("valve", valve, VALVE_LIMIT, -VALVE_LIMIT, "m")
         u2 = self._command("supply", supply, SUPPLY_LIMIT, 0.0, "bar")
+        # A failing plant must not leave the others advanced with k unchanged: keep a copy.
+        saved = (self.state.copy(), self._jseg.copy(), self._h.copy())
         _ig.step_kernel(
             self.state,
             self.k,
@@ -161,7 +163,9 @@ class NHMSStepper:
         )
         if self._status.any():
             r = int(np.flatnonzero(self._status)[0])
-            _raise_failure(int(self._status[r]), float(self._fail_t[r]), self.state[r], r)
+            failed = self.state[r].copy()
+            self.state[:], self._jseg[:], self._h[:] = saved
+            _raise_failure(int(self._status[r]), float(self._fail_t[r]), failed, r)
         self.k += 1
         return self.state
 
