@@ -280,7 +280,13 @@ def _input_array(
             if arr.shape not in ((), (n,)):
                 raise ValueError
         except (TypeError, ValueError):
-            arr = np.array([float(value(tk)) for tk in t.tolist()])
+            try:
+                arr = np.array([float(value(tk)) for tk in t.tolist()])
+            except (TypeError, ValueError) as exc:
+                raise ValueError(
+                    f"{name} callable must return a number per time (or one per sample) in "
+                    f"{unit}: {exc}"
+                ) from exc
         arr = np.broadcast_to(arr, (n,)).astype(np.float64)
     else:
         arr = np.asarray(value, dtype=np.float64)
