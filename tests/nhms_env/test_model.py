@@ -64,7 +64,12 @@ def test_steady_pressure_closed_form() -> None:
     for xv, p, cL in [(2e-4, 80.0, 0.19), (1e-3, 80.0, 0.19), (1e-5, 150.0, 1.5)]:
         prm = BASE.replace(cL=cL)
         kq = prm.flow_gain
-        want = brentq(lambda pl: kq * xv * math.sqrt(p - pl) - cL * pl, 0.0, p, xtol=1e-14)
+        want = brentq(
+            lambda pl, kq=kq, xv=xv, p=p, cL=cL: kq * xv * math.sqrt(p - pl) - cL * pl,
+            0.0,
+            p,
+            xtol=1e-14,
+        )
         assert steady_state(xv, p, prm)[2] == pytest.approx(want, abs=1e-10)
         y = steady_state(xv, p, prm)[0]
         assert y == pytest.approx(prm.A * want / (10 * prm.k), rel=1e-12)
