@@ -1,0 +1,42 @@
+"""Gymnasium environments of the NHMS: the plant, its native vector env and active diagnosis.
+
+``register_envs()`` (called by ``import nhms_env``) registers ``nhms_env/NHMS-v0`` and
+``nhms_env/NHMSActiveDiagnosis-v0`` with string entry points, so nothing heavy is imported
+until an env is made.
+"""
+
+from __future__ import annotations
+
+from ._pid import PIDConfig
+from .fault_sampler import FAULT_KINDS, HYPOTHESES, FaultSampler, make_fault
+from .nhms import NHMSEnv
+
+__all__ = [
+    "FAULT_KINDS",
+    "HYPOTHESES",
+    "FaultSampler",
+    "NHMSEnv",
+    "PIDConfig",
+    "make_fault",
+    "register_envs",
+]
+
+ENV_IDS = ("nhms_env/NHMS-v0", "nhms_env/NHMSActiveDiagnosis-v0")
+
+
+def register_envs() -> None:
+    """Register the envs with Gymnasium (idempotent: already registered ids are kept)."""
+    from gymnasium.envs.registration import register, registry
+
+    if ENV_IDS[0] not in registry:
+        register(
+            id=ENV_IDS[0],
+            entry_point="nhms_env.envs.nhms:NHMSEnv",
+            vector_entry_point="nhms_env.envs.vector:NHMSVectorEnv",
+            max_episode_steps=2000,
+        )
+    if ENV_IDS[1] not in registry:
+        register(
+            id=ENV_IDS[1],
+            entry_point="nhms_env.envs.active_diagnosis:NHMSActiveDiagnosisEnv",
+        )

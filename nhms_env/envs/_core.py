@@ -1,0 +1,431 @@
+"""The batched engine shared by the single env and the native vector env.
+
+One :class:`nhms_env.NHMSStepper` advances all plants; measurement noise comes from one
+Generator per plant, drawn in blocks; PID, sensor faults and scaling are elementwise array
+arithmetic. A plant's trajectory therefore depends only on its own Generator and actions:
+plant i of a batch is bit for bit a batch of one (the vector-vs-single contract).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numba
+import numpy as np
+
+from .._schedule import (
+    SEG_BS,
+    SEG_BV,
+    SEG_CL,
+    SEG_CL_SLOPE,
+    SEG_FC,
+    SEG_FS,
+    SEG_GS,
+    SEG_GV,
+    SEG_S2,
+    check_faults,
+    compile_schedule,
+)
+from ..faults import Fault, SensorFault
+from ..model import steady_pressure
+from ..params import NHMSParameters
+from ..simulator import SUPPLY_LIMIT, VALVE_LIMIT, SensorNoise
+from ..stepper import HORIZON, NHMSStepper
+from ._pid import PIDConfig, _BatchPID
+from .fault_sampler import FAULT_KINDS, FaultSampler
+
+__all__ = ["EnvConfig", "PlantBatch"]
+
+#: Noise samples drawn per Generator call (per plant); amortises the Python call.
+NOISE_BLOCK = 1024
+_KIND_INDEX = {k: i for i, k in enumerate(FAULT_KINDS)}
+
+
+def _pos(name: str, v: object, unit: str, *, zero: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer):
+        raise ValueError(f"{name} must be a real number ({unit}), got {v!r}")
+    x = float(v)
+    if not math.isfinite(x) or x < 0 or (x == 0 and not zero):
+        raise ValueError(f"{name} must be finite and {'>= 0' if zero else '> 0'} {unit}, got {x}")
+    return x
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Validated configuration of an NHMS env (see :class:`nhms_env.envs.NHMSEnv`)."""
+
+    params: NHMSParameters
+    dt: float
+    valve: float
+    supply: float
+    valve_range: float
+    supply_range: float
+    faults: tuple[Fault, ...]
+    fault_sampler: FaultSampler | None
+    noise: SensorNoise
+    pid: PIDConfig | None
+    energy_weight: float
+    num_threads: int | None
+    obs_low: np.ndarray
+    obs_high: np.ndarray
+    setpoint: float
+
+    @classmethod
+    def build(
+        cls,
+        *,
+        params: NHMSParameters | None,
+        dt: float,
+        valve: float,
+        supply: float,
+        valve_range: float,
+        supply_range: float,
+        faults: Sequence[Fault] | None,
+        fault_sampler: FaultSampler | None,
+        noise: SensorNoise | None,
+        pid: PIDConfig | bool | None,
+        energy_weight: float,
+        num_threads: int | None,
+    ) -> EnvConfig:
+        prm = NHMSParameters.with_base_leakage() if params is None else params
+        if not isinstance(prm, NHMSParameters):
+            raise ValueError(f"params must be an NHMSParameters instance or None, got {params!r}")
+        if prm.k <= 0:
+            raise ValueError(
+                f"params.k must be > 0 N/m: the env needs a spring to have a rest position, "
+                f"got {prm.k}"
+            )
+        h = _pos("dt", dt, "s")
+        if h > 0.1:
+            raise ValueError(f"dt must be at most 0.1 s (one step is one sensor sample), got {h}")
+        if isinstance(valve, bool) or not isinstance(valve, int | float | np.floating):
+            raise ValueError(f"valve must be a real number (m), got {valve!r}")
+        x0 = float(valve)
+        dx = _pos("valve_range", valve_range, "m", zero=True)
+        p0 = _pos("supply", supply, "bar")
+        dp = _pos("supply_range", supply_range, "bar", zero=True)
+        if pid is True:
+            pid = PIDConfig()
+        elif pid is False:
+            pid = None
+        if pid is not None and not isinstance(pid, PIDConfig):
+            raise ValueError(f"pid must be a PIDConfig, True, False or None, got {pid!r}")
+        lim = 0.0 if pid is None else pid.limit
+        if not (math.isfinite(x0) and abs(x0) + dx + lim <= VALVE_LIMIT):
+            raise ValueError(
+                f"valve ({x0} m) +- valve_range ({dx} m) +- the PID limit ({lim} m) must stay in "
+                f"[-{VALVE_LIMIT}, {VALVE_LIMIT}] m (x_v is in metres, not millimetres)"
+            )
+        if x0 - dx - lim <= 0.0 < x0 or x0 < 0.0 <= x0 + dx + lim:
+            raise ValueError(
+                f"valve ({x0} m) +- valve_range ({dx} m) +- PID limit ({lim} m) must not cross "
+                "0: the residuals and the operating point need one flow direction"
+            )
+        if not (p0 - dp > 0.0 and p0 + dp <= SUPPLY_LIMIT):
+            raise ValueError(
+                f"supply ({p0} bar) +- supply_range ({dp} bar) must stay in (0, {SUPPLY_LIMIT}] bar"
+            )
+        if faults is not None and fault_sampler is not None:
+            raise ValueError("give either faults (a fixed schedule) or fault_sampler, not both")
+        fl = check_faults(() if faults is None else faults)
+        compile_schedule(fl, h, HORIZON, prm.cL)  # raises ValueError on e.g. negative c_L
+        if fault_sampler is not None and not isinstance(fault_sampler, FaultSampler):
+            raise ValueError(f"fault_sampler must be a FaultSampler or None, got {fault_sampler!r}")
+        nz = SensorNoise() if noise is None else noise
+        if not isinstance(nz, SensorNoise):
+            raise ValueError(f"noise must be a SensorNoise or None, got {noise!r}")
+        ew = _pos("energy_weight", energy_weight, "per unit action^2", zero=True)
+        if num_threads is not None and (
+            isinstance(num_threads, bool)
+            or not isinstance(num_threads, int)
+            or not 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS
+        ):
+            raise ValueError(
+                f"num_threads must be None or an int in [1, {numba.config.NUMBA_NUM_THREADS}], "
+                f"got {num_threads!r}"
+            )
+        pL0 = steady_pressure(x0, p0, prm.cL, prm.flow_gain)
+        y_rest = prm.A * pL0 / (10.0 * prm.k)
+        setpoint = y_rest if pid is None or pid.setpoint is None else pid.setpoint
+        pmax = p0 + dp
+        ybound = 2.0 * prm.A * pmax / (10.0 * prm.k) + 1.0
+        pbound = 2.0 * pmax + 10.0
+        low = np.array([-ybound, -pbound, x0 - dx - lim, p0 - dp])
+        high = np.array([ybound, pbound, x0 + dx + lim, p0 + dp])
+        return cls(
+            params=prm,
+            dt=h,
+            valve=x0,
+            supply=p0,
+            valve_range=dx,
+            supply_range=dp,
+            faults=fl,
+            fault_sampler=fault_sampler,
+            noise=nz,
+            pid=pid,
+            energy_weight=ew,
+            num_threads=num_threads,
+            obs_low=low,
+            obs_high=high,
+            setpoint=float(setpoint),
+        )
+
+
+class _Threads:
+    """Run the stepper with ``num_threads`` numba threads, restoring the caller's setting."""
+
+    __slots__ = ("n", "old")
+
+    def __init__(self, n: int | None) -> None:
+        self.n = n
+        self.old = 0
+
+    def __enter__(self) -> None:
+        if self.n is not None:
+            self.old = numba.get_num_threads()
+            numba.set_num_threads(self.n)
+
+    def __exit__(self, *exc: object) -> None:
+        if self.n is not None:
+            numba.set_num_threads(self.old)
+
+
+class PlantBatch:
+    """n plants of one configuration: reset, act, measure, ground truth."""
+
+    def __init__(self, n: int, cfg: EnvConfig) -> None:
+        self.n = n
+        self.cfg = cfg
+        self.stepper = NHMSStepper(n, cfg.dt)
+        self._threads = _Threads(cfg.num_threads)
+        self.rngs: list[np.random.Generator | None] = [None] * n
+        self._noise = np.zeros((n, NOISE_BLOCK, 2))
+        self._npos = np.zeros(n, dtype=np.int64)
+        self._rows = np.arange(n)
+        nz = cfg.noise
+        self._std = np.array([nz.position_std, nz.pressure_std])
+        self.pid = None if cfg.pid is None else _BatchPID(n, cfg.pid, cfg.dt, cfg.setpoint)
+        self.u = np.zeros((n, 2))
+        self.u[:, 0] = cfg.valve
+        self.u[:, 1] = cfg.supply
+        self.obs = np.zeros((n, 4))
+        # Sensor faults, padded to the widest plant: sample indices [k0, k1), bias, drift,
+        # noise scale, sensor (0 position, 1 pressure).
+        self._sf = np.zeros((n, 0, 6))
+        self._any_sensor = False
+        # Per plant: fault schedule, events (sample indices), ground truth caches.
+        self.kind: list[str] = ["no_fault"] * n
+        self.faults: list[tuple[Fault, ...]] = [()] * n
+        self._seg: list[tuple[np.ndarray, np.ndarray]] = [(np.zeros(1), np.zeros((1, 9)))] * n
+        self._events: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * n
+        self._next_event = np.full(n, np.iinfo(np.int64).max)
+        self._ramp = np.zeros(n, dtype=bool)
+        self.eff = np.zeros((n, 8))  # cL, Fc, Fs, sigma2, gv, bv, gs, bs
+        self.active_kinds = np.zeros((n, len(FAULT_KINDS)), dtype=bool)
+        self.active_faults: list[tuple[Fault, ...]] = [()] * n
+        self.labels = np.empty(n, dtype=object)
+        self.labels[:] = [()] * n
+
+    # ------------------------------------------------------------------ reset
+    def reset_plant(self, i: int, rng: np.random.Generator) -> None:
+        """Restart plant i at sample 0, drawing its faults (sampler) then its first noise block."""
+        cfg = self.cfg
+        self.rngs[i] = rng
+        if cfg.fault_sampler is not None:
+            kind, fl = cfg.fault_sampler.sample(rng, cfg.dt)
+        else:
+            fl = cfg.faults
+            kind = "+".join(sorted({f.label for f in fl})) or "no_fault"
+        self.kind[i] = kind
+        self.faults[i] = fl
+        self.stepper.configure(i, params=cfg.params, faults=fl, valve=cfg.valve, supply=cfg.supply)
+        self._seg[i] = compile_schedule(fl, cfg.dt, HORIZON, cfg.params.cL)
+        ev = set()
+        for f in fl:
+            for te in f.event_times():
+                ev.add(max(0, math.ceil(te / cfg.dt - 1e-9)))
+        self._events[i] = np.array(sorted(ev), dtype=np.int64)
+        self._set_sensor_faults(i, fl)
+        self._noise[i] = rng.standard_normal((NOISE_BLOCK, 2))
+        self._npos[i] = 0
+        self.u[i, 0] = cfg.valve
+        self.u[i, 1] = cfg.supply
+        self._refresh(np.array([i]))
+        self._measure(np.array([i]))
+        if self.pid is not None:
+            self.pid.reset(i, self.obs[i, 0])
+
+    def _set_sensor_faults(self, i: int, fl: tuple[Fault, ...]) -> None:
+        dt = self.cfg.dt
+        sens = [f for f in fl if isinstance(f, SensorFault)]
+        if len(sens) > self._sf.shape[1]:
+            self._sf = np.pad(self._sf, ((0, 0), (0, len(sens) - self._sf.shape[1]), (0, 0)))
+        self._sf[i] = 0.0
+        self._sf[i, :, 0] = np.inf  # inactive padding
+        for j, f in enumerate(sens):
+            k0 = math.ceil(f.start / dt - 1e-9)
+            k1 = np.inf if f.end is None else math.ceil(f.end / dt - 1e-9)
+            sensor = 0.0 if f.sensor == "position" else 1.0
+            self._sf[i, j] = (k0, k1, f.bias, f.drift, f.noise_scale, sensor)
+        self._any_sensor = bool(np.isfinite(self._sf[:, :, 0]).any())
+
+    # --------------------------------------------------------------- per step
+    def _refresh(self, idx: np.ndarray) -> None:
+        """Recompute ground truth (effective parameters, active faults) of plants ``idx``."""
+        st = self.stepper
+        P = st.P
+        for i in idx:
+            i = int(i)
+            k = int(st.k[i])
+            t = k * self.cfg.dt
+            seg_t, seg_v = self._seg[i]
+            j = int(np.searchsorted(seg_t, t, side="right") - 1)
+            row = seg_v[j]
+            cl = P[i, 9] + row[SEG_CL] + row[SEG_CL_SLOPE] * (t - seg_t[j])
+            self.eff[i] = (
+                cl,
+                P[i, 13] * row[SEG_FC],
+                P[i, 14] * row[SEG_FS],
+                P[i, 12] * row[SEG_S2],
+                row[SEG_GV],
+                row[SEG_BV],
+                row[SEG_GS],
+                row[SEG_BS],
+            )
+            self._ramp[i] = row[SEG_CL_SLOPE] != 0.0
+            dt = self.cfg.dt
+            act = tuple(
+                f
+                for f in self.faults[i]
+                if math.ceil(f.start / dt - 1e-9) <= k
+                and (f.end is None or k < math.ceil(f.end / dt - 1e-9))
+            )
+            self.active_faults[i] = act
+            self.active_kinds[i] = False
+            for f in act:
+                self.active_kinds[i, _KIND_INDEX[f.label]] = True
+            self.labels[i] = tuple(f.label for f in act)
+            ev = self._events[i]
+            later = ev[ev > k]
+            self._next_event[i] = later[0] if later.size else np.iinfo(np.int64).max
+
+    def _measure(self, idx: np.ndarray | None = None) -> None:
+        """Noisy measurements of the current states into ``obs[:, :2]``; inputs into obs[:, 2:]."""
+        if idx is None:
+            rows = self._rows
+            w = self._noise[rows, self._npos]
+            self._npos += 1
+            st = self.stepper.state
+            y = st[:, 0]
+            pL = st[:, 2]
+            k = self.stepper.k
+        else:
+            rows = idx
+            w = self._noise[rows, self._npos[rows]]
+            self._npos[rows] += 1
+            st = self.stepper.state[rows]
+            y = st[:, 0]
+            pL = st[:, 2]
+            k = self.stepper.k[rows]
+        std = self._std
+        if self._any_sensor:
+            sf = self._sf[rows]
+            kk = k[:, None].astype(np.float64)
+            on = (kk >= sf[:, :, 0]) & (kk < sf[:, :, 1])
+            t0 = np.where(np.isfinite(sf[:, :, 0]), sf[:, :, 0], 0.0) * self.cfg.dt
+            off = np.where(on, sf[:, :, 2] + sf[:, :, 3] * (kk * self.cfg.dt - t0), 0.0)
+            scale = np.where(on, sf[:, :, 4], 1.0)
+            is_p = sf[:, :, 5] == 1.0
+            y1 = y + np.where(is_p, 0.0, off).sum(axis=1)
+            y2 = pL + np.where(is_p, off, 0.0).sum(axis=1)
+            s1 = np.where(is_p, 1.0, scale).prod(axis=1)
+            s2 = np.where(is_p, scale, 1.0).prod(axis=1)
+            y1 = y1 + s1 * (w[:, 0] * std[0])
+            y2 = y2 + s2 * (w[:, 1] * std[1])
+        else:
+            y1 = y + w[:, 0] * std[0]
+            y2 = pL + w[:, 1] * std[1]
+        out = self.obs[rows] if idx is not None else self.obs
+        out[:, 0] = y1
+        out[:, 1] = y2
+        out[:, 2:] = self.u[rows]
+        np.clip(out, self.cfg.obs_low, self.cfg.obs_high, out=out)
+        if idx is not None:
+            self.obs[rows] = out
+        refill = np.flatnonzero(self._npos[rows] >= NOISE_BLOCK)
+        for r in refill:
+            i = int(rows[r])
+            rng = self.rngs[i]
+            assert rng is not None
+            self._noise[i] = rng.standard_normal((NOISE_BLOCK, 2))
+            self._npos[i] = 0
+
+    def commands(self, action: np.ndarray) -> np.ndarray:
+        """Valve [m] and supply [bar] commands from clipped normalised actions (n, 2)."""
+        cfg = self.cfg
+        a = np.clip(action, -1.0, 1.0)
+        u = self.u
+        u[:, 0] = cfg.valve + cfg.valve_range * a[:, 0]
+        if self.pid is not None:
+            u[:, 0] += self.pid.update(self.obs[:, 0])
+        u[:, 1] = cfg.supply + cfg.supply_range * a[:, 1]
+        return a
+
+    def step(self, action: np.ndarray) -> np.ndarray:
+        """Apply actions (n, 2) for one sample; returns the clipped actions."""
+        a = self.commands(action)
+        with self._threads:
+            self.stepper.step(self.u[:, 0], self.u[:, 1])
+        ch = (self.stepper.k >= self._next_event) | self._ramp
+        if ch.any():
+            self._refresh(np.flatnonzero(ch))
+        self._measure()
+        return a
+
+    def reward(self, a: np.ndarray) -> np.ndarray:
+        """Perturbation cost ``-energy_weight * mean(a^2)`` per plant."""
+        return -self.cfg.energy_weight * 0.5 * (a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1])
+
+    def info_arrays(self) -> dict[str, Any]:
+        """Ground truth of all plants as fresh arrays (one row per plant)."""
+        st = self.stepper
+        e = self.eff
+        return {
+            "t": st.k * self.cfg.dt,
+            "state": st.state.copy(),
+            "cL": e[:, 0].copy(),
+            "Fc": e[:, 1].copy(),
+            "Fs": e[:, 2].copy(),
+            "sigma2": e[:, 3].copy(),
+            "valve_gain": e[:, 4].copy(),
+            "valve_bias": e[:, 5].copy(),
+            "supply_gain": e[:, 6].copy(),
+            "supply_bias": e[:, 7].copy(),
+            "fault_active": self.active_kinds.copy(),
+            "labels": self.labels.copy(),
+            "scenario": np.array(self.kind, dtype=object),
+        }
+
+    def info_one(self, i: int) -> dict[str, Any]:
+        """Ground truth of plant i as Python scalars / small arrays."""
+        st = self.stepper
+        e = self.eff[i]
+        return {
+            "t": float(st.k[i] * self.cfg.dt),
+            "state": st.state[i].copy(),
+            "cL": float(e[0]),
+            "Fc": float(e[1]),
+            "Fs": float(e[2]),
+            "sigma2": float(e[3]),
+            "valve_gain": float(e[4]),
+            "valve_bias": float(e[5]),
+            "supply_gain": float(e[6]),
+            "supply_bias": float(e[7]),
+            "fault_active": self.active_kinds[i].copy(),
+            "labels": self.labels[i],
+            "faults": self.active_faults[i],
+            "scenario": self.kind[i],
+        }

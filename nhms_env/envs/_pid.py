@@ -1,0 +1,109 @@
+"""Batched discrete PID position loop (paper Sec. VI, Fig. 10: a PID holds the position)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["PIDConfig"]
+
+
+def _real(name: str, v: object, *, positive: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer):
+        raise ValueError(f"PIDConfig.{name} must be a real number, got {v!r}")
+    x = float(v)
+    if not math.isfinite(x) or x < 0 or (positive and x == 0):
+        raise ValueError(
+            f"PIDConfig.{name} must be finite and {'> 0' if positive else '>= 0'}, got {x}"
+        )
+    return x
+
+
+@dataclass(frozen=True)
+class PIDConfig:
+    """Gains of the position loop ``u1 = x_v0 + sat(kp e + ki int(e) + kd D) + perturbation``.
+
+    ``e = y_ref - y1`` is the measured position error (m); the derivative acts on the measured
+    position (no derivative kick) through a first-order filter of time constant ``tau_d``.
+
+    Parameters
+    ----------
+    kp : float
+        Proportional gain, m of valve opening per m of position error.
+    ki : float
+        Integral gain, m / (m s).
+    kd : float
+        Derivative gain, m s / m.
+    limit : float
+        Saturation of the PID correction, m (|correction| <= limit); the integrator stops
+        integrating while saturated (conditional anti-windup).
+    tau_d : float
+        Derivative filter time constant, s.
+    setpoint : float, optional
+        Position reference y_ref, m. Default: the rest position of the nominal plant at the
+        operating point.
+
+    Notes
+    -----
+    The defaults give a stable loop for Table I with the base leakage at x_v0 = 1e-4 m,
+    p = 80 bar (static loop gain ~0.2, integral crossover ~5 rad/s, below the 17 rad/s
+    mass-spring mode).
+    """
+
+    kp: float = 1e-3
+    ki: float = 2e-2
+    kd: float = 0.0
+    limit: float = 1e-4
+    tau_d: float = 0.01
+    setpoint: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("kp", "ki", "kd"):
+            object.__setattr__(self, name, _real(name, getattr(self, name)))
+        object.__setattr__(self, "limit", _real("limit", self.limit, positive=True))
+        object.__setattr__(self, "tau_d", _real("tau_d", self.tau_d, positive=True))
+        if self.setpoint is not None:
+            sp = self.setpoint
+            if isinstance(sp, bool) or not isinstance(sp, int | float | np.floating):
+                raise ValueError(f"PIDConfig.setpoint must be a real number or None, got {sp!r}")
+            if not math.isfinite(float(sp)):
+                raise ValueError(f"PIDConfig.setpoint must be finite, got {sp}")
+            object.__setattr__(self, "setpoint", float(sp))
+
+
+class _BatchPID:
+    """n independent PID loops; every operation is elementwise arithmetic (no transcendentals),
+    so a batch of n gives bit for bit the result of n single loops."""
+
+    def __init__(self, n: int, cfg: PIDConfig, dt: float, setpoint: float) -> None:
+        self.cfg = cfg
+        self.dt = dt
+        self.setpoint = setpoint
+        self.alpha = cfg.tau_d / (cfg.tau_d + dt)
+        self.integ = np.zeros(n)
+        self.deriv = np.zeros(n)
+        self.prev = np.full(n, setpoint)
+        self.out = np.zeros(n)
+
+    def reset(self, i: np.ndarray | slice, y1: np.ndarray) -> None:
+        self.integ[i] = 0.0
+        self.deriv[i] = 0.0
+        self.prev[i] = y1
+        self.out[i] = 0.0
+
+    def update(self, y1: np.ndarray) -> np.ndarray:
+        """Correction (m) from the measured positions y1 (m) at the current sample."""
+        c = self.cfg
+        e = self.setpoint - y1
+        self.deriv = self.alpha * self.deriv - (1.0 - self.alpha) * (y1 - self.prev) / self.dt
+        self.prev = y1.copy()
+        integ_new = self.integ + e * self.dt
+        raw = c.kp * e + c.ki * integ_new + c.kd * self.deriv
+        sat = np.abs(raw) > c.limit
+        # Conditional integration: keep the old integral where saturated.
+        self.integ = np.where(sat, self.integ, integ_new)
+        raw = c.kp * e + c.ki * self.integ + c.kd * self.deriv
+        self.out = np.clip(raw, -c.limit, c.limit)
+        return self.out
