@@ -204,6 +204,7 @@ class PlantBatch:
         self.rngs: list[np.random.Generator | None] = [None] * n
         self._noise = np.zeros((n, NOISE_BLOCK, 2))
         self._npos = np.zeros(n, dtype=np.int64)
+        self._left = NOISE_BLOCK  # steps until some plant's noise block runs out
         self._rows = np.arange(n)
         nz = cfg.noise
         self._std = np.array([nz.position_std, nz.pressure_std])
@@ -223,6 +224,7 @@ class PlantBatch:
         self._events: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * n
         self._next_event = np.full(n, np.iinfo(np.int64).max)
         self._ramp = np.zeros(n, dtype=bool)
+        self._any_ramp = False
         self.eff = np.zeros((n, 8))  # cL, Fc, Fs, sigma2, gv, bv, gs, bs
         self.active_kinds = np.zeros((n, len(FAULT_KINDS)), dtype=bool)
         self.active_faults: list[tuple[Fault, ...]] = [()] * n
@@ -296,6 +298,7 @@ class PlantBatch:
                 row[SEG_BS],
             )
             self._ramp[i] = row[SEG_CL_SLOPE] != 0.0
+            self._any_ramp = bool(self._ramp.any())
             dt = self.cfg.dt
             act = tuple(
                 f
@@ -352,21 +355,23 @@ class PlantBatch:
         out[:, 0] = y1
         out[:, 1] = y2
         out[:, 2:] = self.u[rows]
-        np.clip(out, self.cfg.obs_low, self.cfg.obs_high, out=out)
+        np.maximum(out, self.cfg.obs_low, out=out)
+        np.minimum(out, self.cfg.obs_high, out=out)
         if idx is not None:
             self.obs[rows] = out
-        refill = np.flatnonzero(self._npos[rows] >= NOISE_BLOCK)
-        for r in refill:
-            i = int(rows[r])
-            rng = self.rngs[i]
-            assert rng is not None
-            self._noise[i] = rng.standard_normal((NOISE_BLOCK, 2))
-            self._npos[i] = 0
+        self._left -= 1
+        if self._left <= 0 or idx is not None:
+            for i in np.flatnonzero(self._npos >= NOISE_BLOCK):
+                rng = self.rngs[int(i)]
+                assert rng is not None
+                self._noise[i] = rng.standard_normal((NOISE_BLOCK, 2))
+                self._npos[i] = 0
+            self._left = NOISE_BLOCK - int(self._npos.max())
 
     def commands(self, action: np.ndarray) -> np.ndarray:
         """Valve [m] and supply [bar] commands from clipped normalised actions (n, 2)."""
         cfg = self.cfg
-        a = np.clip(action, -1.0, 1.0)
+        a = np.minimum(np.maximum(action, -1.0), 1.0)
         u = self.u
         u[:, 0] = cfg.valve + cfg.valve_range * a[:, 0]
         if self.pid is not None:
@@ -379,9 +384,9 @@ class PlantBatch:
         a = self.commands(action)
         with self._threads:
             self.stepper.step(self.u[:, 0], self.u[:, 1])
-        ch = (self.stepper.k >= self._next_event) | self._ramp
-        if ch.any():
-            self._refresh(np.flatnonzero(ch))
+        k = self.stepper.k
+        if self._any_ramp or (k >= self._next_event).any():
+            self._refresh(np.flatnonzero((k >= self._next_event) | self._ramp))
         self._measure()
         return a
 

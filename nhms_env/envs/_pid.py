@@ -55,7 +55,7 @@ class PIDConfig:
     kp: float = 1e-3
     ki: float = 2e-2
     kd: float = 0.0
-    limit: float = 1e-4
+    limit: float = 4e-5
     tau_d: float = 0.01
     setpoint: float | None = None
 

@@ -1,0 +1,187 @@
+"""Native batched vector env of ``nhms_env/NHMS-v0`` (``vectorization_mode="vector_entry_point"``)."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from ..faults import Fault
+from ..params import NHMSParameters
+from ..simulator import SensorNoise
+from ._core import EnvConfig, PlantBatch
+from ._pid import PIDConfig
+from .fault_sampler import FaultSampler
+from .nhms import check_action
+
+__all__ = ["NHMSVectorEnv"]
+
+
+class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
+    """``num_envs`` NHMS plants stepped at once by one :class:`nhms_env.NHMSStepper`.
+
+    Same arguments and semantics as :class:`nhms_env.envs.NHMSEnv` (plus ``num_envs`` and
+    ``max_episode_steps``); sub-env i reset with seed ``s`` behaves bit for bit like a single
+    ``NHMSEnv`` reset with seed ``s + i`` under the same actions.
+
+    Vector API (Gymnasium 1.x): batched spaces; ``reset(seed=s)`` seeds sub-env i with
+    ``s + i`` (or a list of seeds); ``options={"reset_mask": mask}`` resets only some sub-envs;
+    autoreset is ``AutoresetMode.NEXT_STEP`` (a sub-env that ended is reset by the next
+    ``step``, whose action for it is ignored, reward 0, not terminated/truncated); infos are
+    dicts of arrays with ``_key`` masks (all True: every key is present for every sub-env).
+    Truncation after ``max_episode_steps`` (default 2000, as registered).
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of sub-envs.
+    max_episode_steps : int or None
+        Truncate each sub-env after this many steps (None: never).
+    num_threads : int or None
+        numba threads of the stepper (None: numba's setting). Default 1: on a shared
+        machine the parallel launch costs more than it gains; ``benchmarks/env.py`` reports both.
+    **others
+        As :class:`nhms_env.envs.NHMSEnv` (no rendering).
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        *,
+        max_episode_steps: int | None = 2000,
+        params: NHMSParameters | None = None,
+        dt: float = 1e-3,
+        valve: float = 1e-4,
+        supply: float = 80.0,
+        valve_range: float = 5e-5,
+        supply_range: float = 10.0,
+        faults: Sequence[Fault] | None = None,
+        fault_sampler: FaultSampler | None = None,
+        noise: SensorNoise | None = None,
+        pid: PIDConfig | bool | None = None,
+        energy_weight: float = 1.0,
+        num_threads: int | None = 1,
+        render_mode: str | None = None,
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if max_episode_steps is not None and (
+            isinstance(max_episode_steps, bool)
+            or not isinstance(max_episode_steps, int | np.integer)
+            or max_episode_steps < 1
+        ):
+            raise ValueError(
+                f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}"
+            )
+        if render_mode is not None:
+            raise ValueError(f"the vector env does not render; render_mode must be None, got {render_mode!r}")
+        self.config = EnvConfig.build(
+            params=params,
+            dt=dt,
+            valve=valve,
+            supply=supply,
+            valve_range=valve_range,
+            supply_range=supply_range,
+            faults=faults,
+            fault_sampler=fault_sampler,
+            noise=noise,
+            pid=pid,
+            energy_weight=energy_weight,
+            num_threads=num_threads,
+        )
+        self.num_envs = int(num_envs)
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        self.single_observation_space = spaces.Box(
+            self.config.obs_low, self.config.obs_high, shape=(4,), dtype=np.float64
+        )
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._plant = PlantBatch(self.num_envs, self.config)
+        n = self.num_envs
+        self._steps = np.zeros(n, dtype=np.int64)
+        self._autoreset = np.zeros(n, dtype=bool)
+        self._rngs: list[np.random.Generator | None] = [None] * n
+        self._ready = False
+
+    def _infos(self) -> dict[str, Any]:
+        info = self._plant.info_arrays()
+        n = self.num_envs
+        for key in list(info):
+            info["_" + key] = np.ones(n, dtype=bool)
+        return info
+
+    def _reset_one(self, i: int, seed: int | None) -> None:
+        if seed is not None or self._rngs[i] is None:
+            self._rngs[i], _ = seeding.np_random(seed)
+        rng = self._rngs[i]
+        assert rng is not None
+        self._plant.reset_plant(i, rng)
+        self._steps[i] = 0
+        self._autoreset[i] = False
+
+    def reset(
+        self,
+        *,
+        seed: int | Sequence[int | None] | None = None,
+        options: dict[str, Any] | None = None,
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"seed must be None, an int or {n} seeds, got {len(seeds)} seeds")
+        if seed is not None:
+            # VectorEnv.np_random is for the vector env itself (e.g. user sampling).
+            self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
+        mask = np.ones(n, dtype=bool)
+        if options is not None and "reset_mask" in options:
+            mask = np.asarray(options["reset_mask"])
+            if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(
+                    f"options['reset_mask'] must be a bool array of shape ({n},) with at least "
+                    f"one True, got {options['reset_mask']!r}"
+                )
+        for i in np.flatnonzero(mask):
+            # An explicit seed (or a first reset) starts a new Generator; otherwise it continues.
+            self._reset_one(int(i), seeds[int(i)] if not (seed is None and self._rngs[i]) else None)
+        self._ready = True
+        return self._plant.obs.copy(), self._infos()
+
+    def step(
+        self, actions: Any
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        if not self._ready:
+            raise RuntimeError("call reset() before step()")
+        n = self.num_envs
+        a = check_action(actions, (n, 2))
+        pl = self._plant
+        ended = self._autoreset
+        if ended.any():
+            # NEXT_STEP autoreset: these sub-envs restart now and their action is ignored.
+            a[ended] = 0.0
+        ac = pl.step(a)
+        self._steps += 1
+        reward = pl.reward(ac)
+        if ended.any():
+            for i in np.flatnonzero(ended):
+                self._reset_one(int(i), None)
+            reward[ended] = 0.0
+        terminated = np.zeros(n, dtype=bool)
+        if self.max_episode_steps is not None:
+            truncated = self._steps >= self.max_episode_steps
+        else:
+            truncated = np.zeros(n, dtype=bool)
+        self._autoreset = terminated | truncated
+        return pl.obs.copy(), reward, terminated, truncated, self._infos()
