@@ -1,0 +1,400 @@
+"""Users' own test-rig recordings (CSV or Parquet): reading, residual, validation, detection.
+
+Documented column names (SI-like hydraulic units as in the rest of nhms):
+
+======== ============================== ======
+column   meaning                        unit
+======== ============================== ======
+time     sample time                    s
+position measured position y1           m
+pressure measured load pressure y2      bar
+valve    valve opening command u1       m
+supply   supply pressure u2             bar
+======== ============================== ======
+
+Other names are mapped with ``columns={"old": "new"}`` (CLI: ``--columns old=new``). A
+``fault_active`` column (0/1 or booleans), when present, is used as ground truth for the
+detection metrics.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from ..params import NHMSParameters
+from ..residuals import leakage_residual
+from ._output import output_dir, write_json
+
+__all__ = [
+    "COLUMNS",
+    "Recording",
+    "detect_recording",
+    "parse_column_map",
+    "read_recording",
+    "validate_recording",
+    "write_recording",
+]
+
+COLUMNS = ("time", "position", "pressure", "valve", "supply")
+_CSV = (".csv", ".csv.gz", ".tsv")
+_PARQUET = (".parquet", ".pq")
+
+
+@dataclass(frozen=True)
+class Recording:
+    """A uniformly sampled recording. ``data`` holds float columns keyed by documented name."""
+
+    path: Path
+    data: dict[str, np.ndarray]
+    dt: float
+    fault_active: np.ndarray | None = None
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.data["time"]
+
+
+def parse_column_map(items: Sequence[str] | None) -> dict[str, str]:
+    """Parse ``["old=new", ...]`` into ``{"old": "new"}``; ``new`` must be a documented name."""
+    out: dict[str, str] = {}
+    for it in items or ():
+        for part in it.split(","):
+            if not part.strip():
+                continue
+            if part.count("=") != 1:
+                raise ValueError(f"--columns expects old=new pairs, got {part!r}")
+            old, new = (s.strip() for s in part.split("="))
+            if not old or new not in (*COLUMNS, "fault_active", "residual"):
+                raise ValueError(
+                    f"--columns {part!r}: the new name must be one of "
+                    f"{(*COLUMNS, 'fault_active', 'residual')}"
+                )
+            out[old] = new
+    return out
+
+
+def _kind(path: Path) -> str:
+    name = path.name.lower()
+    if name.endswith(_CSV):
+        return "csv"
+    if name.endswith(_PARQUET):
+        return "parquet"
+    raise ValueError(
+        f"FILE must be a CSV ({', '.join(_CSV)}) or Parquet ({', '.join(_PARQUET)}) "
+        f"recording, got {str(path)!r}"
+    )
+
+
+def _where(kind: str, row: int) -> str:
+    return f"row {row} (CSV line {row + 2})" if kind == "csv" else f"row {row}"
+
+
+def _numeric(s: pd.Series, col: str, kind: str) -> np.ndarray:
+    if pd.api.types.is_bool_dtype(s.dtype):
+        return s.to_numpy(dtype=np.float64)
+    if pd.api.types.is_numeric_dtype(s.dtype):
+        v = s.to_numpy(dtype=np.float64, na_value=np.nan)
+    else:
+        text = s.astype(str).str.strip()
+        v = pd.to_numeric(text, errors="coerce").to_numpy(dtype=np.float64)
+        empty = text.str.lower().isin(["", "nan", "na", "null", "none"]).to_numpy()
+        bad = np.isnan(v) & ~empty
+        if bad.any():
+            r = int(np.flatnonzero(bad)[0])
+            raise ValueError(
+                f"column {col!r} must hold numbers, but {_where(kind, r)} holds {s.iloc[r]!r}"
+            )
+    nonfinite = ~np.isfinite(v)
+    if nonfinite.any():
+        r = int(np.flatnonzero(nonfinite)[0])
+        raise ValueError(
+            f"column {col!r} has {int(nonfinite.sum())} missing or non-finite value(s), the "
+            f"first at {_where(kind, r)}"
+        )
+    return v
+
+
+def read_recording(
+    path: str | os.PathLike[str],
+    *,
+    columns: Mapping[str, str] | None = None,
+    required: Sequence[str] = COLUMNS,
+    fs: float | None = None,
+    time_rtol: float = 1e-3,
+) -> Recording:
+    """Read and check a recording.
+
+    Parameters
+    ----------
+    path : path
+        CSV (header row) or Parquet file.
+    columns : mapping, optional
+        Renames ``{name in the file: documented name}``.
+    required : sequence of str
+        Documented names that must be present (after renaming). ``time`` may be omitted when
+        ``fs`` is given.
+    fs : float, optional
+        Sampling frequency, Hz; without it the time column must be uniform.
+    time_rtol : float
+        Allowed relative deviation of a time step from the mean step.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the file does not exist.
+    ValueError
+        Missing column, text in a numeric column, NaN, non-monotonic or non-uniform time; the
+        message names the column and the first bad row.
+    """
+    p = Path(path)
+    kind = _kind(p)
+    if not p.is_file():
+        raise FileNotFoundError(f"FILE {str(p)!r} does not exist")
+    if fs is not None and not (np.isfinite(fs) and fs > 0):
+        raise ValueError(f"--fs must be a positive sampling frequency in Hz, got {fs}")
+    try:
+        if kind == "csv":
+            frame = pd.read_csv(
+                p, sep="\t" if p.name.endswith(".tsv") else ",", dtype=str, keep_default_na=False
+            )
+        else:
+            frame = pd.read_parquet(p)
+    except Exception as exc:  # the readers raise many types for a corrupt file
+        raise ValueError(f"FILE {str(p)!r} could not be read as {kind}: {exc}") from exc
+    frame = frame.rename(columns={str(k): v for k, v in (columns or {}).items()})
+    frame.columns = [str(c) for c in frame.columns]
+    need = [c for c in required if not (c == "time" and fs is not None)]
+    missing = [c for c in need if c not in frame.columns]
+    if missing:
+        raise ValueError(
+            f"column(s) {missing} missing from {str(p)!r}; its columns are {list(frame.columns)}."
+            " Rename with --columns old=new"
+        )
+    if len(frame) < 4:
+        raise ValueError(f"{str(p)!r} has {len(frame)} rows; at least 4 are needed")
+    data = {c: _numeric(frame[c], c, kind) for c in frame.columns if c in need}
+    if "time" in data and fs is None:
+        t = data["time"]
+        steps = np.diff(t)
+        bad = steps <= 0
+        if bad.any():
+            r = int(np.flatnonzero(bad)[0]) + 1
+            raise ValueError(
+                f"column 'time' must be strictly increasing, but {_where(kind, r)} has "
+                f"t = {t[r]!r} s after t = {t[r - 1]!r} s"
+            )
+        dt = float((t[-1] - t[0]) / (t.size - 1))
+        off = np.abs(steps - dt) > time_rtol * dt
+        if off.any():
+            r = int(np.flatnonzero(off)[0]) + 1
+            raise ValueError(
+                f"column 'time' must be uniformly sampled, but the step to {_where(kind, r)} is "
+                f"{steps[r - 1]!r} s against a mean step of {dt!r} s; resample or pass --fs"
+            )
+    else:
+        dt = 1.0 / float(fs)  # type: ignore[arg-type]
+        data["time"] = np.arange(len(frame)) * dt
+    fa = None
+    if "fault_active" in frame.columns:
+        fa = _numeric(frame["fault_active"], "fault_active", kind) != 0
+    return Recording(p, data, dt, fa)
+
+
+def write_recording(path: Path, data: Mapping[str, np.ndarray]) -> None:
+    """Write columns as CSV or Parquet by the file suffix."""
+    frame = pd.DataFrame(dict(data))
+    if _kind(path) == "csv":
+        frame.to_csv(path, index=False)
+    else:
+        frame.to_parquet(path, index=False)
+
+
+#: Columns the leakage residual needs (the position is not used at rest).
+RESIDUAL_INPUTS = ("time", "pressure", "valve", "supply")
+
+
+def _read_for_residual(
+    path: Path, mapping: Mapping[str, str], fs: float | None, residual_column: str | None = None
+) -> Recording:
+    """Read a ``residual`` column if the file has one (or ``residual_column``), else the inputs."""
+    m = dict(mapping)
+    if residual_column is not None:
+        m[residual_column] = "residual"
+        return read_recording(path, columns=m, required=("time", "residual"), fs=fs)
+    try:
+        return read_recording(path, columns=m, required=("time", "residual"), fs=fs)
+    except ValueError as exc:
+        if "missing" not in str(exc) or "'residual'" not in str(exc):
+            raise
+    return read_recording(path, columns=m, required=RESIDUAL_INPUTS, fs=fs)
+
+
+def _residual(rec: Recording, params: NHMSParameters, noise_std: float) -> np.ndarray:
+    if "residual" in rec.data:
+        return rec.data["residual"]
+    r = leakage_residual(
+        rec.data["pressure"], rec.data["valve"], rec.data["supply"], params, noise_std=noise_std
+    )
+    return r.values
+
+
+def validate_recording(
+    path: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    column: str = "residual",
+    fs: float | None = None,
+    columns: Mapping[str, str] | None = None,
+    force: bool = False,
+    alpha: float = 0.05,
+    params: NHMSParameters | None = None,
+    noise_std: float = 0.0963,
+) -> Any:
+    """Validate one column (or the leakage residual computed from the recording) as WGN.
+
+    ``column`` is a column of the file, or ``"residual"``: then the file's ``residual`` column
+    if it has one, else the leakage residual (Eq. 28) from ``pressure``, ``valve``, ``supply``.
+    Writes ``validation.txt``, ``validation.csv``, ``validation.parquet``, ``validation.png``
+    and ``summary.json`` to ``out``. Returns the :class:`validation.ResidualReport`.
+    """
+    import validation
+
+    from ._output import check_output_dir
+
+    check_output_dir(out, force)
+    mapping = dict(columns or {})
+    p = Path(path)
+    rec = _read_for_residual(p, mapping, fs, None if column == "residual" else column)
+    x = _residual(rec, params or NHMSParameters.with_base_leakage(), noise_std)
+    report = validation.validate_residual(x, 1.0 / rec.dt, alpha=alpha, name=column)
+    with output_dir(out, force) as tmp:
+        (tmp / "validation.txt").write_text(report.summary() + "\n")
+        table = report.to_frame()
+        table.to_csv(tmp / "validation.csv")
+        table.to_parquet(tmp / "validation.parquet")
+        report.plot().savefig(tmp / "validation.png", dpi=110)
+        write_json(
+            tmp / "summary.json",
+            {
+                "file": str(p),
+                "column": column,
+                "fs": 1.0 / rec.dt,
+                "n": int(x.size),
+                "white": report.is_white,
+                "normal": report.is_normal,
+            },
+        )
+    return report
+
+
+def detect_recording(
+    path: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    columns: Mapping[str, str] | None = None,
+    fs: float | None = None,
+    force: bool = False,
+    window: float = 1.2,
+    mode: str = "sliding",
+    threshold: float = 100.0,
+    delta: float = 50.0,
+    h: float = 90.0,
+    gamma0: float = 30.0,
+    h1: float = 30.0,
+    h2: float | None = None,
+    params: NHMSParameters | None = None,
+    noise_std: float = 0.0963,
+) -> pd.DataFrame:
+    """Leakage residual of a recording through the fixed-threshold and adaptive GLRTs.
+
+    Writes ``detection.csv`` / ``detection.parquet`` (per sample: time, residual, Eq. 40
+    statistic, fixed-threshold alarm, Eq. 41 g, adaptive alarm), ``alarms.csv`` (alarm on/off
+    times), ``metrics.csv`` (when the file has ``fault_active``), ``detection.png`` and
+    ``summary.json``. Returns the per-sample table.
+    """
+    from detectors import AdaptiveGLRT, detection_metrics
+
+    from . import _plots
+    from ._output import check_output_dir
+    from .paper import CaseResult
+
+    check_output_dir(out, force)
+    rec = _read_for_residual(Path(path), dict(columns or {}), fs)
+    x = _residual(rec, params or NHMSParameters.with_base_leakage(), noise_std)
+    w = round(window / rec.dt) + 1
+    if not 4 <= w <= x.size:
+        raise ValueError(
+            f"--window {window} s is {w} samples; it must be at least 4 samples and at most the "
+            f"recording's {x.size} samples"
+        )
+    hh2 = h1 / 2.0 if h2 is None else h2
+    det = AdaptiveGLRT(delta, h, gamma0, h1, hh2, window=w, mode=mode)
+    res, glrt = det.run_with_glrt(x)
+    t = rec.t
+    table = pd.DataFrame(
+        {
+            "time": t,
+            "residual": x,
+            "glrt": glrt,
+            "fixed_alarm": glrt > threshold,
+            "g": res.statistic,
+            "adaptive_alarm": res.alarm,
+        }
+    )
+    events = []
+    for name in ("fixed_alarm", "adaptive_alarm"):
+        a = table[name].to_numpy()
+        d = np.diff(np.concatenate(([False], a)).astype(np.int8))
+        for k in np.flatnonzero(d != 0):
+            events.append({"detector": name, "event": "on" if d[k] > 0 else "off", "time": t[k]})
+    summary: dict[str, Any] = {
+        "file": str(rec.path),
+        "samples": int(x.size),
+        "dt": rec.dt,
+        "window_samples": w,
+        "mode": mode,
+        "threshold": threshold,
+        "h1": h1,
+        "h2": hh2,
+    }
+    metrics = None
+    if rec.fault_active is not None:
+        rows = []
+        for name in ("fixed_alarm", "adaptive_alarm"):
+            m = detection_metrics(table[name].to_numpy(), rec.fault_active, dt=rec.dt)
+            f = m.faults.copy()
+            f.insert(0, "detector", name)
+            f["false_alarms"] = m.false_alarms
+            rows.append(f)
+        metrics = pd.concat(rows, ignore_index=True)
+    fa = rec.fault_active if rec.fault_active is not None else np.zeros(x.size, bool)
+    cr = CaseResult({}, t - t[0], x, np.array([]), np.array([]), glrt, res.statistic, res.alarm, fa)
+    with output_dir(out, force) as tmp:
+        table.to_csv(tmp / "detection.csv", index=False)
+        table.to_parquet(tmp / "detection.parquet", index=False)
+        pd.DataFrame(events, columns=["detector", "event", "time"]).to_csv(
+            tmp / "alarms.csv", index=False
+        )
+        if metrics is not None:
+            metrics.to_csv(tmp / "metrics.csv", index=False)
+            metrics.to_parquet(tmp / "metrics.parquet", index=False)
+            summary["metrics"] = metrics.to_dict(orient="records")
+        summary["alarms"] = events
+        _plots.fig9(cr, h1, hh2, f"adaptive GLRT on {rec.path.name}").savefig(
+            tmp / "detection.png", dpi=110
+        )
+        _plots.fig8(cr, threshold, float(cr.t[-1]), f"Eq. (40) on {rec.path.name}").savefig(
+            tmp / "glrt.png", dpi=110
+        )
+        _plots.residual_figure(cr.t, x, fa, f"residual of {rec.path.name}").savefig(
+            tmp / "residual.png", dpi=110
+        )
+        write_json(tmp / "summary.json", summary)
+    return table
