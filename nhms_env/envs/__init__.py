@@ -8,17 +8,40 @@ until an env is made.
 from __future__ import annotations
 
 from ._pid import PIDConfig
-from .fault_sampler import FAULT_KINDS, HYPOTHESES, FaultSampler, make_fault
+from .active_diagnosis import NHMSActiveDiagnosisEnv
+from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, HYPOTHESES, FaultSampler, make_fault
+from .isolator import FaultIsolator
 from .nhms import NHMSEnv
+from .policies import (
+    CEMResult,
+    PassivePolicy,
+    Policy,
+    PRBSPolicy,
+    SinusoidPolicy,
+    optimise_cem,
+    run_episode,
+)
+from .vector import NHMSVectorEnv
 
 __all__ = [
+    "DEFAULT_MAGNITUDES",
     "FAULT_KINDS",
     "HYPOTHESES",
+    "CEMResult",
+    "FaultIsolator",
     "FaultSampler",
+    "NHMSActiveDiagnosisEnv",
     "NHMSEnv",
+    "NHMSVectorEnv",
     "PIDConfig",
+    "PRBSPolicy",
+    "PassivePolicy",
+    "Policy",
+    "SinusoidPolicy",
     "make_fault",
+    "optimise_cem",
     "register_envs",
+    "run_episode",
 ]
 
 ENV_IDS = ("nhms_env/NHMS-v0", "nhms_env/NHMSActiveDiagnosis-v0")

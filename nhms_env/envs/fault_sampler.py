@@ -27,14 +27,16 @@ HYPOTHESES: tuple[str, ...] = ("no_fault", *FAULT_KINDS)
 #: Default magnitude ranges ``(low, high)`` of each kind, in the unit of its parameter:
 #: leakage: added c_L [cm^3/s/bar]; friction: multiplier of Fc, Fs and sigma2 [-];
 #: position sensor: bias [m]; pressure sensor: bias [bar]; valve actuator: gain [-];
-#: supply actuator: bias [bar].
+#: supply actuator: bias [bar]. The leakage, valve and supply ranges are chosen to move the
+#: operating point's load pressure by about the same 1.5-5.5 bar, so that the size of the
+#: static shift alone cannot tell them apart (as passively it cannot in practice).
 DEFAULT_MAGNITUDES: dict[str, tuple[float, float]] = {
-    "leakage": (0.05, 0.15),
+    "leakage": (0.02, 0.08),
     "friction": (2.0, 4.0),
     "position_sensor": (1e-3, 3e-3),
     "pressure_sensor": (0.5, 1.5),
-    "valve_actuator": (0.75, 0.9),
-    "supply_actuator": (-6.0, -2.0),
+    "valve_actuator": (0.7, 0.9),
+    "supply_actuator": (-7.0, -2.0),
 }
 # Kinds whose drawn magnitude gets a random sign (sensor biases can go either way).
 _SIGNED = {"position_sensor", "pressure_sensor"}

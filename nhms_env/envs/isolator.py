@@ -1,0 +1,263 @@
+"""Model-bank Bayesian fault isolator for active diagnosis of the NHMS.
+
+Why a model bank: passively, a leakage change and valve / supply actuator faults move the one
+flow balance the same way (structural analysis, docs/structural.md), and at rest a valve gain
+g is even *exactly* a leakage change ``cL (1/g - 1)``. What separates them is how their
+signatures depend on the inputs: leakage acts through ``cL pL``, a valve gain through
+``x_v sqrt(p - pL)`` and a supply bias through ``x_v / sqrt(p - pL)``, and each changes the
+pressure dynamics (pole and input gain) differently. A model of each hypothesis, driven by the
+applied inputs, predicts these responses along the actual trajectory; the isolator scores the
+measured outputs against them.
+
+Design (docs/envs.md): for every simulated fault kind h the bank runs the nominal plant and
+two faulty copies at the ends (lo, hi) of the kind's magnitude range, all stepped with the
+applied commands by one :class:`nhms_env.NHMSStepper`. Per sample the predicted output shift
+is fitted by ``d(theta) = S1 theta + S2 theta^2`` through those two points (exact for sensor
+biases, where ``S1`` is a unit vector and ``S2 = 0``). With the measured deviation
+``e = y - y_nominal`` and white Gaussian noise of known covariance ``W^-1`` the log-likelihood
+ratio of (h, theta) against no fault is, summed over samples,
+``b1 theta + b2 theta^2 - (a11 theta^2 + 2 a12 theta^3 + a22 theta^4) / 2`` with
+``b_i = sum S_i' W e`` and ``a_ij = sum S_i' W S_j``: five running sums per hypothesis. The
+magnitude is marginalised over a uniform prior on a grid covering the range (widened by a
+quarter on each side), giving the log Bayes factor of each hypothesis; the belief is the
+tempered posterior ``pi_h exp(log BF_h / temperature)``. Detection uses the ``detectors``
+package: two-sided CUSUMs on the nominal-model innovations of y1 and y2 (latched).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from detectors import CUSUM
+from ..faults import Fault
+from ..params import NHMSParameters
+from ..simulator import SensorNoise
+from ..stepper import NHMSStepper
+from ._core import _Threads
+from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, HYPOTHESES, make_fault
+
+__all__ = ["FaultIsolator"]
+
+_SIMULATED = ("leakage", "friction", "valve_actuator", "supply_actuator")
+# Nominal value of each kind's magnitude (theta = magnitude - nominal is the fault parameter).
+_NOMINAL = {"friction": 1.0, "valve_actuator": 1.0}
+_GRID = 41
+
+
+def _grid(kind: str, lo: float, hi: float) -> np.ndarray:
+    """Magnitude grid (in theta units) covering the prior range widened by a quarter each side."""
+    w = hi - lo
+    a, b = lo - 0.25 * w, hi + 0.25 * w
+    nom = _NOMINAL.get(kind, 0.0)
+    if kind == "leakage":
+        a = max(a, 1e-6)
+    elif kind in ("friction", "valve_actuator"):
+        a = max(a, 1e-3)
+    g = np.linspace(a, b, _GRID) - nom
+    if kind in ("position_sensor", "pressure_sensor"):  # biases of either sign
+        g = np.concatenate([-g[::-1], g])
+    return g
+
+
+class FaultIsolator:
+    """Belief over :data:`HYPOTHESES` from the measured outputs and the applied inputs.
+
+    Parameters
+    ----------
+    params : NHMSParameters
+        Model of the plant (the bank's copies use it).
+    dt : float
+        Sample interval, s.
+    valve, supply : float
+        Operating point (initial commands), m and bar.
+    noise : SensorNoise
+        Measurement noise (the likelihood's covariance).
+    magnitudes : mapping, optional
+        ``kind -> (low, high)`` magnitude ranges (units of :class:`FaultSampler`); default
+        :data:`DEFAULT_MAGNITUDES`.
+    prior : mapping, optional
+        Prior probability of each hypothesis (default uniform over :data:`HYPOTHESES`).
+    temperature : float
+        Divides the log Bayes factors. 1 is the exact posterior of the quadratic-in-magnitude
+        model, which is overconfident: with 0.1 bar noise at 1 kHz, the bank's approximation
+        error (quadratic fit, model copies at two magnitudes only) is "significant" within a
+        few samples. The default 20 treats each sample as worth 1/20 of its nominal evidence.
+    cusum_k, cusum_h : float
+        Allowance and threshold (sigma units) of the detection CUSUMs.
+    confidence : float
+        Belief a fault hypothesis must reach, after detection, to count as isolated.
+    num_threads : int or None
+        numba threads for the bank's stepper.
+    """
+
+    hypotheses = HYPOTHESES
+
+    def __init__(
+        self,
+        params: NHMSParameters,
+        dt: float,
+        valve: float,
+        supply: float,
+        noise: SensorNoise,
+        *,
+        magnitudes: Mapping[str, tuple[float, float]] | None = None,
+        prior: Mapping[str, float] | None = None,
+        temperature: float = 20.0,
+        cusum_k: float = 0.5,
+        cusum_h: float = 10.0,
+        confidence: float = 0.95,
+        num_threads: int | None = 1,
+    ) -> None:
+        if not (isinstance(temperature, int | float) and math.isfinite(temperature) and temperature > 0):
+            raise ValueError(f"temperature must be a positive finite number, got {temperature!r}")
+        if not (isinstance(confidence, int | float) and 0.5 < confidence < 1.0):
+            raise ValueError(f"confidence must be a probability in (0.5, 1), got {confidence!r}")
+        if noise.position_std <= 0 or noise.pressure_std <= 0:
+            raise ValueError("noise standard deviations must be > 0 for a likelihood-based isolator")
+        mags = dict(DEFAULT_MAGNITUDES)
+        mags.update(dict(magnitudes or {}))
+        pr = np.full(len(HYPOTHESES), 1.0 / len(HYPOTHESES))
+        if prior is not None:
+            unknown = set(prior) - set(HYPOTHESES)
+            if unknown:
+                raise ValueError(f"prior keys must be in {HYPOTHESES}, got {sorted(unknown)}")
+            pr = np.array([float(prior.get(h, 0.0)) for h in HYPOTHESES])
+            if not (np.isfinite(pr).all() and (pr >= 0).all() and pr.sum() > 0):
+                raise ValueError(f"prior must be non-negative with a positive sum, got {prior!r}")
+            pr = pr / pr.sum()
+        with np.errstate(divide="ignore"):
+            self._log_prior = np.log(pr)
+        self.params = params
+        self.dt = dt
+        self.valve = float(valve)
+        self.supply = float(supply)
+        self.noise = noise
+        self.magnitudes = mags
+        self.temperature = float(temperature)
+        self.confidence = float(confidence)
+        self._w = np.array([1.0 / noise.position_std**2, 1.0 / noise.pressure_std**2])
+        # Bank: 0 nominal, then (lo, hi) copies of each simulated kind.
+        self._bank = NHMSStepper(1 + 2 * len(_SIMULATED), dt)
+        self._threads = _Threads(num_threads)
+        self._theta = np.zeros((len(_SIMULATED), 2))
+        self._bank_faults: list[tuple[Fault, ...]] = [()]
+        for j, kind in enumerate(_SIMULATED):
+            lo, hi = mags[kind]
+            for c, m in enumerate((lo, hi)):
+                self._theta[j, c] = m - _NOMINAL.get(kind, 0.0)
+                self._bank_faults.append((make_fault(kind, m, 0.0),))
+        t1, t2 = self._theta[:, 0], self._theta[:, 1]
+        if np.any(t1 == t2) or np.any(t1 == 0) or np.any(t2 == 0):
+            raise ValueError("magnitude ranges of simulated kinds need low != high, both != nominal")
+        self._den = t1 * t2 * (t2 - t1)
+        self._grids = [_grid(k, *mags[k]) for k in FAULT_KINDS]
+        self._det = [CUSUM(k=cusum_k, h=cusum_h), CUSUM(k=cusum_k, h=cusum_h)]
+        self._u = np.zeros((2, self._bank.n))
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        """Restart the bank at the operating point's equilibria and forget all evidence."""
+        for i, fl in enumerate(self._bank_faults):
+            self._bank.configure(i, params=self.params, faults=fl, valve=self.valve, supply=self.supply)
+        self.sums = np.zeros((len(FAULT_KINDS), 5))  # b1, b2, a11, a12, a22
+        self.n_samples = 0
+        for d in self._det:
+            d.reset()
+        self.detected = False
+        self.detection_step: int | None = None
+        self.isolation_step: int | None = None
+        self.isolated: str | None = None
+        self._belief = np.exp(self._log_prior - self._log_prior.max())
+        self._belief /= self._belief.sum()
+
+    def step(self, valve: float, supply: float) -> None:
+        """Advance the bank by one sample under the applied commands (m, bar)."""
+        self._u[0] = valve
+        self._u[1] = supply
+        with self._threads:
+            self._bank.step(self._u[0], self._u[1])
+
+    def observe(self, y1: float, y2: float) -> np.ndarray:
+        """Score the measurements of the current sample; returns the belief (a fresh array)."""
+        x = self._bank.state
+        y0 = np.array([x[0, 0], x[0, 2]])
+        e = np.array([y1, y2]) - y0
+        w = self._w
+        # Predicted shifts of the simulated kinds at theta1, theta2 -> S1, S2 per kind.
+        d = x[1:, [0, 2]] - y0  # (2 * K, 2)
+        d1, d2 = d[0::2], d[1::2]
+        t1, t2 = self._theta[:, 0:1], self._theta[:, 1:2]
+        den = self._den[:, None]
+        s1 = (d1 * t2 * t2 - d2 * t1 * t1) / den
+        s2 = (d2 * t1 - d1 * t2) / den
+        S1 = np.zeros((len(FAULT_KINDS), 2))
+        S2 = np.zeros((len(FAULT_KINDS), 2))
+        S1[[0, 1, 4, 5]] = s1
+        S2[[0, 1, 4, 5]] = s2
+        S1[2, 0] = 1.0  # position sensor bias
+        S1[3, 1] = 1.0  # pressure sensor bias
+        sm = self.sums
+        sm[:, 0] += (S1 * w * e).sum(axis=1)
+        sm[:, 1] += (S2 * w * e).sum(axis=1)
+        sm[:, 2] += (S1 * w * S1).sum(axis=1)
+        sm[:, 3] += (S1 * w * S2).sum(axis=1)
+        sm[:, 4] += (S2 * w * S2).sum(axis=1)
+        k = self.n_samples
+        self.n_samples += 1
+        z1 = e[0] * math.sqrt(w[0])
+        z2 = e[1] * math.sqrt(w[1])
+        self._det[0].update(z1)
+        self._det[1].update(z2)
+        if not self.detected and (self._det[0].alarm or self._det[1].alarm):
+            self.detected = True
+            self.detection_step = k
+        self._belief = self._posterior()
+        if self.detected and self.isolation_step is None:
+            j = int(np.argmax(self._belief))
+            if j > 0 and self._belief[j] >= self.confidence:
+                self.isolation_step = k
+                self.isolated = HYPOTHESES[j]
+        return self._belief.copy()
+
+    def log_bayes_factors(self) -> np.ndarray:
+        """Log Bayes factor of each fault kind against no fault (FAULT_KINDS order)."""
+        out = np.empty(len(FAULT_KINDS))
+        for j, g in enumerate(self._grids):
+            b1, b2, a11, a12, a22 = self.sums[j]
+            g2 = g * g
+            ll = b1 * g + b2 * g2 - 0.5 * (a11 * g2 + 2.0 * a12 * g2 * g + a22 * g2 * g2)
+            m = ll.max()
+            out[j] = m + math.log(np.exp(ll - m).mean())
+        return out
+
+    def _posterior(self) -> np.ndarray:
+        lb = np.concatenate([[0.0], self.log_bayes_factors()]) / self.temperature
+        lp = self._log_prior + lb
+        lp -= lp.max()
+        p = np.exp(lp)
+        return np.asarray(p / p.sum())
+
+    @property
+    def belief(self) -> np.ndarray:
+        """Current belief over :data:`HYPOTHESES` (a copy)."""
+        return self._belief.copy()
+
+    @property
+    def decision(self) -> str:
+        """The most probable hypothesis."""
+        return HYPOTHESES[int(np.argmax(self._belief))]
+
+    def magnitude_estimates(self) -> dict[str, float]:
+        """Posterior-mean magnitude of each fault kind (units of :class:`FaultSampler`)."""
+        out = {}
+        for j, (kind, g) in enumerate(zip(FAULT_KINDS, self._grids, strict=True)):
+            b1, b2, a11, a12, a22 = self.sums[j]
+            g2 = g * g
+            ll = b1 * g + b2 * g2 - 0.5 * (a11 * g2 + 2.0 * a12 * g2 * g + a22 * g2 * g2)
+            p = np.exp(ll - ll.max())
+            out[kind] = float((p * g).sum() / p.sum()) + _NOMINAL.get(kind, 0.0)
+        return out
