@@ -4,6 +4,21 @@ Units are the paper's hydraulic units: positions m, velocities m/s, pressures ba
 opening m, leakage coefficient cm^3/s/bar, flows cm^3/s, forces N, time s.
 """
 
+from .envs import (
+    CEMResult,
+    FaultIsolator,
+    FaultSampler,
+    NHMSActiveDiagnosisEnv,
+    NHMSEnv,
+    NHMSVectorEnv,
+    PassivePolicy,
+    PIDConfig,
+    PRBSPolicy,
+    SinusoidPolicy,
+    optimise_cem,
+    register_envs,
+    run_episode,
+)
 from .faults import ActuatorFault, Fault, FrictionFault, LeakageFault, SensorFault
 from .model import friction_steady, rhs, steady_state, valve_flow
 from .params import EXPERIMENT_BASE_LEAKAGE, PARAMETER_NAMES, NHMSParameters
@@ -37,22 +52,35 @@ __all__ = [
     "PARAMETER_NAMES",
     "ActuatorFault",
     "BatchTrajectory",
+    "CEMResult",
     "Fault",
+    "FaultIsolator",
+    "FaultSampler",
     "FrictionFault",
     "LeakageFault",
+    "NHMSActiveDiagnosisEnv",
+    "NHMSEnv",
     "NHMSParameters",
     "NHMSStepper",
+    "NHMSVectorEnv",
+    "PIDConfig",
+    "PRBSPolicy",
+    "PassivePolicy",
     "Residual",
     "SensorFault",
     "SensorNoise",
     "SimulationError",
+    "SinusoidPolicy",
     "StructuralReport",
     "Trajectory",
     "estimate_velocity",
     "friction_residual",
     "friction_steady",
     "leakage_residual",
+    "optimise_cem",
+    "register_envs",
     "rhs",
+    "run_episode",
     "simulate",
     "simulate_batch",
     "simulate_reference",
@@ -61,3 +89,5 @@ __all__ = [
     "structural_model",
     "valve_flow",
 ]
+
+register_envs()

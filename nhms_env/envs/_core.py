@@ -41,6 +41,7 @@ __all__ = ["EnvConfig", "PlantBatch"]
 
 #: Noise samples drawn per Generator call (per plant); amortises the Python call.
 NOISE_BLOCK = 1024
+_MAX_THREADS: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
 _KIND_INDEX = {k: i for i, k in enumerate(FAULT_KINDS)}
 
 
@@ -141,11 +142,10 @@ class EnvConfig:
         if num_threads is not None and (
             isinstance(num_threads, bool)
             or not isinstance(num_threads, int)
-            or not 1 <= num_threads <= numba.config.NUMBA_NUM_THREADS
+            or not 1 <= num_threads <= _MAX_THREADS
         ):
             raise ValueError(
-                f"num_threads must be None or an int in [1, {numba.config.NUMBA_NUM_THREADS}], "
-                f"got {num_threads!r}"
+                f"num_threads must be None or an int in [1, {_MAX_THREADS}], got {num_threads!r}"
             )
         pL0 = steady_pressure(x0, p0, prm.cL, prm.flow_gain)
         y_rest = prm.A * pL0 / (10.0 * prm.k)

@@ -87,7 +87,7 @@ class _BatchPID:
         self.prev = np.full(n, setpoint)
         self.out = np.zeros(n)
 
-    def reset(self, i: np.ndarray | slice, y1: np.ndarray) -> None:
+    def reset(self, i: int | np.ndarray | slice, y1: np.ndarray | float) -> None:
         self.integ[i] = 0.0
         self.deriv[i] = 0.0
         self.prev[i] = y1

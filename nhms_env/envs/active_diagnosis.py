@@ -55,8 +55,11 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
     | 1 | y2, measured load pressure | bar | as NHMS-v0 | as NHMS-v0 |
     | 2 | u1, valve command | m | valve - valve_range | valve + valve_range |
     | 3 | u2, supply command | bar | supply - supply_range | supply + supply_range |
-    | 4-10 | belief over `HYPOTHESES` (no_fault, leakage, friction, position_sensor, pressure_sensor, valve_actuator, supply_actuator) | - | 0 | 1 |
+    | 4-10 | belief over `HYPOTHESES` (order below) | - | 0 | 1 |
     | 11 | elapsed fraction of the episode k / horizon | - | 0 | 1 |
+
+    `HYPOTHESES` = (no_fault, leakage, friction, position_sensor, pressure_sensor,
+    valve_actuator, supply_actuator).
 
     ## Rewards
 
@@ -91,7 +94,7 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
     * v0: Initial version.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 25}  # noqa: RUF012
 
     def __init__(
         self,
@@ -135,7 +138,12 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
         if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
             raise ValueError(f"horizon must be a positive integer number of steps, got {horizon!r}")
         for name, v in (("info_weight", info_weight), ("correct_reward", correct_reward)):
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not math.isfinite(v)
+                or v < 0
+            ):
                 raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
         self.horizon = int(horizon)
         self.info_weight = float(info_weight)
@@ -226,11 +234,14 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
             self._hist.push(self._k * self.dt, o)
         return self._observation(b), r, terminated, False, self._info(b)
 
-    def render(self) -> np.ndarray | None:  # type: ignore[override]
+    def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None
         assert self._hist is not None
         return render_frame(
-            self._hist, self.config.params, "NHMSActiveDiagnosis-v0", (HYPOTHESES, self.isolator.belief)
+            self._hist,
+            self.config.params,
+            "NHMSActiveDiagnosis-v0",
+            (HYPOTHESES, self.isolator.belief),
         )

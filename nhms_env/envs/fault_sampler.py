@@ -138,7 +138,9 @@ class FaultSampler:
         object.__setattr__(self, "magnitudes", mags)
         a, b = (float(v) for v in self.onset)
         if not (math.isfinite(a) and math.isfinite(b) and 0.0 <= a <= b):
-            raise ValueError(f"onset must be a range (low, high) with 0 <= low <= high s, got {self.onset!r}")
+            raise ValueError(
+                f"onset must be a range (low, high) with 0 <= low <= high s, got {self.onset!r}"
+            )
         object.__setattr__(self, "onset", (a, b))
 
     def typical(self, kind: str) -> float:

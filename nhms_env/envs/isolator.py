@@ -32,6 +32,7 @@ from collections.abc import Mapping
 import numpy as np
 
 from detectors import CUSUM
+
 from ..faults import Fault
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
@@ -111,12 +112,16 @@ class FaultIsolator:
         confidence: float = 0.95,
         num_threads: int | None = 1,
     ) -> None:
-        if not (isinstance(temperature, int | float) and math.isfinite(temperature) and temperature > 0):
+        if not (
+            isinstance(temperature, int | float) and math.isfinite(temperature) and temperature > 0
+        ):
             raise ValueError(f"temperature must be a positive finite number, got {temperature!r}")
         if not (isinstance(confidence, int | float) and 0.5 < confidence < 1.0):
             raise ValueError(f"confidence must be a probability in (0.5, 1), got {confidence!r}")
         if noise.position_std <= 0 or noise.pressure_std <= 0:
-            raise ValueError("noise standard deviations must be > 0 for a likelihood-based isolator")
+            raise ValueError(
+                "noise standard deviations must be > 0 for a likelihood-based isolator"
+            )
         mags = dict(DEFAULT_MAGNITUDES)
         mags.update(dict(magnitudes or {}))
         pr = np.full(len(HYPOTHESES), 1.0 / len(HYPOTHESES))
@@ -151,7 +156,9 @@ class FaultIsolator:
                 self._bank_faults.append((make_fault(kind, m, 0.0),))
         t1, t2 = self._theta[:, 0], self._theta[:, 1]
         if np.any(t1 == t2) or np.any(t1 == 0) or np.any(t2 == 0):
-            raise ValueError("magnitude ranges of simulated kinds need low != high, both != nominal")
+            raise ValueError(
+                "magnitude ranges of simulated kinds need low != high, both != nominal"
+            )
         self._den = t1 * t2 * (t2 - t1)
         self._grids = [_grid(k, *mags[k]) for k in FAULT_KINDS]
         self._det = [CUSUM(k=cusum_k, h=cusum_h), CUSUM(k=cusum_k, h=cusum_h)]
@@ -162,7 +169,9 @@ class FaultIsolator:
     def reset(self) -> None:
         """Restart the bank at the operating point's equilibria and forget all evidence."""
         for i, fl in enumerate(self._bank_faults):
-            self._bank.configure(i, params=self.params, faults=fl, valve=self.valve, supply=self.supply)
+            self._bank.configure(
+                i, params=self.params, faults=fl, valve=self.valve, supply=self.supply
+            )
         self.sums = np.zeros((len(FAULT_KINDS), 5))  # b1, b2, a11, a12, a22
         self.n_samples = 0
         for d in self._det:

@@ -66,11 +66,12 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
     |-----|-------------|------|-----|-----|
     | 0 | y1, measured position | m | -(2 A p_max / (10 k) + 1) | +(2 A p_max / (10 k) + 1) |
     | 1 | y2, measured load pressure | bar | -(2 p_max + 10) | 2 p_max + 10 |
-    | 2 | u1, valve command | m | valve - valve_range - PID limit | valve + valve_range + PID limit |
+    | 2 | u1, valve command | m | valve - valve_range - lim | valve + valve_range + lim |
     | 3 | u2, supply command | bar | supply - supply_range | supply + supply_range |
 
-    with `p_max = supply + supply_range`. Noise: white Gaussian, `noise.position_std` (1e-5 m)
-    and `noise.pressure_std` (0.0963 bar), drawn from `self.np_random`.
+    with `p_max = supply + supply_range` and `lim` the PID limit (0 without PID). Noise: white
+    Gaussian, `noise.position_std` (1e-5 m) and `noise.pressure_std` (0.0963 bar), drawn from
+    `self.np_random`.
 
     ## Rewards
 
@@ -125,7 +126,7 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
     * v0: Initial version.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 25}  # noqa: RUF012
 
     def __init__(
         self,
@@ -193,7 +194,7 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
             self._hist.push(float(pl.stepper.k[0] * self.dt), obs)
         return obs, r, False, False, pl.info_one(0)
 
-    def render(self) -> np.ndarray | None:  # type: ignore[override]
+    def render(self) -> np.ndarray | None:
         if self.render_mode is None:
             gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array'")
             return None

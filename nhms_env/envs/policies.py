@@ -10,9 +10,9 @@ import numpy as np
 
 __all__ = [
     "CEMResult",
+    "PRBSPolicy",
     "PassivePolicy",
     "Policy",
-    "PRBSPolicy",
     "SinusoidPolicy",
     "optimise_cem",
     "run_episode",
@@ -94,7 +94,9 @@ class PRBSPolicy(Policy):
     def __post_init__(self) -> None:
         self._a = _pair("amplitude", self.amplitude, 0.0, 1.0)
         if isinstance(self.period, bool) or not isinstance(self.period, int) or self.period < 1:
-            raise ValueError(f"period must be a positive integer number of steps, got {self.period!r}")
+            raise ValueError(
+                f"period must be a positive integer number of steps, got {self.period!r}"
+            )
         self.reset(self.seed)
 
     def reset(self, seed: int | None = None) -> None:

@@ -1,4 +1,7 @@
-"""Native batched vector env of ``nhms_env/NHMS-v0`` (``vectorization_mode="vector_entry_point"``)."""
+"""Native batched vector env of ``nhms_env/NHMS-v0``.
+
+Made by ``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``.
+"""
 
 from __future__ import annotations
 
@@ -49,7 +52,10 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         As :class:`nhms_env.envs.NHMSEnv` (no rendering).
     """
 
-    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    metadata: dict[str, Any] = {  # noqa: RUF012
+        "autoreset_mode": AutoresetMode.NEXT_STEP,
+        "render_modes": [],
+    }
 
     def __init__(
         self,
@@ -81,7 +87,9 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
                 f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}"
             )
         if render_mode is not None:
-            raise ValueError(f"the vector env does not render; render_mode must be None, got {render_mode!r}")
+            raise ValueError(
+                f"the vector env does not render; render_mode must be None, got {render_mode!r}"
+            )
         self.config = EnvConfig.build(
             params=params,
             dt=dt,
@@ -139,7 +147,7 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
             seeds = [int(seed) + i for i in range(n)]
         else:
-            seeds = list(seed)
+            seeds = list(seed)  # type: ignore[arg-type]
             if len(seeds) != n:
                 raise ValueError(f"seed must be None, an int or {n} seeds, got {len(seeds)} seeds")
         if seed is not None:
