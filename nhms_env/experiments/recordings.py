@@ -188,15 +188,17 @@ def read_recording(
             r = int(np.flatnonzero(bad)[0]) + 1
             raise ValueError(
                 f"column 'time' must be strictly increasing, but {_where(kind, r)} has "
-                f"t = {t[r]!r} s after t = {t[r - 1]!r} s"
+                f"t = {float(t[r])!r} s after t = {float(t[r - 1])!r} s"
             )
-        dt = float((t[-1] - t[0]) / (t.size - 1))
+        # The median step is the reference: one gap then shows up at its own row.
+        dt = float(np.median(steps))
         off = np.abs(steps - dt) > time_rtol * dt
         if off.any():
             r = int(np.flatnonzero(off)[0]) + 1
             raise ValueError(
                 f"column 'time' must be uniformly sampled, but the step to {_where(kind, r)} is "
-                f"{steps[r - 1]!r} s against a mean step of {dt!r} s; resample or pass --fs"
+                f"{float(steps[r - 1])!r} s against a median step of {dt!r} s; resample or "
+                "pass --fs"
             )
     else:
         dt = 1.0 / float(fs)  # type: ignore[arg-type]

@@ -1,0 +1,146 @@
+"""End-to-end tests of the ``nhms`` command line on small configurations."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from nhms_env.cli import main
+
+SUBCOMMANDS = ("reproduce", "simulate", "validate", "detect", "benchmark")
+
+
+def test_console_script_help() -> None:
+    exe = Path(sys.executable).with_name("nhms")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "nhms_env.cli"]
+    out = subprocess.run([*cmd, "--help"], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0
+    for name in SUBCOMMANDS:
+        assert name in out.stdout
+
+
+@pytest.mark.parametrize("name", SUBCOMMANDS)
+def test_subcommand_help(name: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([name, "--help"]) == 0
+    assert "--out" in capsys.readouterr().out
+
+
+def test_usage_error_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["simulate", "--duration", "-1", "--out", "x"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "duration" in err
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("sim") / "sim"
+    rc = main(["simulate", "--out", str(d), "--duration", "5", "--leak", "3.5,0.1,4.5", "--quiet"])
+    assert rc == 0
+    return d / "recording.csv"
+
+
+def test_simulate_refuses_to_overwrite(recording: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+    before = recording.read_bytes()
+    rc = main(["simulate", "--out", str(recording.parent), "--duration", "2", "--seed", "9"])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and "--force" in err and "\n" not in err
+    assert recording.read_bytes() == before
+
+
+def test_simulate_force_replaces(tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    assert main(["simulate", "--out", str(out), "--duration", "1", "--format", "parquet"]) == 0
+    (out / "stale.txt").write_text("stale")
+    assert main(["simulate", "--out", str(out), "--duration", "1", "--force"]) == 0
+    assert sorted(p.name for p in out.iterdir()) == ["recording.csv", "trajectory.png"]
+
+
+def test_validate_recording(recording: Path, tmp_path: Path) -> None:
+    out = tmp_path / "v"
+    assert main(["validate", str(recording), "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["n"] == 5000 and s["fs"] == pytest.approx(1000.0)
+    assert (out / "validation.png").stat().st_size > 0
+    assert len(pd.read_parquet(out / "validation.parquet")) > 0
+
+
+def test_validate_named_column(recording: Path, tmp_path: Path) -> None:
+    out = tmp_path / "v2"
+    assert (
+        main(
+            ["validate", str(recording), "--column", "pressure", "--fs", "1000", "--out", str(out)]
+        )
+        == 0
+    )
+    assert json.loads((out / "summary.json").read_text())["column"] == "pressure"
+
+
+def test_detect_recording(recording: Path, tmp_path: Path) -> None:
+    out = tmp_path / "d"
+    assert main(["detect", str(recording), "--out", str(out)]) == 0
+    table = pd.read_parquet(out / "detection.parquet")
+    assert len(table) == 5000
+    m = pd.read_csv(out / "metrics.csv")
+    assert set(m["detector"]) == {"fixed_alarm", "adaptive_alarm"}
+    # At the default operating point the 0.1 leak is detected by the adaptive GLRT.
+    assert bool(m.loc[m["detector"] == "adaptive_alarm", "detected"].iloc[0])
+
+
+@pytest.mark.parametrize(
+    ("edit", "needle"),
+    [
+        (lambda f: f.drop(columns="pressure"), "'pressure'"),
+        (lambda f: f.assign(valve=f["valve"].astype(object).where(f.index != 40, "x")), "row 40"),
+        (lambda f: f.assign(supply=f["supply"].where(f.index != 12)), "row 12"),
+        (lambda f: f.assign(time=f["time"].where(f.index != 30, 0.0)), "row 30"),
+    ],
+)
+def test_malformed_files_fail_cleanly(
+    recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], edit, needle: str
+) -> None:
+    f = edit(pd.read_csv(recording).head(200))
+    bad = tmp_path / "bad.csv"
+    f.to_csv(bad, index=False)
+    for cmd in ("validate", "detect"):
+        out = tmp_path / f"o_{cmd}"
+        assert main([cmd, str(bad), "--out", str(out)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert needle in err and "\n" not in err and "Traceback" not in err
+        assert not out.exists()
+
+
+def test_benchmark_small(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "b"
+    rc = main(
+        [
+            "benchmark",
+            "--out",
+            str(out),
+            "--runs",
+            "2",
+            "--workers",
+            "1",
+            "--quiet",
+            "--scenarios",
+            "leak_step_0.2",
+            "--detectors",
+            "cusum,ewma",
+        ]
+    )
+    assert rc == 0
+    text = capsys.readouterr().out
+    assert "leak_step_0.2" in text and "fault_free" in text
+    for name in ("runs", "roc", "summary", "arl"):
+        assert (out / f"{name}.csv").exists() and (out / f"{name}.parquet").exists()
+    assert (out / "roc.png").exists()
+    assert main(["benchmark", "--out", str(out), "--runs", "2"]) == 2
+
+
+def test_benchmark_unknown_names(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["benchmark", "--out", str(tmp_path / "b"), "--detectors", "magic"]) == 2
+    assert "magic" in capsys.readouterr().err
