@@ -15,11 +15,24 @@ from ..simulator import SensorNoise
 from ._core import EnvConfig, PlantBatch
 from ._pid import PIDConfig
 from ._render import History, render_frame
-from .fault_sampler import HYPOTHESES, FaultSampler
+from .fault_sampler import DEFAULT_MAGNITUDES, HYPOTHESES, FaultSampler
 from .isolator import FaultIsolator
 from .nhms import check_action
 
 __all__ = ["NHMSActiveDiagnosisEnv"]
+
+
+def _isolator_ranges(
+    sampler: FaultSampler, given: Mapping[str, tuple[float, float]] | None
+) -> dict[str, tuple[float, float]]:
+    """The isolator's magnitude prior: ``given``, else the sampler's ranges (a degenerate
+    range, e.g. a fixed test magnitude, falls back to the default range of its kind)."""
+    if given is not None:
+        return dict(given)
+    out = {}
+    for k, (lo, hi) in sampler.magnitudes.items():
+        out[k] = (lo, hi) if hi > lo else DEFAULT_MAGNITUDES[k]
+    return out
 
 
 def _entropy(p: np.ndarray) -> float:
@@ -86,7 +99,9 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
     `params`, `dt`, `valve`, `supply`, `valve_range`, `supply_range`, `noise`, `pid`,
     `num_threads`, `render_mode` as NHMS-v0; `fault_sampler` (default `FaultSampler()`, uniform
     over the 7 hypotheses), `horizon` (steps), `info_weight` (1), `energy_weight` (0.05 per
-    step), `correct_reward` (10), `temperature` (isolator tempering, 20), `confidence` (0.95).
+    step), `correct_reward` (10), `temperature` (isolator tempering, 20), `confidence` (0.95),
+    `prior` (isolator prior over `HYPOTHESES`, default uniform), `isolator_magnitudes` (the
+    isolator's magnitude ranges, default the sampler's).
     Invalid arguments raise `ValueError` at construction.
 
     ## Version History
@@ -115,6 +130,7 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
         temperature: float = 20.0,
         confidence: float = 0.95,
         prior: Mapping[str, float] | None = None,
+        isolator_magnitudes: Mapping[str, tuple[float, float]] | None = None,
         num_threads: int | None = 1,
         render_mode: str | None = None,
     ) -> None:
@@ -156,7 +172,7 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
             self.config.valve,
             self.config.supply,
             self.config.noise,
-            magnitudes=sampler.magnitudes,
+            magnitudes=_isolator_ranges(sampler, isolator_magnitudes),
             prior=prior,
             temperature=temperature,
             confidence=confidence,
