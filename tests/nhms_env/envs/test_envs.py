@@ -41,15 +41,15 @@ def test_registration_idempotent() -> None:
 
 def _rollout(env: gym.Env, seed: int, actions: np.ndarray) -> tuple[list, list, list]:
     obs, info = env.reset(seed=seed)
-    O, R, INF = [obs], [], [info]
+    obs_l, rew_l, inf_l = [obs], [], [info]
     for a in actions:
         obs, r, term, trunc, info = env.step(a)
-        O.append(obs)
-        R.append(r)
-        INF.append(info)
+        obs_l.append(obs)
+        rew_l.append(r)
+        inf_l.append(info)
         if term or trunc:
             break
-    return O, R, INF
+    return obs_l, rew_l, inf_l
 
 
 def _same_info(a: dict, b: dict) -> bool:
@@ -156,7 +156,7 @@ def test_pid_holds_position() -> None:
     """Paper Fig. 10: with the PID on, a small leakage is compensated by the valve."""
     fault = [LeakageFault(0.2, 0.03)]
     env = NHMSEnv(pid=PIDConfig(), faults=fault)
-    _, info0 = env.reset(seed=0)
+    env.reset(seed=0)
     y_ref = env.config.setpoint
     for _ in range(3000):
         obs, _, _, _, info = env.step(np.zeros(2))
