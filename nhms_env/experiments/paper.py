@@ -252,7 +252,7 @@ class PIDHold:
         u_ff = params.cL * self.load_pressure / (kq * root)
         # Compliance seen by the oil: mechanical (spring + bristles) plus the oil's own.
         stiff = params.k + params.sigma0
-        comp = params.A**2 / (10.0 * 100.0 * stiff) + params.Vt / (4.0 * params.beta)
+        comp = params.A**2 / (10.0 * stiff) + params.Vt / (4.0 * params.beta)
         dy_dpl = params.A / (10.0 * stiff)
         plant = dy_dpl * kq * root / comp
         kp = self.bandwidth / plant

@@ -1,0 +1,110 @@
+"""The reproduction: consistency of Figs. 7-9, determinism, outputs, and the paper's numbers
+checked against tolerances from our own seed-to-seed spread (docs/reproduction.md)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from nhms_env.experiments import PAPER, PAPER_VALUES, analyse_residual, reproduce, simulated_case
+from nhms_env.experiments.paper import experiment_case, validity_ratio
+from nhms_env.experiments.reproduce import RESULT_KEYS
+
+#: The operating point `nhms reproduce` selects with its default grid (docs/reproduction.md).
+CHOSEN_VALVE = 1.6e-3
+
+
+@pytest.mark.parametrize("mode", ["sliding", "growing"])
+def test_fig7_maximum_is_fig8_at_14_3_s(mode: str) -> None:
+    rng = np.random.default_rng(3)
+    x = rng.standard_normal(16000)
+    x[14000:] += 0.5
+    fa = np.zeros(x.size, bool)
+    fa[14000:15000] = True
+    r = analyse_residual(x, fa, mode=mode)
+    k = round(PAPER.fig7_end / PAPER.dt)
+    assert r.numbers["glrt_max"] == pytest.approx(r.glrt[k], rel=1e-9)
+    assert r.fig7_times[0] == pytest.approx(13.1 + (0.002 if mode == "sliding" else 0.002))
+    assert 13.95 < r.numbers["glrt_argmax_time"] < 14.05
+
+
+def test_same_seed_same_numbers() -> None:
+    a = simulated_case(1.2e-3, [5], ["sliding"])[("sliding", 5)].numbers
+    b = simulated_case(1.2e-3, [5], ["sliding"])[("sliding", 5)].numbers
+    assert a == b
+
+
+def test_validity_ratio_grows_with_opening() -> None:
+    r = [validity_ratio(v) for v in (2e-4, 1e-3, 1.6e-3)]
+    assert r[0] < 0.05 < r[1] < r[2]
+
+
+@pytest.mark.slow
+def test_paper_numbers_within_seed_spread() -> None:
+    """The paper's single run lies inside our 3-sd prediction band at the chosen point.
+
+    The band is mean +/- 3 sd over 12 seeds (a ~99.7 % normal prediction interval for one run,
+    widened by the sd's own sampling error, a factor of about 1.3 at 12 seeds).
+    """
+    seeds = list(range(100, 112))
+    res = simulated_case(CHOSEN_VALVE, seeds, ["growing"])
+    for key in (
+        "glrt_max",
+        "fixed_threshold_delay",
+        "adaptive_detection_delay",
+        "adaptive_reversion_time",
+    ):
+        v = np.array([res[("growing", s)].numbers[key] for s in seeds])
+        assert np.isfinite(v).all(), key
+        m, sd = v.mean(), v.std(ddof=1)
+        assert abs(PAPER_VALUES[key] - m) <= 3 * 1.3 * sd, (key, m, sd)
+    fa = [res[("growing", s)].numbers["adaptive_false_alarms"] for s in seeds]
+    assert np.mean(fa) < 1.0
+
+
+@pytest.mark.slow
+def test_experiment_like_case_detects_and_reverts() -> None:
+    (e,) = experiment_case([60.0], seed=4, duration=28.0)
+    n = e["analysis"].numbers
+    # Our PI-held plant gives a large residual step: detection within 50 ms, as documented.
+    assert 0.0 <= n["adaptive_detection_delay"] < 0.05
+    assert np.isfinite(n["adaptive_reversion_time"])
+    # The PI loop holds the position: the set point drifts by less than 0.1 mm.
+    y = e["y1"]
+    assert abs(y[27000:].mean() - y[1000:20000].mean()) < 1e-4
+
+
+@pytest.mark.slow
+def test_reproduce_writes_everything(tmp_path) -> None:
+    out = tmp_path / "res"
+    rep = reproduce(
+        out,
+        search_seeds=2,
+        valves=(1.5e-3, 1.6e-3),
+        set_points=(60.0,),
+        validation_duration=10.0,
+        progress=False,
+    )
+    data = json.loads((out / "results.json").read_text())
+    for k in RESULT_KEYS:
+        assert k in data
+    assert data["glrt_max"] == pytest.approx(rep.results["glrt_max"])
+    assert data["operating_point"]["valve_opening_m"] in (1.5e-3, 1.6e-3)
+    for name in (
+        "REPORT.md",
+        "fig06_residual.png",
+        "fig07_glrt_vs_jump_time.png",
+        "fig08_glrt_vs_end_time.png",
+        "fig09_adaptive.png",
+        "fig10_experiment_residual.png",
+        "fig11_experiment_detector.png",
+        "fig03_05_validation_chosen.png",
+        "search.csv",
+    ):
+        assert (out / name).stat().st_size > 0, name
+    text = (out / "REPORT.md").read_text()
+    assert "71.53" in text and "Validity ratio" in text
+    with pytest.raises(ValueError, match="--force"):
+        reproduce(out, progress=False)
