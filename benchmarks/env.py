@@ -1,0 +1,122 @@
+"""Throughput of NHMS-v0 (issue 5, section 5): ours vs gymnasium.vector.SyncVectorEnv.
+
+Run:  python benchmarks/env.py [--steps 20000] [--vec-steps 400] [--num-envs 256]
+
+Measures env.step through gymnasium.make (TimeLimit, OrderEnforcing, PassiveEnvChecker
+included) and the native vector env (vectorization_mode="vector_entry_point") beside
+SyncVectorEnv over the same env. Times are best-of-3 wall clock (time.perf_counter); the
+machine is shared, so `uptime` is printed before and after. Actions are a smooth two-tone
+perturbation (a realistic diagnosis input) and, for the single env, also zero (plant at rest).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(__file__)]
+import gymnasium as gym  # noqa: E402
+
+import nhms_env  # noqa: E402, F401  (registers the envs)
+
+TARGET_SINGLE = 2e4
+TARGET_VECTOR = 2e6
+
+
+def uptime() -> str:
+    return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+
+
+def actions(steps: int, n: int | None) -> np.ndarray:
+    k = np.arange(steps)[:, None] * 1e-3
+    a = np.concatenate([np.sin(2 * np.pi * 3 * k), np.sin(2 * np.pi * 2 * k + 1.0)], axis=1)
+    return a if n is None else np.repeat(a[:, None, :], n, axis=1)
+
+
+def best_of(fn, repeats: int = 3) -> float:
+    out = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - t0)
+    return min(out)
+
+
+def single(steps: int, zero: bool) -> float:
+    env = gym.make("nhms_env/NHMS-v0", max_episode_steps=None)
+    acts = np.zeros((steps, 2)) if zero else actions(steps, None)
+    env.reset(seed=0)
+    for a in acts[:200]:
+        env.step(a)
+
+    def run() -> None:
+        env.reset(seed=0)
+        for a in acts:
+            env.step(a)
+
+    return steps / best_of(run)
+
+
+def vector(mode: str, n: int, steps: int, num_threads: int | None = 1) -> float:
+    kw = {"num_threads": num_threads} if mode == "vector_entry_point" else {}
+    venv = gym.make_vec(
+        "nhms_env/NHMS-v0", num_envs=n, vectorization_mode=mode, max_episode_steps=10**9, **kw
+    )
+    acts = actions(steps, n)
+    venv.reset(seed=0)
+    for a in acts[:20]:
+        venv.step(a)
+
+    def run() -> None:
+        venv.reset(seed=0)
+        for a in acts:
+            venv.step(a)
+
+    rate = n * steps / best_of(run)
+    venv.close()
+    return rate
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=20000, help="single-env steps per repeat")
+    ap.add_argument("--vec-steps", type=int, default=400, help="vector steps per repeat")
+    ap.add_argument("--sync-steps", type=int, default=40, help="SyncVectorEnv steps per repeat")
+    ap.add_argument("--num-envs", type=int, default=256)
+    args = ap.parse_args()
+    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, "
+          f"python {platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}")
+    print(f"date: {time.strftime('%Y-%m-%d %H:%M:%S')}")
+    print(f"uptime before: {uptime()}")
+    n = args.num_envs
+    s_zero = single(args.steps, True)
+    s_pert = single(args.steps, False)
+    sync_rate = vector("sync", n, args.sync_steps)
+    vec1 = vector("vector_entry_point", n, args.vec_steps, 1)
+    vecn = vector("vector_entry_point", n, args.vec_steps, None)
+    print(f"uptime after:  {uptime()}")
+    rows = [
+        ("gym.make NHMS-v0, plant at rest (zero action)", s_zero, TARGET_SINGLE, None),
+        ("gym.make NHMS-v0, two-tone perturbation", s_pert, TARGET_SINGLE, None),
+        (f"SyncVectorEnv x{n} (same env)", sync_rate, None, None),
+        (f"native vector x{n}, 1 numba thread", vec1, TARGET_VECTOR, vec1 / sync_rate),
+        (f"native vector x{n}, all numba threads", vecn, TARGET_VECTOR, vecn / sync_rate),
+    ]
+    print()
+    print("| what | env-steps/s | target | meets | vs SyncVectorEnv |")
+    print("|---|---:|---:|---|---:|")
+    for name, rate, target, ratio in rows:
+        t = "" if target is None else f"{target:.0e}"
+        ok = "" if target is None else ("yes" if rate >= target else "no")
+        r = "" if ratio is None else f"{ratio:.1f}x"
+        print(f"| {name} | {rate:,.0f} | {t} | {ok} | {r} |")
+
+
+if __name__ == "__main__":
+    main()
