@@ -602,7 +602,12 @@ def simulate_batch(
         return vals
 
     def single_input(v: Any) -> bool:
-        if callable(v) or np.ndim(v) == 0:
+        if callable(v):
+            return True
+        # A list mixing constants, arrays and callables is per-run (np.ndim cannot take it).
+        if isinstance(v, list | tuple) and any(callable(e) or np.ndim(e) > 0 for e in v):
+            return False
+        if np.ndim(v) == 0:
             return True
         arr = np.asarray(v, dtype=object)
         return arr.ndim == 1 and arr.size == n and not any(callable(e) or np.ndim(e) for e in arr)
