@@ -45,7 +45,7 @@ __all__ = ["FaultIsolator"]
 _SIMULATED = ("leakage", "friction", "valve_actuator", "supply_actuator")
 # Nominal value of each kind's magnitude (theta = magnitude - nominal is the fault parameter).
 _NOMINAL = {"friction": 1.0, "valve_actuator": 1.0}
-_GRID = 41
+_GRID = 201
 
 
 def _grid(kind: str, lo: float, hi: float) -> np.ndarray:
@@ -161,6 +161,7 @@ class FaultIsolator:
             )
         self._den = t1 * t2 * (t2 - t1)
         self._grids = [_grid(k, *mags[k]) for k in FAULT_KINDS]
+        self._spacing = [float(abs(g[-1] - g[-2])) for g in self._grids]
         self._det = [CUSUM(k=cusum_k, h=cusum_h), CUSUM(k=cusum_k, h=cusum_h)]
         self._u = np.zeros((2, self._bank.n))
         self.reset()
@@ -233,14 +234,27 @@ class FaultIsolator:
         return self._belief.copy()
 
     def log_bayes_factors(self) -> np.ndarray:
-        """Log Bayes factor of each fault kind against no fault (FAULT_KINDS order)."""
+        """Log Bayes factor of each fault kind against no fault (FAULT_KINDS order).
+
+        The magnitude is integrated over its uniform prior: on the grid while the likelihood
+        is wider than the grid spacing, by Laplace's method at the grid maximum once it is
+        narrower (otherwise the nearest grid node's distance to the true magnitude, not the
+        data, would decide between hypotheses).
+        """
         out = np.empty(len(FAULT_KINDS))
         for j, g in enumerate(self._grids):
             b1, b2, a11, a12, a22 = self.sums[j]
             g2 = g * g
             ll = b1 * g + b2 * g2 - 0.5 * (a11 * g2 + 2.0 * a12 * g2 * g + a22 * g2 * g2)
-            m = ll.max()
-            out[j] = m + math.log(np.exp(ll - m).mean())
+            i = int(np.argmax(ll))
+            m = float(ll[i])
+            th = float(g[i])
+            curv = a11 + 6.0 * a12 * th + 6.0 * a22 * th * th - 2.0 * b2
+            h = self._spacing[j]
+            if curv > 0.0 and 1.0 / math.sqrt(curv) < 2.0 * h:
+                out[j] = m + 0.5 * math.log(2.0 * math.pi / curv) - math.log(h * g.size)
+            else:
+                out[j] = m + math.log(np.exp(ll - m).mean())
         return out
 
     def _posterior(self) -> np.ndarray:
