@@ -297,9 +297,9 @@ def whiteness(
     ``N // 5`` bound for short records): 7 lags at N = 1000, 14 at N = 1e6. The chi-square
     approximation of the Ljung-Box statistic is oversized when h is large for N (measured:
     h = 20 rejects 6.7 % of white noise at N = 100-200 for a nominal 5 %), and power against
-    correlation at the first lags is diluted as h grows; ln N keeps the size within a few
-    tenths of a percent of alpha from N = 20 on (docs/validation.md). Larger lags can be
-    requested; they cost nothing extra since the ACF is computed by FFT.
+    correlation at the first lags is diluted as h grows; with ln N the measured size stays
+    within about one percentage point of alpha from N = 20 on (docs/validation.md). Larger
+    lags can be requested; they cost little since the ACF is computed by FFT.
 
     Verdict: Simes' combination of two complementary tests -- Ljung-Box at the largest lag
     (correlation at short lags) and the cumulative periodogram (any departure from a flat
