@@ -11,6 +11,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 __all__ = ["build_parser", "main"]
 
@@ -21,8 +22,8 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def _positive(kind: type = float):  # type: ignore[no-untyped-def]
-    def conv(s: str):  # type: ignore[no-untyped-def]
+def _positive(kind: type = float) -> Any:
+    def conv(s: str) -> Any:
         try:
             v = kind(s)
         except ValueError:
@@ -199,7 +200,9 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
         "experiment_reversion_time",
         "false_alarms",
     ):
-        print(f"  {k:28s} {res[k]!s:>10.10}   (paper {res['paper'][k]})")
+        v = res[k]
+        shown = f"{v:.4g}" if isinstance(v, float) else str(v)
+        print(f"  {k:28s} {shown:>10}   (paper {res['paper'][k]})")
     print(f"wrote {Path(a.out)}/REPORT.md in {r.elapsed:.1f} s")
     return 0
 
@@ -222,9 +225,9 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
             ) from None
         if not 2 <= len(parts) <= 4:
             raise ValueError(f"--leak expects START,SIZE[,END[,RAMP]], got {spec!r}")
-        faults.append(
-            LeakageFault(parts[0], parts[1], *(parts[2:3] or [None]), *(parts[3:4] or [0.0]))
-        )
+        end = parts[2] if len(parts) > 2 else None
+        ramp = parts[3] if len(parts) > 3 else 0.0
+        faults.append(LeakageFault(parts[0], parts[1], end, ramp))
     tr = simulate(
         a.duration,
         dt=a.dt,

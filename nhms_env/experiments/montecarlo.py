@@ -357,7 +357,8 @@ def _execute(
                 bar.update(r["hi"] - r["lo"])
         else:
             import multiprocessing as mp
-            from concurrent.futures import ProcessPoolExecutor, as_completed as done
+            from concurrent.futures import ProcessPoolExecutor
+            from concurrent.futures import as_completed as done
 
             # spawn: numba's thread pool is not fork-safe once the parent has used it.
             with ProcessPoolExecutor(workers, mp_context=mp.get_context("spawn")) as ex:

@@ -160,9 +160,10 @@ def reproduce(
     search = pd.DataFrame(rows)
     search["validity_ratio"] = search["x_v"].map(lambda v: validity_ratio(v))
     agg = search.groupby(["x_v", "mode"])["score"].mean()
-    best_xv, best_mode = agg.idxmin()
+    best_key: Any = agg.idxmin()
+    best_xv, best_mode = float(best_key[0]), str(best_key[1])
     other_mode = next(m for m in MODES if m != best_mode)
-    best_other_xv = agg.xs(other_mode, level="mode").idxmin()
+    best_other_xv: Any = agg.xs(other_mode, level="mode").idxmin()
     head = cases[(best_xv, best_mode, seeds[0])]
     other = cases[(best_xv, other_mode, seeds[0])]
     sel = search[(search["x_v"] == best_xv) & (search["mode"] == best_mode)]
@@ -179,7 +180,7 @@ def reproduce(
     import validation
 
     prm = plant_parameters()
-    reports = {}
+    reports: dict[str, Any] = {}
     for label, xv in (("chosen", best_xv), ("reference", REFERENCE_VALVE)):
         tr = simulate(
             validation_duration,
@@ -190,12 +191,12 @@ def reproduce(
             noise=PAPER.noise,
             seed=seeds[0] + 1000,
         )
-        r = leakage_residual(tr.y2, tr.u1, tr.u2, prm, noise_std=PAPER.pressure_std)
+        vr = leakage_residual(tr.y2, tr.u1, tr.u2, prm, noise_std=PAPER.pressure_std)
         reports[label] = (
             xv,
-            r,
+            vr,
             validation.validate_residual(
-                r.values, 1.0 / PAPER.dt, name=f"leakage residual, x_v = {xv * 1e3:g} mm"
+                vr.values, 1.0 / PAPER.dt, name=f"leakage residual, x_v = {xv * 1e3:g} mm"
             ),
         )
     bar.update(1)
@@ -232,7 +233,7 @@ def reproduce(
         },
         "other_reading": {"mode": other_mode, **other.numbers},
         "seed_spread": {
-            k: {"mean": float(spread.loc["mean", k]), "std": float(spread.loc["std", k])}
+            k: {"mean": float(spread.at["mean", k]), "std": float(spread.at["std", k])}  # type: ignore[arg-type]
             for k in (
                 "glrt_max",
                 "fixed_threshold_delay",

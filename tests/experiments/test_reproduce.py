@@ -26,7 +26,7 @@ def test_fig7_maximum_is_fig8_at_14_3_s(mode: str) -> None:
     r = analyse_residual(x, fa, mode=mode)
     k = round(PAPER.fig7_end / PAPER.dt)
     assert r.numbers["glrt_max"] == pytest.approx(r.glrt[k], rel=1e-9)
-    assert r.fig7_times[0] == pytest.approx(13.1 + (0.002 if mode == "sliding" else 0.002))
+    assert r.fig7_times[0] == pytest.approx(13.102)
     assert 13.95 < r.numbers["glrt_argmax_time"] < 14.05
 
 
