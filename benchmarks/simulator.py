@@ -1,0 +1,275 @@
+"""Benchmark of the NHMS simulator (issue 2 section 6); not part of the test suite.
+
+Run: ``python benchmarks/simulator.py [--ref-horizon 5] [--runs 1024] [--out PATH]``.
+
+1. A 20 s, 1 kHz PRBS scenario (valve changes every sample around 2e-4 m): ``simulate``
+   against the way a user would otherwise write it, ``scipy.integrate.solve_ivp`` called once
+   per sample (Radau, the scipy stiff solver that stays stable at the dp = 0 singularity;
+   rtol and atol equal to ours). Both against ``simulate_reference`` (Radau, rtol = 1e-9,
+   piecewise per sample) over the first ``--ref-horizon`` seconds.
+2. Batched throughput: ``--runs`` runs of 20 s of the paper scenario (constant valve,
+   LeakageFault 14-15 s, base leakage 0.19) with ``simulate_batch``; the time split into
+   Python-side preparation, the compiled kernel, and noise/measurement/result assembly.
+3. Accuracy on the 20 s leak-step and wide-open-valve scenarios against the Radau reference.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import os
+import platform
+import subprocess
+import sys
+import time
+
+# Running this file puts benchmarks/ first on sys.path, where benchmarks/detectors.py would
+# shadow the detectors package that nhms_env imports.
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _HERE]
+
+import numpy as np  # noqa: E402
+from scipy.integrate import solve_ivp  # noqa: E402
+
+import nhms_env.simulator as sim  # noqa: E402
+from nhms_env import (  # noqa: E402
+    LeakageFault,
+    NHMSParameters,
+    simulate,
+    simulate_batch,
+    simulate_reference,
+    steady_state,
+)
+from nhms_env.model import rhs_kernel  # noqa: E402
+
+BASE = NHMSParameters.with_base_leakage()
+DT = 1e-3
+DUR = 20.0
+N = round(DUR / DT)
+
+
+def machine() -> dict[str, str]:
+    model = "?"
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    model = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    up = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+    return {
+        "cores (nproc)": str(os.cpu_count()),
+        "cpu": model,
+        "python": platform.python_version(),
+        "date": _dt.datetime.now().isoformat(timespec="seconds"),
+        "uptime": up,
+    }
+
+
+def prbs_valve(n: int, seed: int = 1) -> np.ndarray:
+    return 2e-4 + 2e-5 * np.sign(np.random.default_rng(seed).standard_normal(n))
+
+
+def scipy_per_sample(
+    valve: np.ndarray,
+    supply: float,
+    prm: NHMSParameters,
+    method: str,
+    rtol: float,
+    atol: np.ndarray,
+) -> np.ndarray:
+    """The naive alternative: one solve_ivp call per sample interval, inputs held."""
+    P = prm.as_array()
+    buf = np.empty(4)
+    x = np.array(steady_state(float(valve[0]), supply, prm))
+    out = np.empty((4, valve.size))
+    out[:, 0] = x
+    for k in range(valve.size - 1):
+        xv = float(valve[k])
+
+        def f(t: float, s: np.ndarray, xv: float = xv) -> np.ndarray:
+            rhs_kernel(s, xv, supply, P, prm.cL, prm.Fc, prm.Fs, prm.sigma2, buf)
+            return buf.copy()
+
+        sol = solve_ivp(f, (k * DT, (k + 1) * DT), x, method=method, rtol=rtol, atol=atol)
+        x = sol.y[:, -1]
+        out[:, k + 1] = x
+    return out
+
+
+def errs(states: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
+    m = ref.shape[1]
+    return float(np.abs(states[2, :m] - ref[2]).max()), float(np.abs(states[0, :m] - ref[0]).max())
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--ref-horizon", type=float, default=5.0, help="PRBS reference horizon, s")
+    ap.add_argument("--runs", type=int, default=1024)
+    ap.add_argument(
+        "--out", default=os.path.join(os.path.dirname(__file__), "results", "simulator.md")
+    )
+    args = ap.parse_args()
+    lines: list[str] = []
+
+    def emit(s: str = "") -> None:
+        print(s, flush=True)
+        lines.append(s)
+
+    info = machine()
+    emit("# Simulator benchmark (benchmarks/simulator.py)")
+    emit()
+    for k, v in info.items():
+        emit(f"- {k}: {v}")
+    emit()
+
+    # warm-up: numba compilation / cache load
+    simulate(0.01, valve=2e-4, params=BASE)
+    simulate_batch(0.01, valve=2e-4, params=BASE, n_runs=2)
+
+    # ---------------------------------------------------------------- 1. PRBS, single run
+    valve = prbs_valve(N)
+    t0 = time.perf_counter()
+    for _ in range(3):
+        ours = simulate(DUR, valve=valve, params=BASE, noise=None)
+    t_ours = (time.perf_counter() - t0) / 3
+    # The alternatives: solve_ivp once per sample. LSODA at rtol=1e-6 (atol 10x ours) is the
+    # loosest setting of a sweep (rtol 1e-4, 1e-5, 1e-6 for Radau, BDF, LSODA on 0.5 s of this
+    # input) that meets the accuracy targets, and the fastest of those; Radau at our own
+    # tolerances is what a user would write first.
+    naive_cfg = (
+        ("LSODA", 1e-6, sim.ATOL * 10.0),
+        ("Radau", sim.RTOL, sim.ATOL),
+    )
+    naive = {}
+    for method, rtol, atol in naive_cfg:
+        t0 = time.perf_counter()
+        states = scipy_per_sample(valve, 80.0, BASE, method, rtol, atol)
+        naive[method] = (time.perf_counter() - t0, states, rtol)
+    # Our simulator with a looser tolerance, to show the speed/accuracy trade-off.
+    saved = (sim.RTOL, sim.ATOL)
+    sim.RTOL, sim.ATOL = 1e-6, saved[1] * 10.0
+    t0 = time.perf_counter()
+    for _ in range(3):
+        loose = simulate(DUR, valve=valve, params=BASE, noise=None)
+    t_loose = (time.perf_counter() - t0) / 3
+    sim.RTOL, sim.ATOL = saved
+    m = round(args.ref_horizon / DT)
+    t0 = time.perf_counter()
+    ref = simulate_reference(m * DT, valve=valve[:m], params=BASE, method="Radau", rtol=1e-9)
+    t_ref = time.perf_counter() - t0
+    ours_x = np.vstack([ours.y, ours.v, ours.pL, ours.z])
+    loose_x = np.vstack([loose.y, loose.v, loose.pL, loose.z])
+    e_ours, e_loose = errs(ours_x, ref), errs(loose_x, ref)
+    emit("## 1. 20 s PRBS valve (changes every sample), 1 kHz, one run")
+    emit()
+    emit("| | wall time [s] | ratio to `simulate` | max abs pL err [bar] | max abs y err [m] |")
+    emit("|---|---|---|---|---|")
+    emit(
+        f"| `simulate` (RTOL={saved[0]:g}) | {t_ours:.4f} | 1 | {e_ours[0]:.2e} | {e_ours[1]:.2e} |"
+    )
+    emit(
+        f"| `simulate` with RTOL=1e-6, ATOL x10 | {t_loose:.4f} | {t_loose / t_ours:.2f} "
+        f"| {e_loose[0]:.2e} | {e_loose[1]:.2e} |"
+    )
+    for method, (tn, states, rtol) in naive.items():
+        e = errs(states, ref)
+        emit(
+            f"| `solve_ivp` {method} once per sample (rtol={rtol:g}) | {tn:.2f} "
+            f"| {tn / t_ours:.0f} | {e[0]:.2e} | {e[1]:.2e} |"
+        )
+    emit()
+    t_fair = naive["LSODA"][0]
+    emit(
+        f"Speed-up against the fastest per-sample `solve_ivp` that meets the accuracy targets "
+        f"(LSODA): **{t_fair / t_ours:.0f}x** (target >= 100x: "
+        f"{'met' if t_fair / t_ours >= 100 else 'NOT met'}); against Radau: "
+        f"{naive['Radau'][0] / t_ours:.0f}x."
+    )
+    emit(
+        f"Errors against `simulate_reference` (Radau, rtol=1e-9, piecewise per sample) over the "
+        f"first {m * DT:g} s of the scenario; that reference took {t_ref:.1f} s."
+    )
+    emit()
+
+    # ---------------------------------------------------------------- 2. batched throughput
+    R = args.runs
+    kw = dict(valve=2e-4, params=BASE, faults=[LeakageFault(14.0, 0.1, end=15.0)])
+    seeds = list(range(R))
+    t0 = time.perf_counter()
+    batch = simulate_batch(DUR, seeds=seeds, **kw)
+    t_batch = time.perf_counter() - t0
+    assert batch.pL.shape == (R, N)
+    del batch
+    # The same work, split: preparation, kernel, measurements + result assembly.
+    t0 = time.perf_counter()
+    preps = [sim._prepare(DUR, DT, kw["valve"], 80.0, kw["faults"], BASE, None) for _ in range(R)]
+    t_prep = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    out = sim._run_kernel(preps, DT)
+    t_kernel = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    noise = sim.SensorNoise()
+    for i, p in enumerate(preps):
+        sim._measure(p, out[0, i], out[2, i], noise, np.random.default_rng(i))
+    t_noise = time.perf_counter() - t0
+    del out, preps
+    rs = R * N
+    emit(f"## 2. Batched throughput: {R} runs x {DUR:g} s (paper scenario), `simulate_batch`")
+    emit()
+    emit("| part | wall time [s] | run-samples/s |")
+    emit("|---|---|---|")
+    emit(f"| `simulate_batch` total | {t_batch:.2f} | {rs / t_batch:.3g} |")
+    emit(f"| preparation (`_prepare` per run: inputs, schedule, x0) | {t_prep:.2f} | |")
+    emit(
+        f"| compiled kernel alone (`_run_kernel`, parallel) | {t_kernel:.2f} "
+        f"| {rs / t_kernel:.3g} |"
+    )
+    emit(f"| noise + sensor faults (`_measure` per run) | {t_noise:.2f} | |")
+    emit(
+        f"| remainder (per-run Trajectory, fault masks, stacking) | "
+        f"{t_batch - t_prep - t_kernel - t_noise:.2f} | |"
+    )
+    emit()
+    emit(
+        f"Target >= 5e6 run-samples/s: {'met' if rs / t_batch >= 5e6 else 'NOT met'} "
+        f"({rs / t_batch:.3g})."
+    )
+    emit()
+
+    # ---------------------------------------------------------------- 3. accuracy, 20 s
+    emit("## 3. Accuracy on 20 s scenarios against Radau rtol=1e-9 (noise-free, base leakage)")
+    emit()
+    emit("| scenario | max abs pL err [bar] | max abs y err [m] | simulate [s] | reference [s] |")
+    emit("|---|---|---|---|---|")
+    for name, sc in (
+        (
+            "leak step 14-15 s, x_v = 2e-4 m",
+            dict(valve=2e-4, faults=[LeakageFault(14.0, 0.1, end=15.0)]),
+        ),
+        (
+            "wide open x_v = 1e-3 m, leak step 14-15 s",
+            dict(valve=1e-3, faults=[LeakageFault(14.0, 0.1, end=15.0)]),
+        ),
+    ):
+        t0 = time.perf_counter()
+        tr = simulate(DUR, params=BASE, noise=None, **sc)
+        ts = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        rf = simulate_reference(DUR, params=BASE, method="Radau", rtol=1e-9, **sc)
+        tref = time.perf_counter() - t0
+        e = errs(np.vstack([tr.y, tr.v, tr.pL, tr.z]), rf)
+        emit(f"| {name} | {e[0]:.2e} | {e[1]:.2e} | {ts:.3f} | {tref:.1f} |")
+    emit()
+    emit(
+        f"Targets: pL <= 1e-3 bar, y <= 1e-6 m. Load after the run: "
+        f"{subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}"
+    )
+    with open(args.out, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
