@@ -90,8 +90,10 @@ def main() -> None:
     ap.add_argument("--sync-steps", type=int, default=40, help="SyncVectorEnv steps per repeat")
     ap.add_argument("--num-envs", type=int, default=256)
     args = ap.parse_args()
-    print(f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, "
-          f"python {platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}")
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, "
+        f"python {platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}"
+    )
     print(f"date: {time.strftime('%Y-%m-%d %H:%M:%S')}")
     print(f"uptime before: {uptime()}")
     n = args.num_envs

@@ -98,7 +98,7 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
 
     `params`, `dt`, `valve`, `supply`, `valve_range`, `supply_range`, `noise`, `pid`,
     `num_threads`, `render_mode` as NHMS-v0; `fault_sampler` (default `FaultSampler()`, uniform
-    over the 7 hypotheses), `horizon` (steps), `info_weight` (1), `energy_weight` (0.05 per
+    over the 7 hypotheses), `horizon` (steps), `info_weight` (1), `energy_weight` (0.005 per
     step), `correct_reward` (10), `temperature` (isolator tempering, 20), `confidence` (0.95),
     `prior` (isolator prior over `HYPOTHESES`, default uniform), `isolator_magnitudes` (the
     isolator's magnitude ranges, default the sampler's).
@@ -125,7 +125,7 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
         pid: PIDConfig | bool | None = None,
         horizon: int = 1000,
         info_weight: float = 1.0,
-        energy_weight: float = 0.05,
+        energy_weight: float = 0.005,
         correct_reward: float = 10.0,
         temperature: float = 20.0,
         confidence: float = 0.95,
