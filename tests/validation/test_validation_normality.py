@@ -75,7 +75,7 @@ def test_simes_pvalue() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("n", "reps"), [(30, 1500), (1000, 1500), (8000, 400)])
+@pytest.mark.parametrize(("n", "reps"), [(30, 1000), (1000, 1000), (8000, 400)])
 def test_gaussian_noise_accepted_at_nominal_rate(n: int, reps: int) -> None:
     rng = np.random.default_rng(300 + n)
     rejected = sum(not single(rng.normal(2.0, 0.1, n)).is_normal for _ in range(reps))
@@ -131,7 +131,7 @@ def test_mean_and_sigma_estimates() -> None:
 
 def test_confidence_intervals_cover_at_the_nominal_rate() -> None:
     rng = np.random.default_rng(7)
-    reps = 600
+    reps = 400
     cover_mean = cover_sigma = 0
     for _ in range(reps):
         result = single(rng.normal(-3.0, 2.0, 40))

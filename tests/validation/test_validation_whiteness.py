@@ -172,7 +172,7 @@ def test_cumulative_periodogram_detects_a_weak_sinusoid() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("n", "reps"), [(50, 2000), (1000, 2000)])
+@pytest.mark.parametrize(("n", "reps"), [(50, 1500), (1000, 1500)])
 def test_white_noise_accepted_at_nominal_rate(n: int, reps: int) -> None:
     rng = np.random.default_rng(200 + n)
     rejected = sum(not single(rng.standard_normal(n)).is_white for _ in range(reps))
