@@ -22,6 +22,7 @@ import platform
 import subprocess
 import sys
 import time
+from typing import Any
 
 # Running this file puts benchmarks/ first on sys.path, where benchmarks/detectors.py would
 # shadow the detectors package that nhms_env imports.
@@ -196,7 +197,7 @@ def main() -> None:
 
     # ---------------------------------------------------------------- 2. batched throughput
     R = args.runs
-    kw = dict(valve=2e-4, params=BASE, faults=[LeakageFault(14.0, 0.1, end=15.0)])
+    kw: dict[str, Any] = dict(valve=2e-4, params=BASE, faults=[LeakageFault(14.0, 0.1, end=15.0)])
     seeds = list(range(R))
     t0 = time.perf_counter()
     batch = simulate_batch(DUR, seeds=seeds, **kw)
@@ -244,7 +245,7 @@ def main() -> None:
     emit()
     emit("| scenario | max abs pL err [bar] | max abs y err [m] | simulate [s] | reference [s] |")
     emit("|---|---|---|---|---|")
-    for name, sc in (
+    scenarios: tuple[tuple[str, dict[str, Any]], ...] = (
         (
             "leak step 14-15 s, x_v = 2e-4 m",
             dict(valve=2e-4, faults=[LeakageFault(14.0, 0.1, end=15.0)]),
@@ -253,7 +254,8 @@ def main() -> None:
             "wide open x_v = 1e-3 m, leak step 14-15 s",
             dict(valve=1e-3, faults=[LeakageFault(14.0, 0.1, end=15.0)]),
         ),
-    ):
+    )
+    for name, sc in scenarios:
         t0 = time.perf_counter()
         tr = simulate(DUR, params=BASE, noise=None, **sc)
         ts = time.perf_counter() - t0

@@ -51,7 +51,7 @@ def test_leakage_ramp() -> None:
         (lambda: LeakageFault(1.0, math.inf), "magnitude"),
         (lambda: LeakageFault(1.0, 0.1, ramp=-1.0), "ramp"),
         (lambda: LeakageFault(1.0, 0.1, end=math.nan), "end"),
-        (lambda: LeakageFault("1", 0.1), "start"),
+        (lambda: LeakageFault("1", 0.1), "start"),  # type: ignore[arg-type]
         (lambda: FrictionFault(1.0, coulomb=0.0), "coulomb"),
         (lambda: FrictionFault(1.0, stiction=-1.0), "stiction"),
         (lambda: FrictionFault(1.0, viscous=-0.5), "viscous"),
@@ -61,13 +61,13 @@ def test_leakage_ramp() -> None:
         (lambda: ActuatorFault("supply", 1.0, bias=math.inf), "bias"),
     ],
 )
-def test_bad_fault_values_name_the_field(make, field: str) -> None:  # type: ignore[no-untyped-def]
+def test_bad_fault_values_name_the_field(make, field: str) -> None:
     with pytest.raises(ValueError, match=rf"\.{field}\b"):
         make()
 
 
 @pytest.mark.parametrize("cls", [LeakageFault, FrictionFault])
-def test_end_before_start_rejected(cls) -> None:  # type: ignore[no-untyped-def]
+def test_end_before_start_rejected(cls) -> None:
     kwargs = {"magnitude": 0.1} if cls is LeakageFault else {}
     with pytest.raises(ValueError, match=r"end \(1.0 s\) must be later than start \(2.0 s\)"):
         cls(2.0, end=1.0, **kwargs)

@@ -143,7 +143,9 @@ def test_rhs_equations() -> None:
         4 * prm.beta / prm.Vt * (q - prm.A * v - prm.cL * pL),
         zd,
     ]
-    np.testing.assert_allclose(rhs(0.0, [y, v, pL, z], xv, p, prm), want, rtol=1e-13)
+    np.testing.assert_allclose(
+        rhs(0.0, np.array([y, v, pL, z]), xv, p, prm), np.array(want), rtol=1e-13
+    )
 
 
 @settings(max_examples=100, deadline=None)

@@ -76,7 +76,7 @@ def test_stiction_below_coulomb_rejected() -> None:
 
 
 def test_values_coerced_to_float() -> None:
-    prm = NHMSParameters(M=41, k=np.float32(11400))
+    prm = NHMSParameters(M=41, k=np.float32(11400))  # type: ignore[arg-type]
     assert type(prm.M) is float and type(prm.k) is float
 
 

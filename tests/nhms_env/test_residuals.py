@@ -162,10 +162,10 @@ def test_leakage_residual_fault_sensitivity() -> None:
 def constant_speed_run(
     v0: float = 0.1,
     dur: float = 3.0,
-    faults: tuple = (),  # type: ignore[type-arg]
+    faults: tuple = (),
     seed: int | None = 0,
     noise: SensorNoise | None = NOISE,
-):  # type: ignore[no-untyped-def]
+):
     """Feed-forward valve that drives the piston at v0 against the spring (pL ramps).
 
     Flow balance A v0 + cL pL + (Vt / 4 beta) dpL/dt = kq x_v sqrt(p - pL), with the force

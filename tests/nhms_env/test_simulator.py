@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -36,7 +37,7 @@ def prbs(n: int, seed: int, centre: float = 2e-4, amp: float = 2e-5) -> np.ndarr
     return centre + amp * np.sign(np.random.default_rng(seed).standard_normal(n))
 
 
-def same_states(a, b) -> None:  # type: ignore[no-untyped-def]
+def same_states(a, b) -> None:
     for s in STATES:
         np.testing.assert_array_equal(getattr(a, s), getattr(b, s), err_msg=s)
 
@@ -104,7 +105,9 @@ def test_more_leakage_lowers_load_pressure(xv: float, dcl: float) -> None:
 
 
 def test_same_seed_bit_identical_and_different_seed_differs() -> None:
-    kw = dict(valve=prbs(300, 1), params=BASE, faults=[LeakageFault(0.1, 0.1, end=0.2)])
+    kw: dict[str, Any] = dict(
+        valve=prbs(300, 1), params=BASE, faults=[LeakageFault(0.1, 0.1, end=0.2)]
+    )
     a = simulate(0.3, seed=7, **kw)
     b = simulate(0.3, seed=7, **kw)
     c = simulate(0.3, seed=8, **kw)
@@ -135,9 +138,9 @@ def test_noise_statistics() -> None:
 
 def test_batch_equals_single_runs() -> None:
     n = 200
-    valves = [2e-4, prbs(n, 2), lambda t: 1e-3 * np.ones_like(t), -3e-4]
-    supplies = [80.0, 80.0, np.linspace(80, 60, n), 120.0]
-    faults = [
+    valves: list[Any] = [2e-4, prbs(n, 2), lambda t: 1e-3 * np.ones_like(t), -3e-4]
+    supplies: list[Any] = [80.0, 80.0, np.linspace(80, 60, n), 120.0]
+    faults: list[Any] = [
         [LeakageFault(0.05, 0.1, end=0.1)],
         [],
         [FrictionFault(0.0125, coulomb=2.0), SensorFault("pressure", 0.1, bias=1.0)],
@@ -205,7 +208,7 @@ def test_other_sample_rate() -> None:
 
 def test_event_off_the_sample_grid() -> None:
     f = LeakageFault(0.0125, 0.2, end=0.0305)
-    kw = dict(valve=2e-4, params=BASE, faults=[f])
+    kw: dict[str, Any] = dict(valve=2e-4, params=BASE, faults=[f])
     tr = simulate(0.06, noise=None, **kw)
     nom = simulate(0.06, noise=None, valve=2e-4, params=BASE)
     # Samples at 12 ms and before see no fault; at 13 ms half a sample of it has acted.
@@ -245,7 +248,7 @@ def test_one_sample_fault_is_not_stepped_over() -> None:
 
 
 def test_overlapping_faults_compose() -> None:
-    kw = dict(valve=2e-4, params=BASE, noise=None)
+    kw: dict[str, Any] = dict(valve=2e-4, params=BASE, noise=None)
     two = simulate(0.3, faults=[LeakageFault(0.1, 0.05, end=0.2)] * 2, **kw)
     one = simulate(0.3, faults=[LeakageFault(0.1, 0.1, end=0.2)], **kw)
     same_states(two, one)
@@ -264,7 +267,7 @@ def test_overlapping_faults_compose() -> None:
 
 
 def test_sensor_faults_change_only_measurements() -> None:
-    kw = dict(valve=prbs(400, 5), params=BASE, seed=11)
+    kw: dict[str, Any] = dict(valve=prbs(400, 5), params=BASE, seed=11)
     nom = simulate(0.4, **kw)
     sf = [
         SensorFault("pressure", 0.1, end=0.3, bias=2.0, drift=10.0, noise_scale=3.0),
@@ -291,7 +294,7 @@ def test_actuator_faults_change_the_applied_inputs() -> None:
     u = prbs(n, 6)
     t = np.arange(n) * 1e-3
     on = (t >= 0.1) & (t < 0.2)
-    kw = dict(params=BASE, noise=None)
+    kw: dict[str, Any] = dict(params=BASE, noise=None)
     tr = simulate(
         0.3,
         valve=u,
@@ -375,7 +378,7 @@ def test_plot_headless() -> None:
 # ----------------------------------------------------------------------------- accuracy
 
 
-def _errors(tr, ref: np.ndarray) -> tuple[float, float]:  # type: ignore[no-untyped-def]
+def _errors(tr, ref: np.ndarray) -> tuple[float, float]:
     return float(np.abs(tr.pL - ref[2]).max()), float(np.abs(tr.y - ref[0]).max())
 
 
@@ -388,7 +391,7 @@ def _errors(tr, ref: np.ndarray) -> tuple[float, float]:  # type: ignore[no-unty
     ],
     ids=["leak-step", "prbs-every-sample", "wide-open"],
 )
-def test_accuracy_against_radau(case: dict) -> None:  # type: ignore[type-arg]
+def test_accuracy_against_radau(case: dict) -> None:
     tr = simulate(0.5, params=BASE, noise=None, **case)
     ref = simulate_reference(0.5, params=BASE, method="Radau", rtol=1e-9, **case)
     e_pl, e_y = _errors(tr, ref)
@@ -404,7 +407,7 @@ def test_accuracy_zero_leakage_open_valve_by_convergence(monkeypatch: pytest.Mon
     """
     supply = np.full(500, 80.0)
     supply[100:300] = 70.0
-    kw = dict(supply=supply, params=NHMSParameters(), noise=None)
+    kw: dict[str, Any] = dict(supply=supply, params=NHMSParameters(), noise=None)
     for xv in (2e-4, 1e-3):
         coarse = simulate(0.5, valve=xv, **kw)
         with monkeypatch.context() as m:
@@ -453,8 +456,8 @@ def test_accuracy_zero_leakage_open_valve_by_convergence(monkeypatch: pytest.Mon
         (dict(initial_state=(0, 0, 0)), r"initial_state must be 4 finite numbers"),
     ],
 )
-def test_bad_input_is_a_value_error(kwargs: dict, match: str) -> None:  # type: ignore[type-arg]
-    args = dict(duration=0.1, valve=1e-4, params=BASE)
+def test_bad_input_is_a_value_error(kwargs: dict, match: str) -> None:
+    args: dict[str, Any] = dict(duration=0.1, valve=1e-4, params=BASE)
     args.update(kwargs)
     d = args.pop("duration")
     with pytest.raises(ValueError, match=match):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -18,14 +20,14 @@ from nhms_env import (
 BASE = NHMSParameters.with_base_leakage()
 
 
-def _states(tr) -> np.ndarray:  # type: ignore[no-untyped-def]
+def _states(tr) -> np.ndarray:
     return np.vstack([tr.y, tr.v, tr.pL, tr.z]).T
 
 
 def test_stepper_equals_simulate_bit_for_bit() -> None:
     n = 300
     rng = np.random.default_rng(4)
-    plants = [
+    plants: list[dict[str, Any]] = [
         dict(
             params=BASE, faults=[LeakageFault(0.05, 0.1, end=0.1)], valve=2e-4 + 0 * rng.random(n)
         ),
