@@ -33,7 +33,7 @@ _P_LIMIT = 1e5  # bar; a load pressure beyond this is a diverged state, not phys
 OK, STEP_TOO_SMALL, NOT_FINITE = 0, 1, 2
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _lu_solve(W: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     """Solve ``W out = b`` for an LU-factorised 4x4 ``W`` (unit lower, pivots in W[:, 4])."""
     n = 4
@@ -51,7 +51,7 @@ def _lu_solve(W: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
         out[i] = s / W[i, i]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _lu_factor(W: np.ndarray) -> None:
     """In-place LU with partial pivoting of the 4x4 block ``W[:, :4]``; row order in W[:, 4]."""
     n = 4
@@ -77,7 +77,7 @@ def _lu_factor(W: np.ndarray) -> None:
                 W[r, k] -= f * W[c, k]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def advance(
     x: np.ndarray,
     t0: float,
@@ -192,7 +192,7 @@ def advance(
     return OK, j, h, t
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def simulate_kernel(
     x0: np.ndarray,
     u1: np.ndarray,
@@ -246,7 +246,7 @@ def simulate_kernel(
                 out[i, r, k + 1] = x[i]
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, parallel=True, error_model="numpy")
 def step_kernel(
     x: np.ndarray,
     k: np.ndarray,

@@ -30,12 +30,13 @@ __all__ = [
 I_M, I_K, I_D, I_A, I_BETA, I_VT, I_RHO, I_W, I_CD, I_CL = range(10)
 I_S0, I_S1, I_S2, I_FC, I_FS, I_VS = range(10, 16)
 
-# The orifice Jacobian 1/sqrt(|dp|) is unbounded at dp = 0; the integrator's Jacobian (only the
-# Jacobian, never the model) uses |dp| >= this floor, bar.
-_JAC_DP_FLOOR = 1e-10
+# The orifice Jacobian 1/sqrt(|dp|) is unbounded at dp = 0. The integrator's Jacobian (never the
+# model) floors |dp| only to stay finite: a larger floor (1e-10 bar was tried) understates the
+# stiffness at rest with tiny leakage and the solution chatters by ~1e-4 bar around dp = 0.
+_JAC_DP_FLOOR = 1e-300
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", error_model="numpy")
 def _sign(a: float) -> float:
     if a > 0.0:
         return 1.0
@@ -44,19 +45,19 @@ def _sign(a: float) -> float:
     return 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def flow_gain(P: np.ndarray) -> float:
     """``1e5 sqrt(10) Cd w / sqrt(rho)`` in cm^3/s per m per sqrt(bar) (Eq. 1 times 50/3)."""
     return 1e5 * math.sqrt(10.0) * P[I_CD] * P[I_W] / math.sqrt(P[I_RHO])
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def _valve_flow(xv: float, p: float, pL: float, kq: float) -> float:
     dp = p - _sign(xv) * pL
     return kq * xv * _sign(dp) * math.sqrt(abs(dp))
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def rhs_kernel(
     x: np.ndarray,
     xv: float,
@@ -83,7 +84,7 @@ def rhs_kernel(
     out[3] = zdot
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def jacobian_kernel(
     x: np.ndarray,
     xv: float,
@@ -202,7 +203,9 @@ def steady_pressure(x_v: float, p: float, cL: float, kq: float) -> float:
     if x_v == 0.0:
         return 0.0
     a = kq * abs(x_v)
-    u = 2.0 * cL * p / (a + math.sqrt(a * a + 4.0 * cL * cL * p))
+    # hypot, not sqrt(a^2 + b^2): tiny openings and leakages must not underflow to 0/0.
+    u = 2.0 * cL * p / (a + math.hypot(a, 2.0 * cL * math.sqrt(p)))
+    u = min(u, math.sqrt(p))
     return math.copysign(p - u * u, x_v)
 
 

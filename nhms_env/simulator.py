@@ -10,6 +10,7 @@ at ``t_k``. ``u1``, ``u2`` in a :class:`Trajectory` are the commands as applied 
 
 from __future__ import annotations
 
+import functools
 import itertools
 import math
 from collections.abc import Callable, Sequence
@@ -201,20 +202,58 @@ class BatchTrajectory:
     y2: np.ndarray
     u1: np.ndarray
     u2: np.ndarray
-    x_v: np.ndarray
-    p: np.ndarray
-    cL: np.ndarray
-    Fc: np.ndarray
-    Fs: np.ndarray
-    sigma2: np.ndarray
     faults: tuple[tuple[Fault, ...], ...]
-    fault_active: np.ndarray
     params: tuple[NHMSParameters, ...]
     dt: float
+    _preps: tuple[_Prepared, ...] = field(default=(), repr=False, compare=False)
 
     @property
     def n_runs(self) -> int:
         return int(self.y.shape[0])
+
+    # The applied inputs, active parameters and fault activity follow from the fault schedule;
+    # they are computed on first access so a large Monte Carlo batch only pays for what it reads.
+    def _derived_array(self, name: str) -> np.ndarray:
+        return np.stack([_derived(p)[name] for p in self._preps])
+
+    @functools.cached_property
+    def x_v(self) -> np.ndarray:
+        """Valve opening applied to the plant (after actuator faults), m."""
+        return self._derived_array("x_v")
+
+    @functools.cached_property
+    def p(self) -> np.ndarray:
+        """Supply pressure applied to the plant (after actuator faults), bar."""
+        return self._derived_array("p")
+
+    @functools.cached_property
+    def cL(self) -> np.ndarray:
+        """Active leakage coefficient, cm^3/s/bar."""
+        return self._derived_array("cL")
+
+    @functools.cached_property
+    def Fc(self) -> np.ndarray:
+        """Active Coulomb friction, N."""
+        return self._derived_array("Fc")
+
+    @functools.cached_property
+    def Fs(self) -> np.ndarray:
+        """Active stiction, N."""
+        return self._derived_array("Fs")
+
+    @functools.cached_property
+    def sigma2(self) -> np.ndarray:
+        """Active viscous friction, N s/m."""
+        return self._derived_array("sigma2")
+
+    @functools.cached_property
+    def fault_active(self) -> np.ndarray:
+        """True where any fault of the run is active, (runs, samples)."""
+        out = np.zeros(self.y.shape, dtype=bool)
+        for i, fl in enumerate(self.faults):
+            for f in fl:
+                out[i] |= f.active(self.t)
+        return out
 
     def run(self, i: int) -> Trajectory:
         """Run ``i`` as a :class:`Trajectory`."""
@@ -659,17 +698,24 @@ def simulate_batch(
             )
         )
     out = _run_kernel(preps, h)
-    trajs = [
-        _trajectory(p, out[:, i, :], noise, _rng(seed_list[i]), h) for i, p in enumerate(preps)
-    ]
-    names = ("y", "v", "pL", "z", "y1", "y2", "u1", "u2", "x_v", "p", "cL", "Fc", "Fs", "sigma2")
+    y1 = np.empty(out.shape[1:])
+    y2 = np.empty(out.shape[1:])
+    for i, prep in enumerate(preps):
+        y1[i], y2[i] = _measure(prep, out[0, i], out[2, i], noise, _rng(seed_list[i]))
     return BatchTrajectory(
         t=preps[0].t,
-        **{nm: np.stack([getattr(tr, nm) for tr in trajs]) for nm in names},
+        y=out[0],
+        v=out[1],
+        pL=out[2],
+        z=out[3],
+        y1=y1,
+        y2=y2,
+        u1=np.stack([p.u1 for p in preps]),
+        u2=np.stack([p.u2 for p in preps]),
         faults=tuple(p.faults for p in preps),
-        fault_active=np.stack([tr.fault_active for tr in trajs]),
         params=tuple(p.params for p in preps),
         dt=h,
+        _preps=tuple(preps),
     )
 
 

@@ -70,17 +70,17 @@ def test_steady_state_stays(xv: float, p: float, cL: float) -> None:
     cL=st.floats(1e-9, 1e-3),
 )
 def test_steady_state_near_the_orifice_singularity(xv: float, p: float, cL: float) -> None:
-    """Small leakage, open valve: p - |pL| ~ (cL p / (kq x_v))^2 falls to 1e-10 bar and below
-    (the Jacobian's orifice floor).
+    """Small leakage, open valve: p - |pL| ~ (cL p / (kq x_v))^2 falls to 1e-12 bar and below.
 
-    Measured: the integrator then chatters around dp = 0 (up to ~3e-4 bar, ~1e-7 m over
-    0.05 s) instead of staying put; within the accuracy targets but not at rounding level.
+    With a Jacobian floor of 1e-10 bar the integrator used to chatter around dp = 0 (up to
+    ~3e-4 bar); the floor is now 1e-300 bar, so the W-matrix sees the true, huge orifice gain
+    and the rest state is kept at rounding level.
     """
     prm = BASE.replace(cL=cL)
     y0, _, pL0, _ = steady_state(xv, p, prm)
     tr = simulate(0.05, valve=xv, supply=p, params=prm, noise=None)
-    assert np.abs(tr.pL - pL0).max() <= PL_TOL
-    assert np.abs(tr.y - y0).max() <= Y_TOL
+    assert np.abs(tr.pL - pL0).max() <= 1e-9 * max(1.0, p)
+    assert np.abs(tr.y - y0).max() <= 1e-9 * max(1.0, abs(y0))
 
 
 @settings(max_examples=15, deadline=None)
