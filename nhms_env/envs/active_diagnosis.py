@@ -127,8 +127,9 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
         info_weight: float = 1.0,
         energy_weight: float = 0.005,
         correct_reward: float = 10.0,
-        temperature: float = 20.0,
+        temperature: float = 1.0,
         confidence: float = 0.95,
+        min_dwell: int = 20,
         prior: Mapping[str, float] | None = None,
         isolator_magnitudes: Mapping[str, tuple[float, float]] | None = None,
         num_threads: int | None = 1,
@@ -176,6 +177,7 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
             prior=prior,
             temperature=temperature,
             confidence=confidence,
+            min_dwell=min_dwell,
             num_threads=num_threads,
         )
         nh = len(HYPOTHESES)

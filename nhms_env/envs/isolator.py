@@ -106,10 +106,11 @@ class FaultIsolator:
         *,
         magnitudes: Mapping[str, tuple[float, float]] | None = None,
         prior: Mapping[str, float] | None = None,
-        temperature: float = 20.0,
+        temperature: float = 1.0,
         cusum_k: float = 0.5,
         cusum_h: float = 10.0,
         confidence: float = 0.95,
+        min_dwell: int = 20,
         num_threads: int | None = 1,
     ) -> None:
         if not (
@@ -118,6 +119,14 @@ class FaultIsolator:
             raise ValueError(f"temperature must be a positive finite number, got {temperature!r}")
         if not (isinstance(confidence, int | float) and 0.5 < confidence < 1.0):
             raise ValueError(f"confidence must be a probability in (0.5, 1), got {confidence!r}")
+        if (
+            isinstance(min_dwell, bool)
+            or not isinstance(min_dwell, int | np.integer)
+            or min_dwell < 1
+        ):
+            raise ValueError(
+                f"min_dwell must be a positive integer number of samples, got {min_dwell!r}"
+            )
         if noise.position_std <= 0 or noise.pressure_std <= 0:
             raise ValueError(
                 "noise standard deviations must be > 0 for a likelihood-based isolator"
@@ -143,6 +152,7 @@ class FaultIsolator:
         self.magnitudes = mags
         self.temperature = float(temperature)
         self.confidence = float(confidence)
+        self.min_dwell = int(min_dwell)
         self._w = np.array([1.0 / noise.position_std**2, 1.0 / noise.pressure_std**2])
         # Bank: 0 nominal, then (lo, hi) copies of each simulated kind.
         self._bank = NHMSStepper(1 + 2 * len(_SIMULATED), dt)
@@ -174,7 +184,19 @@ class FaultIsolator:
                 i, params=self.params, faults=fl, valve=self.valve, supply=self.supply
             )
         self.sums = np.zeros((len(FAULT_KINDS), 5))  # b1, b2, a11, a12, a22
+        # Lag-1 cross sums of the residual r = e - S1 theta - S2 theta^2 (coefficients of
+        # theta^0..4 of sum r_k' W r_{k-1}), and sum e' W e: they give every hypothesis'
+        # residual sum of squares and lag-1 autocovariance at any theta in O(1).
+        self.lag_sums = np.zeros((len(FAULT_KINDS), 5))
+        self.lag0 = 0.0
+        self.energy = 0.0
+        self._prev: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.n_samples = 0
+        self.dispersion = 1.0
+        self.rho = 0.0
+        self.temper = self.temperature
+        self._dwell = 0
+        self._dwell_h = -1
         for d in self._det:
             d.reset()
         self.detected = False
@@ -216,6 +238,17 @@ class FaultIsolator:
         sm[:, 2] += (S1 * w * S1).sum(axis=1)
         sm[:, 3] += (S1 * w * S2).sum(axis=1)
         sm[:, 4] += (S2 * w * S2).sum(axis=1)
+        self.energy += float(e @ (w * e))
+        if self._prev is not None:
+            pS1, pS2, pe = self._prev
+            we, wpe = w * e, w * pe
+            lg = self.lag_sums
+            self.lag0 += float(e @ wpe)
+            lg[:, 0] += S1 @ wpe + pS1 @ we
+            lg[:, 1] += S2 @ wpe + pS2 @ we - (S1 * w * pS1).sum(axis=1)
+            lg[:, 2] += (S1 * w * pS2).sum(axis=1) + (S2 * w * pS1).sum(axis=1)
+            lg[:, 3] += (S2 * w * pS2).sum(axis=1)
+        self._prev = (S1, S2, e)
         k = self.n_samples
         self.n_samples += 1
         z1 = e[0] * math.sqrt(w[0])
@@ -226,39 +259,107 @@ class FaultIsolator:
             self.detected = True
             self.detection_step = k
         self._belief = self._posterior()
-        if self.detected and self.isolation_step is None:
-            j = int(np.argmax(self._belief))
-            if j > 0 and self._belief[j] >= self.confidence:
-                self.isolation_step = k
-                self.isolated = HYPOTHESES[j]
+        j = int(np.argmax(self._belief))
+        if self.detected and j > 0 and self._belief[j] >= self.confidence:
+            self._dwell = self._dwell + 1 if j == self._dwell_h else 1
+            self._dwell_h = j
+        else:
+            self._dwell = 0
+            self._dwell_h = -1
+        if self.isolation_step is None and self._dwell >= self.min_dwell:
+            self.isolation_step = k
+            self.isolated = HYPOTHESES[j]
         return self._belief.copy()
 
-    def log_bayes_factors(self) -> np.ndarray:
-        """Log Bayes factor of each fault kind against no fault (FAULT_KINDS order).
+    def _fit(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per fault kind: maximum-likelihood theta, maximum log-likelihood ratio, curvature.
 
-        The magnitude is integrated over its uniform prior: on the grid while the likelihood
-        is wider than the grid spacing, by Laplace's method at the grid maximum once it is
-        narrower (otherwise the nearest grid node's distance to the true magnitude, not the
-        data, would decide between hypotheses).
+        Grid maximum refined by Newton steps on the quartic (bounded by the neighbouring
+        nodes), so that the residual sum of squares is not inflated by the grid spacing.
         """
-        out = np.empty(len(FAULT_KINDS))
+        n = len(FAULT_KINDS)
+        th = np.empty(n)
+        mx = np.empty(n)
+        cv = np.empty(n)
         for j, g in enumerate(self._grids):
             b1, b2, a11, a12, a22 = self.sums[j]
             g2 = g * g
             ll = b1 * g + b2 * g2 - 0.5 * (a11 * g2 + 2.0 * a12 * g2 * g + a22 * g2 * g2)
             i = int(np.argmax(ll))
-            m = float(ll[i])
-            th = float(g[i])
-            curv = a11 + 6.0 * a12 * th + 6.0 * a22 * th * th - 2.0 * b2
+            lo, hi = g[max(i - 1, 0)], g[min(i + 1, g.size - 1)]
+            t = float(g[i])
+            best = float(ll[i])
+            for _ in range(3):
+                d1 = b1 + 2.0 * b2 * t - (a11 * t + 3.0 * a12 * t * t + 2.0 * a22 * t**3)
+                d2 = 2.0 * b2 - (a11 + 6.0 * a12 * t + 6.0 * a22 * t * t)
+                if d2 >= 0.0:
+                    break
+                tn = min(max(t - d1 / d2, lo), hi)
+                v = b1 * tn + b2 * tn * tn - 0.5 * (a11 * tn**2 + 2 * a12 * tn**3 + a22 * tn**4)
+                if v < best:
+                    break
+                t, best = tn, v
+            th[j] = t
+            mx[j] = best
+            cv[j] = a11 + 6.0 * a12 * t + 6.0 * a22 * t * t - 2.0 * b2
+        return th, mx, cv
+
+    def log_bayes_factors(self, temper: float = 1.0) -> np.ndarray:
+        """Log Bayes factor of each fault kind against no fault (FAULT_KINDS order).
+
+        ``temper`` divides the log-likelihood before the magnitude is integrated over its
+        uniform prior: on the grid while the tempered likelihood is wider than the grid
+        spacing, by Laplace's method at the (refined) maximum once it is narrower (otherwise
+        the nearest grid node's distance to the true magnitude, not the data, would decide).
+        """
+        _, mx, cv = self._fit()
+        out = np.empty(len(FAULT_KINDS))
+        for j, g in enumerate(self._grids):
+            b1, b2, a11, a12, a22 = self.sums[j]
             h = self._spacing[j]
+            curv = cv[j] / temper
             if curv > 0.0 and 1.0 / math.sqrt(curv) < 2.0 * h:
-                out[j] = m + 0.5 * math.log(2.0 * math.pi / curv) - math.log(h * g.size)
+                out[j] = mx[j] / temper + 0.5 * math.log(2.0 * math.pi / curv)
+                out[j] -= math.log(h * g.size)
             else:
+                g2 = g * g
+                ll = b1 * g + b2 * g2 - 0.5 * (a11 * g2 + 2.0 * a12 * g2 * g + a22 * g2 * g2)
+                ll /= temper
+                m = float(ll.max())
                 out[j] = m + math.log(np.exp(ll - m).mean())
         return out
 
+    def residual_statistics(self) -> tuple[np.ndarray, np.ndarray]:
+        """Residual sum of squares (noise-weighted) and lag-1 autocovariance sum of every
+        hypothesis at its maximum-likelihood magnitude (HYPOTHESES order)."""
+        th, mx, _ = self._fit()
+        rss = np.concatenate([[self.energy], self.energy - 2.0 * mx])
+        lg = self.lag_sums
+        lag = self.lag0 - th * (lg[:, 0] + th * (lg[:, 1] - th * (lg[:, 2] - th * lg[:, 3])))
+        return rss, np.concatenate([[self.lag0], lag])
+
+    def _temper(self) -> float:
+        """Quasi-likelihood temper: dispersion x AR(1) integrated autocorrelation time.
+
+        The best-fitting hypothesis' residual is the sensor noise plus the bank's model error.
+        Its mean square in noise units (the dispersion, >= 1) inflates the noise variance, as
+        an estimated dispersion does in a quasi-likelihood; its lag-1 autocorrelation rho
+        (model error of a slowly settling plant is strongly correlated from sample to sample)
+        reduces the effective number of independent samples by (1 + rho) / (1 - rho).
+        """
+        n = self.n_samples
+        if n < 2:
+            return self.temperature
+        rss, lag = self.residual_statistics()
+        b = int(np.argmin(rss))
+        r = max(float(rss[b]), 1e-300)
+        self.dispersion = max(1.0, r / (2.0 * n))
+        self.rho = min(max(float(lag[b]) / r * n / (n - 1), 0.0), 0.999)
+        return self.temperature * self.dispersion * (1.0 + self.rho) / (1.0 - self.rho)
+
     def _posterior(self) -> np.ndarray:
-        lb = np.concatenate([[0.0], self.log_bayes_factors()]) / self.temperature
+        self.temper = self._temper()
+        lb = np.concatenate([[0.0], self.log_bayes_factors(self.temper)])
         lp = self._log_prior + lb
         lp -= lp.max()
         p = np.exp(lp)

@@ -198,6 +198,7 @@ def test_invalid_configuration(kwargs: dict, match: str) -> None:
         ({"horizon": 0}, "horizon"),
         ({"temperature": 0.0}, "temperature"),
         ({"confidence": 1.5}, "confidence"),
+        ({"min_dwell": 0}, "min_dwell"),
         ({"correct_reward": -1.0}, "correct_reward"),
         ({"prior": {"gremlins": 1.0}}, "prior"),
     ],

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scipy.stats import binom
 
 from nhms_env.envs import (
     HYPOTHESES,
@@ -62,15 +63,50 @@ def test_leakage_and_valve_gain_form_one_class(kind: str) -> None:
 
 
 def test_passive_cannot_see_friction_or_separate_supply() -> None:
-    """At rest friction does not act and a supply bias shifts pL like a leakage (structural
-    analysis): passively the friction case stays 'no fault' and the supply case is misread."""
+    """At rest friction does not act and a supply bias shifts pL like a leakage or a valve
+    gain (structural analysis): passively the friction case stays 'no fault', and the
+    calibrated belief splits over the flow trio instead of naming one of them."""
     fr = run_episode(_env("friction"), PassivePolicy(), seed=1)["info"]
     assert fr["decision"] in ("no_fault", "friction") and not fr["detected"]
     assert fr["belief"][HYPOTHESES.index("friction")] < 0.95
     su = run_episode(_env("supply_actuator"), PassivePolicy(), seed=1)["info"]
-    assert su["decision"] != "supply_actuator"
+    trio = [HYPOTHESES.index(h) for h in ("leakage", "valve_actuator", "supply_actuator")]
+    assert su["detected"] and su["isolated"] is None
+    assert su["belief"][trio].sum() > 0.95 and su["belief"][trio].max() < 0.8
     active = run_episode(_env("supply_actuator"), PRBSPolicy(1.0, 50), seed=1)["info"]
-    assert active["decision"] == "supply_actuator"
+    assert active["decision"] == "supply_actuator" == active["isolated"]
+
+
+# Sequential decision error target: the isolator names a hypothesis once its belief has
+# stayed >= confidence = 1 - alpha for min_dwell samples; if the belief is calibrated, the
+# probability that such an isolation is wrong is <= alpha.
+_ALPHA = 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("policy", ["passive", "sinusoid"])
+def test_false_isolation_rate_within_target(policy: str) -> None:
+    """Fault-free and clear-fault episodes (seeded): the number of wrong first isolations is
+    compatible with a rate <= alpha (below the 99.9% binomial quantile at alpha)."""
+    pol = PassivePolicy() if policy == "passive" else SinusoidPolicy(1.0, (3.0, 2.0))
+    kinds = ["no_fault", *_CLEAR]
+    n_rep = 3
+    wrong = 0
+    made = 0
+    for kind in kinds:
+        env = _env(kind)
+        for s in range(n_rep):
+            info = run_episode(env, pol, seed=100 + s)["info"]
+            if info["isolated"] is not None:
+                made += 1
+                wrong += info["isolated"] != kind
+            if kind == "no_fault":
+                assert info["isolated"] is None
+    n = len(kinds) * n_rep
+    assert wrong <= binom.ppf(0.999, n, _ALPHA), (wrong, made, n)
+    if policy == "sinusoid":
+        # and the isolator does commit under perturbation (not calibrated by never deciding)
+        assert made >= (len(kinds) - 1) * n_rep - 2
 
 
 def test_belief_is_a_distribution_and_reward_telescopes() -> None:
