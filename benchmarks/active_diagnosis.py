@@ -7,13 +7,14 @@ trained on disjoint seeds 10**6 + ...). Scenario per episode: the env's default 
 (uniform over the 7 hypotheses, fault present from t = 0, 1 s horizon). Metrics:
 
 * accuracy: final most-probable hypothesis == truth, with a 95% Clopper-Pearson interval;
-* time to isolate: first step at which, after CUSUM detection, a fault hypothesis reaches
-  belief >= 0.95 (median over episodes whose first isolation is correct);
+* time to isolate: first step at which, after CUSUM detection, a fault hypothesis has held
+  belief >= 0.95 for min_dwell (20) samples (median and 90th percentile over episodes whose
+  first isolation is correct);
 * false isolations: episodes whose first isolation names a wrong hypothesis (for no-fault
-  episodes: any isolation);
+  episodes: any isolation); the rate is per isolation made, with a 95% interval;
 * energy: mean per-step 0.5 ||a||^2 of the normalised perturbation.
 
-Writes episodes.csv, summary.csv, per_hypothesis.csv and accuracy.png to --out.
+Writes episodes.csv, summary.csv, per_hypothesis.csv, confusion.csv and accuracy.png to --out.
 """
 
 from __future__ import annotations
@@ -76,9 +77,9 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=42)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", type=Path, default=Path("out_active_diagnosis"))
-    ap.add_argument("--cem-iterations", type=int, default=3)
+    ap.add_argument("--cem-iterations", type=int, default=5)
     ap.add_argument("--cem-population", type=int, default=8)
-    ap.add_argument("--cem-episodes", type=int, default=3)
+    ap.add_argument("--cem-per-hypothesis", type=int, default=1)
     args = ap.parse_args()
     if args.episodes < 1:
         raise SystemExit("--episodes must be >= 1")
@@ -88,15 +89,16 @@ def main() -> None:
         NHMSActiveDiagnosisEnv,
         iterations=args.cem_iterations,
         population=args.cem_population,
-        episodes=args.cem_episodes,
+        per_hypothesis=args.cem_per_hypothesis,
         seed=args.seed,
     )
     t_cem = time.perf_counter() - t0
     p = cem.policy
     print(
-        f"CEM ({t_cem:.0f} s): amplitudes {np.round(p._a, 2).tolist()}, "
-        f"frequencies {np.round(p._f, 2).tolist()} Hz, "
-        f"best training return {cem.history[-1, 1]:.2f}"
+        f"CEM ({t_cem:.0f} s, {len(cem.seeds)} training scenarios): amplitudes "
+        f"{np.round(p._a, 2).tolist()}, frequencies {np.round(p._f, 2).tolist()} Hz, "
+        f"best training return {cem.history[-1, 1]:.2f}; "
+        f"(best, elite mean) per iteration {np.round(cem.history[:, 1:], 2).tolist()}"
     )
     policies = {
         "passive": PassivePolicy(),
@@ -104,6 +106,10 @@ def main() -> None:
         "prbs": PRBSPolicy(1.0, 50),
         "cem": p,
     }
+    env = NHMSActiveDiagnosisEnv()
+    for name in ("passive", "sinusoid", "prbs"):
+        tr = np.mean([run_episode(env, policies[name], s)["return"] for s in cem.seeds])
+        print(f"  {name} on the CEM training scenarios: mean return {tr:.2f}")
     seeds = list(range(args.seed, args.seed + args.episodes))
     rows = []
     for name, pol in policies.items():
@@ -116,6 +122,9 @@ def main() -> None:
         k = int(g["correct"].sum())
         lo, hi = ci(k, n)
         ok = g[(g["isolated"] == g["truth"]) & (g["truth"] != "no_fault")]
+        made = int((g["isolated"] != "").sum())
+        fi = int(g["false_isolation"].sum())
+        filo, fihi = ci(fi, made) if made else (float("nan"), float("nan"))
         summ.append(
             {
                 "policy": name,
@@ -126,7 +135,14 @@ def main() -> None:
                 "median_time_to_isolate_s": float(ok["isolation_step"].median()) * 1e-3
                 if len(ok)
                 else float("nan"),
-                "false_isolations": int(g["false_isolation"].sum()),
+                "isolations": made,
+                "correct_isolations": len(ok),
+                "false_isolations": fi,
+                "false_rate_ci_low": filo,
+                "false_rate_ci_high": fihi,
+                "p90_time_to_isolate_s": float(ok["isolation_step"].quantile(0.9)) * 1e-3
+                if len(ok)
+                else float("nan"),
                 "energy": float(g["energy"].mean()),
                 "mean_return": float(g["return"].mean()),
             }
@@ -138,12 +154,19 @@ def main() -> None:
     per = per.reindex([h for h in HYPOTHESES if h in per.index])[list(policies)]
     per["episodes"] = counts
     per.to_csv(args.out / "per_hypothesis.csv")
+    conf = pd.crosstab([df["policy"], df["truth"]], df["decision"]).reindex(
+        columns=list(HYPOTHESES), fill_value=0
+    )
+    conf.to_csv(args.out / "confusion.csv")
     pd.set_option("display.width", 140)
     print()
     print(sdf.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     print()
     print("accuracy per true hypothesis:")
     print(per.to_string(float_format=lambda v: f"{v:.2f}"))
+    print()
+    print("confusion (rows: policy, truth; columns: final decision):")
+    print(conf.rename(columns=lambda c: c[:8]).to_string())
     base = sdf.set_index("policy").loc["passive"]
     print()
     for name in ("sinusoid", "prbs", "cem"):

@@ -20,6 +20,7 @@ from .policies import (
     SinusoidPolicy,
     optimise_cem,
     run_episode,
+    training_seeds,
 )
 from .vector import NHMSVectorEnv
 
@@ -42,6 +43,7 @@ __all__ = [
     "optimise_cem",
     "register_envs",
     "run_episode",
+    "training_seeds",
 ]
 
 ENV_IDS = ("nhms_env/NHMS-v0", "nhms_env/NHMSActiveDiagnosis-v0")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -16,6 +17,7 @@ __all__ = [
     "SinusoidPolicy",
     "optimise_cem",
     "run_episode",
+    "training_seeds",
 ]
 
 
@@ -109,9 +111,9 @@ class PRBSPolicy(Policy):
         return np.asarray(self._a * self._bits)
 
 
-def run_episode(env: object, policy: Policy, seed: int) -> dict[str, object]:
+def run_episode(env: Any, policy: Policy, seed: int) -> dict[str, Any]:
     """Run one episode of an active-diagnosis env; returns return, energy and the final info."""
-    obs, info = env.reset(seed=seed)  # type: ignore[attr-defined]
+    obs, info = env.reset(seed=seed)
     policy.reset(seed)
     total = 0.0
     energy = 0.0
@@ -120,7 +122,7 @@ def run_episode(env: object, policy: Policy, seed: int) -> dict[str, object]:
     while not done:
         a = np.clip(policy.act(obs, k), -1.0, 1.0)
         energy += 0.5 * float(a @ a)
-        obs, r, term, trunc, info = env.step(a)  # type: ignore[attr-defined]
+        obs, r, term, trunc, info = env.step(a)
         total += float(r)
         k += 1
         done = bool(term or trunc)
@@ -134,43 +136,74 @@ class CEMResult:
     policy: SinusoidPolicy
     params: np.ndarray
     history: np.ndarray
+    seeds: tuple[int, ...] = ()
 
 
 def _decode(x: np.ndarray, dt: float) -> SinusoidPolicy:
     amp = np.clip(x[:2], 0.0, 1.0)
     freq = np.exp(np.clip(x[2:4], math.log(0.2), math.log(0.45 / dt)))
-    return SinusoidPolicy(tuple(amp), tuple(freq), (0.0, float(x[4])), dt)
+    return SinusoidPolicy(tuple(amp), tuple(freq), 0.0, dt)
+
+
+def training_seeds(make_env: Callable[[], Any], per_hypothesis: int, start: int) -> list[int]:
+    """Seeds ``start, start + 1, ...`` chosen so that every hypothesis the env's sampler draws
+    appears ``per_hypothesis`` times (stratified training scenarios; a uniform draw of a few
+    seeds often misses the hypotheses that only a perturbation can isolate)."""
+    env = make_env()
+    sampler = env.unwrapped.config.fault_sampler
+    probs = sampler.probabilities or [1.0] * len(sampler.kinds)
+    kinds = [k for k, p in zip(sampler.kinds, probs, strict=True) if p > 0]
+    seen = dict.fromkeys(kinds, 0)
+    out: list[int] = []
+    for s in range(start, start + 100_000):
+        if min(seen.values()) >= per_hypothesis:
+            return out
+        _, info = env.reset(seed=s)
+        h = info["true_hypothesis"]
+        if seen[h] < per_hypothesis:
+            seen[h] += 1
+            out.append(s)
+    raise ValueError(f"no {per_hypothesis} scenarios of each of {kinds} in 100000 seeds")
 
 
 def optimise_cem(
-    make_env: Callable[[], object],
+    make_env: Callable[[], Any],
     *,
-    iterations: int = 4,
-    population: int = 12,
+    iterations: int = 5,
+    population: int = 8,
     elite: int = 3,
-    episodes: int = 4,
+    per_hypothesis: int = 1,
     seed: int = 0,
     dt: float = 1e-3,
 ) -> CEMResult:
     """Cross-entropy method over a two-tone sinusoid perturbation (numpy only).
 
-    Parameters ``x = (amp_valve, amp_supply, log f_valve, log f_supply, phase_supply)``;
-    each candidate is scored by its mean episode return over ``episodes`` training scenarios
-    (seeds ``10**6 + seed + j``, disjoint from the benchmark's evaluation seeds).
+    Parameters ``x = (amp_valve, amp_supply, log f_valve, log f_supply)`` (amplitudes
+    normalised to [0, 1], frequencies in Hz); the env's return carries the energy penalty.
+    Every candidate is scored by its mean episode return on the same stratified training
+    scenarios (:func:`training_seeds`, ``per_hypothesis`` per hypothesis, seeds from
+    ``10**6 + 1000 seed``, disjoint from the benchmark's evaluation seeds), so candidates
+    are compared under common random numbers.
 
     Returns
     -------
     CEMResult
-        ``history`` holds (iteration, best score, mean elite score) rows.
+        ``history`` holds (iteration, best score, mean elite score) rows; ``seeds`` the
+        training seeds.
     """
-    for name, v in (("iterations", iterations), ("population", population), ("episodes", episodes)):
+    for name, v in (
+        ("iterations", iterations),
+        ("population", population),
+        ("per_hypothesis", per_hypothesis),
+    ):
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
             raise ValueError(f"{name} must be a positive integer, got {v!r}")
     if not 1 <= elite <= population:
         raise ValueError(f"elite must be in [1, population], got {elite!r}")
     rng = np.random.default_rng(seed)
-    mean = np.array([0.5, 0.5, math.log(5.0), math.log(5.0), 0.0])
-    std = np.array([0.3, 0.3, 1.0, 1.0, 1.5])
+    seeds = training_seeds(make_env, per_hypothesis, 10**6 + 1000 * seed)
+    mean = np.array([0.6, 0.6, math.log(4.0), math.log(4.0)])
+    std = np.array([0.3, 0.3, 0.7, 0.7])
     env = make_env()
     best_x, best_s = mean.copy(), -np.inf
     hist = []
@@ -179,13 +212,11 @@ def optimise_cem(
         scores = np.empty(population)
         for j, x in enumerate(xs):
             pol = _decode(x, dt)
-            scores[j] = np.mean(
-                [float(run_episode(env, pol, 10**6 + seed + e)["return"]) for e in range(episodes)]  # type: ignore[arg-type]
-            )
+            scores[j] = np.mean([float(run_episode(env, pol, s)["return"]) for s in seeds])
         order = np.argsort(scores)[::-1][:elite]
         mean = xs[order].mean(axis=0)
         std = xs[order].std(axis=0) + 0.05
         if scores[order[0]] > best_s:
             best_s, best_x = float(scores[order[0]]), xs[order[0]].copy()
         hist.append((it, best_s, float(scores[order].mean())))
-    return CEMResult(_decode(best_x, dt), best_x, np.array(hist))
+    return CEMResult(_decode(best_x, dt), best_x, np.array(hist), tuple(seeds))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import warnings
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -75,7 +76,7 @@ def test_determinism(env_id: str) -> None:
 @pytest.mark.parametrize("pid", [None, True])
 def test_vector_matches_single(pid: bool | None) -> None:
     n, steps, horizon = 5, 500, 180
-    kw = {"fault_sampler": FaultSampler(onset=(0.0, 0.1)), "pid": pid}
+    kw: dict[str, Any] = {"fault_sampler": FaultSampler(onset=(0.0, 0.1)), "pid": pid}
     venv = gym.make_vec(
         "nhms_env/NHMS-v0",
         num_envs=n,
@@ -110,7 +111,7 @@ def test_vector_matches_single(pid: bool | None) -> None:
                 continue
             o, r, te, tr, _ = env.step(a)
             so.append(o)
-            sr.append(r)
+            sr.append(float(r))
             pending = te or tr
         np.testing.assert_array_equal(np.array(so), VO_[:, i])
         np.testing.assert_array_equal(np.array(sr), VR_[:, i])
@@ -239,6 +240,6 @@ def test_render_headless(env_id: str) -> None:
     env.reset(seed=0)
     for _ in range(20):
         env.step(env.action_space.sample())
-    frame = env.render()
+    frame = np.asarray(env.render())
     assert frame.dtype == np.uint8 and frame.ndim == 3 and frame.shape[2] == 3
     assert frame.std() > 0
