@@ -74,6 +74,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=3,
         help="runs per grid point of the operating-point search (default 3)",
     )
+    p.add_argument(
+        "--experiment-seeds",
+        type=int,
+        default=6,
+        help="rigs (plant/model mismatch draws) of the experiment-like case (default 6)",
+    )
 
     p = sub.add_parser(
         "simulate",
@@ -182,7 +188,12 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
     from .experiments.reproduce import reproduce
 
     r = reproduce(
-        a.out, force=a.force, seed=a.seed, search_seeds=a.search_seeds, progress=not a.quiet
+        a.out,
+        force=a.force,
+        seed=a.seed,
+        search_seeds=a.search_seeds,
+        experiment_seeds=a.experiment_seeds,
+        progress=not a.quiet,
     )
     res = r.results
     op = res["operating_point"]

@@ -10,6 +10,7 @@ and reports its numbers beside the paper's, the validity ratio there and the oth
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -25,7 +26,16 @@ from ..residuals import leakage_residual
 from ..simulator import simulate
 from . import _plots
 from ._output import check_output_dir, output_dir, write_json
-from .paper import MODES, CaseResult, experiment_case, score, simulated_case, validity_ratio
+from .paper import (
+    MODES,
+    CaseResult,
+    ExperimentRig,
+    experiment_case,
+    holding_pressure,
+    score,
+    simulated_case,
+    validity_ratio,
+)
 from .scenarios import PAPER, PAPER_VALUES, plant_parameters
 
 __all__ = [
@@ -38,7 +48,7 @@ __all__ = [
 #: Valve openings of the operating-point search, m.
 DEFAULT_VALVES: tuple[float, ...] = (2e-4, 5e-4, 1e-3, 1.2e-3, 1.4e-3, 1.5e-3, 1.6e-3, 1.8e-3)
 #: Set points of the experiment-like case, expressed as the holding load pressure, bar.
-DEFAULT_SET_POINTS: tuple[float, ...] = (40.0, 60.0, 70.0, 75.0, 78.0)
+DEFAULT_SET_POINTS: tuple[float, ...] = (60.0,)
 #: A valve opening where Eq. (29) holds (validity ratio << 1), for the reference validation, m.
 REFERENCE_VALVE = 2e-4
 
@@ -76,12 +86,51 @@ class Reproduction:
     elapsed: float
 
 
-def _exp_score(n: dict[str, float]) -> float:
-    total = 0.0
-    for k, ref in (("adaptive_detection_delay", 0.16), ("adaptive_reversion_time", 0.2)):
-        v = n[k]
-        total += math.log(10.0) if not math.isfinite(v) else abs(math.log(max(v, PAPER.dt) / ref))
-    return total + 0.1 * n["adaptive_false_alarms"]
+def _experiment_row(e: dict[str, Any]) -> dict[str, Any]:
+    """Numbers of one experiment-like run, false alarms split by where they start."""
+    a: CaseResult = e["analysis"]
+    rises = np.flatnonzero(np.diff(a.alarm.astype(np.int8), prepend=np.int8(0)) == 1)
+    t_on = a.t[rises]
+    n = a.numbers
+    prm = e["params"]
+    nom = plant_parameters()
+    return {
+        "seed": e["seed"],
+        "set_point": e["set_point"],
+        "detection_delay": n["adaptive_detection_delay"],
+        "reversion_time": n["adaptive_reversion_time"],
+        "false_alarms": n["adaptive_false_alarms"],
+        "false_alarms_pre_fault": int(np.sum(t_on < PAPER.exp_fault_start)),
+        "false_alarms_post_fault": int(np.sum(t_on >= PAPER.exp_fault_end)),
+        "glrt_max_pre_fault": float(a.glrt[a.t < PAPER.exp_fault_start].max()),
+        "flow_gain_ratio": prm.flow_gain / nom.flow_gain,
+        "leakage_ratio": prm.cL / nom.cL,
+        "residual_std_pre_fault": float(np.std(a.residual[a.t < PAPER.exp_fault_start])),
+    }
+
+
+def _experiment_spread(rows: list[dict[str, Any]], set_point: float) -> dict[str, Any]:
+    sel = [r for r in rows if r["set_point"] == set_point]
+    out: dict[str, Any] = {}
+    for k in ("detection_delay", "reversion_time", "false_alarms"):
+        v = np.array([r[k] for r in sel], dtype=float)
+        ok = v[np.isfinite(v)]
+        out[k] = {
+            "mean": float(ok.mean()) if ok.size else math.nan,
+            "std": float(ok.std(ddof=1)) if ok.size > 1 else math.nan,
+            "min": float(ok.min()) if ok.size else math.nan,
+            "max": float(ok.max()) if ok.size else math.nan,
+            "missed": int(v.size - ok.size),
+        }
+    out["runs_without_false_alarm"] = int(sum(r["false_alarms"] == 0 for r in sel))
+    out["runs"] = len(sel)
+    return out
+
+
+def _ms(d: dict[str, Any], nd: int = 3) -> str:
+    """``mean ± sd (min-max)`` of a spread entry, with the count of missed detections."""
+    txt = f"{d['mean']:.{nd}f} ± {d['std']:.{nd}f} ({d['min']:.{nd}f}-{d['max']:.{nd}f})"
+    return txt + (f", {d['missed']} missed" if d.get("missed") else "")
 
 
 def _fmt(v: Any, nd: int = 3) -> str:
@@ -103,6 +152,8 @@ def reproduce(
     valves: Sequence[float] = DEFAULT_VALVES,
     set_points: Sequence[float] = DEFAULT_SET_POINTS,
     validation_duration: float = 100.0,
+    experiment_seeds: int = 6,
+    rig: ExperimentRig | None = None,
     progress: bool = True,
 ) -> Reproduction:
     """Reproduce the paper's simulated and experiment-like cases and write the report.
@@ -122,9 +173,14 @@ def reproduce(
     valves : sequence of float
         Valve openings of the search, m.
     set_points : sequence of float
-        Holding load pressures of the experiment-like case, bar.
+        Extra holding load pressures of the experiment-like case, bar (a sensitivity check;
+        the headline set point is the one the chosen valve opening holds).
     validation_duration : float
         Length of the fault-free record validated for Figs. 3-5, s (the paper: 100 s).
+    experiment_seeds : int
+        Rigs (seeds ``seed ..``) of the experiment-like case; its spread is reported.
+    rig : ExperimentRig, optional
+        Plant/model mismatch, noise and settling of the experiment-like case.
     progress : bool
         Show a tqdm progress bar on stderr.
     """
@@ -141,8 +197,14 @@ def reproduce(
     if not vals or any(not (0.0 < v <= 1e-2) for v in vals):
         raise ValueError(f"valves must be valve openings in (0, 1e-2] m, got {list(valves)}")
     sps = [float(p) for p in set_points]
-    if not sps or any(not (0.0 < p < PAPER.supply) for p in sps):
+    if any(not (0.0 < p < PAPER.supply) for p in sps):
         raise ValueError(f"set_points must be load pressures in (0, {PAPER.supply}) bar, got {sps}")
+    if (
+        isinstance(experiment_seeds, bool)
+        or not isinstance(experiment_seeds, int)
+        or experiment_seeds < 2
+    ):
+        raise ValueError(f"experiment_seeds must be an integer >= 2, got {experiment_seeds!r}")
     seeds = list(range(int(seed), int(seed) + search_seeds))
     bar = tqdm(total=len(vals) + 3, desc="reproduce", unit="step", disable=not progress)
 
@@ -170,9 +232,14 @@ def reproduce(
     spread = sel.drop(columns=["x_v", "mode", "seed"]).agg(["mean", "std"])
 
     bar.set_postfix_str("experiment-like case (PI position hold)")
-    exp = experiment_case(sps, seeds[0])
-    exp_scores = [_exp_score(e["analysis"].numbers) for e in exp]
-    ebest = exp[int(np.argmin(exp_scores))]
+    # The experiment shares the simulated case's operating point (MODEL_NOTES 6: 0.9 L/min of
+    # base leakage at about 80 bar) and its Eq. (40) reading; the other set points are a
+    # sensitivity check, never chosen by closeness to the paper.
+    exp_sp = [holding_pressure(best_xv), *sps]
+    exp_seeds = list(range(int(seed), int(seed) + experiment_seeds))
+    exp = experiment_case(exp_sp, exp_seeds, rig=rig, mode=best_mode)
+    exp_rows = [_experiment_row(e) for e in exp]
+    ebest = exp[0]
     ea = ebest["analysis"]
     bar.update(1)
 
@@ -243,22 +310,14 @@ def reproduce(
         },
         "experiment": {
             "set_point_load_pressure_bar": ebest["set_point"],
+            "seed": ebest["seed"],
             "valid_fraction": ea.numbers["valid_fraction"],
             "median_validity_ratio": ea.numbers["median_validity_ratio"],
-            "all_set_points": [
-                {
-                    "set_point": e["set_point"],
-                    **{
-                        k: e["analysis"].numbers[k]
-                        for k in (
-                            "adaptive_detection_delay",
-                            "adaptive_reversion_time",
-                            "adaptive_false_alarms",
-                        )
-                    },
-                }
-                for e in exp
-            ],
+            "false_alarms_pre_fault": exp_rows[0]["false_alarms_pre_fault"],
+            "false_alarms_post_fault": exp_rows[0]["false_alarms_post_fault"],
+            "rig": dataclasses.asdict(ExperimentRig() if rig is None else rig),
+            "seed_spread": _experiment_spread(exp_rows, ebest["set_point"]),
+            "runs": exp_rows,
         },
         "validation": {
             label: {
@@ -453,26 +512,46 @@ def _report(
             f"{r['fixed_false_alarms']:.1f}/{r['adaptive_false_alarms']:.1f} | {r['score']:.2f} |"
         )
     lines += ["", "## Experiment-like case (Figs. 10-11)", ""]
+    rg = ex["rig"]
+    es = ex["seed_spread"]
     lines.append(
-        "The position is held by a discrete PI controller (`paper.PIDHold`, derivative gain 0, "
-        "10 rad/s crossover) acting on the valve with the measured position; Δc_L = +0.2 "
-        "cm³/s/bar from 22.5 s to 25.6 s on the base leakage 0.19 (0.9 L/min); the residual "
-        "uses the commanded valve opening; adaptive GLRT with h1 = 10, h2 = 5 and the Fig. 9 "
-        "values of Δ, h, γ0. The set point is not given by the paper; we ran holding load "
-        "pressures "
-        + ", ".join(f"{s['set_point']:g}" for s in ex["all_set_points"])
-        + " bar and report the one closest to the paper's delays: "
-        + f"**{ex['set_point_load_pressure_bar']:g} bar**."
+        "A discrete PI controller (`paper.PIDHold`, derivative gain 0, "
+        f"{rg['bandwidth']:g} rad/s crossover, designed on the nominal model) holds the position "
+        "with the measured position; Δc_L = +0.2 cm³/s/bar from 22.5 s to 25.6 s; adaptive GLRT "
+        f"with h1 = 10, h2 = 5 and the Fig. 9 values of Δ, h, γ0, {best_mode} reading of "
+        "Eq. (40) (as in the simulated case). The rig is not the model (`paper.ExperimentRig`): "
+        f"per seed the plant's Cd, w, ρ and base c_L are drawn once with relative sd "
+        f"{rg['cd_rel_std']:g}, {rg['w_rel_std']:g}, {rg['rho_rel_std']:g}, "
+        f"{rg['cl_rel_std']:g} (log-normal), while controller and residual use the nominal "
+        f"values; position noise {rg['position_std'] * 1e6:g} µm in the loop; spool noise "
+        f"{rg['valve_std'] * 1e6:g} µm about the commanded opening (the residual uses the "
+        f"command). The first {rg['settle']:g} s (PI start-up on the mismatched plant) are "
+        "discarded before detection starts, as the paper's record starts with the position "
+        "held. Set point: the position that the simulated case's valve opening holds, load "
+        f"pressure **{ex['set_point_load_pressure_bar']:.3f} bar** (base leakage "
+        f"{0.19 * ex['set_point_load_pressure_bar'] * 0.06:.2f} L/min, the rig's 0.9 L/min at "
+        "about 80 bar; 1.85 L/min with the fault, the paper's 1.9). Other set points are a "
+        "sensitivity check only.",
     )
     lines += [
         "",
-        "| holding p_L [bar] | detection delay [s] | reversion [s] | false alarms |",
-        "|---|---|---|---|",
+        f"Spread over {es['runs']} rigs (seeds) at the headline set point: detection delay "
+        f"{_ms(es['detection_delay'])} s (paper 0.16), reversion {_ms(es['reversion_time'])} s "
+        f"(paper 0.2), false alarms {_ms(es['false_alarms'], 1)} per run (paper 0); "
+        f"{es['runs_without_false_alarm']} of {es['runs']} runs without a false alarm.",
+        "",
+        "| seed | holding p_L [bar] | Kq ratio | c_L ratio | residual sd [cm³/s] | "
+        "max Eq. 40 before fault | detection delay [s] | reversion [s] | "
+        "false alarms (before / after fault) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for s in ex["all_set_points"]:
+    for r in ex["runs"]:
         lines.append(
-            f"| {s['set_point']:g} | {_fmt(s['adaptive_detection_delay'])} | "
-            f"{_fmt(s['adaptive_reversion_time'])} | {s['adaptive_false_alarms']} |"
+            f"| {r['seed']} | {r['set_point']:.3f} | {r['flow_gain_ratio']:.3f} | "
+            f"{r['leakage_ratio']:.3f} | {r['residual_std_pre_fault']:.2f} | "
+            f"{r['glrt_max_pre_fault']:.1f} | {_fmt(r['detection_delay'])} | "
+            f"{_fmt(r['reversion_time'])} | {r['false_alarms']} "
+            f"({r['false_alarms_pre_fault']} / {r['false_alarms_post_fault']}) |"
         )
     lines += ["", "## Residual validation (Figs. 3-5)", ""]
     for label, (xv, r, rep) in reports.items():

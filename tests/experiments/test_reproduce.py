@@ -8,8 +8,21 @@ import json
 import numpy as np
 import pytest
 
-from nhms_env.experiments import PAPER, PAPER_VALUES, analyse_residual, reproduce, simulated_case
-from nhms_env.experiments.paper import experiment_case, validity_ratio
+from nhms_env.experiments import (
+    PAPER,
+    PAPER_VALUES,
+    analyse_residual,
+    plant_parameters,
+    reproduce,
+    simulated_case,
+)
+from nhms_env.experiments.paper import (
+    MODEL_EXACT_RIG,
+    ExperimentRig,
+    experiment_case,
+    holding_pressure,
+    validity_ratio,
+)
 from nhms_env.experiments.reproduce import RESULT_KEYS
 
 #: The operating point `nhms reproduce` selects with its default grid (docs/reproduction.md).
@@ -64,16 +77,39 @@ def test_paper_numbers_within_seed_spread() -> None:
     assert np.mean(fa) < 1.0
 
 
+def test_rig_draw_is_seeded_and_bounded() -> None:
+    nom = plant_parameters()
+    rig = ExperimentRig()
+    a = rig.draw(nom, np.random.default_rng(7))
+    b = rig.draw(nom, np.random.default_rng(7))
+    assert a == b
+    # 6 sd of a 5 % log-normal: the discharge coefficient cannot leave [0.74, 1.35] x nominal.
+    assert 0.74 < a.Cd / nom.Cd < 1.35
+    assert MODEL_EXACT_RIG.draw(nom, np.random.default_rng(7)) == nom
+    with pytest.raises(ValueError, match="cl_rel_std"):
+        ExperimentRig(cl_rel_std=-0.1)
+    with pytest.raises(ValueError, match="settle"):
+        experiment_case([60.0], 0, rig=ExperimentRig(settle=22.0))
+
+
 @pytest.mark.slow
 def test_experiment_like_case_detects_and_reverts() -> None:
-    (e,) = experiment_case([60.0], seed=4, duration=28.0)
-    n = e["analysis"].numbers
-    # Our PI-held plant gives a large residual step: detection within 50 ms, as documented.
-    assert 0.0 <= n["adaptive_detection_delay"] < 0.05
-    assert np.isfinite(n["adaptive_reversion_time"])
-    # The PI loop holds the position: the set point drifts by less than 0.1 mm.
-    y = e["y1"]
-    assert abs(y[27000:].mean() - y[1000:20000].mean()) < 1e-4
+    sp = holding_pressure(CHOSEN_VALVE)
+    out = experiment_case([sp], [4, 5], duration=28.0)
+    assert [e["seed"] for e in out] == [4, 5]
+    assert out[0]["params"] != out[1]["params"]
+    for e in out:
+        n = e["analysis"].numbers
+        # Every rig detects the 0.2 leak and reverts after it (docs/reproduction.md).
+        assert 0.0 <= n["adaptive_detection_delay"] < 0.5
+        assert 0.0 <= n["adaptive_reversion_time"] < 1.0
+        # Detection starts after the discarded settling period.
+        assert e["t"][0] == pytest.approx(ExperimentRig().settle)
+        # The PI loop holds the position: the set point drifts by less than 0.1 mm.
+        y = e["y1"]
+        assert abs(y[-1000:].mean() - y[1000:15000].mean()) < 1e-4
+    again = experiment_case([sp], [4], duration=28.0)[0]["analysis"].numbers
+    np.testing.assert_equal(again, out[0]["analysis"].numbers)  # NaN-aware, exact
 
 
 @pytest.mark.slow
@@ -85,6 +121,7 @@ def test_reproduce_writes_everything(tmp_path) -> None:
         valves=(1.5e-3, 1.6e-3),
         set_points=(60.0,),
         validation_duration=10.0,
+        experiment_seeds=2,
         progress=False,
     )
     data = json.loads((out / "results.json").read_text())
@@ -92,6 +129,13 @@ def test_reproduce_writes_everything(tmp_path) -> None:
         assert k in data
     assert data["glrt_max"] == pytest.approx(rep.results["glrt_max"])
     assert data["operating_point"]["valve_opening_m"] in (1.5e-3, 1.6e-3)
+    ex = data["experiment"]
+    assert len(ex["runs"]) == 2 * 2  # two rigs x (headline + 60 bar)
+    assert ex["set_point_load_pressure_bar"] == pytest.approx(
+        holding_pressure(data["operating_point"]["valve_opening_m"])
+    )
+    for r in ex["runs"]:
+        assert r["false_alarms"] == r["false_alarms_pre_fault"] + r["false_alarms_post_fault"]
     for name in (
         "REPORT.md",
         "fig06_residual.png",
