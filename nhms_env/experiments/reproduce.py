@@ -46,7 +46,7 @@ __all__ = [
 ]
 
 #: Valve openings of the operating-point search, m.
-DEFAULT_VALVES: tuple[float, ...] = (2e-4, 5e-4, 1e-3, 1.2e-3, 1.4e-3, 1.5e-3, 1.6e-3, 1.8e-3)
+DEFAULT_VALVES: tuple[float, ...] = (2e-4, 1e-3, 1.4e-3, 1.5e-3, 1.6e-3, 1.8e-3)
 #: Set points of the experiment-like case, expressed as the holding load pressure, bar.
 DEFAULT_SET_POINTS: tuple[float, ...] = (60.0,)
 #: A valve opening where Eq. (29) holds (validity ratio << 1), for the reference validation, m.
@@ -591,7 +591,12 @@ def _differences(results: dict[str, Any], reports: dict[str, Any]) -> list[str]:
         ("experiment_detection_delay", "experiment detection delay"),
         ("experiment_reversion_time", "experiment reversion time"),
     ):
-        out.append(f"* {what}: ours {_fmt(results[key])} s against the paper's {P[key]:g} s.")
+        sk = "detection_delay" if "detection" in key else "reversion_time"
+        spr = results["experiment"]["seed_spread"][sk]
+        out.append(
+            f"* {what}: ours {_fmt(results[key])} s (over the rigs {_ms(spr)} s) against the "
+            f"paper's {P[key]:g} s."
+        )
     fa = results["false_alarms_detail"]
     out.append(
         f"* false alarms: ours fixed {fa['fixed_threshold']}, adaptive {fa['adaptive']}, "
@@ -616,11 +621,24 @@ def _differences(results: dict[str, Any], reports: dict[str, Any]) -> list[str]:
         "with the sliding reading the window still contains the fault's onset for 1.2 s after "
         "the onset, and the statistic's fall at the fault end is abrupt, so reversion can be "
         "immediate (0 s) where the paper reports 0.25 s; the growing reading reverts later.",
-        "* **Experiment-like case**: our PI loop, sensors and plant follow the model exactly "
-        "with the paper's pressure noise only, so the leak is a large step in the residual and "
-        "it is detected within milliseconds; the test rig's residual (Fig. 10) is noisier "
-        "and its controller unknown. With h1 = 10 the adaptive detector also alarms on the "
-        "natural fluctuations of the Eq. (40) statistic (false alarms above).",
+        "* **Experiment-like case**: with the rig mismatch and the shared operating point the "
+        "residual's pre-fault sd is ≈ 15-25 cm³/s (the pressure noise amplified by "
+        "Kq x_v / (2 sqrt(p − p_L)) at p − p_L ≈ 0.04 bar), against the leak's shift "
+        "Δc_L p_L ≈ 16 cm³/s, yet the 3.1 s step is still detected within tens of ms: "
+        "detection needs only that Eq. (40) exceed γ0 + h1 = 40 once. The paper's 0.16 s "
+        "suggests a slower or smaller residual change on the rig (a hand-opened leak valve "
+        "ramps; the real servo-valve and PID are unknown); we do not model a ramp, to avoid "
+        "tuning to the paper. Reversion is of the paper's order.",
+        "* **False alarms in the experiment-like case** start well after the discarded 5 s "
+        "(PI start-up) and are spread over the record, none after the fault: they are the "
+        "fault-free Eq. (40) statistic exceeding ≈ 40 (its pre-fault maximum over ≈ 17 s is "
+        "≈ 38-49, see the table), i.e. h1 = 10 on top of γ0 = 30 is a low threshold for a "
+        "record this long. They are not a start-up artefact: without the mismatch and without "
+        "the discarded 5 s the counts were similar (docs/reproduction.md).",
+        "* **Other set point** (60 bar, where Eq. (29) holds): the residual is a large-SNR "
+        "step, detection within ms, and on some rigs the PI loop hunts (stick-slip of the "
+        "LuGre friction with the integrator), which the residual sees as changes: many "
+        "false alarms. Shown only as a sensitivity check.",
     ]
     chosen = reports["chosen"][2]
     ref = reports["reference"][2]
