@@ -27,13 +27,11 @@ def serial():  # type: ignore[no-untyped-def]
 
 
 def test_run_seeds_are_distinct() -> None:
-    states = {
-        tuple(run_seed(0, j, i).generate_state(2)) for j in range(3) for i in range(50)
-    }
+    states = {tuple(run_seed(0, j, i).generate_state(2)) for j in range(3) for i in range(50)}
     assert len(states) == 150
-    assert run_seed(0, 1, 2).generate_state(4).tolist() == run_seed(0, 1, 2).generate_state(
-        4
-    ).tolist()
+    assert (
+        run_seed(0, 1, 2).generate_state(4).tolist() == run_seed(0, 1, 2).generate_state(4).tolist()
+    )
 
 
 def test_chunking_does_not_change_results(serial) -> None:  # type: ignore[no-untyped-def]
@@ -66,6 +64,7 @@ def test_process_pool_equals_serial(serial) -> None:  # type: ignore[no-untyped-
 @pytest.mark.parametrize("processes", [False, True])
 def test_dask_equals_local(serial, processes: bool) -> None:  # type: ignore[no-untyped-def]
     import distributed
+
     cfg = BenchmarkConfig.from_names(chunk_size=1, **SMALL)
     with distributed.LocalCluster(
         n_workers=2, threads_per_worker=1, processes=processes, dashboard_address=None
