@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _glrt_kernels as _k
+from . import _windowed_kernels as _k
 from ._checks import finite, integer, positive
 from .base import Detector
 from .glrt import DEFAULT_VAR_FLOOR
@@ -35,8 +35,11 @@ class WindowedGLRT(Detector):
         the window. The statistic equals ``glrt_scan(x[:k+1], n0_min + k + 1 -
         window, n0_max + k + 1 - window).max``.
 
-    Work is O(window) per sample (forward and backward Youngs-Cramer passes,
-    then candidates pruned by the bound ln r <= r - 1 before any logarithm).
+    Work is O(window) per sample but vectorised: prefix and suffix statistics
+    are one Chan merge per candidate of block-level and within-block
+    Youngs-Cramer aggregates (see :mod:`detectors._windowed_kernels`), and
+    logarithms are taken only for the few candidates whose third-order upper
+    bound can beat the running maximum.
     Until ``window`` samples have been seen the statistic is 0 and there is no
     alarm (warm-up).
 
