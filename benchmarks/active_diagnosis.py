@@ -117,7 +117,7 @@ def main() -> None:
     df = pd.DataFrame(rows)
     df.to_csv(args.out / "episodes.csv", index=False)
     summ = []
-    for name, g in df.groupby("policy", sort=False):
+    for pname, g in df.groupby("policy", sort=False):
         n = len(g)
         k = int(g["correct"].sum())
         lo, hi = ci(k, n)
@@ -127,7 +127,7 @@ def main() -> None:
         filo, fihi = ci(fi, made) if made else (float("nan"), float("nan"))
         summ.append(
             {
-                "policy": name,
+                "policy": pname,
                 "episodes": n,
                 "accuracy": k / n,
                 "acc_ci_low": lo,

@@ -99,7 +99,8 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
     `params`, `dt`, `valve`, `supply`, `valve_range`, `supply_range`, `noise`, `pid`,
     `num_threads`, `render_mode` as NHMS-v0; `fault_sampler` (default `FaultSampler()`, uniform
     over the 7 hypotheses), `horizon` (steps), `info_weight` (1), `energy_weight` (0.005 per
-    step), `correct_reward` (10), `temperature` (isolator tempering, 20), `confidence` (0.95),
+    step), `correct_reward` (10), `temperature` (extra isolator temper, 1), `confidence`
+    (1 - alpha, 0.95), `min_dwell` (samples, 20),
     `prior` (isolator prior over `HYPOTHESES`, default uniform), `isolator_magnitudes` (the
     isolator's magnitude ranges, default the sampler's).
     Invalid arguments raise `ValueError` at construction.

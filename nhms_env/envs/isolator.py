@@ -18,10 +18,15 @@ biases, where ``S1`` is a unit vector and ``S2 = 0``). With the measured deviati
 ratio of (h, theta) against no fault is, summed over samples,
 ``b1 theta + b2 theta^2 - (a11 theta^2 + 2 a12 theta^3 + a22 theta^4) / 2`` with
 ``b_i = sum S_i' W e`` and ``a_ij = sum S_i' W S_j``: five running sums per hypothesis. The
-magnitude is marginalised over a uniform prior on a grid covering the range (widened by a
-quarter on each side), giving the log Bayes factor of each hypothesis; the belief is the
-tempered posterior ``pi_h exp(log BF_h / temperature)``. Detection uses the ``detectors``
-package: two-sided CUSUMs on the nominal-model innovations of y1 and y2 (latched).
+log-likelihood is tempered by ``T = temperature * dispersion * (1 + rho) / (1 - rho)``, the
+residual mean square (noise units) and lag-1 autocorrelation of the best-fitting hypothesis:
+the signal is hundreds of noise sigma, so the bank's small, slowly varying model error would
+otherwise decide (quasi-likelihood dispersion and AR(1) effective sample size). The magnitude
+is then marginalised over a uniform prior on a grid covering the range (widened by a quarter
+on each side), giving the log Bayes factor of each hypothesis and the belief
+``pi_h BF_h(T)``. Detection uses the ``detectors`` package: two-sided CUSUMs on the
+nominal-model innovations of y1 and y2 (latched). A hypothesis is isolated once its belief
+has held >= ``confidence`` (1 - alpha) for ``min_dwell`` samples after detection.
 """
 
 from __future__ import annotations
@@ -82,14 +87,15 @@ class FaultIsolator:
     prior : mapping, optional
         Prior probability of each hypothesis (default uniform over :data:`HYPOTHESES`).
     temperature : float
-        Divides the log Bayes factors. 1 is the exact posterior of the quadratic-in-magnitude
-        model, which is overconfident: with 0.1 bar noise at 1 kHz, the bank's approximation
-        error (quadratic fit, model copies at two magnitudes only) is "significant" within a
-        few samples. The default 20 treats each sample as worth 1/20 of its nominal evidence.
+        Fixed factor on the data-driven temper (dispersion x AR(1) autocorrelation time of the
+        best hypothesis' residual, see docs/envs.md); 1 by default.
     cusum_k, cusum_h : float
         Allowance and threshold (sigma units) of the detection CUSUMs.
     confidence : float
-        Belief a fault hypothesis must reach, after detection, to count as isolated.
+        Belief ``1 - alpha`` a fault hypothesis must hold, after detection, to be isolated
+        (the sequential decision's error target alpha).
+    min_dwell : int
+        Consecutive samples the belief must stay >= ``confidence`` before isolation.
     num_threads : int or None
         numba threads for the bank's stepper.
     """
