@@ -17,6 +17,7 @@ import platform
 import subprocess
 import sys
 import time
+from typing import Any
 
 import numpy as np
 
@@ -64,7 +65,7 @@ def single(steps: int, zero: bool) -> float:
 
 
 def vector(mode: str, n: int, steps: int, num_threads: int | None = 1) -> float:
-    kw = {"num_threads": num_threads} if mode == "vector_entry_point" else {}
+    kw: dict[str, Any] = {"num_threads": num_threads} if mode == "vector_entry_point" else {}
     venv = gym.make_vec(
         "nhms_env/NHMS-v0", num_envs=n, vectorization_mode=mode, max_episode_steps=10**9, **kw
     )

@@ -1,0 +1,1 @@
+"""Benchmark scripts (not installed); run each as a script: ``python benchmarks/env.py``."""
