@@ -45,7 +45,10 @@ _YR, _FS, _FM, _GS, _GM, _RINV = 0, 1, 2, 3, 4, 5
 _V1, _V2, _UB, _PR, _HS, _HM = 6, 7, 8, 9, 10, 11
 # Static per-slot rows: position t in the block as a float, 1/t, B - t and 1/(B - t).
 _NBF, _INVB, _NGF, _INVG = 12, 13, 14, 15
-_NROWS = 16
+# Static rows indexed by n0: n0 and window - n0 as floats (integer-to-float
+# conversions of unsigned indices do not vectorise).
+_N0F, _N2F = 16, 17
+_NROWS = 18
 # Rows of the per-block scratch (block index mod NBLK).
 _BFS, _BFM, _AN, _AMEAN, _AM, _TN, _TMEAN, _TM = 0, 1, 2, 3, 4, 5, 6, 7
 _NBROWS = 8
@@ -92,6 +95,9 @@ def new_engine(w):
         scr[_INVB, q] = 1.0 / t if t > 0 else 0.0
         scr[_NGF, q] = b - t
         scr[_INVG, q] = 1.0 / (b - t)
+    for c in range(w + 1):
+        scr[_N0F, c] = c
+        scr[_N2F, c] = w - c
     return scr, np.zeros((_NBROWS, nblk)), np.zeros(3)
 
 
@@ -111,8 +117,10 @@ def _merge(na, ma_mean, ma, nb, mb_mean, mb, inv_nab):
 
 @numba.njit(cache=True)
 def _backward(scr, first, last, p, inv, coef):
-    # Within-block backward statistics of [i, last] for i = last .. first.
+    # Within-block backward statistics of [i, last] for i = last .. first,
+    # relative to the sample at ``last``.
     y = scr[_YR]
+    ref = y[last % p]
     gs = scr[_GS]
     gm = scr[_GM]
     s = 0.0
@@ -120,7 +128,7 @@ def _backward(scr, first, last, p, inv, coef):
     c = 0
     for i in range(last, first - 1, -1):
         q = i % p
-        v = y[q]
+        v = y[q] - ref
         d = v - s * inv[c]
         m += d * d * coef[c]
         s += v
@@ -130,16 +138,18 @@ def _backward(scr, first, last, p, inv, coef):
 
 
 @numba.njit(cache=True)
-def _push(y, i, scr, blk, run, b, nblk, p, inv, coef):
-    # Store sample i and its within-block forward statistics.
+def _push(x, i, scr, blk, run, b, nblk, p, inv, coef):
+    # Store sample i and its within-block forward statistics, relative to the
+    # block's first sample.
     q = i % p
-    scr[_YR, q] = y
+    scr[_YR, q] = x
     scr[_RINV, q] = 1.0 / i if i > 0 else 0.0
     if i % b == 0:
         run[_CN] = 0.0
         run[_CS] = 0.0
         run[_CM] = 0.0
     c = int(run[_CN])
+    y = x - scr[_YR, (i - i % b) % p]
     scr[_FS, q] = run[_CS]
     scr[_FM, q] = run[_CM]
     d = y - run[_CS] * inv[c]
@@ -223,20 +233,24 @@ def _suffix_block(gs, gm, ngf, invg, inv2, out, q0, c0, cnt, nt, tmean, tm, floo
 
 
 @numba.njit(cache=True)
-def _bound(v1a, v2a, num, den, c0, cnt, hn, w, iv0):
-    # upper bound of n1 ln(v0/v1) + n2 ln(v0/v2) as num/den (den > 0)
+def _bound(v1a, v2a, n0f, n2f, num, den, c0, cnt, hn, iv0):
+    # Upper bound num/den (den > 0) of n1 ln(v0/v1) + n2 ln(v0/v2). A separate
+    # loop: with more arrays in one loop the compiler's runtime alias checks
+    # give up and the loop stays scalar.
     uc = np.uint64(c0)
     for t in range(np.uint64(cnt)):
         c = uc + t
+        # -ln u <= a/b: (1 - u**2)/(2u) for u <= 1, 2(1 - u)/(1 + u) for u >= 1
+        # (conditional expressions: they compile to vector selects)
         u1 = v1a[c] * iv0
         u2 = v2a[c] * iv0
-        a1 = 1.0 - u1 * u1 if u1 <= 1.0 else 2.0 * (1.0 - u1)
-        b1 = 2.0 * u1 if u1 <= 1.0 else 1.0 + u1
-        a2 = 1.0 - u2 * u2 if u2 <= 1.0 else 2.0 * (1.0 - u2)
-        b2 = 2.0 * u2 if u2 <= 1.0 else 1.0 + u2
-        n1 = hn + c
-        n2 = w - c
-        num[c] = n1 * a1 * b2 + n2 * a2 * b1
+        le1 = u1 <= 1.0
+        le2 = u2 <= 1.0
+        a1 = (1.0 - u1 * u1) if le1 else 2.0 * (1.0 - u1)
+        b1 = (u1 + u1) if le1 else 1.0 + u1
+        a2 = (1.0 - u2 * u2) if le2 else 2.0 * (1.0 - u2)
+        b2 = (u2 + u2) if le2 else 1.0 + u2
+        num[c] = (hn + n0f[c]) * a1 * b2 + n2f[c] * a2 * b1
         den[c] = b1 * b2
 
 
@@ -276,8 +290,15 @@ def evaluate(k, scr, blk, meta, w, lo, hi, growing, var_floor, inv, coef, inv2):
     s = k - w + 1
     bs = s // b
     bk = k // b
+    # Each aggregate's mean is kept relative to a nearby raw sample (the head's
+    # to x[s], A_b's to the first sample of block b, T_b's to the last), so no
+    # precision is lost however far the level has moved since the stream began;
+    # references are changed by adding raw-sample differences.
+    xs = y[s % p]
+    xk = y[k % p]
     hn = meta[HN] if growing else 0.0
-    hmean = meta[HS] / hn if hn > 0.0 else 0.0
+    # history mean relative to x[s] (the history is kept relative to R0, as glrt_scan)
+    hmean = meta[HS] / hn + (meta[R0] - xs) if hn > 0.0 else 0.0
     hm = meta[HM] if growing else 0.0
 
     # head: forward from s to the end of its block
@@ -287,18 +308,21 @@ def evaluate(k, scr, blk, meta, w, lo, hi, growing, var_floor, inv, coef, inv2):
     for c in range(es - s):
         hsa[c] = hsum
         hma[c] = hmm
-        v = y[(s + c) % p]
+        v = y[(s + c) % p] - xs
         d = v - hsum * inv[c]
         hmm += d * d * coef[c]
         hsum += v
     nh = es - s
     # A_b: statistics of everything before block b (history, head, full blocks)
     an = hn + nh
-    amean = (hn * hmean + hsum) / an if growing else hsum * inv[nh]
     if growing:
-        am = _merge(hn, hmean, hm, nh, hsum * inv[nh], hmm, _ninv(an, inv, w))
+        ian = _ninv(an, inv, w)
+        am = _merge(hn, hmean, hm, nh, hsum * inv[nh], hmm, ian)
+        amean = hmean + (hsum * inv[nh] - hmean) * (nh * ian)
     else:
         am = hmm
+        amean = hsum * inv[nh]
+    amean += xs - y[es % p]
     for bb in range(bs + 1, bk + 1):
         bq = bb % nblk
         blk[_AN, bq] = an
@@ -310,6 +334,7 @@ def evaluate(k, scr, blk, meta, w, lo, hi, growing, var_floor, inv, coef, inv2):
             bmean = blk[_BFS, bq] * inv[b]
             am = _merge(an, amean, am, b, bmean, blk[_BFM, bq], inn)
             amean = amean + (bmean - amean) * (b * inn)
+            amean += y[(bb * b) % p] - y[(bb * b + b) % p]
             an = nn
     # tail: backward over the newest block (already done if it is complete)
     kb = bk * b
@@ -320,7 +345,7 @@ def evaluate(k, scr, blk, meta, w, lo, hi, growing, var_floor, inv, coef, inv2):
     tmean = gs[tq] * inv[int(tn)]
     tm = gm[tq]
     ntot = an + tn
-    v0 = _merge(an, amean, am, tn, tmean, tm, _ninv(ntot, inv, w)) / ntot
+    v0 = _merge(an, amean, am, tn, tmean + (xk - y[tq]), tm, _ninv(ntot, inv, w)) / ntot
     if not v0 > 0.0:
         return 0.0, -1
     floor = var_floor * v0
@@ -329,17 +354,21 @@ def evaluate(k, scr, blk, meta, w, lo, hi, growing, var_floor, inv, coef, inv2):
     blk[_TN, bq] = 0.0
     blk[_TMEAN, bq] = 0.0
     blk[_TM, bq] = 0.0
+    tmean += xk - y[(kb - 1) % p]
     for bb in range(bk - 1, bs - 1, -1):
         bq = bb % nblk
         blk[_TN, bq] = tn
         blk[_TMEAN, bq] = tmean
         blk[_TM, bq] = tm
-        nq = (bb % nblk) * b
+        if bb == bs:
+            break
+        nq = bq * b
         nn = tn + b
         inn = inv[int(nn)] if nn <= w else 1.0 / nn
         bmean = gs[nq] * inv[b]
         tm = _merge(b, bmean, gm[nq], tn, tmean, tm, inn)
         tmean = tmean + (bmean - tmean) * (b * inn)
+        tmean += y[(bb * b + b - 1) % p] - y[(bb * b - 1) % p]
         tn = nn
 
     # prefix variances, head block
@@ -395,7 +424,14 @@ def evaluate(k, scr, blk, meta, w, lo, hi, growing, var_floor, inv, coef, inv2):
                 blk[_AM, bq],
                 floor,
             )
-    # suffix variances: one merge per candidate
+    # suffix variances, one merge per candidate, and the bound used for screening
+    # below: with u = v/v0 per segment, -ln u <= (1 - u**2)/(2u) for u <= 1 and
+    # -ln u <= 2(1 - u)/(1 + u) for u >= 1; both are tight to third order at
+    # u = 1 (the tangent bound u - 1 >= ln u is only second-order tight and
+    # passes ~15x more candidates). Kept as a fraction num/den, no division.
+    ub = scr[_UB]
+    pr = scr[_PR]
+    iv0 = 1.0 / v0
     for bb in range(bs, bk + 1):
         j0 = max(bb * b, s + lo)
         j1 = min(bb * b + b - 1, s + hi) + 1
@@ -418,16 +454,10 @@ def evaluate(k, scr, blk, meta, w, lo, hi, growing, var_floor, inv, coef, inv2):
             blk[_TM, bq],
             floor,
         )
+    _bound(v1a, v2a, scr[_N0F], scr[_N2F], ub, pr, lo, hi - lo + 1, hn, iv0)
 
-    # Candidates are screened with a logarithm-free upper bound of the statistic
-    # and logarithms are taken only where it can beat the running maximum.
-    # With u = v/v0 per segment, -ln u <= (1 - u**2)/(2u) for u <= 1 and
-    # -ln u <= 2(1 - u)/(1 + u) for u >= 1; both are tight to third order at
-    # u = 1 (the tangent bound u - 1 >= ln u is only second-order tight and
-    # passes ~15x more candidates). Kept as a fraction num/den, no division.
-    ub = scr[_UB]
-    pr = scr[_PR]
-    _bound(v1a, v2a, ub, pr, lo, hi - lo + 1, hn, w, 1.0 / v0)
+    # logarithms only where the bound can beat the running maximum, seeded with
+    # the previous maximiser (one sample older now)
     best = -np.inf
     bi = -1
     prev = int(meta[BEST]) - 1
@@ -455,26 +485,25 @@ def step(xv, buf, meta, scr, blk, run, inv, coef, inv2, w, lo, hi, growing, var_
     b, nblk, p = layout(w)
     if meta[N_SEEN] == 0.0:
         meta[R0] = xv
-    y = xv - meta[R0]
     pos = int(meta[POS])
     if growing and meta[N_SEEN] >= w:
         # the oldest window sample moves into the history aggregate
-        old = buf[pos]
+        old = buf[pos] - meta[R0]
         hn = meta[HN]
         if hn > 0.0:
             d = old - meta[HS] / hn
             meta[HM] += d * d * (hn / (hn + 1.0))
         meta[HS] += old
         meta[HN] = hn + 1.0
-    buf[pos] = y
-    buf[pos + w] = y
+    buf[pos] = xv
+    buf[pos + w] = xv
     pos = pos + 1
     if pos == w:
         pos = 0
     meta[POS] = pos
     k = int(meta[N_SEEN])
     meta[N_SEEN] += 1.0
-    _push(y, k, scr, blk, run, b, nblk, p, inv, coef)
+    _push(xv, k, scr, blk, run, b, nblk, p, inv, coef)
     if k + 1 < w:
         meta[BEST] = -1.0
         return 0.0, -1

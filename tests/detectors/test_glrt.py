@@ -149,3 +149,121 @@ def test_scan_plot_headless():
     r = glrt_scan(np.random.default_rng(0).normal(size=200))
     fig = r.plot(dt=1e-3, t0=13.1)
     assert fig.axes and r.to_frame().shape == (197, 2)
+
+
+def _reference(x, k, window, lo, hi, mode):
+    if mode == "sliding":
+        return glrt_scan(x[k - window + 1 : k + 1], lo, hi).max
+    off = k + 1 - window
+    return glrt_scan(x[: k + 1], lo + off, hi + off).max
+
+
+@pytest.mark.parametrize("mode", ["sliding", "growing"])
+def test_windowed_no_drift_over_a_long_stream(mode):
+    # 1e6 samples on a DC level 1e4 times the noise, with level and variance
+    # changes along the way, fed in uneven chunks; the incremental state must not
+    # drift away from a fresh glrt_scan of the same data
+    rng = np.random.default_rng(21)
+    n, window, lo, hi = 1_000_000, 300, 2, 298
+    x = 1.0e3 + 0.1 * rng.standard_normal(n)
+    x[200_000:450_000] += 0.3
+    x[600_000:] = 1.0e3 + 0.25 * (x[600_000:] - 1.0e3)
+    x[-400:-150] += 0.05
+    det = WindowedGLRT(window, lo, hi, mode=mode)
+    stats = np.concatenate(
+        [det.run(c).statistic for c in np.split(x, [1, 2, 777, 100_003, 500_000, 999_990])]
+    )
+    for k in (window - 1, 199_999, 200_150, 450_100, 600_050, n - 300, n - 2, n - 1):
+        ref = _reference(x, k, window, lo, hi, mode)
+        assert abs(stats[k] - ref) <= 1e-9 * max(1.0, abs(ref)), (k, stats[k], ref)
+
+
+@pytest.mark.parametrize("mode", ["sliding", "growing"])
+def test_windowed_quantised_data_and_constant_runs_match_the_scan(mode):
+    # ties and exactly constant segments exercise the variance floor: a
+    # constant segment must give a variance below the floor, as in glrt_scan
+    rng = np.random.default_rng(4)
+    x = np.round(0.6 * rng.standard_normal(700))
+    x[100:160] = 2.0
+    x[300:303] = -1.0
+    x[500:560] = 0.0
+    for window, lo, hi in ((40, 2, 38), (97, 2, 95), (23, 5, 12)):
+        r = WindowedGLRT(window, lo, hi, mode=mode).run(x)
+        for k in range(window - 1, len(x)):
+            ref = _reference(x, k, window, lo, hi, mode)
+            assert abs(r.statistic[k] - ref) <= 1e-9 * max(1.0, abs(ref)), (window, k)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    sig=signals(min_size=150, max_size=600, level=0.0),
+    window=st.integers(8, 140),
+    log2a=st.integers(-10, 10),
+    sign=st.sampled_from([-1.0, 1.0]),
+    b_over_noise=st.floats(-1e6, 1e6),
+    mode=st.sampled_from(["sliding", "growing"]),
+)
+def test_windowed_affine_invariance(sig, window, log2a, sign, b_over_noise, mode):
+    # x on a 2**-20 grid, a a power of two and b on the grid: a*x + b is exact
+    # in float64, so any difference is the detector's own rounding. (With a
+    # general a*x + b far above the noise, the rounding of the input alone moves
+    # the 2-sample-segment statistics by up to ~4e-9 relative, glrt_scan alike.)
+    x = np.round(sig.x * 2.0**20) / 2.0**20
+    a = sign * 2.0**log2a
+    b = a * np.round(b_over_noise * float(np.std(x)) * 2.0**20) / 2.0**20
+    y = a * x + b
+    assert np.array_equal((y - b) / a, x)
+    s0 = WindowedGLRT(window, mode=mode).run(x).statistic
+    s1 = WindowedGLRT(window, mode=mode).run(y).statistic
+    scale = np.maximum(1.0, np.abs(s0))
+    assert np.all(np.abs(s1 - s0) <= 1e-9 * scale)
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    sig=signals(min_size=150, max_size=500, level=1e6),
+    window=st.integers(8, 140),
+    mode=st.sampled_from(["sliding", "growing"]),
+)
+def test_windowed_equals_scan_far_above_the_noise(sig, window, mode):
+    # DC levels up to 1e6 (1e5 to 1e7 times the noise): the window is compared
+    # with glrt_scan of the same samples at every step
+    x = sig.x
+    r = WindowedGLRT(window, mode=mode).run(x).statistic
+    for k in range(window - 1, len(x)):
+        ref = _reference(x, k, window, 2, window - 2, mode)
+        assert abs(r[k] - ref) <= 1e-9 * max(1.0, abs(ref))
+
+
+@pytest.mark.parametrize("mode", ["sliding", "growing"])
+@pytest.mark.parametrize("window", [5, 64, 1202])
+def test_windowed_update_and_any_chunking_equal_one_run_bit_for_bit(mode, window):
+    # the per-position scratch is rebuilt at every chunk start; it must
+    # reproduce the incremental values exactly, at every block phase
+    rng = np.random.default_rng(window)
+    n = 3 * window + 157
+    x = 7.0 + rng.standard_normal(n)
+    x[n // 2 :] += 0.7
+    det = WindowedGLRT(window, mode=mode)
+    whole = det.run(x).statistic
+    det.reset()
+    cuts = np.sort(rng.choice(np.arange(1, n), size=25, replace=False))
+    parts = np.concatenate([det.run(c).statistic for c in np.split(x, cuts)])
+    np.testing.assert_array_equal(parts, whole)
+    det.reset()
+    tail = [det.update(v) for v in x[: window + 40]]
+    np.testing.assert_array_equal(tail, whole[: window + 40])
+
+
+def test_windowed_sliding_keeps_precision_after_the_level_moves_away():
+    # the first sample (and the old reference) sits 1e7 noise units above the
+    # later data; the sliding window must match glrt_scan of its own samples
+    rng = np.random.default_rng(9)
+    x = 0.1 * rng.standard_normal(3000)
+    x[:50] += 1.0e6
+    x[2000:] += 0.04
+    w = 400
+    r = WindowedGLRT(w).run(x).statistic
+    for k in range(w + 50, len(x), 37):
+        ref = glrt_scan(x[k - w + 1 : k + 1]).max
+        assert abs(r[k] - ref) <= 1e-9 * max(1.0, abs(ref)), k
