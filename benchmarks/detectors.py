@@ -110,9 +110,9 @@ def bench_windowed(rng):
 
         def ours(det=det):
             det.reset()
-            det.run(x)
+            return det.run(x).statistic
 
-        w, c, _ = best_of(ours, 3)
+        w, c, stat = best_of(ours, 3)
         m = 300
         seg = x[: 1202 + m]
 
@@ -122,6 +122,16 @@ def bench_windowed(rng):
         wa, ca, _ = best_of(alt, 3)
         row(f"WindowedGLRT {mode}, 1199 candidates (wall)", n / w, m / wa, "samples/s", 2e5)
         row(f"WindowedGLRT {mode}, 1199 candidates (CPU)", n / c, m / ca, "samples/s", 2e5)
+        # exactness: the statistic against glrt_scan of the same data (for growing
+        # mode the whole record so far), early, mid-stream and at the end
+        err = 0.0
+        for k in (1201, 1500, n // 2, n - 1):
+            off = k - 1201 if mode == "growing" else 0
+            ref = glrt_scan(
+                x[: k + 1] if mode == "growing" else x[k - 1201 : k + 1], 2 + off, 1200 + off
+            ).max
+            err = max(err, abs(stat[k] - ref) / max(1.0, abs(ref)))
+        print(f"{'':44s} max relative difference to glrt_scan: {err:.1e}")
     print(f"{'':44s} alternative: glrt_scan of the window at every sample")
 
 
