@@ -21,7 +21,11 @@ pairwise merge, as in :mod:`detectors._glrt_kernels`); nothing is
 subtracted from a running sum and nothing is down-dated, so there is no
 drift over long streams, and an exactly constant segment still gives a
 segment variance of order eps**2 (below the relative variance floor), as in
-``glrt_scan``.
+``glrt_scan``. Within-block statistics are taken relative to a raw sample of
+the block (forward: its first, backward: its last), block-level aggregates
+relative to a sample next to them, so a DC level far above the noise, or far
+from where the stream started, costs no digits. Only the growing-mode history
+is relative to the stream's first sample, as ``glrt_scan`` of the record is.
 
 The persistent state is only the window buffer and ``meta`` (so memory is
 bounded by the window). The per-position statistics are scratch: rebuilt
