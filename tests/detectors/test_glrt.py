@@ -31,17 +31,39 @@ def test_scan_equals_direct_formula_eq36():
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(
     sig=signals(min_size=20, max_size=1500, level=0.0),
-    a=st.floats(1e-3, 1e3) | st.floats(-1e3, -1e-3),
+    log2a=st.integers(-10, 10),
+    sign=st.sampled_from([-1.0, 1.0]),
     b_over_noise=st.floats(-1e6, 1e6),
 )
-def test_affine_invariance(sig, a, b_over_noise):
-    x = sig.x
-    y = a * x + b_over_noise * abs(a) * float(np.std(x))
+def test_affine_invariance(sig, log2a, sign, b_over_noise):
+    # An exact affine map (x and b on a 2**-20 grid, a a power of two), so any difference is
+    # glrt_scan's own rounding: a general a*x + b far above the noise already perturbs the
+    # input by eps*|b| per sample, which moves 2-sample segments by ~4e-9 relative (seen in CI).
+    x = np.round(sig.x * 2.0**20) / 2.0**20
+    a = sign * 2.0**log2a
+    b = a * np.round(b_over_noise * float(np.std(x)) * 2.0**20) / 2.0**20
+    y = a * x + b
+    assert np.array_equal((y - b) / a, x)
     r0 = glrt_scan(x)
     r1 = glrt_scan(y)
     scale = max(1.0, float(np.max(np.abs(r0.statistic))))
     np.testing.assert_allclose(r1.statistic, r0.statistic, rtol=1e-9, atol=1e-9 * scale)
     assert r1.max == pytest.approx(r0.max, rel=1e-9)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    sig=signals(min_size=20, max_size=400, level=0.0),
+    a=st.floats(1e-3, 1e3) | st.floats(-1e3, -1e-3),
+    b_over_noise=st.floats(-1e3, 1e3),
+)
+def test_affine_invariance_general_maps(sig, a, b_over_noise):
+    # General a, b with the DC level up to 1e3 noise: input rounding stays below 1e-10.
+    x = sig.x
+    y = a * x + b_over_noise * abs(a) * float(np.std(x))
+    r0, r1 = glrt_scan(x), glrt_scan(y)
+    scale = max(1.0, float(np.max(np.abs(r0.statistic))))
+    np.testing.assert_allclose(r1.statistic, r0.statistic, rtol=1e-9, atol=1e-9 * scale)
 
 
 def test_constant_segments_use_the_variance_floor():
