@@ -471,7 +471,13 @@ def _raise_failure(code: int, t_fail: float, x: np.ndarray, run: int | None = No
     )
 
 
-def _run_kernel(preps: Sequence[_Prepared], dt: float) -> np.ndarray:
+def _run_kernel(
+    preps: Sequence[_Prepared],
+    dt: float,
+    u1: np.ndarray | None = None,
+    u2: np.ndarray | None = None,
+) -> np.ndarray:
+    """States (4, runs, samples); ``u1``/``u2`` may pass the already stacked commands."""
     R = len(preps)
     n = preps[0].t.size
     S = max(p.seg_t.size for p in preps)
@@ -483,8 +489,9 @@ def _run_kernel(preps: Sequence[_Prepared], dt: float) -> np.ndarray:
         seg_t[i, :m] = p.seg_t
         seg_v[i, :m] = p.seg_v
         nseg[i] = m
-    u1 = np.stack([p.u1 for p in preps])
-    u2 = np.stack([p.u2 for p in preps])
+    if u1 is None or u2 is None:
+        u1 = np.stack([p.u1 for p in preps])
+        u2 = np.stack([p.u2 for p in preps])
     P = np.stack([p.params.as_array() for p in preps])
     x0 = np.stack([p.x0 for p in preps])
     out = np.empty((4, R, n))
@@ -697,7 +704,9 @@ def simulate_batch(
                 initial_state,
             )
         )
-    out = _run_kernel(preps, h)
+    u1 = np.stack([p.u1 for p in preps])
+    u2 = np.stack([p.u2 for p in preps])
+    out = _run_kernel(preps, h, u1, u2)
     y1 = np.empty(out.shape[1:])
     y2 = np.empty(out.shape[1:])
     for i, prep in enumerate(preps):
@@ -710,8 +719,8 @@ def simulate_batch(
         z=out[3],
         y1=y1,
         y2=y2,
-        u1=np.stack([p.u1 for p in preps]),
-        u2=np.stack([p.u2 for p in preps]),
+        u1=u1,
+        u2=u2,
         faults=tuple(p.faults for p in preps),
         params=tuple(p.params for p in preps),
         dt=h,
