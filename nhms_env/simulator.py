@@ -60,6 +60,9 @@ SUPPLY_LIMIT = 1e3
 RTOL = 1e-7
 ATOL = np.array([1e-9, 1e-8, 1e-6, 1e-9])
 
+#: The per-sample signals of a Trajectory (states, measurements, inputs, active parameters).
+SIGNALS = ("y", "v", "pL", "z", "y1", "y2", "u1", "u2", "x_v", "p", "cL", "Fc", "Fs", "sigma2")
+
 InputLike = float | np.ndarray | Sequence[float] | Callable[[np.ndarray], Any]
 
 
@@ -149,7 +152,7 @@ class Trajectory:
         """All per-sample arrays as a pandas DataFrame indexed by time (s)."""
         import pandas as pd
 
-        cols = ("y", "v", "pL", "z", "y1", "y2", "u1", "u2", "x_v", "p", "cL", "Fc", "Fs", "sigma2")
+        cols = SIGNALS
         df = pd.DataFrame({c: getattr(self, c) for c in cols}, index=pd.Index(self.t, name="t"))
         df["fault_active"] = self.fault_active
         df["label"] = self.labels
@@ -259,25 +262,9 @@ class BatchTrajectory:
         """Run ``i`` as a :class:`Trajectory`."""
         faults = self.faults[i]
         mask = _fault_mask(faults, self.t)
-        names = (
-            "y",
-            "v",
-            "pL",
-            "z",
-            "y1",
-            "y2",
-            "u1",
-            "u2",
-            "x_v",
-            "p",
-            "cL",
-            "Fc",
-            "Fs",
-            "sigma2",
-        )
         return Trajectory(
             t=self.t,
-            **{n: getattr(self, n)[i] for n in names},
+            **{n: getattr(self, n)[i] for n in SIGNALS},
             faults=faults,
             fault_mask=mask,
             params=self.params[i],
