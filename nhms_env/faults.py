@@ -132,8 +132,9 @@ class FrictionFault(Fault):
     start, end : float
         Activity interval, s.
     coulomb, stiction, viscous : float
-        Positive multipliers of Fc, Fs and sigma2 (1: unchanged). The faulty stiction must
-        stay >= the faulty Coulomb force.
+        Positive multipliers of Fc, Fs and sigma2 (1: unchanged). A faulty stiction below the
+        faulty Coulomb force (an inverted Stribeck curve) is allowed: the LuGre model stays
+        well defined because ``g(v) > 0`` for any positive Fc and Fs.
     """
 
     start: float

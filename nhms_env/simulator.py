@@ -391,8 +391,32 @@ def _prepare(
     u2 = _input_array("supply", supply, t, 0.0, SUPPLY_LIMIT, "bar")
     fl = check_faults(faults)
     seg_t, seg_v = compile_schedule(fl, h, n * h, prm.cL)
+    _check_applied_inputs(seg_t, seg_v, t, u1, u2)
     x0 = _initial_state(initial_state, u1[0], u2[0], prm, seg_v[0])
     return _Prepared(t, u1, u2, fl, prm, seg_t, seg_v, x0)
+
+
+def _check_applied_inputs(
+    seg_t: np.ndarray,
+    seg_v: np.ndarray,
+    t: np.ndarray,
+    u1: np.ndarray,
+    u2: np.ndarray,
+) -> None:
+    """Actuator faults must leave the applied inputs inside the ranges the commands obey."""
+    if np.any(seg_v[:, [SEG_GV, SEG_BV, SEG_GS, SEG_BS]] != [1.0, 0.0, 1.0, 0.0]):
+        rows = _segment_values(seg_t, seg_v, t)
+        for name, applied, lo, hi, unit in (
+            ("valve", rows[:, SEG_GV] * u1 + rows[:, SEG_BV], -VALVE_LIMIT, VALVE_LIMIT, "m"),
+            ("supply", rows[:, SEG_GS] * u2 + rows[:, SEG_BS], 0.0, SUPPLY_LIMIT, "bar"),
+        ):
+            out = np.flatnonzero((applied < lo) | (applied > hi))
+            if out.size:
+                k = int(out[0])
+                raise ValueError(
+                    f"actuator faults push the applied {name} to {applied[k]:.6g} {unit} at "
+                    f"t = {t[k]:.6g} s, outside [{lo:g}, {hi:g}] {unit}"
+                )
 
 
 def _segment_values(seg_t: np.ndarray, seg_v: np.ndarray, t: np.ndarray) -> np.ndarray:

@@ -504,3 +504,16 @@ def test_diverging_state_raises_simulation_error() -> None:
 def test_reference_rejects_bad_input() -> None:
     with pytest.raises(ValueError, match="dt must be"):
         simulate_reference(0.1, dt=0.0, valve=1e-4)
+
+
+@pytest.mark.parametrize(
+    ("fault", "match"),
+    [
+        (ActuatorFault("valve", 0.5, bias=0.02), "applied valve"),
+        (ActuatorFault("valve", 0.5, gain=100.0), "applied valve"),
+        (ActuatorFault("supply", 0.5, bias=-100.0), "applied supply"),
+    ],
+)
+def test_actuator_fault_pushing_inputs_out_of_range_is_rejected(fault: Any, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        simulate(1.0, valve=5e-4, faults=[fault], params=BASE)
