@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -267,44 +268,75 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
     return 0
 
 
+def _validity_line(out: str) -> str:
+    import json
+
+    s = json.loads((Path(out) / "summary.json").read_text())
+    if s.get("valid_fraction") is None:
+        return "residual validity: not checked (residual read from the file)"
+    return (
+        f"residual validity: {s['valid_fraction']:.1%} of samples valid, median validity ratio "
+        f"sigma/(p - y2) = {s['median_validity_ratio']:.3g}"
+    )
+
+
+def _warn_low_validity(command: str, caught: list[warnings.WarningMessage]) -> None:
+    from .experiments.recordings import LowValidityWarning
+
+    for w in caught:
+        if issubclass(w.category, LowValidityWarning):
+            msg = " ".join(str(w.message).split())
+            print(f"nhms {command}: warning: {msg}", file=sys.stderr)
+        else:
+            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
+
+
 def _cmd_validate(a: argparse.Namespace) -> int:
     from .experiments.recordings import parse_column_map, validate_recording
 
-    rep = validate_recording(
-        a.file,
-        a.out,
-        column=a.column,
-        fs=a.fs,
-        columns=parse_column_map(a.columns),
-        force=a.force,
-        alpha=a.alpha,
-    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        rep = validate_recording(
+            a.file,
+            a.out,
+            column=a.column,
+            fs=a.fs,
+            columns=parse_column_map(a.columns),
+            force=a.force,
+            alpha=a.alpha,
+        )
+    _warn_low_validity("validate", caught)
     print(rep.summary())
+    print(_validity_line(a.out))
     return 0
 
 
 def _cmd_detect(a: argparse.Namespace) -> int:
     from .experiments.recordings import detect_recording, parse_column_map
 
-    table = detect_recording(
-        a.file,
-        a.out,
-        columns=parse_column_map(a.columns),
-        fs=a.fs,
-        force=a.force,
-        window=a.window,
-        mode=a.mode,
-        threshold=a.threshold,
-        delta=a.delta,
-        h=a.h,
-        gamma0=a.gamma0,
-        h1=a.h1,
-        h2=a.h2,
-    )
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        table = detect_recording(
+            a.file,
+            a.out,
+            columns=parse_column_map(a.columns),
+            fs=a.fs,
+            force=a.force,
+            window=a.window,
+            mode=a.mode,
+            threshold=a.threshold,
+            delta=a.delta,
+            h=a.h,
+            gamma0=a.gamma0,
+            h1=a.h1,
+            h2=a.h2,
+        )
+    _warn_low_validity("detect", caught)
     for name in ("fixed_alarm", "adaptive_alarm"):
         on = table["time"][table[name].to_numpy()]
         first = f"{on.iloc[0]:.3f} s" if len(on) else "never"
         print(f"{name:15s} first alarm: {first}; alarm on {len(on)} of {len(table)} samples")
+    print(_validity_line(a.out))
     print(f"wrote {Path(a.out)}")
     return 0
 

@@ -20,6 +20,7 @@ detection metrics.
 from __future__ import annotations
 
 import os
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +35,7 @@ from ._output import output_dir, write_json
 
 __all__ = [
     "COLUMNS",
+    "LowValidityWarning",
     "Recording",
     "detect_recording",
     "parse_column_map",
@@ -238,13 +240,58 @@ def _read_for_residual(
     return read_recording(path, columns=m, required=RESIDUAL_INPUTS, fs=fs)
 
 
-def _residual(rec: Recording, params: NHMSParameters, noise_std: float) -> np.ndarray:
+class LowValidityWarning(UserWarning):
+    """Fewer than half of a computed leakage residual's samples are valid (MODEL_NOTES 7)."""
+
+
+@dataclass(frozen=True)
+class _Computed:
+    """A residual and, when it was computed here, its per-sample validity."""
+
+    values: np.ndarray
+    valid: np.ndarray | None
+    validity_ratio: np.ndarray | None
+
+    def summary(self) -> dict[str, float | None]:
+        if self.valid is None or self.validity_ratio is None:
+            return {"valid_fraction": None, "median_validity_ratio": None}
+        return {
+            "valid_fraction": float(self.valid.mean()),
+            "median_validity_ratio": float(np.median(self.validity_ratio)),
+        }
+
+    def text(self) -> str:
+        s = self.summary()
+        if s["valid_fraction"] is None:
+            return "residual validity: not checked (residual read from the file)"
+        return (
+            f"residual validity: {s['valid_fraction']:.1%} of samples valid, median validity "
+            f"ratio sigma/(p - y2) = {s['median_validity_ratio']:.3g}"
+        )
+
+    def warn_if_low(self) -> None:
+        # Warn, not refuse: the paper's own operating point has a low valid fraction
+        # (docs/reproduction.md), so refusing would reject the reference case.
+        s = self.summary()
+        if s["valid_fraction"] is not None and s["valid_fraction"] < 0.5:
+            warnings.warn(
+                f"only {s['valid_fraction']:.1%} of the leakage residual's samples are valid "
+                f"(median validity ratio {s['median_validity_ratio']:.3g}; the Euler "
+                "approximation needs it << 1 and y2 < p, MODEL_NOTES 7)",
+                LowValidityWarning,
+                stacklevel=3,
+            )
+
+
+def _residual(rec: Recording, params: NHMSParameters, noise_std: float) -> _Computed:
     if "residual" in rec.data:
-        return rec.data["residual"]
+        return _Computed(rec.data["residual"], None, None)
     r = leakage_residual(
         rec.data["pressure"], rec.data["valve"], rec.data["supply"], params, noise_std=noise_std
     )
-    return r.values
+    return _Computed(
+        np.asarray(r.values), np.asarray(r.valid, bool), np.asarray(r.validity_ratio, float)
+    )
 
 
 def validate_recording(
@@ -264,7 +311,11 @@ def validate_recording(
     ``column`` is a column of the file, or ``"residual"``: then the file's ``residual`` column
     if it has one, else the leakage residual (Eq. 28) from ``pressure``, ``valve``, ``supply``.
     Writes ``validation.txt``, ``validation.csv``, ``validation.parquet``, ``validation.png``
-    and ``summary.json`` to ``out``. Returns the :class:`validation.ResidualReport`.
+    and ``summary.json`` to ``out``. When the leakage residual is computed here, its valid
+    fraction and median validity ratio ``sigma / (p - y2)`` (MODEL_NOTES 7) go to
+    ``validation.txt`` and ``summary.json`` (``null`` for a residual read from the file), and a
+    :class:`LowValidityWarning` is issued when fewer than half of the samples are valid.
+    Returns the :class:`validation.ResidualReport`.
     """
     import validation
 
@@ -274,10 +325,12 @@ def validate_recording(
     mapping = dict(columns or {})
     p = Path(path)
     rec = _read_for_residual(p, mapping, fs, None if column == "residual" else column)
-    x = _residual(rec, params or NHMSParameters.with_base_leakage(), noise_std)
+    comp = _residual(rec, params or NHMSParameters.with_base_leakage(), noise_std)
+    comp.warn_if_low()
+    x = comp.values
     report = validation.validate_residual(x, 1.0 / rec.dt, alpha=alpha, name=column)
     with output_dir(out, force) as tmp:
-        (tmp / "validation.txt").write_text(report.summary() + "\n")
+        (tmp / "validation.txt").write_text(report.summary() + "\n" + comp.text() + "\n")
         table = report.to_frame()
         table.to_csv(tmp / "validation.csv")
         table.to_parquet(tmp / "validation.parquet")
@@ -291,6 +344,7 @@ def validate_recording(
                 "n": int(x.size),
                 "white": report.is_white,
                 "normal": report.is_normal,
+                **comp.summary(),
             },
         )
     return report
@@ -319,7 +373,10 @@ def detect_recording(
     Writes ``detection.csv`` / ``detection.parquet`` (per sample: time, residual, Eq. 40
     statistic, fixed-threshold alarm, Eq. 41 g, adaptive alarm), ``alarms.csv`` (alarm on/off
     times), ``metrics.csv`` (when the file has ``fault_active``), ``detection.png`` and
-    ``summary.json``. Returns the per-sample table.
+    ``summary.json``. A computed residual adds per-sample ``valid`` and ``validity_ratio``
+    columns, its valid fraction and median validity ratio to ``summary.json``, and a
+    :class:`LowValidityWarning` when fewer than half of the samples are valid. Returns the
+    per-sample table.
     """
     from detectors import AdaptiveGLRT, detection_metrics
 
@@ -329,7 +386,9 @@ def detect_recording(
 
     check_output_dir(out, force)
     rec = _read_for_residual(Path(path), dict(columns or {}), fs)
-    x = _residual(rec, params or NHMSParameters.with_base_leakage(), noise_std)
+    comp = _residual(rec, params or NHMSParameters.with_base_leakage(), noise_std)
+    comp.warn_if_low()
+    x = comp.values
     w = round(window / rec.dt) + 1
     if not 4 <= w <= x.size:
         raise ValueError(
@@ -350,6 +409,9 @@ def detect_recording(
             "adaptive_alarm": res.alarm,
         }
     )
+    if comp.valid is not None:
+        table["valid"] = comp.valid
+        table["validity_ratio"] = comp.validity_ratio
     events = []
     for name in ("fixed_alarm", "adaptive_alarm"):
         a = table[name].to_numpy()
@@ -365,6 +427,7 @@ def detect_recording(
         "threshold": threshold,
         "h1": h1,
         "h2": hh2,
+        **comp.summary(),
     }
     metrics = None
     if rec.fault_active is not None:

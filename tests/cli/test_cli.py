@@ -144,3 +144,48 @@ def test_benchmark_small(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
 def test_benchmark_unknown_names(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["benchmark", "--out", str(tmp_path / "b"), "--detectors", "magic"]) == 2
     assert "magic" in capsys.readouterr().err
+
+
+def test_validity_reported_and_low_fraction_warned(
+    recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # The default operating point (x_v = 1.6 mm) has sigma/(p - y2) > 1: few valid samples.
+    for cmd in ("validate", "detect"):
+        out = tmp_path / cmd
+        assert main([cmd, str(recording), "--out", str(out)]) == 0
+        cap = capsys.readouterr()
+        s = json.loads((out / "summary.json").read_text())
+        assert 0.0 <= s["valid_fraction"] < 0.5 and s["median_validity_ratio"] > 1.0
+        assert "samples valid" in cap.out and "median validity ratio" in cap.out
+        warn = [line for line in cap.err.splitlines() if "warning" in line]
+        assert len(warn) == 1 and "valid" in warn[0]
+    table = pd.read_parquet(tmp_path / "detect" / "detection.parquet")
+    assert table["valid"].mean() == pytest.approx(s["valid_fraction"])
+    assert float(table["validity_ratio"].median()) == pytest.approx(s["median_validity_ratio"])
+    assert "samples valid" in (tmp_path / "validate" / "validation.txt").read_text()
+
+
+def test_high_validity_is_not_warned(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    rec = tmp_path / "s"
+    assert main(["simulate", "--out", str(rec), "--duration", "2", "--valve", "0.4e-3"]) == 0
+    out = tmp_path / "d"
+    capsys.readouterr()
+    assert main(["detect", str(rec / "recording.csv"), "--out", str(out)]) == 0
+    cap = capsys.readouterr()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["valid_fraction"] > 0.5 and s["median_validity_ratio"] < 1.0
+    assert "nhms detect: warning" not in cap.err
+
+
+def test_file_residual_validity_not_claimed(
+    recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = pd.read_csv(recording).head(500)
+    f["residual"] = f["pressure"] - f["pressure"].mean()
+    src = tmp_path / "r.csv"
+    f.to_csv(src, index=False)
+    out = tmp_path / "v"
+    assert main(["validate", str(src), "--out", str(out)]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert s["valid_fraction"] is None and s["median_validity_ratio"] is None
+    assert "not checked" in capsys.readouterr().out
