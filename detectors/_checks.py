@@ -35,12 +35,19 @@ def as_signal(x: Any, name: str = "x", *, allow_2d: bool = True, min_len: int = 
     return np.ascontiguousarray(arr)
 
 
+def _real(value: Any, name: str, what: str) -> float:
+    """``value`` as a float; text is refused, although ``float("1.0")`` would accept it."""
+    if isinstance(value, str | bytes | bool | np.bool_):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    try:
+        return float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be {what}, got {value!r}") from exc
+
+
 def as_sample(x: Any, name: str = "x") -> float:
     """Return one finite sample as a Python float, else raise ValueError."""
-    try:
-        v = float(x)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be one real number, got {x!r}") from exc
+    v = _real(x, name, "one real number")
     if not math.isfinite(v):
         raise ValueError(f"{name} must be a finite number (no NaN or inf), got {v}")
     return v
@@ -48,10 +55,7 @@ def as_sample(x: Any, name: str = "x") -> float:
 
 def positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
     """Validate a finite positive (or non-negative) real parameter."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real number, got {value!r}") from exc
+    v = _real(value, name, "a real number")
     ok = math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0)
     if not ok:
         what = "non-negative" if allow_zero else "positive"
@@ -61,10 +65,7 @@ def positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
 
 def finite(value: Any, name: str) -> float:
     """Validate a finite real parameter."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name} must be a real number, got {value!r}") from exc
+    v = _real(value, name, "a real number")
     if not math.isfinite(v):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
     return v

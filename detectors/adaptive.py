@@ -165,6 +165,11 @@ class AdaptiveGLRT(Detector):
         w, lo, hi, growing, vf, _ = self.glrt._validated()
         d, hh, g0 = _check_eq41(self.delta, self.h, self.gamma0)
         h1, h2 = _check_h1h2(self.h1, self.h2)
+        if h1 > hh:
+            # g is clipped to [0, h] by Eq. (41): a rising threshold above h can never be crossed
+            raise ValueError(
+                f"h1 (rising threshold, {h1}) must not exceed the upper bound h = {hh}"
+            )
         return w, lo, hi, growing, vf, d, hh, g0, h1, h2
 
     def _new_state(self) -> Any:

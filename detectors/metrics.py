@@ -261,7 +261,8 @@ def arl_estimate(
         std = float(rl.std(ddof=1))
         se = std / np.sqrt(n)
         q = float(stats.t.ppf(1 - alpha / 2, n - 1))
-        lo, hi, method = mean - q * se, mean + q * se, "t"
+        # a run length is at least one sample, so the t interval is cut at 1
+        lo, hi, method = max(1.0, mean - q * se), mean + q * se, "t"
     else:
         total = float(rl.sum())
         mean = total / d if d else float("inf")

@@ -32,7 +32,7 @@ I_S0, I_S1, I_S2, I_FC, I_FS, I_VS = range(10, 16)
 
 # The orifice Jacobian 1/sqrt(|dp|) is unbounded at dp = 0. The integrator's Jacobian (never the
 # model) floors |dp| only to stay finite: a larger floor (1e-10 bar was tried) understates the
-# stiffness at rest with tiny leakage and the solution chatters by ~1e-4 bar around dp = 0.
+# stiffness at rest with tiny leakage; the chatter about dp = 0 fell from ~3e-4 to ~1e-5 bar.
 _JAC_DP_FLOOR = 1e-300
 
 

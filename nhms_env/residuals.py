@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .params import NHMSParameters
+from .simulator import VALVE_LIMIT
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -89,6 +90,8 @@ class Residual:
 
 
 def _as_array(name: str, value: object, n: int | None = None) -> np.ndarray:
+    if isinstance(value, str | bytes) or np.asarray(value).dtype.kind in "USO":
+        raise ValueError(f"{name} must be numeric, got {type(value).__name__} {value!r:.40}")
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim > 1:
         raise ValueError(f"{name} must be 1-D (one value per sample), got shape {arr.shape}")
@@ -157,6 +160,15 @@ def leakage_residual(
         raise ValueError("y2 must hold at least one sample")
     x = _as_array("u1", u1, n)
     p = _as_array("u2", u2, n)
+    if np.any(np.abs(x) > VALVE_LIMIT):
+        k = int(np.argmax(np.abs(x) > VALVE_LIMIT))
+        raise ValueError(
+            f"u1 (valve opening) must lie in [-{VALVE_LIMIT:g}, {VALVE_LIMIT:g}] m (x_v is in "
+            f"metres, not millimetres); sample {k} is {x[k]:g}"
+        )
+    if np.any(p < 0.0):
+        k = int(np.argmax(p < 0.0))
+        raise ValueError(f"u2 (supply pressure) must be >= 0 bar; sample {k} is {p[k]:g}")
     if not (math.isfinite(noise_std) and noise_std >= 0):
         raise ValueError(f"noise_std must be finite and >= 0 bar, got {noise_std}")
     if not (math.isfinite(max_ratio) and max_ratio > 0):

@@ -315,6 +315,8 @@ def _input_array(
                 ) from exc
         arr = np.broadcast_to(arr, (n,)).astype(np.float64)
     else:
+        if isinstance(value, str | bytes) or np.asarray(value).dtype.kind in "USO":
+            raise ValueError(f"{name} must be numeric (not text), got {value!r:.40}")
         arr = np.asarray(value, dtype=np.float64)
         if arr.ndim == 0:
             arr = np.full(n, float(arr))
@@ -438,6 +440,11 @@ def _rng(seed: object) -> np.random.Generator:
         ) from exc
 
 
+def _check_noise(noise: object) -> None:
+    if noise is not None and not isinstance(noise, SensorNoise):
+        raise ValueError(f"noise must be a SensorNoise or None, got {noise!r}")
+
+
 def _measure(
     prep: _Prepared,
     y: np.ndarray,
@@ -451,8 +458,6 @@ def _measure(
         w1 = np.zeros(n)
         w2 = np.zeros(n)
     else:
-        if not isinstance(noise, SensorNoise):
-            raise ValueError(f"noise must be a SensorNoise or None, got {noise!r}")
         w1 = rng.standard_normal(n) * noise.position_std
         w2 = rng.standard_normal(n) * noise.pressure_std
     y1 = y.copy()
@@ -615,6 +620,7 @@ def simulate(
     h, _ = _check_time(duration, dt)
     prep = _prepare(duration, dt, valve, supply, faults, params, initial_state)
     rng = _rng(seed)
+    _check_noise(noise)
     out = _run_kernel([prep], h)
     return _trajectory(prep, out[:, 0, :], noise, rng, h)
 
@@ -717,11 +723,13 @@ def simulate_batch(
         )
     u1 = np.stack([p.u1 for p in preps])
     u2 = np.stack([p.u2 for p in preps])
+    rngs = [_rng(sd) for sd in seed_list]  # bad seeds or noise fail before the integration
+    _check_noise(noise)
     out = _run_kernel(preps, h, u1, u2)
     y1 = np.empty(out.shape[1:])
     y2 = np.empty(out.shape[1:])
     for i, prep in enumerate(preps):
-        y1[i], y2[i] = _measure(prep, out[0, i], out[2, i], noise, _rng(seed_list[i]))
+        y1[i], y2[i] = _measure(prep, out[0, i], out[2, i], noise, rngs[i])
     return BatchTrajectory(
         t=preps[0].t,
         y=out[0],

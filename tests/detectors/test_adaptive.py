@@ -76,3 +76,9 @@ def test_adaptive_glrt_detects_and_reverts_a_pulse_fault():
     assert row.detected and row.detection_delay < 0.5
     assert row.reverted and row.reversion_time < 0.5
     assert m.false_alarms == 0
+
+
+def test_rising_threshold_above_the_upper_bound_is_rejected():
+    # g is clipped to [0, h]: h1 > h could never alarm
+    with pytest.raises(ValueError, match="must not exceed the upper bound"):
+        AdaptiveGLRT(h=10.0, h1=30.0, window=50).run(np.zeros(100))

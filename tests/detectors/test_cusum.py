@@ -95,3 +95,8 @@ def test_glr_cusum_statistic_definition():
         best = max(x[j : k + 1].sum() ** 2 / (2 * (k + 1 - j)) for j in range(max(0, k - 2), k + 1))
         ref.append(best)
     np.testing.assert_allclose(r.statistic, ref)
+
+
+def test_text_samples_are_rejected():
+    with pytest.raises(ValueError, match="one real number"):
+        CUSUM().update("1.0")

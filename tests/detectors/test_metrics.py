@@ -92,3 +92,9 @@ def test_run_lengths():
         arl_estimate([0, 3])
     with pytest.raises(ValueError, match="confidence"):
         arl_estimate([1, 3], confidence=1.0)
+
+
+def test_arl_interval_never_goes_below_one_sample():
+    out = arl_estimate([10, 20, 30])
+    assert out["ci_low"].iloc[0] >= 1.0
+    assert out["ci_high"].iloc[0] > out["arl"].iloc[0]

@@ -247,3 +247,12 @@ def test_friction_residual_bad_input() -> None:
         friction_residual(np.zeros(3), np.zeros(3), velocity=np.zeros(3), v_min=0.0)
     with pytest.raises(ValueError, match="velocity must be finite"):
         friction_residual(np.zeros(3), np.zeros(3), velocity=np.array([0, np.inf, 0]))
+
+
+def test_leakage_residual_rejects_a_valve_in_millimetres_and_text() -> None:
+    with pytest.raises(ValueError, match="metres, not millimetres"):
+        leakage_residual(np.full(10, 79.0), 1.6, 80.0)
+    with pytest.raises(ValueError, match="u1 must be numeric"):
+        leakage_residual(np.full(3, 79.0), "1e-3", 80.0)  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="supply pressure"):
+        leakage_residual(np.full(3, 79.0), 1e-3, -1.0)

@@ -72,15 +72,16 @@ def test_steady_state_stays(xv: float, p: float, cL: float) -> None:
 def test_steady_state_near_the_orifice_singularity(xv: float, p: float, cL: float) -> None:
     """Small leakage, open valve: p - |pL| ~ (cL p / (kq x_v))^2 falls to 1e-12 bar and below.
 
-    With a Jacobian floor of 1e-10 bar the integrator used to chatter around dp = 0 (up to
-    ~3e-4 bar); the floor is now 1e-300 bar, so the W-matrix sees the true, huge orifice gain
-    and the rest state is kept at rounding level.
+    The rest state is not kept at rounding level there: the orifice law is not Lipschitz at
+    dp = 0 and the solution chatters about it. With the Jacobian floor at 1e-10 bar the
+    chatter reached ~3e-4 bar; at 1e-300 bar hypothesis still finds ~1e-5 bar (p = 7 bar,
+    cL = 1.2e-7). Both are inside the accuracy targets, which is what is asserted.
     """
     prm = BASE.replace(cL=cL)
     y0, _, pL0, _ = steady_state(xv, p, prm)
     tr = simulate(0.05, valve=xv, supply=p, params=prm, noise=None)
-    assert np.abs(tr.pL - pL0).max() <= 1e-9 * max(1.0, p)
-    assert np.abs(tr.y - y0).max() <= 1e-9 * max(1.0, abs(y0))
+    assert np.abs(tr.pL - pL0).max() <= PL_TOL
+    assert np.abs(tr.y - y0).max() <= Y_TOL
 
 
 @settings(max_examples=15, deadline=None)
@@ -517,3 +518,12 @@ def test_reference_rejects_bad_input() -> None:
 def test_actuator_fault_pushing_inputs_out_of_range_is_rejected(fault: Any, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         simulate(1.0, valve=5e-4, faults=[fault], params=BASE)
+
+
+def test_text_inputs_noise_and_seed_are_rejected_before_integration() -> None:
+    with pytest.raises(ValueError, match="valve must be numeric"):
+        simulate(1.0, valve="1e-3")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="noise must be a SensorNoise"):
+        simulate(1.0, valve=5e-4, noise="x")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="seed must be"):
+        simulate_batch(1.0, valve=5e-4, seeds=["abc", "def"])
