@@ -143,7 +143,9 @@ def read_recording(
         Documented names that must be present (after renaming). ``time`` may be omitted when
         ``fs`` is given.
     fs : float, optional
-        Sampling frequency, Hz; without it the time column must be uniform.
+        Sampling frequency, Hz. Without a time column it builds one starting at 0 s; with a
+        time column (always uniform, in s, and kept as is) it must agree with its step to
+        ``time_rtol``.
     time_rtol : float
         Allowed relative deviation of a time step from the mean step.
 
@@ -152,8 +154,9 @@ def read_recording(
     FileNotFoundError
         If the file does not exist.
     ValueError
-        Missing column, text in a numeric column, NaN, non-monotonic or non-uniform time; the
-        message names the column and the first bad row.
+        Missing column, text in a numeric column, NaN, non-monotonic or non-uniform time (the
+        message names the column and the first bad row), or ``fs`` disagreeing with the time
+        column.
     """
     p = Path(path)
     kind = _kind(p)
@@ -181,8 +184,10 @@ def read_recording(
         )
     if len(frame) < 4:
         raise ValueError(f"{str(p)!r} has {len(frame)} rows; at least 4 are needed")
-    data = {c: _numeric(frame[c], c, kind) for c in frame.columns if c in need}
-    if "time" in data and fs is None:
+    # A present time column is kept even with fs: replacing it would shift the user's times.
+    read = [*need, "time"] if "time" in frame.columns and "time" not in need else need
+    data = {c: _numeric(frame[c], c, kind) for c in frame.columns if c in read}
+    if "time" in data:
         t = data["time"]
         steps = np.diff(t)
         bad = steps <= 0
@@ -199,8 +204,14 @@ def read_recording(
             r = int(np.flatnonzero(off)[0]) + 1
             raise ValueError(
                 f"column 'time' must be uniformly sampled, but the step to {_where(kind, r)} is "
-                f"{float(steps[r - 1])!r} s against a median step of {dt!r} s; resample or "
-                "pass --fs"
+                f"{float(steps[r - 1])!r} s against a median step of {dt!r} s; resample the "
+                "recording"
+            )
+        if fs is not None and abs(fs * dt - 1.0) > time_rtol:
+            raise ValueError(
+                f"--fs {fs:g} Hz disagrees with the time column, which is sampled at "
+                f"{1.0 / dt:g} Hz (step {dt!r} s; allowed relative difference {time_rtol:g}); "
+                "drop --fs or fix the time column"
             )
     else:
         dt = 1.0 / float(fs)  # type: ignore[arg-type]
