@@ -189,3 +189,29 @@ def test_file_residual_validity_not_claimed(
     s = json.loads((out / "summary.json").read_text())
     assert s["valid_fraction"] is None and s["median_validity_ratio"] is None
     assert "not checked" in capsys.readouterr().out
+
+
+def test_detect_fs_keeps_time_column_and_checks_it(
+    recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = pd.read_csv(recording).head(2000)
+    f["time"] = f["time"] + 10.0
+    src = tmp_path / "late.csv"
+    f.to_csv(src, index=False)
+    out = tmp_path / "d"
+    assert main(["detect", str(src), "--fs", "1000", "--out", str(out)]) == 0
+    table = pd.read_parquet(out / "detection.parquet")
+    assert table["time"].iloc[0] == pytest.approx(10.0)
+    assert table["time"].to_numpy() == pytest.approx(f["time"].to_numpy())
+    capsys.readouterr()
+    bad = tmp_path / "d_bad"
+    assert main(["detect", str(src), "--fs", "500", "--out", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "--fs 500" in err and "1000 Hz" in err and "\n" not in err
+    assert not bad.exists()
+    # Without a time column --fs builds one from 0 s.
+    f.drop(columns="time").to_csv(tmp_path / "notime.csv", index=False)
+    out2 = tmp_path / "d2"
+    assert main(["detect", str(tmp_path / "notime.csv"), "--fs", "1000", "--out", str(out2)]) == 0
+    t2 = pd.read_parquet(out2 / "detection.parquet")["time"]
+    assert t2.iloc[0] == 0.0 and t2.iloc[-1] == pytest.approx(1.999)
