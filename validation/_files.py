@@ -139,16 +139,18 @@ def validate_file(
         Name of the residual column.
     fs : float, optional
         Sampling frequency in Hz. When None it is inferred from ``time_column``, which must
-        then be uniformly sampled; when given, the time column is not read.
+        then be uniformly sampled. When given and the file has ``time_column``, the rate of
+        that column (from its mean step) must agree with ``fs`` to ``time_rtol``.
     time_column : str
-        Name of the time column, in seconds (numbers) or datetimes/timedeltas.
+        Name of the time column: numbers in seconds, or datetimes/timedeltas.
     alpha : float
         Significance level of the verdicts.
     nan_policy : {"raise", "omit"}
         Missing or non-finite residual values raise a ValueError naming the first such row,
         or are dropped ("omit"; fs is still inferred from the complete time column).
     time_rtol : float
-        Largest allowed relative deviation of a time step from the mean step.
+        Largest allowed relative deviation of a time step from the mean step, and of ``fs``
+        from the time column's rate.
 
     Returns
     -------
@@ -162,8 +164,9 @@ def validate_file(
     ValueError
         Unknown file type; missing column or time column; text that is not a number, a
         missing value (with ``nan_policy="raise"``) or a time column that is not strictly
-        increasing or not uniform -- each naming the column and the first bad row; and the
-        errors of :func:`validation.validate_residual`.
+        increasing or not uniform -- each naming the column and the first bad row; a given
+        ``fs`` disagreeing with the time column; and the errors of
+        :func:`validation.validate_residual`.
     """
     alpha = check_alpha(alpha)
     policy = check_nan_policy(nan_policy)
@@ -175,8 +178,7 @@ def validate_file(
     kind = _kind(file)
     if not file.is_file():
         raise FileNotFoundError(f"path {str(file)!r} is not an existing file")
-    wanted = [column] if fs is not None else [column, time_column]
-    frame, available = _read(file, kind, list(dict.fromkeys(wanted)))
+    frame, available = _read(file, kind, list(dict.fromkeys([column, time_column])))
     if column not in frame.columns:
         raise ValueError(f"column {column!r} is not in {str(file)!r}; its columns are {available}")
     if fs is None:
@@ -188,6 +190,19 @@ def validate_file(
             )
         t = _time_seconds(frame[time_column], time_column, kind)
         fs = _infer_fs(t, time_column, kind, time_rtol)
+    elif time_column in frame.columns and len(frame) >= 2:
+        # A given fs that contradicts the file's own clock is a unit or column mix-up; the
+        # mean step is compared so that a jittery (non-uniform) clock is still accepted.
+        t = _time_seconds(frame[time_column], time_column, kind)
+        mean_step = float(t[-1] - t[0]) / (t.size - 1)
+        if not (mean_step > 0.0 and abs(fs * mean_step - 1.0) <= time_rtol):
+            file_fs = 1.0 / mean_step if mean_step > 0.0 else float("nan")
+            raise ValueError(
+                f"fs = {fs:g} Hz disagrees with time_column {time_column!r} of {str(file)!r}, "
+                f"which is sampled at {file_fs:g} Hz (mean step {mean_step!r} s; allowed "
+                f"relative difference {time_rtol:g}). The time column is in seconds; pass "
+                "fs=None to use it, or fix fs"
+            )
     values = _numeric(frame[column], column, kind, allow_nan=policy == "omit")
     report = validate_residual(values, fs, alpha=alpha, nan_policy=policy, name=column)
     assert isinstance(report, ResidualReport)

@@ -139,3 +139,17 @@ def test_bad_arguments(recording: pd.DataFrame, tmp_path: Path) -> None:
         validate_file(path, "r", time_rtol=0.0)
     with pytest.raises(ValueError, match="nan_policy"):
         validate_file(path, "r", nan_policy="skip")
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_given_fs_is_checked_against_time_column(
+    recording: pd.DataFrame, tmp_path: Path, suffix: str
+) -> None:
+    path = _write(recording, tmp_path / f"rec{suffix}")
+    assert validate_file(path, "r", fs=FS).fs == FS
+    # Within the relative tolerance 1e-3 of the time column's 1000 Hz.
+    assert validate_file(path, "r", fs=FS * (1 + 5e-4)).fs == pytest.approx(FS * (1 + 5e-4))
+    with pytest.raises(ValueError, match=r"fs = 500 Hz.*'time'.*1000 Hz.*seconds"):
+        validate_file(path, "r", fs=500.0)
+    with pytest.raises(ValueError, match=r"fs = 1002 Hz.*1000 Hz"):
+        validate_file(path, "r", fs=1002.0)
