@@ -273,7 +273,7 @@ def _validity_line(out: str) -> str:
 
     s = json.loads((Path(out) / "summary.json").read_text())
     if s.get("valid_fraction") is None:
-        return "residual validity: not checked (residual read from the file)"
+        return "residual validity: not checked (values read from the file, not computed)"
     return (
         f"residual validity: {s['valid_fraction']:.1%} of samples valid, median validity ratio "
         f"sigma/(p - y2) = {s['median_validity_ratio']:.3g}"

@@ -241,8 +241,13 @@ def _read_for_residual(
     """Read a ``residual`` column if the file has one (or ``residual_column``), else the inputs."""
     m = dict(mapping)
     if residual_column is not None:
-        m[residual_column] = "residual"
-        return read_recording(path, columns=m, required=("time", "residual"), fs=fs)
+        # Read the user's column under its own name (renaming it to "residual" first hid the
+        # name from the error message and made --column time lose the time axis); it is
+        # listed first so that a missing one is what the error names.
+        required = tuple(dict.fromkeys((residual_column, "time")))
+        rec = read_recording(path, columns=m, required=required, fs=fs)
+        data = {**rec.data, "residual": rec.data[residual_column]}
+        return Recording(rec.path, data, rec.dt, rec.fault_active)
     try:
         return read_recording(path, columns=m, required=("time", "residual"), fs=fs)
     except ValueError as exc:
@@ -274,7 +279,7 @@ class _Computed:
     def text(self) -> str:
         s = self.summary()
         if s["valid_fraction"] is None:
-            return "residual validity: not checked (residual read from the file)"
+            return "residual validity: not checked (values read from the file, not computed)"
         return (
             f"residual validity: {s['valid_fraction']:.1%} of samples valid, median validity "
             f"ratio sigma/(p - y2) = {s['median_validity_ratio']:.3g}"

@@ -215,3 +215,22 @@ def test_detect_fs_keeps_time_column_and_checks_it(
     assert main(["detect", str(tmp_path / "notime.csv"), "--fs", "1000", "--out", str(out2)]) == 0
     t2 = pd.read_parquet(out2 / "detection.parquet")["time"]
     assert t2.iloc[0] == 0.0 and t2.iloc[-1] == pytest.approx(1.999)
+
+
+def test_validate_column_named_in_errors_and_time_like_columns(
+    recording: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    f = pd.read_csv(recording).head(400)
+    f["timestamp"] = f["time"] * 1e3
+    src = tmp_path / "r.csv"
+    f.to_csv(src, index=False)
+    assert main(["validate", str(src), "--column", "nope", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "'nope'" in err and "'residual'" not in err
+    for col in ("time", "timestamp"):
+        out = tmp_path / col
+        assert main(["validate", str(src), "--column", col, "--out", str(out)]) == 0
+        s = json.loads((out / "summary.json").read_text())
+        assert s["column"] == col and s["n"] == 400 and s["fs"] == pytest.approx(1000.0)
+        # A ramp is the opposite of white noise.
+        assert s["white"] is False
