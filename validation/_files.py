@@ -33,7 +33,7 @@ def _row_label(kind: str, row: int) -> str:
     return f"row {row} (CSV line {row + 2})" if kind == "csv" else f"row {row}"
 
 
-def _read(path: Path, kind: str, wanted: list[str]) -> tuple[pd.DataFrame, list[str]]:
+def _read_columns(path: Path, kind: str, wanted: list[str]) -> tuple[pd.DataFrame, list[str]]:
     if kind == "csv":
         sep = "\t" if path.name.lower().endswith(".tsv") else ","
         available = [str(c) for c in pd.read_csv(path, sep=sep, nrows=0).columns]
@@ -47,6 +47,14 @@ def _read(path: Path, kind: str, wanted: list[str]) -> tuple[pd.DataFrame, list[
         present = [c for c in wanted if c in available]
         frame = pd.read_parquet(path, columns=present)
     return frame, available
+
+
+def _read(path: Path, kind: str, wanted: list[str]) -> tuple[pd.DataFrame, list[str]]:
+    try:
+        return _read_columns(path, kind, wanted)
+    except ImportError as exc:
+        # A .csv.zst needs the optional zstandard package; say so instead of an ImportError.
+        raise ValueError(f"path {str(path)!r} needs an optional package to be read: {exc}") from exc
 
 
 def _numeric(series: pd.Series, column: str, kind: str, *, allow_nan: bool) -> NDArray[np.float64]:

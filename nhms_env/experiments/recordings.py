@@ -45,8 +45,6 @@ __all__ = [
 ]
 
 COLUMNS = ("time", "position", "pressure", "valve", "supply")
-_CSV = (".csv", ".csv.gz", ".tsv")
-_PARQUET = (".parquet", ".pq")
 
 
 @dataclass(frozen=True)
@@ -83,14 +81,18 @@ def parse_column_map(items: Sequence[str] | None) -> dict[str, str]:
 
 
 def _kind(path: Path) -> str:
+    # One definition of the accepted suffixes, shared with validation.validate_file; imported
+    # here so that importing nhms_env.experiments does not load the statistics stack.
+    from validation._files import _CSV_SUFFIXES, _PARQUET_SUFFIXES
+
     name = path.name.lower()
-    if name.endswith(_CSV):
+    if name.endswith(_CSV_SUFFIXES):
         return "csv"
-    if name.endswith(_PARQUET):
+    if name.endswith(_PARQUET_SUFFIXES):
         return "parquet"
     raise ValueError(
-        f"FILE must be a CSV ({', '.join(_CSV)}) or Parquet ({', '.join(_PARQUET)}) "
-        f"recording, got {str(path)!r}"
+        f"FILE must be a CSV ({', '.join(_CSV_SUFFIXES)}) or Parquet "
+        f"({', '.join(_PARQUET_SUFFIXES)}) recording, got {str(path)!r}"
     )
 
 
@@ -167,11 +169,14 @@ def read_recording(
     try:
         if kind == "csv":
             frame = pd.read_csv(
-                p, sep="\t" if p.name.endswith(".tsv") else ",", dtype=str, keep_default_na=False
+                p,
+                sep="\t" if p.name.lower().endswith(".tsv") else ",",
+                dtype=str,
+                keep_default_na=False,
             )
         else:
             frame = pd.read_parquet(p)
-    except Exception as exc:  # the readers raise many types for a corrupt file
+    except Exception as exc:  # the readers raise many types (and ImportError for .zst)
         raise ValueError(f"FILE {str(p)!r} could not be read as {kind}: {exc}") from exc
     frame = frame.rename(columns={str(k): v for k, v in (columns or {}).items()})
     frame.columns = [str(c) for c in frame.columns]

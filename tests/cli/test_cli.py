@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -234,3 +235,45 @@ def test_validate_column_named_in_errors_and_time_like_columns(
         assert s["column"] == col and s["n"] == 400 and s["fs"] == pytest.approx(1000.0)
         # A ramp is the opposite of white noise.
         assert s["white"] is False
+
+
+@pytest.mark.parametrize("suffix", [".csv.bz2", ".csv.xz", ".csv.gz", ".tsv", ".CSV.XZ", ".pq"])
+def test_cli_accepts_validate_file_suffixes(recording: Path, tmp_path: Path, suffix: str) -> None:
+    from validation._files import _CSV_SUFFIXES, _PARQUET_SUFFIXES
+
+    assert suffix.lower().endswith(_CSV_SUFFIXES + _PARQUET_SUFFIXES)
+    f = pd.read_csv(recording).head(300)
+    src = tmp_path / f"rec{suffix}"
+    if suffix == ".pq":
+        f.to_parquet(src, index=False)
+    else:
+        compression = "xz" if suffix == ".CSV.XZ" else "infer"
+        f.to_csv(src, index=False, sep="\t" if suffix == ".tsv" else ",", compression=compression)
+    out = tmp_path / "v"
+    assert main(["validate", str(src), "--column", "pressure", "--out", str(out)]) == 0
+    assert json.loads((out / "summary.json").read_text())["n"] == 300
+
+
+def test_cli_suffix_set_is_validation_s(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import importlib.util
+
+    from validation._files import _CSV_SUFFIXES, _PARQUET_SUFFIXES
+
+    bad = tmp_path / "rec.txt"
+    bad.write_text("time,residual\n0,1\n")
+    assert main(["validate", str(bad), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    for s in _CSV_SUFFIXES + _PARQUET_SUFFIXES:
+        assert s in err
+    # .csv.zst is accepted by suffix; reading it needs the optional zstandard package.
+    zst = tmp_path / "rec.csv.zst"
+    if importlib.util.find_spec("zstandard") is not None:
+        rng = np.random.default_rng(1)
+        frame = pd.DataFrame({"time": np.arange(300) / 1e3, "residual": rng.standard_normal(300)})
+        frame.to_csv(zst, index=False)
+        assert main(["validate", str(zst), "--out", str(tmp_path / "z")]) == 0
+    else:
+        zst.write_bytes(b"not zstd")
+        assert main(["validate", str(zst), "--out", str(tmp_path / "z")]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "FILE must be" not in err and "could not be read" in err and "\n" not in err

@@ -153,3 +153,16 @@ def test_given_fs_is_checked_against_time_column(
         validate_file(path, "r", fs=500.0)
     with pytest.raises(ValueError, match=r"fs = 1002 Hz.*1000 Hz"):
         validate_file(path, "r", fs=1002.0)
+
+
+def test_zst_without_zstandard_is_a_value_error(tmp_path: Path) -> None:
+    import importlib.util
+
+    path = tmp_path / "rec.csv.zst"
+    path.write_bytes(b"not zstd")
+    if importlib.util.find_spec("zstandard") is None:
+        with pytest.raises(ValueError, match=r"optional package"):
+            validate_file(path, "r", fs=FS)
+    else:
+        with pytest.raises(Exception):  # noqa: B017 - corrupt data: any reader error
+            validate_file(path, "r", fs=FS)
