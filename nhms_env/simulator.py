@@ -634,7 +634,7 @@ def simulate_batch(
     faults: Sequence[Fault] | Sequence[Sequence[Fault]] = (),
     params: NHMSParameters | Sequence[NHMSParameters] | None = None,
     noise: SensorNoise | None = SensorNoise(),
-    seeds: Sequence[int | np.random.SeedSequence] | np.ndarray | None = None,
+    seeds: Sequence[int | np.random.SeedSequence] | np.ndarray | np.random.Generator | None = None,
     n_runs: int | None = None,
     initial_state: Sequence[float] | np.ndarray | None = None,
 ) -> BatchTrajectory:
@@ -642,8 +642,11 @@ def simulate_batch(
 
     Every argument may be given once for all runs or as a per-run list: ``valve`` and
     ``supply`` as a list of per-run inputs or a (runs, samples) array, ``faults`` as a list of
-    fault lists, ``params`` as a list of :class:`NHMSParameters`, ``seeds`` as one seed per run.
-    Run ``i`` equals ``simulate(..., seed=seeds[i])`` with that run's arguments, bit for bit.
+    fault lists, ``params`` as a list of :class:`NHMSParameters`, ``initial_state`` as a
+    (runs, 4) array, ``seeds`` as one seed per run (or one Generator, whose ``spawn(runs)``
+    children seed the runs). Run ``i`` equals ``simulate(..., seed=seeds[i])`` with that run's
+    arguments, bit for bit. A flat list of ``n_samples`` numbers is one input per sample shared
+    by all runs; give per-run inputs as a (runs, samples) array or a list of per-run inputs.
 
     Parameters
     ----------
@@ -684,8 +687,16 @@ def simulate_batch(
         "supply": per_run("supply", supply, single_input),
         "faults": per_run("faults", faults, single_faults),
         "params": per_run("params", params, lambda v: v is None or isinstance(v, NHMSParameters)),
+        # (runs, 4) initial states are per run; one 4-vector (or None) serves every run.
+        "initial_state": per_run(
+            "initial_state", initial_state, lambda v: v is None or np.ndim(v) == 1
+        ),
     }
-    seed_list = None if seeds is None else list(np.atleast_1d(np.asarray(seeds, dtype=object)))
+    spawn_from: np.random.Generator | None = None
+    if isinstance(seeds, np.random.Generator):
+        spawn_from, seed_list = seeds, None
+    else:
+        seed_list = None if seeds is None else list(np.atleast_1d(np.asarray(seeds, dtype=object)))
     sizes = {k: len(v) for k, v in lists.items() if v is not None}
     if seed_list is not None:
         sizes["seeds"] = len(seed_list)
@@ -700,7 +711,9 @@ def simulate_batch(
     R = next(iter(sizes.values()))
     if R < 1:
         raise ValueError("simulate_batch needs at least one run")
-    if seed_list is None:
+    if spawn_from is not None:
+        seed_list = list(spawn_from.spawn(R))  # independent child generators, one per run
+    elif seed_list is None:
         seed_list = list(np.random.SeedSequence().spawn(R))
 
     preps = []
@@ -718,7 +731,7 @@ def simulate_batch(
                 pick("supply", supply),
                 pick("faults", faults),
                 pick("params", params),
-                initial_state,
+                pick("initial_state", initial_state),
             )
         )
     u1 = np.stack([p.u1 for p in preps])

@@ -527,3 +527,19 @@ def test_text_inputs_noise_and_seed_are_rejected_before_integration() -> None:
         simulate(1.0, valve=5e-4, noise="x")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="seed must be"):
         simulate_batch(1.0, valve=5e-4, seeds=["abc", "def"])
+
+
+def test_batch_takes_per_run_initial_states_and_a_generator_for_seeds() -> None:
+    x0 = [[0.6, 0.0, 77.0, 0.0], [0.5, 0.0, 70.0, 0.0]]
+    b = simulate_batch(0.1, valve=5e-4, params=BASE, initial_state=x0, seeds=[1, 2])
+    for i in range(2):
+        s = simulate(0.1, valve=5e-4, params=BASE, initial_state=x0[i], seed=i + 1)
+        np.testing.assert_array_equal(b.pL[i], s.pL)
+        np.testing.assert_array_equal(b.y2[i], s.y2)
+    # A Generator seeds the runs through its spawned children, reproducibly.
+    b2 = simulate_batch(0.1, valve=5e-4, params=BASE, seeds=np.random.default_rng(0), n_runs=3)
+    kids = np.random.default_rng(0).spawn(3)
+    for i in range(3):
+        s = simulate(0.1, valve=5e-4, params=BASE, seed=kids[i])
+        np.testing.assert_array_equal(b2.y2[i], s.y2)
+    assert not np.array_equal(b2.y2[0], b2.y2[1])
