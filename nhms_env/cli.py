@@ -8,9 +8,10 @@ one-line message on stderr and exit status 2; results are written atomically to 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -280,9 +281,14 @@ def _validity_line(out: str) -> str:
     )
 
 
-def _warn_low_validity(command: str, caught: list[warnings.WarningMessage]) -> None:
+@contextlib.contextmanager
+def _relay_low_validity(command: str) -> Iterator[None]:
+    """Turn LowValidityWarning into one stderr line; other warnings pass through unchanged."""
     from .experiments.recordings import LowValidityWarning
 
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        yield
     for w in caught:
         if issubclass(w.category, LowValidityWarning):
             msg = " ".join(str(w.message).split())
@@ -294,8 +300,7 @@ def _warn_low_validity(command: str, caught: list[warnings.WarningMessage]) -> N
 def _cmd_validate(a: argparse.Namespace) -> int:
     from .experiments.recordings import parse_column_map, validate_recording
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with _relay_low_validity("validate"):
         rep = validate_recording(
             a.file,
             a.out,
@@ -305,7 +310,6 @@ def _cmd_validate(a: argparse.Namespace) -> int:
             force=a.force,
             alpha=a.alpha,
         )
-    _warn_low_validity("validate", caught)
     print(rep.summary())
     print(_validity_line(a.out))
     return 0
@@ -314,8 +318,7 @@ def _cmd_validate(a: argparse.Namespace) -> int:
 def _cmd_detect(a: argparse.Namespace) -> int:
     from .experiments.recordings import detect_recording, parse_column_map
 
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
+    with _relay_low_validity("detect"):
         table = detect_recording(
             a.file,
             a.out,
@@ -331,7 +334,6 @@ def _cmd_detect(a: argparse.Namespace) -> int:
             h1=a.h1,
             h2=a.h2,
         )
-    _warn_low_validity("detect", caught)
     for name in ("fixed_alarm", "adaptive_alarm"):
         on = table["time"][table[name].to_numpy()]
         first = f"{on.iloc[0]:.3f} s" if len(on) else "never"
