@@ -216,8 +216,13 @@ class BatchTrajectory:
 
     # The applied inputs, active parameters and fault activity follow from the fault schedule;
     # they are computed on first access so a large Monte Carlo batch only pays for what it reads.
+    @functools.cached_property
+    def _derived_arrays(self) -> dict[str, np.ndarray]:
+        per_run = [_derived(p) for p in self._preps]  # one pass over the schedules for all six
+        return {k: np.stack([d[k] for d in per_run]) for k in per_run[0]}
+
     def _derived_array(self, name: str) -> np.ndarray:
-        return np.stack([_derived(p)[name] for p in self._preps])
+        return self._derived_arrays[name]
 
     @functools.cached_property
     def x_v(self) -> np.ndarray:
@@ -254,8 +259,7 @@ class BatchTrajectory:
         """True where any fault of the run is active, (runs, samples)."""
         out = np.zeros(self.y.shape, dtype=bool)
         for i, fl in enumerate(self.faults):
-            for f in fl:
-                out[i] |= f.active(self.t)
+            out[i] = _fault_mask(fl, self.t).any(axis=0)
         return out
 
     def run(self, i: int) -> Trajectory:
