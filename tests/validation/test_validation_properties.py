@@ -59,7 +59,9 @@ def test_verdicts_invariant_to_scale_and_shift(
     assume(_not_borderline(wx.pvalue))
     assert wy.is_white == wx.is_white
     nx, ny = _normal(x), _normal(y)
-    np.testing.assert_allclose(ny.table["pvalue"], nx.table["pvalue"], rtol=1e-6, atol=1e-12)
+    # Far-tail p-values are not sign-symmetric to 1e-6: statsmodels' Anderson-Darling sums
+    # ln(1 - Phi(z)), which cancels for large z (a CI run saw 1.416e-10 vs 1.405e-10 for a = -1).
+    np.testing.assert_allclose(ny.table["pvalue"], nx.table["pvalue"], rtol=1e-6, atol=1e-8)
     assume(_not_borderline(nx.pvalue))
     assert ny.is_normal == nx.is_normal
     assert np.isclose(ny.sigma.value, abs(a) * nx.sigma.value, rtol=1e-9)
