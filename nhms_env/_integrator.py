@@ -2,12 +2,20 @@
 
 Why a Rosenbrock method: near ``pL -> p`` the orifice gain ``dQ/dpL ~ 1/sqrt(p - pL)`` makes the
 pressure equation arbitrarily stiff (MODEL_NOTES 5; eigenvalues below -1e4 /s at 1 kHz sampling),
-so explicit schemes at the sample rate are unstable. We use the L-stable, linearly implicit
-second-order Rosenbrock (W-)method of Shampine & Reichelt (1997, "The MATLAB ODE Suite", the
-formula behind ode23s) with its embedded third-order error estimate and step-size control.
-Each step solves three 4x4 linear systems with one LU factorisation; no Newton iteration can
-fail to converge. The Jacobian is analytic with only its orifice entry floored at
-``|dp| >= 1e-10`` bar (the model itself is never regularised).
+so explicit schemes at the sample rate are unstable. We use Rodas3 (Sandu et al. 1997,
+"Benchmarking stiff ODE solvers for atmospheric chemistry problems II"): a linearly implicit
+Rosenbrock method of order 3 with an embedded order-2 solution for step-size control, L-stable
+and stiffly accurate, four stages for three right-hand-side evaluations and one Jacobian. It
+replaced the second-order ode23s formula, which at the same error needed ~3x the steps under
+a valve input that changes every sample. No Newton iteration can fail to converge. The
+Jacobian is analytic with only its orifice entry floored at ``|dp| >= 1e-300`` bar (the model
+itself is never regularised).
+
+The Jacobian's sparsity (y only through the spring, pL only through piston and orifice, z only
+through the bristles) makes ``W = I - gamma h J`` solvable by eliminating pL and z onto the
+velocity row: one scalar pivot ``1 + O(h)`` instead of a pivoted 4x4 LU. The pivot tends to 1 as
+the step shrinks, so a step whose pivot degenerates is rejected by the error test and retried
+smaller, never left singular. The stages live in scalars (registers), not arrays.
 
 Inputs are held over each sample interval (zero-order hold) and every fault event is a segment
 boundary, so the integrator never steps across a discontinuity.
@@ -22,10 +30,14 @@ import numpy as np
 from numba import prange
 
 from ._schedule import SEG_BS, SEG_BV, SEG_CL, SEG_CL_SLOPE, SEG_FC, SEG_FS, SEG_GS, SEG_GV, SEG_S2
-from .model import I_BETA, I_CL, I_FC, I_FS, I_S2, I_VT, jacobian_kernel, rhs_kernel
+from .model import I_BETA, I_CL, I_FC, I_FS, I_S2, I_VT, flow_gain, jacobian_scalar, rhs_scalar
 
-_D = 1.0 / (2.0 + math.sqrt(2.0))
-_E32 = 6.0 + math.sqrt(2.0)
+# Rodas3 (Sandu et al. 1997): order 3, embedded order 2, L-stable and stiffly accurate, in the
+# transformed form (I/(gamma h) - J) k_i = f(x + sum a_ij k_j) + sum c_ij k_j / h + g_i h f_t.
+_GAMMA = 0.5
+_A31, _A41, _A43 = 2.0, 2.0, 1.0
+_C21, _C31, _C32, _C41, _C42, _C43 = 4.0, 1.0, -1.0, 1.0, -1.0, -8.0 / 3.0
+_G1, _G2 = 0.5, 1.5
 _H_MIN = 1e-13  # s; below this the state is diverging
 _P_LIMIT = 1e5  # bar; a load pressure beyond this is a diverged state, not physics
 
@@ -34,47 +46,17 @@ OK, STEP_TOO_SMALL, NOT_FINITE = 0, 1, 2
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _lu_solve(W: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """Solve ``W out = b`` for an LU-factorised 4x4 ``W`` (unit lower, pivots in W[:, 4])."""
-    n = 4
-    for i in range(n):
-        out[i] = b[int(W[i, 4])]
-    for i in range(n):
-        s = out[i]
-        for k in range(i):
-            s -= W[i, k] * out[k]
-        out[i] = s
-    for i in range(n - 1, -1, -1):
-        s = out[i]
-        for k in range(i + 1, n):
-            s -= W[i, k] * out[k]
-        out[i] = s / W[i, i]
-
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
-def _lu_factor(W: np.ndarray) -> None:
-    """In-place LU with partial pivoting of the 4x4 block ``W[:, :4]``; row order in W[:, 4]."""
-    n = 4
-    for i in range(n):
-        W[i, 4] = i
-    for c in range(n):
-        p = c
-        big = abs(W[c, c])
-        for r in range(c + 1, n):
-            if abs(W[r, c]) > big:
-                big = abs(W[r, c])
-                p = r
-        if p != c:
-            for k in range(5):
-                tmp = W[c, k]
-                W[c, k] = W[p, k]
-                W[p, k] = tmp
-        piv = W[c, c]
-        for r in range(c + 1, n):
-            f = W[r, c] / piv
-            W[r, c] = f
-            for k in range(c + 1, n):
-                W[r, k] -= f * W[c, k]
+def _w_solve(
+    W: tuple[float, float, float, float, float, float, float, float, float, float],
+    b0: float,
+    b1: float,
+    b2: float,
+    b3: float,
+) -> tuple[float, float, float, float]:
+    """Solve ``W k = b`` for the NHMS-structured ``W = I - gh J`` (see the module docstring)."""
+    gh, w10, w11, w12, w13, w21, i22, w31, i33, is_ = W
+    k1 = (b1 - w10 * b0 - w12 * i22 * b2 - w13 * i33 * b3) * is_
+    return b0 + gh * k1, k1, (b2 - w21 * k1) * i22, (b3 - w31 * k1) * i33
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -92,26 +74,19 @@ def advance(
     h: float,
     rtol: float,
     atol: np.ndarray,
-    wk: np.ndarray,
 ) -> tuple[int, int, float, float]:
     """Integrate ``x`` in place from ``t0`` to ``t1`` under held commands ``u1`` [m], ``u2`` [bar].
 
     ``j`` is the current fault segment and ``h`` the step-size proposal; both are returned
     updated with the status and the time reached (``t1`` on success, the failure time otherwise).
-    ``wk`` is a (16, 5) scratch array.
     """
-    J = wk[0:4, :]  # 4x4 Jacobian, then the LU of W in place (column 4: pivots)
-    f0 = wk[4]
-    f1 = wk[5]
-    f2 = wk[6]
-    k1 = wk[7]
-    k2 = wk[8]
-    k3 = wk[9]
-    xn = wk[10]
-    rb = wk[11]
     cp = 4.0 * P[I_BETA] / P[I_VT]
+    kq = flow_gain(P)
+    a0, a1, a2, a3 = atol[0], atol[1], atol[2], atol[3]
+    y, v, pL, z = x[0], x[1], x[2], x[3]
     t = t0
-    while t < t1:
+    status = OK
+    while t < t1 and status == OK:
         while j + 1 < nseg and seg_t[j + 1] <= t:
             j += 1
         b = t1
@@ -133,63 +108,95 @@ def advance(
                 hh = b - t
                 last = True
             cl0 = cl_a + slope * (t - ts)
-            cl_half = cl_a + slope * (t + 0.5 * hh - ts)
             cl1 = cl_a + slope * (t + hh - ts)
-            tdot = -cp * slope  # d(pLdot)/dt per unit pL, from the leakage ramp
-            rhs_kernel(x, xv, p, P, cl0, fc, fs, s2, f0)
-            jacobian_kernel(x, xv, p, P, cl0, fc, fs, s2, J)
-            hd = hh * _D
-            for r in range(4):
-                for c in range(4):
-                    J[r, c] = -hd * J[r, c]
-                J[r, r] += 1.0
-            _lu_factor(J)
-            for i in range(4):
-                rb[i] = f0[i]
-            rb[2] += hd * tdot * x[2]
-            _lu_solve(J, rb, k1)
-            for i in range(4):
-                xn[i] = x[i] + 0.5 * hh * k1[i]
-            rhs_kernel(xn, xv, p, P, cl_half, fc, fs, s2, f1)
-            for i in range(4):
-                rb[i] = f1[i] - k1[i]
-            _lu_solve(J, rb, k2)
-            for i in range(4):
-                k2[i] += k1[i]
-                xn[i] = x[i] + hh * k2[i]
-            rhs_kernel(xn, xv, p, P, cl1, fc, fs, s2, f2)
-            for i in range(4):
-                rb[i] = f2[i] - _E32 * (k2[i] - f1[i]) - 2.0 * (k1[i] - f0[i])
-            rb[2] += hd * tdot * x[2]
-            _lu_solve(J, rb, k3)
-            err = 0.0
-            for i in range(4):
-                e = hh / 6.0 * (k1[i] - 2.0 * k2[i] + k3[i])
-                sc = atol[i] + rtol * max(abs(x[i]), abs(xn[i]))
-                q = abs(e) / sc
-                if q > err or q != q:
-                    err = q
-            if err != err:  # NaN: retry much smaller
-                h = 0.1 * hh
+            f0 = rhs_scalar(y, v, pL, z, xv, p, P, kq, cl0, fc, fs, s2)
+            jac = jacobian_scalar(v, pL, z, xv, p, P, kq, cl0, fc, fs, s2, hh * abs(f0[2]))
+            gh = _GAMMA * hh
+            w10, w11, w12, w13 = -gh * jac[0], 1.0 - gh * jac[1], -gh * jac[2], -gh * jac[3]
+            w21, w31 = -gh * jac[4], -gh * jac[6]
+            i22 = 1.0 / (1.0 - gh * jac[5])
+            i33 = 1.0 / (1.0 - gh * jac[7])
+            is_ = 1.0 / (w11 + gh * w10 - w12 * w21 * i22 - w13 * w31 * i33)
+            W = (gh, w10, w11, w12, w13, w21, i22, w31, i33, is_)
+            # the leakage ramp is the only explicit time dependence: d(pLdot)/dt = -cp slope pL
+            ft = -cp * slope * pL * gh * hh
+            # stages 1 and 2 share the argument (t, x); stages 3 and 4 are at t + h
+            k1 = _w_solve(W, gh * f0[0], gh * f0[1], gh * f0[2] + _G1 * ft, gh * f0[3])
+            k2 = _w_solve(
+                W,
+                gh * f0[0] + _GAMMA * _C21 * k1[0],
+                gh * f0[1] + _GAMMA * _C21 * k1[1],
+                gh * f0[2] + _GAMMA * _C21 * k1[2] + _G2 * ft,
+                gh * f0[3] + _GAMMA * _C21 * k1[3],
+            )
+            f1 = rhs_scalar(
+                y + _A31 * k1[0],
+                v + _A31 * k1[1],
+                pL + _A31 * k1[2],
+                z + _A31 * k1[3],
+                xv,
+                p,
+                P,
+                kq,
+                cl1,
+                fc,
+                fs,
+                s2,
+            )
+            k3 = _w_solve(
+                W,
+                gh * f1[0] + _GAMMA * (_C31 * k1[0] + _C32 * k2[0]),
+                gh * f1[1] + _GAMMA * (_C31 * k1[1] + _C32 * k2[1]),
+                gh * f1[2] + _GAMMA * (_C31 * k1[2] + _C32 * k2[2]),
+                gh * f1[3] + _GAMMA * (_C31 * k1[3] + _C32 * k2[3]),
+            )
+            yn = y + _A41 * k1[0] + _A43 * k3[0]
+            vn = v + _A41 * k1[1] + _A43 * k3[1]
+            pn = pL + _A41 * k1[2] + _A43 * k3[2]
+            zn = z + _A41 * k1[3] + _A43 * k3[3]
+            f2 = rhs_scalar(yn, vn, pn, zn, xv, p, P, kq, cl1, fc, fs, s2)
+            k4 = _w_solve(
+                W,
+                gh * f2[0] + _GAMMA * (_C41 * k1[0] + _C42 * k2[0] + _C43 * k3[0]),
+                gh * f2[1] + _GAMMA * (_C41 * k1[1] + _C42 * k2[1] + _C43 * k3[1]),
+                gh * f2[2] + _GAMMA * (_C41 * k1[2] + _C42 * k2[2] + _C43 * k3[2]),
+                gh * f2[3] + _GAMMA * (_C41 * k1[3] + _C42 * k2[3] + _C43 * k3[3]),
+            )
+            # stiffly accurate: the solution is the last stage's argument plus k4, and k4 is
+            # its difference to the embedded second-order solution
+            yn += k4[0]
+            vn += k4[1]
+            pn += k4[2]
+            zn += k4[3]
+            err = max(
+                abs(k4[0]) / (a0 + rtol * max(abs(y), abs(yn))),
+                abs(k4[1]) / (a1 + rtol * max(abs(v), abs(vn))),
+                abs(k4[2]) / (a2 + rtol * max(abs(pL), abs(pn))),
+                abs(k4[3]) / (a3 + rtol * max(abs(z), abs(zn))),
+            )
+            if not (err <= 1.0):
+                # rejected, or not finite (max() drops NaN operands, so test the stages too)
+                if err != err or not (abs(pn) + abs(vn) + abs(yn) + abs(zn) < math.inf):
+                    h = 0.1 * hh
+                    if h < _H_MIN:
+                        status = NOT_FINITE
+                        break
+                    continue
+                h = hh * max(0.1, 0.8 * (1.0 / err) ** (1.0 / 3.0))
                 if h < _H_MIN:
-                    return NOT_FINITE, j, h, t
+                    status = STEP_TOO_SMALL
+                    break
                 continue
-            if err <= 1.0:
-                t = b if last else t + hh
-                for i in range(4):
-                    x[i] = xn[i]
-                if not (abs(x[2]) < _P_LIMIT):
-                    return NOT_FINITE, j, h, t
-                fac = 0.8 * (1.0 / max(err, 1e-12)) ** (1.0 / 3.0)
-                hnew = hh * min(5.0, fac)
-                # a step clipped to land on b says nothing about the natural step size
-                h = max(h, hnew) if last else hnew
-            else:
-                fac = 0.8 * (1.0 / err) ** (1.0 / 3.0)
-                h = hh * max(0.1, fac)
-                if h < _H_MIN:
-                    return STEP_TOO_SMALL, j, h, t
-    return OK, j, h, t
+            t = b if last else t + hh
+            y, v, pL, z = yn, vn, pn, zn
+            if not (abs(pL) < _P_LIMIT):
+                status = NOT_FINITE
+                break
+            hnew = hh * min(5.0, 0.8 * (1.0 / max(err, 1e-12)) ** (1.0 / 3.0))
+            # a step clipped to land on b says nothing about the natural step size
+            h = max(h, hnew) if last else hnew
+    x[0], x[1], x[2], x[3] = y, v, pL, z
+    return status, j, h, t
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -212,7 +219,6 @@ def simulate_kernel(
     """Simulate R runs of n samples: ``out[state, run, sample]`` (state at t_k = k dt)."""
     R, n = u1.shape
     for r in prange(R):
-        wk = np.zeros((16, 5))
         x = x0[r].copy()
         for i in range(4):
             out[i, r, 0] = x[i]
@@ -233,7 +239,6 @@ def simulate_kernel(
                 h,
                 rtol,
                 atol,
-                wk,
             )
             h = min(h, h_max)
             if st != OK:
@@ -272,7 +277,6 @@ def step_kernel(
     """
     R = x.shape[0]
     for r in prange(R):
-        wk = np.zeros((16, 5))
         kk = k[r]
         st, jj, hh, tr = advance(
             x[r],
@@ -288,7 +292,6 @@ def step_kernel(
             h[r],
             rtol,
             atol,
-            wk,
         )
         jseg[r] = jj
         h[r] = min(hh, h_max)

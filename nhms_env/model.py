@@ -30,9 +30,10 @@ __all__ = [
 I_M, I_K, I_D, I_A, I_BETA, I_VT, I_RHO, I_W, I_CD, I_CL = range(10)
 I_S0, I_S1, I_S2, I_FC, I_FS, I_VS = range(10, 16)
 
-# The orifice Jacobian 1/sqrt(|dp|) is unbounded at dp = 0. The integrator's Jacobian (never the
-# model) floors |dp| only to stay finite: a larger floor (1e-10 bar was tried) understates the
-# stiffness at rest with tiny leakage; the chatter about dp = 0 fell from ~3e-4 to ~1e-5 bar.
+# The orifice Jacobian 1/sqrt(|dp|) is unbounded at dp = 0. The Jacobian (never the model) floors
+# |dp| only to stay finite: a fixed larger floor (1e-10 bar was tried) understates the stiffness
+# at rest with tiny leakage (chatter about dp = 0 fell from ~3e-4 to ~1e-5 bar at 1e-300). The
+# integrator raises the floor to the pressure change of the step, see jacobian_scalar.
 _JAC_DP_FLOOR = 1e-300
 
 
@@ -58,6 +59,88 @@ def _valve_flow(xv: float, p: float, pL: float, kq: float) -> float:
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
+def rhs_scalar(
+    y: float,
+    v: float,
+    pL: float,
+    z: float,
+    xv: float,
+    p: float,
+    P: np.ndarray,
+    kq: float,
+    cL: float,
+    Fc: float,
+    Fs: float,
+    s2: float,
+) -> tuple[float, float, float, float]:
+    """Time derivative of the state from scalars; ``kq`` is :func:`flow_gain` of ``P``.
+
+    Scalars in and out so that the compiled integrator keeps every stage in registers.
+    """
+    q = _valve_flow(xv, p, pL, kq)
+    s0 = P[I_S0]
+    av = abs(v)
+    gs = Fc + (Fs - Fc) * math.exp(-av / P[I_VS])  # sigma0 * g(ydot), N
+    zdot = v - av * s0 * z / gs
+    f_fric = s0 * z + P[I_S1] * zdot + s2 * v
+    vdot = (P[I_A] * pL / 10.0 - P[I_K] * y - P[I_D] * v - f_fric) / P[I_M]
+    pdot = 4.0 * P[I_BETA] / P[I_VT] * (q - P[I_A] * v - cL * pL)
+    return v, vdot, pdot, zdot
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def jacobian_scalar(
+    v: float,
+    pL: float,
+    z: float,
+    xv: float,
+    p: float,
+    P: np.ndarray,
+    kq: float,
+    cL: float,
+    Fc: float,
+    Fs: float,
+    s2: float,
+    dp_min: float,
+) -> tuple[float, float, float, float, float, float, float, float]:
+    """The state Jacobian's entries that are not constant.
+
+    Returns ``(J10, J11, J12, J13, J21, J22, J31, J33)``; the others are ``J01 = 1`` and 0
+    (y enters only through the spring, pL only through the piston and the orifice).
+    The orifice slope is taken at ``max(|dp|, dp_min)`` [bar]. At ``dp = 0`` exactly the true
+    slope is infinite, and a linearly implicit step with it cannot move pL at all: pL = p is
+    then a false fixed point (cL = 0 plant at rest, then a leak opens). The integrator passes
+    the pressure change of the step, ``h |pLdot|``, so the slope is the one over the step's
+    reach; where |dp| exceeds it (all regular operation) the Jacobian is exact.
+    """
+    s0 = P[I_S0]
+    s1 = P[I_S1]
+    M = P[I_M]
+    av = abs(v)
+    sv = _sign(v)
+    ex = math.exp(-av / P[I_VS])
+    gs = Fc + (Fs - Fc) * ex
+    dgs_dv = -(Fs - Fc) / P[I_VS] * ex * sv
+    dzd_dz = -av * s0 / gs
+    dzd_dv = 1.0 - sv * s0 * z / gs + av * s0 * z * dgs_dv / (gs * gs)
+    dF_dz = s0 + s1 * dzd_dz
+    dF_dv = s1 * dzd_dv + s2
+    dp = p - _sign(xv) * pL
+    dq_dpl = -kq * abs(xv) / (2.0 * math.sqrt(max(abs(dp), dp_min, _JAC_DP_FLOOR)))
+    cp = 4.0 * P[I_BETA] / P[I_VT]
+    return (
+        -P[I_K] / M,
+        (-P[I_D] - dF_dv) / M,
+        P[I_A] / (10.0 * M),
+        -dF_dz / M,
+        -cp * P[I_A],
+        cp * (dq_dpl - cL),
+        dzd_dv,
+        dzd_dz,
+    )
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
 def rhs_kernel(
     x: np.ndarray,
     xv: float,
@@ -70,18 +153,9 @@ def rhs_kernel(
     out: np.ndarray,
 ) -> None:
     """Time derivative of the state, written into ``out`` (compiled, allocation-free)."""
-    y, v, pL, z = x[0], x[1], x[2], x[3]
-    kq = flow_gain(P)
-    q = _valve_flow(xv, p, pL, kq)
-    s0 = P[I_S0]
-    av = abs(v)
-    gs = Fc + (Fs - Fc) * math.exp(-av / P[I_VS])  # sigma0 * g(ydot), N
-    zdot = v - av * s0 * z / gs
-    f_fric = s0 * z + P[I_S1] * zdot + s2 * v
-    out[0] = v
-    out[1] = (P[I_A] * pL / 10.0 - P[I_K] * y - P[I_D] * v - f_fric) / P[I_M]
-    out[2] = 4.0 * P[I_BETA] / P[I_VT] * (q - P[I_A] * v - cL * pL)
-    out[3] = zdot
+    f = rhs_scalar(x[0], x[1], x[2], x[3], xv, p, P, flow_gain(P), cL, Fc, Fs, s2)
+    for i in range(4):
+        out[i] = f[i]
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -97,33 +171,12 @@ def jacobian_kernel(
     J: np.ndarray,
 ) -> None:
     """Analytic Jacobian of :func:`rhs_kernel` with respect to the state, into ``J`` (4x4)."""
-    _y, v, pL, z = x[0], x[1], x[2], x[3]
-    kq = flow_gain(P)
-    s0 = P[I_S0]
-    s1 = P[I_S1]
-    M = P[I_M]
-    av = abs(v)
-    sv = _sign(v)
-    ex = math.exp(-av / P[I_VS])
-    gs = Fc + (Fs - Fc) * ex
-    dgs_dv = -(Fs - Fc) / P[I_VS] * ex * sv
-    dzd_dz = -av * s0 / gs
-    dzd_dv = 1.0 - sv * s0 * z / gs + av * s0 * z * dgs_dv / (gs * gs)
-    dF_dz = s0 + s1 * dzd_dz
-    dF_dv = s1 * dzd_dv + s2
-    dp = p - _sign(xv) * pL
-    dq_dpl = -kq * abs(xv) / (2.0 * math.sqrt(max(abs(dp), _JAC_DP_FLOOR)))
-    cp = 4.0 * P[I_BETA] / P[I_VT]
+    e = jacobian_scalar(x[1], x[2], x[3], xv, p, P, flow_gain(P), cL, Fc, Fs, s2, 0.0)
     J[:, :] = 0.0
     J[0, 1] = 1.0
-    J[1, 0] = -P[I_K] / M
-    J[1, 1] = (-P[I_D] - dF_dv) / M
-    J[1, 2] = P[I_A] / (10.0 * M)
-    J[1, 3] = -dF_dz / M
-    J[2, 1] = -cp * P[I_A]
-    J[2, 2] = cp * (dq_dpl - cL)
-    J[3, 1] = dzd_dv
-    J[3, 3] = dzd_dz
+    J[1, 0], J[1, 1], J[1, 2], J[1, 3] = e[0], e[1], e[2], e[3]
+    J[2, 1], J[2, 2] = e[4], e[5]
+    J[3, 1], J[3, 3] = e[6], e[7]
 
 
 def _params(params: NHMSParameters | None) -> NHMSParameters:

@@ -57,8 +57,8 @@ VALVE_LIMIT = 1e-2
 SUPPLY_LIMIT = 1e3
 #: Integrator tolerances (relative; absolute per state y [m], ydot [m/s], pL [bar], z [m]).
 #: Chosen from the accuracy study in benchmarks/simulator.py against Radau at rtol=1e-9.
-RTOL = 1e-7
-ATOL = np.array([1e-9, 1e-8, 1e-6, 1e-9])
+RTOL = 1e-6
+ATOL = np.array([1e-8, 1e-7, 1e-5, 1e-8])
 
 #: The per-sample signals of a Trajectory (states, measurements, inputs, active parameters).
 SIGNALS = ("y", "v", "pL", "z", "y1", "y2", "u1", "u2", "x_v", "p", "cL", "Fc", "Fs", "sigma2")

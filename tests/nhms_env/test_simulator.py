@@ -421,6 +421,24 @@ def test_accuracy_zero_leakage_open_valve_by_convergence(monkeypatch: pytest.Mon
         assert (coarse.pL[150:300] < 80.0).all() and coarse.pL[0] == 80.0
 
 
+@pytest.mark.parametrize("ramp", [0.0, 0.1])
+def test_leak_opening_on_a_plant_resting_at_the_orifice_singularity(ramp: float) -> None:
+    """Table I (cL = 0) at rest sits exactly at dp = 0, where the orifice slope is infinite.
+
+    With that slope in the Jacobian a linearly implicit step cannot move pL, so pL = p stayed
+    a false fixed point after a leak opened (0.65 bar off the reference); the Jacobian now takes
+    the slope over the step's pressure change there.
+    """
+    case: dict[str, Any] = dict(
+        valve=2e-4, params=NHMSParameters(), faults=[LeakageFault(0.1, 0.1, ramp=ramp)]
+    )
+    tr = simulate(0.5, noise=None, **case)
+    ref = simulate_reference(0.5, method="Radau", rtol=1e-9, **case)
+    assert tr.pL[0] == 80.0 and tr.pL[-1] < 79.9
+    e_pl, e_y = _errors(tr, ref)
+    assert e_pl <= PL_TOL and e_y <= Y_TOL
+
+
 # ----------------------------------------------------------------------------- bad input
 
 
@@ -489,9 +507,9 @@ def test_diverging_state_raises_simulation_error() -> None:
         SimulationError, match=r"at t = [0-9.e-]+ s .*non-finite or diverging.*pL = "
     ):
         simulate(0.05, valve=1e-3, params=BASE, initial_state=(0.0, 0.0, 2e5, 0.0))
-    # An overflowing velocity: the step size underflows at t = 0.
+    # An overflowing velocity: the first steps blow pL up within nanoseconds.
     with pytest.raises(
-        SimulationError, match=r"at t = 0 s \(step size underflow\).*ydot = 1e\+200"
+        SimulationError, match=r"at t = [0-9.e-]+ s \(.*\).*ydot = [0-9.]+e\+(199|200) m/s, pL = "
     ):
         simulate(0.05, valve=1e-3, params=BASE, initial_state=(0.0, 1e200, 0.0, 0.0))
     # In a batch all runs share initial_state, so every run diverges; the first is named.
