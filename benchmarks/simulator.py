@@ -141,7 +141,7 @@ def main() -> None:
     # input) that meets the accuracy targets, and the fastest of those; Radau at our own
     # tolerances is what a user would write first.
     naive_cfg = (
-        ("LSODA", 1e-6, sim.ATOL * 10.0),
+        ("LSODA", 1e-6, sim.ATOL),
         ("Radau", sim.RTOL, sim.ATOL),
     )
     naive = {}
@@ -149,21 +149,21 @@ def main() -> None:
         t0 = time.perf_counter()
         states = scipy_per_sample(valve, 80.0, BASE, method, rtol, atol)
         naive[method] = (time.perf_counter() - t0, states, rtol)
-    # Our simulator with a looser tolerance, to show the speed/accuracy trade-off.
+    # Our simulator with a 10x tighter tolerance, to show the speed/accuracy trade-off.
     saved = (sim.RTOL, sim.ATOL)
-    sim.RTOL, sim.ATOL = 1e-6, saved[1] * 10.0
+    sim.RTOL, sim.ATOL = saved[0] / 10.0, saved[1] / 10.0
     t0 = time.perf_counter()
     for _ in range(3):
-        loose = simulate(DUR, valve=valve, params=BASE, noise=None)
-    t_loose = (time.perf_counter() - t0) / 3
+        tight = simulate(DUR, valve=valve, params=BASE, noise=None)
+    t_tight = (time.perf_counter() - t0) / 3
     sim.RTOL, sim.ATOL = saved
     m = round(args.ref_horizon / DT)
     t0 = time.perf_counter()
     ref = simulate_reference(m * DT, valve=valve[:m], params=BASE, method="Radau", rtol=1e-9)
     t_ref = time.perf_counter() - t0
     ours_x = np.vstack([ours.y, ours.v, ours.pL, ours.z])
-    loose_x = np.vstack([loose.y, loose.v, loose.pL, loose.z])
-    e_ours, e_loose = errs(ours_x, ref), errs(loose_x, ref)
+    tight_x = np.vstack([tight.y, tight.v, tight.pL, tight.z])
+    e_ours, e_tight = errs(ours_x, ref), errs(tight_x, ref)
     emit("## 1. 20 s PRBS valve (changes every sample), 1 kHz, one run")
     emit()
     emit("| | wall time [s] | ratio to `simulate` | max abs pL err [bar] | max abs y err [m] |")
@@ -172,8 +172,9 @@ def main() -> None:
         f"| `simulate` (RTOL={saved[0]:g}) | {t_ours:.4f} | 1 | {e_ours[0]:.2e} | {e_ours[1]:.2e} |"
     )
     emit(
-        f"| `simulate` with RTOL=1e-6, ATOL x10 | {t_loose:.4f} | {t_loose / t_ours:.2f} "
-        f"| {e_loose[0]:.2e} | {e_loose[1]:.2e} |"
+        f"| `simulate` with RTOL={saved[0] / 10:g}, ATOL / 10 | {t_tight:.4f} "
+        f"| {t_tight / t_ours:.2f} "
+        f"| {e_tight[0]:.2e} | {e_tight[1]:.2e} |"
     )
     for method, (tn, states, rtol) in naive.items():
         e = errs(states, ref)
@@ -204,35 +205,41 @@ def main() -> None:
     t_batch = time.perf_counter() - t0
     assert batch.pL.shape == (R, N)
     del batch
-    # The same work, split: preparation, kernel, measurements + result assembly.
+    # The same work, split: preparation (one: the runs share every argument), the compiled
+    # kernel, and the measurements (noise drawn in threads, written into the result rows).
     t0 = time.perf_counter()
-    preps = [sim._prepare(DUR, DT, kw["valve"], 80.0, kw["faults"], BASE, None) for _ in range(R)]
+    prep = sim._prepare(DUR, DT, kw["valve"], 80.0, kw["faults"], BASE, None)
     t_prep = time.perf_counter() - t0
     t0 = time.perf_counter()
-    out = sim._run_kernel(preps, DT)
+    out = sim._run_kernel([prep] * R, DT)
     t_kernel = time.perf_counter() - t0
-    t0 = time.perf_counter()
     noise = sim.SensorNoise()
-    for i, p in enumerate(preps):
-        sim._measure(p, out[0, i], out[2, i], noise, np.random.default_rng(i))
+    y1 = np.empty((R, N))
+    y2 = np.empty((R, N))
+    y1[:] = 0.0
+    y2[:] = 0.0
+    rngs = [np.random.default_rng(i) for i in range(R)]
+
+    def measure(i: int, out: np.ndarray = out, y1: np.ndarray = y1, y2: np.ndarray = y2) -> None:
+        sim._measure(prep, out[0, i], out[2, i], noise, rngs[i], y1[i], y2[i])
+
+    t0 = time.perf_counter()
+    with sim.ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
+        list(pool.map(measure, range(R)))
     t_noise = time.perf_counter() - t0
-    del out, preps
+    del out, y1, y2
     rs = R * N
     emit(f"## 2. Batched throughput: {R} runs x {DUR:g} s (paper scenario), `simulate_batch`")
     emit()
     emit("| part | wall time [s] | run-samples/s |")
     emit("|---|---|---|")
     emit(f"| `simulate_batch` total | {t_batch:.2f} | {rs / t_batch:.3g} |")
-    emit(f"| preparation (`_prepare` per run: inputs, schedule, x0) | {t_prep:.2f} | |")
+    emit(f"| preparation (`_prepare`, shared by the runs) | {t_prep:.4f} | |")
     emit(
         f"| compiled kernel alone (`_run_kernel`, parallel) | {t_kernel:.2f} "
         f"| {rs / t_kernel:.3g} |"
     )
-    emit(f"| noise + sensor faults (`_measure` per run) | {t_noise:.2f} | |")
-    emit(
-        f"| remainder (per-run Trajectory, fault masks, stacking) | "
-        f"{t_batch - t_prep - t_kernel - t_noise:.2f} | |"
-    )
+    emit(f"| noise + sensor faults (`_measure` per run, threads, warm rows) | {t_noise:.2f} | |")
     emit()
     emit(
         f"Target >= 5e6 run-samples/s: {'met' if rs / t_batch >= 5e6 else 'NOT met'} "

@@ -45,6 +45,21 @@ _P_LIMIT = 1e5  # bar; a load pressure beyond this is a diverged state, not phys
 OK, STEP_TOO_SMALL, NOT_FINITE = 0, 1, 2
 
 
+# Large outputs are allocated here, not by numpy: numpy advises transparent huge pages for big
+# arrays, and where the kernel then compacts memory on every fault (THP "defrag=madvise", as on
+# the benchmark VM) first touching 164 MB took 0.51 s instead of 0.06 s.
+@numba.njit(cache=True)
+def empty_states(runs: int, n: int) -> np.ndarray:
+    """Uninitialised (4, runs, n) float64 array for the kernel's states."""
+    return np.empty((4, runs, n))
+
+
+@numba.njit(cache=True)
+def empty_rows(runs: int, n: int) -> np.ndarray:
+    """Uninitialised (runs, n) float64 array."""
+    return np.empty((runs, n))
+
+
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _w_solve(
     W: tuple[float, float, float, float, float, float, float, float, float, float],
@@ -54,7 +69,7 @@ def _w_solve(
     b3: float,
 ) -> tuple[float, float, float, float]:
     """Solve ``W k = b`` for the NHMS-structured ``W = I - gh J`` (see the module docstring)."""
-    gh, w10, w11, w12, w13, w21, i22, w31, i33, is_ = W
+    gh, w10, _w11, w12, w13, w21, i22, w31, i33, is_ = W
     k1 = (b1 - w10 * b0 - w12 * i22 * b2 - w13 * i33 * b3) * is_
     return b0 + gh * k1, k1, (b2 - w21 * k1) * i22, (b3 - w31 * k1) * i33
 

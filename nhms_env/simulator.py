@@ -13,7 +13,9 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+import os
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -218,8 +220,10 @@ class BatchTrajectory:
     # they are computed on first access so a large Monte Carlo batch only pays for what it reads.
     @functools.cached_property
     def _derived_arrays(self) -> dict[str, np.ndarray]:
-        per_run = [_derived(p) for p in self._preps]  # one pass over the schedules for all six
-        return {k: np.stack([d[k] for d in per_run]) for k in per_run[0]}
+        # one pass over each distinct schedule for all six (runs may share a preparation)
+        distinct = {id(p): _derived(p) for p in self._preps}
+        per_run = [distinct[id(p)] for p in self._preps]
+        return {k: _stack_rows([d[k] for d in per_run], shared=False) for k in per_run[0]}
 
     def _derived_array(self, name: str) -> np.ndarray:
         return self._derived_arrays[name]
@@ -455,31 +459,35 @@ def _measure(
     pL: np.ndarray,
     noise: SensorNoise | None,
     rng: np.random.Generator,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Measurements y1, y2 with white noise (position first, then pressure) and sensor faults."""
-    n = prep.t.size
-    if noise is None:
-        w1 = np.zeros(n)
-        w2 = np.zeros(n)
-    else:
-        w1 = rng.standard_normal(n) * noise.position_std
-        w2 = rng.standard_normal(n) * noise.pressure_std
-    y1 = y.copy()
-    y2 = pL.copy()
-    s1 = np.ones(n)
-    s2 = np.ones(n)
-    for f in prep.faults:
-        if not isinstance(f, SensorFault):
-            continue
-        on = f.active(prep.t)
-        off = np.where(on, f.bias + f.drift * (prep.t - f.start), 0.0)
-        if f.sensor == "position":
-            y1 += off
-            s1 = np.where(on, s1 * f.noise_scale, s1)
+    y1: np.ndarray,
+    y2: np.ndarray,
+) -> None:
+    """Write the measurements into ``y1``, ``y2`` (in place, so a batch fills its rows).
+
+    White noise (position drawn first, then pressure) scaled by sensor faults, plus the states
+    and the sensor-fault offsets.
+    """
+    for out, std in (
+        (y1, None if noise is None else noise.position_std),
+        (y2, None if noise is None else noise.pressure_std),
+    ):
+        if std is None:
+            out[:] = 0.0
         else:
-            y2 += off
-            s2 = np.where(on, s2 * f.noise_scale, s2)
-    return y1 + s1 * w1, y2 + s2 * w2
+            rng.standard_normal(out=out)
+            out *= std
+    for f in prep.faults:
+        if isinstance(f, SensorFault):
+            on = f.active(prep.t)
+            row = y1 if f.sensor == "position" else y2
+            row *= np.where(on, f.noise_scale, 1.0)
+    y1 += y
+    y2 += pL
+    for f in prep.faults:
+        if isinstance(f, SensorFault):
+            on = f.active(prep.t)
+            row = y1 if f.sensor == "position" else y2
+            row += np.where(on, f.bias + f.drift * (prep.t - f.start), 0.0)
 
 
 def _raise_failure(code: int, t_fail: float, x: np.ndarray, run: int | None = None) -> None:
@@ -514,7 +522,7 @@ def _run_kernel(
         u2 = np.stack([p.u2 for p in preps])
     P = np.stack([p.params.as_array() for p in preps])
     x0 = np.stack([p.x0 for p in preps])
-    out = np.empty((4, R, n))
+    out = _ig.empty_states(R, n)
     status = np.zeros(R, dtype=np.int64)
     fail_t = np.zeros(R)
     _ig.simulate_kernel(x0, u1, u2, P, seg_t, seg_v, nseg, dt, dt, RTOL, ATOL, out, status, fail_t)
@@ -524,6 +532,13 @@ def _run_kernel(
         k = min(int(fail_t[r] / dt) + 1, n - 1)
         _raise_failure(int(status[r]), float(fail_t[r]), out[:, r, k], r if R > 1 else None)
     return out
+
+
+def _stack_rows(rows: list[np.ndarray], shared: bool) -> np.ndarray:
+    """(runs, samples) array of per-run rows; a shared row is broadcast (read-only view)."""
+    if shared:
+        return np.broadcast_to(rows[0], (len(rows), rows[0].size))
+    return np.stack(rows, out=_ig.empty_rows(len(rows), rows[0].size))
 
 
 def _derived(prep: _Prepared) -> dict[str, np.ndarray]:
@@ -547,7 +562,9 @@ def _trajectory(
     dt: float,
 ) -> Trajectory:
     y, v, pL, z = states
-    y1, y2 = _measure(prep, y, pL, noise, rng)
+    y1 = np.empty_like(y)
+    y2 = np.empty_like(pL)
+    _measure(prep, y, pL, noise, rng, y1, y2)
     mask = _fault_mask(prep.faults, prep.t)
     return Trajectory(
         t=prep.t,
@@ -720,33 +737,39 @@ def simulate_batch(
     elif seed_list is None:
         seed_list = list(np.random.SeedSequence().spawn(R))
 
+    # Runs that share every argument share one preparation (inputs, schedule, x0).
+    prepared: dict[tuple[int, ...], _Prepared] = {}
     preps = []
     for i in range(R):
-
-        def pick(key: str, default: Any, i: int = i) -> Any:
-            vals = lists[key]
-            return default if vals is None else vals[i]
-
-        preps.append(
-            _prepare(
-                duration,
-                dt,
-                pick("valve", valve),
-                pick("supply", supply),
-                pick("faults", faults),
-                pick("params", params),
-                pick("initial_state", initial_state),
+        picked: dict[str, Any] = {
+            key: default if (vals := lists[key]) is None else vals[i]
+            for key, default in (
+                ("valve", valve),
+                ("supply", supply),
+                ("faults", faults),
+                ("params", params),
+                ("initial_state", initial_state),
             )
-        )
-    u1 = np.stack([p.u1 for p in preps])
-    u2 = np.stack([p.u2 for p in preps])
+        }
+        key = tuple(id(v) for v in picked.values())
+        if key not in prepared:
+            prepared[key] = _prepare(duration, dt, **picked)
+        preps.append(prepared[key])
+    # A shared command is one read-only row broadcast over the runs, not R copies.
+    u1 = _stack_rows([p.u1 for p in preps], shared=lists["valve"] is None)
+    u2 = _stack_rows([p.u2 for p in preps], shared=lists["supply"] is None)
     rngs = [_rng(sd) for sd in seed_list]  # bad seeds or noise fail before the integration
     _check_noise(noise)
     out = _run_kernel(preps, h, u1, u2)
-    y1 = np.empty(out.shape[1:])
-    y2 = np.empty(out.shape[1:])
-    for i, prep in enumerate(preps):
-        y1[i], y2[i] = _measure(prep, out[0, i], out[2, i], noise, rngs[i])
+    y1 = _ig.empty_rows(R, n)
+    y2 = _ig.empty_rows(R, n)
+
+    def measure(i: int) -> None:
+        _measure(preps[i], out[0, i], out[2, i], noise, rngs[i], y1[i], y2[i])
+
+    # numpy's generators release the GIL while filling, so threads share the noise work
+    with ThreadPoolExecutor(max_workers=min(R, os.cpu_count() or 1)) as pool:
+        list(pool.map(measure, range(R)))
     return BatchTrajectory(
         t=preps[0].t,
         y=out[0],
