@@ -1,9 +1,10 @@
 """The batched engine shared by the single env and the native vector env.
 
-One :class:`nhms_env.NHMSStepper` advances all plants; measurement noise comes from one
-Generator per plant, drawn in blocks; PID, sensor faults and scaling are elementwise array
-arithmetic. A plant's trajectory therefore depends only on its own Generator and actions:
-plant i of a batch is bit for bit a batch of one (the vector-vs-single contract).
+One :class:`nhms_env.NHMSStepper` holds all plants; a step is one compiled call
+(:mod:`nhms_env.envs._kernels`: commands, PID, integration, measurement, reward). Measurement
+noise comes from one Generator per plant, drawn in blocks. A plant's trajectory therefore
+depends only on its own Generator and actions: plant i of a batch is bit for bit a batch of
+one (the vector-vs-single contract).
 """
 
 from __future__ import annotations
@@ -32,9 +33,10 @@ from .._schedule import (
 from ..faults import Fault, SensorFault
 from ..model import steady_pressure
 from ..params import NHMSParameters
-from ..simulator import SUPPLY_LIMIT, VALVE_LIMIT, SensorNoise
+from ..simulator import ATOL, RTOL, SUPPLY_LIMIT, VALVE_LIMIT, SensorNoise, _raise_failure
 from ..stepper import HORIZON, NHMSStepper
-from ._pid import PIDConfig, _BatchPID
+from . import _kernels as _k
+from ._pid import PIDConfig
 from .fault_sampler import FAULT_KINDS, FaultSampler
 
 __all__ = ["EnvConfig", "PlantBatch"]
@@ -208,7 +210,31 @@ class PlantBatch:
         self._rows = np.arange(n)
         nz = cfg.noise
         self._std = np.array([nz.position_std, nz.pressure_std])
-        self.pid = None if cfg.pid is None else _BatchPID(n, cfg.pid, cfg.dt, cfg.setpoint)
+        pc = cfg.pid
+        self._cfg = np.zeros(_k.N_CFG)
+        self._cfg[[_k.C_VALVE, _k.C_VALVE_RANGE, _k.C_SUPPLY, _k.C_SUPPLY_RANGE]] = (
+            cfg.valve,
+            cfg.valve_range,
+            cfg.supply,
+            cfg.supply_range,
+        )
+        self._cfg[_k.C_ENERGY] = cfg.energy_weight
+        self._cfg[_k.C_DT] = cfg.dt
+        self._cfg[_k.C_SETPOINT] = cfg.setpoint
+        if pc is not None:
+            self._cfg[_k.C_HAS_PID] = 1.0
+            self._cfg[[_k.C_KP, _k.C_KI, _k.C_KD, _k.C_LIMIT]] = (pc.kp, pc.ki, pc.kd, pc.limit)
+            self._cfg[_k.C_ALPHA] = pc.tau_d / (pc.tau_d + cfg.dt)
+        # PID rows: integral, filtered derivative, previous measured position, correction
+        self.pid = np.zeros((n, 4))
+        self.pid[:, 2] = cfg.setpoint
+        self._new = np.zeros((n, _k._NS))
+        self._a = np.zeros((n, 2))
+        self.rewards = np.zeros(n)
+        self._status = np.zeros(n, dtype=np.int64)
+        self._fail_t = np.zeros(n)
+        parallel = n > 1 and cfg.num_threads != 1
+        self._kernel = _k.env_step_parallel if parallel else _k.env_step_serial
         self.u = np.zeros((n, 2))
         self.u[:, 0] = cfg.valve
         self.u[:, 1] = cfg.supply
@@ -219,6 +245,7 @@ class PlantBatch:
         self._any_sensor = False
         # Per plant: fault schedule, events (sample indices), ground truth caches.
         self.kind: list[str] = ["no_fault"] * n
+        self.scenarios = np.array(self.kind, dtype=object)  # kind as an array, for infos
         self.faults: list[tuple[Fault, ...]] = [()] * n
         self._seg: list[tuple[np.ndarray, np.ndarray]] = [(np.zeros(1), np.zeros((1, 9)))] * n
         self._events: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * n
@@ -242,6 +269,7 @@ class PlantBatch:
             fl = cfg.faults
             kind = "+".join(sorted({f.label for f in fl})) or "no_fault"
         self.kind[i] = kind
+        self.scenarios[i] = kind
         self.faults[i] = fl
         self.stepper.configure(i, params=cfg.params, faults=fl, valve=cfg.valve, supply=cfg.supply)
         self._seg[i] = compile_schedule(fl, cfg.dt, HORIZON, cfg.params.cL)
@@ -256,9 +284,13 @@ class PlantBatch:
         self.u[i, 0] = cfg.valve
         self.u[i, 1] = cfg.supply
         self._refresh(np.array([i]))
-        self._measure(np.array([i]))
-        if self.pid is not None:
-            self.pid.reset(i, self.obs[i, 0])
+        st = self.stepper
+        _k.observe_plant(
+            i, self._cfg, self.obs, cfg.obs_low, cfg.obs_high, self._noise, self._npos,
+            self._std, self._sf, st.state, st.k, self.u,
+        )  # fmt: skip
+        self.pid[i] = (0.0, 0.0, self.obs[i, 0], 0.0)
+        self._left = NOISE_BLOCK - int(self._npos.max())
 
     def _set_sensor_faults(self, i: int, fl: tuple[Fault, ...]) -> None:
         dt = self.cfg.dt
@@ -315,103 +347,56 @@ class PlantBatch:
             later = ev[ev > k]
             self._next_event[i] = later[0] if later.size else np.iinfo(np.int64).max
 
-    def _measure(self, idx: np.ndarray | None = None) -> None:
-        """Noisy measurements of the current states into ``obs[:, :2]``; inputs into obs[:, 2:]."""
-        if idx is None:
-            rows = self._rows
-            w = self._noise[rows, self._npos]
-            self._npos += 1
-            st = self.stepper.state
-            y = st[:, 0]
-            pL = st[:, 2]
-            k = self.stepper.k
-        else:
-            rows = idx
-            w = self._noise[rows, self._npos[rows]]
-            self._npos[rows] += 1
-            st = self.stepper.state[rows]
-            y = st[:, 0]
-            pL = st[:, 2]
-            k = self.stepper.k[rows]
-        std = self._std
-        if self._any_sensor:
-            sf = self._sf[rows]
-            kk = k[:, None].astype(np.float64)
-            on = (kk >= sf[:, :, 0]) & (kk < sf[:, :, 1])
-            t0 = np.where(np.isfinite(sf[:, :, 0]), sf[:, :, 0], 0.0) * self.cfg.dt
-            off = np.where(on, sf[:, :, 2] + sf[:, :, 3] * (kk * self.cfg.dt - t0), 0.0)
-            scale = np.where(on, sf[:, :, 4], 1.0)
-            is_p = sf[:, :, 5] == 1.0
-            y1 = y + np.where(is_p, 0.0, off).sum(axis=1)
-            y2 = pL + np.where(is_p, off, 0.0).sum(axis=1)
-            s1 = np.where(is_p, 1.0, scale).prod(axis=1)
-            s2 = np.where(is_p, scale, 1.0).prod(axis=1)
-            y1 = y1 + s1 * (w[:, 0] * std[0])
-            y2 = y2 + s2 * (w[:, 1] * std[1])
-        else:
-            y1 = y + w[:, 0] * std[0]
-            y2 = pL + w[:, 1] * std[1]
-        out = self.obs[rows] if idx is not None else self.obs
-        out[:, 0] = y1
-        out[:, 1] = y2
-        out[:, 2:] = self.u[rows]
-        np.maximum(out, self.cfg.obs_low, out=out)
-        np.minimum(out, self.cfg.obs_high, out=out)
-        if idx is not None:
-            self.obs[rows] = out
+    def step(self, action: np.ndarray) -> np.ndarray:
+        """Apply actions (n, 2) for one sample; returns the clipped actions.
+
+        Commands, PID, integration, measurement and the rewards (:attr:`rewards`,
+        ``-energy_weight * mean(a^2)`` per plant) in one compiled call.
+        """
+        cfg = self.cfg
+        st = self.stepper
+        with self._threads:
+            r = self._kernel(
+                action, self._cfg, self.pid, self.obs, cfg.obs_low, cfg.obs_high, self._noise,
+                self._npos, self._std, self._sf, st.state, st.k, st.P, st._seg_t, st._seg_v,
+                st._nseg, st._jseg, st._h, RTOL, ATOL, self.u, self._a, self.rewards,
+                self._status, self._fail_t, self._new,
+            )  # fmt: skip
+        if r >= 0:
+            _raise_failure(
+                int(self._status[r]), float(self._fail_t[r]), self._new[r, _k._X : _k._X + 4], r
+            )
+        k = st.k
+        if self._any_ramp or (k >= self._next_event).any():
+            self._refresh(np.flatnonzero((k >= self._next_event) | self._ramp))
         self._left -= 1
-        if self._left <= 0 or idx is not None:
+        if self._left <= 0:
             for i in np.flatnonzero(self._npos >= NOISE_BLOCK):
                 rng = self.rngs[int(i)]
                 assert rng is not None
                 self._noise[i] = rng.standard_normal((NOISE_BLOCK, 2))
                 self._npos[i] = 0
             self._left = NOISE_BLOCK - int(self._npos.max())
-
-    def commands(self, action: np.ndarray) -> np.ndarray:
-        """Valve [m] and supply [bar] commands from clipped normalised actions (n, 2)."""
-        cfg = self.cfg
-        a = np.minimum(np.maximum(action, -1.0), 1.0)
-        u = self.u
-        u[:, 0] = cfg.valve + cfg.valve_range * a[:, 0]
-        if self.pid is not None:
-            u[:, 0] += self.pid.update(self.obs[:, 0])
-        u[:, 1] = cfg.supply + cfg.supply_range * a[:, 1]
-        return a
-
-    def step(self, action: np.ndarray) -> np.ndarray:
-        """Apply actions (n, 2) for one sample; returns the clipped actions."""
-        a = self.commands(action)
-        with self._threads:
-            self.stepper.step(self.u[:, 0], self.u[:, 1])
-        k = self.stepper.k
-        if self._any_ramp or (k >= self._next_event).any():
-            self._refresh(np.flatnonzero((k >= self._next_event) | self._ramp))
-        self._measure()
-        return a
-
-    def reward(self, a: np.ndarray) -> np.ndarray:
-        """Perturbation cost ``-energy_weight * mean(a^2)`` per plant."""
-        return -self.cfg.energy_weight * 0.5 * (a[:, 0] * a[:, 0] + a[:, 1] * a[:, 1])
+        return self._a
 
     def info_arrays(self) -> dict[str, Any]:
         """Ground truth of all plants as fresh arrays (one row per plant)."""
         st = self.stepper
-        e = self.eff
+        e = self.eff.copy()  # one copy; the columns below are views of it
         return {
             "t": st.k * self.cfg.dt,
             "state": st.state.copy(),
-            "cL": e[:, 0].copy(),
-            "Fc": e[:, 1].copy(),
-            "Fs": e[:, 2].copy(),
-            "sigma2": e[:, 3].copy(),
-            "valve_gain": e[:, 4].copy(),
-            "valve_bias": e[:, 5].copy(),
-            "supply_gain": e[:, 6].copy(),
-            "supply_bias": e[:, 7].copy(),
+            "cL": e[:, 0],
+            "Fc": e[:, 1],
+            "Fs": e[:, 2],
+            "sigma2": e[:, 3],
+            "valve_gain": e[:, 4],
+            "valve_bias": e[:, 5],
+            "supply_gain": e[:, 6],
+            "supply_bias": e[:, 7],
             "fault_active": self.active_kinds.copy(),
             "labels": self.labels.copy(),
-            "scenario": np.array(self.kind, dtype=object),
+            "scenario": self.scenarios.copy(),
         }
 
     def info_one(self, i: int) -> dict[str, Any]:

@@ -71,39 +71,3 @@ class PIDConfig:
             if not math.isfinite(float(sp)):
                 raise ValueError(f"PIDConfig.setpoint must be finite, got {sp}")
             object.__setattr__(self, "setpoint", float(sp))
-
-
-class _BatchPID:
-    """n independent PID loops; every operation is elementwise arithmetic (no transcendentals),
-    so a batch of n gives bit for bit the result of n single loops."""
-
-    def __init__(self, n: int, cfg: PIDConfig, dt: float, setpoint: float) -> None:
-        self.cfg = cfg
-        self.dt = dt
-        self.setpoint = setpoint
-        self.alpha = cfg.tau_d / (cfg.tau_d + dt)
-        self.integ = np.zeros(n)
-        self.deriv = np.zeros(n)
-        self.prev = np.full(n, setpoint)
-        self.out = np.zeros(n)
-
-    def reset(self, i: int | np.ndarray | slice, y1: np.ndarray | float) -> None:
-        self.integ[i] = 0.0
-        self.deriv[i] = 0.0
-        self.prev[i] = y1
-        self.out[i] = 0.0
-
-    def update(self, y1: np.ndarray) -> np.ndarray:
-        """Correction (m) from the measured positions y1 (m) at the current sample."""
-        c = self.cfg
-        e = self.setpoint - y1
-        self.deriv = self.alpha * self.deriv - (1.0 - self.alpha) * (y1 - self.prev) / self.dt
-        self.prev = y1.copy()
-        integ_new = self.integ + e * self.dt
-        raw = c.kp * e + c.ki * integ_new + c.kd * self.deriv
-        sat = np.abs(raw) > c.limit
-        # Conditional integration: keep the old integral where saturated.
-        self.integ = np.where(sat, self.integ, integ_new)
-        raw = c.kp * e + c.ki * self.integ + c.kd * self.deriv
-        self.out = np.clip(raw, -c.limit, c.limit)
-        return self.out

@@ -236,13 +236,13 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
             raise RuntimeError("call reset() before step() (the episode has ended)")
         a = check_action(action, (2,))
         pl = self._plant
-        ac = pl.step(a[None, :])
+        pl.step(a[None, :])
         self.isolator.step(pl.u[0, 0], pl.u[0, 1])
         o = pl.obs[0]
         b = self.isolator.observe(o[0], o[1])
         self._k += 1
         h = _entropy(b)
-        r = self.info_weight * (self._h - h) + float(pl.reward(ac)[0])
+        r = self.info_weight * (self._h - h) + float(pl.rewards[0])
         self._h = h
         terminated = self._k >= self.horizon
         if terminated:

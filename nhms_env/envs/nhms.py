@@ -22,7 +22,7 @@ __all__ = ["NHMSEnv"]
 
 def check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
     """Float64 copy of ``action``; ValueError on a wrong shape or a NaN."""
-    a = np.asarray(action, dtype=np.float64)
+    a = np.array(action, dtype=np.float64)  # a copy: autoreset zeroes rows in place
     if a.shape != shape:
         try:
             a = a.reshape(shape)
@@ -187,8 +187,8 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
             raise RuntimeError("call reset() before step()")
         a = check_action(action, (2,))
         pl = self._plant
-        ac = pl.step(a[None, :])
-        r = float(pl.reward(ac)[0])
+        pl.step(a[None, :])
+        r = float(pl.rewards[0])
         obs = pl.obs[0].copy()
         if self._hist is not None:
             self._hist.push(float(pl.stepper.k[0] * self.dt), obs)

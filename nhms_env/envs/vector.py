@@ -46,8 +46,10 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     max_episode_steps : int or None
         Truncate each sub-env after this many steps (None: never).
     num_threads : int or None
-        numba threads of the stepper (None: numba's setting). Default 1: on a shared
-        machine the parallel launch costs more than it gains; ``benchmarks/env.py`` reports both.
+        numba threads of the compiled step (default None: numba's setting, all cores; 2.2x
+        faster than 1 for 256 sub-envs on a quiet 2-core machine). On a machine shared with
+        other busy processes a parallel launch can stall; 1 runs a serial kernel.
+        ``benchmarks/env.py`` reports both.
     **others
         As :class:`nhms_env.envs.NHMSEnv` (no rendering).
     """
@@ -73,7 +75,7 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         noise: SensorNoise | None = None,
         pid: PIDConfig | bool | None = None,
         energy_weight: float = 1.0,
-        num_threads: int | None = 1,
+        num_threads: int | None = None,
         render_mode: str | None = None,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
@@ -118,12 +120,16 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._autoreset = np.zeros(n, dtype=bool)
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._ready = False
+        self._masks: dict[str, np.ndarray] | None = None
 
     def _infos(self) -> dict[str, Any]:
         info = self._plant.info_arrays()
-        n = self.num_envs
-        for key in list(info):
-            info["_" + key] = np.ones(n, dtype=bool)
+        if self._masks is None:
+            # every key is present for every sub-env: one read-only all-True mask, shared
+            mask = np.ones(self.num_envs, dtype=bool)
+            mask.flags.writeable = False
+            self._masks = {"_" + key: mask for key in info}
+        info.update(self._masks)
         return info
 
     def _reset_one(self, i: int, seed: int | None) -> None:
@@ -179,9 +185,9 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         if ended.any():
             # NEXT_STEP autoreset: these sub-envs restart now and their action is ignored.
             a[ended] = 0.0
-        ac = pl.step(a)
+        pl.step(a)
         self._steps += 1
-        reward = pl.reward(ac)
+        reward = pl.rewards.copy()
         if ended.any():
             for i in np.flatnonzero(ended):
                 self._reset_one(int(i), None)

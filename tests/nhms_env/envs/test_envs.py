@@ -73,8 +73,9 @@ def test_determinism(env_id: str) -> None:
     assert not all(np.array_equal(a, b) for a, b in zip(o1, o3, strict=True))
 
 
-@pytest.mark.parametrize("pid", [None, True])
-def test_vector_matches_single(pid: bool | None) -> None:
+@pytest.mark.parametrize(("pid", "threads"), [(None, None), (True, None), (True, 1)])
+def test_vector_matches_single(pid: bool | None, threads: int | None) -> None:
+    """Parallel (threads None) and serial (1) drivers both reproduce the single env."""
     n, steps, horizon = 5, 500, 180
     kw: dict[str, Any] = {"fault_sampler": FaultSampler(onset=(0.0, 0.1)), "pid": pid}
     venv = gym.make_vec(
@@ -82,6 +83,7 @@ def test_vector_matches_single(pid: bool | None) -> None:
         num_envs=n,
         vectorization_mode="vector_entry_point",
         max_episode_steps=horizon,
+        num_threads=threads,
         **kw,
     )
     assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
@@ -115,6 +117,22 @@ def test_vector_matches_single(pid: bool | None) -> None:
             pending = te or tr
         np.testing.assert_array_equal(np.array(so), VO_[:, i])
         np.testing.assert_array_equal(np.array(sr), VR_[:, i])
+
+
+def test_vector_step_commits_all_plants_or_none() -> None:
+    venv = nhms_env.NHMSVectorEnv(4, faults=[SensorFault("pressure", 0.0, bias=1.0)])
+    venv.reset(seed=0)
+    acts = np.full((4, 2), 0.5)
+    venv.step(acts)
+    plant = venv._plant
+    plant.stepper.state[2, 2] = 2e5  # a diverged load pressure in plant 2
+    before = (plant.stepper.state.copy(), plant.stepper.k.copy(), plant.obs.copy())
+    with pytest.raises(nhms_env.SimulationError, match="in run 2 at t = "):
+        venv.step(acts)
+    np.testing.assert_array_equal(plant.stepper.state, before[0])
+    np.testing.assert_array_equal(plant.stepper.k, before[1])
+    np.testing.assert_array_equal(plant.obs, before[2])
+    np.testing.assert_array_equal(acts, 0.5)  # the caller's actions are never written
 
 
 def test_vector_reset_mask_and_seed_list() -> None:
