@@ -4,9 +4,12 @@ Run:  python benchmarks/env.py [--steps 20000] [--vec-steps 400] [--num-envs 256
 
 Measures env.step through gymnasium.make (TimeLimit, OrderEnforcing, PassiveEnvChecker
 included) and the native vector env (vectorization_mode="vector_entry_point") beside
-SyncVectorEnv over the same env. Times are best-of-3 wall clock (time.perf_counter); the
-machine is shared, so `uptime` is printed before and after. Actions are a smooth two-tone
-perturbation (a realistic diagnosis input) and, for the single env, also zero (plant at rest).
+SyncVectorEnv over the same env. Times are best-of-3 wall clock (time.perf_counter) of the
+steps alone, the reset before each repeat untimed and reported on its own; one more row times
+2400 steps at the registered episode length (2000), so the NEXT_STEP autoresets it implies
+are inside the timed steps. The machine is shared, so `uptime` is printed before and after.
+Actions are a smooth two-tone perturbation (a realistic diagnosis input) and, for the single
+env, also zero (plant at rest).
 """
 
 from __future__ import annotations
@@ -40,9 +43,12 @@ def actions(steps: int, n: int | None) -> np.ndarray:
     return a if n is None else np.repeat(a[:, None, :], n, axis=1)
 
 
-def best_of(fn, repeats: int = 3) -> float:
+def best_of(fn, setup=None, repeats: int = 3) -> float:
+    """Best wall time of ``fn`` over ``repeats``; ``setup`` (untimed) runs before each."""
     out = []
     for _ in range(repeats):
+        if setup is not None:
+            setup()
         t0 = time.perf_counter()
         fn()
         out.append(time.perf_counter() - t0)
@@ -57,17 +63,23 @@ def single(steps: int, zero: bool) -> float:
         env.step(a)
 
     def run() -> None:
-        env.reset(seed=0)
         for a in acts:
             env.step(a)
 
-    return steps / best_of(run)
+    return steps / best_of(run, lambda: env.reset(seed=0))
 
 
-def vector(mode: str, n: int, steps: int, num_threads: int | None = 1) -> float:
+def vector(
+    mode: str, n: int, steps: int, num_threads: int | None = 1, episode: int = 10**9
+) -> tuple[float, float]:
+    """(env-steps/s of ``step`` alone, seconds per full ``reset`` of the n sub-envs).
+
+    With ``episode`` shorter than ``steps`` the timed steps include the autoresets that the
+    episode length implies (NEXT_STEP: inside ``step``).
+    """
     kw: dict[str, Any] = {"num_threads": num_threads} if mode == "vector_entry_point" else {}
     venv = gym.make_vec(
-        "nhms_env/NHMS-v0", num_envs=n, vectorization_mode=mode, max_episode_steps=10**9, **kw
+        "nhms_env/NHMS-v0", num_envs=n, vectorization_mode=mode, max_episode_steps=episode, **kw
     )
     acts = actions(steps, n)
     venv.reset(seed=0)
@@ -75,13 +87,13 @@ def vector(mode: str, n: int, steps: int, num_threads: int | None = 1) -> float:
         venv.step(a)
 
     def run() -> None:
-        venv.reset(seed=0)
         for a in acts:
             venv.step(a)
 
-    rate = n * steps / best_of(run)
+    rate = n * steps / best_of(run, lambda: venv.reset(seed=0))
+    t_reset = best_of(lambda: venv.reset(seed=0))
     venv.close()
-    return rate
+    return rate, t_reset
 
 
 def main() -> None:
@@ -100,9 +112,11 @@ def main() -> None:
     n = args.num_envs
     s_zero = single(args.steps, True)
     s_pert = single(args.steps, False)
-    sync_rate = vector("sync", n, args.sync_steps)
-    vec1 = vector("vector_entry_point", n, args.vec_steps, 1)
-    vecn = vector("vector_entry_point", n, args.vec_steps, None)
+    sync_rate, sync_reset = vector("sync", n, args.sync_steps)
+    vec1, reset1 = vector("vector_entry_point", n, args.vec_steps, 1)
+    vecn, resetn = vector("vector_entry_point", n, args.vec_steps, None)
+    # the registered episode length (2000 steps), so one autoreset of every sub-env is timed
+    veca, _ = vector("vector_entry_point", n, 2400, None, episode=2000)
     print(f"uptime after:  {uptime()}")
     rows = [
         ("gym.make NHMS-v0, plant at rest (zero action)", s_zero, TARGET_SINGLE, None),
@@ -110,6 +124,12 @@ def main() -> None:
         (f"SyncVectorEnv x{n} (same env)", sync_rate, None, None),
         (f"native vector x{n}, 1 numba thread", vec1, TARGET_VECTOR, vec1 / sync_rate),
         (f"native vector x{n}, all numba threads", vecn, TARGET_VECTOR, vecn / sync_rate),
+        (
+            f"native vector x{n}, all threads, 2400 steps incl. autoreset (episodes of 2000)",
+            veca,
+            TARGET_VECTOR,
+            veca / sync_rate,
+        ),
     ]
     print()
     print("| what | env-steps/s | target | meets | vs SyncVectorEnv |")
@@ -119,6 +139,12 @@ def main() -> None:
         ok = "" if target is None else ("yes" if rate >= target else "no")
         r = "" if ratio is None else f"{ratio:.1f}x"
         print(f"| {name} | {rate:,.0f} | {t} | {ok} | {r} |")
+    print()
+    print(
+        f"reset of all {n} sub-envs (untimed above): SyncVectorEnv {sync_reset * 1e3:.1f} ms, "
+        f"native 1 thread {reset1 * 1e3:.1f} ms, all threads {resetn * 1e3:.1f} ms "
+        f"({resetn / n * 1e6:.0f} us per sub-env)"
+    )
 
 
 if __name__ == "__main__":

@@ -58,9 +58,12 @@ VALVE_LIMIT = 1e-2
 #: Supply pressures beyond this are rejected, bar.
 SUPPLY_LIMIT = 1e3
 #: Integrator tolerances (relative; absolute per state y [m], ydot [m/s], pL [bar], z [m]).
-#: Chosen from the accuracy study in benchmarks/simulator.py against Radau at rtol=1e-9.
+#: Chosen from the accuracy study in benchmarks/simulator.py against Radau at rtol=1e-9. The
+#: velocity's absolute tolerance is balanced against the pressure's: a local velocity error dv
+#: moves pL by (4 beta / Vt) A dv h per step, ~5e-6 bar for 3e-7 m/s at h = 0.3 ms, below the
+#: pressure's own 1e-5 bar. (1e-7 m/s made the velocity bind and cost 1.3x the steps.)
 RTOL = 1e-6
-ATOL = np.array([1e-8, 1e-7, 1e-5, 1e-8])
+ATOL = np.array([1e-8, 3e-7, 1e-5, 1e-8])
 
 #: The per-sample signals of a Trajectory (states, measurements, inputs, active parameters).
 SIGNALS = ("y", "v", "pL", "z", "y1", "y2", "u1", "u2", "x_v", "p", "cL", "Fc", "Fs", "sigma2")

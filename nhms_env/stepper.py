@@ -119,6 +119,11 @@ class NHMSStepper:
         self.faults[i] = fl
         self.state[i] = _initial_state(initial_state, float(valve), float(supply), prm, seg_v[0])
 
+    def schedule(self, i: int) -> tuple[np.ndarray, np.ndarray]:
+        """Plant ``i``'s compiled fault schedule: segment start times [s] and segment rows."""
+        m = int(self._nseg[i])
+        return self._seg_t[i, :m].copy(), self._seg_v[i, :m].copy()
+
     @property
     def t(self) -> np.ndarray:
         """Current time of each plant, s."""

@@ -272,7 +272,7 @@ class PlantBatch:
         self.scenarios[i] = kind
         self.faults[i] = fl
         self.stepper.configure(i, params=cfg.params, faults=fl, valve=cfg.valve, supply=cfg.supply)
-        self._seg[i] = compile_schedule(fl, cfg.dt, HORIZON, cfg.params.cL)
+        self._seg[i] = self.stepper.schedule(i)  # compiled once, by configure
         ev = set()
         for f in fl:
             for te in f.event_times():
