@@ -30,7 +30,7 @@ import numpy as np
 from numba import prange
 
 from ._schedule import SEG_BS, SEG_BV, SEG_CL, SEG_CL_SLOPE, SEG_FC, SEG_FS, SEG_GS, SEG_GV, SEG_S2
-from .model import I_BETA, I_CL, I_FC, I_FS, I_S2, I_VT, flow_gain, jacobian_scalar, rhs_scalar
+from .model import I_A, I_CL, I_FC, I_FS, I_S2, jacobian_scalar, model_constants, rhs_scalar
 
 # Rodas3 (Sandu et al. 1997): order 3, embedded order 2, L-stable and stiffly accurate, in the
 # transformed form (I/(gamma h) - J) k_i = f(x + sum a_ij k_j) + sum c_ij k_j / h + g_i h f_t.
@@ -95,8 +95,9 @@ def advance(
     ``j`` is the current fault segment and ``h`` the step-size proposal; both are returned
     updated with the status and the time reached (``t1`` on success, the failure time otherwise).
     """
-    cp = 4.0 * P[I_BETA] / P[I_VT]
-    kq = flow_gain(P)
+    C = model_constants(P)
+    cp = C[1]
+    A = P[I_A]
     a0, a1, a2, a3 = atol[0], atol[1], atol[2], atol[3]
     y, v, pL, z = x[0], x[1], x[2], x[3]
     t = t0
@@ -124,8 +125,8 @@ def advance(
                 last = True
             cl0 = cl_a + slope * (t - ts)
             cl1 = cl_a + slope * (t + hh - ts)
-            f0 = rhs_scalar(y, v, pL, z, xv, p, P, kq, cl0, fc, fs, s2)
-            jac = jacobian_scalar(v, pL, z, xv, p, P, kq, cl0, fc, fs, s2, hh * abs(f0[2]))
+            f0 = rhs_scalar(y, v, pL, z, xv, p, C, A, cl0, fc, fs, s2)
+            jac = jacobian_scalar(v, pL, z, xv, p, C, A, cl0, fc, fs, s2, hh * abs(f0[2]))
             gh = _GAMMA * hh
             w10, w11, w12, w13 = -gh * jac[0], 1.0 - gh * jac[1], -gh * jac[2], -gh * jac[3]
             w21, w31 = -gh * jac[4], -gh * jac[6]
@@ -151,8 +152,8 @@ def advance(
                 z + _A31 * k1[3],
                 xv,
                 p,
-                P,
-                kq,
+                C,
+                A,
                 cl1,
                 fc,
                 fs,
@@ -169,7 +170,7 @@ def advance(
             vn = v + _A41 * k1[1] + _A43 * k3[1]
             pn = pL + _A41 * k1[2] + _A43 * k3[2]
             zn = z + _A41 * k1[3] + _A43 * k3[3]
-            f2 = rhs_scalar(yn, vn, pn, zn, xv, p, P, kq, cl1, fc, fs, s2)
+            f2 = rhs_scalar(yn, vn, pn, zn, xv, p, C, A, cl1, fc, fs, s2)
             k4 = _w_solve(
                 W,
                 gh * f2[0] + _GAMMA * (_C41 * k1[0] + _C42 * k2[0] + _C43 * k3[0]),

@@ -58,6 +58,30 @@ def _valve_flow(xv: float, p: float, pL: float, kq: float) -> float:
     return kq * xv * _sign(dp) * math.sqrt(abs(dp))
 
 
+Constants = tuple[float, float, float, float, float, float, float, float, float]
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def model_constants(P: np.ndarray) -> Constants:
+    """Per-plant constants of the kernels, computed once per integration call.
+
+    ``(kq, cp, A/10, k, d, 1/M, 1/vs, sigma0, sigma1)``: the orifice gain :func:`flow_gain`
+    [cm^3/s per m per sqrt(bar)], ``4 beta / Vt`` [bar/cm^3], and reciprocals so the stages
+    multiply instead of divide.
+    """
+    return (
+        flow_gain(P),
+        4.0 * P[I_BETA] / P[I_VT],
+        P[I_A] / 10.0,
+        P[I_K],
+        P[I_D],
+        1.0 / P[I_M],
+        1.0 / P[I_VS],
+        P[I_S0],
+        P[I_S1],
+    )
+
+
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def rhs_scalar(
     y: float,
@@ -66,25 +90,26 @@ def rhs_scalar(
     z: float,
     xv: float,
     p: float,
-    P: np.ndarray,
-    kq: float,
+    C: Constants,
+    A: float,
     cL: float,
     Fc: float,
     Fs: float,
     s2: float,
 ) -> tuple[float, float, float, float]:
-    """Time derivative of the state from scalars; ``kq`` is :func:`flow_gain` of ``P``.
+    """Time derivative of the state from scalars; ``C`` from :func:`model_constants`.
 
-    Scalars in and out so that the compiled integrator keeps every stage in registers.
+    ``A`` is the piston area [mm^2]. Scalars in and out so that the compiled integrator keeps
+    every stage in registers.
     """
+    kq, cp, a10, k, d, inv_m, inv_vs, s0, s1 = C
     q = _valve_flow(xv, p, pL, kq)
-    s0 = P[I_S0]
     av = abs(v)
-    gs = Fc + (Fs - Fc) * math.exp(-av / P[I_VS])  # sigma0 * g(ydot), N
+    gs = Fc + (Fs - Fc) * math.exp(-av * inv_vs)  # sigma0 * g(ydot), N
     zdot = v - av * s0 * z / gs
-    f_fric = s0 * z + P[I_S1] * zdot + s2 * v
-    vdot = (P[I_A] * pL / 10.0 - P[I_K] * y - P[I_D] * v - f_fric) / P[I_M]
-    pdot = 4.0 * P[I_BETA] / P[I_VT] * (q - P[I_A] * v - cL * pL)
+    f_fric = s0 * z + s1 * zdot + s2 * v
+    vdot = (a10 * pL - k * y - d * v - f_fric) * inv_m
+    pdot = cp * (q - A * v - cL * pL)
     return v, vdot, pdot, zdot
 
 
@@ -95,8 +120,8 @@ def jacobian_scalar(
     z: float,
     xv: float,
     p: float,
-    P: np.ndarray,
-    kq: float,
+    C: Constants,
+    A: float,
     cL: float,
     Fc: float,
     Fs: float,
@@ -113,27 +138,24 @@ def jacobian_scalar(
     the pressure change of the step, ``h |pLdot|``, so the slope is the one over the step's
     reach; where |dp| exceeds it (all regular operation) the Jacobian is exact.
     """
-    s0 = P[I_S0]
-    s1 = P[I_S1]
-    M = P[I_M]
+    kq, cp, a10, k, d, inv_m, inv_vs, s0, s1 = C
     av = abs(v)
     sv = _sign(v)
-    ex = math.exp(-av / P[I_VS])
+    ex = math.exp(-av * inv_vs)
     gs = Fc + (Fs - Fc) * ex
-    dgs_dv = -(Fs - Fc) / P[I_VS] * ex * sv
+    dgs_dv = -(Fs - Fc) * inv_vs * ex * sv
     dzd_dz = -av * s0 / gs
     dzd_dv = 1.0 - sv * s0 * z / gs + av * s0 * z * dgs_dv / (gs * gs)
     dF_dz = s0 + s1 * dzd_dz
     dF_dv = s1 * dzd_dv + s2
     dp = p - _sign(xv) * pL
     dq_dpl = -kq * abs(xv) / (2.0 * math.sqrt(max(abs(dp), dp_min, _JAC_DP_FLOOR)))
-    cp = 4.0 * P[I_BETA] / P[I_VT]
     return (
-        -P[I_K] / M,
-        (-P[I_D] - dF_dv) / M,
-        P[I_A] / (10.0 * M),
-        -dF_dz / M,
-        -cp * P[I_A],
+        -k * inv_m,
+        (-d - dF_dv) * inv_m,
+        a10 * inv_m,
+        -dF_dz * inv_m,
+        -cp * A,
         cp * (dq_dpl - cL),
         dzd_dv,
         dzd_dz,
@@ -153,7 +175,7 @@ def rhs_kernel(
     out: np.ndarray,
 ) -> None:
     """Time derivative of the state, written into ``out`` (compiled, allocation-free)."""
-    f = rhs_scalar(x[0], x[1], x[2], x[3], xv, p, P, flow_gain(P), cL, Fc, Fs, s2)
+    f = rhs_scalar(x[0], x[1], x[2], x[3], xv, p, model_constants(P), P[I_A], cL, Fc, Fs, s2)
     for i in range(4):
         out[i] = f[i]
 
@@ -171,7 +193,8 @@ def jacobian_kernel(
     J: np.ndarray,
 ) -> None:
     """Analytic Jacobian of :func:`rhs_kernel` with respect to the state, into ``J`` (4x4)."""
-    e = jacobian_scalar(x[1], x[2], x[3], xv, p, P, flow_gain(P), cL, Fc, Fs, s2, 0.0)
+    C = model_constants(P)
+    e = jacobian_scalar(x[1], x[2], x[3], xv, p, C, P[I_A], cL, Fc, Fs, s2, 0.0)
     J[:, :] = 0.0
     J[0, 1] = 1.0
     J[1, 0], J[1, 1], J[1, 2], J[1, 3] = e[0], e[1], e[2], e[3]

@@ -435,7 +435,7 @@ def _check_applied_inputs(
 def _segment_values(seg_t: np.ndarray, seg_v: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Per-sample segment rows (n, cols), with the leakage ramp evaluated at each sample."""
     idx = np.searchsorted(seg_t, t, side="right") - 1
-    rows = seg_v[idx].copy()
+    rows = seg_v[idx]  # fancy indexing copies
     rows[:, SEG_CL] += rows[:, SEG_CL_SLOPE] * (t - seg_t[idx])
     return rows
 
