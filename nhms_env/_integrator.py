@@ -6,10 +6,11 @@ so explicit schemes at the sample rate are unstable. We use Rodas3 (Sandu et al.
 "Benchmarking stiff ODE solvers for atmospheric chemistry problems II"): a linearly implicit
 Rosenbrock method of order 3 with an embedded order-2 solution for step-size control, L-stable
 and stiffly accurate, four stages for three right-hand-side evaluations and one Jacobian. It
-replaced the second-order ode23s formula, which at the same error needed ~3x the steps under
-a valve input that changes every sample. No Newton iteration can fail to converge. The
-Jacobian is analytic with only its orifice entry floored at ``|dp| >= 1e-300`` bar (the model
-itself is never regularised).
+replaced the second-order ode23s formula, which needed ~4x the steps (13 per sample under a
+valve input that changes every sample, at a larger error). No Newton iteration can fail to
+converge. The Jacobian is analytic; only its orifice slope is taken at
+``max(|dp|, h |pLdot|)`` (see :func:`nhms_env.model.jacobian_scalar`); the model itself is
+never regularised.
 
 The Jacobian's sparsity (y only through the spring, pL only through piston and orifice, z only
 through the bristles) makes ``W = I - gamma h J`` solvable by eliminating pL and z onto the

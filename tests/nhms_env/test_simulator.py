@@ -403,7 +403,7 @@ def test_accuracy_zero_leakage_open_valve_by_convergence(monkeypatch: pytest.Mon
     """cL = 0, open valve, a supply dip: pL crosses p (dp = 0, unbounded orifice gain).
 
     The Radau reference stalls at this singularity (a 10-minute run did not finish), so this
-    checks convergence instead: the default tolerances against a run with tolerances 1e4
+    checks convergence instead: the default tolerances against a run with tolerances 1e5
     tighter. RTOL and ATOL are module globals read at every call, so monkeypatching works.
     """
     supply = np.full(500, 80.0)
