@@ -1,7 +1,7 @@
 """Test-suite configuration.
 
 Hypothesis explores new examples on every local run (and keeps failures in .hypothesis/). In CI
-(``CI`` set, as .ci/run's environment does) the examples are derandomised, so a submission's
+(``CI`` set; .ci/run sets it) the examples are derandomised, so a submission's
 CI result depends on the code, not on which examples a fresh clone happens to draw.
 """
 

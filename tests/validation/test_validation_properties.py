@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
-from hypothesis import assume, given, settings
+from hypothesis import assume, example, given, settings
 from hypothesis import strategies as st
 from statsmodels.stats.diagnostic import acorr_ljungbox
 
@@ -46,6 +46,7 @@ def _not_borderline(p: float) -> bool:
 
 @settings(max_examples=40, deadline=None)
 @given(seed=seeds, n=lengths, phi=phis, a=scales, c=offsets)
+@example(seed=176336376, n=184, phi=0.0, a=-1.0, c=0.0)  # the 0.8% AD case above
 def test_verdicts_invariant_to_scale_and_shift(
     seed: int, n: int, phi: float, a: float, c: float
 ) -> None:
@@ -59,9 +60,15 @@ def test_verdicts_invariant_to_scale_and_shift(
     assume(_not_borderline(wx.pvalue))
     assert wy.is_white == wx.is_white
     nx, ny = _normal(x), _normal(y)
-    # Far-tail p-values are not sign-symmetric to 1e-6: statsmodels' Anderson-Darling sums
-    # ln(1 - Phi(z)), which cancels for large z (a CI run saw 1.416e-10 vs 1.405e-10 for a = -1).
-    np.testing.assert_allclose(ny.table["pvalue"], nx.table["pvalue"], rtol=1e-6, atol=1e-8)
+    # A sign flip is not exact for statsmodels' Anderson-Darling: it sums ln(1 - Phi(z)), which
+    # cancels for the large z of heavy-tailed samples. Seen: 1.416e-10 vs 1.405e-10, and
+    # 1.2797e-6 vs 1.2899e-6 (0.8%, t(5) data, n = 184, a = -1). Positive scales are exact to
+    # rounding; under a flip the AD p-value is held to 2% (a wrong sign would move it by orders).
+    rtol = np.full(len(nx.table), 1e-6)
+    if a < 0:
+        rtol[list(nx.table.index).index("Anderson-Darling")] = 2e-2
+    px, py = nx.table["pvalue"].to_numpy(), ny.table["pvalue"].to_numpy()
+    assert np.all(np.abs(py - px) <= 1e-8 + rtol * np.abs(px)), (px, py)
     assume(_not_borderline(nx.pvalue))
     assert ny.is_normal == nx.is_normal
     assert np.isclose(ny.sigma.value, abs(a) * nx.sigma.value, rtol=1e-9)
