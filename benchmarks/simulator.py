@@ -211,7 +211,12 @@ def main() -> None:
     prep = sim._prepare(DUR, DT, kw["valve"], 80.0, kw["faults"], BASE, None)
     t_prep = time.perf_counter() - t0
     t0 = time.perf_counter()
-    out = sim._run_kernel([prep] * R, DT)
+    out = sim._run_kernel(
+        [prep] * R,
+        DT,
+        sim._stack_rows([prep.u1] * R, shared=True),
+        sim._stack_rows([prep.u2] * R, shared=True),
+    )
     t_kernel = time.perf_counter() - t0
     noise = sim.SensorNoise()
     y1 = np.empty((R, N))

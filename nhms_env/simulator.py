@@ -13,12 +13,12 @@ from __future__ import annotations
 import functools
 import itertools
 import math
-import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
+import numba
 import numpy as np
 
 from . import _integrator as _ig
@@ -199,7 +199,11 @@ class Trajectory:
 
 @dataclass(frozen=True)
 class BatchTrajectory:
-    """Many independent runs; every array is shaped (runs, samples). ``run(i)`` gives one."""
+    """Many independent runs; every array is shaped (runs, samples). ``run(i)`` gives one.
+
+    A command shared by all runs (``valve`` or ``supply`` given once) is stored as one row
+    broadcast over the runs: ``u1``/``u2`` are then read-only views, not R copies.
+    """
 
     t: np.ndarray
     y: np.ndarray
@@ -328,7 +332,7 @@ def _input_array(
     else:
         if isinstance(value, str | bytes) or np.asarray(value).dtype.kind in "USO":
             raise ValueError(f"{name} must be numeric (not text), got {value!r:.40}")
-        arr = np.asarray(value, dtype=np.float64)
+        arr = np.array(value, dtype=np.float64)  # a copy: results never alias the caller's array
         if arr.ndim == 0:
             arr = np.full(n, float(arr))
         elif arr.shape != (n,):
@@ -740,6 +744,13 @@ def simulate_batch(
     elif seed_list is None:
         seed_list = list(np.random.SeedSequence().spawn(R))
 
+    # A shared input is converted once (a callable is called once), so every run's preparation
+    # holds the same command row.
+    t = np.arange(n) * h
+    if lists["valve"] is None:
+        valve = _input_array("valve", cast(InputLike, valve), t, -VALVE_LIMIT, VALVE_LIMIT, "m")
+    if lists["supply"] is None:
+        supply = _input_array("supply", cast(InputLike, supply), t, 0.0, SUPPLY_LIMIT, "bar")
     # Runs that share every argument share one preparation (inputs, schedule, x0).
     prepared: dict[tuple[int, ...], _Prepared] = {}
     preps = []
@@ -767,12 +778,22 @@ def simulate_batch(
     y1 = _ig.empty_rows(R, n)
     y2 = _ig.empty_rows(R, n)
 
-    def measure(i: int) -> None:
-        _measure(preps[i], out[0, i], out[2, i], noise, rngs[i], y1[i], y2[i])
+    def measure(runs: list[int]) -> None:
+        for i in runs:
+            _measure(preps[i], out[0, i], out[2, i], noise, rngs[i], y1[i], y2[i])
 
-    # numpy's generators release the GIL while filling, so threads share the noise work
-    with ThreadPoolExecutor(max_workers=min(R, os.cpu_count() or 1)) as pool:
-        list(pool.map(measure, range(R)))
+    # numpy's generators release the GIL while filling, so threads share the noise work. Runs
+    # drawing from one Generator form one task, in run order, so its draws stay deterministic;
+    # the thread count follows numba's (a Monte Carlo worker pinned to one core stays on one).
+    tasks: dict[int, list[int]] = {}
+    for i, g in enumerate(rngs):
+        tasks.setdefault(id(g), []).append(i)
+    workers = min(len(tasks), numba.get_num_threads())
+    if workers <= 1:
+        measure(list(range(R)))
+    else:
+        with ThreadPoolExecutor(max_workers=workers) as pool:
+            list(pool.map(measure, tasks.values()))
     return BatchTrajectory(
         t=preps[0].t,
         y=out[0],

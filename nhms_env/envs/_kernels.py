@@ -6,8 +6,9 @@ thirty numpy calls). Here each plant's step is one function, :func:`_plant_step`
 serial and a parallel driver; both drivers run the same body, so a plant's result does not
 depend on the batch size or on the number of threads.
 
-A step is all-or-nothing: the new states are computed into scratch rows and committed only when
-every plant integrated, so a failing plant leaves the whole batch at the previous sample.
+A step is all-or-nothing: states, PID rows, observations, commands, clipped actions and rewards
+are computed into scratch rows and committed only when every plant integrated, so a failing
+plant leaves the whole batch at the previous sample.
 
 Layout of ``cfg`` (float64): valve [m], valve_range [m], supply [bar], supply_range [bar],
 energy_weight, dt [s], has_pid (0/1), kp [m/m], ki [m/(m s)], kd [m s/m], limit [m], alpha
@@ -41,9 +42,10 @@ N_CFG = 13
     C_SETPOINT,
 ) = range(N_CFG)
 
-# scratch columns: new state (4), new PID row (4), new observation (4), new h, new segment
-_X, _PID, _OBS, _H, _J = 0, 4, 8, 12, 13
-_NS = 14
+# scratch columns: new state (4), PID row (4), observation (4), h, segment, commands (2),
+# clipped actions (2), reward
+_X, _PID, _OBS, _H, _J, _U, _A, _R = 0, 4, 8, 12, 13, 14, 16, 18
+_NS = 19
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
@@ -69,9 +71,6 @@ def _plant_step(
     h: np.ndarray,
     rtol: float,
     atol: np.ndarray,
-    u: np.ndarray,
-    a_out: np.ndarray,
-    reward: np.ndarray,
     status: np.ndarray,
     fail_t: np.ndarray,
     new: np.ndarray,
@@ -79,8 +78,9 @@ def _plant_step(
     dt = cfg[C_DT]
     a0 = min(max(action[i, 0], -1.0), 1.0)
     a1 = min(max(action[i, 1], -1.0), 1.0)
-    a_out[i, 0] = a0
-    a_out[i, 1] = a1
+    row = new[i]
+    row[_A] = a0
+    row[_A + 1] = a1
     u0 = cfg[C_VALVE] + cfg[C_VALVE_RANGE] * a0
     integ, deriv, prev, corr = pid[i, 0], pid[i, 1], pid[i, 2], pid[i, 3]
     if cfg[C_HAS_PID] != 0.0:
@@ -99,9 +99,9 @@ def _plant_step(
         corr = min(max(raw, -lim), lim)
         u0 += corr
     u1 = cfg[C_SUPPLY] + cfg[C_SUPPLY_RANGE] * a1
-    u[i, 0] = u0
-    u[i, 1] = u1
-    reward[i] = (-cfg[C_ENERGY] * 0.5) * (a0 * a0 + a1 * a1)
+    row[_U] = u0
+    row[_U + 1] = u1
+    row[_R] = (-cfg[C_ENERGY] * 0.5) * (a0 * a0 + a1 * a1)
     x = new[i, _X : _X + 4]
     for c in range(4):
         x[c] = state[i, c]
@@ -196,6 +196,9 @@ def _commit(
     k: np.ndarray,
     jseg: np.ndarray,
     h: np.ndarray,
+    u: np.ndarray,
+    a_out: np.ndarray,
+    reward: np.ndarray,
     status: np.ndarray,
     new: np.ndarray,
 ) -> int:
@@ -209,6 +212,10 @@ def _commit(
             state[i, c] = new[i, _X + c]
             pid[i, c] = new[i, _PID + c]
             obs[i, c] = new[i, _OBS + c]
+        for c in range(2):
+            u[i, c] = new[i, _U + c]
+            a_out[i, c] = new[i, _A + c]
+        reward[i] = new[i, _R]
         h[i] = new[i, _H]
         jseg[i] = int(new[i, _J])
         k[i] += 1
@@ -249,9 +256,9 @@ def env_step_serial(
     for i in range(state.shape[0]):
         _plant_step(
             i, action, cfg, pid, obs, obs_low, obs_high, noise, npos, std, sf, state, k, P,
-            seg_t, seg_v, nseg, jseg, h, rtol, atol, u, a_out, reward, status, fail_t, new,
+            seg_t, seg_v, nseg, jseg, h, rtol, atol, status, fail_t, new,
         )  # fmt: skip
-    return _commit(pid, obs, npos, state, k, jseg, h, status, new)
+    return _commit(pid, obs, npos, state, k, jseg, h, u, a_out, reward, status, new)
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
@@ -287,6 +294,6 @@ def env_step_parallel(
     for i in prange(state.shape[0]):
         _plant_step(
             i, action, cfg, pid, obs, obs_low, obs_high, noise, npos, std, sf, state, k, P,
-            seg_t, seg_v, nseg, jseg, h, rtol, atol, u, a_out, reward, status, fail_t, new,
+            seg_t, seg_v, nseg, jseg, h, rtol, atol, status, fail_t, new,
         )  # fmt: skip
-    return _commit(pid, obs, npos, state, k, jseg, h, status, new)
+    return _commit(pid, obs, npos, state, k, jseg, h, u, a_out, reward, status, new)

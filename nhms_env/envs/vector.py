@@ -26,7 +26,7 @@ __all__ = ["NHMSVectorEnv"]
 
 
 class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
-    """``num_envs`` NHMS plants stepped at once by one :class:`nhms_env.NHMSStepper`.
+    """``num_envs`` NHMS plants stepped at once by one compiled call per step.
 
     Same arguments and semantics as :class:`nhms_env.envs.NHMSEnv` (plus ``num_envs`` and
     ``max_episode_steps``); sub-env i reset with seed ``s`` behaves bit for bit like a single

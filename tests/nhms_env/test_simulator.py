@@ -73,9 +73,8 @@ def test_steady_state_near_the_orifice_singularity(xv: float, p: float, cL: floa
     """Small leakage, open valve: p - |pL| ~ (cL p / (kq x_v))^2 falls to 1e-12 bar and below.
 
     The rest state is not kept at rounding level there: the orifice law is not Lipschitz at
-    dp = 0 and the solution chatters about it. With the Jacobian floor at 1e-10 bar the
-    chatter reached ~3e-4 bar; at 1e-300 bar hypothesis still finds ~1e-5 bar (p = 7 bar,
-    cL = 1.2e-7). Both are inside the accuracy targets, which is what is asserted.
+    dp = 0 and the solution chatters about it (up to ~1.6e-4 bar over random samples of 200
+    cases, docs/MODEL.md), inside the accuracy targets, which is what is asserted.
     """
     prm = BASE.replace(cL=cL)
     y0, _, pL0, _ = steady_state(xv, p, prm)
@@ -437,6 +436,36 @@ def test_leak_opening_on_a_plant_resting_at_the_orifice_singularity(ramp: float)
     assert tr.pL[0] == 80.0 and tr.pL[-1] < 79.9
     e_pl, e_y = _errors(tr, ref)
     assert e_pl <= PL_TOL and e_y <= Y_TOL
+
+
+def test_batch_runs_sharing_one_generator_draw_in_run_order() -> None:
+    """Noise is drawn in threads; runs that share a Generator must still draw in run order."""
+    kw: dict[str, Any] = dict(valve=2e-4, params=BASE)
+    b = simulate_batch(0.2, seeds=[np.random.default_rng(7)] * 4, **kw)
+    g = np.random.default_rng(7)
+    for i in range(4):
+        tr = simulate(0.2, seed=g, **kw)
+        np.testing.assert_array_equal(b.y1[i], tr.y1)
+        np.testing.assert_array_equal(b.y2[i], tr.y2)
+
+
+def test_batch_calls_a_shared_callable_once_and_copies_shared_arrays() -> None:
+    calls = []
+
+    def valve(t: np.ndarray) -> np.ndarray:
+        calls.append(1)
+        return 2e-4 + 1e-5 * len(calls) + 0.0 * t
+
+    faults = [[], [LeakageFault(0.05, 0.1)], [FrictionFault(0.05, coulomb=2.0)]]
+    b = simulate_batch(0.1, valve=valve, faults=faults, params=BASE, seeds=[0, 1, 2])
+    assert len(calls) == 1
+    np.testing.assert_array_equal(b.x_v, b.u1)  # no actuator fault: applied == commanded
+    supply = np.full(100, 80.0)
+    b = simulate_batch(0.1, valve=2e-4, supply=supply, params=BASE, n_runs=2, seeds=[0, 1])
+    tr = simulate(0.1, valve=2e-4, supply=supply, params=BASE, seed=0)
+    supply[:] = 70.0  # the caller's array changes afterwards; the results must not
+    assert (b.u2 == 80.0).all() and (tr.u2 == 80.0).all()
+    assert not b.u2.flags.writeable  # a shared command is one read-only row
 
 
 # ----------------------------------------------------------------------------- bad input

@@ -126,12 +126,15 @@ def test_vector_step_commits_all_plants_or_none() -> None:
     venv.step(acts)
     plant = venv._plant
     plant.stepper.state[2, 2] = 2e5  # a diverged load pressure in plant 2
-    before = (plant.stepper.state.copy(), plant.stepper.k.copy(), plant.obs.copy())
+    kept = ("obs", "u", "rewards", "pid", "_npos")
+    before = [plant.stepper.state.copy(), plant.stepper.k.copy(), plant.stepper._h.copy()]
+    before += [getattr(plant, name).copy() for name in kept]
     with pytest.raises(nhms_env.SimulationError, match="in run 2 at t = "):
-        venv.step(acts)
-    np.testing.assert_array_equal(plant.stepper.state, before[0])
-    np.testing.assert_array_equal(plant.stepper.k, before[1])
-    np.testing.assert_array_equal(plant.obs, before[2])
+        venv.step(np.full((4, 2), -0.5))
+    after = [plant.stepper.state, plant.stepper.k, plant.stepper._h]
+    after += [getattr(plant, name) for name in kept]
+    for b, a in zip(before, after, strict=True):
+        np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(acts, 0.5)  # the caller's actions are never written
 
 
