@@ -68,6 +68,15 @@ def _grid(kind: str, lo: float, hi: float) -> np.ndarray:
     return g
 
 
+#: Beliefs within this relative distance of the largest are a tie (rounding, not evidence).
+_TIE_RTOL = 1e-6
+
+
+def _most_probable(belief: np.ndarray) -> int:
+    """Index of the most probable hypothesis; ties go to the first in HYPOTHESES order."""
+    return int(np.flatnonzero(belief >= belief.max() * (1.0 - _TIE_RTOL))[0])
+
+
 class FaultIsolator:
     """Belief over :data:`HYPOTHESES` from the measured outputs and the applied inputs.
 
@@ -265,7 +274,7 @@ class FaultIsolator:
             self.detected = True
             self.detection_step = k
         self._belief = self._posterior()
-        j = int(np.argmax(self._belief))
+        j = _most_probable(self._belief)
         if self.detected and j > 0 and self._belief[j] >= self.confidence:
             self._dwell = self._dwell + 1 if j == self._dwell_h else 1
             self._dwell_h = j
@@ -378,8 +387,13 @@ class FaultIsolator:
 
     @property
     def decision(self) -> str:
-        """The most probable hypothesis."""
-        return HYPOTHESES[int(np.argmax(self._belief))]
+        """The most probable hypothesis (ties: the first in :data:`HYPOTHESES`, see below).
+
+        Hypotheses the data cannot tell apart (a friction fault while the plant rests) get
+        beliefs equal up to rounding; the first of them in :data:`HYPOTHESES` order is named,
+        so no_fault wins over a fault without evidence, whatever the rounding.
+        """
+        return HYPOTHESES[_most_probable(self._belief)]
 
     def magnitude_estimates(self) -> dict[str, float]:
         """Posterior-mean magnitude of each fault kind (units of :class:`FaultSampler`)."""

@@ -66,9 +66,13 @@ def test_passive_cannot_see_friction_or_separate_supply() -> None:
     """At rest friction does not act and a supply bias shifts pL like a leakage or a valve
     gain (structural analysis): passively the friction case stays 'no fault', and the
     calibrated belief splits over the flow trio instead of naming one of them."""
-    fr = run_episode(_env("friction"), PassivePolicy(), seed=1)["info"]
-    assert fr["decision"] in ("no_fault", "friction") and not fr["detected"]
-    assert fr["belief"][HYPOTHESES.index("friction")] < 0.95
+    for seed in (1, 2, 3):
+        fr = run_episode(_env("friction"), PassivePolicy(), seed=seed)["info"]
+        b = fr["belief"]
+        i_nf, i_fr = HYPOTHESES.index("no_fault"), HYPOTHESES.index("friction")
+        # no evidence either way: the two beliefs tie, and the tie is named no_fault
+        assert abs(b[i_nf] - b[i_fr]) <= 1e-6 * b.max() and b[i_fr] < 0.95
+        assert fr["decision"] == "no_fault" and not fr["detected"]
     su = run_episode(_env("supply_actuator"), PassivePolicy(), seed=1)["info"]
     trio = [HYPOTHESES.index(h) for h in ("leakage", "valve_actuator", "supply_actuator")]
     assert su["detected"] and su["isolated"] is None
@@ -132,3 +136,11 @@ def test_belief_is_a_distribution_and_reward_telescopes() -> None:
     bonus = 10.0 * (info["decision"] == "pressure_sensor")
     expected = (h0 - h1) - env.config.energy_weight * energy + bonus
     assert total == pytest.approx(expected, rel=1e-9, abs=1e-9)
+
+
+def test_ties_are_named_by_the_first_hypothesis() -> None:
+    from nhms_env.envs.isolator import _most_probable
+
+    assert _most_probable(np.array([0.4, 0.2, 0.4])) == 0
+    assert _most_probable(np.array([0.4 * (1 - 1e-9), 0.2, 0.4])) == 0  # rounding: a tie
+    assert _most_probable(np.array([0.399, 0.2, 0.401])) == 2  # evidence: not a tie
