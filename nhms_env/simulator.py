@@ -483,18 +483,17 @@ def _measure(
         else:
             rng.standard_normal(out=out)
             out *= std
-    for f in prep.faults:
-        if isinstance(f, SensorFault):
-            on = f.active(prep.t)
-            row = y1 if f.sensor == "position" else y2
-            row *= np.where(on, f.noise_scale, 1.0)
+    sensor = [
+        (f, f.active(prep.t), y1 if f.sensor == "position" else y2)
+        for f in prep.faults
+        if isinstance(f, SensorFault)
+    ]
+    for f, on, row in sensor:
+        row *= np.where(on, f.noise_scale, 1.0)
     y1 += y
     y2 += pL
-    for f in prep.faults:
-        if isinstance(f, SensorFault):
-            on = f.active(prep.t)
-            row = y1 if f.sensor == "position" else y2
-            row += np.where(on, f.bias + f.drift * (prep.t - f.start), 0.0)
+    for f, on, row in sensor:
+        row += np.where(on, f.bias + f.drift * (prep.t - f.start), 0.0)
 
 
 def _raise_failure(code: int, t_fail: float, x: np.ndarray, run: int | None = None) -> None:
