@@ -12,3 +12,72 @@ from hypothesis import settings
 settings.register_profile("ci", derandomize=True, print_blob=True)
 if os.environ.get("CI"):
     settings.load_profile("ci")
+
+
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+from collections.abc import Callable  # noqa: E402
+from dataclasses import dataclass  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+
+
+@dataclass(frozen=True)
+class CLIRun:
+    """One run of the real ``nhms`` console script."""
+
+    returncode: int
+    stdout: str
+    stderr: str
+
+    def assert_user_error(self, *needles: str) -> None:
+        """Exit status 2, exactly one line on stderr naming ``needles``, no traceback."""
+        lines = self.stderr.strip().splitlines()
+        assert self.returncode == 2, (self.returncode, self.stderr)
+        assert len(lines) == 1, self.stderr
+        assert "Traceback" not in self.stderr
+        for n in needles:
+            assert n in lines[0], (n, lines[0])
+
+
+def _nhms_command() -> list[str]:
+    exe = Path(sys.executable).with_name("nhms")
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "nhms_env.cli"]
+
+
+@pytest.fixture
+def nhms() -> Callable[..., CLIRun]:
+    """Run ``nhms ARGS`` in a subprocess (the installed entry point), headless."""
+
+    def run(*args: str, cwd: Path | None = None, timeout: float = 300.0) -> CLIRun:
+        import os
+
+        env = dict(os.environ, MPLBACKEND="Agg")
+        out = subprocess.run(
+            [*_nhms_command(), *args],
+            cwd=cwd,
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            env=env,
+            check=False,
+        )
+        return CLIRun(out.returncode, out.stdout, out.stderr)
+
+    return run
+
+
+def tree_snapshot(root: Path) -> dict[str, bytes]:
+    """Every file under ``root`` (relative path -> content), to show nothing else changed."""
+    return {
+        p.relative_to(root).as_posix(): p.read_bytes()
+        for p in sorted(root.rglob("*"))
+        if p.is_file() and not p.is_symlink()
+    }
+
+
+@pytest.fixture
+def snapshot() -> Callable[[Path], dict[str, bytes]]:
+    """:func:`tree_snapshot` as a fixture."""
+    return tree_snapshot

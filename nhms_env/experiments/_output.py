@@ -1,29 +1,180 @@
-"""Output directories that are never overwritten by accident and never left half-written.
+"""Output directories that never lose a user's data and are never left half-written.
 
-Results are written into a temporary sibling directory; only when everything has been written
-is it renamed to the requested name. An existing non-empty directory is replaced only with
-``force=True``, and the check happens before any computation starts.
+Results are written into a hidden temporary sibling of the requested directory. Only when
+everything has been written does nhms add its marker file, a manifest of every file it wrote
+(name, size and SHA-256), and move the directory into place:
+
+* an absent or empty ``--out`` is simply replaced by the finished directory;
+* an existing non-empty ``--out`` is replaced only with ``force=True``, and only if it is
+  exactly what nhms wrote there: its marker is present and every entry is a file the manifest
+  lists, unchanged, or a directory holding them. Anything else (a file a user added or edited,
+  a symbolic link, a directory nhms did not write) makes the call fail before any work starts;
+* the swap is atomic on Linux (``renameat2(RENAME_EXCHANGE)``), so the new results are complete
+  before the old ones go; the old ones are then deleted file by file from their manifest,
+  never with a recursive delete of whatever is there;
+* the current directory, the home directory, ``/``, any of their ancestors, an empty path, a
+  symbolic link, and any directory that holds one of the command's input files are refused
+  whatever ``force`` says.
+
+An exception or an interrupt inside the block removes the temporary directory and leaves
+``--out`` as it was.
 """
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
+import errno
+import hashlib
 import json
+import math
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+import warnings
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-__all__ = ["OutputExistsError", "check_output_dir", "output_dir", "write_json"]
+__all__ = [
+    "MARKER",
+    "OutputExistsError",
+    "check_output_dir",
+    "output_dir",
+    "write_json",
+]
+
+#: Name of the manifest nhms writes into every results directory.
+MARKER = ".nhms-output.json"
+_FORMAT = "nhms-output"
+_PARTIAL = ".nhms-partial-"
 
 
 class OutputExistsError(ValueError):
     """The output directory already holds results and ``force`` was not given."""
 
 
-def check_output_dir(out: str | os.PathLike[str], force: bool = False) -> Path:
+def _fail(out: Any, what: str) -> ValueError:
+    return ValueError(f"--out {str(out)!r} {what}")
+
+
+def _is_within(child: Path, parent: Path) -> bool:
+    return child == parent or child.is_relative_to(parent)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _manifest_of(root: Path) -> dict[str, dict[str, Any]]:
+    """Every regular file under ``root`` (the marker excepted): relative path -> size, hash."""
+    files: dict[str, dict[str, Any]] = {}
+    for dirpath, dirnames, filenames in os.walk(root, followlinks=False):
+        base = Path(dirpath)
+        for name in sorted(filenames):
+            p = base / name
+            rel = p.relative_to(root).as_posix()
+            if rel == MARKER:
+                continue
+            if p.is_symlink() or not p.is_file():
+                raise RuntimeError(f"nhms wrote a non-regular file {rel!r}")  # pragma: no cover
+            files[rel] = {"size": p.stat().st_size, "sha256": _sha256(p)}
+        for name in dirnames:
+            if (base / name).is_symlink():  # pragma: no cover - nhms writes no links
+                raise RuntimeError(f"nhms wrote a symbolic link {name!r}")
+    return files
+
+
+def _read_manifest(path: Path, out: Any) -> dict[str, dict[str, Any]]:
+    marker = path / MARKER
+    if marker.is_symlink() or not marker.is_file():
+        raise _fail(
+            out,
+            f"holds files that nhms did not write (it has no {MARKER}); --force only replaces "
+            "results nhms wrote itself: move them away or choose another --out",
+        )
+    try:
+        data = json.loads(marker.read_text())
+        files = data["files"]
+        if data.get("format") != _FORMAT or not isinstance(files, dict):
+            raise ValueError
+        for rel, meta in files.items():
+            if not isinstance(rel, str) or not isinstance(meta, dict):
+                raise ValueError
+            if Path(rel).is_absolute() or ".." in Path(rel).parts:
+                raise ValueError
+            int(meta["size"]), str(meta["sha256"])
+    except (OSError, ValueError, KeyError, TypeError):
+        raise _fail(
+            out, f"has an unreadable or foreign {MARKER}; --force will not replace it"
+        ) from None
+    return files
+
+
+def _foreign_entries(path: Path, files: dict[str, dict[str, Any]]) -> list[str]:
+    """Entries under ``path`` that are not exactly what the manifest lists."""
+    wanted_dirs = {Path(rel).parent.as_posix() for rel in files}
+    # every ancestor directory of a listed file is expected too
+    for d in list(wanted_dirs):
+        q = Path(d)
+        while q.as_posix() not in (".", ""):
+            wanted_dirs.add(q.as_posix())
+            q = q.parent
+    foreign: list[str] = []
+    for dirpath, dirnames, filenames in os.walk(path, followlinks=False):
+        base = Path(dirpath)
+        for name in [*dirnames, *filenames]:
+            p = base / name
+            rel = p.relative_to(path).as_posix()
+            if rel == MARKER:
+                continue
+            if p.is_symlink():
+                foreign.append(f"{rel} (a symbolic link)")
+            elif p.is_dir():
+                if rel not in wanted_dirs:
+                    foreign.append(f"{rel}/")
+            elif rel not in files:
+                foreign.append(rel)
+            else:
+                meta = files[rel]
+                if not p.is_file() or p.stat().st_size != int(meta["size"]):
+                    foreign.append(f"{rel} (changed since nhms wrote it)")
+                elif _sha256(p) != meta["sha256"]:
+                    foreign.append(f"{rel} (changed since nhms wrote it)")
+        # do not descend into links (os.walk does not follow them anyway)
+    return foreign
+
+
+def _refuse_special(out: Any, path: Path, inputs: Iterable[Any]) -> None:
+    """Refuse directories that must never be replaced, whatever ``force`` says."""
+    cwd = Path.cwd().resolve()
+    home = Path.home().resolve()
+    if path == Path(path.anchor):
+        raise _fail(out, "is the file-system root; choose a new directory for the results")
+    if _is_within(cwd, path):
+        what = "the current directory" if path == cwd else "an ancestor of the current directory"
+        raise _fail(out, f"is {what}; choose a new directory for the results")
+    if _is_within(home, path):
+        what = "the home directory" if path == home else "an ancestor of the home directory"
+        raise _fail(out, f"is {what}; choose a new directory for the results")
+    for item in inputs:
+        src = Path(item).expanduser().resolve()
+        if _is_within(src, path):
+            raise _fail(out, f"holds the input {str(item)!r}; choose another directory")
+
+
+def check_output_dir(
+    out: str | os.PathLike[str],
+    force: bool = False,
+    *,
+    inputs: Iterable[str | os.PathLike[str]] = (),
+) -> Path:
     """Validate an output directory before any work is done.
 
     Parameters
@@ -31,79 +182,191 @@ def check_output_dir(out: str | os.PathLike[str], force: bool = False) -> Path:
     out : path
         Directory to create (or, with ``force``, to replace).
     force : bool
-        Allow replacing an existing non-empty directory.
+        Allow replacing an existing non-empty directory, if it holds exactly the results nhms
+        wrote there (see the module docstring).
+    inputs : iterable of paths
+        Files the command reads; ``out`` must not be one of them or hold one.
 
     Returns
     -------
     pathlib.Path
-        The resolved directory path.
+        The absolute directory path (symbolic links in its parents resolved).
 
     Raises
     ------
     OutputExistsError
         If ``out`` exists, is not empty and ``force`` is False.
     ValueError
-        If ``out`` exists and is not a directory, or its parent cannot be written.
+        If ``out`` is empty, a symbolic link, a protected directory (current, home, root or
+        an ancestor of them), holds an input, is not a directory, holds anything nhms did
+        not write (with ``force``), or its parent is missing or not writable.
     """
-    path = Path(out).expanduser().resolve()
+    if not isinstance(out, str | os.PathLike):
+        raise ValueError(f"--out must be a directory path, got {type(out).__name__}")
+    text = os.fspath(out)
+    if not isinstance(text, str) or not text.strip():
+        raise ValueError("--out must name a directory, got an empty path")
+    given = Path(os.path.abspath(Path(text).expanduser()))
+    if given.is_symlink():
+        raise _fail(
+            out,
+            f"is a symbolic link (to {os.readlink(given)!r}); nhms writes only into a real "
+            "directory: give the link's target or a new directory",
+        )
+    path = given.parent.resolve() / given.name if given.name else given.resolve()
+    _refuse_special(out, path, inputs)
     if path.exists():
         if not path.is_dir():
-            raise ValueError(f"--out {str(out)!r} exists and is not a directory")
-        if any(path.iterdir()) and not force:
-            raise OutputExistsError(
-                f"--out {str(out)!r} already holds results; pass --force to replace them"
-            )
+            raise _fail(out, "exists and is not a directory")
+        if any(path.iterdir()):
+            if not force:
+                raise OutputExistsError(
+                    f"--out {str(out)!r} already holds results; pass --force to replace them"
+                )
+            files = _read_manifest(path, out)
+            foreign = _foreign_entries(path, files)
+            if foreign:
+                shown = ", ".join(foreign[:5]) + (" ..." if len(foreign) > 5 else "")
+                raise _fail(
+                    out,
+                    f"holds entries that nhms did not write: {shown}; --force only replaces "
+                    "results nhms wrote itself: move them away or choose another --out",
+                )
     parent = path.parent
-    if not parent.exists():
-        raise ValueError(f"--out {str(out)!r}: the parent directory {str(parent)!r} does not exist")
-    if not os.access(parent, os.W_OK):
-        raise ValueError(
-            f"--out {str(out)!r}: the parent directory {str(parent)!r} is not writable"
-        )
+    if not parent.is_dir():
+        raise _fail(out, f"cannot be created: the parent directory {str(parent)!r} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise _fail(out, f"cannot be created: the parent directory {str(parent)!r} is not writable")
     return path
 
 
+def _current_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Atomically swap two directory entries (Linux renameat2); False if unsupported."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    rc = fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange)
+    if rc == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+        return False
+    raise OSError(err, os.strerror(err), str(b))
+
+
+def _delete_by_manifest(root: Path) -> None:
+    """Delete the files nhms listed in ``root``'s manifest, then the emptied directories.
+
+    Anything not in the manifest stays where it is (and the directory with it).
+    """
+    try:
+        files = json.loads((root / MARKER).read_text())["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        files = {}
+    for rel in files:
+        p = root / rel
+        if p.is_file() and not p.is_symlink():
+            p.unlink()
+    with contextlib.suppress(FileNotFoundError):
+        (root / MARKER).unlink()
+    for dirpath, _, _ in sorted(os.walk(root, followlinks=False), key=lambda w: -len(w[0])):
+        with contextlib.suppress(OSError):
+            os.rmdir(dirpath)
+    if root.exists():
+        warnings.warn(
+            f"{str(root)!r} was left in place: it holds entries nhms did not write",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+
+
+def _write_marker(tmp: Path) -> None:
+    from importlib import metadata
+
+    try:
+        version = metadata.version("nhms")
+    except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
+        version = "unknown"
+    data = {
+        "format": _FORMAT,
+        "nhms": version,
+        "written_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+        "files": _manifest_of(tmp),
+    }
+    (tmp / MARKER).write_text(json.dumps(data, indent=1) + "\n")
+
+
 @contextmanager
-def output_dir(out: str | os.PathLike[str], force: bool = False) -> Iterator[Path]:
+def output_dir(
+    out: str | os.PathLike[str],
+    force: bool = False,
+    *,
+    inputs: Iterable[str | os.PathLike[str]] = (),
+) -> Iterator[Path]:
     """Yield a temporary directory that becomes ``out`` when the block succeeds.
 
-    On an exception the temporary directory is removed and ``out`` is left untouched.
+    Parameters are those of :func:`check_output_dir`, which runs before the block and again
+    just before the swap. On an exception (``KeyboardInterrupt`` and ``SystemExit``
+    included) the temporary directory is removed and ``out`` is left untouched.
     """
-    path = check_output_dir(out, force)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.partial-", dir=path.parent))
+    inputs = tuple(inputs)
+    path = check_output_dir(out, force, inputs=inputs)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}{_PARTIAL}", dir=path.parent))
+    placed = False
     try:
+        # mkdtemp creates 0700; results are ordinary files that follow the user's umask
+        os.chmod(tmp, 0o777 & ~_current_umask())
         yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    # Re-check: another process may have written results meanwhile.
-    try:
-        check_output_dir(path, force)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-    old = None
-    if path.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old-", dir=path.parent))
+        _write_marker(tmp)
+        check_output_dir(path, force, inputs=inputs)
+        if not (path.exists() and any(path.iterdir())):
+            # absent, or an empty directory: rename replaces it in one step
+            tmp.rename(path)
+            placed = True
+            return
+        if _exchange(tmp, path):
+            placed = True
+            _delete_by_manifest(tmp)
+            return
+        old = Path(tempfile.mkdtemp(prefix=f".{path.name}.nhms-old-", dir=path.parent))
         os.rmdir(old)
         path.rename(old)
-    tmp.rename(path)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+        tmp.rename(path)
+        placed = True
+        _delete_by_manifest(old)
+    finally:
+        # before the swap tmp holds only what this block wrote; after it, the old results
+        # (deleted above by their manifest, never recursively)
+        if not placed and tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _json_safe(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _json_safe(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_json_safe(x) for x in v]
+    if hasattr(v, "item") and not isinstance(v, str | bytes):
+        return _json_safe(v.item())
+    if isinstance(v, float) and not math.isfinite(v):
+        return None if math.isnan(v) else ("inf" if v > 0 else "-inf")
+    return v
 
 
 def write_json(path: Path, data: Any) -> None:
-    """Write ``data`` as indented JSON (NaN written as null)."""
+    """Write ``data`` as indented, standard JSON.
 
-    def clean(v: Any) -> Any:
-        if isinstance(v, dict):
-            return {str(k): clean(x) for k, x in v.items()}
-        if isinstance(v, list | tuple):
-            return [clean(x) for x in v]
-        if isinstance(v, float) and v != v:
-            return None
-        if hasattr(v, "item") and not isinstance(v, str):
-            return clean(v.item())
-        return v
-
-    path.write_text(json.dumps(clean(data), indent=2, allow_nan=False) + "\n")
+    Non-finite numbers have no JSON literal: NaN is written as ``null`` and an infinity as
+    the string ``"inf"`` or ``"-inf"``; every other value is written as is.
+    """
+    path.write_text(json.dumps(_json_safe(data), indent=2, allow_nan=False) + "\n")

@@ -342,7 +342,7 @@ def validate_recording(
 
     from ._output import check_output_dir
 
-    check_output_dir(out, force)
+    check_output_dir(out, force, inputs=[path])
     mapping = dict(columns or {})
     p = Path(path)
     rec = _read_for_residual(p, mapping, fs, None if column == "residual" else column)
@@ -350,7 +350,7 @@ def validate_recording(
     comp.warn_if_low()
     x = comp.values
     report = validation.validate_residual(x, 1.0 / rec.dt, alpha=alpha, name=column)
-    with output_dir(out, force) as tmp:
+    with output_dir(out, force, inputs=[path]) as tmp:
         (tmp / "validation.txt").write_text(report.summary() + "\n" + comp.text() + "\n")
         table = report.to_frame()
         table.to_csv(tmp / "validation.csv")
@@ -405,7 +405,7 @@ def detect_recording(
     from ._output import check_output_dir
     from .paper import CaseResult
 
-    check_output_dir(out, force)
+    check_output_dir(out, force, inputs=[path])
     rec = _read_for_residual(Path(path), dict(columns or {}), fs)
     comp = _residual(rec, params or NHMSParameters.with_base_leakage(), noise_std)
     comp.warn_if_low()
@@ -462,7 +462,7 @@ def detect_recording(
         metrics = pd.concat(rows, ignore_index=True)
     fa = rec.fault_active if rec.fault_active is not None else np.zeros(x.size, bool)
     cr = CaseResult({}, t - t[0], x, np.array([]), np.array([]), glrt, res.statistic, res.alarm, fa)
-    with output_dir(out, force) as tmp:
+    with output_dir(out, force, inputs=[path]) as tmp:
         table.to_csv(tmp / "detection.csv", index=False)
         table.to_parquet(tmp / "detection.parquet", index=False)
         pd.DataFrame(events, columns=["detector", "event", "time"]).to_csv(

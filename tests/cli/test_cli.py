@@ -56,9 +56,9 @@ def test_simulate_refuses_to_overwrite(recording: Path, capsys) -> None:  # type
 def test_simulate_force_replaces(tmp_path: Path) -> None:
     out = tmp_path / "s"
     assert main(["simulate", "--out", str(out), "--duration", "1", "--format", "parquet"]) == 0
-    (out / "stale.txt").write_text("stale")
     assert main(["simulate", "--out", str(out), "--duration", "1", "--force"]) == 0
-    assert sorted(p.name for p in out.iterdir()) == ["recording.csv", "trajectory.png"]
+    names = sorted(p.name for p in out.iterdir())
+    assert names == [".nhms-output.json", "recording.csv", "trajectory.png"]
 
 
 def test_validate_recording(recording: Path, tmp_path: Path) -> None:

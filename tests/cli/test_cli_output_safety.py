@@ -1,0 +1,68 @@
+"""--out and --force through the real ``nhms`` entry point: never lose a user's data."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+
+def test_force_on_empty_out_keeps_the_users_files(tmp_path: Path, nhms, snapshot) -> None:  # type: ignore[no-untyped-def]
+    w = tmp_path / "w"
+    w.mkdir()
+    (w / "data.txt").write_text("keep\n")
+    before = snapshot(tmp_path)
+    for out in ("", ".", "..", "~"):
+        r = nhms("simulate", "--out", out, "--force", "--duration", "1", "--quiet", cwd=w)
+        r.assert_user_error("--out")
+    assert snapshot(tmp_path) == before
+
+
+def test_force_never_deletes_the_input(tmp_path: Path, nhms, snapshot) -> None:  # type: ignore[no-untyped-def]
+    d = tmp_path / "d"
+    r = nhms("simulate", "--out", str(d), "--duration", "2", "--quiet")
+    assert r.returncode == 0, r.stderr
+    before = snapshot(tmp_path)
+    for cmd in ("validate", "detect"):
+        r = nhms(cmd, str(d / "recording.csv"), "--out", str(d), "--force", "--quiet")
+        r.assert_user_error("holds the input")
+        r = nhms(cmd, str(d / "recording.csv"), "--out", str(tmp_path), "--force", "--quiet")
+        r.assert_user_error("--out")
+    assert snapshot(tmp_path) == before
+
+
+def test_force_refuses_foreign_directories_and_links(tmp_path: Path, nhms, snapshot) -> None:  # type: ignore[no-untyped-def]
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("years of work")
+    link = tmp_path / "link"
+    link.symlink_to(mine)
+    before = snapshot(tmp_path)
+    for out in (mine, link):
+        r = nhms("simulate", "--out", str(out), "--force", "--duration", "1", "--quiet")
+        r.assert_user_error("--out")
+    assert snapshot(tmp_path) == before
+
+
+@pytest.mark.parametrize("change", ["added", "edited"])
+def test_force_replaces_only_unchanged_nhms_results(
+    tmp_path: Path,
+    nhms,  # type: ignore[no-untyped-def]
+    snapshot,  # type: ignore[no-untyped-def]
+    change: str,
+) -> None:
+    out = tmp_path / "s"
+    assert nhms("simulate", "--out", str(out), "--duration", "1", "--quiet").returncode == 0
+    first = (out / "recording.csv").read_bytes()
+    r = nhms("simulate", "--out", str(out), "--duration", "1", "--seed", "3", "--force", "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert (out / "recording.csv").read_bytes() != first
+    if change == "added":
+        (out / "notes.txt").write_text("mine")
+    else:
+        with (out / "recording.csv").open("a") as f:
+            f.write("# my annotation\n")
+    before = snapshot(tmp_path)
+    r = nhms("simulate", "--out", str(out), "--duration", "1", "--force", "--quiet")
+    r.assert_user_error("did not write")
+    assert snapshot(tmp_path) == before
