@@ -90,6 +90,8 @@ class HysteresisAlarm(Detector):
         Falling threshold, 0 <= h2 <= h1; default h1 / 2.
     """
 
+    threshold_param = "h1"
+
     def __init__(self, h1: float = 30.0, h2: float | None = None) -> None:
         self.h1 = h1
         self.h2 = h2
@@ -128,6 +130,8 @@ class AdaptiveGLRT(Detector):
     glrt : WindowedGLRT
         A detector built from the window parameters (for inspection).
     """
+
+    threshold_param = "h1"
 
     _last_glrt: Any = None
 

@@ -22,7 +22,8 @@ streaming state is created lazily on the first sample or by ``reset()``.
 from __future__ import annotations
 
 import copy
-from typing import Any
+import inspect
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -56,10 +57,64 @@ class Detector:
         stat, alarm = self._process(np.array([v]), state)
         return float(stat[0]), bool(alarm[0])
 
-    # -- the protocol -----------------------------------------------------------------
+    #: Name of the constructor parameter that is the alarm threshold (the value that
+    #: :func:`detectors.threshold_for_arl` and the benchmarks calibrate), or None.
+    threshold_param: ClassVar[str | None] = None
+
+    # -- parameters (scikit-learn's estimator convention) ------------------------------
+    @classmethod
+    def _param_names(cls) -> list[str]:
+        sig = inspect.signature(cls.__init__)
+        names = []
+        for p in list(sig.parameters.values())[1:]:
+            if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+                raise TypeError(
+                    f"{cls.__name__}.__init__ must list its parameters explicitly "
+                    "(no *args or **kwargs), as get_params reads them from its signature"
+                )
+            names.append(p.name)
+        return names
+
     def get_params(self) -> dict[str, Any]:
-        """The constructor parameters (as stored)."""
-        return {k: v for k, v in vars(self).items() if not k.startswith("_")}
+        """The constructor parameters, as stored, by name (the ``__init__`` signature)."""
+        return {name: getattr(self, name) for name in self._param_names()}
+
+    def set_params(self, **changes: Any) -> Detector:
+        """Change constructor parameters; return ``self``.
+
+        The streaming state is dropped (the next sample starts from a fresh state), since
+        it may have been built for the old parameters.
+
+        Raises
+        ------
+        ValueError
+            For a name that is not a constructor parameter.
+        """
+        names = self._param_names()
+        bad = sorted(set(changes) - set(names))
+        if bad:
+            raise ValueError(
+                f"{type(self).__name__} has no parameter(s) {bad}; its parameters are {names}"
+            )
+        for k, v in changes.items():
+            setattr(self, k, v)
+        self._state = None
+        self._alarm_now = False
+        return self
+
+    def clone(self, **changes: Any) -> Detector:
+        """A new, unfitted detector with the same parameters (and ``changes`` applied)."""
+        params = self.get_params()
+        params.update(changes)
+        names = self._param_names()
+        bad = sorted(set(changes) - set(names))
+        if bad:
+            raise ValueError(
+                f"{type(self).__name__} has no parameter(s) {bad}; its parameters are {names}"
+            )
+        return type(self)(**copy.deepcopy(params))
+
+    # -- the protocol -----------------------------------------------------------------
 
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())

@@ -67,6 +67,8 @@ class CUSUM(_Scalar2State):
         In-control standard deviation (unit of x), > 0.
     """
 
+    threshold_param = "h"
+
     def __init__(
         self,
         k: float = 0.5,
@@ -133,6 +135,8 @@ class VarianceCUSUM(_Scalar2State):
         In-control mean and standard deviation (unit of x).
     """
 
+    threshold_param = "h"
+
     def __init__(
         self,
         ratio: float = 1.5,
@@ -197,6 +201,8 @@ class EWMA(_Scalar2State):
         In-control mean and standard deviation (unit of x).
     exact_limits : bool
     """
+
+    threshold_param = "L"
 
     def __init__(
         self,
@@ -264,6 +270,8 @@ class GLRCUSUM(Detector):
     mu0, sigma : float
         In-control mean and (known) standard deviation (unit of x).
     """
+
+    threshold_param = "h"
 
     def __init__(
         self, window: int = 200, h: float = 8.0, mu0: float = 0.0, sigma: float = 1.0

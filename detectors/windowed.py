@@ -63,6 +63,8 @@ class WindowedGLRT(Detector):
         from the first sample since ``reset()`` (-1 during warm-up).
     """
 
+    threshold_param = "threshold"
+
     def __init__(
         self,
         window: int = 1200,
