@@ -42,6 +42,7 @@ from .structural import (
     structural_analysis,
     structural_model,
 )
+from .uncertainty import UNCERTAIN_NAMES, PlantDraw, PlantUncertainty, plant_seed
 
 __all__ = [
     "CAUSALITIES",
@@ -50,6 +51,7 @@ __all__ = [
     "FAULT_LOCATIONS",
     "KINDS",
     "PARAMETER_NAMES",
+    "UNCERTAIN_NAMES",
     "ActuatorFault",
     "BatchTrajectory",
     "CEMResult",
@@ -66,6 +68,8 @@ __all__ = [
     "PIDConfig",
     "PRBSPolicy",
     "PassivePolicy",
+    "PlantDraw",
+    "PlantUncertainty",
     "Residual",
     "SensorFault",
     "SensorNoise",
@@ -78,6 +82,7 @@ __all__ = [
     "friction_steady",
     "leakage_residual",
     "optimise_cem",
+    "plant_seed",
     "register_envs",
     "rhs",
     "run_episode",
