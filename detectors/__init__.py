@@ -11,10 +11,17 @@ from ._check import DetectorCheckError, check_detector
 from ._result import DetectionResult
 from .adaptive import AdaptiveGLRT, HysteresisAlarm, adaptive_cusum
 from .arl import cusum_arl
-from .base import Detector
+from .base import Detector, DetectorProtocol
 from .cusum import CUSUM, EWMA, GLRCUSUM, VarianceCUSUM
 from .glrt import GLRTScanResult, glrt_scan, glrt_statistic
 from .metrics import DetectionMetrics, arl_estimate, detection_metrics, run_lengths
+from .registry import (
+    detector_names,
+    make_detector,
+    register_detector,
+    resolve_detector,
+    unregister_detector,
+)
 from .thresholds import pfa_for_threshold, threshold_for_pfa
 from .windowed import FixedThresholdGLRT, WindowedGLRT
 
@@ -27,6 +34,7 @@ __all__ = [
     "DetectionResult",
     "Detector",
     "DetectorCheckError",
+    "DetectorProtocol",
     "FixedThresholdGLRT",
     "GLRTScanResult",
     "HysteresisAlarm",
@@ -37,9 +45,14 @@ __all__ = [
     "check_detector",
     "cusum_arl",
     "detection_metrics",
+    "detector_names",
     "glrt_scan",
     "glrt_statistic",
+    "make_detector",
     "pfa_for_threshold",
+    "register_detector",
+    "resolve_detector",
     "run_lengths",
     "threshold_for_pfa",
+    "unregister_detector",
 ]

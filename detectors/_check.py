@@ -91,9 +91,14 @@ def check_detector(detector: Any, *, n_samples: int = 1500, seed: int = 0) -> No
             name,
             f"run(x).alarm must be a bool array shaped {x.shape}, got {alarm.dtype} {alarm.shape}",
         )
-    edges = np.flatnonzero(alarm & ~np.concatenate(([False], alarm[:-1])))
-    if not _same(np.asarray(r.alarms), edges):
-        _fail(name, "run(x).alarms must be the indices where alarm switches False -> True")
+    if getattr(detector, "restarts", False):
+        events = np.flatnonzero(alarm)
+        rule = "every alarm sample (the detector restarts after each alarm)"
+    else:
+        events = np.flatnonzero(alarm & ~np.concatenate(([False], alarm[:-1])))
+        rule = "the indices where alarm switches False -> True"
+    if not _same(np.asarray(r.alarms), events):
+        _fail(name, f"run(x).alarms must be {rule}")
     if bool(d.alarm) != bool(alarm[-1]):
         _fail(name, ".alarm after run(x) must equal the last sample's alarm")
 

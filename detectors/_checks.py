@@ -63,6 +63,14 @@ def positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
     return v
 
 
+def threshold(value: Any, name: str) -> float:
+    """Validate an alarm threshold: a positive number, or ``inf`` (the alarm never rises)."""
+    v = _real(value, name, "a positive number or inf")
+    if not (v > 0.0 and not math.isnan(v)):
+        raise ValueError(f"{name} must be a positive number or inf (never alarm), got {value!r}")
+    return v
+
+
 def finite(value: Any, name: str) -> float:
     """Validate a finite real parameter."""
     v = _real(value, name, "a real number")

@@ -19,6 +19,13 @@ def rising_edges(alarm: NDArray, initial: bool = False) -> NDArray:
     return np.flatnonzero(a & ~prev)
 
 
+def alarm_events(alarm: NDArray, initial: bool = False, restarts: bool = False) -> NDArray:
+    """Indices of alarm events: every alarm sample if ``restarts``, else the rising edges."""
+    if restarts:
+        return np.flatnonzero(np.asarray(alarm, dtype=bool))
+    return rising_edges(alarm, initial)
+
+
 @dataclass(frozen=True)
 class DetectionResult:
     """Output of ``Detector.run``.
@@ -32,22 +39,31 @@ class DetectionResult:
     initial_alarm : bool or ndarray of bool
         The alarm state before the first sample (per run for 2-D input), so that
         ``alarms`` of a chunk of a longer stream is correct.
+    restarts : bool
+        The detector restarts its statistic after every alarm (the CUSUM family, EWMA):
+        every alarm sample is then an alarm event, even when alarms are consecutive.
     """
 
     statistic: NDArray
     alarm: NDArray
     initial_alarm: Any = field(default=False)
+    restarts: bool = False
 
     @property
     def alarms(self) -> NDArray | list[NDArray]:
-        """Sample indices where an alarm is raised (False -> True).
+        """Sample indices at which an alarm is raised.
 
-        An int array for a 1-D run; a list with one int array per run for 2-D.
+        For a restarting detector every alarm sample (each one follows a restart); for a
+        level alarm the rising edges (False -> True). Run lengths can be read from it in
+        both cases. An int array for a 1-D run; a list with one int array per run for 2-D.
         """
         if self.alarm.ndim == 1:
-            return rising_edges(self.alarm, bool(self.initial_alarm))
+            return alarm_events(self.alarm, bool(self.initial_alarm), self.restarts)
         init = np.broadcast_to(np.asarray(self.initial_alarm, dtype=bool), self.alarm.shape[:1])
-        return [rising_edges(row, bool(i)) for row, i in zip(self.alarm, init, strict=True)]
+        return [
+            alarm_events(row, bool(i), self.restarts)
+            for row, i in zip(self.alarm, init, strict=True)
+        ]
 
     def to_frame(self) -> Any:
         """Per-sample table (1-D runs only): columns ``statistic`` and ``alarm``."""

@@ -24,7 +24,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _glrt_kernels as _k
-from ._checks import as_signal, finite, positive
+from ._checks import as_signal, finite, positive, threshold
 from .base import Detector
 from .glrt import DEFAULT_VAR_FLOOR
 from .windowed import WindowedGLRT
@@ -41,9 +41,9 @@ def _check_eq41(delta: Any, h: Any, gamma0: Any) -> tuple[float, float, float]:
 
 
 def _check_h1h2(h1: Any, h2: Any) -> tuple[float, float]:
-    a = positive(h1, "h1")
+    a = threshold(h1, "h1")
     b = a / 2.0 if h2 is None else positive(h2, "h2", allow_zero=True)
-    if b > a:
+    if b > a and a != float("inf"):
         raise ValueError(f"h2 (falling threshold) must not exceed h1 = {a}, got {b}")
     return a, b
 
@@ -85,12 +85,13 @@ class HysteresisAlarm(Detector):
     Parameters
     ----------
     h1 : float
-        Rising threshold (> 0).
+        Rising threshold (> 0; ``inf`` never alarms).
     h2 : float, optional
         Falling threshold, 0 <= h2 <= h1; default h1 / 2.
     """
 
     threshold_param = "h1"
+    threshold_crossing = True
 
     def __init__(self, h1: float = 30.0, h2: float | None = None) -> None:
         self.h1 = h1
@@ -120,7 +121,8 @@ class AdaptiveGLRT(Detector):
     delta, h, gamma0 : float
         Eq. (41) parameters (paper: 50, 90, 30).
     h1, h2 : float
-        Rising and falling alarm thresholds on g (paper: 30 and 15; h2 defaults to h1/2).
+        Rising and falling alarm thresholds on g (paper: 30 and 15; h2 defaults to h1/2);
+        ``h1 = inf`` never alarms (g itself is unchanged).
     window, n0_min, n0_max, mode, var_floor
         Parameters of the feeding :class:`WindowedGLRT` (default: 1200 samples,
         candidates over the whole window, as in the paper's Fig. 7).
@@ -132,6 +134,7 @@ class AdaptiveGLRT(Detector):
     """
 
     threshold_param = "h1"
+    threshold_crossing = True
 
     _last_glrt: Any = None
 
@@ -169,7 +172,7 @@ class AdaptiveGLRT(Detector):
         w, lo, hi, growing, vf, _ = self.glrt._validated()
         d, hh, g0 = _check_eq41(self.delta, self.h, self.gamma0)
         h1, h2 = _check_h1h2(self.h1, self.h2)
-        if h1 > hh:
+        if hh < h1 < float("inf"):
             # g is clipped to [0, h] by Eq. (41): a rising threshold above h can never be crossed
             raise ValueError(
                 f"h1 (rising threshold, {h1}) must not exceed the upper bound h = {hh}"

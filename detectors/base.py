@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import copy
 import inspect
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -31,7 +31,29 @@ from numpy.typing import ArrayLike, NDArray
 from ._checks import as_sample, as_signal
 from ._result import DetectionResult
 
-__all__ = ["Detector"]
+__all__ = ["Detector", "DetectorProtocol"]
+
+
+@runtime_checkable
+class DetectorProtocol(Protocol):
+    """What any detector offers, for duck typing (no need to subclass :class:`Detector`)."""
+
+    @property
+    def alarm(self) -> bool:
+        """The alarm state after the last sample."""
+        ...
+
+    def update(self, x: float) -> float:
+        """Feed one sample; return the statistic after it."""
+        ...
+
+    def reset(self) -> Any:
+        """Forget all samples."""
+        ...
+
+    def run(self, x: ArrayLike) -> Any:
+        """Feed an array; return an object with ``statistic``, ``alarm`` and ``alarms``."""
+        ...
 
 
 class Detector:
@@ -60,6 +82,15 @@ class Detector:
     #: Name of the constructor parameter that is the alarm threshold (the value that
     #: :func:`detectors.threshold_for_arl` and the benchmarks calibrate), or None.
     threshold_param: ClassVar[str | None] = None
+    #: True if, from a fresh state up to its first alarm, the statistic does not depend on
+    #: the threshold parameter and the first alarm is the first sample whose statistic
+    #: exceeds it. Calibration and benchmarks then read every threshold's first alarm from
+    #: one pass with the threshold set to ``inf`` (which every built-in accepts: never alarm).
+    threshold_crossing: ClassVar[bool] = False
+    #: True if the statistic restarts after every alarm, so that each alarm sample is a new
+    #: alarm event (``DetectionResult.alarms`` lists every one); False if the alarm is a level
+    #: that stays on while the statistic is high (events are its rising edges).
+    restarts: ClassVar[bool] = False
 
     # -- parameters (scikit-learn's estimator convention) ------------------------------
     @classmethod
@@ -174,11 +205,11 @@ class Detector:
         if arr.ndim == 1:
             stat, alarm = self._process(arr, self._state)
             self._alarm_now = bool(alarm[-1])
-            return DetectionResult(stat, alarm, init)
+            return DetectionResult(stat, alarm, init, restarts=self.restarts)
         stat = np.empty(arr.shape)
         alarm = np.empty(arr.shape, dtype=bool)
         for i in range(arr.shape[0]):
             s, a = self._process(arr[i], copy.deepcopy(self._state))
             stat[i] = s
             alarm[i] = a
-        return DetectionResult(stat, alarm, np.full(arr.shape[0], init))
+        return DetectionResult(stat, alarm, np.full(arr.shape[0], init), restarts=self.restarts)

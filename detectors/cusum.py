@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _cusum_kernels
-from ._checks import as_sample, finite, integer, positive
+from ._checks import as_sample, finite, integer, positive, threshold
 from .base import Detector
 
 __all__ = ["CUSUM", "EWMA", "GLRCUSUM", "VarianceCUSUM"]
@@ -24,6 +24,9 @@ _k: Any = _cusum_kernels
 
 class _Scalar2State(Detector):
     """Detectors whose state is two floats and whose step is one compiled call."""
+
+    restarts = True
+    threshold_crossing = True
 
     _p: tuple[Any, ...] = ()
 
@@ -91,7 +94,7 @@ class CUSUM(_Scalar2State):
             finite(self.mu0, "mu0"),
             positive(self.sigma, "sigma"),
             positive(self.k, "k", allow_zero=True),
-            positive(self.h, "h"),
+            threshold(self.h, "h"),
             bool(self.two_sided),
         )
 
@@ -166,7 +169,7 @@ class VarianceCUSUM(_Scalar2State):
             0.5 * (1.0 - 1.0 / (r * r)),
             -math.log(rd),
             0.5 * (1.0 - 1.0 / (rd * rd)),
-            positive(self.h, "h"),
+            threshold(self.h, "h"),
             bool(self.two_sided),
         )
 
@@ -229,7 +232,7 @@ class EWMA(_Scalar2State):
             finite(self.mu0, "mu0"),
             positive(self.sigma, "sigma"),
             lam,
-            positive(self.L, "L"),
+            threshold(self.L, "L"),
             bool(self.exact_limits),
         )
 
@@ -272,6 +275,8 @@ class GLRCUSUM(Detector):
     """
 
     threshold_param = "h"
+    restarts = True
+    threshold_crossing = True
 
     def __init__(
         self, window: int = 200, h: float = 8.0, mu0: float = 0.0, sigma: float = 1.0
@@ -287,7 +292,7 @@ class GLRCUSUM(Detector):
             finite(self.mu0, "mu0"),
             positive(self.sigma, "sigma"),
             integer(self.window, "window", minimum=1),
-            positive(self.h, "h"),
+            threshold(self.h, "h"),
         )
 
     def _new_state(self) -> Any:

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _windowed_kernels as _k
-from ._checks import finite, integer, positive
+from ._checks import integer, positive, threshold
 from .base import Detector
 from .glrt import DEFAULT_VAR_FLOOR
 
@@ -52,7 +52,7 @@ class WindowedGLRT(Detector):
         ``n0_max`` defaults to ``window - 2``.
     mode : {"sliding", "growing"}
     threshold : float, optional
-        Alarm while the statistic exceeds it; None (default) never alarms.
+        Alarm while the statistic exceeds it; None (default) or ``inf`` never alarms.
     var_floor : float
         Relative segment-variance floor (see :mod:`detectors.glrt`).
 
@@ -64,6 +64,7 @@ class WindowedGLRT(Detector):
     """
 
     threshold_param = "threshold"
+    threshold_crossing = True
 
     def __init__(
         self,
@@ -93,7 +94,7 @@ class WindowedGLRT(Detector):
             )
         if self.mode not in _MODES:
             raise ValueError(f"mode must be one of {_MODES}, got {self.mode!r}")
-        thr = np.inf if self.threshold is None else finite(self.threshold, "threshold")
+        thr = np.inf if self.threshold is None else threshold(self.threshold, "threshold")
         vf = positive(self.var_floor, "var_floor")
         return w, lo, hi, self.mode == "growing", vf, thr
 
