@@ -98,10 +98,10 @@ class HysteresisAlarm(Detector):
         self.h2 = h2
         _check_h1h2(h1, h2)
 
-    def _new_state(self) -> Any:
+    def init_state(self) -> Any:
         return np.zeros(1)
 
-    def _process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
+    def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         h1, h2 = _check_h1h2(self.h1, self.h2)
         alarm = np.empty(x.shape[0], dtype=np.bool_)
         _k.hysteresis_process(x, state, h1, h2, alarm)
@@ -179,7 +179,7 @@ class AdaptiveGLRT(Detector):
             )
         return w, lo, hi, growing, vf, d, hh, g0, h1, h2
 
-    def _new_state(self) -> Any:
+    def init_state(self) -> Any:
         w = self._validated()[0]
         g0 = self._validated()[7]
         return {
@@ -188,7 +188,7 @@ class AdaptiveGLRT(Detector):
             "ad": np.array([g0, 0.0, 0.0]),
         }
 
-    def _process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
+    def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         w, lo, hi, growing, vf, d, hh, _, h1, h2 = self._validated()
         n = x.shape[0]
         stat = np.empty(n)

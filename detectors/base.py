@@ -15,14 +15,15 @@ Every detector in this package (and any third-party one that wants to pass
     whose rows are independent runs, each started from the current state
     (the detector's own state is then left unchanged).
 
-Constructors only store and validate parameters (scikit-learn style); the
-streaming state is created lazily on the first sample or by ``reset()``.
+The streaming state is created lazily on the first sample or by ``reset()``.
 """
 
 from __future__ import annotations
 
+import abc
 import copy
 import inspect
+import warnings
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
@@ -56,27 +57,66 @@ class DetectorProtocol(Protocol):
         ...
 
 
-class Detector:
-    """Base class: subclasses implement ``_new_state`` and ``_process``.
+_LEGACY_HOOKS = {"_new_state": "init_state", "_process": "process", "_step": "process_sample"}
 
-    ``_process(x, state)`` runs a validated 1-D float64 chunk through the
-    detector, mutating ``state`` in place, and returns ``(statistic, alarm)``
-    arrays. ``_step(v, state)`` may be overridden for a faster single-sample
-    path, but must compute exactly what ``_process`` computes.
+
+class Detector(abc.ABC):
+    """Base class of the detector protocol: subclass it and implement two hooks.
+
+    ``init_state() -> state``
+        A fresh streaming state (any object; arrays are mutated in place by ``process``).
+    ``process(x, state) -> (statistic, alarm)``
+        Run a validated, C-contiguous 1-D float64 chunk ``x`` through the detector from
+        ``state``, mutating ``state`` in place, and return the statistic (float array) and
+        alarm (bool array) after each sample.
+    ``process_sample(v, state) -> (float, bool)`` (optional)
+        A faster single-sample path for ``update``; it must compute exactly what
+        ``process`` computes for a one-sample chunk (the default calls ``process``).
+
+    The base class provides ``update``, ``alarm``, ``reset``, ``run`` (input validation,
+    2-D batches), ``get_params``/``set_params``/``clone`` and ``repr``. A minimal
+    detector::
+
+        class Shewhart(Detector):
+            threshold_param = "h"
+
+            def __init__(self, h=3.0):
+                self.h = h
+
+            def init_state(self):
+                return None
+
+            def process(self, x, state):
+                return np.abs(x), np.abs(x) > self.h
     """
 
     _state: Any = None
     _alarm_now: bool = False
 
-    # -- to be provided by subclasses -------------------------------------------------
-    def _new_state(self) -> Any:
-        raise NotImplementedError
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        # Subclasses written against the earlier private hook names keep working.
+        for old, new in _LEGACY_HOOKS.items():
+            if old in vars(cls) and new not in vars(cls):
+                warnings.warn(
+                    f"{cls.__name__}.{old} is deprecated: implement {new} instead",
+                    DeprecationWarning,
+                    stacklevel=2,
+                )
+                setattr(cls, new, vars(cls)[old])
 
-    def _process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
-        raise NotImplementedError
+    # -- hooks ------------------------------------------------------------------------
+    @abc.abstractmethod
+    def init_state(self) -> Any:
+        """A fresh streaming state."""
 
-    def _step(self, v: float, state: Any) -> tuple[float, bool]:
-        stat, alarm = self._process(np.array([v]), state)
+    @abc.abstractmethod
+    def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
+        """Statistic and alarm after each sample of the chunk ``x``, advancing ``state``."""
+
+    def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
+        """Statistic and alarm after one sample ``v`` (override for speed)."""
+        stat, alarm = self.process(np.array([v]), state)
         return float(stat[0]), bool(alarm[0])
 
     #: Name of the constructor parameter that is the alarm threshold (the value that
@@ -153,7 +193,7 @@ class Detector:
 
     def reset(self) -> Detector:
         """Forget all samples; return ``self``."""
-        self._state = self._new_state()
+        self._state = self.init_state()
         self._alarm_now = False
         return self
 
@@ -173,7 +213,7 @@ class Detector:
         v = as_sample(x)
         if self._state is None:
             self.reset()
-        stat, alarm = self._step(v, self._state)
+        stat, alarm = self.process_sample(v, self._state)
         self._alarm_now = alarm
         return stat
 
@@ -203,13 +243,13 @@ class Detector:
             self.reset()
         init = self._alarm_now
         if arr.ndim == 1:
-            stat, alarm = self._process(arr, self._state)
+            stat, alarm = self.process(arr, self._state)
             self._alarm_now = bool(alarm[-1])
             return DetectionResult(stat, alarm, init, restarts=self.restarts)
         stat = np.empty(arr.shape)
         alarm = np.empty(arr.shape, dtype=bool)
         for i in range(arr.shape[0]):
-            s, a = self._process(arr[i], copy.deepcopy(self._state))
+            s, a = self.process(arr[i], copy.deepcopy(self._state))
             stat[i] = s
             alarm[i] = a
         return DetectionResult(stat, alarm, np.full(arr.shape[0], init), restarts=self.restarts)

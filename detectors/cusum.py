@@ -38,7 +38,7 @@ class _Scalar2State(Detector):
         self._p = self._params()
         return super().reset()
 
-    def _new_state(self) -> Any:
+    def init_state(self) -> Any:
         return self._initial()
 
     def _initial(self) -> NDArray:
@@ -98,7 +98,7 @@ class CUSUM(_Scalar2State):
             bool(self.two_sided),
         )
 
-    def _process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
+    def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
         _k.cusum_process(x, state, *self._p, stat, alarm)
@@ -173,13 +173,13 @@ class VarianceCUSUM(_Scalar2State):
             bool(self.two_sided),
         )
 
-    def _process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
+    def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
         _k.variance_process(x, state, *self._p, stat, alarm)
         return stat, alarm
 
-    def _step(self, v: float, state: Any) -> tuple[float, bool]:
+    def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
         su, sd, stat, alarm = _k.variance_step(state[0], state[1], v, *self._p)
         state[0] = su
         state[1] = sd
@@ -239,13 +239,13 @@ class EWMA(_Scalar2State):
     def _initial(self) -> NDArray:
         return np.array([0.0, 1.0])
 
-    def _process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
+    def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
         _k.ewma_process(x, state, *self._p, stat, alarm)
         return stat, alarm
 
-    def _step(self, v: float, state: Any) -> tuple[float, bool]:
+    def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
         z, q, stat, alarm = _k.ewma_step(state[0], state[1], v, *self._p)
         state[0] = z
         state[1] = q
@@ -295,11 +295,11 @@ class GLRCUSUM(Detector):
             threshold(self.h, "h"),
         )
 
-    def _new_state(self) -> Any:
+    def init_state(self) -> Any:
         m = self._params()[2]
         return {"buf": np.zeros(m), "st": np.zeros(2)}
 
-    def _process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
+    def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
         _k.glr_mean_process(x, state["buf"], state["st"], *self._params(), stat, alarm)

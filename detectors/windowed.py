@@ -104,11 +104,11 @@ class WindowedGLRT(Detector):
         _, lo, hi, *_ = self._validated()
         return hi - lo + 1
 
-    def _new_state(self) -> Any:
+    def init_state(self) -> Any:
         w = self._validated()[0]
         return {"buf": np.zeros(2 * w), "meta": np.zeros(_k.META_SIZE)}
 
-    def _process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
+    def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         w, lo, hi, growing, vf, thr = self._validated()
         n = x.shape[0]
         stat = np.empty(n)

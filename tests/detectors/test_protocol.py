@@ -37,10 +37,10 @@ def test_built_in_detectors_pass_the_check(det):
 class _Counter(Detector):
     """A well-behaved minimal detector (running sum, alarm above 3)."""
 
-    def _new_state(self):
+    def init_state(self):
         return np.zeros(1)
 
-    def _process(self, x, state):
+    def process(self, x, state):
         out = np.empty(len(x))
         s = state[0]
         for i, v in enumerate(x):
@@ -51,8 +51,8 @@ class _Counter(Detector):
 
 
 class BatchDiffers(_Counter):
-    def _process(self, x, state):
-        out, a = super()._process(x, state)
+    def process(self, x, state):
+        out, a = super().process(x, state)
         return out * (1 + 1e-15 * (len(x) > 1)), a
 
 
@@ -64,8 +64,8 @@ class ResetForgets(_Counter):
 
 
 class NotDeterministic(_Counter):
-    def _process(self, x, state):
-        out, a = super()._process(x, state)
+    def process(self, x, state):
+        out, a = super().process(x, state)
         return out + np.random.default_rng().normal(size=out.shape) * 1e-9, a
 
 
@@ -100,7 +100,7 @@ class StateChangedByBadInput(_Counter):
     def run(self, x):
         arr = np.asarray(x, float)
         if arr.ndim == 1 and arr.size and not np.isfinite(arr[-1]):
-            self._process(arr[np.isfinite(arr)], self._state)
+            self.process(arr[np.isfinite(arr)], self._state)
         return super().run(x)
 
 
@@ -187,3 +187,29 @@ def test_result_plot_and_frame():
     r = D.CUSUM().run(np.random.default_rng(0).normal(size=500) + 1.0)
     assert r.plot(dt=1e-3, threshold=4.0).axes
     assert list(r.to_frame().columns) == ["statistic", "alarm"]
+
+
+def test_legacy_private_hooks_still_work_with_a_deprecation_warning() -> None:
+    with pytest.warns(DeprecationWarning, match="deprecated: implement"):
+
+        class Old(Detector):
+            def __init__(self, h: float = 1.0) -> None:
+                self.h = h
+
+            def _new_state(self):  # type: ignore[no-untyped-def]
+                return None
+
+            def _process(self, x, state):  # type: ignore[no-untyped-def]
+                return np.abs(x), np.abs(x) > self.h
+
+    r = Old().run(np.array([0.0, 2.0, 0.5]))
+    assert r.alarm.tolist() == [False, True, False]
+
+
+def test_a_subclass_missing_a_hook_fails_at_construction() -> None:
+    class Half(Detector):
+        def init_state(self):  # type: ignore[no-untyped-def]
+            return None
+
+    with pytest.raises(TypeError, match="abstract"):
+        Half()  # type: ignore[abstract]

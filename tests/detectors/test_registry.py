@@ -28,10 +28,10 @@ def test_module_class_spec_and_registration(monkeypatch: pytest.MonkeyPatch) -> 
         def __init__(self, h: float = 3.0) -> None:
             self.h = h
 
-        def _new_state(self) -> None:
+        def init_state(self) -> None:
             return None
 
-        def _process(self, x, state):  # type: ignore[no-untyped-def]
+        def process(self, x, state):  # type: ignore[no-untyped-def]
             return np.abs(x), np.abs(x) > self.h
 
     mod.Shewhart = Shewhart  # type: ignore[attr-defined]
