@@ -10,11 +10,17 @@ steps alone, the reset before each repeat untimed and reported on its own; one m
 are inside the timed steps. The machine is shared, so `uptime` is printed before and after.
 Actions are a smooth two-tone perturbation (a realistic diagnosis input) and, for the single
 env, also zero (plant at rest).
+
+Busy machine: the native vector env's default threads against one thread, on a quiet machine
+and beside a competing OpenMP process that the benchmark starts and stops itself
+(benchmarks/_load.py), each case in a fresh interpreter; the alternative is numba's GNU OpenMP
+layer on 2 threads. nhms's default must never be slower than one thread, loaded or not.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import platform
 import subprocess
@@ -24,10 +30,13 @@ from typing import Any
 
 import numpy as np
 
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(__file__)]
+_HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
+sys.path.insert(0, os.path.dirname(_HERE))  # the repository, for benchmarks._load
 import gymnasium as gym  # noqa: E402
 
 import nhms_env  # noqa: E402, F401  (registers the envs)
+from benchmarks._load import competing_openmp, run_child  # noqa: E402
 
 TARGET_SINGLE = 2e4
 TARGET_VECTOR = 2e6
@@ -35,6 +44,69 @@ TARGET_VECTOR = 2e6
 
 def uptime() -> str:
     return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
+
+
+_CHILD = """
+import json, time
+import numpy as np, gymnasium as gym
+import nhms_env
+from nhms_env import _threads
+n, steps, threads = {n}, {steps}, {threads!r}
+venv = gym.make_vec("nhms_env/NHMS-v0", num_envs=n, vectorization_mode="vector_entry_point",
+                    max_episode_steps=10**9, num_threads=threads)
+k = np.arange(steps)[:, None] * 1e-3
+a = np.concatenate([np.sin(2 * np.pi * 3 * k), np.sin(2 * np.pi * 2 * k + 1.0)], axis=1)
+acts = np.repeat(a[:, None, :], n, axis=1)
+venv.reset(seed=0)
+for x in acts[:20]:
+    venv.step(x)
+best = float("inf")
+for _ in range(3):
+    venv.reset(seed=0)
+    t0 = time.perf_counter()
+    for x in acts:
+        venv.step(x)
+    best = min(best, time.perf_counter() - t0)
+print(json.dumps({{"rate": n * steps / best, "layer": _threads.threading_layer(),
+                  "threads": _threads.resolve_threads(threads)}}))
+"""
+
+# (label, NUMBA_THREADING_LAYER, num_threads); the last is the alternative (numba's GNU
+# OpenMP layer on 2 threads, what the env defaulted to before nhms chose its threads).
+_CASES = (
+    ("nhms default (num_threads=None)", None, None),
+    ("1 thread (num_threads=1)", None, 1),
+    ("numba omp layer, 2 threads", "omp", 2),
+)
+
+
+def busy_machine(n: int, steps: int) -> None:
+    """Print the default-vs-one-thread table, quiet and beside a competing OpenMP process."""
+    rates: dict[tuple[str, str], float] = {}
+    info: dict[str, str] = {}
+    for load in ("quiet", "loaded"):
+        ctx = competing_openmp() if load == "loaded" else contextlib.nullcontext()
+        with ctx:
+            print(f"uptime ({load}): {uptime()}")
+            for label, layer, threads in _CASES:
+                r = run_child(_CHILD.format(n=n, steps=steps, threads=threads), layer)
+                rates[(label, load)] = float(r["rate"])
+                info[label] = f"{r['layer']}, {r['threads']} thread(s)"
+    one = _CASES[1][0]
+    print()
+    print(f"Busy machine: native vector x{n}, {steps} steps, best of 3 (fresh process per case)")
+    print()
+    print(
+        "| case | layer, threads | quiet env-steps/s | loaded env-steps/s | "
+        "quiet / 1 thread | loaded / 1 thread |"
+    )
+    print("|---|---|---:|---:|---:|---:|")
+    for label, _, _ in _CASES:
+        q, lo = rates[(label, "quiet")], rates[(label, "loaded")]
+        print(
+            f"| {label} | {info[label]} | {q:,.0f} | {lo:,.0f} | "
+            f"{q / rates[(one, 'quiet')]:.2f}x | {lo / rates[(one, 'loaded')]:.2f}x |"
+        )
 
 
 def actions(steps: int, n: int | None) -> np.ndarray:
@@ -102,7 +174,14 @@ def main() -> None:
     ap.add_argument("--vec-steps", type=int, default=400, help="vector steps per repeat")
     ap.add_argument("--sync-steps", type=int, default=40, help="SyncVectorEnv steps per repeat")
     ap.add_argument("--num-envs", type=int, default=256)
+    ap.add_argument("--busy-steps", type=int, default=400, help="steps per busy-machine case")
+    ap.add_argument(
+        "--busy-only", action="store_true", help="only the busy-machine (threads) table"
+    )
     args = ap.parse_args()
+    if args.busy_only:
+        busy_machine(args.num_envs, args.busy_steps)
+        return
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, "
         f"python {platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}"
@@ -145,6 +224,8 @@ def main() -> None:
         f"native 1 thread {reset1 * 1e3:.1f} ms, all threads {resetn * 1e3:.1f} ms "
         f"({resetn / n * 1e6:.0f} us per sub-env)"
     )
+    print()
+    busy_machine(n, args.busy_steps)
 
 
 if __name__ == "__main__":

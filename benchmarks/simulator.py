@@ -11,11 +11,15 @@ Run: ``python benchmarks/simulator.py [--ref-horizon 5] [--runs 1024] [--out PAT
    LeakageFault 14-15 s, base leakage 0.19) with ``simulate_batch``; the time split into
    Python-side preparation, the compiled kernel, and noise/measurement/result assembly.
 3. Accuracy on the 20 s leak-step and wide-open-valve scenarios against the Radau reference.
+4. Busy machine: ``simulate_batch``'s default threads against one thread, quiet and beside a
+   competing OpenMP process the benchmark starts and stops itself; the alternative is numba's
+   GNU OpenMP layer on 2 threads.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import datetime as _dt
 import os
 import platform
@@ -28,11 +32,14 @@ from typing import Any
 # shadow the detectors package that nhms_env imports.
 _HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _HERE]
+sys.path.insert(0, os.path.dirname(_HERE))  # the repository, for benchmarks._load
 
 import numpy as np  # noqa: E402
 from scipy.integrate import solve_ivp  # noqa: E402
 
+import nhms_env._runner as _runner  # noqa: E402
 import nhms_env.simulator as sim  # noqa: E402
+from benchmarks._load import competing_openmp, run_child, uptime  # noqa: E402
 from nhms_env import (  # noqa: E402
     LeakageFault,
     NHMSParameters,
@@ -100,6 +107,59 @@ def scipy_per_sample(
     return out
 
 
+_CHILD = """
+import json, time
+from nhms_env import LeakageFault, NHMSParameters, simulate_batch, _threads
+kw = dict(valve=2e-4, params=NHMSParameters.with_base_leakage(),
+          faults=[LeakageFault(14.0, 0.1, end=15.0)], num_threads={threads!r})
+simulate_batch(0.05, n_runs=2, **kw)
+best = float("inf")
+for _ in range(2):
+    t0 = time.perf_counter()
+    simulate_batch(20.0, seeds=list(range({runs})), **kw)
+    best = min(best, time.perf_counter() - t0)
+print(json.dumps({{"rate": {runs} * 20000 / best, "layer": _threads.threading_layer(),
+                  "threads": _threads.resolve_threads({threads!r})}}))
+"""
+_CASES = (
+    ("nhms default (num_threads=None)", None, None),
+    ("1 thread (num_threads=1)", None, 1),
+    ("numba omp layer, 2 threads", "omp", 2),
+)
+
+
+def busy_machine(emit: Any, runs: int) -> None:
+    """``simulate_batch``'s default threads against one thread, quiet and beside a competing
+    OpenMP process (benchmarks/_load.py), each case in a fresh interpreter."""
+    rates: dict[tuple[str, str], float] = {}
+    info: dict[str, str] = {}
+    loads: dict[str, str] = {}
+    for load in ("quiet", "loaded"):
+        ctx = competing_openmp() if load == "loaded" else contextlib.nullcontext()
+        with ctx:
+            loads[load] = uptime()
+            for label, layer, threads in _CASES:
+                r = run_child(_CHILD.format(runs=runs, threads=threads), layer)
+                rates[(label, load)] = float(r["rate"])
+                info[label] = f"{r['layer']}, {r['threads']} thread(s)"
+    one = _CASES[1][0]
+    emit(f"## 4. Busy machine: `simulate_batch` {runs} runs x 20 s, default vs one thread")
+    emit()
+    emit(f"Quiet: {loads['quiet']}; loaded (a competing OpenMP process): {loads['loaded']}")
+    emit()
+    emit(
+        "| case | layer, threads | quiet run-samples/s | loaded run-samples/s | "
+        "quiet / 1 thread | loaded / 1 thread |"
+    )
+    emit("|---|---|---:|---:|---:|---:|")
+    for label, _, _ in _CASES:
+        q, lo = rates[(label, "quiet")], rates[(label, "loaded")]
+        emit(
+            f"| {label} | {info[label]} | {q:.3g} | {lo:.3g} | "
+            f"{q / rates[(one, 'quiet')]:.2f}x | {lo / rates[(one, 'loaded')]:.2f}x |"
+        )
+
+
 def errs(states: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
     m = ref.shape[1]
     return float(np.abs(states[2, :m] - ref[2]).max()), float(np.abs(states[0, :m] - ref[0]).max())
@@ -109,6 +169,7 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--ref-horizon", type=float, default=5.0, help="PRBS reference horizon, s")
     ap.add_argument("--runs", type=int, default=1024)
+    ap.add_argument("--busy-runs", type=int, default=256, help="runs per busy-machine case")
     ap.add_argument(
         "--out", default=os.path.join(os.path.dirname(__file__), "results", "simulator.md")
     )
@@ -150,13 +211,13 @@ def main() -> None:
         states = scipy_per_sample(valve, 80.0, BASE, method, rtol, atol)
         naive[method] = (time.perf_counter() - t0, states, rtol)
     # Our simulator with a 10x tighter tolerance, to show the speed/accuracy trade-off.
-    saved = (sim.RTOL, sim.ATOL)
-    sim.RTOL, sim.ATOL = saved[0] / 10.0, saved[1] / 10.0
+    saved = (_runner.RTOL, _runner.ATOL)
+    _runner.RTOL, _runner.ATOL = saved[0] / 10.0, saved[1] / 10.0
     t0 = time.perf_counter()
     for _ in range(3):
         tight = simulate(DUR, valve=valve, params=BASE, noise=None)
     t_tight = (time.perf_counter() - t0) / 3
-    sim.RTOL, sim.ATOL = saved
+    _runner.RTOL, _runner.ATOL = saved
     m = round(args.ref_horizon / DT)
     t0 = time.perf_counter()
     ref = simulate_reference(m * DT, valve=valve[:m], params=BASE, method="Radau", rtol=1e-9)
@@ -218,19 +279,10 @@ def main() -> None:
         sim._stack_rows([prep.u2] * R, shared=True),
     )
     t_kernel = time.perf_counter() - t0
-    noise = sim.SensorNoise()
-    y1 = np.empty((R, N))
-    y2 = np.empty((R, N))
-    y1[:] = 0.0
-    y2[:] = 0.0
     rngs = [np.random.default_rng(i) for i in range(R)]
-
-    def measure(i: int, out: np.ndarray = out, y1: np.ndarray = y1, y2: np.ndarray = y2) -> None:
-        sim._measure(prep, out[0, i], out[2, i], noise, rngs[i], y1[i], y2[i])
-
+    stds = [(1e-5, 0.0963)] * R
     t0 = time.perf_counter()
-    with sim.ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool:
-        list(pool.map(measure, range(R)))
+    y1, y2 = _runner.measure_runs([prep] * R, out, stds, rngs)
     t_noise = time.perf_counter() - t0
     del out, y1, y2
     rs = R * N
@@ -244,11 +296,23 @@ def main() -> None:
         f"| compiled kernel alone (`_run_kernel`, parallel) | {t_kernel:.2f} "
         f"| {rs / t_kernel:.3g} |"
     )
-    emit(f"| noise + sensor faults (`_measure` per run, threads, warm rows) | {t_noise:.2f} | |")
+    emit(f"| noise + sensor faults (`measure_runs`, threads) | {t_noise:.2f} | |")
     emit()
     emit(
         f"Target >= 5e6 run-samples/s: {'met' if rs / t_batch >= 5e6 else 'NOT met'} "
         f"({rs / t_batch:.3g})."
+    )
+    emit()
+    # The same batch with every run's true plant drawn (its own preparation per run).
+    unc = "cL=0.1,flow_gain=0.05,beta=0.1,pressure_std=0.2"
+    t0 = time.perf_counter()
+    batch = simulate_batch(DUR, seeds=seeds, plant_uncertainty=unc, **kw)
+    t_unc = time.perf_counter() - t0
+    del batch
+    emit(f"With `plant_uncertainty={unc!r}` (a plant drawn per run, {R} preparations):")
+    emit(
+        f"{t_unc:.2f} s, {rs / t_unc:.3g} run-samples/s, {t_unc / t_batch:.2f}x the time "
+        "without uncertainty."
     )
     emit()
 
@@ -281,6 +345,8 @@ def main() -> None:
         f"Targets: pL <= 1e-3 bar, y <= 1e-6 m. Load after the run: "
         f"{subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}"
     )
+    emit()
+    busy_machine(emit, args.busy_runs)
     with open(args.out, "w") as fh:
         fh.write("\n".join(lines) + "\n")
 

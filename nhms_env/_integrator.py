@@ -124,6 +124,10 @@ def advance(
             if t + hh >= b or t + 1.01 * hh >= b:
                 hh = b - t
                 last = True
+            if not (t + hh > t):
+                # below the resolution of t itself (huge times): the step cannot advance
+                status = STEP_TOO_SMALL
+                break
             cl0 = cl_a + slope * (t - ts)
             cl1 = cl_a + slope * (t + hh - ts)
             f0 = rhs_scalar(y, v, pL, z, xv, p, C, A, cl0, fc, fs, s2)
@@ -216,6 +220,45 @@ def advance(
     return status, j, h, t
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _simulate_run(
+    r: int,
+    x0: np.ndarray,
+    u1: np.ndarray,
+    u2: np.ndarray,
+    P: np.ndarray,
+    seg_t: np.ndarray,
+    seg_v: np.ndarray,
+    nseg: np.ndarray,
+    dt: float,
+    h_max: float,
+    rtol: float,
+    atol: np.ndarray,
+    out: np.ndarray,
+    status: np.ndarray,
+    fail_t: np.ndarray,
+) -> None:
+    """Run ``r`` of :func:`simulate_kernel`: all its samples, stopping at a failure."""
+    n = u1.shape[1]
+    x = x0[r].copy()
+    for i in range(4):
+        out[i, r, 0] = x[i]
+    h = h_max
+    j = 0
+    for k in range(n - 1):
+        st, j, h, tr = advance(
+            x, k * dt, (k + 1) * dt, u1[r, k], u2[r, k], P[r], seg_t[r], seg_v[r], nseg[r], j, h,
+            rtol, atol,
+        )  # fmt: skip
+        h = min(h, h_max)
+        for i in range(4):
+            out[i, r, k + 1] = x[i]
+        if st != OK:
+            status[r] = st
+            fail_t[r] = tr
+            break
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def simulate_kernel(
     x0: np.ndarray,
@@ -233,39 +276,70 @@ def simulate_kernel(
     status: np.ndarray,
     fail_t: np.ndarray,
 ) -> None:
-    """Simulate R runs of n samples: ``out[state, run, sample]`` (state at t_k = k dt)."""
-    R, n = u1.shape
-    for r in prange(R):
-        x = x0[r].copy()
-        for i in range(4):
-            out[i, r, 0] = x[i]
-        h = h_max
-        j = 0
-        for k in range(n - 1):
-            st, j, h, tr = advance(
-                x,
-                k * dt,
-                (k + 1) * dt,
-                u1[r, k],
-                u2[r, k],
-                P[r],
-                seg_t[r],
-                seg_v[r],
-                nseg[r],
-                j,
-                h,
-                rtol,
-                atol,
-            )
-            h = min(h, h_max)
-            if st != OK:
-                status[r] = st
-                fail_t[r] = tr
-                for i in range(4):
-                    out[i, r, k + 1] = x[i]
-                break
-            for i in range(4):
-                out[i, r, k + 1] = x[i]
+    """Simulate R runs of n samples: ``out[state, run, sample]`` (state at t_k = k dt).
+
+    Runs are spread over numba's threads; :func:`simulate_kernel_serial` is the same loop on
+    the calling thread (see :mod:`nhms_env._threads` for which one runs).
+    """
+    for r in prange(u1.shape[0]):
+        _simulate_run(
+            r, x0, u1, u2, P, seg_t, seg_v, nseg, dt, h_max, rtol, atol, out, status, fail_t
+        )
+
+
+@numba.njit(cache=True, error_model="numpy")
+def simulate_kernel_serial(
+    x0: np.ndarray,
+    u1: np.ndarray,
+    u2: np.ndarray,
+    P: np.ndarray,
+    seg_t: np.ndarray,
+    seg_v: np.ndarray,
+    nseg: np.ndarray,
+    dt: float,
+    h_max: float,
+    rtol: float,
+    atol: np.ndarray,
+    out: np.ndarray,
+    status: np.ndarray,
+    fail_t: np.ndarray,
+) -> None:
+    """:func:`simulate_kernel` on the calling thread (starts no threading layer)."""
+    for r in range(u1.shape[0]):
+        _simulate_run(
+            r, x0, u1, u2, P, seg_t, seg_v, nseg, dt, h_max, rtol, atol, out, status, fail_t
+        )
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _step_plant(
+    r: int,
+    x: np.ndarray,
+    k: np.ndarray,
+    u1: np.ndarray,
+    u2: np.ndarray,
+    P: np.ndarray,
+    seg_t: np.ndarray,
+    seg_v: np.ndarray,
+    nseg: np.ndarray,
+    jseg: np.ndarray,
+    h: np.ndarray,
+    dt: float,
+    h_max: float,
+    rtol: float,
+    atol: np.ndarray,
+    status: np.ndarray,
+    fail_t: np.ndarray,
+) -> None:
+    kk = k[r]
+    st, jj, hh, tr = advance(
+        x[r], kk * dt, (kk + 1) * dt, u1[r], u2[r], P[r], seg_t[r], seg_v[r], nseg[r], jseg[r],
+        h[r], rtol, atol,
+    )  # fmt: skip
+    jseg[r] = jj
+    h[r] = min(hh, h_max)
+    status[r] = st
+    fail_t[r] = tr
 
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
@@ -292,25 +366,33 @@ def step_kernel(
     ``x`` (R, 4) states at sample ``k`` (R,) are moved to sample ``k + 1``; ``jseg`` and ``h``
     carry each plant's fault segment and step-size proposal between calls.
     """
-    R = x.shape[0]
-    for r in prange(R):
-        kk = k[r]
-        st, jj, hh, tr = advance(
-            x[r],
-            kk * dt,
-            (kk + 1) * dt,
-            u1[r],
-            u2[r],
-            P[r],
-            seg_t[r],
-            seg_v[r],
-            nseg[r],
-            jseg[r],
-            h[r],
-            rtol,
-            atol,
+    for r in prange(x.shape[0]):
+        _step_plant(
+            r, x, k, u1, u2, P, seg_t, seg_v, nseg, jseg, h, dt, h_max, rtol, atol, status, fail_t
         )
-        jseg[r] = jj
-        h[r] = min(hh, h_max)
-        status[r] = st
-        fail_t[r] = tr
+
+
+@numba.njit(cache=True, error_model="numpy")
+def step_kernel_serial(
+    x: np.ndarray,
+    k: np.ndarray,
+    u1: np.ndarray,
+    u2: np.ndarray,
+    P: np.ndarray,
+    seg_t: np.ndarray,
+    seg_v: np.ndarray,
+    nseg: np.ndarray,
+    jseg: np.ndarray,
+    h: np.ndarray,
+    dt: float,
+    h_max: float,
+    rtol: float,
+    atol: np.ndarray,
+    status: np.ndarray,
+    fail_t: np.ndarray,
+) -> None:
+    """:func:`step_kernel` on the calling thread (starts no threading layer)."""
+    for r in range(x.shape[0]):
+        _step_plant(
+            r, x, k, u1, u2, P, seg_t, seg_v, nseg, jseg, h, dt, h_max, rtol, atol, status, fail_t
+        )

@@ -11,6 +11,8 @@ from collections.abc import Sequence
 import numpy as np
 
 from . import _integrator as _ig
+from . import _threads
+from ._runner import ATOL, RTOL, SimulationError, raise_failure
 from ._schedule import (
     N_SEG_COLS,
     SEG_BS,
@@ -25,17 +27,10 @@ from ._schedule import (
     check_faults,
     compile_schedule,
 )
+from ._sim_inputs import SUPPLY_LIMIT, VALVE_LIMIT, check_initial_state, check_params, rest_state
+from ._validate import real_array
 from .faults import Fault
 from .params import NHMSParameters
-from .simulator import (
-    ATOL,
-    RTOL,
-    SUPPLY_LIMIT,
-    VALVE_LIMIT,
-    SimulationError,
-    _initial_state,
-    _raise_failure,
-)
 
 __all__ = ["NHMSStepper"]
 
@@ -97,9 +92,8 @@ class NHMSStepper:
         ``valve`` [m] and ``supply`` [bar] define the default initial state: the rest
         equilibrium of those commands (with the faults active at t = 0).
         """
-        prm = NHMSParameters() if params is None else params
-        if not isinstance(prm, NHMSParameters):
-            raise ValueError(f"params must be an NHMSParameters instance or None, got {params!r}")
+        prm = check_params(params)
+        x0 = check_initial_state(initial_state)
         fl = check_faults(faults)
         seg_t, seg_v = compile_schedule(fl, self.dt, HORIZON, prm.cL)
         m = seg_t.size
@@ -117,7 +111,7 @@ class NHMSStepper:
         self.P[i] = prm.as_array()
         self.params[i] = prm
         self.faults[i] = fl
-        self.state[i] = _initial_state(initial_state, float(valve), float(supply), prm, seg_v[0])
+        self.state[i] = rest_state(x0, float(valve), float(supply), prm, seg_v[0])
 
     def schedule(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Plant ``i``'s compiled fault schedule: segment start times [s] and segment rows."""
@@ -148,7 +142,10 @@ class NHMSStepper:
         u2 = self._command("supply", supply, SUPPLY_LIMIT, 0.0, "bar")
         # A failing plant must not leave the others advanced with k unchanged: keep a copy.
         saved = (self.state.copy(), self._jseg.copy(), self._h.copy())
-        _ig.step_kernel(
+        _threads.launch(
+            _ig.step_kernel,
+            _ig.step_kernel_serial,
+            self.n,
             self.state,
             self.k,
             u1,
@@ -170,12 +167,12 @@ class NHMSStepper:
             r = int(np.flatnonzero(self._status)[0])
             failed = self.state[r].copy()
             self.state[:], self._jseg[:], self._h[:] = saved
-            _raise_failure(int(self._status[r]), float(self._fail_t[r]), failed, r)
+            raise_failure(int(self._status[r]), float(self._fail_t[r]), failed, r)
         self.k += 1
         return self.state
 
     def _command(self, name: str, value: object, hi: float, lo: float, unit: str) -> np.ndarray:
-        u = np.ascontiguousarray(value, dtype=np.float64)
+        u = np.ascontiguousarray(real_array(name, value, unit))
         if u.size != self.n:
             raise ValueError(f"{name} must hold one command per plant ({self.n}), got {u.size}")
         u = u.reshape(self.n)

@@ -30,6 +30,7 @@ from .._schedule import (
     check_faults,
     compile_schedule,
 )
+from .._threads import NumbaThreads, launch
 from ..faults import Fault, SensorFault
 from ..model import steady_pressure
 from ..params import NHMSParameters
@@ -176,23 +177,8 @@ class EnvConfig:
         )
 
 
-class _Threads:
-    """Run the stepper with ``num_threads`` numba threads, restoring the caller's setting."""
-
-    __slots__ = ("n", "old")
-
-    def __init__(self, n: int | None) -> None:
-        self.n = n
-        self.old = 0
-
-    def __enter__(self) -> None:
-        if self.n is not None:
-            self.old = numba.get_num_threads()
-            numba.set_num_threads(self.n)
-
-    def __exit__(self, *exc: object) -> None:
-        if self.n is not None:
-            numba.set_num_threads(self.old)
+# one save/restore of numba's thread count for the envs and the isolator
+_Threads = NumbaThreads
 
 
 class PlantBatch:
@@ -233,8 +219,6 @@ class PlantBatch:
         self.rewards = np.zeros(n)
         self._status = np.zeros(n, dtype=np.int64)
         self._fail_t = np.zeros(n)
-        parallel = n > 1 and cfg.num_threads != 1
-        self._kernel = _k.env_step_parallel if parallel else _k.env_step_serial
         self.u = np.zeros((n, 2))
         self.u[:, 0] = cfg.valve
         self.u[:, 1] = cfg.supply
@@ -356,7 +340,8 @@ class PlantBatch:
         cfg = self.cfg
         st = self.stepper
         with self._threads:
-            r = self._kernel(
+            r = launch(
+                _k.env_step_parallel, _k.env_step_serial, self.n,
                 action, self._cfg, self.pid, self.obs, cfg.obs_low, cfg.obs_high, self._noise,
                 self._npos, self._std, self._sf, st.state, st.k, st.P, st._seg_t, st._seg_v,
                 st._nseg, st._jseg, st._h, RTOL, ATOL, self.u, self._a, self.rewards,

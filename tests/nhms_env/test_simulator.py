@@ -10,6 +10,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+import nhms_env._runner as _runner
 import nhms_env.simulator as sim
 from nhms_env import (
     ActuatorFault,
@@ -403,7 +404,8 @@ def test_accuracy_zero_leakage_open_valve_by_convergence(monkeypatch: pytest.Mon
 
     The Radau reference stalls at this singularity (a 10-minute run did not finish), so this
     checks convergence instead: the default tolerances against a run with tolerances 1e5
-    tighter. RTOL and ATOL are module globals read at every call, so monkeypatching works.
+    tighter. RTOL and ATOL are globals of nhms_env._runner read at every call, so
+    monkeypatching them there works.
     """
     supply = np.full(500, 80.0)
     supply[100:300] = 70.0
@@ -411,8 +413,8 @@ def test_accuracy_zero_leakage_open_valve_by_convergence(monkeypatch: pytest.Mon
     for xv in (2e-4, 1e-3):
         coarse = simulate(0.5, valve=xv, **kw)
         with monkeypatch.context() as m:
-            m.setattr(sim, "RTOL", 1e-11)
-            m.setattr(sim, "ATOL", np.array([1e-13, 1e-12, 1e-10, 1e-13]))
+            m.setattr(_runner, "RTOL", 1e-11)
+            m.setattr(_runner, "ATOL", np.array([1e-13, 1e-12, 1e-10, 1e-13]))
             fine = simulate(0.5, valve=xv, **kw)
         assert not np.array_equal(coarse.pL, fine.pL)  # the patch took effect
         assert np.abs(coarse.pL - fine.pL).max() <= PL_TOL

@@ -1,0 +1,64 @@
+"""Checks of numeric arguments shared by the model, simulator, faults and residuals.
+
+Each raises a ``ValueError`` that names the argument, says what was wrong and what is
+allowed. Booleans, text and complex numbers are refused rather than converted: numpy would
+turn ``True`` into 1, ``"1"`` into 1.0 and drop an imaginary part with only a warning.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Set
+from typing import Any
+
+import numpy as np
+
+__all__ = ["REAL_TYPES", "is_real", "real_array", "real_number"]
+
+#: Scalar types accepted as real numbers (bool is a subclass of int and is refused apart).
+REAL_TYPES = (int, float, np.integer, np.floating)
+
+
+def is_real(value: object) -> bool:
+    """True for an int or float scalar (Python or numpy), False for bool, complex, text."""
+    return isinstance(value, REAL_TYPES) and not isinstance(value, bool | np.bool_)
+
+
+def real_number(name: str, value: object, unit: str = "", *, finite: bool = True) -> float:
+    """``value`` as a float, or a ValueError naming ``name`` (``unit`` goes in the message)."""
+    what = f" in {unit}" if unit else ""
+    if not is_real(value):
+        kind = "a complex number" if isinstance(value, complex | np.complexfloating) else None
+        got = kind or f"{type(value).__name__} {value!r:.40}"
+        raise ValueError(f"{name} must be a real number{what}, got {got}")
+    v = float(value)  # type: ignore[arg-type]
+    if finite and not math.isfinite(v):
+        raise ValueError(f"{name} must be finite{what}, got {v}")
+    return v
+
+
+def real_array(name: str, value: object, unit: str = "") -> np.ndarray:
+    """A float64 copy of ``value`` (scalar or array-like of real numbers), not yet checked for
+    finiteness or shape; a ValueError naming ``name`` for text, mappings, sets, ragged or
+    complex input."""
+    what = f" in {unit}" if unit else ""
+    if isinstance(value, str | bytes | Mapping | Set) or value is None:
+        raise ValueError(f"{name} must be numeric{what}, got {type(value).__name__} {value!r:.40}")
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a number or an array of numbers{what}: {exc}") from None
+    kind = arr.dtype.kind
+    if kind == "c":
+        raise ValueError(
+            f"{name} must be real{what}, got complex values (pass the real part explicitly)"
+        )
+    if kind == "O":
+        # a list of numpy/Python scalars can still be all real
+        flat: list[Any] = arr.ravel().tolist()
+        if not all(is_real(v) for v in flat):
+            bad = next(v for v in flat if not is_real(v))
+            raise ValueError(f"{name} must hold real numbers{what}, got {bad!r:.40}")
+    elif kind not in "iuf":
+        raise ValueError(f"{name} must be numeric{what}, got an array of dtype {arr.dtype}")
+    return np.array(arr, dtype=np.float64)
