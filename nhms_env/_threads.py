@@ -127,7 +127,7 @@ def resolve_threads(requested: int | None = None) -> int:
     if requested is None:
         requested = _REQUESTED.get()
     if requested is not None:
-        return max(1, int(requested))
+        return max(1, min(int(requested), numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
     if not parallel_is_safe():
         return 1
     return int(numba.get_num_threads())

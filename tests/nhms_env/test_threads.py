@@ -1,0 +1,186 @@
+"""nhms's kernels and threads: fork-safe, leave other libraries' thread settings alone, and
+never start GNU OpenMP by default (nhms_env/_threads.py).
+
+numba picks its threading layer once per process, so each check that depends on the layer
+runs in a fresh interpreter.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import os
+import subprocess
+import sys
+import textwrap
+
+import numba
+import numpy as np
+import pytest
+
+from nhms_env import NHMSVectorEnv, simulate_batch
+from nhms_env._threads import NumbaThreads, launch, resolve_threads
+
+HAS_TORCH = importlib.util.find_spec("torch") is not None
+HAS_TBB = importlib.util.find_spec("tbb") is not None or any(
+    os.path.exists(os.path.join(sys.prefix, "lib", n)) for n in ("libtbb.so.12", "libtbb.12.dylib")
+)
+
+
+def _run(code: str, **env: str) -> subprocess.CompletedProcess[str]:
+    full = {k: v for k, v in os.environ.items() if k != "NUMBA_THREADING_LAYER"}
+    full.update(env)
+    return subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(code)],
+        capture_output=True,
+        text=True,
+        env=full,
+        timeout=300,
+        check=False,
+    )
+
+
+_STEP_EVERYTHING = """
+    import numpy as np, gymnasium as gym
+    import nhms_env
+    from nhms_env import simulate_batch
+    env = gym.make("nhms_env/NHMS-v0")
+    env.reset(seed=0)
+    env.step(np.zeros(2))
+    act = gym.make("nhms_env/NHMSActiveDiagnosis-v0")
+    act.reset(seed=0)
+    for _ in range(5):
+        act.step(act.action_space.sample())
+    venv = gym.make_vec("nhms_env/NHMS-v0", num_envs=8, vectorization_mode="vector_entry_point")
+    venv.reset(seed=0)
+    venv.step(np.zeros((8, 2)))
+    simulate_batch(0.05, valve=2e-4, n_runs=4, seeds=[0, 1, 2, 3])
+"""
+
+
+@pytest.mark.skipif(not HAS_TORCH, reason="torch is not installed (not a dependency of nhms)")
+def test_env_steps_leave_torch_thread_count_alone() -> None:
+    # numba's OpenMP layer calls omp_set_num_threads when it starts: set_num_threads(1) was
+    # back to 2 after the first env step (torch already in use, as in a training loop)
+    code = "import torch, nhms_env\ntorch.set_num_threads(1)\n"
+    code += "assert torch.get_num_threads() == 1\n" + textwrap.dedent(_STEP_EVERYTHING)
+    code += "\nprint('torch threads', torch.get_num_threads())\n"
+    out = _run(code)
+    assert out.returncode == 0, out.stderr
+    assert "torch threads 1" in out.stdout
+
+
+def test_fork_started_worker_runs_after_parent_stepped_envs() -> None:
+    # A process that used GNU OpenMP cannot fork a child that uses it again; AsyncVectorEnv's
+    # default context is fork.
+    code = textwrap.dedent(_STEP_EVERYTHING) + textwrap.dedent("""
+        import multiprocessing as mp
+
+        def child():
+            b = simulate_batch(0.05, valve=2e-4, n_runs=4, seeds=[0, 1, 2, 3])
+            assert np.isfinite(b.pL).all()
+            e = gym.make_vec(
+                "nhms_env/NHMS-v0", num_envs=8, vectorization_mode="vector_entry_point"
+            )
+            e.reset(seed=0)
+            e.step(np.zeros((8, 2)))
+            a = gym.make("nhms_env/NHMSActiveDiagnosis-v0")
+            a.reset(seed=0)
+            a.step(a.action_space.sample())
+
+        p = mp.get_context("fork").Process(target=child)
+        p.start()
+        p.join(120)
+        print("child exit", p.exitcode)
+    """)
+    out = _run(code)
+    assert out.returncode == 0, out.stderr
+    assert "child exit 0" in out.stdout, out.stdout + out.stderr
+
+
+def test_openmp_layer_default_starts_no_threading_layer() -> None:
+    # With numba forced onto GNU OpenMP the defaults run the serial kernels, which never
+    # start a threading layer (so neither torch's thread count nor fork is affected);
+    # an explicit num_threads is obeyed.
+    code = textwrap.dedent(_STEP_EVERYTHING) + textwrap.dedent("""
+        from numba.np.ufunc import parallel
+        from nhms_env import _threads
+        print("started", parallel._is_initialized, _threads.resolve_threads())
+        simulate_batch(0.05, valve=2e-4, n_runs=4, seeds=[0, 1, 2, 3], num_threads=2)
+        print("explicit", parallel._is_initialized, _threads.threading_layer())
+    """)
+    out = _run(code, NUMBA_THREADING_LAYER="omp")
+    assert out.returncode == 0, out.stderr
+    assert "started False 1" in out.stdout
+    if numba.config.NUMBA_NUM_THREADS >= 2:  # type: ignore[attr-defined]
+        assert "explicit True omp" in out.stdout
+
+
+@pytest.mark.skipif(not HAS_TBB, reason="the tbb package is not installed (x86-64 only)")
+def test_default_layer_is_tbb_when_installed() -> None:
+    # pip's numba does not search the venv's lib/ where the tbb wheel puts libtbb: without
+    # nhms loading it by path numba fell back to GNU OpenMP.
+    out = _run(
+        """
+        import nhms_env
+        from nhms_env import simulate_batch, _threads
+        simulate_batch(0.05, valve=2e-4, n_runs=4, seeds=[0, 1, 2, 3], num_threads=2)
+        import numba
+        print("layer", numba.threading_layer(), _threads.parallel_is_safe())
+        """
+    )
+    assert out.returncode == 0, out.stderr
+    assert "layer tbb True" in out.stdout
+
+
+def test_numba_threads_restores_the_callers_setting() -> None:
+    before = numba.get_num_threads()
+    with NumbaThreads(1):
+        assert resolve_threads() == 1
+        top = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
+        assert resolve_threads(top) == top  # an explicit request wins
+        assert resolve_threads(top + 5) == top  # capped at numba's pool
+        assert numba.get_num_threads() == before  # 1 selects the serial kernels, no call
+    assert numba.get_num_threads() == before
+    if numba.config.NUMBA_NUM_THREADS >= 2:  # type: ignore[attr-defined]
+        numba.set_num_threads(1)
+        try:
+            ctx = NumbaThreads(2)
+            with ctx:
+                assert numba.get_num_threads() == 2
+                with ctx:  # re-entrant
+                    assert resolve_threads() == 2
+                assert numba.get_num_threads() == 2
+            assert numba.get_num_threads() == 1
+        finally:
+            numba.set_num_threads(before)
+
+
+def test_launch_picks_serial_for_one_thread_or_one_item() -> None:
+    calls: list[str] = []
+    launch(lambda: calls.append("par"), lambda: calls.append("ser"), 10, threads=1)
+    launch(lambda: calls.append("par"), lambda: calls.append("ser"), 1, threads=2)
+    assert calls == ["ser", "ser"]
+    if numba.config.NUMBA_NUM_THREADS >= 2:  # type: ignore[attr-defined]
+        launch(lambda: calls.append("par"), lambda: calls.append("ser"), 10, threads=2)
+        assert calls[-1] == "par"
+
+
+def test_serial_and_parallel_kernels_give_identical_results() -> None:
+    kw = dict(valve=2e-4 + 2e-5 * np.sin(np.arange(200) * 0.3), seeds=list(range(6)))
+    one = simulate_batch(0.2, num_threads=1, **kw)  # type: ignore[arg-type]
+    two = simulate_batch(0.2, num_threads=2, **kw)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(one.pL, two.pL)
+    np.testing.assert_array_equal(one.y2, two.y2)
+    envs = [NHMSVectorEnv(8, num_threads=k) for k in (1, 2)]
+    obs = [e.reset(seed=3)[0] for e in envs]
+    a = np.tile([[0.3, -0.2]], (8, 1))
+    for _ in range(50):
+        obs = [e.step(a)[0] for e in envs]
+    np.testing.assert_array_equal(obs[0], obs[1])
+
+
+def test_num_threads_is_checked() -> None:
+    with pytest.raises(ValueError, match="num_threads"):
+        simulate_batch(0.05, valve=2e-4, n_runs=2, num_threads=0)
+    with pytest.raises(ValueError, match="num_threads"):
+        simulate_batch(0.05, valve=2e-4, n_runs=2, num_threads=True)  # type: ignore[arg-type]
