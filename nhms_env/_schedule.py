@@ -39,7 +39,10 @@ def check_faults(faults: object) -> tuple[Fault, ...]:
 
 def snap(t: float, dt: float) -> float:
     """Snap an event time onto the sample grid when it is within 1e-9 sample of it."""
-    k = round(t / dt)
+    r = t / dt
+    if not abs(r) < 2**53:  # far beyond any run (or not finite): nothing to snap onto
+        return t
+    k = round(r)
     return k * dt if abs(t - k * dt) <= 1e-9 * dt else t
 
 

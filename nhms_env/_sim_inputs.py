@@ -72,8 +72,8 @@ def check_time(duration: object, dt: object) -> tuple[float, int]:
 def format_bytes(b: float) -> str:
     for unit, size in (("TB", 1e12), ("GB", 1e9), ("MB", 1e6)):
         if b >= size:
-            return f"{b / size:.3g} {unit}"
-    return f"{b / 1e3:.3g} kB"
+            return f"{b / size:.4g} {unit}"
+    return f"{b / 1e3:.4g} kB"
 
 
 def check_memory(what: str, runs: int, n: int, arrays_per_sample: int) -> None:

@@ -93,8 +93,9 @@ def measure(
         row *= np.where(on, f.noise_scale, 1.0)
     y1 += y
     y2 += pL
-    for f, on, row in sensor:
-        row += np.where(on, f.bias + f.drift * (t - f.start), 0.0)
+    with np.errstate(over="ignore", invalid="ignore"):  # an overflow is reported below
+        for f, on, row in sensor:
+            row += np.where(on, f.bias + f.drift * (t - f.start), 0.0)
     if sensor:
         # the noise and the states are bounded; only a fault's bias or drift can overflow
         for f, _, row in sensor:

@@ -17,6 +17,7 @@ import math
 import numba
 import numpy as np
 
+from ._validate import real_array, real_number
 from .params import NHMSParameters
 
 __all__ = [
@@ -238,9 +239,13 @@ def rhs(
         ``(ydot [m/s], yddot [m/s^2], pLdot [bar/s], zdot [m/s])``.
     """
     prm = _params(params)
-    x = np.asarray(state, dtype=np.float64)
+    x = real_array("state", state)
+    if x.shape != (4,):
+        raise ValueError(f"state must be 4 numbers (y, ydot, pL, z), got shape {x.shape}")
+    xv = real_number("x_v", x_v, "m")
+    pp = real_number("p", p, "bar")
     out = np.empty(4)
-    rhs_kernel(x, float(x_v), float(p), prm.as_array(), prm.cL, prm.Fc, prm.Fs, prm.sigma2, out)
+    rhs_kernel(x, xv, pp, prm.as_array(), prm.cL, prm.Fc, prm.Fs, prm.sigma2, out)
     return out
 
 
@@ -264,8 +269,8 @@ def valve_flow(
         Defaults to Table I.
     """
     prm = _params(params)
-    xv = np.asarray(x_v, dtype=np.float64)
-    dp = np.asarray(p, dtype=np.float64) - np.sign(xv) * np.asarray(pL, dtype=np.float64)
+    xv = real_array("x_v", x_v, "m")
+    dp = real_array("p", p, "bar") - np.sign(xv) * real_array("pL", pL, "bar")
     return np.asarray(prm.flow_gain * xv * np.sign(dp) * np.sqrt(np.abs(dp)))
 
 
@@ -308,9 +313,14 @@ def steady_state(
         ``(y [m], 0.0 [m/s], pL [bar], 0.0 [m])``.
     """
     prm = _params(params)
-    if not (math.isfinite(x_v) and math.isfinite(p)) or p < 0.0:
-        raise ValueError(f"steady_state needs finite x_v [m] and p >= 0 [bar], got {x_v}, {p}")
-    pL = steady_pressure(float(x_v), float(p), prm.cL, prm.flow_gain)
+    try:
+        xv = real_number("x_v", x_v, "m")
+        pp = real_number("p", p, "bar")
+    except ValueError as exc:
+        raise ValueError(f"steady_state: {exc}") from None
+    if pp < 0.0:
+        raise ValueError(f"steady_state: p (supply pressure) must be >= 0 bar, got {pp}")
+    pL = steady_pressure(xv, pp, prm.cL, prm.flow_gain)
     if prm.k == 0.0:
         raise ValueError("steady_state needs a spring (params.k > 0) to fix the rest position")
     return (prm.A * pL / (10.0 * prm.k), 0.0, pL, 0.0)
@@ -329,8 +339,8 @@ def friction_steady(
     ``F = (Fc + (Fs - Fc) exp(-|v|/vs)) sign(v) + sigma2 v``.
     """
     prm = _params(params)
-    fc = prm.Fc if Fc is None else Fc
-    fs = prm.Fs if Fs is None else Fs
-    s2 = prm.sigma2 if sigma2 is None else sigma2
-    vv = np.asarray(v, dtype=np.float64)
+    fc = prm.Fc if Fc is None else real_number("Fc", Fc, "N")
+    fs = prm.Fs if Fs is None else real_number("Fs", Fs, "N")
+    s2 = prm.sigma2 if sigma2 is None else real_number("sigma2", sigma2, "N s/m")
+    vv = real_array("v", v, "m/s")
     return np.asarray((fc + (fs - fc) * np.exp(-np.abs(vv) / prm.vs)) * np.sign(vv) + s2 * vv)

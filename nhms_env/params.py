@@ -8,6 +8,8 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ._validate import is_real
+
 __all__ = ["EXPERIMENT_BASE_LEAKAGE", "PARAMETER_NAMES", "NHMSParameters"]
 
 #: Nominal internal leakage of the test rig, cm^3/s/bar (MODEL_NOTES 6: 0.9 L/min at ~80 bar).
@@ -99,7 +101,7 @@ class NHMSParameters:
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, int | float | np.floating):
+            if not is_real(value):
                 raise ValueError(
                     f"NHMSParameters.{f.name} must be a real number in {_UNITS[f.name]}, "
                     f"got {value!r}"

@@ -13,25 +13,30 @@ Which faults each residual responds to (structural analysis, docs/structural.md)
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
 
+from ._sim_inputs import VALVE_LIMIT
+from ._validate import real_array, real_number
 from .params import NHMSParameters
-from .simulator import VALVE_LIMIT
 
 if TYPE_CHECKING:
     import pandas as pd
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 __all__ = ["Residual", "friction_residual", "leakage_residual"]
 
 
+# Marks a Residual constructed without a time axis (it gets the sample index).
+_NO_TIME = np.empty(0)
+
+
 @dataclass(frozen=True)
 class Residual:
-    """A residual signal with its validity diagnostics.
+    """A residual signal with its validity diagnostics and its time axis.
 
     Attributes
     ----------
@@ -40,13 +45,19 @@ class Residual:
     valid : numpy.ndarray of bool
         Samples where the residual's assumptions hold; use ``values[valid]`` for detection.
     validity_ratio : numpy.ndarray
-        Per-sample diagnostic: for the leakage residual ``sigma / (p - y2)`` (MODEL_NOTES 7;
+        Per-sample diagnostic: for the leakage residual ``sigma / (p - y2)`` (docs/MODEL.md;
         the Euler approximation of Eq. 29 needs it << 1, ``inf`` where ``y2 >= p``); for the
         friction residual ``v_min / |v|`` (the constant-velocity assumption needs it < 1).
     unit : str
     name : str
     invalid_reason : numpy.ndarray of str
         "" for valid samples, else why the sample is flagged.
+    t : numpy.ndarray
+        Time of each sample, in ``t_unit``. The generators take ``t=`` (times, s) or ``dt=``
+        (sample interval, s); without either (or when constructed without ``t``) it is the
+        sample index 0, 1, ... and ``t_unit`` is ``"sample"``.
+    t_unit : str
+        ``"s"`` or ``"sample"``.
     """
 
     values: np.ndarray
@@ -55,44 +66,84 @@ class Residual:
     unit: str
     name: str
     invalid_reason: np.ndarray
+    t: np.ndarray = field(default_factory=lambda: _NO_TIME)
+    t_unit: str = "s"
+
+    def __post_init__(self) -> None:
+        if self.t is _NO_TIME:
+            object.__setattr__(self, "t", np.arange(self.values.size, dtype=np.float64))
+            object.__setattr__(self, "t_unit", "sample")
 
     @property
     def valid_fraction(self) -> float:
         return float(self.valid.mean()) if self.valid.size else 0.0
 
     def to_frame(self) -> pd.DataFrame:
+        """Per-sample table indexed by the time axis (``t`` in s, or ``sample``)."""
         import pandas as pd
 
+        index = pd.Index(self.t, name="t" if self.t_unit == "s" else "sample")
         return pd.DataFrame(
             {
                 "value": self.values,
                 "valid": self.valid,
                 "validity_ratio": self.validity_ratio,
                 "invalid_reason": self.invalid_reason,
-            }
+            },
+            index=index,
         )
 
-    def plot(self, t: np.ndarray | None = None) -> Figure:
-        """The residual against time (s, or sample index), invalid samples marked."""
-        from matplotlib.figure import Figure
+    def summary(self) -> str:
+        """One line: name, length, valid fraction, and mean and sd of the valid values."""
+        v = self.values[self.valid]
+        stats = (
+            f"mean {v.mean():.6g}, sd {v.std():.6g} {self.unit}" if v.size else "no valid sample"
+        )
+        span = f"{self.t[-1] - self.t[0]:g} {self.t_unit}" if self.t.size else "empty"
+        return (
+            f"{self.name}: {self.values.size} samples over {span}, "
+            f"{100 * self.valid_fraction:.1f}% valid; valid samples: {stats}"
+        )
 
-        x = np.arange(self.values.size) if t is None else np.asarray(t)
-        fig = Figure(figsize=(8, 3.5), layout="constrained")
-        ax = fig.subplots()
+    def plot(self, t: np.ndarray | None = None, *, ax: Axes | None = None) -> Figure:
+        """The residual against its time axis (or ``t``), invalid samples marked; draws on
+        ``ax`` if given and returns the Figure."""
+        x = self.t if t is None else np.asarray(t)
+        unit = self.t_unit if t is None else "s"
+        if ax is None:
+            from matplotlib.figure import Figure
+
+            fig = Figure(figsize=(8, 3.5), layout="constrained")
+            ax = fig.subplots()
         ax.plot(x, self.values, lw=0.5)
         bad = ~self.valid
         if bad.any():
             ax.plot(x[bad], self.values[bad], "r.", ms=2, label="invalid")
             ax.legend(loc="best")
-        ax.set_xlabel("time [s]" if t is not None else "sample")
+        ax.set_xlabel("time [s]" if unit == "s" else "sample")
         ax.set_ylabel(f"{self.name} [{self.unit}]")
-        return fig
+        return ax.get_figure()  # type: ignore[return-value]
+
+
+def _time_axis(n: int, t: object, dt: object) -> tuple[np.ndarray | None, str]:
+    """The residual's time axis from ``t`` (s) or ``dt`` (s); (None, "sample") without."""
+    if t is not None:
+        if dt is not None:
+            raise ValueError("give t (sample times) or dt (sample interval), not both")
+        tt = real_array("t", t, "s")
+        if tt.shape != (n,) or not np.isfinite(tt).all() or np.any(np.diff(tt) <= 0):
+            raise ValueError(f"t must be {n} finite, increasing times in s, got shape {tt.shape}")
+        return tt, "s"
+    if dt is not None:
+        h = real_number("dt", dt, "s")
+        if h <= 0:
+            raise ValueError(f"dt must be a positive finite number of seconds, got {h}")
+        return np.arange(n) * h, "s"
+    return None, "sample"
 
 
 def _as_array(name: str, value: object, n: int | None = None) -> np.ndarray:
-    if isinstance(value, str | bytes) or np.asarray(value).dtype.kind in "USO":
-        raise ValueError(f"{name} must be numeric, got {type(value).__name__} {value!r:.40}")
-    arr = np.asarray(value, dtype=np.float64)
+    arr = real_array(name, value)
     if arr.ndim > 1:
         raise ValueError(f"{name} must be 1-D (one value per sample), got shape {arr.shape}")
     if n is not None:
@@ -117,6 +168,8 @@ def leakage_residual(
     noise_std: float = 0.0963,
     operating_pressure: float | None = None,
     max_ratio: float = 0.3,
+    t: np.ndarray | None = None,
+    dt: float | None = None,
 ) -> Residual:
     """Leakage residual, Eq. (28) (or its linearisation Eq. 29), cm^3/s.
 
@@ -144,6 +197,9 @@ def leakage_residual(
     max_ratio : float
         Samples with ``noise_std / (u2 - |y2|) > max_ratio`` are flagged invalid (the Euler
         approximation behind the Gaussian residual model fails there); ``y2 >= p`` always is.
+    t, dt : array_like or float, optional
+        The time axis of the result: sample times, s, or the sample interval, s (one of
+        them). Without either, ``Residual.t`` is the sample index (``t_unit == "sample"``).
 
     Returns
     -------
@@ -160,6 +216,7 @@ def leakage_residual(
         raise ValueError("y2 must hold at least one sample")
     x = _as_array("u1", u1, n)
     p = _as_array("u2", u2, n)
+    taxis, t_unit = _time_axis(n, t, dt)
     if np.any(np.abs(x) > VALVE_LIMIT):
         k = int(np.argmax(np.abs(x) > VALVE_LIMIT))
         raise ValueError(
@@ -169,17 +226,19 @@ def leakage_residual(
     if np.any(p < 0.0):
         k = int(np.argmax(p < 0.0))
         raise ValueError(f"u2 (supply pressure) must be >= 0 bar; sample {k} is {p[k]:g}")
-    if not (math.isfinite(noise_std) and noise_std >= 0):
+    if not real_number("noise_std", noise_std, "bar") >= 0:
         raise ValueError(f"noise_std must be finite and >= 0 bar, got {noise_std}")
-    if not (math.isfinite(max_ratio) and max_ratio > 0):
+    if not real_number("max_ratio", max_ratio) > 0:
         raise ValueError(f"max_ratio must be a positive finite number, got {max_ratio}")
     kq = prm.flow_gain
     sgn = np.sign(x)
     dp = p - sgn * y
     if linearized:
-        pbar = float(np.median(y)) if operating_pressure is None else float(operating_pressure)
-        if not math.isfinite(pbar):
-            raise ValueError(f"operating_pressure must be finite, got {operating_pressure}")
+        pbar = (
+            float(np.median(y))
+            if operating_pressure is None
+            else real_number("operating_pressure", operating_pressure, "bar")
+        )
         dpb = p - sgn * pbar
         root = np.sign(dpb) * np.sqrt(np.abs(dpb))
         with np.errstate(divide="ignore"):
@@ -201,6 +260,8 @@ def leakage_residual(
         unit="cm^3/s",
         name="leakage residual",
         invalid_reason=reason.astype(str),
+        t=_NO_TIME if taxis is None else taxis,
+        t_unit=t_unit,
     )
 
 
@@ -223,7 +284,7 @@ def estimate_velocity(
     from scipy.signal import savgol_filter
 
     y = _as_array("y1", y1)
-    if not (math.isfinite(dt) and dt > 0):
+    if not (real_number("dt", dt, "s") > 0):
         raise ValueError(f"dt must be a positive finite number of seconds, got {dt}")
     m = max(round(window / dt) | 1, polyorder + 2 + (polyorder % 2 == 0))
     if m % 2 == 0:
@@ -242,6 +303,7 @@ def friction_residual(
     params: NHMSParameters | None = None,
     v_min: float = 5e-3,
     window: float = 0.05,
+    t: np.ndarray | None = None,
 ) -> Residual:
     """Friction residual, Eq. (20) with the steady LuGre force of MODEL_NOTES 1, N.
 
@@ -265,13 +327,16 @@ def friction_residual(
         anywhere in [-Fs, Fs] (stiction), so Eq. (20) only holds in constant-velocity phases.
     window : float
         Velocity filter window, s.
+    t : array_like, optional
+        Sample times of the result's time axis, s; default ``k * dt``.
     """
     prm = NHMSParameters() if params is None else params
     if not isinstance(prm, NHMSParameters):
         raise ValueError(f"params must be an NHMSParameters instance or None, got {params!r}")
     a = _as_array("y1", y1)
     b = _as_array("y2", y2, a.size)
-    if not (math.isfinite(v_min) and v_min > 0):
+    taxis, t_unit = _time_axis(a.size, t, None) if t is not None else _time_axis(a.size, None, dt)
+    if not (real_number("v_min", v_min, "m/s") > 0):
         raise ValueError(f"v_min must be a positive finite velocity in m/s, got {v_min}")
     v = (
         estimate_velocity(a, dt, window=window)
@@ -290,4 +355,6 @@ def friction_residual(
         unit="N",
         name="friction residual",
         invalid_reason=reason.astype(str),
+        t=_NO_TIME if taxis is None else taxis,
+        t_unit=t_unit,
     )
