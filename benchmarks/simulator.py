@@ -173,12 +173,17 @@ def main() -> None:
     ap.add_argument(
         "--out", default=os.path.join(os.path.dirname(__file__), "results", "simulator.md")
     )
+    ap.add_argument("--busy-only", action="store_true", help="only section 4 (no file written)")
     args = ap.parse_args()
     lines: list[str] = []
 
     def emit(s: str = "") -> None:
         print(s, flush=True)
         lines.append(s)
+
+    if args.busy_only:
+        busy_machine(emit, args.busy_runs)
+        return
 
     info = machine()
     emit("# Simulator benchmark (benchmarks/simulator.py)")

@@ -46,10 +46,12 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     max_episode_steps : int or None
         Truncate each sub-env after this many steps (None: never).
     num_threads : int or None
-        numba threads of the compiled step (default None: numba's setting, all cores; 2.2x
-        faster than 1 for 256 sub-envs on a quiet 2-core machine). On a machine shared with
-        other busy processes a parallel launch can stall; 1 runs a serial kernel.
-        ``benchmarks/env.py`` reports both.
+        Threads of the compiled step. None (default): numba's thread count where numba runs
+        on its TBB threading layer (2.2x one thread for 256 sub-envs on a 2-core machine, and
+        still faster than one beside a competing OpenMP process), else 1 (on GNU OpenMP a
+        parallel step waits for descheduled threads on a busy machine, resets other
+        libraries' OpenMP thread count and breaks fork; see :mod:`nhms_env._threads`). An
+        int is obeyed; 1 runs a serial kernel. ``benchmarks/env.py`` reports both.
     **others
         As :class:`nhms_env.envs.NHMSEnv` (no rendering).
     """
