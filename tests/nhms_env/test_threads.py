@@ -7,6 +7,7 @@ runs in a fresh interpreter.
 
 from __future__ import annotations
 
+import importlib.metadata
 import importlib.util
 import os
 import subprocess
@@ -21,9 +22,17 @@ from nhms_env import NHMSVectorEnv, simulate_batch
 from nhms_env._threads import NumbaThreads, launch, resolve_threads
 
 HAS_TORCH = importlib.util.find_spec("torch") is not None
-HAS_TBB = importlib.util.find_spec("tbb") is not None or any(
-    os.path.exists(os.path.join(sys.prefix, "lib", n)) for n in ("libtbb.so.12", "libtbb.12.dylib")
-)
+
+
+def _has_tbb() -> bool:
+    try:
+        importlib.metadata.distribution("tbb")
+    except importlib.metadata.PackageNotFoundError:
+        return False
+    return True
+
+
+HAS_TBB = _has_tbb()
 
 
 def _run(code: str, **env: str) -> subprocess.CompletedProcess[str]:
