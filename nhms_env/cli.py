@@ -1,42 +1,125 @@
 """The ``nhms`` command line: reproduce, simulate, validate, detect, benchmark.
 
-Each subcommand is a thin layer over a function of :mod:`nhms_env.experiments`. User errors
-(bad arguments, malformed files, an existing output directory without ``--force``) end with a
-one-line message on stderr and exit status 2; results are written atomically to ``--out``.
+Each subcommand is a thin layer over a function of :mod:`nhms_env.experiments` and prints what
+that function returns. Exit status and standard error follow one contract:
+
+* 0: success; the results are in ``--out``;
+* 2: a user error (bad arguments, a malformed or unreadable file, an existing output directory
+  without ``--force``): one line on stderr, ``--out`` as it was;
+* 130 / 143: interrupted by SIGINT (Ctrl-C) / SIGTERM, at any moment: one line on stderr,
+  ``--out`` as it was and no temporary directory left behind;
+* 1: an unexpected internal error, which is a bug in nhms: one line on stderr (the traceback
+  too when the environment variable ``NHMS_DEBUG`` is set to a non-empty value).
+
+Results are written into a hidden temporary directory and moved into place only after the
+command has printed its last line and no interrupt was received
+(:func:`nhms_env.experiments._output.staged_outputs`). The console script enters through
+:func:`console_main` (from the small ``_nhms_launcher`` module, which guards the imports).
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import math
+import os
+import re
 import sys
+import threading
+import traceback
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["build_parser", "main"]
+__all__ = ["build_parser", "console_main", "main"]
+
+#: Option values that are numbers although they start with "-" (argparse's own test misses
+#: "-1e-3", "-inf" and "-.5e2", and then reads them as unknown options).
+_NEGATIVE_NUMBER = re.compile(r"^-(\d[\d_]*\.?\d*|\.\d+)(e[-+]?\d+)?$|^-(inf|infinity|nan)$", re.I)
+
+
+class _StoreOnce(argparse._StoreAction):
+    """``store``, refusing an option given twice (the last value silently winning hid typos)."""
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        given = namespace.__dict__.setdefault("_nhms_given", set())
+        if self.dest in given and self.option_strings:
+            parser.error(f"argument {'/'.join(self.option_strings)}: given more than once")
+        given.add(self.dest)
+        setattr(namespace, self.dest, values)
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+        self.register("action", None, _StoreOnce)
+        self.register("action", "store", _StoreOnce)
+
     def error(self, message: str) -> None:  # type: ignore[override]
         # argparse prints the usage too; keep the one-line contract.
-        self.exit(2, f"{self.prog}: error: {message}\n")
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
 
 
-def _positive(kind: type = float) -> Any:
+def _to_number(kind: type, s: str, what: str) -> Any:
+    try:
+        return kind(s)
+    except (ValueError, OverflowError):
+        raise argparse.ArgumentTypeError(f"expected {what}, got {s!r}") from None
+
+
+def _overflow_note(s: str, v: float) -> str:
+    # "1e309" reads as inf: say so, or the message would seem to contradict the input.
+    return "" if "inf" in s.lower() or math.isnan(v) else " (beyond the largest float, ~1.8e308)"
+
+
+def _finite(s: str) -> float:
+    """A finite real number (NaN and infinities are refused)."""
+    v = _to_number(float, s, "a finite number")
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(
+            f"expected a finite number, got {s!r}{_overflow_note(s, v)}"
+        )
+    return float(v)
+
+
+def _positive(kind: type = float) -> Callable[[str], Any]:
+    """A finite number > 0 (or an int > 0 with ``kind=int``)."""
+    what = f"a positive {'finite number' if kind is float else kind.__name__}"
+
     def conv(s: str) -> Any:
-        try:
-            v = kind(s)
-        except ValueError:
-            raise argparse.ArgumentTypeError(
-                f"expected a positive {kind.__name__}, got {s!r}"
-            ) from None
-        if not v > 0:
-            raise argparse.ArgumentTypeError(f"expected a positive {kind.__name__}, got {s!r}")
+        v = _to_number(kind, s, what)
+        if not (v > 0 and (kind is not float or math.isfinite(v))):
+            note = _overflow_note(s, v) if kind is float and not v < 0 else ""
+            raise argparse.ArgumentTypeError(f"expected {what}, got {s!r}{note}")
         return v
 
     return conv
+
+
+def _non_negative(s: str) -> float:
+    """A finite number >= 0."""
+    v = _to_number(float, s, "a finite number >= 0")
+    if not (v >= 0 and math.isfinite(v)):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {s!r}")
+    return float(v)
+
+
+def _threshold(s: str) -> float:
+    """An alarm threshold: a number > 0, or inf (never alarm; anything above ~1.8e308 is inf)."""
+    v = _to_number(float, s, "a positive number or inf")
+    if not v > 0:  # NaN fails too
+        raise argparse.ArgumentTypeError(
+            f"expected a positive number or inf (never alarm), got {s!r}"
+        )
+    return float(v)
 
 
 def _add_out(p: argparse.ArgumentParser, default: str | None = None) -> None:
@@ -93,9 +176,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_out(p)
     p.add_argument("--duration", type=_positive(), default=20.0, help="s (default 20)")
     p.add_argument("--dt", type=_positive(), default=1e-3, help="sample interval, s")
-    p.add_argument("--valve", type=float, default=1.6e-3, help="valve opening, m")
+    p.add_argument("--valve", type=_finite, default=1.6e-3, help="valve opening, m")
     p.add_argument("--supply", type=_positive(), default=80.0, help="supply pressure, bar")
-    p.add_argument("--base-leakage", type=float, default=0.19, help="plant c_L, cm^3/s/bar")
+    p.add_argument("--base-leakage", type=_finite, default=0.19, help="plant c_L, cm^3/s/bar")
     p.add_argument(
         "--leak",
         action="append",
@@ -103,7 +186,7 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="START,SIZE[,END[,RAMP]]",
         help="leakage fault (s, cm^3/s/bar, s, s); repeatable",
     )
-    p.add_argument("--pressure-std", type=float, default=0.0963, help="pressure noise, bar")
+    p.add_argument("--pressure-std", type=_finite, default=0.0963, help="pressure noise, bar")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--format", choices=("csv", "parquet"), default="csv")
 
@@ -133,9 +216,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--columns",
         action="append",
         metavar="OLD=NEW",
-        help="rename file columns to the documented names",
+        help="rename file columns to the documented names; repeatable or comma-separated; "
+        'double-quote a name holding spaces, commas or "=": --columns \'"p [bar]"=pressure\'',
     )
-    p.add_argument("--alpha", type=float, default=0.05, help="significance level")
+    p.add_argument("--alpha", type=_finite, default=0.05, help="significance level")
     _add_out(p)
 
     p = sub.add_parser(
@@ -145,16 +229,30 @@ def build_parser() -> argparse.ArgumentParser:
         "fixed-threshold (Eq. 40) and adaptive (Eq. 41) GLRT detectors.",
     )
     p.add_argument("file", metavar="FILE")
-    p.add_argument("--columns", action="append", metavar="OLD=NEW")
+    p.add_argument(
+        "--columns",
+        action="append",
+        metavar="OLD=NEW",
+        help="rename file columns to the documented names (as for validate)",
+    )
     p.add_argument("--fs", type=_positive(), default=None, metavar="HZ")
     p.add_argument("--window", type=_positive(), default=1.2, help="Eq. (40) window, s")
     p.add_argument("--mode", choices=("sliding", "growing"), default="sliding")
-    p.add_argument("--threshold", type=_positive(), default=100.0, help="fixed threshold")
+    p.add_argument(
+        "--threshold",
+        type=_threshold,
+        default=100.0,
+        help="fixed threshold of Eq. (40); inf never alarms",
+    )
     p.add_argument("--delta", type=_positive(), default=50.0)
     p.add_argument("--h", type=_positive(), default=90.0)
-    p.add_argument("--gamma0", type=float, default=30.0)
-    p.add_argument("--h1", type=_positive(), default=30.0)
-    p.add_argument("--h2", type=float, default=None, help="default h1/2")
+    p.add_argument("--gamma0", type=_finite, default=30.0)
+    p.add_argument(
+        "--h1", type=_threshold, default=30.0, help="rising alarm threshold; inf never alarms"
+    )
+    p.add_argument(
+        "--h2", type=_non_negative, default=None, help="falling threshold (default h1/2)"
+    )
     _add_out(p)
 
     p = sub.add_parser(
@@ -197,39 +295,16 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
         experiment_seeds=a.experiment_seeds,
         progress=not a.quiet,
     )
-    res = r.results
-    op = res["operating_point"]
-    print(
-        f"operating point x_v = {op['valve_opening_m'] * 1e3:g} mm ({op['eq40_reading']} "
-        f"window), validity ratio {op['validity_ratio']:.3g}"
-    )
-    for k in (
-        "glrt_max",
-        "glrt_argmax_time",
-        "fixed_threshold_delay",
-        "adaptive_detection_delay",
-        "adaptive_reversion_time",
-        "experiment_detection_delay",
-        "experiment_reversion_time",
-        "false_alarms",
-    ):
-        v = res[k]
-        shown = f"{v:.4g}" if isinstance(v, float) else str(v)
-        print(f"  {k:28s} {shown:>10}   (paper {res['paper'][k]})")
-    print(f"wrote {Path(a.out)}/REPORT.md in {r.elapsed:.1f} s")
+    _print(r.summary())
+    _print(f"wrote {Path(a.out)}/REPORT.md in {r.elapsed:.1f} s")
     return 0
 
 
-def _cmd_simulate(a: argparse.Namespace) -> int:
-    import numpy as np
+def _leak_faults(specs: Sequence[str]) -> list[Any]:
+    from . import LeakageFault
 
-    from . import LeakageFault, NHMSParameters, SensorNoise, simulate
-    from .experiments._output import check_output_dir, output_dir
-    from .experiments.recordings import write_recording
-
-    check_output_dir(a.out, a.force)
     faults = []
-    for spec in a.leak:
+    for spec in specs:
         try:
             parts = [float(v) for v in spec.split(",")]
         except ValueError:
@@ -241,12 +316,23 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
         end = parts[2] if len(parts) > 2 else None
         ramp = parts[3] if len(parts) > 3 else 0.0
         faults.append(LeakageFault(parts[0], parts[1], end, ramp))
+    return faults
+
+
+def _cmd_simulate(a: argparse.Namespace) -> int:
+    import numpy as np
+
+    from . import NHMSParameters, SensorNoise, simulate
+    from .experiments._output import check_output_dir, output_dir
+    from .experiments.recordings import write_recording
+
+    check_output_dir(a.out, a.force)
     tr = simulate(
         a.duration,
         dt=a.dt,
         valve=a.valve,
         supply=a.supply,
-        faults=faults,
+        faults=_leak_faults(a.leak),
         params=NHMSParameters.with_base_leakage(a.base_leakage),
         noise=SensorNoise(pressure_std=a.pressure_std),
         seed=a.seed,
@@ -265,81 +351,46 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
         name = f"recording.{a.format}"
         write_recording(tmp / name, data)
         tr.plot().savefig(tmp / "trajectory.png", dpi=110)
-    print(f"wrote {Path(a.out) / name} ({tr.t.size} samples)")
+    _print(f"wrote {Path(a.out) / name} ({tr.t.size} samples)")
     return 0
-
-
-def _validity_line(out: str) -> str:
-    import json
-
-    s = json.loads((Path(out) / "summary.json").read_text())
-    if s.get("valid_fraction") is None:
-        return "residual validity: not checked (values read from the file, not computed)"
-    return (
-        f"residual validity: {s['valid_fraction']:.1%} of samples valid, median validity ratio "
-        f"sigma/(p - y2) = {s['median_validity_ratio']:.3g}"
-    )
-
-
-@contextlib.contextmanager
-def _relay_low_validity(command: str) -> Iterator[None]:
-    """Turn LowValidityWarning into one stderr line; other warnings pass through unchanged."""
-    from .experiments.recordings import LowValidityWarning
-
-    with warnings.catch_warnings(record=True) as caught:
-        warnings.simplefilter("always")
-        yield
-    for w in caught:
-        if issubclass(w.category, LowValidityWarning):
-            msg = " ".join(str(w.message).split())
-            print(f"nhms {command}: warning: {msg}", file=sys.stderr)
-        else:
-            warnings.showwarning(w.message, w.category, w.filename, w.lineno)
 
 
 def _cmd_validate(a: argparse.Namespace) -> int:
     from .experiments.recordings import parse_column_map, validate_recording
 
-    with _relay_low_validity("validate"):
-        rep = validate_recording(
-            a.file,
-            a.out,
-            column=a.column,
-            fs=a.fs,
-            columns=parse_column_map(a.columns),
-            force=a.force,
-            alpha=a.alpha,
-        )
-    print(rep.summary())
-    print(_validity_line(a.out))
+    res = validate_recording(
+        a.file,
+        a.out,
+        column=a.column,
+        fs=a.fs,
+        columns=parse_column_map(a.columns),
+        force=a.force,
+        alpha=a.alpha,
+    )
+    _print(res.summary())
     return 0
 
 
 def _cmd_detect(a: argparse.Namespace) -> int:
     from .experiments.recordings import detect_recording, parse_column_map
 
-    with _relay_low_validity("detect"):
-        table = detect_recording(
-            a.file,
-            a.out,
-            columns=parse_column_map(a.columns),
-            fs=a.fs,
-            force=a.force,
-            window=a.window,
-            mode=a.mode,
-            threshold=a.threshold,
-            delta=a.delta,
-            h=a.h,
-            gamma0=a.gamma0,
-            h1=a.h1,
-            h2=a.h2,
-        )
-    for name in ("fixed_alarm", "adaptive_alarm"):
-        on = table["time"][table[name].to_numpy()]
-        first = f"{on.iloc[0]:.3f} s" if len(on) else "never"
-        print(f"{name:15s} first alarm: {first}; alarm on {len(on)} of {len(table)} samples")
-    print(_validity_line(a.out))
-    print(f"wrote {Path(a.out)}")
+    res = detect_recording(
+        a.file,
+        a.out,
+        columns=parse_column_map(a.columns),
+        fs=a.fs,
+        force=a.force,
+        window=a.window,
+        mode=a.mode,
+        threshold=a.threshold,
+        delta=a.delta,
+        h=a.h,
+        gamma0=a.gamma0,
+        h1=a.h1,
+        h2=a.h2,
+    )
+    _print(res.summary())
+    _print(f"wrote {Path(a.out)}")
     return 0
 
 
@@ -376,24 +427,139 @@ _COMMANDS = {
 }
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``nhms``; returns the exit status (0 success, 2 user error)."""
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
+def _say(line: str) -> None:
+    """One line on stderr; a closed or broken stderr is not a reason to fail."""
+    with contextlib.suppress(Exception):
+        print(line, file=sys.stderr, flush=True)
+
+
+def _print(text: str) -> None:
+    """A line on stdout; a reader that closed stdout (``nhms ... | head -1``) stops the output,
+    not the run: later lines go to the null device."""
+    try:
+        print(text, flush=True)
+    except BrokenPipeError:
+        with contextlib.suppress(Exception):
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, sys.stdout.fileno())
+            os.close(devnull)
+
+
+@contextlib.contextmanager
+def _collected_warnings() -> Iterator[list[warnings.WarningMessage]]:
+    """Collect warnings; the caller prints them, one line each, only if the command succeeds."""
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        yield caught
+
+
+def _warning_line(command: str, w: warnings.WarningMessage) -> str:
+    return f"nhms {command}: warning: {' '.join(str(w.message).split())}"
+
+
+def _report(exc: BaseException, command: str, guard: Any) -> int:
+    """The exit status for ``exc``, after one line on stderr."""
+    from ._interrupts import Interrupted
+
+    prefix = f"nhms {command}" if command else "nhms"
+    if os.environ.get("NHMS_DEBUG") and not isinstance(exc, KeyboardInterrupt):
+        with contextlib.suppress(Exception):
+            traceback.print_exception(exc, file=sys.stderr)
+    if isinstance(exc, KeyboardInterrupt):
+        sig = (
+            exc if isinstance(exc, Interrupted) else Interrupted(getattr(guard, "received", 0) or 2)
+        )
+        left = "; --out was left as it was" if command else ""
+        _say(f"{prefix}: interrupted by {sig.name}{left}")
+        return sig.exit_status
     from .simulator import SimulationError
 
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # --help (0) or a usage error (2)
-        return int(exc.code or 0)
-    try:
-        return _COMMANDS[args.command](args)
-    except (ValueError, FileNotFoundError, SimulationError, OSError) as exc:
-        msg = " ".join(str(exc).split())
-        print(f"nhms {args.command}: error: {msg}", file=sys.stderr)
+    if isinstance(exc, ValueError | OSError | SimulationError):
+        _say(f"{prefix}: error: {_one_line(exc)}")
         return 2
-    except KeyboardInterrupt:
-        print(f"nhms {args.command}: interrupted", file=sys.stderr)
-        return 130
+    if isinstance(exc, MemoryError):
+        _say(f"{prefix}: error: not enough memory ({_one_line(exc)}); reduce the problem size")
+        return 2
+    _say(
+        f"{prefix}: internal error (a bug in nhms; please report it with the command line): "
+        f"{type(exc).__name__}: {_one_line(exc)}"
+        + ("" if os.environ.get("NHMS_DEBUG") else "; set NHMS_DEBUG=1 to see the traceback")
+    )
+    return 1
+
+
+def _execute(argv: Sequence[str] | None, guard: Any, state: dict[str, str]) -> int:
+    from ._interrupts import deferred
+    from .experiments._output import staged_outputs
+
+    if guard is not None:
+        guard.check()  # a signal during the imports that something swallowed
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2, its line already printed)
+        return exc.code if isinstance(exc.code, int) else 2
+    args.__dict__.pop("_nhms_given", None)
+    state["command"] = args.command
+    with staged_outputs() as staged, _collected_warnings() as caught:
+        status = _COMMANDS[args.command](args)
+        if status == 0:
+            with deferred():
+                for w in caught:
+                    _say(_warning_line(args.command, w))
+                # The results go into place only now, and only if no interrupt arrived.
+                staged.commit()
+                if guard is not None:
+                    guard.finish()
+    return status
+
+
+def _run(argv: Sequence[str] | None, guard: Any) -> int:
+    state = {"command": ""}
+    try:
+        try:
+            return _execute(argv, guard, state)
+        except BaseException as exc:
+            if guard is not None:
+                guard.finish()
+            return _report(exc, state["command"], guard)
+    except KeyboardInterrupt as exc:  # a signal in the first instructions of the report
+        return _report(exc, state["command"], guard)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``nhms``; returns the exit status (see the module docstring).
+
+    Called in the main thread, it handles SIGINT and SIGTERM while it runs (and restores the
+    previous handlers when it returns).
+    """
+    from ._interrupts import InterruptGuard
+
+    if threading.current_thread() is not threading.main_thread():
+        return _run(argv, None)
+    with InterruptGuard() as guard:
+        return _run(argv, guard)
+
+
+def console_main() -> int:
+    """The console script's body: like :func:`main`, but the handlers stay for the exit.
+
+    After the results are in place the handlers only record signals, so that nothing can
+    interrupt the process between its last decision and its exit; the launcher then ends the
+    process at once (``os._exit``) with the returned status.
+    """
+    from ._interrupts import InterruptGuard
+
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.reconfigure(errors="backslashreplace")  # type: ignore[union-attr]
+    guard = InterruptGuard().__enter__()
+    status = _run(None, guard)
+    guard.finish()
+    return status
 
 
 if __name__ == "__main__":  # pragma: no cover

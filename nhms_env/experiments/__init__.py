@@ -6,6 +6,8 @@ from .paper import MODES, CaseResult, PIDHold, analyse_residual, experiment_case
 from .recordings import (
     COLUMNS,
     Recording,
+    RecordingDetection,
+    RecordingValidation,
     detect_recording,
     parse_column_map,
     read_recording,
@@ -34,6 +36,8 @@ __all__ = [
     "PIDHold",
     "PaperCase",
     "Recording",
+    "RecordingDetection",
+    "RecordingValidation",
     "Reproduction",
     "Scenario",
     "analyse_residual",

@@ -17,7 +17,14 @@ everything has been written does nhms add its marker file, a manifest of every f
   whatever ``force`` says.
 
 An exception or an interrupt inside the block removes the temporary directory and leaves
-``--out`` as it was.
+``--out`` as it was. Creating the temporary directory, moving the results into place and
+removing a temporary directory are short sections an interrupt cannot cut in half
+(:func:`nhms_env._interrupts.deferred`): a signal that arrives during one of them takes effect
+when it ends. The command line also wraps each command in :func:`staged_outputs`, so that the
+results are placed only after the command has finished and only if no interrupt arrived.
+
+Non-finite numbers have no JSON literal: :func:`write_json` writes NaN as ``null`` and an
+infinity as the string ``"inf"`` or ``"-inf"``.
 """
 
 from __future__ import annotations
@@ -34,15 +41,20 @@ import tempfile
 import warnings
 from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+from .._interrupts import Interrupted, deferred, received
+
 __all__ = [
     "MARKER",
     "OutputExistsError",
+    "StagedOutputs",
     "check_output_dir",
     "output_dir",
+    "staged_outputs",
     "write_json",
 ]
 
@@ -317,38 +329,139 @@ def output_dir(
 
     Parameters are those of :func:`check_output_dir`, which runs before the block and again
     just before the swap. On an exception (``KeyboardInterrupt`` and ``SystemExit``
-    included) the temporary directory is removed and ``out`` is left untouched.
+    included) the temporary directory is removed and ``out`` is left untouched. Inside
+    :func:`staged_outputs` the finished directory waits there until ``commit()`` instead of
+    being moved into place when the block ends.
     """
     inputs = tuple(inputs)
     path = check_output_dir(out, force, inputs=inputs)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}{_PARTIAL}", dir=path.parent))
-    placed = False
+    tmp: Path | None = None
+    handed_over = False
     try:
-        # mkdtemp creates 0700; results are ordinary files that follow the user's umask
-        os.chmod(tmp, 0o777 & ~_current_umask())
+        with deferred():
+            tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}{_PARTIAL}", dir=path.parent))
+            # mkdtemp creates 0700; results are ordinary files that follow the user's umask
+            os.chmod(tmp, 0o777 & ~_current_umask())
+        _raise_if_interrupted()
         yield tmp
         _write_marker(tmp)
-        check_output_dir(path, force, inputs=inputs)
-        if not (path.exists() and any(path.iterdir())):
-            # absent, or an empty directory: rename replaces it in one step
-            tmp.rename(path)
-            placed = True
+        _raise_if_interrupted()
+        if _staging is not None:
+            _staging.append(_Staged(tmp, path, force, inputs))
+            handed_over = True
             return
-        if _exchange(tmp, path):
-            placed = True
-            _delete_by_manifest(tmp)
-            return
-        old = Path(tempfile.mkdtemp(prefix=f".{path.name}.nhms-old-", dir=path.parent))
-        os.rmdir(old)
-        path.rename(old)
-        tmp.rename(path)
-        placed = True
-        _delete_by_manifest(old)
+        with deferred():
+            _place(tmp, path, force, inputs)
+            handed_over = True
     finally:
-        # before the swap tmp holds only what this block wrote; after it, the old results
-        # (deleted above by their manifest, never recursively)
-        if not placed and tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        # Until it is handed over, tmp holds only what this block wrote.
+        if not handed_over and tmp is not None:
+            _remove_partial(tmp)
+
+
+def _raise_if_interrupted() -> None:
+    sig = received()
+    if sig is not None:
+        raise Interrupted(sig)
+
+
+def _remove_partial(tmp: Path) -> None:
+    with deferred():
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _place(tmp: Path, path: Path, force: bool, inputs: tuple[Any, ...]) -> None:
+    """Move the finished ``tmp`` to ``path`` (atomically), then delete the results it replaced."""
+    check_output_dir(path, force, inputs=inputs)
+    if not (path.exists() and any(path.iterdir())):
+        # absent, or an empty directory: rename replaces it in one step
+        tmp.rename(path)
+        return
+    if _exchange(tmp, path):
+        # tmp now holds the old results: delete them by their manifest, never recursively
+        _delete_by_manifest(tmp)
+        return
+    old = Path(tempfile.mkdtemp(prefix=f".{path.name}.nhms-old-", dir=path.parent))
+    os.rmdir(old)
+    path.rename(old)
+    tmp.rename(path)
+    _delete_by_manifest(old)
+
+
+@dataclass(frozen=True)
+class _Staged:
+    tmp: Path
+    path: Path
+    force: bool
+    inputs: tuple[Any, ...]
+
+
+_staging: list[_Staged] | None = None
+
+
+class StagedOutputs:
+    """Finished results waiting to be moved into place; see :func:`staged_outputs`."""
+
+    def __init__(self, items: list[_Staged]) -> None:
+        self._items = items
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def commit(self) -> list[Path]:
+        """Move every staged result into place; returns their paths.
+
+        Raises :class:`~nhms_env._interrupts.Interrupted` instead, and removes them all, if the
+        command line's interrupt guard has recorded a signal (even one a library swallowed).
+        """
+        placed: list[Path] = []
+        with deferred():
+            try:
+                _raise_if_interrupted()
+                while self._items:
+                    item = self._items[0]
+                    _place(item.tmp, item.path, item.force, item.inputs)
+                    self._items.pop(0)
+                    placed.append(item.path)
+            finally:
+                self.discard()
+        return placed
+
+    def discard(self) -> None:
+        """Remove every staged result that has not been placed; ``--out`` stays as it was."""
+        with deferred():
+            while self._items:
+                _remove_partial(self._items.pop().tmp)
+
+
+@contextmanager
+def staged_outputs() -> Iterator[StagedOutputs]:
+    """Hold the results of every :func:`output_dir` block finished inside until ``commit()``.
+
+    The command line runs each command inside this block so that nothing reaches ``--out``
+    before the command has printed its last line and no interrupt has been received: the
+    results are then placed as the very last step. If the block ends with an interrupt, every
+    staged result is removed; with another exception, what was finished is placed as it would
+    have been without staging (best effort), and the exception propagates.
+    """
+    global _staging
+    if _staging is not None:
+        raise RuntimeError("staged_outputs() blocks do not nest")
+    items: list[_Staged] = []
+    staged = StagedOutputs(items)
+    _staging = items
+    try:
+        yield staged
+    except KeyboardInterrupt:
+        staged.discard()
+        raise
+    except BaseException:
+        with contextlib.suppress(Exception):
+            staged.commit()
+        raise
+    finally:
+        _staging = None
+        staged.discard()
 
 
 def _json_safe(v: Any) -> Any:
@@ -356,8 +469,9 @@ def _json_safe(v: Any) -> Any:
         return {str(k): _json_safe(x) for k, x in v.items()}
     if isinstance(v, list | tuple):
         return [_json_safe(x) for x in v]
-    if hasattr(v, "item") and not isinstance(v, str | bytes):
-        return _json_safe(v.item())
+    if hasattr(v, "tolist") and not isinstance(v, str | bytes):
+        # numpy scalars and arrays (an array's .item() fails for more than one element)
+        return _json_safe(v.tolist())
     if isinstance(v, float) and not math.isfinite(v):
         return None if math.isnan(v) else ("inf" if v > 0 else "-inf")
     return v

@@ -38,7 +38,8 @@ def residual_figure(t: np.ndarray, r: np.ndarray, fault: np.ndarray, title: str)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("leakage residual [cm³/s]")
     ax.set_title(title, fontsize=9)
-    ax.legend(loc="upper left", fontsize=8)
+    if fault.any():  # the shading is the only labelled artist
+        ax.legend(loc="upper left", fontsize=8)
     return fig
 
 

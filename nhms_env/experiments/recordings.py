@@ -19,7 +19,9 @@ detection metrics.
 
 from __future__ import annotations
 
+import math
 import os
+import stat
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -32,11 +34,14 @@ import pandas as pd
 from ..params import NHMSParameters
 from ..residuals import leakage_residual
 from ._output import output_dir, write_json
+from ._recording_results import RecordingDetection, RecordingValidation
 
 __all__ = [
     "COLUMNS",
     "LowValidityWarning",
     "Recording",
+    "RecordingDetection",
+    "RecordingValidation",
     "detect_recording",
     "parse_column_map",
     "read_recording",
@@ -61,23 +66,106 @@ class Recording:
         return self.data["time"]
 
 
+_TARGETS = (*COLUMNS, "fault_active", "residual")
+
+
+def _split_unquoted(text: str, sep: str, where: str) -> list[str]:
+    """Split at ``sep`` outside double quotes (quotes are kept for :func:`_unquote`)."""
+    parts: list[str] = []
+    cur: list[str] = []
+    quoted = False
+    for ch in text:
+        if ch == '"':
+            quoted = not quoted
+        if ch == sep and not quoted:
+            parts.append("".join(cur))
+            cur = []
+        else:
+            cur.append(ch)
+    if quoted:
+        raise ValueError(f"--columns {where!r} has an unterminated double quote")
+    parts.append("".join(cur))
+    return parts
+
+
+def _unquote(token: str, where: str) -> str:
+    t = token.strip()
+    if not t.startswith('"'):
+        if '"' in t:
+            raise ValueError(f'--columns {where!r}: quote the whole name, as in "my name"=new')
+        return t
+    if len(t) < 2 or not t.endswith('"') or '"' in t[1:-1].replace('""', ""):
+        raise ValueError(f'--columns {where!r}: quote the whole name, as in "my name"=new')
+    return t[1:-1].replace('""', '"')
+
+
 def parse_column_map(items: Sequence[str] | None) -> dict[str, str]:
-    """Parse ``["old=new", ...]`` into ``{"old": "new"}``; ``new`` must be a documented name."""
+    """Parse ``--columns`` values into ``{name in the file: documented name}``.
+
+    Each item holds one or more comma-separated ``OLD=NEW`` pairs. ``NEW`` must be a documented
+    name (:data:`COLUMNS`, ``fault_active`` or ``residual``). ``OLD`` is the column's name as
+    the file spells it; spaces around an unquoted name are dropped, and a name in double quotes
+    is kept exactly, spaces, commas and ``=`` included (``""`` inside quotes is one quote):
+    ``--columns '"Pressure, load [bar]"=pressure'``.
+
+    Raises
+    ------
+    ValueError
+        A pair without ``=``, an empty or unterminated name, an undocumented ``NEW``, one file
+        column mapped twice, or two file columns mapped to the same name.
+    """
     out: dict[str, str] = {}
     for it in items or ():
-        for part in it.split(","):
+        for part in _split_unquoted(it, ",", it):
             if not part.strip():
                 continue
-            if part.count("=") != 1:
-                raise ValueError(f"--columns expects old=new pairs, got {part!r}")
-            old, new = (s.strip() for s in part.split("="))
-            if not old or new not in (*COLUMNS, "fault_active", "residual"):
+            pieces = _split_unquoted(part, "=", part)
+            if len(pieces) != 2:
                 raise ValueError(
-                    f"--columns {part!r}: the new name must be one of "
-                    f"{(*COLUMNS, 'fault_active', 'residual')}"
+                    f"--columns expects OLD=NEW pairs, got {part.strip()!r} (double-quote a name "
+                    'that holds "=" or ",")'
+                )
+            old, new = (_unquote(x, part) for x in pieces)
+            if not old:
+                raise ValueError(f"--columns {part.strip()!r}: the file's column name is empty")
+            if new not in _TARGETS:
+                raise ValueError(
+                    f"--columns {part.strip()!r}: the new name must be one of {_TARGETS}"
+                )
+            if old in out and out[old] != new:
+                raise ValueError(f"--columns maps the column {old!r} twice ({out[old]}, {new})")
+            if new in out.values() and out.get(old) != new:
+                first = next(k for k, v in out.items() if v == new)
+                raise ValueError(
+                    f"--columns maps both {first!r} and {old!r} to {new!r}; a name can be given "
+                    "to one column only"
                 )
             out[old] = new
     return out
+
+
+def _check_input(path: str | os.PathLike[str]) -> Path:
+    """Refuse, before any reading, what is not a readable regular file (a FIFO would block)."""
+    p = Path(path)
+    try:
+        st = p.stat()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"FILE {str(p)!r} does not exist") from None
+    except OSError as exc:
+        raise ValueError(f"FILE {str(p)!r} cannot be examined: {exc.strerror}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise ValueError(f"FILE {str(p)!r} is a directory; give a CSV or Parquet recording")
+    if not stat.S_ISREG(st.st_mode):
+        raise ValueError(
+            f"FILE {str(p)!r} is not a regular file (a pipe, socket or device); save the "
+            "recording to a file first"
+        )
+    try:
+        with p.open("rb"):
+            pass
+    except OSError as exc:
+        raise ValueError(f"FILE {str(p)!r} cannot be read: {exc.strerror}") from None
+    return p
 
 
 def _kind(path: Path) -> str:
@@ -336,15 +424,17 @@ def validate_recording(
     fraction and median validity ratio ``sigma / (p - y2)`` (MODEL_NOTES 7) go to
     ``validation.txt`` and ``summary.json`` (``null`` for a residual read from the file), and a
     :class:`LowValidityWarning` is issued when fewer than half of the samples are valid.
-    Returns the :class:`validation.ResidualReport`.
+    Non-finite numbers in ``summary.json`` are written as ``write_json`` documents (NaN as
+    ``null``, infinities as ``"inf"``/``"-inf"``); the CSV tables write them as pandas does
+    (NaN as an empty field, ``inf``/``-inf``). Returns a :class:`RecordingValidation`.
     """
     import validation
 
     from ._output import check_output_dir
 
+    p = _check_input(path)
     check_output_dir(out, force, inputs=[path])
     mapping = dict(columns or {})
-    p = Path(path)
     rec = _read_for_residual(p, mapping, fs, None if column == "residual" else column)
     comp = _residual(rec, params or NHMSParameters.with_base_leakage(), noise_std)
     comp.warn_if_low()
@@ -368,7 +458,15 @@ def validate_recording(
                 **comp.summary(),
             },
         )
-    return report
+    v = comp.summary()
+    return RecordingValidation(
+        report,
+        column,
+        1.0 / rec.dt,
+        v["valid_fraction"],
+        v["median_validity_ratio"],
+        Path(out),
+    )
 
 
 def detect_recording(
@@ -388,7 +486,7 @@ def detect_recording(
     h2: float | None = None,
     params: NHMSParameters | None = None,
     noise_std: float = 0.0963,
-) -> pd.DataFrame:
+) -> RecordingDetection:
     """Leakage residual of a recording through the fixed-threshold and adaptive GLRTs.
 
     Writes ``detection.csv`` / ``detection.parquet`` (per sample: time, residual, Eq. 40
@@ -396,8 +494,10 @@ def detect_recording(
     times), ``metrics.csv`` (when the file has ``fault_active``), ``detection.png`` and
     ``summary.json``. A computed residual adds per-sample ``valid`` and ``validity_ratio``
     columns, its valid fraction and median validity ratio to ``summary.json``, and a
-    :class:`LowValidityWarning` when fewer than half of the samples are valid. Returns the
-    per-sample table.
+    :class:`LowValidityWarning` when fewer than half of the samples are valid. ``threshold``
+    and ``h1`` may be ``inf`` (never alarm); in ``summary.json`` it is written ``"inf"`` (see
+    :func:`validate_recording` for non-finite numbers in the outputs). Returns a
+    :class:`RecordingDetection` (its ``to_frame()`` is the per-sample table).
     """
     from detectors import AdaptiveGLRT, detection_metrics
 
@@ -405,19 +505,25 @@ def detect_recording(
     from ._output import check_output_dir
     from .paper import CaseResult
 
+    _check_input(path)
     check_output_dir(out, force, inputs=[path])
+    if isinstance(window, bool) or not isinstance(window, int | float | np.floating):
+        raise ValueError(f"--window must be a number of seconds, got {window!r}")
+    if not (math.isfinite(window) and window > 0):
+        raise ValueError(f"--window must be a positive finite number of seconds, got {window!r}")
     rec = _read_for_residual(Path(path), dict(columns or {}), fs)
+    samples = float(window) / rec.dt  # may overflow to inf: compared, never rounded, first
+    if not 3.0 <= samples <= rec.t.size:
+        raise ValueError(
+            f"--window {window:g} s is {samples + 1:.4g} samples; it must be at least 4 samples "
+            f"and at most the recording's {rec.t.size} samples"
+        )
+    w = min(round(samples) + 1, rec.t.size)
+    det = AdaptiveGLRT(delta, h, gamma0, h1, h2, window=w, mode=mode)
+    hh2 = h1 / 2.0 if h2 is None else h2
     comp = _residual(rec, params or NHMSParameters.with_base_leakage(), noise_std)
     comp.warn_if_low()
     x = comp.values
-    w = round(window / rec.dt) + 1
-    if not 4 <= w <= x.size:
-        raise ValueError(
-            f"--window {window} s is {w} samples; it must be at least 4 samples and at most the "
-            f"recording's {x.size} samples"
-        )
-    hh2 = h1 / 2.0 if h2 is None else h2
-    det = AdaptiveGLRT(delta, h, gamma0, h1, hh2, window=w, mode=mode)
     res, glrt = det.run_with_glrt(x)
     t = rec.t
     table = pd.DataFrame(
@@ -483,4 +589,14 @@ def detect_recording(
             tmp / "residual.png", dpi=110
         )
         write_json(tmp / "summary.json", summary)
-    return table
+    v = comp.summary()
+    return RecordingDetection(
+        table,
+        threshold,
+        h1,
+        hh2,
+        v["valid_fraction"],
+        v["median_validity_ratio"],
+        Path(out),
+        metrics,
+    )

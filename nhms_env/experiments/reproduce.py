@@ -85,6 +85,20 @@ class Reproduction:
     out: Path | None
     elapsed: float
 
+    def summary(self) -> str:
+        """The operating point and each of :data:`RESULT_KEYS` beside the paper's value."""
+        res = self.results
+        op = res["operating_point"]
+        lines = [
+            f"operating point x_v = {op['valve_opening_m'] * 1e3:g} mm ({op['eq40_reading']} "
+            f"window), validity ratio {op['validity_ratio']:.3g}"
+        ]
+        for k in RESULT_KEYS:
+            v = res[k]
+            shown = f"{v:.4g}" if isinstance(v, float) else str(v)
+            lines.append(f"  {k:28s} {shown:>10}   (paper {res['paper'][k]})")
+        return "\n".join(lines)
+
 
 def _experiment_row(e: dict[str, Any]) -> dict[str, Any]:
     """Numbers of one experiment-like run, false alarms split by where they start."""
