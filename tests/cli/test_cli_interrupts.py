@@ -1,0 +1,194 @@
+"""SIGINT and SIGTERM at any moment of a run of the real ``nhms`` console script.
+
+Whatever the moment (the imports, the computation, the writing of the results, the move into
+place), an interrupted run ends with 130 (SIGINT) or 143 (SIGTERM), one line on stderr and no
+traceback, and leaves the folder exactly as it was: no new results, no hidden partial
+directory, previous results intact. The moments are spread over a whole run, so the test is
+statistical: every try must hold, over many interrupt times.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import pytest
+
+from nhms_env.cli import main
+
+pytestmark = pytest.mark.skipif(sys.platform != "linux", reason="reads /proc/PID/status")
+
+#: A console script still running after this long has hung (not a speed requirement).
+HANG = 120.0
+
+
+def _everything(root: Path) -> dict[str, bytes | None]:
+    """Every entry under ``root``, hidden ones included: files with content, directories."""
+    return {
+        p.relative_to(root).as_posix(): (p.read_bytes() if p.is_file() else None)
+        for p in sorted(root.rglob("*"))
+    }
+
+
+def _handles_sigterm(pid: int) -> bool:
+    """True once the process catches SIGTERM (nhms's handler is installed: Python's is not)."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            for line in f:
+                if line.startswith("SigCgt:"):
+                    return bool((int(line.split()[1], 16) >> (signal.SIGTERM - 1)) & 1)
+    except OSError:
+        pass
+    return False
+
+
+def _nhms_command() -> list[str]:
+    exe = Path(sys.executable).with_name("nhms")  # as the conftest's nhms fixture runs it
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "nhms_env.cli"]
+
+
+def _start(args: list[str], cwd: Path) -> tuple[subprocess.Popen[str], float]:
+    env = dict(os.environ, MPLBACKEND="Agg")
+    p = subprocess.Popen(
+        [*_nhms_command(), *args],
+        cwd=cwd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
+    # Before nhms's first line runs, the interpreter's own start-up (a few ms) is out of
+    # nhms's reach; the delays count from the moment its handler is in place.
+    deadline = time.monotonic() + 2.0
+    while not _handles_sigterm(p.pid) and p.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.001)
+    return p, time.monotonic()
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    d = tmp_path_factory.mktemp("rec") / "sim"
+    assert main(["simulate", "--out", str(d), "--duration", "3", "--quiet"]) == 0
+    return d / "recording.csv"
+
+
+def _interrupt_many(args: list[str], root: Path, tries: int, force_every: int) -> None:
+    """Run ``nhms ARGS --out root/out`` ``tries`` times, each interrupted at its own moment."""
+    out = root / "out"
+    # How long an uninterrupted run takes here, from the handler's installation to the exit.
+    p, ready = _start([*args, "--out", str(out)], root)
+    _, err = p.communicate(timeout=HANG)
+    assert p.returncode == 0, err
+    span = time.monotonic() - ready
+    previous = _everything(out)
+    outcomes: Counter[str] = Counter()
+    late = []
+    for i in range(tries):
+        replace = i % force_every == 0
+        if not replace:
+            for rel in sorted(previous, reverse=True):  # start from an absent --out
+                q = out / rel
+                q.unlink() if q.is_file() else q.rmdir()
+            out.rmdir()
+        else:
+            assert _everything(out) == previous
+        before = _everything(root)
+        sig = signal.SIGINT if i % 2 == 0 else signal.SIGTERM
+        delay = 1.1 * span * (i + 0.5) / tries
+        extra = ["--force"] if replace else []
+        p, ready = _start([*args, "--out", str(out), *extra], root)
+        time.sleep(max(0.0, ready + delay - time.monotonic()))
+        sent = p.poll() is None
+        if sent:
+            p.send_signal(sig)
+        stdout, stderr = p.communicate(timeout=HANG)
+        lines = stderr.strip().splitlines()
+        assert "Traceback" not in stderr, (delay, stderr)
+        if not sent:
+            outcomes["finished before the signal"] += 1
+            assert p.returncode == 0, stderr
+        elif p.returncode == 0:
+            # The signal reached a process already past its last decision (it was exiting).
+            late.append((round(delay, 3), sig.name))
+            assert (out / ".nhms-output.json").is_file() and "wrote" in stdout
+        else:
+            outcomes[sig.name] += 1
+            assert p.returncode == 128 + sig, (delay, p.returncode, stderr)
+            assert len(lines) == 1 and f"interrupted by {sig.name}" in lines[0], stderr
+            assert _everything(root) == before, (delay, sig.name, "--out or its folder changed")
+        if out.exists():
+            previous = _everything(out)
+        else:  # restore the previous results for the next --force try
+            assert main([*args, "--out", str(out)]) == 0
+            previous = _everything(out)
+    assert outcomes["SIGINT"] + outcomes["SIGTERM"] >= tries // 2, outcomes
+    # A process is still visible for a few ms while the kernel tears it down after its exit;
+    # a signal sent then cannot change anything. More than one such try means a lost signal.
+    assert len(late) <= 1, (late, outcomes)
+
+
+@pytest.mark.slow
+def test_interrupt_at_any_moment_of_simulate(tmp_path: Path) -> None:
+    _interrupt_many(["simulate", "--duration", "2", "--quiet"], tmp_path, tries=24, force_every=3)
+
+
+@pytest.mark.slow
+def test_interrupt_at_any_moment_of_detect(tmp_path: Path, recording: Path) -> None:
+    _interrupt_many(["detect", str(recording), "--quiet"], tmp_path, tries=16, force_every=2)
+
+
+_SWALLOW = """
+import os, signal, sys
+import nhms_env.experiments.recordings as rec
+
+original = rec.write_json
+
+def write_json(path, data):
+    # A library that catches everything: the interrupt raised here never propagates.
+    try:
+        os.kill(os.getpid(), signal.{sig})
+        for _ in range(10000):
+            pass
+    except BaseException:
+        pass
+    original(path, data)
+
+rec.write_json = write_json
+sys.argv = ["nhms", *sys.argv[1:]]
+from _nhms_launcher import run
+run()
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_swallowed_interrupt_still_ends_the_run(
+    tmp_path: Path,
+    recording: Path,
+    sig: str,
+) -> None:
+    out = tmp_path / "out"
+    before = _everything(tmp_path)
+    script = _SWALLOW.replace("{sig}", sig)
+    r = subprocess.run(
+        [sys.executable, "-c", script, "detect", str(recording), "--out", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=HANG,
+        env=dict(os.environ, MPLBACKEND="Agg"),
+        check=False,
+    )
+    assert r.returncode == 128 + getattr(signal, sig), (r.returncode, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"interrupted by {sig}" in lines[0], r.stderr
+    assert _everything(tmp_path) == before
+
+
+def test_in_process_main_restores_the_signal_handlers(tmp_path: Path) -> None:
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    assert main(["simulate", "--duration", "-1", "--out", str(tmp_path / "x")]) == 2
+    assert {s: signal.getsignal(s) for s in handlers} == handlers
