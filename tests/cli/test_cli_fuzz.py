@@ -56,10 +56,12 @@ def base(tmp_path_factory: pytest.TempPathFactory) -> pd.DataFrame:
 
 
 plausible = st.floats(min_value=1e-3, max_value=1e2).map(lambda v: f"{v:.6g}")
+#: Values whose conversion overflows or is not finite: the usual escapes of a CLI.
+extreme = st.sampled_from(["inf", "-inf", "nan", "1e309", "-1e309", "1e308", "-1e308", "1e-320"])
 numbers = st.one_of(
-    *[plausible] * 8,  # about two thirds of the values are ordinary ones
-    st.sampled_from(["inf", "-inf", "nan", "1e309", "-1e309", "1e-320", "0", "-0", "1_0"]),
-    st.sampled_from(["-1e-3", "-.5", "1e308", "5e-324", "0x10", "", " ", "1,5", "abc", "1e"]),
+    *[plausible] * 6,  # about half of the values are ordinary ones
+    *[extreme] * 3,
+    st.sampled_from(["-1e-3", "-.5", "5e-324", "0", "-0", "1_0", "0x10", "", " ", "1,5", "1e"]),
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
     st.integers(min_value=-(10**30), max_value=10**30).map(str),
     st.text(max_size=6),
@@ -199,7 +201,7 @@ def _check(cmd: str, rc: int, stdout: str, stderr: str, out: Path) -> None:
 
 
 @pytest.mark.slow
-@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(data=st.data())
 def test_fuzz_arguments_and_recordings(base: pd.DataFrame, data: st.DataObject) -> None:
     cmd, args = data.draw(cli_arguments())
