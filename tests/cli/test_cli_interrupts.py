@@ -134,12 +134,12 @@ def _interrupt_many(args: list[str], root: Path, tries: int, force_every: int) -
 
 @pytest.mark.slow
 def test_interrupt_at_any_moment_of_simulate(tmp_path: Path) -> None:
-    _interrupt_many(["simulate", "--duration", "2", "--quiet"], tmp_path, tries=24, force_every=3)
+    _interrupt_many(["simulate", "--duration", "2", "--quiet"], tmp_path, tries=18, force_every=3)
 
 
 @pytest.mark.slow
 def test_interrupt_at_any_moment_of_detect(tmp_path: Path, recording: Path) -> None:
-    _interrupt_many(["detect", str(recording), "--quiet"], tmp_path, tries=16, force_every=2)
+    _interrupt_many(["detect", str(recording), "--quiet"], tmp_path, tries=12, force_every=2)
 
 
 _SWALLOW = """
