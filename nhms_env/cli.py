@@ -508,12 +508,13 @@ def _execute(argv: Sequence[str] | None, guard: Any, state: dict[str, str]) -> i
         status = _COMMANDS[args.command](args)
         if status == 0:
             with deferred():
-                for w in caught:
-                    _say(_warning_line(args.command, w))
                 # The results go into place only now, and only if no interrupt arrived.
                 staged.commit()
                 if guard is not None:
                     guard.finish()
+                # after the commit: an interrupted or failed run prints its one line only
+                for w in caught:
+                    _say(_warning_line(args.command, w))
     return status
 
 
