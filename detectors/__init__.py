@@ -7,6 +7,7 @@ detection metrics.
 Never imports ``nhms_env``.
 """
 
+from . import _kernels  # noqa: F401  (numba cache coherence, before any kernel runs)
 from ._check import DetectorCheckError, check_detector
 from ._result import DetectionResult
 from .adaptive import AdaptiveGLRT, HysteresisAlarm, adaptive_cusum

@@ -1,37 +1,26 @@
-"""Compiled kernels for the mean-and-variance GLRT (private).
+"""Compiled kernels of the offline mean-and-variance GLRT (private).
 
 Segment statistics use the Youngs-Cramer updating recursion (Chan, Golub and
 LeVeque, 1983): a running sum S and a sum of squared deviations M accumulated
 as ``M += (y - S/n)**2 * n/(n+1)``, a sum of non-negative terms, so M cannot
-cancel. Data are first shifted by one of their own samples (exact by
-Sterbenz's lemma when the DC level dominates the noise), which makes the
-statistic of ``a*x + b`` equal that of ``x`` to rounding. Segments are merged
-with Chan's pairwise formula, never by subtracting prefix sums.
+cancel. Segments are merged with Chan's pairwise formula, never by subtracting
+prefix sums.
+
+Scale and location. The record is first shifted by its own first sample (exact by
+Sterbenz's lemma when the DC level dominates the noise) and multiplied by powers of
+two chosen from the data (before and after the shift), so that its largest magnitude
+lies in [0.5, 1). Multiplying by a power of two is exact in binary floating point and
+the statistic depends only on ratios of variances, so for every record whose squares
+neither overflow nor underflow the statistic is bit for bit the one of the unscaled
+record, and records at extreme scales (1e-300 or 1e300) give the same answer as at 1.
 """
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
-
-# The stateful streaming kernels live in _windowed_kernels (one file per call
-# graph: numba's on-disk cache does not notice edits to callees in other files).
-from ._windowed_kernels import (  # noqa: F401  (re-exported for the detector classes)
-    BEST,
-    HM,
-    HN,
-    HS,
-    META_SIZE,
-    N_SEEN,
-    POS,
-    R0,
-    adaptive_cusum_kernel,
-    adaptive_process,
-    adaptive_step,
-    hysteresis_process,
-    hysteresis_step,
-    windowed_process,
-)
 
 
 @numba.njit(cache=True)
@@ -124,16 +113,88 @@ def _forward_backward(y, start, w, fstop, blo, pS, pM, sS, sM, inv, coef):
 
 
 @numba.njit(cache=True)
-def _glr_value(n1, v1, n2, v2, v0):
+def glr_value(n1, v1, n2, v2, v0):
+    """Eq. (36) from segment counts and variances: n1 ln(v0/v1) + n2 ln(v0/v2)."""
     return n1 * np.log(v0 / v1) + n2 * np.log(v0 / v2)
+
+
+# Magnitudes in [2**-SAFE, 2**SAFE) need no scaling: differences, squares and sums of
+# squares of such records stay far inside the float range.
+_SAFE = 256
+
+
+@numba.njit(cache=True)
+def _min_max(x):
+    # four independent chains: a single min/max chain runs at the latency of one
+    # comparison per sample (numba does not vectorise floating-point min/max reductions)
+    n = x.shape[0]
+    lo0 = lo1 = lo2 = lo3 = hi0 = hi1 = hi2 = hi3 = x[0]
+    i = 0
+    while i + 4 <= n:
+        a, b, c, d = x[i], x[i + 1], x[i + 2], x[i + 3]
+        lo0, hi0 = min(lo0, a), max(hi0, a)
+        lo1, hi1 = min(lo1, b), max(hi1, b)
+        lo2, hi2 = min(lo2, c), max(hi2, c)
+        lo3, hi3 = min(lo3, d), max(hi3, d)
+        i += 4
+    while i < n:
+        lo0, hi0 = min(lo0, x[i]), max(hi0, x[i])
+        i += 1
+    return min(min(lo0, lo1), min(lo2, lo3)), max(max(hi0, hi1), max(hi2, hi3))
+
+
+@numba.njit(cache=True)
+def _pow2_exponent(m):
+    """The exponent e that brings ``m`` (>= 0) into [0.5, 1) by 2**-e; 0 if m is safe or 0."""
+    if m == 0.0 or math.ldexp(1.0, -_SAFE) <= m < math.ldexp(1.0, _SAFE):
+        return 0
+    return math.frexp(m)[1]
+
+
+@numba.njit(cache=True)
+def _times_pow2(v, e):
+    # v * 2**-e, exact where the result is normal; two factors where 2**-e would overflow
+    if e > -1000:
+        return v * math.ldexp(1.0, -e)
+    return (v * math.ldexp(1.0, 1000)) * math.ldexp(1.0, -e - 1000)
+
+
+@numba.njit(cache=True)
+def normalised(x):
+    """``x - x[0]``, multiplied by powers of two where its magnitudes are extreme.
+
+    All zeros for a constant record. Scaling before the shift keeps ``x - x[0]`` finite
+    for any finite ``x``; scaling after it brings tiny differences up. Records with
+    magnitudes in [2**-256, 2**256) are not scaled at all (their statistic would be the
+    same bits either way).
+    """
+    n = x.shape[0]
+    y = np.empty(n)
+    lo, hi = _min_max(x)
+    e1 = _pow2_exponent(max(-lo, hi))
+    if e1 == 0:
+        c = x[0]
+        for i in range(n):
+            y[i] = x[i] - c
+    else:
+        c = _times_pow2(x[0], e1)
+        for i in range(n):
+            y[i] = _times_pow2(x[i], e1) - c
+        lo, hi = _times_pow2(lo, e1), _times_pow2(hi, e1)
+    # max |x - x[0]| lies in [range/2, range]: any power of two that brings the range
+    # into [0.5, 1) keeps the differences in [0.25, 1)
+    e2 = _pow2_exponent(hi - lo)
+    if e2 != 0:
+        for i in range(n):
+            y[i] = _times_pow2(y[i], e2)
+    return y
 
 
 @numba.njit(cache=True)
 def scan_kernel(x, n0_min, n0_max, var_floor):
     """Eq. (36) for every n0 in [n0_min, n0_max]; x is 1-D float64."""
     n = x.shape[0]
-    c = x[0]
-    y = x - c
+    y = normalised(x)
     pS = np.empty(n + 1)
     pM = np.empty(n + 1)
     sS = np.empty(n + 1)
@@ -149,7 +210,7 @@ def scan_kernel(x, n0_min, n0_max, var_floor):
         n2 = n - n0
         v1 = max(pM[n0] * inv[n0], floor)
         v2 = max(sM[n0] * inv[n2], floor)
-        out[n0 - n0_min] = _glr_value(n0, v1, n2, v2, v0)
+        out[n0 - n0_min] = glr_value(n0, v1, n2, v2, v0)
     return out
 
 

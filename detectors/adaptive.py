@@ -1,7 +1,7 @@
 """The paper's recursive cumulative GLRT with adaptive threshold and reversion (Eq. 41).
 
-Eq. (41) reuses ``g_k`` for two quantities; following MODEL_NOTES note 4 it is
-read as
+Eq. (41) as printed uses ``g_k`` for two quantities (the adaptive threshold and the
+cumulative sum); it is read as
 
 .. math::
     e_k = x_k - \\gamma_{k-1},\\quad
@@ -18,16 +18,20 @@ disappearance of a fault is detected too.
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _glrt_kernels as _k
+from . import _adaptive_kernels
 from ._checks import as_signal, finite, positive, threshold
 from .base import Detector
 from .glrt import DEFAULT_VAR_FLOOR
-from .windowed import WindowedGLRT
+from .windowed import WindowedGLRT, WindowParams, WindowState, window_params
+
+# numba dispatchers take the kernels' positional arguments; typed loosely for mypy
+_k: Any = _adaptive_kernels
 
 __all__ = ["AdaptiveGLRT", "HysteresisAlarm", "adaptive_cusum"]
 
@@ -38,6 +42,13 @@ def _check_eq41(delta: Any, h: Any, gamma0: Any) -> tuple[float, float, float]:
         positive(h, "h"),
         finite(gamma0, "gamma0"),
     )
+
+
+class _Eq41Params(NamedTuple):
+    delta: float
+    h: float
+    h1: float
+    h2: float
 
 
 def _check_h1h2(h1: Any, h2: Any) -> tuple[float, float]:
@@ -76,6 +87,17 @@ def adaptive_cusum(
     return np.stack([_k.adaptive_cusum_kernel(row, d, hh, g0) for row in x])
 
 
+class _HysteresisParams(NamedTuple):
+    h1: float
+    h2: float
+
+
+@dataclass(slots=True)
+class _HysteresisState:
+    params: _HysteresisParams
+    st: NDArray
+
+
 class HysteresisAlarm(Detector):
     """Two-threshold alarm on a statistic stream: rises above h1, falls below h2.
 
@@ -96,16 +118,30 @@ class HysteresisAlarm(Detector):
     def __init__(self, h1: float = 30.0, h2: float | None = None) -> None:
         self.h1 = h1
         self.h2 = h2
-        _check_h1h2(h1, h2)
 
-    def init_state(self) -> Any:
-        return np.zeros(1)
+    def init_state(self) -> _HysteresisState:
+        return _HysteresisState(_HysteresisParams(*_check_h1h2(self.h1, self.h2)), np.zeros(1))
 
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
-        h1, h2 = _check_h1h2(self.h1, self.h2)
         alarm = np.empty(x.shape[0], dtype=np.bool_)
-        _k.hysteresis_process(x, state, h1, h2, alarm)
+        _k.hysteresis_process(x, state.st, *state.params, alarm)
         return x.copy(), alarm
+
+
+@dataclass(slots=True)
+class _AdaptiveState:
+    """The feeding windowed GLRT's state, Eq. (41)'s parameters and ``[gamma, g, alarm]``."""
+
+    window: WindowState
+    eq41: _Eq41Params
+    ad: NDArray
+    args: tuple[Any, ...]
+
+    @classmethod
+    def fresh(cls, win: WindowParams, eq41: _Eq41Params, gamma0: float) -> _AdaptiveState:
+        w = WindowState.fresh(win)
+        ad = np.array([gamma0, 0.0, 0.0])
+        return cls(w, eq41, ad, (*w.args[:5], ad, *w.args[5:], *eq41))
 
 
 class AdaptiveGLRT(Detector):
@@ -114,7 +150,8 @@ class AdaptiveGLRT(Detector):
     The statistic is g_k of Eq. (41) (see the module docstring); the alarm is
     the hysteresis state. During the windowed GLRT's warm-up (the first
     ``window - 1`` samples) Eq. (41) is not advanced: g stays 0 and gamma
-    stays gamma0.
+    stays gamma0. The engine lives in the streaming state, so ``update`` costs what
+    one sample of ``run`` costs, with the same result bit for bit.
 
     Parameters
     ----------
@@ -131,6 +168,11 @@ class AdaptiveGLRT(Detector):
     ----------
     glrt : WindowedGLRT
         A detector built from the window parameters (for inspection).
+
+    Notes
+    -----
+    Parameters are validated when the streaming state is created (``reset()``, or the
+    first sample after construction or ``set_params``), not by the constructor.
     """
 
     threshold_param = "h1"
@@ -161,15 +203,14 @@ class AdaptiveGLRT(Detector):
         self.n0_max = n0_max
         self.mode = mode
         self.var_floor = var_floor
-        self._validated()
 
     @property
     def glrt(self) -> WindowedGLRT:
         """The feeding windowed GLRT's configuration (a fresh detector)."""
         return WindowedGLRT(self.window, self.n0_min, self.n0_max, self.mode, None, self.var_floor)
 
-    def _validated(self) -> tuple[Any, ...]:
-        w, lo, hi, growing, vf, _ = self.glrt._validated()
+    def _checked_params(self) -> tuple[WindowParams, _Eq41Params, float]:
+        win = window_params(self.window, self.n0_min, self.n0_max, self.mode, None, self.var_floor)
         d, hh, g0 = _check_eq41(self.delta, self.h, self.gamma0)
         h1, h2 = _check_h1h2(self.h1, self.h2)
         if hh < h1 < float("inf"):
@@ -177,43 +218,23 @@ class AdaptiveGLRT(Detector):
             raise ValueError(
                 f"h1 (rising threshold, {h1}) must not exceed the upper bound h = {hh}"
             )
-        return w, lo, hi, growing, vf, d, hh, g0, h1, h2
+        return win, _Eq41Params(d, hh, h1, h2), g0
 
-    def init_state(self) -> Any:
-        w = self._validated()[0]
-        g0 = self._validated()[7]
-        return {
-            "buf": np.zeros(2 * w),
-            "meta": np.zeros(_k.META_SIZE),
-            "ad": np.array([g0, 0.0, 0.0]),
-        }
+    def init_state(self) -> _AdaptiveState:
+        return _AdaptiveState.fresh(*self._checked_params())
 
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
-        w, lo, hi, growing, vf, d, hh, _, h1, h2 = self._validated()
         n = x.shape[0]
         stat = np.empty(n)
         alarm = np.empty(n, dtype=np.bool_)
         glrt = np.empty(n)
-        _k.adaptive_process(
-            x,
-            state["buf"],
-            state["meta"],
-            state["ad"],
-            w,
-            lo,
-            hi,
-            growing,
-            vf,
-            d,
-            hh,
-            h1,
-            h2,
-            stat,
-            alarm,
-            glrt,
-        )
+        _k.adaptive_process(x, *state.args, stat, alarm, glrt)
         self._last_glrt = glrt
         return stat, alarm
+
+    def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
+        g, alarm, _ = _k.adaptive_sample(v, *state.args)
+        return g, alarm
 
     def run_with_glrt(self, x: ArrayLike) -> tuple[Any, NDArray]:
         """Like ``run`` for a 1-D stream, also returning the Eq. (40) statistic per sample."""

@@ -15,6 +15,11 @@ whole-record variance (default ``1e-12``), so an exactly constant segment
 contributes ``n ln(1e12) ~ 27.6 n`` instead of an infinity; a constant record
 gives 0. The floor is relative, so the statistic stays invariant under
 ``x -> a*x + b``.
+
+Scale. The statistic depends only on ratios of variances, and the kernels multiply the
+record by powers of two chosen from the data (exact in binary floating point), so any
+finite record that is not constant gives the same answer at any scale, 1e-300 to 1e300:
+bit for bit under a power-of-two ``a``, to rounding under any other.
 """
 
 from __future__ import annotations
@@ -73,6 +78,14 @@ class GLRTScanResult:
     def max(self) -> float:
         """Eq. (40): the statistic maximised over the candidates."""
         return float(np.max(self.statistic))
+
+    def summary(self) -> str:
+        """Record length, candidate range, the maximum (Eq. 40) and where it is."""
+        return (
+            f"GLRTScanResult: N = {self.n_samples} samples, candidates n0 = "
+            f"{int(self.candidates[0])} .. {int(self.candidates[-1])}; max 2 ln L_G = "
+            f"{self.max:.6g} at n0 = {self.best}"
+        )
 
     def to_frame(self) -> Any:
         """Table with columns ``n0`` and ``statistic``."""

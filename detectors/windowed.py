@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _windowed_kernels as _k
+from . import _window_blocks, _window_stream
 from ._checks import integer, positive, threshold
 from .base import Detector
 from .glrt import DEFAULT_VAR_FLOOR
@@ -15,6 +16,68 @@ from .glrt import DEFAULT_VAR_FLOOR
 __all__ = ["FixedThresholdGLRT", "WindowedGLRT"]
 
 _MODES = ("sliding", "growing")
+# numba dispatchers take the kernels' positional arguments; typed loosely for mypy
+_stream: Any = _window_stream
+_blocks: Any = _window_blocks
+
+
+class WindowParams(NamedTuple):
+    """Validated parameters of a windowed GLRT (private to the package)."""
+
+    window: int
+    n0_min: int
+    n0_max: int
+    growing: bool
+    var_floor: float
+    threshold: float
+
+
+def window_params(
+    window: Any, n0_min: Any, n0_max: Any, mode: Any, thr: Any, var_floor: Any
+) -> WindowParams:
+    """Validate the windowed GLRT's parameters; ValueError naming the first bad one."""
+    w = integer(window, "window", minimum=4)
+    lo = integer(n0_min, "n0_min")
+    hi = w - 2 if n0_max is None else integer(n0_max, "n0_max")
+    if not 2 <= lo <= hi <= w - 2:
+        raise ValueError(
+            f"the candidate range must satisfy 2 <= n0_min <= n0_max <= window - 2 = {w - 2}, "
+            f"got n0_min={lo}, n0_max={hi}"
+        )
+    if not isinstance(mode, str) or mode not in _MODES:
+        raise ValueError(f"mode must be one of {_MODES}, got {mode!r}")
+    t = np.inf if thr is None else threshold(thr, "threshold")
+    return WindowParams(w, lo, hi, mode == "growing", positive(var_floor, "var_floor"), t)
+
+
+@dataclass(slots=True)
+class WindowState:
+    """Streaming state of a windowed GLRT: its parameters and engine arrays (private).
+
+    The arrays (see :mod:`detectors._window_blocks`) are O(window) and persist between
+    calls, so ``update`` costs what one sample of ``run`` costs. ``args`` are the compiled
+    step's arguments after the sample (built once: they are the same objects every call).
+    """
+
+    params: WindowParams
+    raw: NDArray
+    meta: NDArray
+    scr: NDArray
+    blk: NDArray
+    tab: NDArray
+    args: tuple[Any, ...]
+
+    @classmethod
+    def fresh(cls, params: WindowParams) -> WindowState:
+        raw, meta, scr, blk, tab = _blocks.new_stream(params.window)
+        p = params
+        args = (raw, meta, scr, blk, tab, p.window, p.n0_min, p.n0_max, p.growing, p.var_floor)
+        return cls(params, raw, meta, scr, blk, tab, args)
+
+    @property
+    def nbytes(self) -> int:
+        """Memory held by the arrays [bytes]."""
+        return sum(a.nbytes for a in (self.raw, self.meta, self.scr, self.blk, self.tab))
 
 
 class WindowedGLRT(Detector):
@@ -22,8 +85,8 @@ class WindowedGLRT(Detector):
 
     At sample k the candidate jump times are the samples ``k - window + 1 + n0``
     for ``n0`` in ``[n0_min, n0_max]`` (offsets into the last ``window``
-    samples). MODEL_NOTES note 11 leaves open where the data start; both
-    readings are offered:
+    samples). The paper leaves open where the data of Eq. (40) start at a given sample;
+    both readings are offered:
 
     ``mode="sliding"``
         the record is the last ``window`` samples: the statistic at sample k
@@ -35,11 +98,15 @@ class WindowedGLRT(Detector):
         the window. The statistic equals ``glrt_scan(x[:k+1], n0_min + k + 1 -
         window, n0_max + k + 1 - window).max``.
 
-    Work is O(window) per sample but vectorised: prefix and suffix statistics
-    are one Chan merge per candidate of block-level and within-block
-    Youngs-Cramer aggregates (see :mod:`detectors._windowed_kernels`), and
-    logarithms are taken only for the few candidates whose third-order upper
-    bound can beat the running maximum.
+    Work is O(window) per sample but vectorised: prefix and suffix statistics are one
+    Chan merge per candidate of block-level and within-block Youngs-Cramer aggregates
+    (see :mod:`detectors._window_eval`), and logarithms are taken only for the few
+    candidates whose third-order upper bound can beat the running maximum. The engine
+    lives in the streaming state, so ``update`` costs what one sample of ``run`` costs,
+    and ``update``, ``run`` and any chunking give the same statistic bit for bit.
+    Samples enter scaled by a power of two that follows the data (exact, see
+    :mod:`detectors._window_blocks`), so any finite stream, at any scale, gives the
+    statistic of ``glrt_scan`` of the same samples.
     Until ``window`` samples have been seen the statistic is 0 and there is no
     alarm (warm-up).
 
@@ -61,6 +128,11 @@ class WindowedGLRT(Detector):
     best_jump : int
         After a sample: the maximising jump time as a sample index counted
         from the first sample since ``reset()`` (-1 during warm-up).
+
+    Notes
+    -----
+    Parameters are validated when the streaming state is created (``reset()``, or the
+    first sample after construction or ``set_params``), not by the constructor.
     """
 
     threshold_param = "threshold"
@@ -81,53 +153,42 @@ class WindowedGLRT(Detector):
         self.mode = mode
         self.threshold = threshold
         self.var_floor = var_floor
-        self._validated()
 
-    def _validated(self) -> tuple[int, int, int, bool, float, float]:
-        w = integer(self.window, "window", minimum=4)
-        lo = integer(self.n0_min, "n0_min")
-        hi = w - 2 if self.n0_max is None else integer(self.n0_max, "n0_max")
-        if not 2 <= lo <= hi <= w - 2:
-            raise ValueError(
-                f"the candidate range must satisfy 2 <= n0_min <= n0_max <= window - 2 = {w - 2}, "
-                f"got n0_min={lo}, n0_max={hi}"
-            )
-        if self.mode not in _MODES:
-            raise ValueError(f"mode must be one of {_MODES}, got {self.mode!r}")
-        thr = np.inf if self.threshold is None else threshold(self.threshold, "threshold")
-        vf = positive(self.var_floor, "var_floor")
-        return w, lo, hi, self.mode == "growing", vf, thr
+    def _checked_params(self) -> WindowParams:
+        return window_params(
+            self.window, self.n0_min, self.n0_max, self.mode, self.threshold, self.var_floor
+        )
 
     @property
     def n_candidates(self) -> int:
         """Number of candidate jump times evaluated per sample."""
-        _, lo, hi, *_ = self._validated()
-        return hi - lo + 1
+        p = self._checked_params()
+        return p.n0_max - p.n0_min + 1
 
-    def init_state(self) -> Any:
-        w = self._validated()[0]
-        return {"buf": np.zeros(2 * w), "meta": np.zeros(_k.META_SIZE)}
+    def init_state(self) -> WindowState:
+        return WindowState.fresh(self._checked_params())
 
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
-        w, lo, hi, growing, vf, thr = self._validated()
         n = x.shape[0]
         stat = np.empty(n)
         alarm = np.empty(n, dtype=np.bool_)
-        best = np.empty(n, dtype=np.int64)
-        _k.windowed_process(
-            x, state["buf"], state["meta"], w, lo, hi, growing, vf, thr, stat, alarm, best
-        )
+        _stream.windowed_process(x, *state.args, state.params.threshold, stat, alarm)
         return stat, alarm
+
+    def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
+        s, _ = _stream.step(v, *state.args)
+        return s, s > state.params.threshold
 
     @property
     def best_jump(self) -> int:
         """Maximising jump time after the last sample (-1 before a full window)."""
-        if self._state is None:
+        st = self._state
+        if st is None:
             return -1
-        meta = self._state["meta"]
-        if meta[_k.BEST] < 0:
+        best = int(st.meta[_window_blocks.BEST])
+        if best < 0:
             return -1
-        return int(meta[_k.N_SEEN]) - self._validated()[0] + int(meta[_k.BEST])
+        return int(st.meta[_window_blocks.N_SEEN]) - st.params.window + best
 
 
 class FixedThresholdGLRT(WindowedGLRT):
@@ -135,7 +196,8 @@ class FixedThresholdGLRT(WindowedGLRT):
 
     The alarm is on exactly while the statistic exceeds ``threshold`` (the paper
     uses 100); see :func:`detectors.threshold_for_pfa` for a threshold from a
-    false-alarm probability. Other parameters as :class:`WindowedGLRT`.
+    false-alarm probability. Other parameters as :class:`WindowedGLRT`; ``threshold``
+    is required (a positive number, or ``inf`` to never alarm).
     """
 
     def __init__(
@@ -147,6 +209,17 @@ class FixedThresholdGLRT(WindowedGLRT):
         mode: str = "sliding",
         var_floor: float = DEFAULT_VAR_FLOOR,
     ) -> None:
-        if threshold is None:
-            raise ValueError("threshold must be a finite number, got None")
-        super().__init__(window, n0_min, n0_max, mode, threshold, var_floor)
+        self.threshold = threshold
+        self.window = window
+        self.n0_min = n0_min
+        self.n0_max = n0_max
+        self.mode = mode
+        self.var_floor = var_floor
+
+    def _checked_params(self) -> WindowParams:
+        if self.threshold is None:
+            raise ValueError(
+                "threshold must be a positive number or inf (never alarm), got None; "
+                "use WindowedGLRT for a detector without a threshold"
+            )
+        return super()._checked_params()

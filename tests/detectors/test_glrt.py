@@ -133,10 +133,10 @@ def test_windowed_best_jump_and_memory_bound():
     d = WindowedGLRT(window=400)
     d.run(x[:2700])
     assert abs(d.best_jump - 2500) <= 10
-    # state size depends on the window only
-    size = sum(a.nbytes for a in d._state.values())
+    # state size depends on the window only: O(window) doubles, whatever the stream length
+    size = d._state.nbytes
     d.run(rng.normal(size=20000))
-    assert sum(a.nbytes for a in d._state.values()) == size <= 2 * 400 * 8 + 200
+    assert d._state.nbytes == size <= 40 * 400 * 8
 
 
 def test_windowed_detects_mean_shift_of_the_paper_kind():
@@ -161,16 +161,26 @@ def test_windowed_detects_mean_shift_of_the_paper_kind():
     ],
 )
 def test_windowed_parameter_validation(kwargs, match):
+    det = WindowedGLRT(**kwargs)  # the constructor only stores (scikit-learn's rule)
     with pytest.raises(ValueError, match=match):
-        WindowedGLRT(**kwargs)
+        det.reset()
+    with pytest.raises(ValueError, match=match):
+        det.run(np.zeros(200))
     with pytest.raises(ValueError, match="threshold"):
-        FixedThresholdGLRT(None)  # type: ignore[arg-type]
+        FixedThresholdGLRT(None).reset()  # type: ignore[arg-type]
 
 
-def test_scan_plot_headless():
+def test_scan_plot_summary_and_frame():
+    from matplotlib.figure import Figure
+
     r = glrt_scan(np.random.default_rng(0).normal(size=200))
     fig = r.plot(dt=1e-3, t0=13.1)
-    assert fig.axes and r.to_frame().shape == (197, 2)
+    assert isinstance(fig, Figure) and fig.axes and r.to_frame().shape == (197, 2)
+    other = Figure()
+    ax = other.add_subplot()
+    assert r.plot(ax=ax) is other and ax.lines
+    s = r.summary()
+    assert isinstance(s, str) and f"at n0 = {r.best}" in s and "N = 200" in s
 
 
 def _reference(x, k, window, lo, hi, mode):

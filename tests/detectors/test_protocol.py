@@ -166,14 +166,25 @@ def test_2d_run_rows_independent_and_state_unchanged():
         (lambda: D.EWMA(L=-1), "L"),
         (lambda: D.GLRCUSUM(window=0), "window"),
         (lambda: D.VarianceCUSUM(ratio=1.0), "ratio"),
-        (lambda: D.HysteresisAlarm(10, 20), "h2"),
-        (lambda: D.AdaptiveGLRT(delta=0), "delta"),
-        (lambda: D.AdaptiveGLRT(gamma0=np.inf), "gamma0"),
     ],
 )
 def test_constructor_validation(factory, match):
     with pytest.raises(ValueError, match=match):
         factory()
+
+
+@pytest.mark.parametrize(
+    ("factory", "match"),
+    [
+        (lambda: D.HysteresisAlarm(10, 20), "h2"),
+        (lambda: D.AdaptiveGLRT(delta=0), "delta"),
+        (lambda: D.AdaptiveGLRT(gamma0=np.inf), "gamma0"),
+    ],
+)
+def test_glrt_family_constructors_only_store_and_validate_at_reset(factory, match):
+    det = factory()
+    with pytest.raises(ValueError, match=match):
+        det.reset()
 
 
 def test_update_rejects_bad_samples():
