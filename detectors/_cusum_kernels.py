@@ -44,15 +44,24 @@ def cusum_process(x, st, mu0, sigma, k, h, two_sided, stat, alarm):
 
 
 @numba.njit(cache=True)
+def _llr_increment(a, b, z2):
+    # a + b z**2; b is -inf for a post-change sigma below ~1e-154 of sigma, where the
+    # likelihood ratio at z = 0 is still a (and 0 * inf would be NaN)
+    if z2 > 0.0:
+        return a + b * z2
+    return a
+
+
+@numba.njit(cache=True)
 def variance_step(su, sd, x, mu0, sigma, a_up, b_up, a_dn, b_dn, h, two_sided):
     # log-likelihood ratio of N(mu0, (r sigma)^2) against N(mu0, sigma^2): a + b z^2
     z = (x - mu0) / sigma
     z2 = z * z
-    su = su + a_up + b_up * z2
+    su = su + _llr_increment(a_up, b_up, z2)
     if su < 0.0:
         su = 0.0
     if two_sided:
-        sd = sd + a_dn + b_dn * z2
+        sd = sd + _llr_increment(a_dn, b_dn, z2)
         if sd < 0.0:
             sd = 0.0
         stat = su if su > sd else sd
@@ -78,32 +87,38 @@ def variance_process(x, st, mu0, sigma, a_up, b_up, a_dn, b_dn, h, two_sided, st
 
 
 @numba.njit(cache=True)
-def ewma_step(z, q, x, mu0, sigma, lam, L, exact):
-    # q = (1 - lam)^(2 i) after i samples since the last restart
+def ewma_step(w, dd, x, mu0, sigma, decay, decay2, limit_scale, L, exact):
+    """Roberts' EWMA as z = lam * w with w = u + (1 - lam) w and Var(w) = dd.
+
+    ``dd = 1 + (1 - lam)**2 dd`` is Var(w) exactly (sum of (1 - lam)**(2j)), a sum of
+    positive terms: no cancellation and no division by a vanishing variance for any
+    0 < lam <= 1. The asymptotic limit is Var(w) -> 1 / (lam (2 - lam)), so its
+    statistic is ``|w| * limit_scale`` with ``limit_scale = sqrt(lam (2 - lam))``.
+    """
     u = (x - mu0) / sigma
-    z = lam * u + (1.0 - lam) * z
-    q = q * (1.0 - lam) * (1.0 - lam)
-    var = lam / (2.0 - lam)
+    w = u + decay * w
+    dd = 1.0 + decay2 * dd
     if exact:
-        var = var * (1.0 - q)
-    stat = abs(z) / np.sqrt(var)
+        stat = abs(w) / np.sqrt(dd)
+    else:
+        stat = abs(w) * limit_scale
     alarm = stat > L
     if alarm:
-        z = 0.0
-        q = 1.0
-    return z, q, stat, alarm
+        w = 0.0
+        dd = 0.0
+    return w, dd, stat, alarm
 
 
 @numba.njit(cache=True)
-def ewma_process(x, st, mu0, sigma, lam, L, exact, stat, alarm):
-    z = st[0]
-    q = st[1]
+def ewma_process(x, st, mu0, sigma, decay, decay2, limit_scale, L, exact, stat, alarm):
+    w = st[0]
+    dd = st[1]
     for t in range(x.shape[0]):
-        z, q, s, a = ewma_step(z, q, x[t], mu0, sigma, lam, L, exact)
+        w, dd, s, a = ewma_step(w, dd, x[t], mu0, sigma, decay, decay2, limit_scale, L, exact)
         stat[t] = s
         alarm[t] = a
-    st[0] = z
-    st[1] = q
+    st[0] = w
+    st[1] = dd
 
 
 @numba.njit(cache=True)

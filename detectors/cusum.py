@@ -1,13 +1,22 @@
 """The CUSUM family and Roberts' EWMA chart, on standardised samples z = (x - mu0) / sigma.
 
-All of them restart their statistic after an alarm, so an alarm lasts one
-sample and run lengths can be read from ``DetectionResult.alarms``.
+All of them restart their statistic after every alarm (``restarts = True``): each alarm
+sample is a new alarm event, also when alarms follow each other (a large shift alarms on
+consecutive samples, each one a run length of 1 from the restart before it), and
+``DetectionResult.alarms`` lists every alarm sample. Run lengths are therefore the
+differences of consecutive ``alarms`` (the first one is ``alarms[0] + 1``, counted from a
+fresh detector), and they are independent and identically distributed under a constant
+input distribution, because the restart returns the detector to its initial state.
+
+Parameters are validated when the streaming state is created (``reset()``, or the
+first sample after construction or ``set_params``), not by the constructor.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -22,27 +31,67 @@ __all__ = ["CUSUM", "EWMA", "GLRCUSUM", "VarianceCUSUM"]
 _k: Any = _cusum_kernels
 
 
+def _flag(value: Any, name: str) -> bool:
+    if not isinstance(value, bool | np.bool_):
+        raise ValueError(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
+@dataclass(slots=True)
+class _ScalarState:
+    """Validated kernel parameters and the two numbers of a CUSUM-like recursion."""
+
+    params: tuple[Any, ...]
+    s: NDArray
+
+
+class _CusumParams(NamedTuple):
+    mu0: float
+    sigma: float
+    k: float
+    h: float
+    two_sided: bool
+
+
+class _VarianceParams(NamedTuple):
+    mu0: float
+    sigma: float
+    a_up: float
+    b_up: float
+    a_down: float
+    b_down: float
+    h: float
+    two_sided: bool
+
+
+class _EwmaParams(NamedTuple):
+    mu0: float
+    sigma: float
+    decay: float
+    decay2: float
+    limit_scale: float
+    L: float
+    exact: bool
+
+
+class _GlrParams(NamedTuple):
+    mu0: float
+    sigma: float
+    window: int
+    h: float
+
+
 class _Scalar2State(Detector):
     """Detectors whose state is two floats and whose step is one compiled call."""
 
     restarts = True
     threshold_crossing = True
 
-    _p: tuple[Any, ...] = ()
-
-    def _params(self) -> tuple[Any, ...]:
+    def _checked_params(self) -> tuple[Any, ...]:
         raise NotImplementedError
 
-    def reset(self) -> Detector:
-        # Parameters are validated and frozen for the kernels at each reset.
-        self._p = self._params()
-        return super().reset()
-
-    def init_state(self) -> Any:
-        return self._initial()
-
-    def _initial(self) -> NDArray:
-        return np.zeros(2)
+    def init_state(self) -> _ScalarState:
+        return _ScalarState(self._checked_params(), np.zeros(2))
 
 
 class CUSUM(_Scalar2State):
@@ -61,7 +110,7 @@ class CUSUM(_Scalar2State):
     k : float
         Reference value (allowance) in sigma units, >= 0 (0.5 detects a 1-sigma shift).
     h : float
-        Decision interval in sigma units, > 0.
+        Decision interval in sigma units, > 0 (``inf``: never alarm).
     two_sided : bool
         Also detect downward shifts.
     mu0 : float
@@ -85,23 +134,20 @@ class CUSUM(_Scalar2State):
         self.two_sided = two_sided
         self.mu0 = mu0
         self.sigma = sigma
-        self._params()
 
-    def _params(self) -> tuple[Any, ...]:
-        if not isinstance(self.two_sided, bool | np.bool_):
-            raise ValueError(f"two_sided must be True or False, got {self.two_sided!r}")
-        return (
+    def _checked_params(self) -> _CusumParams:
+        return _CusumParams(
             finite(self.mu0, "mu0"),
             positive(self.sigma, "sigma"),
             positive(self.k, "k", allow_zero=True),
             threshold(self.h, "h"),
-            bool(self.two_sided),
+            _flag(self.two_sided, "two_sided"),
         )
 
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
-        _k.cusum_process(x, state, *self._p, stat, alarm)
+        _k.cusum_process(x, state.s, *state.params, stat, alarm)
         return stat, alarm
 
     def update(self, x: float) -> float:
@@ -109,12 +155,13 @@ class CUSUM(_Scalar2State):
         v = float(x) if type(x) is float else as_sample(x)
         if v - v != 0.0:  # NaN or inf, without a function call on the fast path
             as_sample(v)
-        if self._state is None:
-            self.reset()
         st = self._state
-        sp, sn, stat, alarm = _k.cusum_step(st[0], st[1], v, *self._p)
-        st[0] = sp
-        st[1] = sn
+        if st is None:
+            st = self.reset()._state
+        s = st.s
+        sp, sn, stat, alarm = _k.cusum_step(s[0], s[1], v, *st.params)
+        s[0] = sp
+        s[1] = sn
         self._alarm_now = alarm
         return stat
 
@@ -125,14 +172,17 @@ class VarianceCUSUM(_Scalar2State):
     With r = ``ratio`` (post-change sigma / in-control sigma) the increment is
     ``-ln r + z**2 (1 - 1/r**2) / 2`` (Page 1954; Hawkins & Olwell 1998,
     Sec. 6.2). ``ratio > 1`` detects an increase, ``ratio < 1`` a decrease;
-    ``two_sided=True`` adds the side for ``1/ratio``.
+    ``two_sided=True`` adds the side for ``1/ratio``. The coefficient is computed as
+    ``-expm1(-2 ln r) / 2``, accurate for r near 1 and well defined for any positive r
+    (for r far from 1 the side of the smaller sigma has a coefficient of ``-inf``: any
+    z other than exactly 0 then restarts that side at 0, as the likelihood ratio says).
 
     Parameters
     ----------
     ratio : float
         Post-change to in-control standard deviation, > 0 and != 1.
     h : float
-        Decision interval (log-likelihood units), > 0.
+        Decision interval (log-likelihood units), > 0 (``inf``: never alarm).
     two_sided : bool
     mu0, sigma : float
         In-control mean and standard deviation (unit of x).
@@ -153,37 +203,40 @@ class VarianceCUSUM(_Scalar2State):
         self.two_sided = two_sided
         self.mu0 = mu0
         self.sigma = sigma
-        self._params()
 
-    def _params(self) -> tuple[Any, ...]:
+    def _checked_params(self) -> _VarianceParams:
         r = positive(self.ratio, "ratio")
         if r == 1.0:
             raise ValueError("ratio must differ from 1 (no change of variance to detect), got 1.0")
-        if not isinstance(self.two_sided, bool | np.bool_):
-            raise ValueError(f"two_sided must be True or False, got {self.two_sided!r}")
-        rd = 1.0 / r
-        return (
+        lr = math.log(r)
+        return _VarianceParams(
             finite(self.mu0, "mu0"),
             positive(self.sigma, "sigma"),
-            -math.log(r),
-            0.5 * (1.0 - 1.0 / (r * r)),
-            -math.log(rd),
-            0.5 * (1.0 - 1.0 / (rd * rd)),
+            -lr,
+            -0.5 * _expm1(-2.0 * lr),
+            lr,
+            -0.5 * _expm1(2.0 * lr),
             threshold(self.h, "h"),
-            bool(self.two_sided),
+            _flag(self.two_sided, "two_sided"),
         )
 
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
-        _k.variance_process(x, state, *self._p, stat, alarm)
+        _k.variance_process(x, state.s, *state.params, stat, alarm)
         return stat, alarm
 
     def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
-        su, sd, stat, alarm = _k.variance_step(state[0], state[1], v, *self._p)
-        state[0] = su
-        state[1] = sd
+        s = state.s
+        su, sd, stat, alarm = _k.variance_step(s[0], s[1], v, *state.params)
+        s[0] = su
+        s[1] = sd
         return stat, alarm
+
+
+def _expm1(v: float) -> float:
+    """``exp(v) - 1``, ``inf`` where it overflows."""
+    return math.expm1(v) if v < 709.0 else math.inf
 
 
 class EWMA(_Scalar2State):
@@ -194,12 +247,17 @@ class EWMA(_Scalar2State):
     ``lam/(2-lam) (1 - (1-lam)^(2k))`` (or its limit when ``exact_limits`` is
     False). An alarm is raised when it exceeds ``L`` and z restarts at 0.
 
+    Computed as ``z = lam * w`` with ``w_k = u_k + (1 - lam) w_{k-1}`` and its variance
+    ``sum_j (1 - lam)^(2j)`` accumulated as a sum of positive terms, so the statistic is
+    well defined for every 0 < lam <= 1 (``1 - (1-lam)^(2k)`` would cancel to 0 for a tiny
+    lam).
+
     Parameters
     ----------
     lam : float
         Smoothing constant, 0 < lam <= 1 (lam = 1 is a Shewhart chart).
     L : float
-        Control-limit width in standard deviations of z, > 0.
+        Control-limit width in standard deviations of z, > 0 (``inf``: never alarm).
     mu0, sigma : float
         In-control mean and standard deviation (unit of x).
     exact_limits : bool
@@ -220,36 +278,41 @@ class EWMA(_Scalar2State):
         self.mu0 = mu0
         self.sigma = sigma
         self.exact_limits = exact_limits
-        self._params()
 
-    def _params(self) -> tuple[Any, ...]:
+    def _checked_params(self) -> _EwmaParams:
         lam = positive(self.lam, "lam")
         if lam > 1.0:
             raise ValueError(f"lam must satisfy 0 < lam <= 1, got {lam}")
-        if not isinstance(self.exact_limits, bool | np.bool_):
-            raise ValueError(f"exact_limits must be True or False, got {self.exact_limits!r}")
-        return (
+        decay = 1.0 - lam
+        return _EwmaParams(
             finite(self.mu0, "mu0"),
             positive(self.sigma, "sigma"),
-            lam,
+            decay,
+            decay * decay,
+            math.sqrt(lam * (2.0 - lam)),
             threshold(self.L, "L"),
-            bool(self.exact_limits),
+            _flag(self.exact_limits, "exact_limits"),
         )
-
-    def _initial(self) -> NDArray:
-        return np.array([0.0, 1.0])
 
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
-        _k.ewma_process(x, state, *self._p, stat, alarm)
+        _k.ewma_process(x, state.s, *state.params, stat, alarm)
         return stat, alarm
 
     def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
-        z, q, stat, alarm = _k.ewma_step(state[0], state[1], v, *self._p)
-        state[0] = z
-        state[1] = q
+        s = state.s
+        w, dd, stat, alarm = _k.ewma_step(s[0], s[1], v, *state.params)
+        s[0] = w
+        s[1] = dd
         return stat, alarm
+
+
+@dataclass(slots=True)
+class _GlrState:
+    params: _GlrParams
+    buf: NDArray
+    st: NDArray
 
 
 class GLRCUSUM(Detector):
@@ -269,7 +332,7 @@ class GLRCUSUM(Detector):
     window : int
         Number M of candidate change times (>= 1).
     h : float
-        Threshold on g (log-likelihood units), > 0.
+        Threshold on g (log-likelihood units), > 0 (``inf``: never alarm).
     mu0, sigma : float
         In-control mean and (known) standard deviation (unit of x).
     """
@@ -285,22 +348,18 @@ class GLRCUSUM(Detector):
         self.h = h
         self.mu0 = mu0
         self.sigma = sigma
-        self._params()
 
-    def _params(self) -> tuple[Any, ...]:
-        return (
+    def init_state(self) -> _GlrState:
+        p = _GlrParams(
             finite(self.mu0, "mu0"),
             positive(self.sigma, "sigma"),
             integer(self.window, "window", minimum=1),
             threshold(self.h, "h"),
         )
-
-    def init_state(self) -> Any:
-        m = self._params()[2]
-        return {"buf": np.zeros(m), "st": np.zeros(2)}
+        return _GlrState(p, np.zeros(p.window), np.zeros(2))
 
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
-        _k.glr_mean_process(x, state["buf"], state["st"], *self._params(), stat, alarm)
+        _k.glr_mean_process(x, state.buf, state.st, *state.params, stat, alarm)
         return stat, alarm

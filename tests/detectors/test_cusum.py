@@ -100,3 +100,76 @@ def test_glr_cusum_statistic_definition():
 def test_text_samples_are_rejected():
     with pytest.raises(ValueError, match="one real number"):
         CUSUM().update("1.0")
+
+
+def test_run_lengths_read_from_alarms_match_the_markov_chain_at_a_3_sigma_shift():
+    # A restarting CUSUM returns to its initial state at every alarm, so the run lengths
+    # read from .alarms of one long stream are i.i.d.; consecutive alarm samples are
+    # separate events (merging them gave ARL1 2.35 instead of 2.19 here).
+    import warnings
+
+    from scipy.linalg import LinAlgWarning
+
+    n = 200_000
+    x = np.random.default_rng(20261215).standard_normal(n) + 3.0
+    r = CUSUM(k=0.5, h=4.0).run(x)
+    lengths = np.diff(np.concatenate(([-1], r.alarms)))
+    m = lengths.size
+    mean = lengths.mean()
+    half = 3.29 * lengths.std(ddof=1) / np.sqrt(m)  # 99.9% normal interval, m ~ 9e4
+    with warnings.catch_warnings():
+        # the downward chain (ARL ~ 1e13 at this shift) is ill-conditioned; it adds ~1e-13
+        warnings.simplefilter("ignore", LinAlgWarning)
+        ref = cusum_arl(0.5, 4.0, 3.0)
+        finer = cusum_arl(0.5, 4.0, 3.0, n_states=1600)
+    assert abs(ref - finer) < 0.01 * half  # the chain's discretisation is negligible here
+    assert mean - half <= ref <= mean + half, (mean, half, ref)
+    # the interval is tight enough to see the merged-events reading as wrong
+    rising = np.flatnonzero(r.alarm & ~np.concatenate(([False], r.alarm[:-1])))
+    merged = np.diff(np.concatenate(([-1], rising))).mean()
+    assert not mean - half <= merged <= mean + half
+
+
+def test_ewma_with_a_tiny_smoothing_constant_is_well_defined():
+    # lam = 1e-300: 1 - (1 - lam)**(2k) cancels to 0 in floating point; the chart is then
+    # the standardised cumulative sum, which is what it computes
+    x = np.random.default_rng(1).standard_normal(500) + 0.2
+    for lam in (1e-300, 5e-324):
+        r = EWMA(lam=lam, L=3.0).run(x)
+        k = np.arange(1, x.size + 1)
+        limit = np.abs(np.cumsum(x)) / np.sqrt(k)
+        first = int(np.argmax(limit > 3.0)) if (limit > 3.0).any() else x.size
+        np.testing.assert_allclose(r.statistic[:first], limit[:first], rtol=1e-12)
+        asym = EWMA(lam=lam, exact_limits=False).run(x).statistic
+        assert np.all(np.isfinite(asym)) and np.all(asym < 1e-140)
+
+
+@pytest.mark.parametrize("lam", [1e-3, 0.05, 0.3, 1.0])
+def test_ewma_equals_the_textbook_recursion(lam):
+    x = np.random.default_rng(2).standard_normal(400)
+    r = EWMA(lam=lam, L=np.inf).run(x)
+    z, ref = 0.0, []
+    for i, u in enumerate(x, start=1):
+        z = lam * u + (1 - lam) * z
+        ref.append(abs(z) / np.sqrt(lam / (2 - lam) * (1 - (1 - lam) ** (2 * i))))
+    np.testing.assert_allclose(r.statistic, ref, rtol=1e-9)
+
+
+def test_variance_cusum_at_extreme_ratios_is_well_defined():
+    x = np.array([0.3, -1.2, 0.0, 2.5, 0.0, 0.0, 1.0])
+    for ratio in (1e300, 1e-300, 1e200):
+        for two_sided in (False, True):
+            r = VarianceCUSUM(ratio=ratio, h=5.0, two_sided=two_sided).run(x)
+            assert np.all(np.isfinite(r.statistic))
+    # sigma -> 1e-300 sigma: the likelihood ratio is ln(1e300) at z = 0 exactly, and -inf
+    # (a restart at 0) anywhere else
+    r = VarianceCUSUM(ratio=1e-300, h=np.inf).run(x)
+    expect = [0.0, 0.0, 300 * np.log(10), 0.0, 300 * np.log(10), 600 * np.log(10), 0.0]
+    np.testing.assert_allclose(r.statistic, expect, rtol=1e-12)
+
+
+def test_numpy_integer_and_float_parameters_are_accepted():
+    x = np.random.default_rng(3).standard_normal(100)
+    a = GLRCUSUM(window=np.int64(20), h=np.float32(8.0)).run(x).statistic
+    b = GLRCUSUM(window=20, h=8.0).run(x).statistic
+    np.testing.assert_array_equal(a, b)

@@ -145,10 +145,10 @@ def test_2d_run_rows_independent_and_state_unchanged():
     x = rng.normal(size=(4, 300)) + np.array([[0.0], [1.0], [2.0], [3.0]])
     det = D.CUSUM()
     det.run(rng.normal(size=50))
-    state = det._state.copy()
+    state = copy.deepcopy(det._state)
     r = det.run(x)
     assert r.statistic.shape == x.shape and r.alarm.shape == x.shape
-    assert np.array_equal(det._state, state)
+    assert np.array_equal(det._state.s, state.s)
     for i in range(4):
         one = copy.deepcopy(det).run(x[i])
         assert np.array_equal(one.statistic, r.statistic[i])
@@ -166,22 +166,12 @@ def test_2d_run_rows_independent_and_state_unchanged():
         (lambda: D.EWMA(L=-1), "L"),
         (lambda: D.GLRCUSUM(window=0), "window"),
         (lambda: D.VarianceCUSUM(ratio=1.0), "ratio"),
-    ],
-)
-def test_constructor_validation(factory, match):
-    with pytest.raises(ValueError, match=match):
-        factory()
-
-
-@pytest.mark.parametrize(
-    ("factory", "match"),
-    [
         (lambda: D.HysteresisAlarm(10, 20), "h2"),
         (lambda: D.AdaptiveGLRT(delta=0), "delta"),
         (lambda: D.AdaptiveGLRT(gamma0=np.inf), "gamma0"),
     ],
 )
-def test_glrt_family_constructors_only_store_and_validate_at_reset(factory, match):
+def test_constructors_only_store_and_validate_at_reset(factory, match):
     det = factory()
     with pytest.raises(ValueError, match=match):
         det.reset()
