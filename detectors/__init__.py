@@ -8,7 +8,14 @@ Never imports ``nhms_env``.
 """
 
 from . import _kernels  # noqa: F401  (numba cache coherence, before any kernel runs)
-from ._check import DetectorCheckError, check_detector
+from ._check import (
+    CheckResult,
+    DetectorCheck,
+    DetectorCheckError,
+    DetectorCheckReport,
+    check_detector,
+    detector_checks,
+)
 from ._result import DetectionResult
 from .adaptive import AdaptiveGLRT, HysteresisAlarm, adaptive_cusum
 from .arl import cusum_arl
@@ -31,10 +38,13 @@ __all__ = [
     "EWMA",
     "GLRCUSUM",
     "AdaptiveGLRT",
+    "CheckResult",
     "DetectionMetrics",
     "DetectionResult",
     "Detector",
+    "DetectorCheck",
     "DetectorCheckError",
+    "DetectorCheckReport",
     "DetectorProtocol",
     "FixedThresholdGLRT",
     "GLRTScanResult",
@@ -46,6 +56,7 @@ __all__ = [
     "check_detector",
     "cusum_arl",
     "detection_metrics",
+    "detector_checks",
     "detector_names",
     "glrt_scan",
     "glrt_statistic",

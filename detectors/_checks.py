@@ -3,24 +3,56 @@
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 
+def _real_array(x: Any, name: str) -> NDArray:
+    """``x`` as a float64 array; complex, text, bool and other non-real data are refused.
+
+    numpy would drop an imaginary part with only a warning and parse text such as
+    ``"1.5"``; both would silently analyse something the caller did not pass.
+    """
+    try:
+        raw = np.asarray(x)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"{name} must be an array of real numbers, got {type(x).__name__} ({exc})"
+        ) from exc
+    kind = raw.dtype.kind
+    if kind == "O":
+        bad_at = [i for i, v in enumerate(raw.ravel()) if not _is_real_number(v)]
+        if bad_at:
+            bad = raw.ravel()[bad_at[0]]
+            raise ValueError(
+                f"{name} must be an array of real numbers, got an element {bad!r} "
+                f"of type {type(bad).__name__}"
+            )
+    elif kind not in "iuf":
+        what = {"c": "complex", "U": "text", "S": "bytes", "b": "boolean"}.get(kind, raw.dtype.name)
+        raise ValueError(
+            f"{name} must be an array of real numbers, got {what} values ({raw.dtype})"
+        )
+    try:
+        return np.asarray(raw, dtype=np.float64)
+    except (TypeError, ValueError, OverflowError) as exc:
+        raise ValueError(f"{name} must be an array of real numbers: {exc}") from exc
+
+
+def _is_real_number(v: Any) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
+
+
 def as_signal(x: Any, name: str = "x", *, allow_2d: bool = True, min_len: int = 1) -> NDArray:
     """Return ``x`` as a C-contiguous float64 array, 1-D or (runs, samples) 2-D.
 
-    Raises ValueError naming ``name`` for wrong dimensions, too few samples or
-    non-finite values.
+    Raises ValueError naming ``name`` for data that are not real numbers (complex,
+    text, booleans), wrong dimensions, too few samples or non-finite values.
     """
-    try:
-        arr = np.asarray(x, dtype=np.float64)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(
-            f"{name} must be an array of real numbers, got {type(x).__name__}"
-        ) from exc
+    arr = _real_array(x, name)
     allowed = "1-D (samples,) or 2-D (runs, samples)" if allow_2d else "1-D (samples,)"
     if arr.ndim == 0 or arr.ndim > (2 if allow_2d else 1):
         raise ValueError(f"{name} must be {allowed}, got an array with {arr.ndim} dimension(s)")
@@ -36,8 +68,14 @@ def as_signal(x: Any, name: str = "x", *, allow_2d: bool = True, min_len: int = 
 
 
 def _real(value: Any, name: str, what: str) -> float:
-    """``value`` as a float; text is refused, although ``float("1.0")`` would accept it."""
-    if isinstance(value, str | bytes | bool | np.bool_):
+    """``value`` as a float; text and complex numbers are refused.
+
+    ``float("1.0")`` would parse text, and ``float(np.complex128(1+2j))`` drops the
+    imaginary part with only a warning.
+    """
+    if isinstance(value, str | bytes | bool | np.bool_ | complex | np.complexfloating):
+        raise ValueError(f"{name} must be {what}, got {value!r}")
+    if isinstance(value, np.ndarray) and value.dtype.kind not in "iuf":
         raise ValueError(f"{name} must be {what}, got {value!r}")
     try:
         return float(value)

@@ -30,6 +30,15 @@ def alarm_events(alarm: NDArray, initial: bool = False, restarts: bool = False) 
 class DetectionResult:
     """Output of ``Detector.run``.
 
+    Alarm events (``alarms``) follow the detector's ``restarts`` flag: a restarting
+    detector (the CUSUM family, EWMA) starts afresh after every alarm, so each alarm
+    sample is an event of its own, also when alarms are consecutive; a level alarm (the
+    GLRT family, the hysteresis alarm) stays on while its statistic is high, and its
+    events are the rising edges. For a restarting detector the run lengths (samples from
+    a fresh start to an alarm, that sample included) are therefore ``alarms[0] + 1``
+    followed by the differences of consecutive events, also across consecutive alarm
+    samples; for a level alarm only ``alarms[0] + 1`` is a run length from a fresh start.
+
     Attributes
     ----------
     statistic : ndarray of float
@@ -51,11 +60,11 @@ class DetectionResult:
 
     @property
     def alarms(self) -> NDArray | list[NDArray]:
-        """Sample indices at which an alarm is raised.
+        """Sample indices of the alarm events (see the class docstring).
 
         For a restarting detector every alarm sample (each one follows a restart); for a
-        level alarm the rising edges (False -> True). Run lengths can be read from it in
-        both cases. An int array for a 1-D run; a list with one int array per run for 2-D.
+        level alarm the rising edges (False -> True). An int array for a 1-D run; a list
+        with one int array per run for 2-D.
         """
         if self.alarm.ndim == 1:
             return alarm_events(self.alarm, bool(self.initial_alarm), self.restarts)
@@ -66,12 +75,42 @@ class DetectionResult:
         ]
 
     def to_frame(self) -> Any:
-        """Per-sample table (1-D runs only): columns ``statistic`` and ``alarm``."""
+        """Per-sample table: columns ``statistic`` and ``alarm`` indexed by ``sample``.
+
+        For a 2-D (runs, samples) result the index is (``run``, ``sample``).
+        """
         import pandas as pd
 
-        if self.alarm.ndim != 1:
-            raise ValueError("to_frame needs a 1-D run; index a 2-D result's rows first")
-        return pd.DataFrame({"statistic": self.statistic, "alarm": self.alarm})
+        if self.alarm.ndim == 1:
+            by_sample = pd.RangeIndex(self.alarm.shape[0], name="sample")
+            return pd.DataFrame({"statistic": self.statistic, "alarm": self.alarm}, index=by_sample)
+        runs, samples = self.alarm.shape
+        by_run = pd.MultiIndex.from_product([range(runs), range(samples)], names=["run", "sample"])
+        return pd.DataFrame(
+            {"statistic": self.statistic.ravel(), "alarm": self.alarm.ravel()}, index=by_run
+        )
+
+    def summary(self) -> str:
+        """Samples, alarm events and the statistic's range, in a few lines."""
+        kind = "restarting (every alarm sample is an event)" if self.restarts else "level alarm"
+        stat = np.asarray(self.statistic, dtype=float)
+        rng = f"statistic {np.min(stat):.6g} .. {np.max(stat):.6g}"
+        if self.alarm.ndim == 1:
+            ev = np.asarray(self.alarms)
+            shown = ", ".join(str(int(i)) for i in ev[:10]) + (", ..." if ev.size > 10 else "")
+            events = f"{ev.size} alarm event(s)" + (f" at sample(s) {shown}" if ev.size else "")
+            return (
+                f"DetectionResult: {self.alarm.size} samples, {events}; {rng}; {kind}; "
+                f"alarm at the end: {bool(self.alarm[-1]) if self.alarm.size else False}"
+            )
+        counts = np.array([len(e) for e in self.alarms])
+        firsts = np.array([e[0] for e in self.alarms if len(e)])
+        first = f", median first alarm at sample {np.median(firsts):.6g}" if firsts.size else ""
+        return (
+            f"DetectionResult: {self.alarm.shape[0]} runs x {self.alarm.shape[1]} samples; "
+            f"{int(np.count_nonzero(counts))} run(s) with an alarm, {int(counts.sum())} alarm "
+            f"event(s) in all{first}; {rng}; {kind}"
+        )
 
     def plot(self, *, dt: float = 1.0, threshold: float | None = None, ax: Any = None) -> Any:
         """Plot the statistic with alarm samples shaded.

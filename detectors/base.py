@@ -16,6 +16,13 @@ Every detector in this package (and any third-party one that wants to pass
     (the detector's own state is then left unchanged).
 
 The streaming state is created lazily on the first sample or by ``reset()``.
+
+Parameters follow scikit-learn's estimator rules: a constructor only stores its
+arguments, unchanged, under their own names (no validation, no computation), so that
+``get_params``, ``set_params`` and ``clone`` round-trip exactly. A detector validates
+its parameters when it creates its streaming state (``init_state``, called by
+``reset()`` and before the first sample), once per state; an invalid parameter then
+raises a ``ValueError`` naming it at ``reset()``, ``update`` or ``run``.
 """
 
 from __future__ import annotations
@@ -64,7 +71,10 @@ class Detector(abc.ABC):
     """Base class of the detector protocol: subclass it and implement two hooks.
 
     ``init_state() -> state``
-        A fresh streaming state (any object; arrays are mutated in place by ``process``).
+        Validate the parameters (``ValueError`` naming a bad one) and return a fresh
+        streaming state (any object; arrays are mutated in place by ``process``). Keep
+        what the hooks need (validated parameters, precomputed constants) in the state:
+        it is created once per stream, so nothing is re-validated per sample or chunk.
     ``process(x, state) -> (statistic, alarm)``
         Run a validated, C-contiguous 1-D float64 chunk ``x`` through the detector from
         ``state``, mutating ``state`` in place, and return the statistic (float array) and
@@ -74,8 +84,9 @@ class Detector(abc.ABC):
         ``process`` computes for a one-sample chunk (the default calls ``process``).
 
     The base class provides ``update``, ``alarm``, ``reset``, ``run`` (input validation,
-    2-D batches), ``get_params``/``set_params``/``clone`` and ``repr``. A minimal
-    detector::
+    2-D batches), ``get_params``/``set_params``/``clone`` and ``repr``. The constructor
+    must only store its arguments under their own names (see the module docstring);
+    :func:`detectors.check_detector` checks all of this. A minimal detector::
 
         class Shewhart(Detector):
             threshold_param = "h"
@@ -135,6 +146,8 @@ class Detector(abc.ABC):
     # -- parameters (scikit-learn's estimator convention) ------------------------------
     @classmethod
     def _param_names(cls) -> list[str]:
+        if cls.__init__ is object.__init__:
+            return []  # no constructor of its own: no parameters
         sig = inspect.signature(cls.__init__)
         names = []
         for p in list(sig.parameters.values())[1:]:
@@ -150,23 +163,26 @@ class Detector(abc.ABC):
         """The constructor parameters, as stored, by name (the ``__init__`` signature)."""
         return {name: getattr(self, name) for name in self._param_names()}
 
-    def set_params(self, **changes: Any) -> Detector:
-        """Change constructor parameters; return ``self``.
-
-        The streaming state is dropped (the next sample starts from a fresh state), since
-        it may have been built for the old parameters.
-
-        Raises
-        ------
-        ValueError
-            For a name that is not a constructor parameter.
-        """
+    def _check_names(self, changes: dict[str, Any]) -> None:
         names = self._param_names()
         bad = sorted(set(changes) - set(names))
         if bad:
             raise ValueError(
                 f"{type(self).__name__} has no parameter(s) {bad}; its parameters are {names}"
             )
+
+    def set_params(self, **changes: Any) -> Detector:
+        """Change constructor parameters; return ``self``.
+
+        The streaming state is dropped (the next sample starts from a fresh state, which
+        validates the new parameters), since it may have been built for the old ones.
+
+        Raises
+        ------
+        ValueError
+            For a name that is not a constructor parameter.
+        """
+        self._check_names(changes)
         for k, v in changes.items():
             setattr(self, k, v)
         self._state = None
@@ -174,15 +190,16 @@ class Detector(abc.ABC):
         return self
 
     def clone(self, **changes: Any) -> Detector:
-        """A new, unfitted detector with the same parameters (and ``changes`` applied)."""
+        """A new detector with deep copies of the parameters (``changes`` applied), no state.
+
+        Raises
+        ------
+        ValueError
+            For a name in ``changes`` that is not a constructor parameter.
+        """
+        self._check_names(changes)
         params = self.get_params()
         params.update(changes)
-        names = self._param_names()
-        bad = sorted(set(changes) - set(names))
-        if bad:
-            raise ValueError(
-                f"{type(self).__name__} has no parameter(s) {bad}; its parameters are {names}"
-            )
         return type(self)(**copy.deepcopy(params))
 
     # -- the protocol -----------------------------------------------------------------
@@ -192,7 +209,13 @@ class Detector(abc.ABC):
         return f"{type(self).__name__}({args})"
 
     def reset(self) -> Detector:
-        """Forget all samples; return ``self``."""
+        """Forget all samples (a fresh state from ``init_state``); return ``self``.
+
+        Raises
+        ------
+        ValueError
+            If a parameter is invalid (``init_state`` validates them).
+        """
         self._state = self.init_state()
         self._alarm_now = False
         return self
@@ -208,7 +231,8 @@ class Detector(abc.ABC):
         Raises
         ------
         ValueError
-            If ``x`` is not one finite real number.
+            If ``x`` is not one finite real number, or (at the first sample) a parameter
+            is invalid.
         """
         v = as_sample(x)
         if self._state is None:
@@ -234,9 +258,10 @@ class Detector(abc.ABC):
         Raises
         ------
         ValueError
-            For non-finite values, an empty array or more than 2 dimensions. The
-            input is validated before any sample is processed, so a bad array
-            leaves the detector unchanged.
+            For data that are not finite real numbers (NaN, inf, complex, text), an
+            empty array or more than 2 dimensions, or (before the first sample) an
+            invalid parameter. The input is validated before any sample is processed,
+            so a bad array leaves the detector unchanged.
         """
         arr = as_signal(x)
         if self._state is None:

@@ -91,6 +91,38 @@ def detector_names() -> tuple[str, ...]:
     return tuple(sorted(set(_REGISTRY) | set(_entry_points())))
 
 
+def _from_module(spec: str) -> Callable[..., Any]:
+    module, _, attr = spec.partition(":")
+    if not module or not attr:
+        raise ValueError(f"detector spec {spec!r} must be 'package.module:Name'")
+    try:
+        obj: Any = importlib.import_module(module)
+    except Exception as exc:  # an import can fail in any way; report it in one line
+        raise ValueError(
+            f"detector spec {spec!r}: cannot import module {module!r} ({type(exc).__name__}: {exc})"
+        ) from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"detector spec {spec!r}: module {module!r} has no {attr!r}")
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise ValueError(f"detector spec {spec!r} names {type(obj).__name__}, not a factory")
+    return obj
+
+
+def _from_entry_point(spec: str, ep: metadata.EntryPoint) -> Callable[..., Any]:
+    try:
+        obj = ep.load()
+    except Exception as exc:
+        raise ValueError(
+            f"detector {spec!r} (entry point {ep.value!r}) cannot be loaded "
+            f"({type(exc).__name__}: {exc})"
+        ) from None
+    if not callable(obj):
+        raise ValueError(f"entry point {spec!r} does not name a detector factory")
+    return obj
+
+
 def resolve_detector(spec: str) -> Callable[..., Any]:
     """The factory a spec names (see the module docstring).
 
@@ -106,35 +138,10 @@ def resolve_detector(spec: str) -> Callable[..., Any]:
     if spec in _REGISTRY:
         return _REGISTRY[spec]
     if ":" in spec:
-        module, _, attr = spec.partition(":")
-        if not module or not attr:
-            raise ValueError(f"detector spec {spec!r} must be 'package.module:Name'")
-        try:
-            obj: Any = importlib.import_module(module)
-        except Exception as exc:  # an import can fail in any way; report it in one line
-            raise ValueError(
-                f"detector spec {spec!r}: cannot import module {module!r} "
-                f"({type(exc).__name__}: {exc})"
-            ) from None
-        for part in attr.split("."):
-            if not hasattr(obj, part):
-                raise ValueError(f"detector spec {spec!r}: module {module!r} has no {attr!r}")
-            obj = getattr(obj, part)
-        if not callable(obj):
-            raise ValueError(f"detector spec {spec!r} names {type(obj).__name__}, not a factory")
-        return obj
+        return _from_module(spec)
     eps = _entry_points()
     if spec in eps:
-        try:
-            obj = eps[spec].load()
-        except Exception as exc:
-            raise ValueError(
-                f"detector {spec!r} (entry point {eps[spec].value!r}) cannot be loaded "
-                f"({type(exc).__name__}: {exc})"
-            ) from None
-        if not callable(obj):
-            raise ValueError(f"entry point {spec!r} does not name a detector factory")
-        return obj
+        return _from_entry_point(spec, eps[spec])
     raise ValueError(
         f"unknown detector {spec!r}; known: {', '.join(detector_names())}, or 'package.module:Name'"
     )

@@ -1,7 +1,15 @@
-"""Tools to test detectors: the conformance check and hypothesis strategies.
+"""Tools to test detectors: the conformance checks, a pytest helper, hypothesis strategies.
 
-``check_detector`` runs any detector through the protocol checks. The
-strategies draw Gaussian signals with and without changes of mean and/or
+``check_detector`` runs any detector through the protocol's named checks;
+``parametrize_with_checks`` makes one pytest test of each (detector, check) pair::
+
+    from detectors.testing import parametrize_with_checks
+
+    @parametrize_with_checks([MyDetector(), MyDetector(h=2.0)])
+    def test_my_detector_conforms(detector, check):
+        check(detector)
+
+The strategies draw Gaussian signals with and without changes of mean and/or
 variance at known change points, for property-based tests of your own
 detectors::
 
@@ -12,27 +20,74 @@ detectors::
     def test_my_detector(sig):
         ...  # sig.x, sig.change_points, sig.means, sig.stds
 
-Needs the ``hypothesis`` package (a test dependency).
+``hypothesis`` is a runtime dependency of nhms (this module is public API);
+``parametrize_with_checks`` also needs ``pytest``, imported when it is called.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from hypothesis import strategies as st
 from numpy.typing import NDArray
 
-from ._check import DetectorCheckError, check_detector
+from ._check import (
+    DetectorCheck,
+    DetectorCheckError,
+    DetectorCheckReport,
+    check_detector,
+    detector_checks,
+    require_instance,
+)
 
-try:
-    from hypothesis import strategies as st
-except ImportError as exc:  # pragma: no cover - depends on the environment
-    raise ImportError(
-        "detectors.testing needs hypothesis: pip install hypothesis (or nhms[test])"
-    ) from exc
+__all__ = [
+    "ChangeSignal",
+    "DetectorCheck",
+    "DetectorCheckError",
+    "DetectorCheckReport",
+    "check_detector",
+    "detector_checks",
+    "parametrize_with_checks",
+    "signals",
+]
 
-__all__ = ["ChangeSignal", "DetectorCheckError", "check_detector", "signals"]
+
+def parametrize_with_checks(
+    detectors: Iterable[Any], *, n_samples: int = 1500, seed: int = 0
+) -> Any:
+    """A ``pytest.mark.parametrize`` over every (detector, check) pair, one test id each.
+
+    The decorated test takes the arguments ``detector`` and ``check`` and calls
+    ``check(detector)``; ids read ``"<repr of the detector>-<check name>"``.
+
+    Parameters
+    ----------
+    detectors : iterable of detector instances
+    n_samples, seed : int
+        Length and seed of the checks' test signals (see :func:`detector_checks`).
+
+    Raises
+    ------
+    ValueError
+        If ``detectors`` is empty or holds a class instead of an instance.
+    """
+    import pytest
+
+    dets = list(detectors)
+    if not dets:
+        raise ValueError("detectors must hold at least one detector instance, got none")
+    pairs = []
+    ids = []
+    for i, det in enumerate(dets):
+        require_instance(det, f"detectors[{i}]")
+        for check in detector_checks(det, n_samples=n_samples, seed=seed):
+            pairs.append((det, check))
+            ids.append(f"{det!r}-{check.name}")
+    return pytest.mark.parametrize(("detector", "check"), pairs, ids=ids)
+
 
 _KINDS = ("none", "mean", "variance", "both")
 
