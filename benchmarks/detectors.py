@@ -1,4 +1,4 @@
-"""Benchmarks of the detectors package (issue 3, section 7): ours vs the alternative.
+"""Benchmarks of the detectors package: ours vs the alternative, with the ratio.
 
 Run:  python benchmarks/detectors.py            (24-hour stream shortened to 1 hour)
       python benchmarks/detectors.py --full     (the full 8.64e7-sample stream)
@@ -20,7 +20,7 @@ import numpy as np
 
 # This script's own name would shadow the package when run as a script.
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(__file__)]
-from detectors import CUSUM, WindowedGLRT, glrt_scan  # noqa: E402
+from detectors import CUSUM, AdaptiveGLRT, WindowedGLRT, glrt_scan  # noqa: E402
 
 
 def rss_mib() -> float:
@@ -51,7 +51,7 @@ def row(name, ours, alt, unit, target=None):
         else f"  target {target:.3g} {unit}: {'met' if ours >= target else 'NOT met'}"
     )
     print(f"{name:<44s} ours {ours:10.4g} {unit}  alternative {alt:10.4g} {unit}", end="")
-    print(f"  ratio {ratio:8.1f}x{tgt}")
+    print(f"  ratio {ratio:8.3g}x{tgt}")
 
 
 def naive_scan(x, lo, hi):
@@ -135,6 +135,38 @@ def bench_windowed(rng):
     print(f"{'':44s} alternative: glrt_scan of the window at every sample")
 
 
+def bench_streaming(rng):
+    """update() in a Python loop against run() of the same samples (the batch path)."""
+    n_run, n_upd = 60_000, 20_000
+    x = 1e3 + 0.1 * rng.normal(size=n_run)
+    xs = x[:n_upd].tolist()
+    dets = [
+        ("WindowedGLRT sliding", WindowedGLRT(window=1202)),
+        ("WindowedGLRT growing", WindowedGLRT(window=1202, mode="growing")),
+        ("AdaptiveGLRT sliding", AdaptiveGLRT(window=1202)),
+    ]
+    for name, det in dets:
+        det.run(x[:2000])
+        det.reset()
+
+        def batch(det=det):
+            det.reset()
+            det.run(x)
+
+        def loop(det=det):
+            det.reset()
+            upd = det.update
+            for v in xs:
+                upd(v)
+
+        wr, cr, _ = best_of(batch, 3)
+        wu, cu, _ = best_of(loop, 3)
+        label = f"{name}.update loop, 1199 cand."
+        row(f"{label} (wall)", n_upd / wu, n_run / wr, "samples/s", 1e5)
+        row(f"{label} (CPU)", n_upd / cu, n_run / cr, "samples/s", 1e5)
+    print(f"{'':44s} alternative: run() of a {n_run}-sample chunk (the batch path)")
+
+
 def bench_cusum(rng):
     x = rng.normal(size=1_000_000)
     det = CUSUM()
@@ -189,7 +221,9 @@ def main():
     ap.add_argument(
         "--full", action="store_true", help="run the full 24-hour (8.64e7-sample) stream"
     )
-    ap.add_argument("--only", choices=["scan", "windowed", "cusum", "stream"], default=None)
+    ap.add_argument(
+        "--only", choices=["scan", "windowed", "streaming", "cusum", "stream"], default=None
+    )
     args = ap.parse_args()
     cpu = next(
         (
@@ -207,6 +241,7 @@ def main():
     parts = {
         "scan": lambda: bench_scan(rng),
         "windowed": lambda: bench_windowed(rng),
+        "streaming": lambda: bench_streaming(rng),
         "cusum": lambda: bench_cusum(rng),
         "stream": lambda: bench_stream(args.full),
     }

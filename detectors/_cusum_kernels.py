@@ -87,21 +87,22 @@ def variance_process(x, st, mu0, sigma, a_up, b_up, a_dn, b_dn, h, two_sided, st
 
 
 @numba.njit(cache=True)
-def ewma_step(w, dd, x, mu0, sigma, decay, decay2, limit_scale, L, exact):
+def ewma_step(w, dd, x, mu0, sigma, lam, L, exact):
     """Roberts' EWMA as z = lam * w with w = u + (1 - lam) w and Var(w) = dd.
 
     ``dd = 1 + (1 - lam)**2 dd`` is Var(w) exactly (sum of (1 - lam)**(2j)), a sum of
     positive terms: no cancellation and no division by a vanishing variance for any
     0 < lam <= 1. The asymptotic limit is Var(w) -> 1 / (lam (2 - lam)), so its
-    statistic is ``|w| * limit_scale`` with ``limit_scale = sqrt(lam (2 - lam))``.
+    statistic is ``|w| * sqrt(lam (2 - lam))``.
     """
     u = (x - mu0) / sigma
+    decay = 1.0 - lam
     w = u + decay * w
-    dd = 1.0 + decay2 * dd
+    dd = 1.0 + (decay * decay) * dd
     if exact:
         stat = abs(w) / np.sqrt(dd)
     else:
-        stat = abs(w) * limit_scale
+        stat = abs(w) * np.sqrt(lam * (2.0 - lam))
     alarm = stat > L
     if alarm:
         w = 0.0
@@ -110,11 +111,11 @@ def ewma_step(w, dd, x, mu0, sigma, decay, decay2, limit_scale, L, exact):
 
 
 @numba.njit(cache=True)
-def ewma_process(x, st, mu0, sigma, decay, decay2, limit_scale, L, exact, stat, alarm):
+def ewma_process(x, st, mu0, sigma, lam, L, exact, stat, alarm):
     w = st[0]
     dd = st[1]
     for t in range(x.shape[0]):
-        w, dd, s, a = ewma_step(w, dd, x[t], mu0, sigma, decay, decay2, limit_scale, L, exact)
+        w, dd, s, a = ewma_step(w, dd, x[t], mu0, sigma, lam, L, exact)
         stat[t] = s
         alarm[t] = a
     st[0] = w

@@ -67,9 +67,7 @@ class _VarianceParams(NamedTuple):
 class _EwmaParams(NamedTuple):
     mu0: float
     sigma: float
-    decay: float
-    decay2: float
-    limit_scale: float
+    lam: float
     L: float
     exact: bool
 
@@ -283,13 +281,10 @@ class EWMA(_Scalar2State):
         lam = positive(self.lam, "lam")
         if lam > 1.0:
             raise ValueError(f"lam must satisfy 0 < lam <= 1, got {lam}")
-        decay = 1.0 - lam
         return _EwmaParams(
             finite(self.mu0, "mu0"),
             positive(self.sigma, "sigma"),
-            decay,
-            decay * decay,
-            math.sqrt(lam * (2.0 - lam)),
+            lam,
             threshold(self.L, "L"),
             _flag(self.exact_limits, "exact_limits"),
         )
