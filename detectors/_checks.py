@@ -67,13 +67,18 @@ def as_signal(x: Any, name: str = "x", *, allow_2d: bool = True, min_len: int = 
     return np.ascontiguousarray(arr)
 
 
+_NOT_REAL = (str, bytes, bool, np.bool_, complex, np.complexfloating)
+
+
 def _real(value: Any, name: str, what: str) -> float:
     """``value`` as a float; text and complex numbers are refused.
 
     ``float("1.0")`` would parse text, and ``float(np.complex128(1+2j))`` drops the
     imaginary part with only a warning.
     """
-    if isinstance(value, str | bytes | bool | np.bool_ | complex | np.complexfloating):
+    if type(value) is float:  # the common case, without the checks below
+        return value
+    if isinstance(value, _NOT_REAL):
         raise ValueError(f"{name} must be {what}, got {value!r}")
     if isinstance(value, np.ndarray) and value.dtype.kind not in "iuf":
         raise ValueError(f"{name} must be {what}, got {value!r}")

@@ -22,7 +22,9 @@ arguments, unchanged, under their own names (no validation, no computation), so 
 ``get_params``, ``set_params`` and ``clone`` round-trip exactly. A detector validates
 its parameters when it creates its streaming state (``init_state``, called by
 ``reset()`` and before the first sample), once per state; an invalid parameter then
-raises a ``ValueError`` naming it at ``reset()``, ``update`` or ``run``.
+raises a ``ValueError`` naming it at ``reset()``, ``update`` or ``run``. ``set_params``
+drops the state, so new values apply from the next sample; assigning an attribute
+directly takes effect at the next ``reset()``.
 """
 
 from __future__ import annotations
