@@ -165,12 +165,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_out(p)
     p.add_argument("--runs", type=_positive(int), default=200, help="runs per scenario")
-    p.add_argument("--seed", type=int, default=0, help="master seed")
+    p.add_argument("--seed", type=int, default=0, help="master seed (non-negative)")
     p.add_argument(
-        "--scenarios", default=None, help="comma-separated scenario names (default: all)"
+        "--scenarios", default=None, help="comma-separated scenario names, each once (default: all)"
     )
     p.add_argument(
-        "--detectors", default=None, help="comma-separated detector names (default: all)"
+        "--detectors",
+        default=None,
+        metavar="NAME[@THRESHOLD],...",
+        help="comma-separated detectors, each once (default: the benchmark's own): "
+        "glrt_fixed, glrt_adaptive, cusum, glr_cusum, ewma, variance_cusum, or any registry "
+        "spec (package.module:Class, a registered name, an nhms.detectors entry point), whose "
+        "grid spans 1/10 to 10 times its nominal threshold; @THRESHOLD sets the nominal "
+        "threshold (default: the built-in's, or the detector's default)",
     )
     p.add_argument("--valve", type=float, default=1.6e-3, help="valve opening, m")
     p.add_argument(
@@ -182,6 +189,19 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="ADDRESS",
         help="run on an existing Dask cluster (e.g. tcp://host:8786)",
+    )
+    p.add_argument(
+        "--scheduler-timeout",
+        type=_positive(),
+        default=10.0,
+        metavar="SECONDS",
+        help="how long to wait for the scheduler to answer (default 10)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="finish a benchmark whose workers or cluster were lost: load the finished runs "
+        "kept in OUT.checkpoint, compute only the missing ones",
     )
     return parser
 
@@ -360,6 +380,8 @@ def _cmd_benchmark(a: argparse.Namespace) -> int:
         force=a.force,
         workers=a.workers,
         scheduler=a.scheduler,
+        scheduler_timeout=a.scheduler_timeout,
+        resume=a.resume,
         progress=not a.quiet,
     )
     print(res.summary_text())

@@ -12,7 +12,7 @@ SMALL = dict(runs=4, scenarios="fault_free,leak_step_0.2", detectors="cusum,glr_
 
 
 def _frames(res) -> list[pd.DataFrame]:  # type: ignore[no-untyped-def]
-    return [res.runs, res.roc, res.summary]
+    return [res.runs, res.roc, res.summary_table, res.arl]
 
 
 def _equal(a, b) -> None:  # type: ignore[no-untyped-def]
@@ -48,7 +48,7 @@ def test_tables_are_consistent(serial) -> None:  # type: ignore[no-untyped-def]
         pd_ = g["p_detect"].to_numpy()
         if np.isfinite(pd_).all():
             assert np.all(np.diff(pd_) <= 0)
-    s = serial.summary.set_index(["scenario", "detector"])
+    s = serial.summary_table.set_index(["scenario", "detector"])
     # A 0.2 cm^3/s/bar leak at the default operating point is found by the GLR-CUSUM.
     assert s.loc[("leak_step_0.2", "glr_cusum"), "p_detect"] == 1.0
     assert len(serial.runs) == 2 * 4 * 3

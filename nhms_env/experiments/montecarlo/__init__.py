@@ -1,0 +1,65 @@
+"""Monte Carlo comparison of change detectors on the NHMS leakage residual.
+
+Every run: simulate, compute the leakage residual, estimate the in-control mean and standard
+deviation on a training segment of the same run, and run every detector on the monitoring
+segment. A detector with ``threshold_crossing`` runs once with its threshold at ``inf``; the
+first alarm at threshold ``c`` is then the first sample where the statistic exceeds ``c``, so
+one pass per run gives the whole threshold grid: ROC (P_D against P_FA), detection delay
+against false-alarm rate, in-control ARL, and, at the nominal threshold, reversion times.
+
+Any detector the registry can build runs here (:func:`detectors.make_detector`: a built-in
+name, ``"package.module:Class"``, an entry point of ``nhms.detectors``); see
+:class:`DetectorSpec` for its grid, nominal threshold and in-control estimates.
+
+Seeds: run ``i`` of scenario ``j`` uses ``SeedSequence(seed, spawn_key=(j, i))``, so results do
+not depend on chunking, worker count or backend (local processes or Dask), and the chunks that
+finished before a cluster was lost are kept beside the output and resumed (``resume=True``).
+
+The modules, one job each:
+
+``_specs``
+    :class:`DetectorSpec`, the benchmark's own detectors, ``NAME[@THRESHOLD]`` parsing;
+``_resolve``
+    spec -> factory and contract attributes, through the detector registry;
+``_config``
+    :class:`BenchmarkConfig` (with the memory estimate), seeds and the chunk list;
+``_chunk`` / ``_passes``
+    the chunk runner: simulation and residuals / one run's detector passes and scores;
+``_backends`` / ``_scheduler``
+    in-process, local processes, Dask (interrupts, lost clusters) / connecting to Dask;
+``_checkpoint``
+    finished chunks kept for ``resume``;
+``_tables`` / ``_result``
+    the tables / :class:`BenchmarkResult` (summary, frames, figures, files);
+``_run``
+    :func:`run_benchmark`, which ties them together.
+
+A comparison at equal in-control ARL adds a module that calibrates each spec's threshold
+(``DetectorSpec.with_nominal``) and reuses the chunk runner and back-ends; per-run plant
+uncertainty changes only ``_chunk.simulate_residuals`` and one configuration field.
+"""
+
+from ._backends import NO_WORKER_TIMEOUT
+from ._chunk import run_chunk
+from ._config import MAX_RESULT_BYTES, BenchmarkConfig, run_seed
+from ._result import BenchmarkResult
+from ._run import BenchmarkIncompleteError, run_benchmark
+from ._scheduler import CONNECT_TIMEOUT
+from ._specs import DETECTORS, DetectorSpec, benchmark_detectors, detector_spec, parse_detectors
+
+__all__ = [
+    "CONNECT_TIMEOUT",
+    "DETECTORS",
+    "MAX_RESULT_BYTES",
+    "NO_WORKER_TIMEOUT",
+    "BenchmarkConfig",
+    "BenchmarkIncompleteError",
+    "BenchmarkResult",
+    "DetectorSpec",
+    "benchmark_detectors",
+    "detector_spec",
+    "parse_detectors",
+    "run_benchmark",
+    "run_chunk",
+    "run_seed",
+]

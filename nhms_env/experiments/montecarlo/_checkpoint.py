@@ -1,0 +1,187 @@
+"""Checkpoints of finished chunks, so that a benchmark whose workers were lost can resume.
+
+Chunks are seeded by run (:func:`run_seed`), so a chunk computed later, elsewhere, equals
+the one that was lost. When the workers or the cluster go away, the finished chunks are saved
+beside the output directory, in ``OUT.checkpoint/`` (an nhms results directory with its own
+manifest: one ``.npz`` of plain arrays per chunk and ``checkpoint.json`` naming the
+configuration's fingerprint). ``--resume`` loads them, runs only the missing chunks, writes
+``OUT`` and then deletes the checkpoint. A checkpoint is never read for another configuration
+(the fingerprint covers every setting, every detector and the nhms version) and holds no
+pickles.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from ._config import BenchmarkConfig, tasks
+
+__all__ = ["checkpoint_path", "delete", "fingerprint", "load", "save"]
+
+FORMAT = "nhms-benchmark-checkpoint"
+INDEX = "checkpoint.json"
+_KEYS = ("before", "after", "nominal")
+
+
+def checkpoint_path(out: str | os.PathLike[str]) -> Path:
+    """``OUT.checkpoint`` beside the output directory ``out``."""
+    p = Path(os.path.abspath(Path(os.fspath(out)).expanduser()))
+    return p.with_name(p.name + ".checkpoint")
+
+
+def _version() -> str:
+    from importlib import metadata
+
+    try:
+        return metadata.version("nhms")
+    except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return "unknown"
+
+
+def _description(cfg: BenchmarkConfig) -> dict[str, Any]:
+    return {
+        "nhms": _version(),
+        "runs": cfg.runs,
+        "seed": cfg.seed,
+        "chunk_size": cfg.chunk_size,
+        "valve": repr(cfg.valve),
+        "duration": repr(cfg.duration),
+        "train": repr(cfg.train),
+        "monitor_start": repr(cfg.monitor_start),
+        "window": cfg.window,
+        "scenarios": [repr(s) for s in cfg.scenarios],
+        "detectors": [d.describe() for d in cfg.specs],
+    }
+
+
+def fingerprint(cfg: BenchmarkConfig) -> str:
+    """SHA-256 of everything that determines the chunks' results."""
+    text = json.dumps(_description(cfg), sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _chunk_file(c: dict[str, Any]) -> str:
+    return f"chunk-s{c['scenario']}-r{c['lo']}-{c['hi']}.npz"
+
+
+def save(path: Path, cfg: BenchmarkConfig, chunks: list[dict[str, Any]]) -> None:
+    """Write the finished ``chunks`` to ``path`` (replacing an earlier checkpoint nhms wrote)."""
+    from .._output import output_dir, write_json
+
+    with output_dir(path, force=True) as tmp:
+        files = []
+        for c in sorted(chunks, key=lambda c: (c["scenario"], c["lo"])):
+            arrays = {
+                "meta": np.array(
+                    [
+                        c["scenario"],
+                        c["lo"],
+                        c["hi"],
+                        c["monitored_samples_pre"],
+                        c["fault_samples"],
+                    ],
+                    dtype=np.int64,
+                )
+            }
+            for i, spec in enumerate(cfg.specs):
+                for k in _KEYS:
+                    arrays[f"d{i}_{k}"] = c["det"][spec.name][k]
+            name = _chunk_file(c)
+            np.savez(tmp / name, **arrays)  # type: ignore[arg-type]
+            files.append(name)
+        write_json(
+            tmp / INDEX,
+            {
+                "format": FORMAT,
+                "fingerprint": fingerprint(cfg),
+                "finished_chunks": len(files),
+                "total_chunks": len(tasks(cfg)),
+                "chunks": files,
+                "config": _description(cfg),
+            },
+        )
+
+
+def _bad(path: Path, what: str) -> ValueError:
+    return ValueError(f"checkpoint {str(path)!r} {what}")
+
+
+def _read_index(path: Path, cfg: BenchmarkConfig) -> list[str]:
+    index = path / INDEX
+    if not path.is_dir() or not index.is_file():
+        raise _bad(path, "does not exist: there is nothing to resume (run without --resume)")
+    try:
+        data = json.loads(index.read_text())
+        files = data["chunks"]
+        ok = data.get("format") == FORMAT and isinstance(files, list)
+    except (OSError, ValueError, KeyError, TypeError):
+        ok = False
+    if not ok or not all(isinstance(f, str) and Path(f).name == f for f in files):
+        raise _bad(path, f"has an unreadable {INDEX}; delete the checkpoint to start afresh")
+    if data.get("fingerprint") != fingerprint(cfg):
+        raise _bad(
+            path,
+            "was written for another benchmark configuration (runs, seed, scenarios, "
+            "detectors, chunk size or nhms version differ): resume with the original "
+            "arguments, or delete the checkpoint to start afresh",
+        )
+    return files
+
+
+def load(path: Path, cfg: BenchmarkConfig) -> list[dict[str, Any]]:
+    """The finished chunks saved at ``path`` for ``cfg``.
+
+    Raises
+    ------
+    ValueError
+        If there is no checkpoint, it is not one nhms wrote, it belongs to another
+        configuration, or a chunk file does not match the configuration.
+    """
+    files = _read_index(path, cfg)
+    expected = {(j, lo, hi) for _, j, lo, hi in tasks(cfg)}
+    out = []
+    for name in files:
+        try:
+            with np.load(path / name, allow_pickle=False) as z:
+                meta = [int(v) for v in z["meta"]]
+                det = {
+                    spec.name: {k: np.array(z[f"d{i}_{k}"]) for k in _KEYS}
+                    for i, spec in enumerate(cfg.specs)
+                }
+        except (OSError, ValueError, KeyError) as exc:
+            raise _bad(path, f"has an unreadable chunk {name!r} ({exc})") from None
+        j, lo, hi = meta[:3]
+        good = (j, lo, hi) in expected and all(
+            det[s.name]["before"].shape == (hi - lo, len(s.grid))
+            and det[s.name]["after"].shape == (hi - lo, len(s.grid))
+            and det[s.name]["nominal"].shape == (hi - lo, 3)
+            for s in cfg.specs
+        )
+        if not good:
+            raise _bad(path, f"has a chunk {name!r} that does not fit this configuration")
+        out.append(
+            {
+                "scenario": j,
+                "lo": lo,
+                "hi": hi,
+                "det": det,
+                "monitored_samples_pre": meta[3],
+                "fault_samples": meta[4],
+            }
+        )
+    return out
+
+
+def delete(path: Path) -> None:
+    """Remove a checkpoint nhms wrote (file by file, from its manifest)."""
+    from .._output import _delete_by_manifest, check_output_dir
+
+    if path.exists():
+        check_output_dir(path, force=True)
+        _delete_by_manifest(path)

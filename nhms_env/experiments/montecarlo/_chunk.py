@@ -1,0 +1,111 @@
+"""The chunk runner: simulate runs ``[lo, hi)`` of one scenario and score every detector.
+
+Every run: simulate (one ``simulate_batch`` call per chunk), compute the leakage residual,
+estimate the in-control mean and standard deviation on the run's training segment, and run
+every detector on the monitoring segment (:mod:`._passes`). The result is plain arrays, so
+it pickles cheaply to worker processes and Dask, and saves to a checkpoint.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from ..scenarios import PAPER, plant_parameters
+from ._config import BenchmarkConfig, Task, run_seed
+from ._passes import RunStreams, Segments, score
+from ._resolve import resolve_all
+
+__all__ = ["run_chunk", "segments", "simulate_residuals"]
+
+
+def simulate_residuals(cfg: BenchmarkConfig, j: int, lo: int, hi: int) -> np.ndarray:
+    """Leakage residual of runs ``[lo, hi)`` of scenario ``j``, shape (runs, samples), cm^3/s.
+
+    The one place that builds the plants: per-run plant draws slot in here.
+    """
+    from ...residuals import leakage_residual
+    from ...simulator import simulate_batch
+
+    sc = cfg.scenarios[j]
+    prm = plant_parameters()
+    batch = simulate_batch(
+        cfg.duration,
+        dt=PAPER.dt,
+        valve=cfg.valve,
+        supply=PAPER.supply,
+        faults=list(sc.faults),
+        params=prm,
+        noise=PAPER.noise,
+        seeds=[run_seed(cfg.seed, j, i) for i in range(lo, hi)],
+    )
+    return np.stack(
+        [
+            leakage_residual(
+                batch.y2[r], batch.u1[r], batch.u2[r], prm, noise_std=PAPER.pressure_std
+            ).values
+            for r in range(hi - lo)
+        ]
+    )
+
+
+def segments(cfg: BenchmarkConfig, j: int, n_samples: int) -> Segments:
+    """The monitoring segment's landmarks for scenario ``j`` (samples from monitoring start)."""
+    sc = cfg.scenarios[j]
+    dt = PAPER.dt
+    m0 = round(cfg.monitor_start / dt)
+    onset = min((f.start for f in sc.faults), default=None)
+    last_end = max((f.end if f.end is not None else cfg.duration for f in sc.faults), default=None)
+    k_on = None if onset is None else round(onset / dt) - m0
+    k_end = None if last_end is None else round(last_end / dt) - m0
+    n_mon = n_samples - m0
+    return Segments(cfg.window - 1, n_mon if k_on is None else k_on, k_on, k_end)
+
+
+def run_chunk(task: Task) -> dict[str, Any]:
+    """Simulate and analyse runs ``[lo, hi)`` of scenario number ``j``: ``(config, j, lo, hi)``.
+
+    Returns plain arrays (picklable for processes and Dask): per detector the first-alarm
+    indices over its grid before (``before``) and after (``after``) the fault onset, -1 for
+    none, and the nominal figures (``nominal``: delay s, reversion s, false alarm 0/1).
+    """
+    import numba
+
+    cfg, j, lo, hi = task
+    threads = numba.get_num_threads()
+    # One core per task: parallelism comes from the pool, not from numba threads.
+    numba.set_num_threads(1)
+    try:
+        res = simulate_residuals(cfg, j, lo, hi)
+        resolved = resolve_all(cfg.specs)
+        dt = PAPER.dt
+        m0 = round(cfg.monitor_start / dt)
+        a, b = round(cfg.train[0] / dt), round(cfg.train[1] / dt)
+        seg = segments(cfg, j, res.shape[1])
+        n = hi - lo
+        det: dict[str, dict[str, np.ndarray]] = {}
+        for spec in cfg.specs:
+            g = len(spec.grid)
+            det[spec.name] = {
+                "before": np.full((n, g), -1, dtype=np.int64),
+                "after": np.full((n, g), -1, dtype=np.int64),
+                "nominal": np.full((n, 3), np.nan),
+            }
+        for r in range(n):
+            train = res[r, a:b]
+            streams = RunStreams(
+                res[r, m0:], float(train.mean()), float(train.std(ddof=1)), resolved
+            )
+            for spec in cfg.specs:
+                score(streams, spec, seg, dt, det[spec.name], r)
+        return {
+            "scenario": j,
+            "lo": lo,
+            "hi": hi,
+            "det": det,
+            "monitored_samples_pre": seg.end_pre - seg.warm,
+            "fault_samples": 0 if not seg.faulty else seg.k_end - seg.k_on,  # type: ignore[operator]
+        }
+    finally:
+        numba.set_num_threads(threads)

@@ -1,0 +1,224 @@
+"""What a benchmark runs: runs, seeds, scenarios, detectors, timing of the segments, and
+what that costs in memory (refused up front above :data:`MAX_RESULT_BYTES`)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..scenarios import BENCHMARK_SCENARIOS, PAPER, Scenario
+from ._specs import DetectorSpec, benchmark_detectors, parse_detectors, parse_names
+
+__all__ = ["MAX_RESULT_BYTES", "BenchmarkConfig", "Task", "run_seed", "tasks"]
+
+#: The results of every run are held in memory until the tables are built: per run, scenario
+#: and detector two first-alarm indices per grid threshold and one row of the per-run table.
+#: Larger benchmarks are refused before any work (split them by scenario or detector).
+MAX_RESULT_BYTES = 2 * 2**30
+_ROW_BYTES = 160  # one per-run table row (7 columns) and its CSV/Parquet copies
+
+
+def _count(v: Any, name: str, minimum: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < minimum:
+        what = "a positive" if minimum == 1 else "a non-negative"
+        raise ValueError(f"{name} must be {what} integer, got {v!r}")
+    return int(v)
+
+
+def run_seed(seed: int, scenario: int, run: int) -> np.random.SeedSequence:
+    """The seed of run ``run`` of scenario number ``scenario`` (independent of chunking).
+
+    Raises
+    ------
+    ValueError
+        If an argument is not a non-negative integer.
+    """
+    return np.random.SeedSequence(
+        _count(seed, "seed", 0),
+        spawn_key=(_count(scenario, "scenario", 0), _count(run, "run", 0)),
+    )
+
+
+def _human(n: float) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB", "TiB", "PiB"):
+        if n < 1024 or unit == "PiB":
+            return f"{n:.3g} {unit}"
+        n /= 1024
+    return f"{n:.3g} PiB"  # pragma: no cover
+
+
+@dataclass(frozen=True)
+class BenchmarkConfig:
+    """What to run.
+
+    Parameters
+    ----------
+    runs : int
+        Runs per scenario.
+    seed : int
+        Master seed (non-negative).
+    scenarios : tuple of Scenario
+        Must include a fault-free one (false alarms, P_FA, ARL).
+    detectors : tuple of DetectorSpec, optional
+        Default: the benchmark's own (:func:`benchmark_detectors` with ``window``).
+    valve : float
+        Constant valve opening, m.
+    duration : float
+        Run length, s.
+    train : (float, float)
+        Training segment for the in-control mean and sigma, s.
+    monitor_start : float
+        Start of monitoring, s (every detector is scored from the end of the windowed GLRT's
+        warm-up, ``window - 1`` samples later).
+    window : int
+        Eq. (40) window, samples.
+    chunk_size : int
+        Runs per task.
+
+    Raises
+    ------
+    ValueError
+        For any inconsistent value, and when the results would need more than
+        :data:`MAX_RESULT_BYTES` of memory.
+    """
+
+    runs: int = 200
+    seed: int = 0
+    scenarios: tuple[Scenario, ...] = BENCHMARK_SCENARIOS
+    detectors: tuple[DetectorSpec, ...] | None = None
+    valve: float = 1.6e-3
+    duration: float = PAPER.duration
+    train: tuple[float, float] = (1.0, 10.0)
+    monitor_start: float = 10.0
+    window: int = PAPER.window
+    chunk_size: int = 25
+
+    def __post_init__(self) -> None:
+        for name in ("runs", "chunk_size", "window"):
+            object.__setattr__(self, name, _count(getattr(self, name), name, 1))
+        object.__setattr__(self, "seed", _count(self.seed, "seed", 0))
+        self._check_scenarios()
+        if self.detectors is None:
+            object.__setattr__(self, "detectors", benchmark_detectors(self.window))
+        self._check_detectors()
+        if isinstance(self.valve, bool) or not isinstance(
+            self.valve, int | float | np.integer | np.floating
+        ):
+            raise ValueError(f"valve must be an opening in (0, 1e-2] m, got {self.valve!r}")
+        if not 0.0 < self.valve <= 1e-2:
+            raise ValueError(f"valve must be an opening in (0, 1e-2] m, got {self.valve}")
+        self._check_timing()
+        need = self.result_bytes
+        if need > MAX_RESULT_BYTES:
+            raise ValueError(
+                f"runs={self.runs} x {len(self.scenarios)} scenarios x {len(self.specs)} "
+                f"detectors needs about {_human(need)} of results in memory; the limit is "
+                f"{_human(MAX_RESULT_BYTES)}: use fewer runs (at most about "
+                f"{self.max_runs} here) or split the benchmark by scenario or detector"
+            )
+
+    def _check_scenarios(self) -> None:
+        if not isinstance(self.scenarios, tuple) or not self.scenarios:
+            raise ValueError("scenarios must be a non-empty tuple of Scenario")
+        if not all(isinstance(s, Scenario) for s in self.scenarios):
+            raise ValueError("scenarios must be a non-empty tuple of Scenario")
+        names = [s.name for s in self.scenarios]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"scenarios: {dup} listed twice; list each scenario once")
+        if not any(s.fault_free for s in self.scenarios):
+            raise ValueError("scenarios must include a fault-free one (false alarms, P_FA, ARL)")
+
+    def _check_detectors(self) -> None:
+        d = self.detectors
+        if not isinstance(d, tuple) or not d or not all(isinstance(s, DetectorSpec) for s in d):
+            raise ValueError("detectors must be a non-empty tuple of DetectorSpec")
+        names = [s.name for s in d]
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"detectors: {dup} listed twice; list each detector once")
+
+    def _check_timing(self) -> None:
+        a, b = self.train
+        if not 0.0 <= a < b <= self.monitor_start < self.duration:
+            raise ValueError(
+                "need 0 <= train[0] < train[1] <= monitor_start < duration, got "
+                f"train={self.train}, monitor_start={self.monitor_start}, "
+                f"duration={self.duration}"
+            )
+        warm_end = self.monitor_start + self.window * PAPER.dt
+        for s in self.scenarios:
+            for f in s.faults:
+                if f.start < warm_end:
+                    raise ValueError(
+                        f"scenario {s.name!r}: faults must start after the monitoring warm-up "
+                        f"({warm_end:g} s)"
+                    )
+
+    @property
+    def specs(self) -> tuple[DetectorSpec, ...]:
+        """The detectors (never None after construction)."""
+        assert self.detectors is not None
+        return self.detectors
+
+    @property
+    def result_bytes(self) -> float:
+        """Estimated memory of the per-run results and tables, bytes."""
+        per_run = sum(16 * len(s.grid) + 24 + _ROW_BYTES for s in self.specs)
+        return float(self.runs) * len(self.scenarios) * per_run
+
+    @property
+    def max_runs(self) -> int:
+        """The most runs per scenario within :data:`MAX_RESULT_BYTES`."""
+        return max(1, math.floor(MAX_RESULT_BYTES * self.runs / max(self.result_bytes, 1.0)))
+
+    @classmethod
+    def from_names(
+        cls,
+        *,
+        scenarios: str | Sequence[str] | None = None,
+        detectors: str | Sequence[str] | None = None,
+        **kw: Any,
+    ) -> BenchmarkConfig:
+        """Build from comma-separated (or listed) scenario and detector names.
+
+        Detector names are those of :func:`parse_detectors`: the benchmark's own, any
+        registry spec (``package.module:Class``, a registered name, an entry point), each
+        optionally ``@THRESHOLD``. A fault-free scenario is added if none is listed.
+
+        Raises
+        ------
+        ValueError
+            For unknown or repeated names, and for any invalid setting.
+        """
+        sc = BENCHMARK_SCENARIOS
+        if scenarios is not None:
+            names = parse_names(scenarios, "scenarios")
+            known = {s.name: s for s in BENCHMARK_SCENARIOS}
+            bad = [n for n in names if n not in known]
+            if bad:
+                raise ValueError(f"--scenarios: unknown {bad}; known: {sorted(known)}")
+            sc = tuple(known[n] for n in names)
+            if not any(s.fault_free for s in sc):
+                sc = (known["fault_free"], *sc)
+        de = None
+        if detectors is not None:
+            window = kw.get("window", PAPER.window)
+            de = parse_detectors(detectors, window=_count(window, "window", 1))
+        return cls(scenarios=sc, detectors=de, **kw)
+
+
+Task = tuple[BenchmarkConfig, int, int, int]
+
+
+def tasks(cfg: BenchmarkConfig) -> list[Task]:
+    """``(config, scenario number, first run, end run)`` for every chunk, in order."""
+    out = []
+    for j in range(len(cfg.scenarios)):
+        for lo in range(0, cfg.runs, cfg.chunk_size):
+            out.append((cfg, j, lo, min(cfg.runs, lo + cfg.chunk_size)))
+    return out

@@ -1,0 +1,210 @@
+"""One run's detector passes and their scores (first alarms over the grid, nominal figures).
+
+For a detector with ``threshold_crossing`` one pass with its threshold at ``inf`` gives the
+statistic; the first alarm at threshold ``c`` is then the first sample whose statistic
+exceeds ``c`` (the detector is scored without restarts), so the whole grid costs one pass. A
+detector that reverts (a level alarm) gets a second pass at the nominal threshold for its
+alarm level after the fault, unless its statistic does not depend on the threshold at all
+(``threshold_free``: one pass at the nominal threshold gives both). A detector without
+``threshold_crossing`` is run once per grid threshold and scored on its own alarms.
+
+Passes are shared: a detector whose ``input`` is another detector's statistic reuses that
+pass, and two specs that differ only in name, grid or nominal threshold share their statistic.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._resolve import Resolved
+from ._specs import DetectorSpec
+
+__all__ = ["RunStreams", "Segments", "first_crossings", "score"]
+
+
+def first_crossings(stat: np.ndarray, grid: np.ndarray, start: int) -> np.ndarray:
+    """Index (from ``start``) of the first sample exceeding each threshold; -1 if none."""
+    seg = stat[start:]
+    if seg.size == 0:
+        return np.full(grid.size, -1)
+    cm = np.maximum.accumulate(seg)
+    idx = np.searchsorted(cm, grid, side="right")
+    return np.where(idx < seg.size, idx, -1)
+
+
+def _first_true(a: np.ndarray) -> int:
+    hit = np.flatnonzero(a)
+    return int(hit[0]) if hit.size else -1
+
+
+@dataclass(frozen=True)
+class Segments:
+    """Sample indices of a run's monitoring segment (counted from the monitoring start).
+
+    ``warm`` is the GLRT warm-up every detector skips (so all are scored over the same
+    time); ``end_pre`` ends the fault-free part; ``k_on``/``k_end`` bound the fault (None
+    when fault-free).
+    """
+
+    warm: int
+    end_pre: int
+    k_on: int | None
+    k_end: int | None
+
+    @property
+    def faulty(self) -> bool:
+        return self.k_on is not None and self.k_end is not None
+
+
+class RunStreams:
+    """The residual of one run and every detector pass over it, each computed once."""
+
+    def __init__(
+        self, x: np.ndarray, mu: float, sigma: float, resolved: Mapping[Any, Resolved]
+    ) -> None:
+        self._x = x
+        self._mu = mu
+        self._sigma = sigma
+        self._resolved = resolved
+        self._z: np.ndarray | None = None
+        self._stat: dict[Any, np.ndarray] = {}
+        self._level: dict[Any, np.ndarray] = {}
+
+    def resolved(self, spec: DetectorSpec) -> Resolved:
+        return self._resolved[spec.identity()]
+
+    def _input(self, spec: DetectorSpec, mode: str) -> np.ndarray:
+        if spec.input is not None:
+            s = self.statistic(spec.input)
+            if spec.transform is None:
+                return s
+            try:
+                return np.asarray(spec.transform(s), dtype=float)
+            except Exception as exc:
+                raise ValueError(
+                    f"detector {spec.name!r}: the input transform failed: "
+                    f"{type(exc).__name__}: {exc}"
+                ) from exc
+        if mode == "standardise":
+            if self._z is None:
+                self._z = (self._x - self._mu) / self._sigma
+            return self._z
+        return self._x
+
+    def _run(self, spec: DetectorSpec, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+        r = self.resolved(spec)
+        det = r.build(spec, threshold, self._mu, self._sigma)
+        x = self._input(spec, r.in_control)
+        try:
+            res = det.run(x)
+        except Exception as exc:
+            raise ValueError(
+                f"detector {spec.name!r} failed at {r.threshold_param}={threshold!r}: "
+                f"{type(exc).__name__}: {exc}"
+            ) from exc
+        stat = np.asarray(res.statistic, dtype=float)
+        alarm = np.asarray(res.alarm, dtype=bool)
+        if stat.shape != x.shape or alarm.shape != x.shape:
+            raise ValueError(
+                f"detector {spec.name!r}: run() returned statistic/alarm of shapes "
+                f"{stat.shape}/{alarm.shape} for an input of shape {x.shape}"
+            )
+        key = spec.identity()
+        if spec.threshold_free:
+            self._stat[key] = stat
+        self._level[(key, threshold)] = alarm
+        return stat, alarm
+
+    def statistic(self, spec: DetectorSpec) -> np.ndarray:
+        """The threshold-independent statistic (pass at ``inf``, or at nominal if free)."""
+        key = spec.identity()
+        if key not in self._stat:
+            if spec.threshold_free:
+                self._run(spec, spec.nominal)
+            else:
+                self._stat[key] = self._run(spec, math.inf)[0]
+        return self._stat[key]
+
+    def level(self, spec: DetectorSpec, threshold: float) -> np.ndarray:
+        """The alarm after each sample at ``threshold``."""
+        key = (spec.identity(), threshold)
+        if key not in self._level:
+            self._run(spec, threshold)
+        return self._level[key]
+
+
+def score(
+    streams: RunStreams,
+    spec: DetectorSpec,
+    seg: Segments,
+    dt: float,
+    out: Mapping[str, np.ndarray],
+    row: int,
+) -> None:
+    """Write run ``row``'s first alarms (``before``/``after``) and nominal figures.
+
+    ``out["nominal"][row]`` is (detection delay s, reversion time s, false alarm 0/1).
+    """
+    if streams.resolved(spec).threshold_crossing:
+        _score_crossing(streams, spec, seg, dt, out, row)
+    else:
+        _score_per_threshold(streams, spec, seg, dt, out, row)
+
+
+def _reversion(streams: RunStreams, spec: DetectorSpec, seg: Segments, dt: float) -> float:
+    level = streams.level(spec, spec.nominal)
+    off = np.flatnonzero(~level[seg.k_end :])
+    return float(off[0] * dt) if off.size else math.inf
+
+
+def _score_crossing(
+    streams: RunStreams,
+    spec: DetectorSpec,
+    seg: Segments,
+    dt: float,
+    out: Mapping[str, np.ndarray],
+    row: int,
+) -> None:
+    grid = spec.thresholds
+    # GLRT warm-up samples carry a statistic of 0; every detector is scored from their end.
+    stat = streams.statistic(spec).copy()
+    stat[: seg.warm] = -np.inf
+    out["before"][row] = first_crossings(stat[: seg.end_pre], grid, seg.warm)
+    nom = spec.nominal
+    pre = stat[seg.warm : seg.end_pre]
+    out["nominal"][row, 2] = float(pre.size > 0 and pre.max() > nom)
+    if not seg.faulty:
+        return
+    assert seg.k_on is not None and seg.k_end is not None
+    out["after"][row] = first_crossings(stat[: seg.k_end], grid, seg.k_on)
+    hit = _first_true(stat[seg.k_on : seg.k_end] > nom)
+    if hit >= 0:
+        out["nominal"][row, 0] = hit * dt
+        if streams.resolved(spec).reverts_of(spec):
+            out["nominal"][row, 1] = _reversion(streams, spec, seg, dt)
+
+
+def _score_per_threshold(
+    streams: RunStreams,
+    spec: DetectorSpec,
+    seg: Segments,
+    dt: float,
+    out: Mapping[str, np.ndarray],
+    row: int,
+) -> None:
+    for k, thr in enumerate(spec.grid):
+        alarm = streams.level(spec, thr)
+        out["before"][row, k] = _first_true(alarm[seg.warm : seg.end_pre])
+        if seg.faulty:
+            out["after"][row, k] = _first_true(alarm[seg.k_on : seg.k_end])
+    k_nom = spec.nominal_index
+    out["nominal"][row, 2] = float(out["before"][row, k_nom] >= 0)
+    if seg.faulty and out["after"][row, k_nom] >= 0:
+        out["nominal"][row, 0] = out["after"][row, k_nom] * dt
+        if streams.resolved(spec).reverts_of(spec):
+            out["nominal"][row, 1] = _reversion(streams, spec, seg, dt)

@@ -1,0 +1,228 @@
+"""``run_benchmark``: check everything, run the chunks where asked, keep what finished."""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from . import _checkpoint
+from ._backends import ExecutionLost, execute
+from ._chunk import run_chunk
+from ._config import BenchmarkConfig, tasks
+from ._resolve import resolve_all
+from ._result import BenchmarkResult
+from ._scheduler import CONNECT_TIMEOUT
+from ._specs import DetectorSpec
+from ._tables import build_tables
+
+__all__ = ["BenchmarkIncompleteError", "run_benchmark"]
+
+
+class BenchmarkIncompleteError(OSError):
+    """The workers or the cluster were lost before every chunk had finished.
+
+    Attributes
+    ----------
+    finished, total : int
+        Chunks finished (checkpoint included) and chunks in all.
+    checkpoint : pathlib.Path or None
+        Where the finished chunks were saved (None if nowhere: no ``out`` or checkpoint).
+    """
+
+    def __init__(self, message: str, finished: int, total: int, checkpoint: Path | None) -> None:
+        super().__init__(message)
+        self.finished = finished
+        self.total = total
+        self.checkpoint = checkpoint
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def _positive_int(v: Any, name: str) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise ValueError(f"{name} must be a positive integer, got {v!r}")
+    return v
+
+
+def _timeout(v: Any) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < math.inf:
+        raise ValueError(f"scheduler_timeout must be a positive number of seconds, got {v!r}")
+    return float(v)
+
+
+def _with_factories(cfg: BenchmarkConfig, parallel: bool) -> BenchmarkConfig:
+    """``cfg`` with every registry spec replaced by the factory resolved here.
+
+    Workers then build exactly the detectors checked here, including names registered
+    at run time in this process (which a fresh worker process would not know).
+    """
+    from detectors import resolve_detector
+
+    def fix(spec: DetectorSpec) -> DetectorSpec:
+        factory = resolve_detector(spec.detector) if isinstance(spec.detector, str) else None
+        inp = None if spec.input is None else fix(spec.input)
+        if parallel and factory is not None:
+            try:
+                pickle.dumps(factory)
+            except Exception:  # not importable by reference: workers resolve the name
+                factory = None
+        return replace(spec, detector=factory or spec.detector, input=inp)
+
+    return replace(cfg, detectors=tuple(fix(s) for s in cfg.specs))
+
+
+def _checkpoint_dir(out: Any, checkpoint: Any) -> Path | None:
+    if checkpoint is False:
+        return None
+    if checkpoint is None or checkpoint is True:
+        return None if out is None else _checkpoint.checkpoint_path(out)
+    if not isinstance(checkpoint, str | os.PathLike) or not os.fspath(checkpoint):
+        raise ValueError(f"checkpoint must be a directory path, None or False, got {checkpoint!r}")
+    return Path(os.path.abspath(Path(os.fspath(checkpoint)).expanduser()))
+
+
+def _prior(cfg: BenchmarkConfig, ckpt: Path | None, resume: bool) -> list[dict[str, Any]]:
+    if resume:
+        if ckpt is None:
+            raise ValueError("resume needs a checkpoint: give out (or checkpoint)")
+        return _checkpoint.load(ckpt, cfg)
+    if ckpt is not None and ckpt.exists():
+        raise ValueError(
+            f"checkpoint {str(ckpt)!r} holds the finished runs of an incomplete benchmark: "
+            "add --resume to finish it, or delete it to start afresh"
+        )
+    return []
+
+
+def run_benchmark(
+    config: BenchmarkConfig,
+    *,
+    out: str | os.PathLike[str] | None = None,
+    force: bool = False,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    checkpoint: str | os.PathLike[str] | bool | None = None,
+    resume: bool = False,
+    scheduler_timeout: float = CONNECT_TIMEOUT,
+) -> BenchmarkResult:
+    """Run the benchmark locally (process pool; ``workers=1`` in-process) or on Dask.
+
+    Parameters
+    ----------
+    config : BenchmarkConfig
+    out : path, optional
+        Output directory for CSV, Parquet and PNG (checked before any run; written only
+        when every run has finished).
+    force : bool
+        Replace existing results in ``out``.
+    workers : int, optional
+        Local processes (default ``os.cpu_count()``); ignored with ``scheduler``.
+    scheduler : str, optional
+        Address of an existing Dask scheduler (``tcp://host:port``).
+    progress : bool
+        tqdm progress bar on stderr.
+    checkpoint : path, bool or None
+        Where finished chunks are kept if the workers or the cluster are lost. Default
+        (None or True): ``OUT.checkpoint`` beside ``out`` (nowhere without ``out``);
+        False: nowhere.
+    resume : bool
+        Load the finished chunks from the checkpoint, run only the missing ones, and
+        delete the checkpoint once ``out`` is written.
+    scheduler_timeout : float
+        Seconds to wait for the scheduler to answer.
+
+    Raises
+    ------
+    ValueError
+        For bad arguments, an unusable ``out``, a detector that cannot be built, or a
+        checkpoint that does not match ``config``.
+    ConnectionError
+        If the scheduler does not answer as a Dask scheduler within ``scheduler_timeout``.
+    BenchmarkIncompleteError
+        If the workers or the cluster were lost; the finished chunks are in its
+        ``checkpoint`` (rerun with ``resume=True``).
+    KeyboardInterrupt
+        At once on Ctrl-C (workers stopped, nothing written).
+    """
+    from .._output import check_output_dir, output_dir
+
+    if not isinstance(config, BenchmarkConfig):
+        raise ValueError(f"config must be a BenchmarkConfig, got {config!r}")
+    if out is not None:
+        check_output_dir(out, force)
+    nw = (os.cpu_count() or 1) if workers is None else _positive_int(workers, "workers")
+    timeout = _timeout(scheduler_timeout)
+    ckpt = _checkpoint_dir(out, checkpoint)
+    resolve_all(config.specs)
+    done = _prior(config, ckpt, bool(resume))
+    have = {(c["scenario"], c["lo"]) for c in done}
+    parallel = scheduler is not None or nw > 1
+    run_cfg = _with_factories(config, parallel)
+    todo = [(run_cfg, j, lo, hi) for _, j, lo, hi in tasks(config) if (j, lo) not in have]
+    t0 = time.perf_counter()
+    new = _execute(config, todo, done, nw, scheduler, timeout, progress, ckpt)
+    elapsed = time.perf_counter() - t0
+    res = BenchmarkResult(*build_tables(config, done + new), config, elapsed)
+    if out is not None:
+        with output_dir(out, force) as tmp:
+            res.write(tmp)
+    if resume and ckpt is not None:
+        _checkpoint.delete(ckpt)
+    return res
+
+
+def _execute(
+    config: BenchmarkConfig,
+    todo: list[Any],
+    done: list[dict[str, Any]],
+    workers: int,
+    scheduler: str | None,
+    timeout: float,
+    progress: bool,
+    ckpt: Path | None,
+) -> list[dict[str, Any]]:
+    from tqdm.auto import tqdm
+
+    total = len(todo) + len(done)
+    bar = tqdm(
+        total=config.runs * len(config.scenarios),
+        initial=sum(c["hi"] - c["lo"] for c in done),
+        desc="benchmark",
+        unit="run",
+        disable=not progress,
+    )
+    try:
+        return execute(
+            run_chunk,
+            todo,
+            workers=workers,
+            scheduler=scheduler,
+            scheduler_timeout=timeout,
+            progress=lambda r: bar.update(r["hi"] - r["lo"]),
+        )
+    except ExecutionLost as lost:
+        finished = done + lost.results
+        kept = ""
+        if ckpt is not None and lost.results:
+            _checkpoint.save(ckpt, config, finished)
+            kept = (
+                f"; the finished runs are kept in {str(ckpt)!r}: run the same command "
+                "with --resume to compute only the missing ones"
+            )
+        elif ckpt is not None and done:
+            kept = f"; {str(ckpt)!r} still holds the earlier finished runs (use --resume)"
+        raise BenchmarkIncompleteError(
+            f"{lost.reason} after {len(finished)} of {total} chunks{kept}",
+            len(finished),
+            total,
+            ckpt if (ckpt is not None and finished) else None,
+        ) from None
+    finally:
+        bar.close()
