@@ -364,8 +364,19 @@ def _cmd_detect(a: argparse.Namespace) -> int:
 
 
 def _cmd_benchmark(a: argparse.Namespace) -> int:
+    import logging
+
     from .experiments.montecarlo import BenchmarkConfig, run_benchmark
 
+    if a.scheduler is not None:
+        # A lost cluster is reported in one line; the Dask client would also log a
+        # traceback for every failed reconnection (distributed sets levels per logger).
+        import distributed  # noqa: F401  (configures its loggers, which are then silenced)
+
+        for name in list(logging.root.manager.loggerDict):
+            if name.split(".")[0] == "distributed":
+                logging.getLogger(name).setLevel(logging.CRITICAL)
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
     cfg = BenchmarkConfig.from_names(
         runs=a.runs,
         seed=a.seed,

@@ -70,16 +70,24 @@ def execute(
     scheduler: str | None = None,
     scheduler_timeout: float = 10.0,
     progress: Callable[[Any], None] | None = None,
+    started: Callable[[], None] | None = None,
 ) -> list[Any]:
     """``[fn(t) for t in tasks]`` in completion order (see the module docstring).
 
-    ``progress`` is called with each result as it arrives.
+    ``started`` is called once the back-end is ready (the scheduler answered), and
+    ``progress`` with each result as it arrives.
     """
     report = progress or (lambda r: None)
+    ready = started or (lambda: None)
     if not tasks:
         return []
     if scheduler is not None:
-        return _dask(fn, tasks, scheduler, scheduler_timeout, report)
+        from ._scheduler import connect_client
+
+        client = connect_client(scheduler, scheduler_timeout)
+        ready()
+        return _run_on(client, fn, tasks, scheduler_timeout, report)
+    ready()
     if workers == 1:
         out = []
         for t in tasks:
@@ -135,16 +143,13 @@ def _processes(
     return out
 
 
-def _dask(
+def _run_on(
+    client: Any,
     fn: Callable[[Any], Any],
     tasks: Sequence[Any],
-    scheduler: str,
     timeout: float,
     report: Callable[[Any], None],
 ) -> list[Any]:
-    from ._scheduler import connect_client
-
-    client = connect_client(scheduler, timeout)
     futs: list[Any] = []
     try:
         futs = client.map(fn, list(tasks), pure=False)
@@ -191,10 +196,10 @@ def _result(f: Any, out: list[Any]) -> Any:
     if f.status == "error":
         err = f.exception()
         if isinstance(err, KilledWorker):
-            raise ExecutionLost(f"workers died running a task ({err})", out) from None
+            raise ExecutionLost(f"the Dask cluster was lost (workers died: {err})", out) from None
         return f.result()  # re-raises the task's own exception
     if f.status != "finished":
-        raise ExecutionLost(f"a task was {f.status} (the cluster was lost)", out)
+        raise ExecutionLost(f"the Dask cluster was lost (a task was {f.status})", out)
     try:
         return f.result()
     except Exception as exc:  # the scheduler went away while the result was fetched
@@ -208,7 +213,7 @@ def _lost_reason(exc: BaseException) -> str:
 
 def _check_workers(client: Any, out: list[Any], since: float | None) -> float | None:
     if client.status != "running":
-        raise ExecutionLost(f"the Dask client is {client.status} (the scheduler was lost)", out)
+        raise ExecutionLost(f"the Dask cluster was lost (the client is {client.status})", out)
     try:
         n = len(client.nthreads())
     except Exception as exc:  # any failure to reach the scheduler means it is gone

@@ -191,13 +191,19 @@ def _execute(
     from tqdm.auto import tqdm
 
     total = len(todo) + len(done)
-    bar = tqdm(
-        total=config.runs * len(config.scenarios),
-        initial=sum(c["hi"] - c["lo"] for c in done),
-        desc="benchmark",
-        unit="run",
-        disable=not progress,
-    )
+    bars: list[Any] = []
+
+    def start() -> None:
+        bars.append(
+            tqdm(
+                total=config.runs * len(config.scenarios),
+                initial=sum(c["hi"] - c["lo"] for c in done),
+                desc="benchmark",
+                unit="run",
+                disable=not progress,
+            )
+        )
+
     try:
         return execute(
             run_chunk,
@@ -205,7 +211,8 @@ def _execute(
             workers=workers,
             scheduler=scheduler,
             scheduler_timeout=timeout,
-            progress=lambda r: bar.update(r["hi"] - r["lo"]),
+            progress=lambda r: bars[0].update(r["hi"] - r["lo"]),
+            started=start,
         )
     except ExecutionLost as lost:
         finished = done + lost.results
@@ -225,4 +232,5 @@ def _execute(
             ckpt if (ckpt is not None and finished) else None,
         ) from None
     finally:
-        bar.close()
+        for bar in bars:
+            bar.close()

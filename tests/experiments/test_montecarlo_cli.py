@@ -1,0 +1,194 @@
+"""``nhms benchmark`` at its edges, through the real entry point: Ctrl-C, services that are
+not Dask schedulers, absurd sizes, a one-run benchmark, repeated names."""
+
+from __future__ import annotations
+
+import http.server
+import os
+import signal
+import socket
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pandas as pd
+import psutil
+import pytest
+
+NHMS = Path(sys.executable).with_name("nhms")
+
+
+def _entries(root: Path) -> set[str]:
+    return {p.relative_to(root).as_posix() for p in root.rglob("*")}
+
+
+@pytest.mark.parametrize("target", ["process group", "parent only"])
+def test_ctrl_c_stops_at_once_and_writes_nothing(tmp_path: Path, target: str) -> None:
+    """SIGINT while both workers compute: the run stops in seconds, not after the queue.
+
+    The task is about 2000 windowed-GLRT runs, over a minute of work for two workers even on
+    an idle machine; the interrupted command must be gone within 10 s (a terminal's Ctrl-C
+    reaches the whole process group, a ``kill -INT`` only the parent).
+    """
+    work = tmp_path / "work"
+    work.mkdir()
+    before = _entries(tmp_path)
+    cmd = [str(NHMS), "benchmark", "--out", str(work / "b"), "--runs", "2000", "--workers", "2"]
+    cmd += ["--quiet", "--scenarios", "fault_free", "--detectors", "glrt_fixed"]
+    p = subprocess.Popen(
+        cmd,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+        env=dict(os.environ, MPLBACKEND="Agg"),
+    )
+    try:
+        parent = psutil.Process(p.pid)
+        deadline = time.monotonic() + 180
+        workers: list[psutil.Process] = []
+        while time.monotonic() < deadline and p.poll() is None:
+            workers = [c for c in parent.children() if "spawn_main" in " ".join(c.cmdline())]
+            if len(workers) >= 2 and sum(w.cpu_times().user for w in workers) > 2.0:
+                break
+            time.sleep(0.2)
+        assert len(workers) >= 2, "the worker processes never started"
+        t0 = time.monotonic()
+        if target == "process group":
+            os.killpg(p.pid, signal.SIGINT)
+        else:
+            p.send_signal(signal.SIGINT)
+        _, err = p.communicate(timeout=60)
+        elapsed = time.monotonic() - t0
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert elapsed < 10.0, f"exit took {elapsed:.1f} s after SIGINT"
+    assert p.returncode in (130, -signal.SIGINT), (p.returncode, err)
+    assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
+    assert _entries(tmp_path) == before, "something was written"
+    time.sleep(0.5)
+    assert not any(w.is_running() and w.status() != psutil.STATUS_ZOMBIE for w in workers)
+
+
+@pytest.fixture
+def silent_server() -> Iterator[str]:
+    """A TCP server on 127.0.0.1 that accepts connections and never says a word."""
+    srv = socket.create_server(("127.0.0.1", 0))
+    held: list[socket.socket] = []
+    stop = threading.Event()
+
+    def serve() -> None:
+        srv.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                held.append(srv.accept()[0])
+            except TimeoutError:
+                continue
+            except OSError:
+                return
+
+    t = threading.Thread(target=serve, daemon=True)
+    t.start()
+    yield f"tcp://127.0.0.1:{srv.getsockname()[1]}"
+    stop.set()
+    t.join(5)
+    for c in held:
+        c.close()
+    srv.close()
+
+
+@pytest.fixture
+def http_server(tmp_path: Path) -> Iterator[str]:
+    """``python -m http.server`` on 127.0.0.1 (it answers a Dask handshake with HTTP)."""
+    handler = lambda *a: http.server.SimpleHTTPRequestHandler(*a, directory=str(tmp_path))  # noqa: E731
+
+    class Quiet(http.server.ThreadingHTTPServer):
+        def handle_error(self, request, client_address) -> None:  # type: ignore[no-untyped-def]
+            pass
+
+    srv = Quiet(("127.0.0.1", 0), handler)
+    t = threading.Thread(target=srv.serve_forever, daemon=True)
+    t.start()
+    yield f"tcp://127.0.0.1:{srv.server_address[1]}"
+    srv.shutdown()
+    srv.server_close()
+    t.join(5)
+
+
+@pytest.fixture
+def refused() -> str:
+    """An address on 127.0.0.1 where nothing listens."""
+    with socket.create_server(("127.0.0.1", 0)) as s:
+        port = s.getsockname()[1]
+    return f"tcp://127.0.0.1:{port}"
+
+
+@pytest.mark.parametrize(
+    ("server", "needle"),
+    [
+        ("silent_server", "sent nothing within 10 s"),
+        ("http_server", "sent nothing within 10 s"),
+        ("refused", "cannot connect"),
+    ],
+)
+def test_scheduler_that_is_not_dask(nhms, tmp_path: Path, request, server, needle) -> None:  # type: ignore[no-untyped-def]
+    """A silent TCP server hung for minutes and an HTTP server gave a MemoryError traceback.
+
+    With the default timeout (10 s), as a user would run it.
+    """
+    address = request.getfixturevalue(server)
+    out = tmp_path / "b"
+    run = nhms("benchmark", "--out", str(out), "--runs", "1", "--scheduler", address, timeout=120)
+    run.assert_user_error("nhms benchmark: error: scheduler", address, needle)
+    assert not out.exists()
+
+
+def test_absurd_size_is_refused_up_front(nhms, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """--runs 1e12 grew to GBs before failing: now a one-line refusal naming size and limit."""
+    out = tmp_path / "b"
+    run = nhms("benchmark", "--out", str(out), "--runs", "1000000000000", timeout=60)
+    run.assert_user_error("runs=1000000000000", "PiB of results in memory", "the limit is 2 GiB")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_one_run_benchmark_writes_every_table(nhms, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """The issue's command raised KeyError: 'detector' after all the work and wrote nothing."""
+    out = tmp_path / "bx"
+    run = nhms(
+        "benchmark", "--out", str(out), "--runs", "1", "--workers", "1", "--quiet",
+        "--scenarios", "fault_free,leak_step_0.1",
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    arl = pd.read_csv(out / "arl.csv")
+    assert len(arl) == 6 and arl["arl_s"].isna().all()
+    assert (arl["method"] == "fewer than 2 fault-free runs").all()
+    assert len(pd.read_csv(out / "summary.csv")) == 12
+    assert {"roc.png", "delay_vs_far.png", "arl.png", "runs.parquet"} <= {
+        p.name for p in out.iterdir()
+    }
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (["--scenarios", "fault_free,leak_step_0.1,fault_free"], "'fault_free' is listed twice"),
+        (["--detectors", "cusum,ewma,cusum"], "'cusum' is listed twice"),
+        (["--seed", "-1"], "seed must be a non-negative integer"),
+        (["--detectors", "nosuchmodule:Det"], "PYTHONPATH"),
+    ],
+)
+def test_bad_lists_and_seeds(nhms, tmp_path: Path, args: list[str], needle: str) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "b"
+    nhms("benchmark", "--out", str(out), "--runs", "2", *args).assert_user_error(needle)
+    assert not out.exists()
+
+
+def test_resume_without_checkpoint(nhms, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "b"
+    run = nhms("benchmark", "--out", str(out), "--runs", "2", "--resume")
+    run.assert_user_error("nothing to resume")
+    assert list(tmp_path.iterdir()) == []

@@ -1,0 +1,171 @@
+"""Lost workers and lost clusters keep what finished; ``resume`` completes the same results."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from nhms_env.experiments.montecarlo import (
+    BenchmarkConfig,
+    BenchmarkIncompleteError,
+    run_benchmark,
+    run_chunk,
+)
+from nhms_env.experiments.montecarlo._checkpoint import checkpoint_path, load, save
+from nhms_env.experiments.montecarlo._config import tasks
+
+HERE = Path(__file__).parent
+TABLES = ("summary", "runs", "roc", "arl")
+
+
+@pytest.fixture
+def plugins(monkeypatch):  # type: ignore[no-untyped-def]
+    monkeypatch.syspath_prepend(str(HERE))
+    import mc_plugins  # type: ignore[import-not-found]
+
+    return mc_plugins
+
+
+def _cfg(runs: int = 6) -> BenchmarkConfig:
+    return BenchmarkConfig.from_names(
+        runs=runs, chunk_size=1, scenarios="fault_free", detectors="mc_plugins:Gate@2.2"
+    )
+
+
+def _same_tables(a: Path, b: Path) -> None:
+    for t in TABLES:
+        pd.testing.assert_frame_equal(pd.read_csv(a / f"{t}.csv"), pd.read_csv(b / f"{t}.csv"))
+
+
+def test_checkpoint_round_trip_and_guards(plugins, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    cfg = _cfg(3)
+    chunks = [run_chunk(t) for t in tasks(cfg)[:2]]
+    ckpt = checkpoint_path(tmp_path / "b")
+    assert ckpt == tmp_path / "b.checkpoint"
+    save(ckpt, cfg, chunks)
+    back = load(ckpt, cfg)
+    for c, d in zip(chunks, back, strict=True):
+        assert (c["scenario"], c["lo"], c["hi"]) == (d["scenario"], d["lo"], d["hi"])
+        for k in ("before", "after", "nominal"):
+            pd.testing.assert_frame_equal(
+                pd.DataFrame(c["det"]["mc_plugins:Gate@2.2"][k]),
+                pd.DataFrame(d["det"]["mc_plugins:Gate@2.2"][k]),
+            )
+    with pytest.raises(ValueError, match="another benchmark configuration"):
+        load(ckpt, replace(cfg, seed=1))
+    with pytest.raises(ValueError, match="add --resume"):
+        run_benchmark(cfg, out=tmp_path / "b", workers=1, progress=False)
+    # resuming computes only the missing chunk and equals a run from scratch
+    res = run_benchmark(cfg, out=tmp_path / "b", workers=1, progress=False, resume=True)
+    assert not ckpt.exists()
+    ref = run_benchmark(cfg, out=tmp_path / "ref", workers=1, progress=False)
+    _same_tables(tmp_path / "b", tmp_path / "ref")
+    assert res.summary() and ref.summary()
+
+
+def test_foreign_checkpoint_directory_is_left_alone(plugins, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    ckpt = tmp_path / "b.checkpoint"
+    ckpt.mkdir()
+    (ckpt / "mine.txt").write_text("keep")
+    with pytest.raises(ValueError, match="nothing to resume"):
+        run_benchmark(_cfg(2), out=tmp_path / "b", workers=1, progress=False, resume=True)
+    assert (ckpt / "mine.txt").read_text() == "keep"
+
+
+@pytest.mark.slow
+def test_dead_worker_process_keeps_finished_chunks(plugins, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A worker process killed mid-run (OOM killer, kill -9): finished chunks are kept."""
+    monkeypatch.setenv("NHMS_MC_GATE", f"kill:{tmp_path}:2")
+    cfg = _cfg(8)
+    out = tmp_path / "b"
+    with pytest.raises(BenchmarkIncompleteError, match="a worker process died") as info:
+        run_benchmark(cfg, out=out, workers=2, progress=False)
+    err = info.value
+    assert err.total == 8 and 2 <= err.finished < 8
+    assert err.checkpoint == tmp_path / "b.checkpoint" and str(err.checkpoint) in str(err)
+    assert not out.exists()
+    assert len(load(err.checkpoint, cfg)) == err.finished
+    (tmp_path / "open").touch()
+    run_benchmark(cfg, out=out, workers=1, progress=False, resume=True)
+    run_benchmark(cfg, out=tmp_path / "ref", workers=1, progress=False)
+    _same_tables(out, tmp_path / "ref")
+    assert not err.checkpoint.exists()
+
+
+_CLUSTER = """
+import sys, time
+from distributed import LocalCluster
+cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
+                       scheduler_kwargs={"host": "127.0.0.1"}, dashboard_address=None)
+print(cluster.scheduler_address, flush=True)
+time.sleep(3600)
+"""
+
+
+def _start_cluster(env: dict[str, str]) -> tuple[subprocess.Popen[str], str]:
+    p = subprocess.Popen(
+        [sys.executable, "-c", _CLUSTER], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL,
+        text=True, env=env,
+    )  # fmt: skip
+    assert p.stdout is not None
+    address = p.stdout.readline().strip()
+    assert address.startswith("tcp://127.0.0.1:"), address
+    return p, address
+
+
+@pytest.mark.slow
+def test_killed_scheduler_keeps_finished_chunks_and_resumes(
+    nhms, tmp_path: Path, monkeypatch
+) -> None:  # type: ignore[no-untyped-def]
+    """The scheduler killed mid-run ended in a FutureCancelledError traceback, all work lost."""
+    env = dict(os.environ, PYTHONPATH=str(HERE), NHMS_MC_GATE=f"block:{tmp_path}:3")
+    monkeypatch.setenv("PYTHONPATH", str(HERE))
+    out = tmp_path / "b"
+    args = ["benchmark", "--out", str(out), "--runs", "6", "--chunk-size", "1", "--quiet"]
+    args += ["--scenarios", "fault_free", "--detectors", "mc_plugins:Gate@2.2"]
+    clusters = []
+    try:
+        cluster, address = _start_cluster(env)
+        clusters.append(cluster)
+        run = subprocess.Popen(
+            [sys.executable, "-m", "nhms_env.cli", *args, "--scheduler", address],
+            stderr=subprocess.PIPE, text=True, env=dict(env, MPLBACKEND="Agg"),
+        )  # fmt: skip
+        deadline = time.monotonic() + 120
+        while not (tmp_path / "reached").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert (tmp_path / "reached").exists(), "the gate was never reached"
+        time.sleep(2.0)  # the three finished results reach the client
+        cluster.kill()
+        cluster.wait()
+        _, err = run.communicate(timeout=120)
+        lines = err.strip().splitlines()
+        assert run.returncode == 2 and len(lines) == 1 and "Traceback" not in err, err
+        assert "the Dask cluster was lost" in lines[0]
+        assert "of 6 chunks" in lines[0] and "--resume" in lines[0]
+        assert not out.exists()
+        (tmp_path / "open").touch()
+        cluster, address = _start_cluster(env)
+        clusters.append(cluster)
+        resumed = nhms(*args, "--scheduler", address, "--resume", timeout=300)
+        assert resumed.returncode == 0, resumed.stderr
+    finally:
+        for c in clusters:
+            c.kill()
+            c.wait()
+    assert not (tmp_path / "b.checkpoint").exists()
+    env_ref = dict(env, NHMS_MC_GATE="")
+    ref = subprocess.run(
+        [sys.executable, "-m", "nhms_env.cli", *args[:2], str(tmp_path / "ref"), *args[3:],
+         "--workers", "1"],
+        capture_output=True, text=True, env=dict(env_ref, MPLBACKEND="Agg"), timeout=300,
+    )  # fmt: skip
+    assert ref.returncode == 0, ref.stderr
+    _same_tables(out, tmp_path / "ref")
