@@ -86,3 +86,64 @@ def test_dask_equals_local(serial, processes: bool) -> None:  # type: ignore[no-
 def test_bad_config(kw: dict, msg: str) -> None:
     with pytest.raises(ValueError, match=msg):
         BenchmarkConfig.from_names(**kw)
+
+
+@pytest.mark.parametrize(
+    ("args", "name"),
+    [(("a", 0, 0), "seed"), ((-1, 0, 0), "seed"), ((0, -1, 0), "scenario"), ((0, 0, 1.5), "run")],
+)
+def test_run_seed_names_the_bad_argument(args: tuple, name: str) -> None:
+    with pytest.raises(ValueError, match=rf"^{name} must be a non-negative integer"):
+        run_seed(*args)
+
+
+def test_seeds_accept_numpy_integers() -> None:
+    assert BenchmarkConfig(seed=np.int64(3), runs=np.int32(2)).seed == 3
+    assert run_seed(np.int64(3), 0, 1).entropy == 3
+    for bad in ("a", -1, 1.5, None, True):
+        with pytest.raises(ValueError, match=r"^seed must be a non-negative integer"):
+            BenchmarkConfig(seed=bad)
+
+
+def test_memory_estimate_refuses_before_any_work() -> None:
+    from nhms_env.experiments.montecarlo import MAX_RESULT_BYTES
+
+    cfg = BenchmarkConfig(runs=10)
+    per_run = cfg.result_bytes / 10
+    assert BenchmarkConfig(runs=cfg.max_runs).result_bytes <= MAX_RESULT_BYTES
+    with pytest.raises(ValueError, match=r"needs about .* the limit is 2 GiB"):
+        BenchmarkConfig(runs=int(MAX_RESULT_BYTES / per_run) + 1)
+
+
+def test_duplicate_names_are_refused() -> None:
+    with pytest.raises(ValueError, match="'fault_free' is listed twice"):
+        BenchmarkConfig.from_names(scenarios="fault_free,fault_free")
+    spec = BenchmarkConfig().specs[0]
+    with pytest.raises(ValueError, match="listed twice"):
+        BenchmarkConfig(detectors=(spec, spec))
+
+
+def test_result_convention(serial) -> None:  # type: ignore[no-untyped-def]
+    from matplotlib.figure import Figure
+
+    text = serial.summary()
+    assert isinstance(text, str) and serial.summary_text() in text
+    assert text.startswith("Monte Carlo benchmark: 4 runs x 2 scenarios x 3 detectors")
+    frame = serial.to_frame()
+    pd.testing.assert_frame_equal(frame, serial.summary_table)
+    frame.loc[0, "runs"] = -1
+    assert serial.summary_table.loc[0, "runs"] == 4  # a copy
+    for name in ("runs", "roc", "arl"):
+        pd.testing.assert_frame_equal(serial.to_frame(name), getattr(serial, name))
+    with pytest.raises(ValueError, match="table must be one of"):
+        serial.to_frame("nope")
+    for kind in ("roc", "delay", "arl"):
+        assert isinstance(serial.plot(kind=kind), Figure)
+    fig = Figure()
+    ax = fig.subplots()
+    assert serial.plot(kind="roc", ax=ax) is fig  # one faulty scenario: drawn into ax
+    assert len(ax.lines) == 3
+    with pytest.raises(ValueError, match="kind must be one of"):
+        serial.plot(kind="pie")
+    with pytest.raises(ValueError, match="faulty scenarios"):
+        serial.plot(scenario="fault_free")
