@@ -1,9 +1,14 @@
-"""Monte Carlo throughput: 1000 runs of the 20 s paper scenario, each simulated, turned into a
-residual and run through three detectors (the GLRT pass that feeds both the fixed-threshold and
-the adaptive GLRT, CUSUM, GLR-CUSUM), with 1 and 2 local workers.
+"""Monte Carlo throughput: 1000 runs of the 20 s paper scenario and 1000 fault-free runs, each
+simulated, turned into a residual and run through four detectors (the windowed-GLRT pass that
+feeds both the fixed-threshold and the adaptive GLRT, CUSUM, GLR-CUSUM).
 
-Target (issue 6): <= 60 s on 2 cores. Run: ``python benchmarks/montecarlo.py [--runs N]``.
-Prints ours against the target and the 1 -> 2 worker speed-up; the machine is shared, so the
+Target (issue 6): <= 60 s per 1000 runs on 2 cores. Run:
+``python benchmarks/montecarlo.py [--runs N] [--workers 1 2] [--baseline DIR --repeats R]``.
+
+Prints ours against the target and the 1 -> 2 worker speed-up. With ``--baseline DIR`` (a
+source tree of another version, e.g. ``git worktree add /tmp/main main``) the same benchmark
+runs with both versions in fresh processes, alternately, and the script prints the time
+ratio and whether the summary tables agree digit for digit. The machine is shared, so the
 load average is printed with the timings (copy the output to benchmarks/results/montecarlo.md).
 """
 
@@ -11,17 +16,43 @@ from __future__ import annotations
 
 import argparse
 import datetime
+import json
 import os
 import platform
+import statistics
 import subprocess
 import sys
+import tempfile
 import time
+from pathlib import Path
 
 # benchmarks/detectors.py would shadow the detectors package when run as a script.
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(__file__)]
 
 from nhms_env.experiments.montecarlo import BenchmarkConfig, run_benchmark  # noqa: E402
-from nhms_env.experiments.scenarios import paper_scenario  # noqa: E402
+from nhms_env.experiments.scenarios import Scenario, paper_scenario  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+DETECTORS = "glrt_fixed,glrt_adaptive,cusum,glr_cusum"
+
+# Runs in a fresh interpreter with one version's code first on sys.path; the API it uses
+# (from_names, BenchmarkConfig(runs, scenarios, detectors, chunk_size), summary_text) is
+# common to the versions compared.
+_TIMED = f"""
+import json, sys, time
+from nhms_env.experiments.montecarlo import BenchmarkConfig, run_benchmark
+from nhms_env.experiments.scenarios import Scenario, paper_scenario
+runs, workers = int(sys.argv[1]), int(sys.argv[2])
+warm = BenchmarkConfig.from_names(runs=2, scenarios="leak_step_0.1", detectors={DETECTORS!r})
+run_benchmark(warm, workers=1, progress=False)
+cfg = BenchmarkConfig(runs=runs, scenarios=(paper_scenario(), Scenario("fault_free")),
+                      detectors=BenchmarkConfig.from_names(detectors={DETECTORS!r}).detectors,
+                      chunk_size=25)
+t0, c0 = time.perf_counter(), time.process_time()
+res = run_benchmark(cfg, workers=workers, progress=False)
+print(json.dumps({{"seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0,
+                  "summary": res.summary_text()}}))
+"""
 
 
 def _uptime() -> str:
@@ -31,39 +62,86 @@ def _uptime() -> str:
         return "uptime unavailable"
 
 
+def _config(runs: int) -> BenchmarkConfig:
+    return BenchmarkConfig(
+        runs=runs,
+        scenarios=(paper_scenario(), Scenario("fault_free")),
+        detectors=BenchmarkConfig.from_names(detectors=DETECTORS).detectors,
+        chunk_size=25,
+    )
+
+
+def _timed(tree: Path, runs: int, workers: int) -> dict[str, object]:
+    """Time the benchmark with the code of ``tree`` in a fresh process."""
+    env = dict(os.environ, PYTHONPATH=str(tree), MPLBACKEND="Agg")
+    with tempfile.TemporaryDirectory() as cwd:  # keep the current directory off sys.path
+        out = subprocess.run(
+            [sys.executable, "-c", _TIMED, str(runs), str(workers)],
+            capture_output=True,
+            text=True,
+            env=env,
+            cwd=cwd,
+            check=True,
+        )
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def _compare(baseline: Path, runs: int, workers: int, repeats: int) -> None:
+    times: dict[str, list[float]] = {"ours": [], "baseline": []}
+    cpu: dict[str, list[float]] = {"ours": [], "baseline": []}
+    tables: dict[str, str] = {}
+    for i in range(repeats):
+        for name, tree in (("ours", ROOT), ("baseline", baseline)):
+            print(f"load before {name} #{i + 1}: {_uptime()}", flush=True)
+            r = _timed(tree, runs, workers)
+            times[name].append(float(r["seconds"]))  # type: ignore[arg-type]
+            cpu[name].append(float(r["cpu_seconds"]))  # type: ignore[arg-type]
+            tables[name] = str(r["summary"])
+            print(f"  {name}: {times[name][-1]:.1f} s wall, {cpu[name][-1]:.1f} s CPU", flush=True)
+    med = {k: statistics.median(v) for k, v in times.items()}
+    print(
+        f"{2 * runs} runs on {workers} worker(s), median of {repeats}: ours {med['ours']:.1f} s, "
+        f"baseline {med['baseline']:.1f} s; baseline / ours = {med['baseline'] / med['ours']:.2f}x"
+    )
+    if workers == 1:
+        # in-process: the process's CPU time is the work, whatever else the machine runs
+        c = {k: statistics.median(v) for k, v in cpu.items()}
+        print(
+            f"CPU time, median: ours {c['ours']:.1f} s, baseline {c['baseline']:.1f} s; "
+            f"baseline / ours = {c['baseline'] / c['ours']:.2f}x"
+        )
+    same = tables["ours"] == tables["baseline"]
+    print(f"summary tables digit for digit: {'identical' if same else 'DIFFERENT'}")
+    if not same:
+        for a, b in zip(tables["ours"].splitlines(), tables["baseline"].splitlines(), strict=False):
+            if a != b:
+                print(f"  ours     {a}\n  baseline {b}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
+    ap.add_argument("--baseline", type=Path, default=None, metavar="DIR")
+    ap.add_argument("--repeats", type=int, default=3)
     a = ap.parse_args()
-    from nhms_env.experiments.scenarios import Scenario
-
-    scen = (paper_scenario(), Scenario("fault_free"))
     print(
         f"machine: {platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, "
         f"python {platform.python_version()}"
     )
     print(f"date: {datetime.datetime.now().isoformat(timespec='seconds')}")
+    if a.baseline is not None:
+        _compare(a.baseline.resolve(), a.runs, max(a.workers), a.repeats)
+        return
     times = {}
     # Warm the numba cache and the process pool imports outside the timing.
     run_benchmark(
-        BenchmarkConfig.from_names(
-            runs=2, scenarios="leak_step_0.1", detectors="glrt_adaptive,cusum,glr_cusum"
-        ),
+        BenchmarkConfig.from_names(runs=2, scenarios="leak_step_0.1", detectors=DETECTORS),
         workers=1,
         progress=False,
     )
     for w in a.workers:
-        # The paper scenario and a fault-free set of the same size (P_FA needs it); the
-        # per-1000-runs time is the total divided by the number of runs.
-        cfg = BenchmarkConfig(
-            runs=a.runs,
-            scenarios=scen,
-            detectors=BenchmarkConfig.from_names(
-                detectors="glrt_fixed,glrt_adaptive,cusum,glr_cusum"
-            ).detectors,
-            chunk_size=25,
-        )
+        cfg = _config(a.runs)
         print(f"load before {w} worker(s): {_uptime()}")
         t0 = time.perf_counter()
         res = run_benchmark(cfg, workers=w, progress=False)

@@ -25,19 +25,23 @@ def _entries(root: Path) -> set[str]:
     return {p.relative_to(root).as_posix() for p in root.rglob("*")}
 
 
-@pytest.mark.parametrize("target", ["process group", "parent only"])
-def test_ctrl_c_stops_at_once_and_writes_nothing(tmp_path: Path, target: str) -> None:
-    """SIGINT while both workers compute: the run stops in seconds, not after the queue.
+@pytest.mark.parametrize(
+    ("target", "workers"), [("process group", 2), ("parent only", 2), ("parent only", 1)]
+)
+def test_ctrl_c_stops_at_once_and_writes_nothing(tmp_path: Path, target: str, workers: int) -> None:
+    """SIGINT while the workers compute: the run stops in seconds, not after the queue.
 
-    The task is about 2000 windowed-GLRT runs, over a minute of work for two workers even on
-    an idle machine; the interrupted command must be gone within 10 s (a terminal's Ctrl-C
-    reaches the whole process group, a ``kill -INT`` only the parent).
+    The task is 2000 windowed-GLRT runs, over a minute of work for two workers even on an
+    idle machine; the interrupted command must be gone within 10 s (a terminal's Ctrl-C
+    reaches the whole process group, a ``kill -INT`` only the parent; with one worker the
+    runs are computed in the parent itself).
     """
     work = tmp_path / "work"
     work.mkdir()
     before = _entries(tmp_path)
-    cmd = [str(NHMS), "benchmark", "--out", str(work / "b"), "--runs", "2000", "--workers", "2"]
-    cmd += ["--quiet", "--scenarios", "fault_free", "--detectors", "glrt_fixed"]
+    cmd = [str(NHMS), "benchmark", "--out", str(work / "b"), "--runs", "2000"]
+    cmd += ["--workers", str(workers), "--quiet", "--scenarios", "fault_free"]
+    cmd += ["--detectors", "glrt_fixed"]
     p = subprocess.Popen(
         cmd,
         stderr=subprocess.PIPE,
@@ -48,13 +52,18 @@ def test_ctrl_c_stops_at_once_and_writes_nothing(tmp_path: Path, target: str) ->
     try:
         parent = psutil.Process(p.pid)
         deadline = time.monotonic() + 180
-        workers: list[psutil.Process] = []
+        procs: list[psutil.Process] = []
         while time.monotonic() < deadline and p.poll() is None:
-            workers = [c for c in parent.children() if "spawn_main" in " ".join(c.cmdline())]
-            if len(workers) >= 2 and sum(w.cpu_times().user for w in workers) > 2.0:
+            if workers == 1:
+                procs = [parent]
+            else:
+                procs = [c for c in parent.children() if "spawn_main" in " ".join(c.cmdline())]
+            # computing: the first chunks' simulations are past (seconds of CPU each)
+            if len(procs) >= workers and sum(w.cpu_times().user for w in procs) > 6.0:
                 break
             time.sleep(0.2)
-        assert len(workers) >= 2, "the worker processes never started"
+        assert len(procs) >= workers, "the worker processes never started"
+        workers_seen = [w for w in procs if w.pid != p.pid]
         t0 = time.monotonic()
         if target == "process group":
             os.killpg(p.pid, signal.SIGINT)
@@ -71,7 +80,7 @@ def test_ctrl_c_stops_at_once_and_writes_nothing(tmp_path: Path, target: str) ->
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1, err
     assert _entries(tmp_path) == before, "something was written"
     time.sleep(0.5)
-    assert not any(w.is_running() and w.status() != psutil.STATUS_ZOMBIE for w in workers)
+    assert not any(w.is_running() and w.status() != psutil.STATUS_ZOMBIE for w in workers_seen)
 
 
 @pytest.fixture
