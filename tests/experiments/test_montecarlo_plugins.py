@@ -10,6 +10,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
 
 import detectors
 from nhms_env.experiments.montecarlo import (
@@ -205,3 +208,18 @@ def test_spec_checks() -> None:
         DetectorSpec("x", "cusum", 1.0, (1.0, float("nan")))
     with pytest.raises(ValueError, match="nominal"):
         DetectorSpec("x", "cusum", "1", (1.0,))
+
+
+@given(
+    stat=hnp.arrays(np.float64, st.integers(0, 60), elements=st.floats(-5, 5, width=32)),
+    grid=st.lists(st.floats(-6, 6, width=32), min_size=1, max_size=8, unique=True),
+    start=st.integers(0, 70),
+)
+def test_first_crossings_is_the_first_sample_above_each_threshold(stat, grid, start) -> None:  # type: ignore[no-untyped-def]
+    from nhms_env.experiments.montecarlo._passes import first_crossings
+
+    g = np.sort(np.asarray(grid))
+    got = first_crossings(stat, g, start)
+    for k, c in enumerate(g):
+        above = np.flatnonzero(stat[start:] > c)
+        assert got[k] == (above[0] if above.size else -1)
