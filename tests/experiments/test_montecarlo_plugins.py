@@ -223,3 +223,17 @@ def test_first_crossings_is_the_first_sample_above_each_threshold(stat, grid, st
     for k, c in enumerate(g):
         above = np.flatnonzero(stat[start:] > c)
         assert got[k] == (above[0] if above.size else -1)
+
+
+def test_entry_point_detector(plugins, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """A detector an installed distribution publishes in the group nhms.detectors."""
+    dist = tmp_path / "shewhart_plugin-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: shewhart-plugin\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text("[nhms.detectors]\nep_shewhart = mc_plugins:Shewhart\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    cfg = BenchmarkConfig.from_names(detectors="ep_shewhart@2.2,mc_plugins:Shewhart@2.2", **SMALL)
+    t = run_benchmark(cfg, workers=1, progress=False).to_frame("roc")
+    a = t[t.detector == "ep_shewhart@2.2"].drop(columns="detector")
+    b = t[t.detector == "mc_plugins:Shewhart@2.2"].drop(columns="detector")
+    pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True))
