@@ -263,12 +263,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_out(p)
     p.add_argument("--runs", type=_positive(int), default=200, help="runs per scenario")
-    p.add_argument("--seed", type=int, default=0, help="master seed")
+    p.add_argument("--seed", type=int, default=0, help="master seed (non-negative)")
     p.add_argument(
-        "--scenarios", default=None, help="comma-separated scenario names (default: all)"
+        "--scenarios", default=None, help="comma-separated scenario names, each once (default: all)"
     )
     p.add_argument(
-        "--detectors", default=None, help="comma-separated detector names (default: all)"
+        "--detectors",
+        default=None,
+        metavar="NAME[@THRESHOLD],...",
+        help="comma-separated detectors, each once (default: the benchmark's own): "
+        "glrt_fixed, glrt_adaptive, cusum, glr_cusum, ewma, variance_cusum, or any registry "
+        "spec (package.module:Class, a registered name, an nhms.detectors entry point), whose "
+        "grid spans 1/10 to 10 times its nominal threshold; @THRESHOLD sets the nominal "
+        "threshold (default: the built-in's, or the detector's default)",
     )
     p.add_argument("--valve", type=float, default=1.6e-3, help="valve opening, m")
     p.add_argument(
@@ -280,6 +287,19 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="ADDRESS",
         help="run on an existing Dask cluster (e.g. tcp://host:8786)",
+    )
+    p.add_argument(
+        "--scheduler-timeout",
+        type=_positive(),
+        default=10.0,
+        metavar="SECONDS",
+        help="how long to wait for the scheduler to answer (default 10)",
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="finish a benchmark whose workers or cluster were lost: load the finished runs "
+        "kept in OUT.checkpoint, compute only the missing ones",
     )
     return parser
 
@@ -395,8 +415,19 @@ def _cmd_detect(a: argparse.Namespace) -> int:
 
 
 def _cmd_benchmark(a: argparse.Namespace) -> int:
+    import logging
+
     from .experiments.montecarlo import BenchmarkConfig, run_benchmark
 
+    if a.scheduler is not None:
+        # A lost cluster is reported in one line; the Dask client would also log a
+        # traceback for every failed reconnection (distributed sets levels per logger).
+        import distributed  # noqa: F401  (configures its loggers, which are then silenced)
+
+        for name in list(logging.root.manager.loggerDict):
+            if name.split(".")[0] == "distributed":
+                logging.getLogger(name).setLevel(logging.CRITICAL)
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
     cfg = BenchmarkConfig.from_names(
         runs=a.runs,
         seed=a.seed,
@@ -411,6 +442,8 @@ def _cmd_benchmark(a: argparse.Namespace) -> int:
         force=a.force,
         workers=a.workers,
         scheduler=a.scheduler,
+        scheduler_timeout=a.scheduler_timeout,
+        resume=a.resume,
         progress=not a.quiet,
     )
     print(res.summary_text())
