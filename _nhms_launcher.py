@@ -6,7 +6,8 @@ This module imports nothing but the standard library, so its handler is in place
 milliseconds after the interpreter starts; :func:`nhms_env.cli.console_main` takes over the
 signal it may have recorded. The process ends with ``os._exit`` once the command line has
 decided its exit status, so that no signal can arrive in a long interpreter shutdown after
-that decision (everything the commands open is closed before they return).
+that decision (everything the commands open is closed before they return; logging and
+multiprocessing's finalizers are run first, see :func:`_release_resources`).
 """
 
 from __future__ import annotations
@@ -40,6 +41,21 @@ def _interrupted(signum: int) -> int:
     return 128 + signum
 
 
+def _release_resources() -> None:
+    """What a normal interpreter exit would release and ``os._exit`` skips.
+
+    Logging handlers are flushed and closed, and multiprocessing's finalizers run: they unlink
+    the semaphores of a process pool (a benchmark interrupted while its workers ran), which
+    its resource tracker would otherwise report as leaked on the shared stderr.
+    """
+    logging = sys.modules.get("logging")
+    if logging is not None:
+        logging.shutdown()
+    mp_util = sys.modules.get("multiprocessing.util")
+    if mp_util is not None:
+        mp_util._run_finalizers(0)  # exitpriority >= 0: semaphores, queues, managers
+
+
 def run() -> None:
     """Run ``nhms`` with the process's arguments and exit with its status."""
     guard = _ImportGuard()
@@ -62,6 +78,7 @@ def run() -> None:
                 status = 1
                 msg = " ".join(str(exc).split())
                 print(f"nhms: could not start: {type(exc).__name__}: {msg}", file=sys.stderr)
+        _release_resources()
         for stream in (sys.stdout, sys.stderr):
             stream.flush()
     except BaseException:  # a second signal while the first was reported, or a closed stream

@@ -37,6 +37,7 @@ import json
 import math
 import os
 import shutil
+import stat
 import tempfile
 import warnings
 from collections.abc import Iterable, Iterator
@@ -76,12 +77,16 @@ def _is_within(child: Path, parent: Path) -> bool:
     return child == parent or child.is_relative_to(parent)
 
 
-def _sha256(path: Path) -> str:
+def _hash_stream(f: Any) -> str:
     h = hashlib.sha256()
-    with path.open("rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
+    for block in iter(lambda: f.read(1 << 20), b""):
+        h.update(block)
     return h.hexdigest()
+
+
+def _sha256(path: Path) -> str:
+    with path.open("rb") as f:
+        return _hash_stream(f)
 
 
 def _manifest_of(root: Path) -> dict[str, dict[str, Any]]:
@@ -276,22 +281,48 @@ def _exchange(a: Path, b: Path) -> bool:
     raise OSError(err, os.strerror(err), str(b))
 
 
+def _unlink_if_listed(name: str, dir_fd: int, meta: dict[str, Any]) -> None:
+    """Unlink ``name`` in the open directory ``dir_fd`` if it is still the file nhms wrote."""
+    try:
+        st = os.stat(name, dir_fd=dir_fd, follow_symlinks=False)
+    except FileNotFoundError:
+        return
+    if not stat.S_ISREG(st.st_mode) or st.st_size != int(meta["size"]):
+        return
+    fd = os.open(name, os.O_RDONLY | os.O_NOFOLLOW, dir_fd=dir_fd)
+    with os.fdopen(fd, "rb") as f:
+        digest = _hash_stream(f)
+    if digest == meta["sha256"]:
+        os.unlink(name, dir_fd=dir_fd)
+
+
 def _delete_by_manifest(root: Path) -> None:
     """Delete the files nhms listed in ``root``'s manifest, then the emptied directories.
 
-    Anything not in the manifest stays where it is (and the directory with it).
+    The tree is walked through open directory descriptors without following links, and each
+    file is checked against its size and hash just before it is unlinked, so a directory
+    swapped for a link, or a file edited since the check, is never deleted: anything that is
+    not exactly what nhms wrote stays where it is (and the directory with it).
     """
     try:
         files = json.loads((root / MARKER).read_text())["files"]
+        if not isinstance(files, dict):
+            files = {}
     except (OSError, ValueError, KeyError, TypeError):
         files = {}
-    for rel in files:
-        p = root / rel
-        if p.is_file() and not p.is_symlink():
-            p.unlink()
+    by_dir: dict[str, dict[str, dict[str, Any]]] = {}
+    for rel, meta in files.items():
+        parent, _, name = str(rel).rpartition("/")
+        by_dir.setdefault(parent or ".", {})[name] = meta
+    # fwalk yields every directory (top-down) with an fd opened without following links
+    for dirpath, _dirnames, _filenames, dir_fd in os.fwalk(root, follow_symlinks=False):
+        rel_dir = Path(dirpath).relative_to(root).as_posix()
+        for name, meta in by_dir.get(rel_dir, {}).items():
+            with contextlib.suppress(OSError, KeyError, ValueError, TypeError):
+                _unlink_if_listed(name, dir_fd, meta)
     with contextlib.suppress(FileNotFoundError):
         (root / MARKER).unlink()
-    for dirpath, _, _ in sorted(os.walk(root, followlinks=False), key=lambda w: -len(w[0])):
+    for dirpath, _, _, _ in sorted(os.fwalk(root, follow_symlinks=False), key=lambda w: -len(w[0])):
         with contextlib.suppress(OSError):
             os.rmdir(dirpath)
     if root.exists():
@@ -324,6 +355,7 @@ def output_dir(
     force: bool = False,
     *,
     inputs: Iterable[str | os.PathLike[str]] = (),
+    immediate: bool = False,
 ) -> Iterator[Path]:
     """Yield a temporary directory that becomes ``out`` when the block succeeds.
 
@@ -331,7 +363,8 @@ def output_dir(
     just before the swap. On an exception (``KeyboardInterrupt`` and ``SystemExit``
     included) the temporary directory is removed and ``out`` is left untouched. Inside
     :func:`staged_outputs` the finished directory waits there until ``commit()`` instead of
-    being moved into place when the block ends.
+    being moved into place when the block ends, unless ``immediate`` is True (recovery data
+    such as a benchmark's checkpoint, which must survive the error that ends the command).
     """
     inputs = tuple(inputs)
     path = check_output_dir(out, force, inputs=inputs)
@@ -346,7 +379,7 @@ def output_dir(
         yield tmp
         _write_marker(tmp)
         _raise_if_interrupted()
-        if _staging is not None:
+        if _staging is not None and not immediate:
             _staging.append(_Staged(tmp, path, force, inputs))
             handed_over = True
             return
@@ -381,10 +414,16 @@ def _place(tmp: Path, path: Path, force: bool, inputs: tuple[Any, ...]) -> None:
         # tmp now holds the old results: delete them by their manifest, never recursively
         _delete_by_manifest(tmp)
         return
+    # no atomic exchange here (e.g. not Linux, or a file system without it): two renames,
+    # undoing the first if the second fails so that --out is never left missing
     old = Path(tempfile.mkdtemp(prefix=f".{path.name}.nhms-old-", dir=path.parent))
     os.rmdir(old)
     path.rename(old)
-    tmp.rename(path)
+    try:
+        tmp.rename(path)
+    except BaseException:
+        old.rename(path)
+        raise
     _delete_by_manifest(old)
 
 
@@ -440,9 +479,9 @@ def staged_outputs() -> Iterator[StagedOutputs]:
 
     The command line runs each command inside this block so that nothing reaches ``--out``
     before the command has printed its last line and no interrupt has been received: the
-    results are then placed as the very last step. If the block ends with an interrupt, every
-    staged result is removed; with another exception, what was finished is placed as it would
-    have been without staging (best effort), and the exception propagates.
+    results are then placed as the very last step. If the block ends with an exception (an
+    interrupt or an error), every staged result is removed, so a command that fails leaves
+    ``--out`` as it was.
     """
     global _staging
     if _staging is not None:
@@ -452,13 +491,6 @@ def staged_outputs() -> Iterator[StagedOutputs]:
     _staging = items
     try:
         yield staged
-    except KeyboardInterrupt:
-        staged.discard()
-        raise
-    except BaseException:
-        with contextlib.suppress(Exception):
-            staged.commit()
-        raise
     finally:
         _staging = None
         staged.discard()

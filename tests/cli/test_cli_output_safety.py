@@ -66,3 +66,23 @@ def test_force_replaces_only_unchanged_nhms_results(
     r = nhms("simulate", "--out", str(out), "--duration", "1", "--force", "--quiet")
     r.assert_user_error("did not write")
     assert snapshot(tmp_path) == before
+
+
+def test_a_command_that_fails_after_computing_leaves_out_as_it_was(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    exe = Path(sys.executable).with_name("nhms")
+    out = tmp_path / "s"
+    with open("/dev/full", "w") as full:
+        r = subprocess.run(
+            [str(exe), "simulate", "--out", str(out), "--duration", "1", "--quiet"],
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=300,
+            check=False,
+        )
+    assert r.returncode == 2, r.stderr
+    assert "Traceback" not in r.stderr
+    assert list(tmp_path.iterdir()) == []

@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -169,3 +170,50 @@ def test_write_json_non_finite(tmp_path: Path) -> None:
     p = tmp_path / "x.json"
     write_json(p, {"a": float("inf"), "b": [float("-inf"), float("nan")], "c": 1.5})
     assert json.loads(p.read_text()) == {"a": "inf", "b": ["-inf", None], "c": 1.5}
+
+
+def test_deletion_by_manifest_never_follows_a_swapped_in_link(tmp_path: Path) -> None:
+    from nhms_env.experiments._output import _delete_by_manifest
+
+    root = tmp_path / "old"
+    with output_dir(root) as tmp:
+        (tmp / "sub").mkdir()
+        (tmp / "sub" / "f.txt").write_text("same")
+        (tmp / "g.txt").write_text("mine")
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    (elsewhere / "f.txt").write_text("same")  # same name, size and hash
+    import shutil
+
+    shutil.rmtree(root / "sub")
+    (root / "sub").symlink_to(elsewhere, target_is_directory=True)
+    (root / "g.txt").write_text("edited")  # changed after the check
+    with pytest.warns(RuntimeWarning, match="left in place"):
+        _delete_by_manifest(root)
+    assert (elsewhere / "f.txt").read_text() == "same"
+    assert (root / "g.txt").read_text() == "edited"
+
+
+def test_fallback_swap_restores_out_when_the_second_rename_fails(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from nhms_env.experiments import _output
+
+    out = tmp_path / "r"
+    _write(out, keep="v1")
+    monkeypatch.setattr(_output, "_exchange", lambda a, b: False)
+    real = Path.rename
+    calls = {"n": 0}
+
+    def flaky(self: Path, target: Any) -> Any:
+        calls["n"] += 1
+        if calls["n"] == 2:  # the move of the new results into place
+            raise OSError("disk gone")
+        return real(self, target)
+
+    monkeypatch.setattr(Path, "rename", flaky)
+    with pytest.raises(OSError, match="disk gone"):
+        _write(out, force=True, keep="v2")
+    monkeypatch.setattr(Path, "rename", real)
+    assert (out / "keep").read_text() == "v1"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]

@@ -74,7 +74,7 @@ def save(path: Path, cfg: BenchmarkConfig, chunks: list[dict[str, Any]]) -> None
     """Write the finished ``chunks`` to ``path`` (replacing an earlier checkpoint nhms wrote)."""
     from .._output import output_dir, write_json
 
-    with output_dir(path, force=True) as tmp:
+    with output_dir(path, force=True, immediate=True) as tmp:
         files = []
         for c in sorted(chunks, key=lambda c: (c["scenario"], c["lo"])):
             arrays = {
