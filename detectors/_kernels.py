@@ -5,6 +5,8 @@ holds the machine code of the callees it calls in other files: after a callee's 
 changes, its callers would load stale code from the cache. Imported before any kernel
 runs, this module extends every kernel's cache stamp with one hash of all kernel modules'
 sources, so a change to any of them recompiles all of them (once, a few seconds).
+:func:`salt_module` does the same for one module and the modules it depends on (nhms_env's
+integrator and env kernels use it).
 
 It relies on numba's cache objects (``dispatcher._cache._cache_file._source_stamp``);
 ``tests/detectors/test_kernel_cache.py`` fails if a numba release moves them.
@@ -56,9 +58,17 @@ def kernel_cache_files(modules: tuple[ModuleType, ...] = KERNEL_MODULES) -> list
     return out
 
 
-def salt_cache_stamps(modules: tuple[ModuleType, ...] = KERNEL_MODULES) -> str:
-    """Extend each kernel's cache stamp with the hash of all ``modules``; return the hash."""
-    digest = _digest(modules)
+def salt_cache_stamps(
+    modules: tuple[ModuleType, ...] = KERNEL_MODULES,
+    sources: tuple[ModuleType, ...] | None = None,
+) -> str:
+    """Extend each kernel's cache stamp in ``modules`` with the hash of ``sources`` (default:
+    ``modules`` themselves); return the hash.
+
+    ``sources`` must list every module whose kernels or compile-time constants the kernels of
+    ``modules`` use, directly or through other modules.
+    """
+    digest = _digest(modules if sources is None else sources)
     for cache_file in kernel_cache_files(modules):
         base = getattr(cache_file, "_nhms_own_stamp", None)
         if base is None:
@@ -66,6 +76,15 @@ def salt_cache_stamps(modules: tuple[ModuleType, ...] = KERNEL_MODULES) -> str:
             cache_file._nhms_own_stamp = base
         cache_file._source_stamp = (base, digest)
     return digest
+
+
+def salt_module(module: ModuleType, *dependencies: ModuleType) -> str:
+    """Key ``module``'s cached kernels by its source and its ``dependencies``' sources.
+
+    Call it at the end of a kernel module, before any of its kernels runs; used by
+    ``nhms_env``'s kernel modules too.
+    """
+    return salt_cache_stamps((module,), (module, *dependencies))
 
 
 KERNELS_DIGEST = salt_cache_stamps()

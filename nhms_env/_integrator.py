@@ -396,3 +396,18 @@ def step_kernel_serial(
         _step_plant(
             r, x, k, u1, u2, P, seg_t, seg_v, nseg, jseg, h, dt, h_max, rtol, atol, status, fail_t
         )
+
+
+def _salt_cache() -> None:
+    # numba keys a cached kernel by its own file only: these kernels also hold compiled code
+    # and constants from model.py and _schedule.py, so key them by those sources too
+    import sys
+
+    from detectors._kernels import salt_module
+
+    from . import _schedule, model
+
+    salt_module(sys.modules[__name__], model, _schedule)
+
+
+_salt_cache()

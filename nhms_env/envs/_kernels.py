@@ -297,3 +297,18 @@ def env_step_parallel(
             seg_t, seg_v, nseg, jseg, h, rtol, atol, status, fail_t, new,
         )  # fmt: skip
     return _commit(pid, obs, npos, state, k, jseg, h, u, a_out, reward, status, new)
+
+
+def _salt_cache() -> None:
+    # numba keys a cached kernel by its own file only: these kernels also hold compiled code
+    # and constants from the integrator and the model, so key them by those sources too
+    import sys
+
+    from detectors._kernels import salt_module
+
+    from .. import _integrator, _schedule, model
+
+    salt_module(sys.modules[__name__], _integrator, model, _schedule)
+
+
+_salt_cache()
