@@ -21,11 +21,11 @@ is safe for the way nhms is used (measured in ``benchmarks/env.py``):
 
 So nhms's default is: numba's thread count (``numba.get_num_threads()``) when the layer is TBB,
 one thread (the serial kernels, which never start a threading layer) otherwise. An explicit
-``num_threads`` is always obeyed. The ``tbb`` wheel puts ``libtbb`` in the environment's
-``lib/`` directory, which the pip build of numba does not search; :func:`_make_tbb_loadable`
-loads it by its path at import, before numba picks a layer, so numba's own default choice
-(TBB first) can succeed. It changes no setting: ``NUMBA_THREADING_LAYER`` and
-``NUMBA_THREADING_LAYER_PRIORITY`` still decide.
+``num_threads`` is obeyed up to the size of numba's thread pool (``NUMBA_NUM_THREADS``). The
+``tbb`` wheel puts ``libtbb`` in the environment's ``lib/`` directory, which the pip build of
+numba does not search; :func:`_make_tbb_loadable` loads it by its path at import, before numba
+picks a layer, so numba's own default choice (TBB first) can succeed. It changes no setting:
+``NUMBA_THREADING_LAYER`` and ``NUMBA_THREADING_LAYER_PRIORITY`` still decide.
 """
 
 from __future__ import annotations
@@ -34,6 +34,9 @@ import contextvars
 import ctypes
 import importlib
 import importlib.metadata
+import importlib.util
+import sys
+import warnings
 from collections.abc import Callable
 from typing import Any, TypeVar
 
@@ -52,13 +55,7 @@ _LAYER_MODULES = {
     "omp": "numba.np.ufunc.omppool",
     "workqueue": "numba.np.ufunc.workqueue",
 }
-# numba's meta-layers and the layers each accepts, in priority order.
-_META = {
-    "default": ("tbb", "omp", "workqueue"),
-    "safe": ("tbb",),
-    "threadsafe": ("tbb", "omp"),
-    "forksafe": ("tbb", "omp", "workqueue"),
-}
+_IS_LINUX = sys.platform.startswith("linux")
 _predicted: str | None = None
 
 
@@ -69,25 +66,46 @@ def _launched() -> bool:
 
 
 def _candidates() -> tuple[str, ...]:
+    """The layers numba would try, in its order (numba.np.ufunc.parallel._launch_threads)."""
     chosen = str(numba.config.THREADING_LAYER).lower()  # type: ignore[attr-defined]
     if chosen in _LAYER_MODULES:
         return (chosen,)
-    allowed = _META.get(chosen, _META["default"])
-    priority = tuple(numba.config.THREADING_LAYER_PRIORITY)  # type: ignore[attr-defined]
-    return tuple(name for name in priority if name in allowed)
+    if chosen == "safe":
+        return ("tbb",)
+    if chosen == "threadsafe":
+        return ("tbb", "omp")
+    if chosen == "forksafe":
+        return ("tbb", "workqueue") if _IS_LINUX else ("tbb", "omp", "workqueue")
+    return tuple(numba.config.THREADING_LAYER_PRIORITY)  # type: ignore[attr-defined]
 
 
-def _importable(name: str) -> bool:
+def _tbb_usable() -> bool:
+    """numba's own test for its TBB layer: libtbb loadable and recent enough."""
+    from numba.np.ufunc import parallel
+
+    check = getattr(parallel, "_check_tbb_version_compatible", None)
     try:
-        importlib.import_module(_LAYER_MODULES[name])
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # numba warns about an old libtbb; we only ask
+            if check is not None:
+                check()
+            importlib.import_module(_LAYER_MODULES["tbb"])
     except ImportError:
         return False
     return True
 
 
+def _importable(name: str) -> bool:
+    if name == "tbb":
+        return _tbb_usable()
+    # located, not imported: loading the OpenMP runtime is not needed to predict the choice
+    return importlib.util.find_spec(_LAYER_MODULES[name]) is not None
+
+
 def _make_tbb_loadable() -> None:
-    """Load the ``tbb`` wheel's libtbb by path so numba's ``tbbpool`` finds it by soname."""
-    if _launched() or "tbb" not in _candidates() or _importable("tbb"):
+    """Load the ``tbb`` wheel's libtbb by path, so that numba's lookup by soname finds it
+    (and not an older system copy numba would refuse)."""
+    if _launched() or "tbb" not in _candidates():
         return
     try:
         files = importlib.metadata.distribution("tbb").files or []
@@ -122,8 +140,9 @@ def parallel_is_safe() -> bool:
 
 
 def resolve_threads(requested: int | None = None) -> int:
-    """Threads a kernel runs on: ``requested``, else the enclosing :class:`NumbaThreads`
-    block's, else numba's count on TBB and 1 on any other layer (see the module docstring)."""
+    """Threads a kernel runs on: ``requested`` (at most numba's pool size,
+    ``NUMBA_NUM_THREADS``), else the enclosing :class:`NumbaThreads` block's, else numba's
+    count on TBB and 1 on any other layer (see the module docstring)."""
     if requested is None:
         requested = _REQUESTED.get()
     if requested is not None:

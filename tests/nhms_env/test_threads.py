@@ -78,6 +78,40 @@ def test_env_steps_leave_torch_thread_count_alone() -> None:
     assert "torch threads 1" in out.stdout
 
 
+def _find_libgomp() -> str | None:
+    import ctypes.util
+
+    return ctypes.util.find_library("gomp")
+
+
+@pytest.mark.skipif(_find_libgomp() is None, reason="no GNU OpenMP runtime on this machine")
+def test_env_steps_leave_the_openmp_thread_count_alone() -> None:
+    # What torch saw, without torch: numba's OpenMP layer calls omp_set_num_threads on the
+    # process's GNU OpenMP runtime when it starts, so a count another library set (here 1)
+    # was replaced by numba's after the first env step.
+    code = (
+        "import ctypes, ctypes.util\n"
+        "gomp = ctypes.CDLL(ctypes.util.find_library('gomp'), mode=ctypes.RTLD_GLOBAL)\n"
+        "gomp.omp_set_num_threads(1)\n"
+        "assert gomp.omp_get_max_threads() == 1\n"
+        + textwrap.dedent(_STEP_EVERYTHING)
+        + "\nprint('omp threads', gomp.omp_get_max_threads())\n"
+    )
+    out = _run(code, NUMBA_NUM_THREADS="2")
+    assert out.returncode == 0, out.stderr
+    assert "omp threads 1" in out.stdout, out.stdout
+    # negative control: forcing numba onto GNU OpenMP with an explicit thread count does
+    # change it, so the check above can fail
+    forced = code.replace(
+        "simulate_batch(0.05, valve=2e-4, n_runs=4, seeds=[0, 1, 2, 3])",
+        "simulate_batch(0.05, valve=2e-4, n_runs=4, seeds=[0, 1, 2, 3], num_threads=2)",
+    )
+    assert forced != code
+    out = _run(forced, NUMBA_NUM_THREADS="2", NUMBA_THREADING_LAYER="omp")
+    assert out.returncode == 0, out.stderr
+    assert "omp threads 2" in out.stdout, out.stdout
+
+
 def test_fork_started_worker_runs_after_parent_stepped_envs() -> None:
     # A process that used GNU OpenMP cannot fork a child that uses it again; AsyncVectorEnv's
     # default context is fork.
@@ -175,6 +209,8 @@ def test_launch_picks_serial_for_one_thread_or_one_item() -> None:
 
 
 def test_serial_and_parallel_kernels_give_identical_results() -> None:
+    if resolve_threads(2) < 2:
+        pytest.skip("numba's thread pool has one thread here: there is no parallel run")
     kw = dict(valve=2e-4 + 2e-5 * np.sin(np.arange(200) * 0.3), seeds=list(range(6)))
     one = simulate_batch(0.2, num_threads=1, **kw)  # type: ignore[arg-type]
     two = simulate_batch(0.2, num_threads=2, **kw)  # type: ignore[arg-type]
