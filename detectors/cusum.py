@@ -37,6 +37,31 @@ def _flag(value: Any, name: str) -> bool:
     return bool(value)
 
 
+#: A standardised sample (x - mu0) / sigma must stay within this many standard deviations:
+#: beyond it squares and sums of the recursions could overflow (inf - inf = NaN).
+_Z_LIMIT = 1e150
+
+
+def _z_out_of_range(x: NDArray, mu0: float, sigma: float) -> None:
+    """Refuse samples whose standardised value is not a number within :data:`_Z_LIMIT`."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        z = np.abs(x - mu0) / sigma
+        ok = z <= _Z_LIMIT
+    if not ok.all():
+        i = int(np.flatnonzero(~ok)[0])
+        raise ValueError(
+            f"x: sample {i} ({float(x[i])!r}) is {z[i]:.3g} standard deviations from mu0 = {mu0} "
+            f"(sigma = {sigma}); standardised samples must be within {_Z_LIMIT:g}: "
+            "check mu0 and sigma, or rescale x"
+        )
+
+
+def _z_check_one(v: float, mu0: float, sigma: float) -> None:
+    z = abs(v - mu0) / sigma
+    if not z <= _Z_LIMIT:
+        _z_out_of_range(np.array([v]), mu0, sigma)
+
+
 @dataclass(slots=True)
 class _ScalarState:
     """Validated kernel parameters and the two numbers of a CUSUM-like recursion."""
@@ -145,6 +170,7 @@ class CUSUM(_Scalar2State):
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
+        _z_out_of_range(x, state.params.mu0, state.params.sigma)
         _k.cusum_process(x, state.s, *state.params, stat, alarm)
         return stat, alarm
 
@@ -156,8 +182,11 @@ class CUSUM(_Scalar2State):
         st = self._state
         if st is None:
             st = self.reset()._state
+        p = st.params
+        if not abs(v - p.mu0) <= _Z_LIMIT * p.sigma:
+            _z_check_one(v, p.mu0, p.sigma)
         s = st.s
-        sp, sn, stat, alarm = _k.cusum_step(s[0], s[1], v, *st.params)
+        sp, sn, stat, alarm = _k.cusum_step(s[0], s[1], v, *p)
         s[0] = sp
         s[1] = sn
         self._alarm_now = alarm
@@ -221,10 +250,12 @@ class VarianceCUSUM(_Scalar2State):
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
+        _z_out_of_range(x, state.params.mu0, state.params.sigma)
         _k.variance_process(x, state.s, *state.params, stat, alarm)
         return stat, alarm
 
     def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
+        _z_check_one(v, state.params.mu0, state.params.sigma)
         s = state.s
         su, sd, stat, alarm = _k.variance_step(s[0], s[1], v, *state.params)
         s[0] = su
@@ -292,10 +323,12 @@ class EWMA(_Scalar2State):
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
+        _z_out_of_range(x, state.params.mu0, state.params.sigma)
         _k.ewma_process(x, state.s, *state.params, stat, alarm)
         return stat, alarm
 
     def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
+        _z_check_one(v, state.params.mu0, state.params.sigma)
         s = state.s
         w, dd, stat, alarm = _k.ewma_step(s[0], s[1], v, *state.params)
         s[0] = w
@@ -356,5 +389,6 @@ class GLRCUSUM(Detector):
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
+        _z_out_of_range(x, state.params.mu0, state.params.sigma)
         _k.glr_mean_process(x, state.buf, state.st, *state.params, stat, alarm)
         return stat, alarm

@@ -274,11 +274,15 @@ class BatchTrajectory:
         return np.stack(rows) if rows else np.zeros((0, self.t.size), dtype=str)
 
     def run(self, i: int) -> Trajectory:
-        """Run ``i`` as a :class:`Trajectory`."""
+        """Run ``i`` as a :class:`Trajectory` (its derived arrays only are built)."""
         faults = self.faults[i]
+        if "_derived_arrays" in self.__dict__:
+            extra = {k: self._derived_arrays[k][i] for k in DERIVED}
+        else:  # one run's worth, not the whole batch's
+            extra = derived(self._preps[i])
         return Trajectory(
             t=self.t,
-            **{n: getattr(self, n)[i] for n in SIGNALS},
+            **{n: (extra[n] if n in extra else getattr(self, n)[i]) for n in SIGNALS},
             faults=faults,
             fault_mask=fault_mask(faults, self.t),
             params=self.params[i],

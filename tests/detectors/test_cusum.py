@@ -173,3 +173,18 @@ def test_numpy_integer_and_float_parameters_are_accepted():
     a = GLRCUSUM(window=np.int64(20), h=np.float32(8.0)).run(x).statistic
     b = GLRCUSUM(window=20, h=8.0).run(x).statistic
     np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("cls", [CUSUM, EWMA, GLRCUSUM, VarianceCUSUM])
+def test_standardised_overflow_is_refused_not_a_silent_nan(cls) -> None:  # type: ignore[no-untyped-def]
+    # EWMA(L=inf, sigma=1e-10).run([1e300, -1e300, ...]) gave [inf, nan, nan, ...]
+    det = cls(sigma=1e-10)
+    det.run(np.zeros(5))
+    before = det.run(np.zeros(3)).statistic
+    det.reset()
+    det.run(np.zeros(5))
+    with pytest.raises(ValueError, match="standard deviations from mu0"):
+        det.run(np.array([1e300, -1e300, 0.0]))
+    with pytest.raises(ValueError, match="standard deviations from mu0"):
+        det.update(-1e300)
+    np.testing.assert_array_equal(det.run(np.zeros(3)).statistic, before)

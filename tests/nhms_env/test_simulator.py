@@ -592,3 +592,14 @@ def test_batch_takes_per_run_initial_states_and_a_generator_for_seeds() -> None:
         s = simulate(0.1, valve=5e-4, params=BASE, seed=kids[i])
         np.testing.assert_array_equal(b2.y2[i], s.y2)
     assert not np.array_equal(b2.y2[0], b2.y2[1])
+
+
+def test_batch_run_builds_only_its_own_derived_arrays() -> None:
+    # run(i) of a big batch used to derive every run's x_v, p, cL, ... (memory grew with runs)
+    faults = [LeakageFault(0.1, 0.1)]
+    b = simulate_batch(0.3, valve=2e-4, seeds=list(range(20)), faults=faults)
+    r = b.run(7)
+    assert "_derived_arrays" not in b.__dict__
+    for k in ("x_v", "p", "cL", "Fc", "Fs", "sigma2"):
+        np.testing.assert_array_equal(getattr(r, k), getattr(b, k)[7])
+    np.testing.assert_array_equal(b.run(7).cL, r.cL)
