@@ -1,7 +1,8 @@
 """Compiled stiff integrator for the NHMS.
 
 Why a Rosenbrock method: near ``pL -> p`` the orifice gain ``dQ/dpL ~ 1/sqrt(p - pL)`` makes the
-pressure equation arbitrarily stiff (MODEL_NOTES 5; eigenvalues below -1e4 /s at 1 kHz sampling),
+pressure equation arbitrarily stiff (docs/MODEL.md#orifice-sign; eigenvalues below -1e4 /s at
+1 kHz sampling),
 so explicit schemes at the sample rate are unstable. We use Rodas3 (Sandu et al. 1997,
 "Benchmarking stiff ODE solvers for atmospheric chemistry problems II"): a linearly implicit
 Rosenbrock method of order 3 with an embedded order-2 solution for step-size control, L-stable

@@ -4,7 +4,8 @@ State ``x = (y, ydot, pL, z)``: position [m], velocity [m/s], load pressure [bar
 bristle deflection [m]. Inputs: valve opening ``x_v`` [m] and supply pressure ``p`` [bar].
 
 The orifice law uses the physically reversing flow ``sign(dp) * sqrt(|dp|)`` with
-``dp = p - sign(x_v) * pL`` (MODEL_NOTES 5), so the right-hand side is defined for every state.
+``dp = p - sign(x_v) * pL`` (docs/MODEL.md#orifice-sign), so the right-hand side is defined
+for every state.
 The compiled kernels take the parameters as a vector ``P`` in
 :data:`nhms_env.params.PARAMETER_NAMES` order; the effective (fault-modified) leakage and
 friction values are passed separately so that the same kernel serves faulty plants.
@@ -334,7 +335,7 @@ def friction_steady(
     Fs: float | None = None,
     sigma2: float | None = None,
 ) -> np.ndarray:
-    """Steady-state LuGre friction force at constant velocity, N (Eq. 18, MODEL_NOTES 1).
+    """Steady-state LuGre friction force at constant velocity, N (docs/MODEL.md#eq18-sigma0).
 
     ``F = (Fc + (Fs - Fc) exp(-|v|/vs)) sign(v) + sigma2 v``.
     """

@@ -12,7 +12,8 @@ from ._validate import is_real
 
 __all__ = ["EXPERIMENT_BASE_LEAKAGE", "PARAMETER_NAMES", "NHMSParameters"]
 
-#: Nominal internal leakage of the test rig, cm^3/s/bar (MODEL_NOTES 6: 0.9 L/min at ~80 bar).
+#: Nominal internal leakage of the test rig, cm^3/s/bar: 0.9 L/min at ~80 bar
+#: (docs/MODEL.md#base-leakage).
 EXPERIMENT_BASE_LEAKAGE = 0.19
 
 _UNITS = {
@@ -143,8 +144,8 @@ class NHMSParameters:
         """Table I with a real base leakage, cm^3/s/bar (default: the test rig's 0.19).
 
         With Table I's ``cL = 0`` and an open valve the load pressure settles at the supply
-        pressure and the leakage residual is undefined (MODEL_NOTES 6); simulated scenarios use
-        this preset for the plant.
+        pressure and the leakage residual is undefined (docs/MODEL.md#base-leakage); simulated
+        scenarios use this preset for the plant.
         """
         return cls(cL=cL, **changes)
 

@@ -6,7 +6,7 @@ Which faults each residual responds to (structural analysis, docs/structural.md)
   actuator faults, the pressure sensor; the position sensor only through the rest
   assumption (it does not use y1). Zero-mean under H0 only when the plant's base leakage equals
   the ``params.cL`` used here; otherwise it carries a DC level, which the paper's GLRT treats as
-  unknown (MODEL_NOTES 6).
+  unknown (docs/MODEL.md#base-leakage).
 * :func:`friction_residual` (Eq. 20, force balance at constant velocity): friction, the
   position and pressure sensors; not leakage nor actuators.
 """
@@ -305,7 +305,9 @@ def friction_residual(
     window: float = 0.05,
     t: np.ndarray | None = None,
 ) -> Residual:
-    """Friction residual, Eq. (20) with the steady LuGre force of MODEL_NOTES 1, N.
+    """Friction residual, Eq. (20) with the corrected steady LuGre force, N.
+
+    The steady force includes the σ0 that Eq. (18) drops (docs/MODEL.md#eq18-sigma0).
 
     ``r = A y2 / 10 - k y1 - d v - (Fc + (Fs - Fc) exp(-|v|/vs)) sign(v) - sigma2 v``.
 

@@ -12,11 +12,11 @@ Kinds of model (``KINDS``):
     12 unknowns.
 ``"steady_state"``
     Paper Eqs. (18)-(26): s1..s4, m1, m2, a1, a2, d1; 9 constraints, 7 unknowns. s1 uses
-    σ0·g, i.e. ``F = (Fc + (Fs - Fc)·exp(-|ẏ|/vs))·sign(ẏ) + σ2·ẏ`` (MODEL_NOTES note 1).
+    σ0·g, i.e. ``F = (Fc + (Fs - Fc)·exp(-|ẏ|/vs))·sign(ẏ) + σ2·ẏ`` (docs/MODEL.md#eq18-sigma0).
 ``"dynamic_eq16"``
     The dynamic model with Eq. (16)'s unknown set taken literally: g is not an unknown, so
     c6 becomes a constraint on ẏ alone. 14 constraints, 11 unknowns: this is where the
-    paper's ``|C| - |X| = 14 - 11 = 3`` comes from (MODEL_NOTES note 8).
+    paper's ``|C| - |X| = 14 - 11 = 3`` comes from (docs/MODEL.md#structural-count).
 
 Faults (``FAULTS``; names equal the simulator's fault labels) and where they enter
 (``FAULT_LOCATIONS``): leakage as Δc_L in c3 / s4, friction as an additive friction force in
@@ -255,7 +255,7 @@ def _steady_state_model() -> Any:
     params = ["Cd", "w", "rho", "A", "k", "d", "cL", "sigma2", "Fc", "Fs", "vs"]
     s = {n: sym.Symbol(n) for n in unknowns + _KNOWN + params}
     f = _fault_symbols(sym)
-    # σ0·g(ẏ): Eq. (18) as printed drops σ0 (MODEL_NOTES note 1).
+    # σ0·g(ẏ): Eq. (18) as printed drops σ0 (docs/MODEL.md#eq18-sigma0).
     sigma0_g = s["Fc"] + (s["Fs"] - s["Fc"]) * sym.exp(-sym.Abs(s["ydot"]) / s["vs"])
     rels: list[Any] = [
         -s["F_fric"] + sigma0_g * sym.sign(s["ydot"]) + s["sigma2"] * s["ydot"] + f["friction"],

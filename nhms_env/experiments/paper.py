@@ -87,7 +87,10 @@ class CaseResult:
 def validity_ratio(
     x_v: float, params: NHMSParameters | None = None, case: PaperCase = PAPER
 ) -> float:
-    """MODEL_NOTES 7 at rest: ``sigma / (p - pL)`` at the fault-free equilibrium (dimensionless)."""
+    """The validity ratio ``sigma / (p - pL)`` at the fault-free equilibrium (dimensionless).
+
+    See docs/MODEL.md#validity-ratio.
+    """
     prm = plant_parameters() if params is None else params
     _, _, pL, _ = steady_state(x_v, case.supply, prm)
     dp = case.supply - pL
@@ -115,8 +118,8 @@ def analyse_residual(
     fault_active : ndarray of bool
         Ground truth per sample.
     mode : {"sliding", "growing"}
-        Windowing reading of Eq. (40) (MODEL_NOTES 11): the last ``case.window`` samples, or
-        all data since t = 0 with candidates in the last ``case.window`` samples.
+        Windowing reading of Eq. (40) (docs/MODEL.md#eq40-windowing): the last ``case.window``
+        samples, or all data since t = 0 with candidates in the last ``case.window`` samples.
     h1 : float, optional
         Rising alarm threshold on g (default ``case.h1``; h2 = h1 / 2).
     fig7_end : float, optional
@@ -339,7 +342,7 @@ def holding_pressure(x_v: float, case: PaperCase = PAPER) -> float:
     """Load pressure [bar] that a constant opening ``x_v`` [m] holds at rest with the nominal plant.
 
     The experiment-like case holds the position where the simulated case's valve opening
-    puts it, so that both cases share the operating point (MODEL_NOTES 6: 0.9 L/min of
+    puts it, so that both cases share the operating point (docs/MODEL.md#base-leakage: 0.9 L/min of
     base leakage at about 80 bar).
     """
     _, _, pL, _ = steady_state(x_v, case.supply, plant_parameters())
@@ -374,7 +377,7 @@ def experiment_case(
     rig : ExperimentRig, optional
         Mismatch, noise and settling (default ``ExperimentRig()``).
     mode : {"sliding", "growing"}
-        Eq. (40) windowing (MODEL_NOTES 11).
+        Eq. (40) windowing (docs/MODEL.md#eq40-windowing).
     duration : float
         Simulated time, s (> 25.6 s plus the reversion).
 

@@ -1,6 +1,7 @@
 """``nhms reproduce``: the paper's Sec. V-VI end to end, with an operating-point search.
 
-The paper does not give the valve opening of its simulation (MODEL_NOTES 7, 11, 12), and the
+The paper does not give the valve opening of its simulation (docs/MODEL.md#validity-ratio,
+#eq40-windowing, #settling), and the
 numbers depend on it strongly (the residual noise grows like ``Kq x_v / (2 sqrt(p - pL))``,
 the leak-induced shift like ``Delta cL pL`` with a settling time set by the mechanical
 compliance). :func:`reproduce` therefore runs a small grid of valve openings and both
@@ -246,9 +247,9 @@ def reproduce(
     spread = sel.drop(columns=["x_v", "mode", "seed"]).agg(["mean", "std"])
 
     bar.set_postfix_str("experiment-like case (PI position hold)")
-    # The experiment shares the simulated case's operating point (MODEL_NOTES 6: 0.9 L/min of
-    # base leakage at about 80 bar) and its Eq. (40) reading; the other set points are a
-    # sensitivity check, never chosen by closeness to the paper.
+    # The experiment shares the simulated case's operating point (docs/MODEL.md#base-leakage:
+    # 0.9 L/min of base leakage at about 80 bar) and its Eq. (40) reading; the other set points
+    # are a sensitivity check, never chosen by closeness to the paper.
     exp_sp = [holding_pressure(best_xv), *sps]
     exp_seeds = list(range(int(seed), int(seed) + experiment_seeds))
     exp = experiment_case(exp_sp, exp_seeds, rig=rig, mode=best_mode)
@@ -486,7 +487,8 @@ def _report(
         "",
         f"* Chosen valve opening **x_v = {op['valve_opening_m'] * 1e3:g} mm** "
         f"({op['valve_opening_m']:g} m), supply {op['supply_bar']:g} bar, plant base leakage "
-        f"c_L = {op['base_leakage_cm3_s_bar']:g} cm³/s/bar (MODEL_NOTES 6), residual model with "
+        f"c_L = {op['base_leakage_cm3_s_bar']:g} cm³/s/bar (docs/MODEL.md#base-leakage), "
+        "residual model with "
         "the same nominal parameters.",
         f"* Why: the paper gives no valve opening. We ran valve openings "
         f"{sorted(set(search['x_v'] * 1e3))} mm, both readings of Eq. (40) and "
@@ -495,7 +497,8 @@ def _report(
         "(+0.1 per false alarm) is smallest (`search.csv`, `operating_point_search.png`). "
         f"The best valve opening for the {other_mode} reading is "
         f"{op['best_valve_other_reading_m'] * 1e3:g} mm.",
-        f"* **Validity ratio** (MODEL_NOTES 7) σ/(p − p_L) at the fault-free equilibrium: "
+        "* **Validity ratio** (docs/MODEL.md#validity-ratio) σ/(p − p_L) at the fault-free "
+        "equilibrium: "
         f"**{op['validity_ratio']:.3g}** (median of the measured ratio over the run "
         f"{op['median_measured_validity_ratio']:.3g}); "
         f"{100 * op['valid_fraction']:.1f} % of the samples pass the residual's validity check "
@@ -628,7 +631,8 @@ def _differences(results: dict[str, Any], reports: dict[str, Any]) -> list[str]:
         "the residual by many noise standard deviations and the Fig. 7 maximum is in the "
         "hundreds (search table). The paper's base leakage, load and valve opening are "
         "unknown, so its residual SNR cannot be matched with Table I and σ = 0.0963 bar alone.",
-        "* **Settling** (MODEL_NOTES 12): after the step the load pressure settles with the "
+        "* **Settling** (docs/MODEL.md#settling): after the step the load pressure settles with "
+        "the "
         "mechanical compliance (≈ 5 cm³/bar), so the residual's mean shift grows over tens to "
         "hundreds of milliseconds; the delays depend on this and on the operating point.",
         "* **Reversion**: Eq. (41) lowers g when the Eq. (40) statistic falls by more than Δ; "

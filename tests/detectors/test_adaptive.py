@@ -9,7 +9,7 @@ from detectors import AdaptiveGLRT, HysteresisAlarm, WindowedGLRT, adaptive_cusu
 
 
 def eq41_reference(x, delta, h, gamma0):
-    # MODEL_NOTES note 4, written out literally
+    # docs/MODEL.md#eq41, written out literally
     gamma, g, out = gamma0, 0.0, []
     for xk in x:
         e = xk - gamma
@@ -68,7 +68,7 @@ def test_adaptive_glrt_detects_and_reverts_a_pulse_fault():
     n, dt = 20000, 1e-3
     x = 3.0e3 + 0.1 * rng.normal(size=n)
     x[14000:15000] += 0.08 + 0.05 * rng.normal(size=1000)
-    # the growing reading of MODEL_NOTES note 11 (data from the start of the
+    # the growing reading of docs/MODEL.md#eq40-windowing (data from the start of the
     # stream) reverts once; the sliding window sees the fault's end as a new change
     res = AdaptiveGLRT(window=1200, mode="growing").run(x)
     m = detection_metrics(res.alarm, [(14000, 15000)], dt=dt)

@@ -94,7 +94,8 @@ def test_valve_flow_reverses_with_pressure_drop(xv: float, p: float, dp: float) 
     assert fwd == pytest.approx(kq * xv * math.sqrt(dp), rel=1e-9)
     assert rev == pytest.approx(-fwd, rel=1e-9)
     assert float(valve_flow(xv, p, p, BASE)) == 0.0
-    # Negative opening connects the chamber to the other port: dp = p + pL (MODEL_NOTES 5).
+    # Negative opening connects the chamber to the other port: dp = p + pL
+    # (docs/MODEL.md#orifice-sign).
     assert float(valve_flow(-xv, p, -(p - dp), BASE)) == pytest.approx(-fwd, rel=1e-9)
 
 

@@ -99,7 +99,7 @@ def test_replace_validates_and_copies() -> None:
 
 def test_with_base_leakage() -> None:
     assert EXPERIMENT_BASE_LEAKAGE == 0.19
-    # 0.9 L/min at ~80 bar (MODEL_NOTES 6): 0.9 * 50/3 / 80 = 0.1875 cm^3/s/bar.
+    # 0.9 L/min at ~80 bar (docs/MODEL.md#base-leakage): 0.9 * 50/3 / 80 = 0.1875 cm^3/s/bar.
     assert 0.9 * 50 / 3 / 80 == pytest.approx(EXPERIMENT_BASE_LEAKAGE, abs=0.003)
     prm = NHMSParameters.with_base_leakage()
     assert prm.cL == EXPERIMENT_BASE_LEAKAGE

@@ -1,4 +1,4 @@
-"""Residual generators: leakage (Eq. 28/29) and friction (Eq. 20 with MODEL_NOTES 1)."""
+"""Residual generators: leakage (Eq. 28/29) and friction (Eq. 20 with docs/MODEL.md#eq18-sigma0)."""
 
 from __future__ import annotations
 
@@ -53,7 +53,8 @@ def test_leakage_residual_is_zero_mean_without_fault() -> None:
 
 
 def test_wrong_nominal_leakage_gives_a_dc_level() -> None:
-    # The plant leaks 0.19 but the residual assumes Table I's 0: r = 0.19 pL (MODEL_NOTES 6).
+    # The plant leaks 0.19 but the residual assumes Table I's 0: r = 0.19 pL
+    # (docs/MODEL.md#base-leakage).
     tr = simulate(0.2, valve=2e-4, params=BASE, noise=None)
     r = leakage_residual(tr.y2, tr.u1, tr.u2, NHMSParameters())
     np.testing.assert_allclose(r.values, 0.19 * tr.pL, rtol=1e-9)
@@ -85,7 +86,8 @@ def test_samples_at_or_above_supply_are_flagged_not_nan() -> None:
     assert "max_ratio" in r.invalid_reason[1]
     np.testing.assert_allclose(r.validity_ratio[:2], [SIGMA / 1.0, SIGMA / 0.1])
     assert np.isinf(r.validity_ratio[2:5]).all()
-    # Reversed flow above p: the orifice formula with sign(dp) sqrt(|dp|) (MODEL_NOTES 5).
+    # Reversed flow above p: the orifice formula with sign(dp) sqrt(|dp|)
+    # (docs/MODEL.md#orifice-sign).
     kq = BASE.flow_gain
     assert r.values[4] == pytest.approx(-kq * 2e-4 * 1.0 - 0.19 * 81.0)
     assert r.valid_fraction == pytest.approx(1 / 6)
@@ -96,7 +98,7 @@ def test_samples_at_or_above_supply_are_flagged_not_nan() -> None:
 
 
 def test_validity_ratio_at_the_wide_open_valve() -> None:
-    # MODEL_NOTES 7: at 1e-3 m, p - pL = 0.1 bar ~ sigma; most samples flagged.
+    # docs/MODEL.md#validity-ratio: at 1e-3 m, p - pL = 0.1 bar ~ sigma; most samples flagged.
     tr = simulate(2.0, valve=1e-3, params=BASE, seed=2)
     r = leakage_residual(tr.y2, tr.u1, tr.u2, BASE)
     assert np.median(r.validity_ratio[np.isfinite(r.validity_ratio)]) > 0.3
