@@ -16,9 +16,10 @@ def _run(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_ruff_lint_and_format_clean() -> None:
-    lint = _run("ruff", "check", ".")
+    # run as modules of this interpreter: the pinned versions, not whatever is on PATH
+    lint = _run(sys.executable, "-m", "ruff", "check", ".")
     assert lint.returncode == 0, lint.stdout + lint.stderr
-    fmt = _run("ruff", "format", "--check", ".")
+    fmt = _run(sys.executable, "-m", "ruff", "format", "--check", ".")
     assert fmt.returncode == 0, fmt.stdout + fmt.stderr
 
 
