@@ -9,8 +9,9 @@ from ._combine import simes_pvalue
 from ._files import validate_file
 from ._normality import Estimate, NormalityResult, normality
 from ._periodogram import CumulativePeriodogramResult, cumulative_periodogram_test
+from ._psd import WelchPSD
 from ._report import ResidualReport, ResidualReports, validate_residual
-from ._whiteness import WelchPSD, WhitenessResult, whiteness
+from ._whiteness import WhitenessResult, whiteness
 
 __all__ = [
     "CumulativePeriodogramResult",

@@ -2,20 +2,28 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 import scipy.stats
 from numpy.typing import ArrayLike, NDArray
-from statsmodels.stats.diagnostic import lilliefors, normal_ad
+from statsmodels.stats.diagnostic import normal_ad
 
+from ._arrays import as_columns
 from ._combine import simes_pvalue
-from ._input import as_columns, check_alpha
+from ._input import check_alpha
+from ._scale import Standardised, standardise
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 #: Largest N for which Shapiro-Wilk runs: scipy's p-value approximation (Royston) is only
 #: stated accurate up to 5000 samples and scipy warns beyond. Larger records are not
-#: subsampled (that would add randomness and lose power); the other four tests remain.
+#: subsampled (that would add randomness and lose power); the other tests remain.
 SHAPIRO_MAX_N = 5000
 
 __all__ = ["Estimate", "NormalityResult", "normality"]
@@ -59,8 +67,10 @@ class NormalityResult:
     alpha : float
         Significance level of the verdict and confidence level ``1 - alpha`` of the CIs.
     table : pandas.DataFrame
-        Indexed by test (D'Agostino-Pearson, Jarque-Bera, Lilliefors, Anderson-Darling and,
-        for N <= 5000, Shapiro-Wilk), columns ``statistic`` and ``pvalue``.
+        Indexed by test (Jarque-Bera, Anderson-Darling and, for N <= 5000, Shapiro-Wilk),
+        columns ``statistic`` and ``pvalue``. These are the tests whose p-values hold their
+        level at every N (docs/validation.md); D'Agostino-Pearson and Lilliefors are not
+        run: their p-values are liberal (measured there).
     pvalue : float
         Simes' combination of the p-values in ``table``.
     is_normal : bool
@@ -75,6 +85,8 @@ class NormalityResult:
         Sample skewness (0 for a Gaussian).
     excess_kurtosis : float
         Sample excess kurtosis (0 for a Gaussian).
+    samples : ndarray
+        The samples tested, in the residual's units (for the figure).
     """
 
     name: str
@@ -88,6 +100,7 @@ class NormalityResult:
     mean_pvalue: float
     skewness: float
     excess_kurtosis: float
+    samples: NDArray[np.float64]
 
     def to_frame(self) -> pd.DataFrame:
         """Return :attr:`table` with a ``reject`` column and the Simes combination row."""
@@ -96,51 +109,83 @@ class NormalityResult:
         frame["reject"] = frame["pvalue"] <= self.alpha
         return frame
 
+    def summary(self) -> str:
+        """Return a plain-text summary: verdict, each test, mean, sigma, moments."""
+        from ._text import normality_lines
 
-def _estimates(col: NDArray[np.float64], alpha: float) -> tuple[Estimate, Estimate, float]:
-    n = col.size
-    mean = float(col.mean())
-    s = float(col.std(ddof=1))
+        return "\n".join(normality_lines(self))
+
+    def plot(self, *, ax: Figure | Sequence[Axes] | NDArray[np.object_] | None = None) -> Figure:
+        """Plot the histogram with the fitted Gaussian PDF and the normal Q-Q plot.
+
+        Parameters
+        ----------
+        ax : None, matplotlib.figure.Figure or sequence of 2 Axes
+            None makes a new figure; a Figure (or subfigure) gets two new axes; two existing
+            Axes are drawn on in the order histogram, Q-Q plot. One Axes cannot hold both
+            panels and is a ValueError.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+        """
+        from ._plot import normality_figure
+
+        return normality_figure(self, ax)
+
+
+def _estimates(std: Standardised, alpha: float) -> tuple[Estimate, Estimate, float]:
+    """Mean and sigma with their intervals, in the series' units, and the zero-mean p-value."""
+    n = std.z.size
+    # In the scaled units u (|u| < 1) nothing overflows; the results are scaled back exactly.
+    s_u = std.sd_u * float(np.sqrt(n / (n - 1.0)))
     t = float(scipy.stats.t.ppf(1.0 - alpha / 2.0, n - 1))
-    half = t * s / np.sqrt(n)
+    half_u = t * s_u / np.sqrt(n)
     chi_lo = float(scipy.stats.chi2.ppf(alpha / 2.0, n - 1))
     chi_hi = float(scipy.stats.chi2.ppf(1.0 - alpha / 2.0, n - 1))
     sigma = Estimate(
-        value=s,
-        low=float(s * np.sqrt((n - 1) / chi_hi)),
-        high=float(s * np.sqrt((n - 1) / chi_lo)),
+        value=std.to_units(s_u),
+        low=std.to_units(s_u * np.sqrt((n - 1) / chi_hi)),
+        high=std.to_units(s_u * np.sqrt((n - 1) / chi_lo)),
         confidence=1.0 - alpha,
     )
-    mean_est = Estimate(value=mean, low=mean - half, high=mean + half, confidence=1.0 - alpha)
-    mean_p = float(2.0 * scipy.stats.t.sf(abs(mean) / (s / np.sqrt(n)), n - 1))
-    return mean_est, sigma, mean_p
+    mean = Estimate(
+        value=std.mean,
+        low=std.to_units(std.mean_u - half_u),
+        high=std.to_units(std.mean_u + half_u),
+        confidence=1.0 - alpha,
+    )
+    mean_p = float(2.0 * scipy.stats.t.sf(abs(std.mean_u) / (s_u / np.sqrt(n)), n - 1))
+    return mean, sigma, mean_p
 
 
-def _normality_1d(col: NDArray[np.float64], alpha: float, name: str) -> NormalityResult:
-    n = col.size
+def _test_table(z: NDArray[np.float64]) -> pd.DataFrame:
     rows: dict[str, tuple[float, float]] = {}
-    dp = scipy.stats.normaltest(col)
-    rows["D'Agostino-Pearson"] = (float(dp.statistic), float(dp.pvalue))
-    jb = scipy.stats.jarque_bera(col)
+    jb = scipy.stats.jarque_bera(z)
     rows["Jarque-Bera"] = (float(jb.statistic), float(jb.pvalue))
-    # "approx" (Dallal-Wilkinson) resolves small p-values; statsmodels falls back to its
-    # simulated table above 0.1, where the approximation is not valid.
-    lf_stat, lf_p = lilliefors(col, dist="norm", pvalmethod="approx")
-    rows["Lilliefors"] = (float(lf_stat), float(lf_p))
     # statsmodels' normal_ad gives a continuous p-value (Stephens' case of estimated mean
     # and variance); scipy.stats.anderson only interpolates a table clipped at 0.15.
-    ad_stat, ad_p = normal_ad(col)
+    ad_stat, ad_p = normal_ad(z)
     rows["Anderson-Darling"] = (float(ad_stat), float(ad_p))
-    if n <= SHAPIRO_MAX_N:
-        sw = scipy.stats.shapiro(col)
+    if z.size <= SHAPIRO_MAX_N:
+        sw = scipy.stats.shapiro(z)
         rows["Shapiro-Wilk"] = (float(sw.statistic), float(sw.pvalue))
     table = pd.DataFrame.from_dict(rows, orient="index", columns=["statistic", "pvalue"])
     table.index.name = "test"
+    return table
+
+
+def _normality_1d(
+    col: NDArray[np.float64], alpha: float, name: str, std: Standardised | None = None
+) -> NormalityResult:
+    std = standardise(col) if std is None else std
+    z = std.z
+    table = _test_table(z)
     combined = simes_pvalue(table["pvalue"].to_list())
-    mean, sigma, mean_p = _estimates(col, alpha)
+    mean, sigma, mean_p = _estimates(std, alpha)
     return NormalityResult(
         name=name,
-        n=n,
+        n=int(z.size),
         alpha=alpha,
         table=table,
         pvalue=combined,
@@ -148,8 +193,9 @@ def _normality_1d(col: NDArray[np.float64], alpha: float, name: str) -> Normalit
         mean=mean,
         sigma=sigma,
         mean_pvalue=mean_p,
-        skewness=float(scipy.stats.skew(col)),
-        excess_kurtosis=float(scipy.stats.kurtosis(col)),
+        skewness=float(scipy.stats.skew(z)),
+        excess_kurtosis=float(scipy.stats.kurtosis(z)),
+        samples=col,
     )
 
 
@@ -180,16 +226,21 @@ def normality(
 
     Notes
     -----
-    Tests: D'Agostino-Pearson (``scipy.stats.normaltest``), Jarque-Bera
-    (``scipy.stats.jarque_bera``, asymptotic chi-square, conservative for small N),
-    Lilliefors (``statsmodels``, Dallal-Wilkinson/table p-values), Anderson-Darling
-    (``statsmodels.stats.diagnostic.normal_ad``) and Shapiro-Wilk (``scipy.stats.shapiro``)
-    only for N <= 5000; larger records are not subsampled.
+    Tests: Jarque-Bera (``scipy.stats.jarque_bera``, asymptotic chi-square, conservative
+    for small N), Anderson-Darling (``statsmodels.stats.diagnostic.normal_ad``) and
+    Shapiro-Wilk (``scipy.stats.shapiro``) only for N <= 5000; larger records are not
+    subsampled. All are location- and scale-invariant and run on the standardised series,
+    so any finite scale gives the same p-values. D'Agostino-Pearson is left out because
+    its p-values are liberal below N ~ 1000 (3.3-3.6 % rejections at a nominal 2.5 %,
+    about 2 % at 1 %), Lilliefors because statsmodels' table approximation is liberal above
+    p = 0.05 at large N (17 % of p-values <= 0.10 at N = 1e5); Anderson-Darling is the
+    more powerful EDF test of the same kind.
 
     Verdict: the samples are judged normal when Simes' combination of the individual
-    p-values exceeds ``alpha``. The tests are strongly positively dependent, so the
-    combination keeps the size at most ``alpha`` (Bonferroni would fall to about alpha/2
-    here); its measured false-rejection rate is in docs/validation.md.
+    p-values exceeds ``alpha``. Simes' rule is valid (size <= alpha) when the p-values are
+    positively regression dependent (Sarkar 1998), which these tests of the same samples
+    are (they all react to the same skewness and tails); its measured false-rejection rate
+    is in docs/validation.md.
 
     The tests assume independent samples; on a correlated residual their p-values are too
     small, so read them together with :func:`whiteness`.

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import cached_property
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
@@ -11,7 +12,13 @@ import scipy.fft
 import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 
-from ._input import MIN_SAMPLES, check_alpha, check_fs
+from ._arrays import as_columns, as_real_array
+from ._input import check_alpha, check_fs
+from ._scale import standardise
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 
 @dataclass(frozen=True, eq=False)
@@ -58,6 +65,61 @@ class CumulativePeriodogramResult:
             index=pd.Index(self.frequencies, name="frequency_hz"),
         )
 
+    def summary(self) -> str:
+        """Return a one-line description of the test."""
+        verdict = "rejects" if self.pvalue <= self.alpha else "does not reject"
+        return (
+            f"Cumulative periodogram (Bartlett, KS over {self.n_frequencies} Fourier "
+            f"frequencies): D = {self.statistic:.5g}, p = {self.pvalue:.3g}; {verdict} "
+            f"white noise at alpha = {self.alpha:g}"
+        )
+
+    def plot(self, *, ax: Axes | None = None) -> Figure:
+        """Plot the cumulative periodogram with its Kolmogorov-Smirnov band.
+
+        Parameters
+        ----------
+        ax : matplotlib.axes.Axes, optional
+            Axes to draw on; a new figure is made when None.
+
+        Returns
+        -------
+        matplotlib.figure.Figure
+            The figure holding the axes.
+        """
+        from ._plot import draw_cumulative, single_axes
+
+        fig, target = single_axes(ax, 6.0, 4.0)
+        draw_cumulative(target, self)
+        return fig
+
+
+def periodogram_test(
+    z: NDArray[np.float64], fs: float, alpha: float
+) -> CumulativePeriodogramResult:
+    """The test on a standardised series (see :func:`cumulative_periodogram_test`)."""
+    n = z.size
+    spectrum = scipy.fft.rfft(z)
+    m = (n - 1) // 2
+    periodogram = spectrum.real[1 : m + 1] ** 2 + spectrum.imag[1 : m + 1] ** 2
+    total = float(periodogram.sum())
+    if not total > 0.0:
+        # Only an alternating series (all its power at the Nyquist frequency) gets here.
+        raise ValueError(
+            "x has no power at the Fourier frequencies between 0 Hz and Nyquist; the "
+            "cumulative periodogram is undefined"
+        )
+    cumulative = np.cumsum(periodogram) / total
+    ks = scipy.stats.kstest(cumulative[:-1], "uniform")
+    return CumulativePeriodogramResult(
+        statistic=float(ks.statistic),
+        pvalue=float(ks.pvalue),
+        n_frequencies=m,
+        alpha=alpha,
+        frequencies=np.arange(1, m + 1, dtype=np.float64) * (fs / n),
+        cumulative=cumulative,
+    )
+
 
 def cumulative_periodogram_test(
     x: ArrayLike, fs: float = 1.0, *, alpha: float = 0.05
@@ -71,12 +133,13 @@ def cumulative_periodogram_test(
     periodogram are distributed as the order statistics of ``m - 1`` independent uniforms
     on [0, 1] (Bartlett 1955; Durbin 1969). The test is then the one-sample
     Kolmogorov-Smirnov test of those values against the uniform distribution, and its size
-    is exact for Gaussian white noise (asymptotic for other white noise).
+    is exact for Gaussian white noise (asymptotic for other white noise). The series is
+    standardised first, so any finite scale and offset give the same result.
 
     Parameters
     ----------
     x : array_like
-        1-D series of finite samples, at least 20.
+        1-D series of finite real samples, at least 20, not constant.
     fs : float
         Sampling frequency in Hz (only scales ``frequencies``).
     alpha : float
@@ -85,40 +148,23 @@ def cumulative_periodogram_test(
     Returns
     -------
     CumulativePeriodogramResult
+
+    Raises
+    ------
+    ValueError
+        Text, booleans or complex numbers in ``x``, non-finite samples, fewer than 20
+        samples, a constant series, or an invalid ``fs`` or ``alpha``.
     """
     alpha = check_alpha(alpha)
     fs = check_fs(fs)
-    arr = np.asarray(x, dtype=np.float64)
+    arr = as_real_array(x, "x")
     if arr.ndim != 1:
         raise ValueError(
             f"x must be 1-D for the cumulative periodogram test, got shape {arr.shape}"
-        )
-    n = arr.size
-    if n < MIN_SAMPLES:
-        raise ValueError(
-            f"x has {n} samples; the cumulative periodogram test needs at least {MIN_SAMPLES}"
         )
     if not np.all(np.isfinite(arr)):
         raise ValueError(
             "x contains NaN or inf; the cumulative periodogram test needs finite samples"
         )
-    # Removing the mean does not change I_k for k >= 1 in exact arithmetic, but it keeps the
-    # rounding error of a large DC level out of the other bins (shift invariance).
-    spectrum = scipy.fft.rfft(arr - arr.mean())
-    m = (n - 1) // 2
-    periodogram = spectrum.real[1 : m + 1] ** 2 + spectrum.imag[1 : m + 1] ** 2
-    total = float(periodogram.sum())
-    if not total > 0.0:
-        raise ValueError("x has no power outside 0 Hz; the cumulative periodogram is undefined")
-    cumulative = np.cumsum(periodogram) / total
-    points = cumulative[:-1]
-    ks = scipy.stats.kstest(points, "uniform")
-    frequencies = np.arange(1, m + 1, dtype=np.float64) * (fs / n)
-    return CumulativePeriodogramResult(
-        statistic=float(ks.statistic),
-        pvalue=float(ks.pvalue),
-        n_frequencies=m,
-        alpha=alpha,
-        frequencies=frequencies,
-        cumulative=cumulative,
-    )
+    columns, _, _, _ = as_columns(arr)
+    return periodogram_test(standardise(columns[0]).z, fs, alpha)

@@ -10,8 +10,11 @@ from numpy.typing import NDArray
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
-    from matplotlib.figure import Figure
+    from matplotlib.figure import Figure, SubFigure
 
+    from ._normality import NormalityResult
+    from ._periodogram import CumulativePeriodogramResult
+    from ._psd import WelchPSD
     from ._report import ResidualReport
     from ._whiteness import WhitenessResult
 
@@ -21,12 +24,72 @@ _ENVELOPE_ABOVE = 20_000
 _ENVELOPE_BLOCKS = 2_000
 #: Points drawn for the Q-Q plot and the cumulative periodogram of long records.
 _MAX_CURVE_POINTS = 2_000
+#: PSD levels closer than this to the ends of the float64 range are drawn relative to white.
+_TINY = 1e-290
 
 
 def _new_figure(width: float, height: float) -> Figure:
     from matplotlib.figure import Figure
 
     return Figure(figsize=(width, height), layout="constrained")
+
+
+def _root(fig: Figure | SubFigure) -> Figure:
+    from matplotlib.figure import Figure
+
+    root = fig.figure  # a SubFigure's root Figure; a Figure's own
+    assert isinstance(root, Figure)
+    return root
+
+
+def single_axes(ax: Axes | None, width: float, height: float) -> tuple[Figure, Axes]:
+    """The figure and axes of a one-panel plot: ``ax``, or a new figure's only axes."""
+    from matplotlib.axes import Axes
+
+    if ax is None:
+        fig = _new_figure(width, height)
+        return fig, fig.subplots()
+    if not isinstance(ax, Axes):
+        raise ValueError(f"ax must be a matplotlib Axes or None, got {type(ax).__name__}")
+    return _root(ax.figure), ax
+
+
+def panel_axes(
+    ax: object, rows: int, cols: int, width: float, height: float
+) -> tuple[Figure, list[Axes], Figure | SubFigure | None]:
+    """The figure, the ``rows * cols`` axes of a multi-panel plot, and where to title it.
+
+    ``ax`` is None (a new figure), a Figure or SubFigure (new axes in it), or exactly
+    ``rows * cols`` existing Axes in any sequence or array shape. The third item is the
+    (sub)figure the panels fill, which gets the title; None for the caller's own Axes,
+    whose figure may hold other things.
+    """
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure, SubFigure
+
+    count = rows * cols
+    if ax is None or isinstance(ax, (Figure, SubFigure)):
+        fig = _new_figure(width, height) if ax is None else ax
+        grid = np.asarray(fig.subplots(rows, cols), dtype=object)
+        return _root(fig), list(grid.ravel()), fig
+    if isinstance(ax, Axes):
+        raise ValueError(
+            f"this figure has {count} panels, which one Axes cannot hold: pass ax=None, a "
+            f"Figure or SubFigure to draw into, or {count} Axes (e.g. fig.subplots({rows}, "
+            f"{cols}))"
+        )
+    axes = list(np.asarray(ax, dtype=object).ravel())
+    if len(axes) != count or not all(isinstance(a, Axes) for a in axes):
+        raise ValueError(
+            f"ax must be None, a Figure, or {count} matplotlib Axes for the {count} panels, "
+            f"got {len(axes)} object(s)"
+        )
+    return _root(axes[0].figure), axes, None
+
+
+def _title(container: Figure | SubFigure | None, text: str) -> None:
+    if container is not None:
+        container.suptitle(text)
 
 
 def _draw_time(ax: Axes, samples: NDArray[np.float64], fs: float, mean: float) -> None:
@@ -74,12 +137,18 @@ def _draw_qq(ax: Axes, samples: NDArray[np.float64], mean: float, sigma: float) 
     ax.set_title("Normal Q-Q plot")
 
 
-def _draw_psd(ax: Axes, w: WhitenessResult) -> None:
-    psd = w.psd
-    ax.semilogy(psd.frequencies, psd.power, color="C0", linewidth=0.8, label="Welch PSD")
-    ax.axhline(psd.white_level, color="C3", linestyle="--", linewidth=0.8, label="white level")
+def draw_psd(ax: Axes, psd: WelchPSD) -> None:
+    """The Welch PSD with the white-noise level (relative to it if units² overflow)."""
+    if np.all(np.isfinite(psd.power)) and _TINY < psd.white_level < 1.0 / _TINY:
+        power, level, unit = psd.power, psd.white_level, "PSD [units²/Hz]"
+    else:
+        # Samples beyond ~1e145 or below ~1e-145: units² leave the float64 range, or come
+        # so close to its ends that the bins underflow; the shape relative to white does not.
+        power, level, unit = psd.relative_power, 1.0, "PSD / white level"
+    ax.semilogy(psd.frequencies, power, color="C0", linewidth=0.8, label="Welch PSD")
+    ax.axhline(level, color="C3", linestyle="--", linewidth=0.8, label="white level")
     ax.set_xlabel("frequency [Hz]")
-    ax.set_ylabel("PSD [units²/Hz]")
+    ax.set_ylabel(unit)
     ax.set_title(f"Power spectral density (flatness {psd.flatness:.3f})")
     ax.legend(loc="upper right", fontsize="small")
 
@@ -98,8 +167,8 @@ def _draw_acf(ax: Axes, w: WhitenessResult) -> None:
     )
 
 
-def _draw_cumulative(ax: Axes, w: WhitenessResult) -> None:
-    cp = w.cumulative_periodogram
+def draw_cumulative(ax: Axes, cp: CumulativePeriodogramResult) -> None:
+    """The cumulative periodogram with the white-noise line and its KS band."""
     m = cp.n_frequencies
     step = max(1, m // _MAX_CURVE_POINTS)
     f = cp.frequencies[::step]
@@ -122,34 +191,46 @@ def _draw_cumulative(ax: Axes, w: WhitenessResult) -> None:
     ax.legend(loc="lower right", fontsize="small")
 
 
-def report_figure(report: ResidualReport) -> Figure:
+def _draw_normality(axes: list[Axes], z: NormalityResult) -> None:
+    _draw_histogram(axes[0], z.samples, z.mean.value, z.sigma.value)
+    _draw_qq(axes[1], z.samples, z.mean.value, z.sigma.value)
+
+
+def _draw_whiteness(axes: list[Axes], w: WhitenessResult) -> None:
+    draw_psd(axes[0], w.psd)
+    _draw_acf(axes[1], w)
+    draw_cumulative(axes[2], w.cumulative_periodogram)
+
+
+def report_figure(report: ResidualReport, ax: object = None) -> Figure:
     """Build the six-panel figure of a :class:`ResidualReport`."""
-    fig = _new_figure(15.0, 8.5)
-    axes = fig.subplots(2, 3)
-    mean = report.mean.value
-    sigma = report.sigma.value
-    _draw_time(axes[0, 0], report.samples, report.fs, mean)
-    _draw_histogram(axes[0, 1], report.samples, mean, sigma)
-    _draw_qq(axes[0, 2], report.samples, mean, sigma)
-    _draw_psd(axes[1, 0], report.whiteness)
-    _draw_acf(axes[1, 1], report.whiteness)
-    _draw_cumulative(axes[1, 2], report.whiteness)
+    fig, axes, container = panel_axes(ax, 2, 3, 15.0, 8.5)
+    _draw_time(axes[0], report.samples, report.fs, report.mean.value)
+    _draw_normality(axes[1:3], report.normality)
+    _draw_whiteness(axes[3:], report.whiteness)
     white = "white" if report.is_white else "NOT white"
     normal = "Gaussian" if report.is_normal else "NOT Gaussian"
-    fig.suptitle(
+    _title(
+        container,
         f"Residual {report.name!r}: {white} (p = {report.whiteness.pvalue:.3g}), "
-        f"{normal} (p = {report.normality.pvalue:.3g}), N = {report.n}, fs = {report.fs:g} Hz"
+        f"{normal} (p = {report.normality.pvalue:.3g}), N = {report.n}, fs = {report.fs:g} Hz",
     )
     return fig
 
 
-def whiteness_figure(w: WhitenessResult) -> Figure:
+def whiteness_figure(w: WhitenessResult, ax: object = None) -> Figure:
     """Build the three-panel figure of a :class:`WhitenessResult`."""
-    fig = _new_figure(15.0, 4.5)
-    axes = fig.subplots(1, 3)
-    _draw_psd(axes[0], w)
-    _draw_acf(axes[1], w)
-    _draw_cumulative(axes[2], w)
+    fig, axes, container = panel_axes(ax, 1, 3, 15.0, 4.5)
+    _draw_whiteness(axes, w)
     verdict = "white" if w.is_white else "NOT white"
-    fig.suptitle(f"Whiteness of {w.name!r}: {verdict} (Simes p = {w.pvalue:.3g}), N = {w.n}")
+    _title(container, f"Whiteness of {w.name!r}: {verdict} (Simes p = {w.pvalue:.3g}), N = {w.n}")
+    return fig
+
+
+def normality_figure(z: NormalityResult, ax: object = None) -> Figure:
+    """Build the two-panel figure of a :class:`NormalityResult`."""
+    fig, axes, container = panel_axes(ax, 1, 2, 10.0, 4.5)
+    _draw_normality(axes, z)
+    verdict = "Gaussian" if z.is_normal else "NOT Gaussian"
+    _title(container, f"Normality of {z.name!r}: {verdict} (Simes p = {z.pvalue:.3g}), N = {z.n}")
     return fig

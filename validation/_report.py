@@ -10,18 +10,18 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
-from ._input import as_columns, check_alpha, check_fs
+from ._arrays import as_columns
+from ._combine import bonferroni_pvalue
+from ._input import check_alpha, check_fs
 from ._normality import Estimate, NormalityResult, _normality_1d
+from ._scale import standardise
 from ._whiteness import WhitenessResult, _whiteness_1d
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
 __all__ = ["ResidualReport", "ResidualReports", "validate_residual"]
-
-
-def _verdict(ok: bool, yes: str, no: str) -> str:
-    return yes if ok else no
 
 
 @dataclass(frozen=True, eq=False)
@@ -82,9 +82,27 @@ class ResidualReport:
         return self.normality.is_normal
 
     @property
+    def pvalue(self) -> float:
+        """p-value of the joint hypothesis "white Gaussian noise".
+
+        Bonferroni's ``min(1, 2 * min(p_white, p_normal))`` of the whiteness and normality
+        p-values (each a Simes combination): valid whatever the dependence between the two
+        families, and the families are close to independent under H0 (measured Spearman
+        |rho| <= 0.02), so it costs at most about ``alpha**2 / 4`` of size.
+        """
+        return bonferroni_pvalue([self.whiteness.pvalue, self.normality.pvalue])
+
+    @property
     def is_white_gaussian(self) -> bool:
-        """Both verdicts: the GLRT's white-Gaussian-noise assumption is not rejected."""
-        return self.is_white and self.is_normal
+        """The GLRT's white-Gaussian-noise assumption is not rejected: ``pvalue > alpha``.
+
+        One test of size at most ``alpha`` (each family judged at ``alpha / 2``), not
+        ``is_white and is_normal``: that "and" of two level-alpha verdicts rejects white
+        Gaussian noise about ``2 * alpha`` of the time (measured 0.085-0.093 at alpha =
+        0.05). So a series can be ``is_white`` False (p_white in (alpha/2, alpha]) and still
+        ``is_white_gaussian`` True; docs/validation.md has the measured sizes and power.
+        """
+        return self.pvalue > self.alpha
 
     def to_frame(self) -> pd.DataFrame:
         """Return every test of the report in one table.
@@ -107,40 +125,24 @@ class ResidualReport:
                 name="test",
             )
             parts.append(frame)
-        return pd.concat(parts)
+        joint = pd.DataFrame(
+            {
+                "family": ["white Gaussian"],
+                "statistic": [np.nan],
+                "pvalue": [self.pvalue],
+                "reject": [not self.is_white_gaussian],
+            },
+            index=pd.Index(["Bonferroni combination (white Gaussian)"], name="test"),
+        )
+        return pd.concat([*parts, joint])
 
     def summary(self) -> str:
         """Return a plain-text summary of the report."""
-        w, z = self.whiteness, self.normality
-        a = self.alpha
-        duration = self.n / self.fs
-        lines = [
-            f"Residual {self.name!r}: N = {self.n} samples at fs = {self.fs:g} Hz "
-            f"({duration:g} s); {self.n_omitted} non-finite sample(s) omitted",
-            f"  mean  = {self.mean}; zero-mean t-test p = {z.mean_pvalue:.3g}",
-            f"  sigma = {self.sigma}",
-            f"Whiteness: {_verdict(w.is_white, 'WHITE', 'NOT WHITE')} "
-            f"(Simes p = {w.pvalue:.3g}, alpha = {a:g})",
-        ]
-        lb = w.ljung_box.loc[w.ljung_box_lag]
-        cp = w.cumulative_periodogram
-        lines += [
-            f"  {'Ljung-Box, lags 1..' + str(w.ljung_box_lag):<28}Q = {lb['lb_stat']:<12.5g}"
-            f"p = {lb['lb_pvalue']:.3g}",
-            f"  {'Cumulative periodogram KS':<28}D = {cp.statistic:<12.5g}p = {cp.pvalue:.3g}",
-            f"  ACF: {100 * w.acf_fraction_outside:.1f} % of lags 1..{w.acf.size - 1} outside "
-            f"+/-{w.band:.3g} (expected {100 * a:g} %)",
-            f"  Spectral flatness (Welch, {w.psd.nperseg}-sample Hann segments): "
-            f"{w.psd.flatness:.3f}",
-            f"Normality: {_verdict(z.is_normal, 'NORMAL', 'NOT NORMAL')} "
-            f"(Simes p = {z.pvalue:.3g}, alpha = {a:g})",
-        ]
-        for test, row in z.table.iterrows():
-            lines.append(f"  {test!s:<28}T = {row['statistic']:<12.5g}p = {row['pvalue']:.3g}")
-        lines.append(f"  skewness = {z.skewness:.3g}, excess kurtosis = {z.excess_kurtosis:.3g}")
-        return "\n".join(lines)
+        from ._text import report_summary
 
-    def plot(self) -> Figure:
+        return report_summary(self)
+
+    def plot(self, *, ax: Figure | Sequence[Axes] | NDArray[np.object_] | None = None) -> Figure:
         """Figure in the spirit of the paper's Figs. 3-5.
 
         Panels: time record, histogram with the fitted Gaussian PDF, normal Q-Q plot, Welch
@@ -148,13 +150,22 @@ class ResidualReport:
         cumulative periodogram with its Kolmogorov-Smirnov band. Built with
         ``matplotlib.figure.Figure`` (no pyplot), so it works headless.
 
+        Parameters
+        ----------
+        ax : None, matplotlib.figure.Figure or 6 Axes
+            Where to draw the six panels: None makes a new figure; a Figure (for example a
+            subfigure of a larger one) gets a 2 x 3 grid of new axes; six existing Axes (a
+            sequence or an array of any shape) are drawn on in the order above. One Axes
+            cannot hold six panels and is a ValueError.
+
         Returns
         -------
         matplotlib.figure.Figure
+            The figure holding the panels (the parent figure when ``ax`` are given).
         """
         from ._plot import report_figure
 
-        return report_figure(self)
+        return report_figure(self, ax)
 
 
 @dataclass(frozen=True, eq=False)
@@ -202,6 +213,11 @@ class ResidualReports:
         """Normality verdict of each residual."""
         return np.array([r.is_normal for r in self.reports], dtype=bool)
 
+    @property
+    def is_white_gaussian(self) -> NDArray[np.bool_]:
+        """Joint verdict of each residual (see :attr:`ResidualReport.is_white_gaussian`)."""
+        return np.array([r.is_white_gaussian for r in self.reports], dtype=bool)
+
     def to_frame(self) -> pd.DataFrame:
         """One row per residual: N, mean, sigma, combined p-values and verdicts."""
         rows = [
@@ -213,6 +229,8 @@ class ResidualReports:
                 "is_white": r.is_white,
                 "normality_pvalue": r.normality.pvalue,
                 "is_normal": r.is_normal,
+                "pvalue": r.pvalue,
+                "is_white_gaussian": r.is_white_gaussian,
             }
             for r in self.reports
         ]
@@ -222,9 +240,17 @@ class ResidualReports:
         """Return the text summaries of all residuals."""
         return "\n\n".join(r.summary() for r in self.reports)
 
-    def plot(self, which: int | str = 0) -> Figure:
-        """Return the figure of one residual (see :meth:`ResidualReport.plot`)."""
-        return self[which].plot()
+    def plot(
+        self,
+        which: int | str = 0,
+        *,
+        ax: Figure | Sequence[Axes] | NDArray[np.object_] | None = None,
+    ) -> Figure:
+        """Return the figure of one residual, by position or name.
+
+        ``ax`` as in :meth:`ResidualReport.plot`.
+        """
+        return self[which].plot(ax=ax)
 
 
 def validate_residual(
@@ -262,7 +288,16 @@ def validate_residual(
     Raises
     ------
     ValueError
-        As :func:`validation.whiteness` and :func:`validation.normality`.
+        As :func:`validation.whiteness` and :func:`validation.normality`: text, booleans,
+        complex numbers or datetimes in ``x``, non-finite samples (``nan_policy="raise"``),
+        fewer than 20 samples, a constant series, invalid ``fs``, ``alpha`` or ``lags``.
+
+    Notes
+    -----
+    Every test is location- and scale-invariant and runs on the standardised series
+    (scaled by an exact power of two, centred, divided by its standard deviation), so
+    ``a * x + b`` gives the same verdicts and p-values as ``x`` for any finite ``a != 0``
+    from 1e-300 to 1e300; mean, sigma and PSD stay in the units of ``x``.
     """
     alpha = check_alpha(alpha)
     fs = check_fs(fs)
@@ -270,14 +305,26 @@ def validate_residual(
     if name is not None and not is_2d:
         names = [str(name)]
     reports = tuple(
-        ResidualReport(
-            name=label,
-            fs=fs,
-            samples=col,
-            n_omitted=n_bad,
-            whiteness=_whiteness_1d(col, fs, lags, alpha, label),
-            normality=_normality_1d(col, alpha, label),
-        )
+        _report_1d(col, n_bad, label, fs, alpha, lags)
         for col, n_bad, label in zip(columns, omitted, names, strict=True)
     )
     return ResidualReports(reports) if is_2d else reports[0]
+
+
+def _report_1d(
+    col: NDArray[np.float64],
+    n_omitted: int,
+    name: str,
+    fs: float,
+    alpha: float,
+    lags: int | Sequence[int] | None,
+) -> ResidualReport:
+    std = standardise(col)
+    return ResidualReport(
+        name=name,
+        fs=fs,
+        samples=col,
+        n_omitted=n_omitted,
+        whiteness=_whiteness_1d(col, fs, lags, alpha, name, std),
+        normality=_normality_1d(col, alpha, name, std),
+    )

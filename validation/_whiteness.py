@@ -8,72 +8,26 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
-import scipy.signal
 import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 from statsmodels.tsa.stattools import acf as sm_acf
 from statsmodels.tsa.stattools import q_stat
 
+from ._arrays import as_columns
 from ._combine import simes_pvalue
-from ._input import as_columns, check_alpha, check_fs, resolve_lags
-from ._periodogram import CumulativePeriodogramResult, cumulative_periodogram_test
+from ._input import check_alpha, check_fs, resolve_lags
+from ._periodogram import CumulativePeriodogramResult, periodogram_test
+from ._psd import WelchPSD, welch_psd
+from ._scale import Standardised, standardise
 
 if TYPE_CHECKING:
+    from matplotlib.axes import Axes
     from matplotlib.figure import Figure
 
-#: Welch segment length (samples): scipy's default, so that a 1 kHz record of a few seconds
-#: still averages tens of segments and the PSD estimate is smooth enough to judge flatness.
-WELCH_NPERSEG = 256
 #: Most autocorrelation lags shown and counted against the white-noise bands.
 ACF_MAX_LAGS = 100
 
 __all__ = ["WelchPSD", "WhitenessResult", "whiteness"]
-
-
-@dataclass(frozen=True, eq=False)
-class WelchPSD:
-    """Welch estimate of the one-sided power spectral density of a residual.
-
-    Attributes
-    ----------
-    frequencies : ndarray
-        Frequencies in Hz, 0 .. fs/2.
-    power : ndarray
-        One-sided PSD in (units of x)^2/Hz.
-    flatness : float
-        Spectral flatness (Wiener entropy): geometric over arithmetic mean of ``power``,
-        leaving out the 0 Hz and Nyquist bins. 1 for a perfectly flat spectrum, near 0 for a
-        peaked one. Descriptive: the Welch estimate's own scatter keeps it a little below 1
-        for white noise, and it does not enter the verdict.
-    nperseg : int
-        Segment length in samples (Hann window, 50 % overlap).
-    dc_level : float
-        Mean of the record, in units of x, subtracted once from the whole record before the
-        PSD (see Notes of :func:`whiteness`).
-    variance : float
-        Variance of the record (1/N), in (units of x)^2.
-    fs : float
-        Sampling frequency in Hz.
-    """
-
-    frequencies: NDArray[np.float64]
-    power: NDArray[np.float64]
-    flatness: float
-    nperseg: int
-    dc_level: float
-    variance: float
-    fs: float
-
-    @property
-    def white_level(self) -> float:
-        """One-sided PSD ``2 * variance / fs`` of white noise with the record's variance."""
-        return 2.0 * self.variance / self.fs
-
-    def to_frame(self) -> pd.DataFrame:
-        """Return the PSD as a DataFrame indexed by frequency in Hz."""
-        return pd.DataFrame(
-            {"power": self.power}, index=pd.Index(self.frequencies, name="frequency_hz")
-        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -170,8 +124,22 @@ class WhitenessResult:
         frame["reject"] = frame["pvalue"] <= self.alpha
         return frame
 
-    def plot(self) -> Figure:
+    def summary(self) -> str:
+        """Return a plain-text summary: verdict, the two tests, ACF and PSD descriptions."""
+        from ._text import whiteness_lines
+
+        return "\n".join(whiteness_lines(self))
+
+    def plot(self, *, ax: Figure | Sequence[Axes] | NDArray[np.object_] | None = None) -> Figure:
         """Plot the PSD, the normalised ACF with its bands and the cumulative periodogram.
+
+        Parameters
+        ----------
+        ax : None, matplotlib.figure.Figure or sequence of 3 Axes
+            Where to draw the three panels: None makes a new figure; a Figure (for example a
+            subfigure) gets three new axes in a row; three existing Axes are drawn on in the
+            order PSD, ACF, cumulative periodogram. One Axes cannot hold three panels and is
+            a ValueError.
 
         Returns
         -------
@@ -179,34 +147,7 @@ class WhitenessResult:
         """
         from ._plot import whiteness_figure
 
-        return whiteness_figure(self)
-
-
-def _welch(col: NDArray[np.float64], fs: float) -> WelchPSD:
-    n = col.size
-    nperseg = min(WELCH_NPERSEG, n)
-    dc = float(col.mean())
-    centred = col - dc
-    # detrend=False on the globally demeaned record: scipy's default per-segment "constant"
-    # detrending would also remove every segment's own mean, i.e. hide slow wander below
-    # fs/nperseg; the DC level itself is reported separately (dc_level, and the mean's CI).
-    freqs, power = scipy.signal.welch(
-        centred, fs=fs, window="hann", nperseg=nperseg, detrend=False, scaling="density"
-    )
-    interior = power[1:-1] if nperseg % 2 == 0 else power[1:]
-    with np.errstate(divide="ignore"):
-        log_mean = float(np.mean(np.log(interior)))
-    arith = float(np.mean(interior))
-    flatness = float(np.exp(log_mean) / arith) if arith > 0.0 else 0.0
-    return WelchPSD(
-        frequencies=freqs,
-        power=power,
-        flatness=flatness,
-        nperseg=nperseg,
-        dc_level=dc,
-        variance=float(np.mean(centred * centred)),
-        fs=fs,
-    )
+        return whiteness_figure(self, ax)
 
 
 def _whiteness_1d(
@@ -215,27 +156,25 @@ def _whiteness_1d(
     lags: int | Sequence[int] | None,
     alpha: float,
     name: str,
+    std: Standardised | None = None,
 ) -> WhitenessResult:
-    n = col.size
+    std = standardise(col) if std is None else std
+    z = std.z
+    n = z.size
     lb_lags = resolve_lags(lags, n, name)
     max_lag = int(lb_lags[-1])
     n_acf = max(max_lag, min(ACF_MAX_LAGS, n // 5))
     # FFT autocorrelation: O(N log N) whatever the number of lags. acorr_ljungbox would
     # recompute it by one dot product per lag, O(N * lags).
-    r = np.asarray(sm_acf(col, nlags=n_acf, fft=True), dtype=np.float64)
+    r = np.asarray(sm_acf(z, nlags=n_acf, fft=True), dtype=np.float64)
     q, q_p = q_stat(r[1 : max_lag + 1], n)
     ljung_box = pd.DataFrame(
         {"lb_stat": np.asarray(q)[lb_lags - 1], "lb_pvalue": np.asarray(q_p)[lb_lags - 1]},
         index=pd.Index(lb_lags, name="lag"),
     )
-    z = float(scipy.stats.norm.ppf(1.0 - alpha / 2.0))
-    band = z / np.sqrt(n)
-    confint = np.tile(np.array([-band, band]), (n_acf + 1, 1))
-    outside = float(np.mean(np.abs(r[1:]) > band))
-    psd = _welch(col, fs)
-    cp = cumulative_periodogram_test(col, fs, alpha=alpha)
-    lb_p = float(ljung_box["lb_pvalue"].loc[max_lag])
-    combined = simes_pvalue([lb_p, cp.pvalue])
+    band = float(scipy.stats.norm.ppf(1.0 - alpha / 2.0)) / np.sqrt(n)
+    cp = periodogram_test(z, fs, alpha)
+    combined = simes_pvalue([float(ljung_box["lb_pvalue"].loc[max_lag]), cp.pvalue])
     return WhitenessResult(
         name=name,
         n=n,
@@ -244,10 +183,10 @@ def _whiteness_1d(
         ljung_box=ljung_box,
         ljung_box_lag=max_lag,
         acf=r,
-        confint=confint,
+        confint=np.tile(np.array([-band, band]), (n_acf + 1, 1)),
         band=float(band),
-        acf_fraction_outside=outside,
-        psd=psd,
+        acf_fraction_outside=float(np.mean(np.abs(r[1:]) > band)),
+        psd=welch_psd(std, fs),
         cumulative_periodogram=cp,
         pvalue=combined,
         is_white=bool(combined > alpha),

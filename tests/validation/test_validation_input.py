@@ -92,7 +92,7 @@ def test_wrong_dimensions() -> None:
 
 
 def test_non_numeric() -> None:
-    with pytest.raises(ValueError, match="array of real numbers"):
+    with pytest.raises(ValueError, match=r"must hold real numbers.*text"):
         validate_residual(["a"] * 30)
 
 

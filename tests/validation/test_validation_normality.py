@@ -2,20 +2,18 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 import scipy.stats
-from statsmodels.stats.diagnostic import lilliefors, normal_ad
+from statsmodels.stats.diagnostic import normal_ad
 
 from validation import NormalityResult, normality, simes_pvalue
 
-TESTS = ["D'Agostino-Pearson", "Jarque-Bera", "Lilliefors", "Anderson-Darling", "Shapiro-Wilk"]
+TESTS = ["Jarque-Bera", "Anderson-Darling", "Shapiro-Wilk"]
 
-
-def rate_ci(k: int, n: int, confidence: float = 0.999) -> tuple[float, float]:
-    """Clopper-Pearson interval of a binomial proportion k/n."""
-    ci = scipy.stats.binomtest(k, n).proportion_ci(confidence_level=confidence, method="exact")
-    return float(ci.low), float(ci.high)
+RateCI = Callable[..., tuple[float, float]]
 
 
 def single(x: np.ndarray, **kwargs: object) -> NormalityResult:
@@ -39,15 +37,14 @@ def test_table_equals_the_libraries() -> None:
     x = rng.gamma(20.0, size=700)
     table = single(x).table
     expected = {
-        "D'Agostino-Pearson": tuple(scipy.stats.normaltest(x)),
         "Jarque-Bera": tuple(scipy.stats.jarque_bera(x)),
-        "Lilliefors": lilliefors(x, dist="norm", pvalmethod="approx"),
         "Anderson-Darling": normal_ad(x),
         "Shapiro-Wilk": tuple(scipy.stats.shapiro(x)),
     }
+    # The tests run on the standardised series: equal to the libraries on x up to rounding.
     for test, (stat, p) in expected.items():
-        assert table.loc[test, "statistic"] == pytest.approx(stat, rel=1e-12)
-        assert table.loc[test, "pvalue"] == pytest.approx(p, rel=1e-12)
+        assert table.loc[test, "statistic"] == pytest.approx(stat, rel=1e-9)
+        assert table.loc[test, "pvalue"] == pytest.approx(p, rel=1e-9)
 
 
 def test_verdict_is_simes_of_the_table() -> None:
@@ -76,7 +73,7 @@ def test_simes_pvalue() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("n", "reps"), [(30, 1000), (1000, 1000), (8000, 400)])
-def test_gaussian_noise_accepted_at_nominal_rate(n: int, reps: int) -> None:
+def test_gaussian_noise_accepted_at_nominal_rate(n: int, reps: int, rate_ci: RateCI) -> None:
     rng = np.random.default_rng(300 + n)
     rejected = sum(not single(rng.normal(2.0, 0.1, n)).is_normal for _ in range(reps))
     lo, hi = rate_ci(rejected, reps)
@@ -85,7 +82,7 @@ def test_gaussian_noise_accepted_at_nominal_rate(n: int, reps: int) -> None:
     assert hi >= 0.025, (rejected, lo, hi)
 
 
-def test_gaussian_noise_accepted_quick() -> None:
+def test_gaussian_noise_accepted_quick(rate_ci: RateCI) -> None:
     rng = np.random.default_rng(4)
     reps = 300
     rejected = sum(not single(rng.standard_normal(300)).is_normal for _ in range(reps))
@@ -129,7 +126,7 @@ def test_mean_and_sigma_estimates() -> None:
     assert "CI" in str(result.mean)
 
 
-def test_confidence_intervals_cover_at_the_nominal_rate() -> None:
+def test_confidence_intervals_cover_at_the_nominal_rate(rate_ci: RateCI) -> None:
     rng = np.random.default_rng(7)
     reps = 400
     cover_mean = cover_sigma = 0

@@ -49,8 +49,9 @@ def test_summary(white: ResidualReport, coloured: ResidualReport) -> None:
     text = white.summary()
     assert "'r_leak'" in text and "N = 4000" in text and "fs = 1000 Hz" in text
     assert "Whiteness: WHITE" in text and "Normality: NORMAL" in text
-    for test in ("Ljung-Box", "Cumulative periodogram", "Shapiro-Wilk", "Lilliefors"):
+    for test in ("Ljung-Box", "Cumulative periodogram", "Shapiro-Wilk", "Anderson-Darling"):
         assert test in text
+    assert "White Gaussian noise: YES" in text and "NO" in coloured.summary()
     assert "NOT WHITE" in coloured.summary() and "NOT NORMAL" in coloured.summary()
 
 
@@ -58,7 +59,8 @@ def test_to_frame(white: ResidualReport) -> None:
     frame = white.to_frame()
     assert list(frame.columns) == ["family", "statistic", "pvalue", "reject"]
     assert frame.index.is_unique
-    assert set(frame["family"]) == {"whiteness", "normality"}
+    assert set(frame["family"]) == {"whiteness", "normality", "white Gaussian"}
+    assert frame.loc["Bonferroni combination (white Gaussian)", "pvalue"] == white.pvalue
     assert frame.loc["Simes combination (whiteness)", "pvalue"] == white.whiteness.pvalue
     assert frame.loc["Simes combination (normality)", "pvalue"] == white.normality.pvalue
     shapiro = white.normality.table["pvalue"].to_dict()["Shapiro-Wilk"]

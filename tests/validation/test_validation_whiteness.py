@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import pytest
 import scipy.signal
@@ -12,11 +14,7 @@ from statsmodels.tsa.stattools import acf as sm_acf
 import validation
 from validation import WhitenessResult, cumulative_periodogram_test, whiteness
 
-
-def rate_ci(k: int, n: int, confidence: float = 0.999) -> tuple[float, float]:
-    """Clopper-Pearson interval of a binomial proportion k/n."""
-    ci = scipy.stats.binomtest(k, n).proportion_ci(confidence_level=confidence, method="exact")
-    return float(ci.low), float(ci.high)
+RateCI = Callable[..., tuple[float, float]]
 
 
 def ar1(phi: float, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -73,7 +71,7 @@ def test_acf_and_white_noise_bands() -> None:
     assert result.acf[1] == pytest.approx(0.5, abs=0.06)
 
 
-def test_acf_fraction_outside_is_about_alpha_for_white_noise() -> None:
+def test_acf_fraction_outside_is_about_alpha_for_white_noise(rate_ci: RateCI) -> None:
     rng = np.random.default_rng(3)
     counts = []
     for _ in range(40):
@@ -149,7 +147,7 @@ def test_cumulative_periodogram_statistic_from_its_definition() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize("n", [256, 257, 2000])
-def test_cumulative_periodogram_has_the_right_size(n: int) -> None:
+def test_cumulative_periodogram_has_the_right_size(n: int, rate_ci: RateCI) -> None:
     rng = np.random.default_rng(100 + n)
     reps = 2000
     p = np.array([cumulative_periodogram_test(rng.standard_normal(n)).pvalue for _ in range(reps)])
@@ -173,7 +171,7 @@ def test_cumulative_periodogram_detects_a_weak_sinusoid() -> None:
 
 @pytest.mark.slow
 @pytest.mark.parametrize(("n", "reps"), [(50, 1500), (1000, 1500)])
-def test_white_noise_accepted_at_nominal_rate(n: int, reps: int) -> None:
+def test_white_noise_accepted_at_nominal_rate(n: int, reps: int, rate_ci: RateCI) -> None:
     rng = np.random.default_rng(200 + n)
     rejected = sum(not single(rng.standard_normal(n)).is_white for _ in range(reps))
     lo, hi = rate_ci(rejected, reps)
@@ -182,7 +180,7 @@ def test_white_noise_accepted_at_nominal_rate(n: int, reps: int) -> None:
     assert hi >= 0.025, (rejected, lo, hi)
 
 
-def test_white_noise_accepted_at_nominal_rate_quick() -> None:
+def test_white_noise_accepted_at_nominal_rate_quick(rate_ci: RateCI) -> None:
     rng = np.random.default_rng(9)
     reps = 400
     rejected = sum(not single(rng.standard_normal(200)).is_white for _ in range(reps))
