@@ -96,35 +96,6 @@ def _kind(path: Path) -> str:
     )
 
 
-def _where(kind: str, row: int) -> str:
-    return f"row {row} (CSV line {row + 2})" if kind == "csv" else f"row {row}"
-
-
-def _numeric(s: pd.Series, col: str, kind: str) -> np.ndarray:
-    if pd.api.types.is_bool_dtype(s.dtype):
-        return s.to_numpy(dtype=np.float64)
-    if pd.api.types.is_numeric_dtype(s.dtype):
-        v = s.to_numpy(dtype=np.float64, na_value=np.nan)
-    else:
-        text = s.astype(str).str.strip()
-        v = pd.to_numeric(text, errors="coerce").to_numpy(dtype=np.float64)
-        empty = text.str.lower().isin(["", "nan", "na", "null", "none"]).to_numpy()
-        bad = np.isnan(v) & ~empty
-        if bad.any():
-            r = int(np.flatnonzero(bad)[0])
-            raise ValueError(
-                f"column {col!r} must hold numbers, but {_where(kind, r)} holds {s.iloc[r]!r}"
-            )
-    nonfinite = ~np.isfinite(v)
-    if nonfinite.any():
-        r = int(np.flatnonzero(nonfinite)[0])
-        raise ValueError(
-            f"column {col!r} has {int(nonfinite.sum())} missing or non-finite value(s), the "
-            f"first at {_where(kind, r)}"
-        )
-    return v
-
-
 def read_recording(
     path: str | os.PathLike[str],
     *,
@@ -133,12 +104,18 @@ def read_recording(
     fs: float | None = None,
     time_rtol: float = 1e-3,
 ) -> Recording:
-    """Read and check a recording.
+    """Read and check a recording with :func:`validation.read_columns`' rules.
+
+    Those rules (docs/validation.md, "Reading recordings") cover booleans, missing values,
+    the time step, datetime and ISO 8601 time columns, delimiters, compression and column
+    names with spaces; this function adds the documented names, the optional
+    ``fault_active`` flag and the CLI's wording.
 
     Parameters
     ----------
     path : path
-        CSV (header row) or Parquet file.
+        CSV (header row; ``,``, ``;``, tab or ``|`` delimited, optionally compressed) or
+        Parquet file.
     columns : mapping, optional
         Renames ``{name in the file: documented name}``.
     required : sequence of str
@@ -146,85 +123,55 @@ def read_recording(
         ``fs`` is given.
     fs : float, optional
         Sampling frequency, Hz. Without a time column it builds one starting at 0 s; with a
-        time column (always uniform, in s, and kept as is) it must agree with its step to
-        ``time_rtol``.
+        time column (always checked: strictly increasing and uniform, in s or datetimes, and
+        kept as is) it must agree with its step to ``time_rtol``.
     time_rtol : float
-        Allowed relative deviation of a time step from the mean step.
+        Allowed relative deviation of a time step from the median step.
 
     Raises
     ------
     FileNotFoundError
         If the file does not exist.
     ValueError
-        Missing column, text in a numeric column, NaN, non-monotonic or non-uniform time (the
-        message names the column and the first bad row), or ``fs`` disagreeing with the time
-        column.
+        Missing column, text or booleans in a numeric column, a missing value, a time column
+        that is not increasing or not uniform (the message names the file, the column and the
+        first bad row), a directory or FIFO, or ``fs`` disagreeing with the time column.
     """
+    from validation import read_column_names, read_columns
+
     p = Path(path)
-    kind = _kind(p)
-    if not p.is_file():
-        raise FileNotFoundError(f"FILE {str(p)!r} does not exist")
     if fs is not None and not (np.isfinite(fs) and fs > 0):
         raise ValueError(f"--fs must be a positive sampling frequency in Hz, got {fs}")
-    try:
-        if kind == "csv":
-            frame = pd.read_csv(
-                p,
-                sep="\t" if p.name.lower().endswith(".tsv") else ",",
-                dtype=str,
-                keep_default_na=False,
-            )
-        else:
-            frame = pd.read_parquet(p)
-    except Exception as exc:  # the readers raise many types (and ImportError for .zst)
-        raise ValueError(f"FILE {str(p)!r} could not be read as {kind}: {exc}") from exc
-    frame = frame.rename(columns={str(k): v for k, v in (columns or {}).items()})
-    frame.columns = [str(c) for c in frame.columns]
+    mapping = {str(k): v for k, v in (columns or {}).items()}
+    names = read_column_names(p, rename=mapping)
     need = [c for c in required if not (c == "time" and fs is not None)]
-    missing = [c for c in need if c not in frame.columns]
+    missing = [c for c in need if c not in names]
     if missing:
         raise ValueError(
-            f"column(s) {missing} missing from {str(p)!r}; its columns are {list(frame.columns)}."
+            f"column(s) {missing} missing from {str(p)!r}; its columns are {list(names)}."
             " Rename with --columns old=new"
         )
-    if len(frame) < 4:
-        raise ValueError(f"{str(p)!r} has {len(frame)} rows; at least 4 are needed")
-    # A present time column is kept even with fs: replacing it would shift the user's times.
-    read = [*need, "time"] if "time" in frame.columns and "time" not in need else need
-    data = {c: _numeric(frame[c], c, kind) for c in frame.columns if c in read}
-    if "time" in data:
-        t = data["time"]
-        steps = np.diff(t)
-        bad = steps <= 0
-        if bad.any():
-            r = int(np.flatnonzero(bad)[0]) + 1
-            raise ValueError(
-                f"column 'time' must be strictly increasing, but {_where(kind, r)} has "
-                f"t = {float(t[r])!r} s after t = {float(t[r - 1])!r} s"
-            )
-        # The median step is the reference: one gap then shows up at its own row.
-        dt = float(np.median(steps))
-        off = np.abs(steps - dt) > time_rtol * dt
-        if off.any():
-            r = int(np.flatnonzero(off)[0]) + 1
-            raise ValueError(
-                f"column 'time' must be uniformly sampled, but the step to {_where(kind, r)} is "
-                f"{float(steps[r - 1])!r} s against a median step of {dt!r} s; resample the "
-                "recording"
-            )
-        if fs is not None and abs(fs * dt - 1.0) > time_rtol:
-            raise ValueError(
-                f"--fs {fs:g} Hz disagrees with the time column, which is sampled at "
-                f"{1.0 / dt:g} Hz (step {dt!r} s; allowed relative difference {time_rtol:g}); "
-                "drop --fs or fix the time column"
-            )
-    else:
-        dt = 1.0 / float(fs)  # type: ignore[arg-type]
-        data["time"] = np.arange(len(frame)) * dt
-    fa = None
-    if "fault_active" in frame.columns:
-        fa = _numeric(frame["fault_active"], "fault_active", kind) != 0
-    return Recording(p, data, dt, fa)
+    # A present time column is kept even with fs (replacing it would shift the user's
+    # times) and checked against fs below, in the CLI's words.
+    has_time = "time" in names
+    rec = read_columns(
+        p,
+        [c for c in need if c != "time"],
+        optional=("fault_active",),
+        flags=("fault_active",),
+        rename=mapping,
+        fs=None if has_time else fs,
+        time_rtol=time_rtol,
+    )
+    if rec.n < 4:
+        raise ValueError(f"{str(p)!r} has {rec.n} rows; at least 4 are needed")
+    if fs is not None and has_time and abs(fs * rec.dt - 1.0) > time_rtol:
+        raise ValueError(
+            f"--fs {fs:g} Hz disagrees with the time column, which is sampled at "
+            f"{1.0 / rec.dt:g} Hz (step {rec.dt!r} s; allowed relative difference "
+            f"{time_rtol:g}); drop --fs or fix the time column"
+        )
+    return Recording(p, {"time": rec.time, **rec.data}, rec.dt, rec.flags.get("fault_active"))
 
 
 def write_recording(path: Path, data: Mapping[str, np.ndarray]) -> None:
@@ -253,12 +200,11 @@ def _read_for_residual(
         rec = read_recording(path, columns=m, required=required, fs=fs)
         data = {**rec.data, "residual": rec.data[residual_column]}
         return Recording(rec.path, data, rec.dt, rec.fault_active)
-    try:
-        return read_recording(path, columns=m, required=("time", "residual"), fs=fs)
-    except ValueError as exc:
-        if "missing" not in str(exc) or "'residual'" not in str(exc):
-            raise
-    return read_recording(path, columns=m, required=RESIDUAL_INPUTS, fs=fs)
+    from validation import read_column_names
+
+    has_residual = "residual" in read_column_names(path, rename=m)
+    required = ("time", "residual") if has_residual else RESIDUAL_INPUTS
+    return read_recording(path, columns=m, required=required, fs=fs)
 
 
 class LowValidityWarning(UserWarning):

@@ -94,3 +94,101 @@ def test_bad_suffix_and_missing_file(tmp_path) -> None:
 def test_bad_column_map(spec: str) -> None:
     with pytest.raises(ValueError, match="--columns"):
         parse_column_map([spec])
+
+
+# The rules below are validation.read_columns'; read_recording disagreed with validate_file on
+# each of them before it used that reader.
+
+
+def test_datetime_and_iso_time_columns(tmp_path, kind: str) -> None:
+    f = _frame()
+    f["time"] = pd.Timestamp("2024-05-01T08:00:00") + pd.to_timedelta(f["time"], unit="s")
+    if kind == "csv":
+        f["time"] = f["time"].dt.strftime("%Y-%m-%dT%H:%M:%S.%f")
+    rec = read_recording(_write(tmp_path, f, kind))
+    assert rec.dt == pytest.approx(1e-3, rel=1e-9)
+    assert rec.t[0] == 0.0 and rec.t[-1] == pytest.approx(0.049)
+
+
+def test_na_spellings_are_missing_values(tmp_path) -> None:
+    f = _frame().astype({"pressure": object})
+    f.loc[6, "pressure"] = "n/a"
+    with pytest.raises(ValueError, match=r"'pressure' has 1 missing .*row 6 \(CSV line 8\)"):
+        read_recording(_write(tmp_path, f, "csv"))
+
+
+def test_boolean_measurement_is_refused_but_flags_are_read(tmp_path) -> None:
+    f = _frame()
+    f["fault_active"] = np.arange(50) >= 25
+    rec = read_recording(_write(tmp_path, f, "parquet"))
+    np.testing.assert_array_equal(rec.fault_active, np.arange(50) >= 25)  # type: ignore[arg-type]
+    f["valve"] = True
+    with pytest.raises(ValueError, match=r"column 'valve' holds booleans"):
+        read_recording(_write(tmp_path, f, "parquet"))
+
+
+def test_semicolon_csv_with_decimal_commas(tmp_path) -> None:
+    p = tmp_path / "rec.csv"
+    _frame().to_csv(p, index=False, sep=";", decimal=",")
+    rec = read_recording(p)
+    np.testing.assert_allclose(rec.data["pressure"], 79.9)
+    assert rec.dt == pytest.approx(1e-3)
+
+
+def test_mean_step_gives_the_exact_rate(tmp_path) -> None:
+    # k / 1000 s as text: the median step gave 1 / dt = 999.9999999999991 Hz.
+    f = pd.DataFrame({"time": np.arange(400) / 1000.0, "residual": np.sin(np.arange(400.0))})
+    rec = read_recording(_write(tmp_path, f, "csv"), required=("time", "residual"))
+    assert 1.0 / rec.dt == 1000.0
+
+
+def test_fifo_and_directory_through_the_cli(tmp_path, nhms) -> None:  # type: ignore[no-untyped-def]
+    import os
+
+    (tmp_path / "d.csv").mkdir()
+    for cmd in ("validate", "detect"):
+        nhms(cmd, str(tmp_path / "d.csv"), "--out", str(tmp_path / "o")).assert_user_error(
+            "d.csv' is a directory, not a regular file"
+        )
+    if hasattr(os, "mkfifo"):
+        os.mkfifo(tmp_path / "p.csv")
+        # Before: "FILE 'p.csv' does not exist"; opening it for reading must not block.
+        run = nhms("validate", str(tmp_path / "p.csv"), "--out", str(tmp_path / "o"), timeout=120)
+        run.assert_user_error("p.csv' is a FIFO (named pipe), not a regular file")
+    assert not (tmp_path / "o").exists()
+
+
+def test_semicolon_file_through_the_cli(tmp_path, nhms) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(3)
+    f = pd.DataFrame({"time": np.arange(300) / 1e3, "my residual": rng.standard_normal(300)})
+    f.to_csv(tmp_path / "r.csv", index=False, sep=";")
+    run = nhms(
+        "validate", str(tmp_path / "r.csv"), "--column", "my residual", "--out", str(tmp_path / "v")
+    )
+    assert run.returncode == 0, run.stderr
+    mapped = nhms(
+        "validate",
+        str(tmp_path / "r.csv"),
+        "--columns",
+        "my residual=residual",
+        "--out",
+        str(tmp_path / "w"),
+    )
+    assert mapped.returncode == 0, mapped.stderr
+
+
+def test_residual_column_found_without_reading_errors(tmp_path) -> None:
+    # _read_for_residual asks the reader which columns exist. It used to parse the text of
+    # the error: "column 'residual' has 1 missing ... value" contains "missing" and
+    # "'residual'", so a residual column with a gap was silently replaced by the leakage
+    # residual computed from the inputs.
+    from nhms_env.experiments.recordings import _read_for_residual
+
+    f = _frame()
+    f["residual"] = 0.1 * np.sin(np.arange(50.0))
+    f.loc[9, "residual"] = np.nan
+    p = _write(tmp_path, f, "csv")
+    with pytest.raises(ValueError, match=r"'residual' has 1 missing.*row 9"):
+        _read_for_residual(p, {}, None)
+    rec = _read_for_residual(_write(tmp_path, f.fillna(0.0), "csv"), {}, None)
+    assert "residual" in rec.data and "supply" not in rec.data

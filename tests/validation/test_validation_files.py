@@ -49,7 +49,9 @@ def test_round_trip_infers_fs(recording: pd.DataFrame, tmp_path: Path, suffix: s
 def test_given_fs_needs_no_time_column(recording: pd.DataFrame, tmp_path: Path) -> None:
     path = _write(recording.drop(columns="time"), tmp_path / "rec.csv")
     assert validate_file(path, "pL", fs=250.0).fs == 250.0
-    with pytest.raises(ValueError, match=r"time_column 'time'.*columns are \['r', 'pL'\].*Pass fs"):
+    with pytest.raises(
+        ValueError, match=r"time column 'time' is not in the file.*\['r', 'pL'\].*pass fs"
+    ):
         validate_file(path, "pL")
 
 
@@ -63,7 +65,9 @@ def test_custom_time_column_and_datetimes(recording: pd.DataFrame, tmp_path: Pat
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
 def test_missing_column(recording: pd.DataFrame, tmp_path: Path, suffix: str) -> None:
     path = _write(recording, tmp_path / f"rec{suffix}")
-    with pytest.raises(ValueError, match=r"column 'residual' is not in .*\['time', 'r', 'pL'\]"):
+    with pytest.raises(
+        ValueError, match=r"\['residual'\] missing; its columns are \['time', 'r', 'pL'\]"
+    ):
         validate_file(path, "residual")
 
 
