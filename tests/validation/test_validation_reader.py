@@ -375,3 +375,14 @@ def test_bad_arguments(frame: pd.DataFrame, tmp_path: Path) -> None:
         read_columns(path, ["residual"], time_rtol=2.0)
     with pytest.raises(ValueError, match="missing must be"):
         read_columns(path, ["residual"], missing="omit")  # type: ignore[arg-type]
+
+
+def test_reading_does_not_load_the_statistics_stack() -> None:
+    code = (
+        "import sys\nfrom validation import read_columns, read_column_names\n"
+        "heavy = [m for m in ('statsmodels', 'scipy.stats', 'matplotlib') if m in sys.modules]\n"
+        "assert not heavy, heavy\n"
+        "import validation\nassert set(validation.__all__) <= set(dir(validation))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr

@@ -159,3 +159,71 @@ def test_same_input_same_report() -> None:
     a, b = report_of(x), report_of(x.copy())
     pd.testing.assert_frame_equal(a.to_frame(), b.to_frame())
     assert a.summary() == b.summary()
+
+
+def test_every_result_has_summary_frame_and_plot(white: ResidualReport) -> None:
+    from matplotlib.figure import Figure
+
+    results = [
+        white,
+        white.whiteness,
+        white.normality,
+        white.whiteness.psd,
+        white.whiteness.cumulative_periodogram,
+    ]
+    for result in results:
+        assert isinstance(result.summary(), str) and result.summary()
+        assert isinstance(result.to_frame(), pd.DataFrame)
+        fig = result.plot()
+        assert isinstance(fig, Figure)
+        assert _png_bytes(fig).startswith(b"\x89PNG")
+    assert "NORMAL" in white.normality.summary() and "WHITE" in white.whiteness.summary()
+    assert len(white.normality.plot().axes) == 2
+
+
+def test_plot_into_given_axes_figures_and_subfigures(white: ResidualReport) -> None:
+    from matplotlib.figure import Figure
+
+    # One-panel results draw on the Axes given.
+    fig = Figure()
+    ax = fig.subplots()
+    assert white.whiteness.psd.plot(ax=ax) is fig and ax.get_title()
+    assert white.whiteness.cumulative_periodogram.plot(ax=ax) is fig
+    # Multi-panel results draw on as many Axes, into a Figure, or into a SubFigure.
+    fig = Figure()
+    axes = fig.subplots(2, 3)
+    assert white.plot(ax=axes) is fig and all(a.get_title() for a in axes.ravel())
+    assert fig.get_suptitle() == ""  # the caller's figure keeps its own title
+    fig = Figure()
+    left, right = fig.subfigures(1, 2)
+    assert white.whiteness.plot(ax=left) is fig and len(left.axes) == 3
+    assert white.normality.plot(ax=right) is fig and len(right.axes) == 2
+    assert "Whiteness" in left.get_suptitle()
+    fig = Figure()
+    assert white.plot(ax=fig) is fig and len(fig.axes) == 6
+
+
+def test_plot_refuses_the_wrong_axes(white: ResidualReport) -> None:
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    one = fig.subplots()
+    with pytest.raises(ValueError, match=r"6 panels, which one Axes cannot hold.*subplots\(2, 3\)"):
+        white.plot(ax=one)
+    with pytest.raises(ValueError, match=r"3 matplotlib Axes for the 3 panels, got 2"):
+        white.whiteness.plot(ax=Figure().subplots(1, 2))
+    with pytest.raises(ValueError, match=r"ax must be a matplotlib Axes or None"):
+        white.whiteness.psd.plot(ax=fig)  # type: ignore[arg-type]
+
+
+def test_collection_plot_takes_ax_and_has_the_joint_verdict() -> None:
+    from matplotlib.figure import Figure
+
+    rng = np.random.default_rng(9)
+    reports = validate_residual(rng.standard_normal((500, 2)))
+    assert isinstance(reports, ResidualReports)
+    fig = Figure()
+    assert reports.plot(1, ax=fig) is fig
+    table = reports.to_frame()
+    assert {"pvalue", "is_white_gaussian"} <= set(table.columns)
+    np.testing.assert_array_equal(table["is_white_gaussian"], reports.is_white_gaussian)
