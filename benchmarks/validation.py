@@ -2,8 +2,8 @@
 
 Run from the repository root:
 
-    python benchmarks/validation.py            # speed and memory (about a minute)
-    python benchmarks/validation.py --size     # + Monte Carlo false-rejection rates (minutes)
+    python benchmarks/validation.py            # speed, memory, reading (about a minute)
+    python benchmarks/validation.py --size     # + Monte Carlo sizes, calibration, power
 
 Speed compares ``validation.validate_residual`` with what a user would write with the same
 libraries: the Ljung-Box table from ``acorr_ljungbox`` and the ACF from ``acf(..., fft=False)``
@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 import scipy
 import scipy.signal
 import scipy.stats
@@ -43,8 +44,6 @@ sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
 validation: Any = importlib.import_module("validation")
 ResidualReport = validation.ResidualReport
 validate_residual = validation.validate_residual
-_whiteness_1d = importlib.import_module("validation._whiteness")._whiteness_1d
-_normality_1d = importlib.import_module("validation._normality")._normality_1d
 
 FS = 1000.0
 
@@ -139,72 +138,169 @@ def fmt(k: int, n: int) -> str:
     return f"{k / n:.4f} [{lo:.4f}, {hi:.4f}]"
 
 
+def _previous_normality_pvalue(x: np.ndarray, report: Any) -> float:
+    """The normality verdict before: Simes over D'Agostino-Pearson, JB, Lilliefors, AD, SW."""
+    extra = [
+        float(scipy.stats.normaltest(x).pvalue),
+        float(lilliefors(x, dist="norm", pvalmethod="approx")[1]),
+    ]
+    return float(validation.simes_pvalue([*report.normality.table["pvalue"], *extra]))
+
+
+def _null_pvalues(n: int, reps: int) -> dict[str, np.ndarray]:
+    """p-values of every test and verdict on ``reps`` seeded Gaussian white-noise records."""
+    rng = np.random.default_rng(n)
+    out: dict[str, list[float]] = {}
+    for _ in range(reps):
+        x = rng.standard_normal(n)
+        r = report_of(x)
+        w = r.whiteness
+        row = {
+            "lb": w.ljung_box_pvalue,
+            "cp": w.cumulative_periodogram.pvalue,
+            "white": w.pvalue,
+            "normal": r.normality.pvalue,
+            "joint": r.pvalue,
+            "normal_before": _previous_normality_pvalue(x, r),
+            "lilliefors": float(lilliefors(x, dist="norm", pvalmethod="approx")[1]),
+            "dagostino": float(scipy.stats.normaltest(x).pvalue),
+        }
+        for test, p in r.normality.table["pvalue"].items():
+            row[str(test)] = float(p)
+        for key, value in row.items():
+            out.setdefault(key, []).append(value)
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
 def size(alpha: float = 0.05) -> None:
     print(f"## False-rejection rates on Gaussian white noise, alpha = {alpha:g}\n")
-    print("Rate [95 % Clopper-Pearson interval] over R seeded records (seed = N).\n")
     print(
-        "| N | R | Ljung-Box (lag ln N) | cumulative periodogram | **is_white (Simes)** | "
-        "Bonferroni (whiteness) | **is_normal (Simes)** | Bonferroni (normality) | "
-        "single normality tests (min .. max) |"
+        "Rate [95 % Clopper-Pearson interval] over R seeded records (seed = N). *before* = "
+        "the rules this replaces: normality Simes also over D'Agostino-Pearson and Lilliefors, "
+        "and the joint verdict `is_white and is_normal`.\n"
     )
-    print("|---|---|---|---|---|---|---|---|---|")
-    for n, reps in [(20, 4000), (100, 4000), (1000, 4000), (10_000, 2000)]:
-        rng = np.random.default_rng(n)
-        lb = cp = w_simes = w_bonf = n_simes = n_bonf = 0
-        single = np.zeros(5)
-        k_tests = 0
-        for _ in range(reps):
-            x = rng.standard_normal(n)
-            w = _whiteness_1d(x, 1.0, None, alpha, "x")
-            z = _normality_1d(x, alpha, "x")
-            p_lb, p_cp = w.ljung_box_pvalue, w.cumulative_periodogram.pvalue
-            lb += p_lb <= alpha
-            cp += p_cp <= alpha
-            w_simes += not w.is_white
-            w_bonf += 2 * min(p_lb, p_cp) <= alpha
-            pz = z.table["pvalue"].to_numpy()
-            k_tests = pz.size
-            single[:k_tests] += pz <= alpha
-            n_simes += not z.is_normal
-            n_bonf += k_tests * pz.min() <= alpha
-        singles = single[:k_tests] / reps
+    print(
+        "| N | R | Ljung-Box | cum. periodogram | **is_white** | **is_normal** | is_normal "
+        "before | **is_white_gaussian** | joint before (and) | Spearman LB-CP | Spearman "
+        "white-normal |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    null: dict[int, dict[str, np.ndarray]] = {}
+    for n, reps in [(20, 4000), (100, 4000), (1000, 4000), (10_000, 2000), (100_000, 500)]:
+        p = _null_pvalues(n, reps)
+        null[n] = p
+        rej = {k: int(np.sum(v <= alpha)) for k, v in p.items()}
+        before = int(np.sum((p["white"] <= alpha) | (p["normal_before"] <= alpha)))
+        rho_lc = scipy.stats.spearmanr(p["lb"], p["cp"]).statistic
+        rho_wn = scipy.stats.spearmanr(p["white"], p["normal"]).statistic
         print(
-            f"| {n} | {reps} | {fmt(lb, reps)} | {fmt(cp, reps)} | **{fmt(w_simes, reps)}** | "
-            f"{fmt(w_bonf, reps)} | **{fmt(n_simes, reps)}** | {fmt(n_bonf, reps)} | "
-            f"{singles.min():.4f} .. {singles.max():.4f} ({k_tests} tests) |"
+            f"| {n} | {reps} | {fmt(rej['lb'], reps)} | {fmt(rej['cp'], reps)} | "
+            f"**{fmt(rej['white'], reps)}** | **{fmt(rej['normal'], reps)}** | "
+            f"{fmt(rej['normal_before'], reps)} | **{fmt(rej['joint'], reps)}** | "
+            f"{fmt(before, reps)} | {rho_lc:.2f} | {rho_wn:+.3f} |"
         )
+    print()
+    print("### Calibration of single p-values: P(p <= level) on the same records\n")
+    print("| N | test | 0.01 | 0.025 | 0.05 | 0.10 | 0.20 |")
+    print("|---|---|---|---|---|---|---|")
+    for n, p in null.items():
+        tests = ["lb", "cp", "Jarque-Bera", "Anderson-Darling", "Shapiro-Wilk"]
+        for test in [*tests, "dagostino", "lilliefors"]:
+            if test not in p:
+                continue
+            v = p[test]
+            cells = " | ".join(f"{np.mean(v <= lvl):.4f}" for lvl in (0.01, 0.025, 0.05, 0.1, 0.2))
+            print(f"| {n} | {test} | {cells} |")
     print()
 
 
-def power() -> None:
-    print("## Power\n")
-    print("| alternative | N | R | rejected by is_white | rejected by is_normal |")
-    print("|---|---|---|---|---|")
-    cases: list[tuple[str, int, Callable[[np.random.Generator, int], np.ndarray]]] = [
-        (
-            "AR(1), phi = 0.2",
-            5000,
-            lambda g, n: scipy.signal.lfilter([1.0], [1.0, -0.2], g.standard_normal(n)),
-        ),
-        (
-            "AR(1), phi = 0.05",
-            5000,
-            lambda g, n: scipy.signal.lfilter([1.0], [1.0, -0.05], g.standard_normal(n)),
-        ),
+def _cases() -> list[tuple[str, int, Callable[[np.random.Generator, int], np.ndarray]]]:
+    def ar1(phi: float) -> Callable[[np.random.Generator, int], np.ndarray]:
+        return lambda g, n: scipy.signal.lfilter([1.0], [1.0, -phi], g.standard_normal(n))
+
+    return [
+        ("AR(1), phi = 0.2", 5000, ar1(0.2)),
+        ("AR(1), phi = 0.05", 5000, ar1(0.05)),
+        ("AR(1), phi = 0.2", 100, ar1(0.2)),
         ("uniform", 1000, lambda g, n: g.uniform(size=n)),
         ("Student-t(3)", 1000, lambda g, n: g.standard_t(3, n)),
         ("Student-t(10)", 1000, lambda g, n: g.standard_t(10, n)),
+        ("uniform", 100, lambda g, n: g.uniform(size=n)),
+        ("Student-t(3)", 100, lambda g, n: g.standard_t(3, n)),
     ]
-    for label, n, gen in cases:
+
+
+def power(alpha: float = 0.05) -> None:
+    print("## Power (rejection rates under alternatives, 500 records each)\n")
+    print(
+        "| alternative | N | is_white | is_normal | is_normal before | is_white_gaussian | "
+        "joint before (and) |"
+    )
+    print("|---|---|---|---|---|---|---|")
+    for label, n, gen in _cases():
         rng = np.random.default_rng(n)
         reps = 500
-        w = z = 0
+        k = dict.fromkeys(("w", "z", "zb", "j", "jb"), 0)
         for _ in range(reps):
-            report = validate_residual(gen(rng, n))
-            assert isinstance(report, ResidualReport)
-            w += not report.is_white
-            z += not report.is_normal
-        print(f"| {label} | {n} | {reps} | {fmt(w, reps)} | {fmt(z, reps)} |")
+            x = gen(rng, n)
+            r = report_of(x)
+            zb = _previous_normality_pvalue(x, r) <= alpha
+            k["w"] += not r.is_white
+            k["z"] += not r.is_normal
+            k["zb"] += zb
+            k["j"] += not r.is_white_gaussian
+            k["jb"] += (not r.is_white) or zb
+        cells = " | ".join(fmt(k[c], reps) for c in ("w", "z", "zb", "j", "jb"))
+        print(f"| {label} | {n} | {cells} |")
+    print()
+
+
+def _recording(path: Path, n: int) -> None:
+    rng = np.random.default_rng(0)
+    frame = pd.DataFrame(
+        {
+            "time": np.arange(n) / FS,
+            "pressure": 60.0 + rng.standard_normal(n),
+            "valve": 1e-3,
+            "supply": 80.0,
+            "residual": rng.standard_normal(n),
+        }
+    )
+    if path.suffix == ".parquet":
+        frame.to_parquet(path, index=False)
+    else:
+        frame.to_csv(path, index=False)
+
+
+def _plain_pandas(path: Path) -> None:
+    """The alternative: pandas' own parser, no row-naming checks, no time-step check."""
+    if path.suffix == ".parquet":
+        frame = pd.read_parquet(path, columns=["time", "residual"])
+    else:
+        frame = pd.read_csv(path, usecols=["time", "residual"])
+    frame["residual"].to_numpy(dtype=np.float64)
+
+
+def reading(n: int) -> None:
+    import tempfile
+
+    print(f"## Reading a recording of {n:.0e} rows (time + residual of 5 columns)\n")
+    print(
+        "ours = `read_columns(path, ['residual'])`: pandas' parser for all-number columns, "
+        "the missing-value, boolean and row-naming rules, time column checked (increasing, "
+        "uniform). alternative = "
+        "`pd.read_csv(usecols=...)` / `pd.read_parquet(columns=...)` with none of those "
+        "checks.\n"
+    )
+    print("| file | ours [s] | alternative [s] | ratio ours/alt |")
+    print("|---|---|---|---|")
+    with tempfile.TemporaryDirectory() as tmp:
+        for suffix in (".csv", ".parquet"):
+            path = Path(tmp) / f"rec{suffix}"
+            _recording(path, n)
+            ours = best_of(partial(validation.read_columns, path, ["residual"]))
+            alt = best_of(partial(_plain_pandas, path))
+            print(f"| {suffix} | {ours:.3f} | {alt:.3f} | {ours / alt:.1f} |")
     print()
 
 
@@ -230,6 +326,7 @@ def main() -> None:
         help="record lengths at which the O(N^2) alternative is actually run",
     )
     parser.add_argument("--size", action="store_true", help="also run the Monte Carlo size study")
+    parser.add_argument("--read-rows", type=int, default=1_000_000, help="rows for the reader")
     args = parser.parse_args()
     warnings.simplefilter("error")
     print(
@@ -237,7 +334,9 @@ def main() -> None:
         f"{platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
         f"statsmodels {statsmodels.__version__}; date {time.strftime('%Y-%m-%d')}\n"
     )
+    print(f"Load average at start: {os.getloadavg()[0]:.2f} (1 min)\n")
     speed(args.n, args.alt_sizes)
+    reading(args.read_rows)
     if args.size:
         size()
         power()

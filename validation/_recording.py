@@ -132,6 +132,11 @@ def _unique(source: Source, wanted: Sequence[str]) -> None:
             )
 
 
+def _shown(cell: object) -> str:
+    """A cell as written: text quoted, numbers (a parsed NaN or inf) without numpy's repr."""
+    return repr(float(cell)) if isinstance(cell, (float, np.floating)) else repr(cell)
+
+
 def _finite(
     values: NDArray[np.float64],
     missing: NDArray[np.bool_],
@@ -145,7 +150,7 @@ def _finite(
         raise place.error(
             column,
             f"has {int(bad.sum())} missing or non-finite value(s), the first at "
-            f"{place.row(row)} ({raw.iloc[row]!r}); clean the recording, or read them as NaN "
+            f"{place.row(row)} ({_shown(raw.iloc[row])}); clean the recording, or read them as NaN "
             "(read_columns: missing='nan'; validate_file: nan_policy='omit')",
         )
 

@@ -228,7 +228,7 @@ def test_booleans_are_flags_not_numbers(frame: pd.DataFrame, tmp_path: Path, suf
     f = frame.copy()
     f["residual"] = f["residual"] > 0
     path = _write(f, tmp_path / f"rec{suffix}")
-    expected = "holds booleans, not numbers" if suffix == ".parquet" else "'False' \\(a boolean\\)"
+    expected = "holds booleans, not numbers"
     for read in (
         lambda: read_columns(path, ["residual"]),
         lambda: read_recording(path, required=("time", "residual")),
@@ -307,6 +307,10 @@ def test_missing_values_in_parquet_text_and_nulls(frame: pd.DataFrame, tmp_path:
 
 def test_text_and_infinity_are_named(frame: pd.DataFrame, tmp_path: Path) -> None:
     f = frame.astype({"residual": object})
+    f.loc[30, "residual"] = "True"
+    with pytest.raises(ValueError, match=r"row 30 \(CSV line 32\) holds 'True' \(a boolean\)"):
+        read_columns(_write(f, tmp_path / "bool.csv"), ["residual"])
+    f.loc[30, "residual"] = 0.5
     f.loc[12, "residual"] = "1.2.3"
     path = _write(f, tmp_path / "rec.csv")
     with pytest.raises(
@@ -317,7 +321,9 @@ def test_text_and_infinity_are_named(frame: pd.DataFrame, tmp_path: Path) -> Non
         read_columns(path, ["residual"])
     f.loc[12, "residual"] = "-inf"
     path = _write(f, tmp_path / "inf.csv")
-    with pytest.raises(ValueError, match=r"1 missing or non-finite value\(s\).*row 12.*'-inf'"):
+    with pytest.raises(
+        ValueError, match=r"1 missing or non-finite value\(s\).*row 12 \(CSV line 14\) \(-inf\)"
+    ):
         read_columns(path, ["residual"])
 
 
