@@ -142,6 +142,7 @@ def _previous_normality_pvalue(x: np.ndarray, report: Any) -> float:
     """The normality verdict before: Simes over D'Agostino-Pearson, JB, Lilliefors, AD, SW."""
     extra = [
         float(scipy.stats.normaltest(x).pvalue),
+        float(scipy.stats.jarque_bera(x).pvalue),
         float(lilliefors(x, dist="norm", pvalmethod="approx")[1]),
     ]
     return float(validation.simes_pvalue([*report.normality.table["pvalue"], *extra]))
@@ -164,6 +165,7 @@ def _null_pvalues(n: int, reps: int) -> dict[str, np.ndarray]:
             "normal_before": _previous_normality_pvalue(x, r),
             "lilliefors": float(lilliefors(x, dist="norm", pvalmethod="approx")[1]),
             "dagostino": float(scipy.stats.normaltest(x).pvalue),
+            "jarque_bera": float(scipy.stats.jarque_bera(x).pvalue),
         }
         for test, p in r.normality.table["pvalue"].items():
             row[str(test)] = float(p)
@@ -172,23 +174,16 @@ def _null_pvalues(n: int, reps: int) -> dict[str, np.ndarray]:
     return {k: np.asarray(v) for k, v in out.items()}
 
 
-def size(alpha: float = 0.05) -> None:
-    print(f"## False-rejection rates on Gaussian white noise, alpha = {alpha:g}\n")
-    print(
-        "Rate [95 % Clopper-Pearson interval] over R seeded records (seed = N). *before* = "
-        "the rules this replaces: normality Simes also over D'Agostino-Pearson and Lilliefors, "
-        "and the joint verdict `is_white and is_normal`.\n"
-    )
+def _size_table(null: dict[int, dict[str, np.ndarray]], alpha: float) -> None:
+    print(f"### alpha = {alpha:g}\n")
     print(
         "| N | R | Ljung-Box | cum. periodogram | **is_white** | **is_normal** | is_normal "
         "before | **is_white_gaussian** | joint before (and) | Spearman LB-CP | Spearman "
         "white-normal |"
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
-    null: dict[int, dict[str, np.ndarray]] = {}
-    for n, reps in [(20, 4000), (100, 4000), (1000, 4000), (10_000, 2000), (100_000, 500)]:
-        p = _null_pvalues(n, reps)
-        null[n] = p
+    for n, p in null.items():
+        reps = p["lb"].size
         rej = {k: int(np.sum(v <= alpha)) for k, v in p.items()}
         before = int(np.sum((p["white"] <= alpha) | (p["normal_before"] <= alpha)))
         rho_lc = scipy.stats.spearmanr(p["lb"], p["cp"]).statistic
@@ -200,12 +195,25 @@ def size(alpha: float = 0.05) -> None:
             f"{fmt(before, reps)} | {rho_lc:.2f} | {rho_wn:+.3f} |"
         )
     print()
+
+
+def size() -> None:
+    print("## False-rejection rates on Gaussian white noise\n")
+    print(
+        "Rate [95 % Clopper-Pearson interval] over R seeded records (seed = N). *before* = "
+        "the rules this replaces: normality Simes also over Jarque-Bera, D'Agostino-Pearson "
+        "and Lilliefors, and the joint verdict `is_white and is_normal`.\n"
+    )
+    sizes = [(20, 4000), (100, 4000), (1000, 4000), (10_000, 2000), (100_000, 500)]
+    null = {n: _null_pvalues(n, reps) for n, reps in sizes}
+    for alpha in (0.05, 0.01):
+        _size_table(null, alpha)
     print("### Calibration of single p-values: P(p <= level) on the same records\n")
     print("| N | test | 0.01 | 0.025 | 0.05 | 0.10 | 0.20 |")
     print("|---|---|---|---|---|---|---|")
     for n, p in null.items():
-        tests = ["lb", "cp", "Jarque-Bera", "Anderson-Darling", "Shapiro-Wilk"]
-        for test in [*tests, "dagostino", "lilliefors"]:
+        tests = ["lb", "cp", "Anderson-Darling", "Shapiro-Wilk"]
+        for test in [*tests, "jarque_bera", "dagostino", "lilliefors"]:
             if test not in p:
                 continue
             v = p[test]

@@ -67,10 +67,11 @@ class NormalityResult:
     alpha : float
         Significance level of the verdict and confidence level ``1 - alpha`` of the CIs.
     table : pandas.DataFrame
-        Indexed by test (Jarque-Bera, Anderson-Darling and, for N <= 5000, Shapiro-Wilk),
-        columns ``statistic`` and ``pvalue``. These are the tests whose p-values hold their
-        level at every N (docs/validation.md); D'Agostino-Pearson and Lilliefors are not
-        run: their p-values are liberal (measured there).
+        Indexed by test (Anderson-Darling and, for N <= 5000, Shapiro-Wilk), columns
+        ``statistic`` and ``pvalue``. These are the tests whose p-values hold their level at
+        every N and every level measured (docs/validation.md); Jarque-Bera,
+        D'Agostino-Pearson and Lilliefors are not run: their p-values are liberal (measured
+        there).
     pvalue : float
         Simes' combination of the p-values in ``table``.
     is_normal : bool
@@ -161,8 +162,6 @@ def _estimates(std: Standardised, alpha: float) -> tuple[Estimate, Estimate, flo
 
 def _test_table(z: NDArray[np.float64]) -> pd.DataFrame:
     rows: dict[str, tuple[float, float]] = {}
-    jb = scipy.stats.jarque_bera(z)
-    rows["Jarque-Bera"] = (float(jb.statistic), float(jb.pvalue))
     # statsmodels' normal_ad gives a continuous p-value (Stephens' case of estimated mean
     # and variance); scipy.stats.anderson only interpolates a table clipped at 0.15.
     ad_stat, ad_p = normal_ad(z)
@@ -226,21 +225,20 @@ def normality(
 
     Notes
     -----
-    Tests: Jarque-Bera (``scipy.stats.jarque_bera``, asymptotic chi-square, conservative
-    for small N), Anderson-Darling (``statsmodels.stats.diagnostic.normal_ad``) and
-    Shapiro-Wilk (``scipy.stats.shapiro``) only for N <= 5000; larger records are not
-    subsampled. All are location- and scale-invariant and run on the standardised series,
-    so any finite scale gives the same p-values. D'Agostino-Pearson is left out because
-    its p-values are liberal below N ~ 1000 (3.3-3.6 % rejections at a nominal 2.5 %,
-    about 2 % at 1 %), Lilliefors because statsmodels' table approximation is liberal above
-    p = 0.05 at large N (17 % of p-values <= 0.10 at N = 1e5); Anderson-Darling is the
-    more powerful EDF test of the same kind.
+    Tests: Anderson-Darling (``statsmodels.stats.diagnostic.normal_ad``, Stephens' case of
+    estimated mean and variance) and Shapiro-Wilk (``scipy.stats.shapiro``) for N <= 5000;
+    larger records are not subsampled. Both are location- and scale-invariant and run on the
+    standardised series, so any finite scale gives the same p-values. Left out because
+    their p-values are liberal on Gaussian white noise (measured, docs/validation.md):
+    Jarque-Bera (asymptotic chi-square: 1.3-1.4 % rejections at a nominal 0.5 % for N = 50 to
+    200), D'Agostino-Pearson (3.3-3.6 % at 2.5 % for N = 20 to 100) and Lilliefors
+    (statsmodels' table approximation: 17 % of p-values <= 0.10 at N = 1e5).
 
-    Verdict: the samples are judged normal when Simes' combination of the individual
-    p-values exceeds ``alpha``. Simes' rule is valid (size <= alpha) when the p-values are
-    positively regression dependent (Sarkar 1998), which these tests of the same samples
-    are (they all react to the same skewness and tails); its measured false-rejection rate
-    is in docs/validation.md.
+    Verdict: the samples are judged normal when Simes' combination of the p-values exceeds
+    ``alpha`` (for N > 5000 the Anderson-Darling p-value alone). Simes' rule is valid (size
+    <= alpha) when the p-values are positively regression dependent (Sarkar 1998), which
+    these two tests of the same samples are (both react to the same skewness and tails); its
+    measured false-rejection rate is in docs/validation.md.
 
     The tests assume independent samples; on a correlated residual their p-values are too
     small, so read them together with :func:`whiteness`.

@@ -11,7 +11,7 @@ from statsmodels.stats.diagnostic import normal_ad
 
 from validation import NormalityResult, normality, simes_pvalue
 
-TESTS = ["Jarque-Bera", "Anderson-Darling", "Shapiro-Wilk"]
+TESTS = ["Anderson-Darling", "Shapiro-Wilk"]
 
 RateCI = Callable[..., tuple[float, float]]
 
@@ -37,7 +37,6 @@ def test_table_equals_the_libraries() -> None:
     x = rng.gamma(20.0, size=700)
     table = single(x).table
     expected = {
-        "Jarque-Bera": tuple(scipy.stats.jarque_bera(x)),
         "Anderson-Darling": normal_ad(x),
         "Shapiro-Wilk": tuple(scipy.stats.shapiro(x)),
     }

@@ -85,14 +85,15 @@ def test_sizes_and_levels_at_1e5(rate_ci: RateCI) -> None:
 
 @pytest.mark.slow
 def test_pvalues_in_the_verdicts_hold_their_level_at_small_n(rate_ci: RateCI) -> None:
-    # Before: D'Agostino-Pearson rejected 2.0 % at a nominal 1 % and 3.5 % at 2.5 % (N = 50).
+    # Before: D'Agostino-Pearson rejected 2.0 % at a nominal 1 % and 3.5 % at 2.5 % (N = 50),
+    # Jarque-Bera 1.4 % at 0.5 % and 1.8 % at 1 %.
     # Ljung-Box is held at alpha, where the verdicts use it; its chi-square tail is known to
     # be liberal at 1 % (1.2-1.3 % measured), which is documented, not hidden.
     reports = _reports(50, 3000, seed=9)
     table = _pvalue_table(reports)
     reps = len(reports)
     for test, p in table.items():
-        levels = (0.05, 0.10) if test == "Ljung-Box" else (0.01, 0.025, 0.05, 0.10)
+        levels = (0.05, 0.10) if test == "Ljung-Box" else (0.005, 0.01, 0.025, 0.05, 0.10)
         for level in levels:
             lo, hi = rate_ci(int(np.sum(p <= level)), reps)
             assert lo <= level, (test, level, lo, hi)
