@@ -12,9 +12,9 @@ from numpy.typing import NDArray
 
 NanPolicy = Literal["raise", "omit"]
 
-#: Fewest samples any test accepts. D'Agostino's kurtosis test, part of the D'Agostino-Pearson
-#: test, is only valid from 20 samples on (scipy warns below), and the cumulative periodogram
-#: needs a few Fourier frequencies.
+#: Fewest samples any test accepts: the smallest record length at which the verdicts' sizes
+#: are measured and held (docs/validation.md), with 9 Fourier frequencies for the cumulative
+#: periodogram and 3 Ljung-Box lags.
 MIN_SAMPLES = 20
 
 _NAN_POLICIES = ("raise", "omit")
