@@ -90,9 +90,10 @@ def speed(n: int, alt_sizes: list[int]) -> None:
     print("## Speed\n")
     print(
         "ours = `validate_residual(x, fs)` (Ljung-Box lags 1..ln N from the FFT ACF, ACF to "
-        "lag 100, Welch, cumulative periodogram, 4-5 normality tests, CIs).  \n"
+        "lag 100, Welch, cumulative periodogram, Anderson-Darling and Shapiro-Wilk, CIs).  \n"
         "alternative = `acorr_ljungbox(x, lags=40)` + `acf(x, nlags=100, fft=False)` + "
-        "`welch` + the same normality tests. statsmodels' `acf(fft=False)` (also used inside "
+        "`welch` + the usual normality tests (D'Agostino-Pearson, Jarque-Bera, Lilliefors, "
+        "Anderson-Darling). statsmodels' `acf(fft=False)` (also used inside "
         "`acorr_ljungbox`) computes the full autocovariance with `np.correlate`, O(N^2), "
         "whatever the number of lags requested.\n"
     )
