@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import math
 import os
-import stat
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -142,30 +141,6 @@ def parse_column_map(items: Sequence[str] | None) -> dict[str, str]:
                 )
             out[old] = new
     return out
-
-
-def _check_input(path: str | os.PathLike[str]) -> Path:
-    """Refuse, before any reading, what is not a readable regular file (a FIFO would block)."""
-    p = Path(path)
-    try:
-        st = p.stat()
-    except FileNotFoundError:
-        raise FileNotFoundError(f"FILE {str(p)!r} does not exist") from None
-    except OSError as exc:
-        raise ValueError(f"FILE {str(p)!r} cannot be examined: {exc.strerror}") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise ValueError(f"FILE {str(p)!r} is a directory; give a CSV or Parquet recording")
-    if not stat.S_ISREG(st.st_mode):
-        raise ValueError(
-            f"FILE {str(p)!r} is not a regular file (a pipe, socket or device); save the "
-            "recording to a file first"
-        )
-    try:
-        with p.open("rb"):
-            pass
-    except OSError as exc:
-        raise ValueError(f"FILE {str(p)!r} cannot be read: {exc.strerror}") from None
-    return p
 
 
 def _kind(path: Path) -> str:
@@ -378,7 +353,8 @@ def validate_recording(
 
     from ._output import check_output_dir
 
-    p = _check_input(path)
+    # the one reader (validation) refuses directories, FIFOs and unreadable files itself
+    p = Path(path)
     check_output_dir(out, force, inputs=[path])
     mapping = dict(columns or {})
     rec = _read_for_residual(p, mapping, fs, None if column == "residual" else column)
@@ -451,7 +427,6 @@ def detect_recording(
     from ._output import check_output_dir
     from .paper import CaseResult
 
-    _check_input(path)
     check_output_dir(out, force, inputs=[path])
     if isinstance(window, bool) or not isinstance(window, int | float | np.floating):
         raise ValueError(f"--window must be a number of seconds, got {window!r}")

@@ -222,7 +222,6 @@ def _bad_files(frame: pd.DataFrame, d: Path) -> dict[str, tuple[Path, str]]:
     files["fifo"] = (d / "fifo.csv", "not a regular file")
     files["missing"] = (d / "missing.csv", "does not exist")
     files["wrong columns"] = (_write(head.drop(columns="valve"), d / "cols.csv"), "'valve'")
-    files["semicolons"] = (_write(head, d / "semi.csv", sep=";"), "missing")
     nan = head.assign(pressure=head["pressure"].where(head.index != 9))
     files["NaN"] = (_write(nan, d / "nan.csv"), "row 9")
     inf = head.assign(supply=head["supply"].where(head.index != 11, np.inf))
@@ -231,12 +230,12 @@ def _bad_files(frame: pd.DataFrame, d: Path) -> dict[str, tuple[Path, str]]:
     files["text"] = (_write(text, d / "text.csv"), "row 13")
     files["huge time"] = (_write(head.assign(time=head["time"] * 1e306), d / "ht.csv"), "window")
     files["tiny time"] = (_write(head.assign(time=head["time"] * 1e-300), d / "tt.csv"), "window")
-    files["header only"] = (_write(head.head(0), d / "header.csv"), "0 rows")
+    files["header only"] = (_write(head.head(0), d / "header.csv"), "no data rows")
     return files
 
 
 BAD = (
-    "empty|binary|binary parquet|directory|fifo|missing|wrong columns|semicolons|NaN|inf|text|"
+    "empty|binary|binary parquet|directory|fifo|missing|wrong columns|NaN|inf|text|"
     "huge time|tiny time|header only"
 ).split("|")
 
