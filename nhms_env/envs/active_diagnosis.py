@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -12,32 +11,53 @@ from gymnasium import spaces
 
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
-from ._core import EnvConfig, PlantBatch
+from ._active_core import ActiveBatch, ActiveSettings, _isolator_ranges, isolator_nuisance
+from ._config import EnvConfig
 from ._pid import PIDConfig
 from ._render import History, render_frame
-from .fault_sampler import DEFAULT_MAGNITUDES, HYPOTHESES, FaultSampler
+from .fault_sampler import HYPOTHESES, FaultSampler
 from .isolator import FaultIsolator
-from .nhms import check_action
+from .nhms import check_action, check_options, normalizer
 
-__all__ = ["NHMSActiveDiagnosisEnv"]
-
-
-def _isolator_ranges(
-    sampler: FaultSampler, given: Mapping[str, tuple[float, float]] | None
-) -> dict[str, tuple[float, float]]:
-    """The isolator's magnitude prior: ``given``, else the sampler's ranges (a degenerate
-    range, e.g. a fixed test magnitude, falls back to the default range of its kind)."""
-    if given is not None:
-        return dict(given)
-    out = {}
-    for k, (lo, hi) in sampler.magnitudes.items():
-        out[k] = (lo, hi) if hi > lo else DEFAULT_MAGNITUDES[k]
-    return out
+__all__ = ["NHMSActiveDiagnosisEnv", "build_active"]
 
 
-def _entropy(p: np.ndarray) -> float:
-    q = p[p > 0]
-    return float(-(q * np.log(q)).sum())
+def build_active(
+    n: int, kw: dict[str, Any]
+) -> tuple[EnvConfig, ActiveSettings, ActiveBatch, spaces.Box]:
+    """Validate the active env's arguments ``kw`` and build its engine for ``n`` episodes."""
+    kw = dict(kw)
+    sampler = kw.pop("fault_sampler", None) or FaultSampler()
+    cfg = EnvConfig.build(
+        params=kw.pop("params", None), dt=kw.pop("dt", 1e-3), valve=kw.pop("valve", 1e-4),
+        supply=kw.pop("supply", 80.0), valve_range=kw.pop("valve_range", 5e-5),
+        supply_range=kw.pop("supply_range", 10.0), faults=None, fault_sampler=sampler,
+        noise=kw.pop("noise", None), pid=kw.pop("pid", None),
+        energy_weight=kw.pop("energy_weight", 0.005), num_threads=kw.pop("num_threads", 1),
+        plant_uncertainty=kw.pop("plant_uncertainty", None),
+    )  # fmt: skip
+    st = ActiveSettings.build(
+        kw.pop("horizon", 1000), kw.pop("info_weight", 1.0), kw.pop("correct_reward", 10.0),
+        kw.pop("shaping_gamma", None), kw.pop("normalize_obs", False),
+    )  # fmt: skip
+    iso = {
+        "magnitudes": _isolator_ranges(sampler, kw.pop("isolator_magnitudes", None)),
+        "prior": kw.pop("prior", None),
+        "nuisance": isolator_nuisance(cfg, kw.pop("isolator_nuisance", None)),
+        "temperature": kw.pop("temperature", 1.0),
+        "confidence": kw.pop("confidence", 0.95),
+        "min_dwell": kw.pop("min_dwell", 20),
+        "num_threads": cfg.num_threads,
+    }
+    if kw:
+        raise ValueError(f"unknown argument(s) {sorted(kw)} for NHMSActiveDiagnosis-v0")
+    engine = ActiveBatch(n, cfg, st, iso)
+    nh = len(HYPOTHESES)
+    off, scale = normalizer(cfg, st.normalize_obs)
+    low = np.concatenate([(cfg.obs_low - off) / scale, np.zeros(nh + 1)])
+    high = np.concatenate([(cfg.obs_high - off) / scale, np.ones(nh + 1)])
+    space = spaces.Box(low, high, shape=(4 + nh + 1,), dtype=np.float64)
+    return cfg, st, engine, space
 
 
 class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
@@ -46,11 +66,12 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
 
     Active fault diagnosis on the NHMS. Every episode a `FaultSampler` draws one scenario
     from {no fault, leakage, friction, position sensor, pressure sensor, valve actuator (gain),
-    supply actuator (bias)}, present from the start by default. The agent perturbs the valve
-    opening and the supply pressure around the operating point; a built-in `FaultIsolator` (a
-    bank of plant models driven by the applied inputs, a Bayesian score of the measured outputs
-    against each hypothesis' predicted response, CUSUM detection from the `detectors` package)
-    keeps a belief over the hypotheses. Passively, leakage and the actuator faults look alike
+    supply actuator (bias)} and its onset, and (with `plant_uncertainty`) the true plant is
+    drawn around the nominal model. The agent perturbs the valve opening and the supply
+    pressure around the operating point; a built-in `FaultIsolator` (a bank of nominal-model
+    copies driven by the applied inputs, the uncertain parameters integrated out as nuisance,
+    CUSUM onset detection from the `detectors` package, a quasi-Bayesian posterior) keeps a
+    belief over the hypotheses. Passively, leakage and the actuator faults look alike
     (structural analysis); perturbations make their signatures differ. See docs/envs.md.
 
     ## Action Space
@@ -71,38 +92,53 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
     | 4-10 | belief over `HYPOTHESES` (order below) | - | 0 | 1 |
     | 11 | elapsed fraction of the episode k / horizon | - | 0 | 1 |
 
+    With `normalize_obs=True` entries 0-3 are scaled as in NHMS-v0 (docs/envs.md).
     `HYPOTHESES` = (no_fault, leakage, friction, position_sensor, pressure_sensor,
     valve_actuator, supply_actuator).
 
     ## Rewards
 
-    Per step *r = info_weight (H(b_{k-1}) - H(b_k)) - energy_weight (a0^2 + a1^2) / 2*, with H the
-    belief's entropy (nats); on the last step also *+ correct_reward* if the most probable
-    hypothesis is the true scenario. The entropy terms telescope: an episode earns
-    info_weight (H(prior) - H(final belief)).
+    Default: per step *r = info_weight (H(b_{k-1}) - H(b_k)) - energy_weight (a0^2 + a1^2) / 2*,
+    with H the belief's entropy (nats); on the last step also *+ correct_reward* if the most
+    probable hypothesis is the true scenario. The entropy terms telescope to
+    info_weight (H(b_0) - H(b_T)), b_0 the belief in the reset observation. A discounted learner
+    sees the terminal bonus only as gamma^horizon correct_reward (4e-4 for 10 at gamma 0.99
+    over 1000 steps): pass `shaping_gamma=gamma` for the potential-based shaping
+    *r = gamma Phi(b_k) - Phi(b_{k-1})* (last step: *correct_reward 1[correct] -
+    info_weight H(b_T) - Phi(b_{T-1})*), Phi(b) = -info_weight H(b) + correct_reward max(b),
+    whose discounted return is the task's minus Phi(b_0): the optimal policy is the same
+    (Ng, Harada & Russell 1999) and the signal is dense.
 
     ## Starting State
 
-    The faulty plant at the rest equilibrium of the operating point; belief = prior.
+    The plant at the rest equilibrium of the operating point: faulty if the onset is 0 (the
+    fault predates the episode), fault-free otherwise. The reset observation already holds
+    the belief after scoring that first sample (not the prior).
 
     ## Episode End
 
-    Terminates after `horizon` steps (default 1000 = 1 s); no truncation of its own.
+    Terminates after `horizon` steps (default 1000 = 1 s): the elapsed fraction is part of the
+    observation and the decision is scored there, so the end is a true terminal state (no
+    truncation of its own; `gym.make(..., max_episode_steps=m)` truncates earlier). `step()`
+    after the end raises until `reset()`.
 
     ## Info
 
-    The plant's ground truth as in NHMS-v0, plus `belief`, `hypotheses`, `true_hypothesis`,
-    `decision`, `detected`, `detection_step`, `isolated`, `isolation_step`.
+    The plant's ground truth as in NHMS-v0 (with `plant`, the drawn true parameters), plus
+    `belief`, `hypotheses`, `true_hypothesis`, `decision`, `detected`, `detection_step`,
+    `onset_estimate` (s), `isolated`, `isolation_step`.
 
     ## Arguments
 
     `params`, `dt`, `valve`, `supply`, `valve_range`, `supply_range`, `noise`, `pid`,
-    `num_threads`, `render_mode` as NHMS-v0; `fault_sampler` (default `FaultSampler()`, uniform
-    over the 7 hypotheses), `horizon` (steps), `info_weight` (1), `energy_weight` (0.005 per
-    step), `correct_reward` (10), `temperature` (extra isolator temper, 1), `confidence`
-    (1 - alpha, 0.95), `min_dwell` (samples, 20),
-    `prior` (isolator prior over `HYPOTHESES`, default uniform), `isolator_magnitudes` (the
-    isolator's magnitude ranges, default the sampler's).
+    `plant_uncertainty`, `normalize_obs`, `num_threads`, `render_mode` as NHMS-v0;
+    `fault_sampler` (default `FaultSampler()`, uniform over the 7 hypotheses), `horizon`
+    (steps), `info_weight` (1), `energy_weight` (0.005 per step), `correct_reward` (10),
+    `shaping_gamma` (None), `temperature` (extra isolator temper, 1), `confidence`
+    (1 - alpha, 0.95), `min_dwell` (samples, 20), `prior` (isolator prior over `HYPOTHESES`,
+    default uniform), `isolator_magnitudes` (the isolator's magnitude ranges, default the
+    sampler's), `isolator_nuisance` (relative sds of c_L, flow_gain, beta the isolator
+    integrates out; default those of `plant_uncertainty`, none without it).
     Invalid arguments raise `ValueError` at construction.
 
     ## Version History
@@ -133,125 +169,60 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
         min_dwell: int = 20,
         prior: Mapping[str, float] | None = None,
         isolator_magnitudes: Mapping[str, tuple[float, float]] | None = None,
+        plant_uncertainty: Any = None,
+        isolator_nuisance: Mapping[str, float] | None = None,
+        shaping_gamma: float | None = None,
+        normalize_obs: bool = False,
         num_threads: int | None = 1,
         render_mode: str | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        sampler = FaultSampler() if fault_sampler is None else fault_sampler
-        self.config = EnvConfig.build(
-            params=params,
-            dt=dt,
-            valve=valve,
-            supply=supply,
-            valve_range=valve_range,
-            supply_range=supply_range,
-            faults=None,
-            fault_sampler=sampler,
-            noise=noise,
-            pid=pid,
-            energy_weight=energy_weight,
-            num_threads=num_threads,
-        )
-        if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
-            raise ValueError(f"horizon must be a positive integer number of steps, got {horizon!r}")
-        for name, v in (("info_weight", info_weight), ("correct_reward", correct_reward)):
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, int | float)
-                or not math.isfinite(v)
-                or v < 0
-            ):
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-        self.horizon = int(horizon)
-        self.info_weight = float(info_weight)
-        self.correct_reward = float(correct_reward)
+        kw = {k: v for k, v in locals().items() if k not in ("self", "render_mode", "__class__")}
+        self.config, self.settings, self._core, self.observation_space = build_active(1, kw)
+        self._off, self._scale = normalizer(self.config, self.settings.normalize_obs)
+        self.horizon = self.settings.horizon
+        self.info_weight = self.settings.info_weight
+        self.correct_reward = self.settings.correct_reward
         self.render_mode = render_mode
         self.dt = self.config.dt
-        self.isolator = FaultIsolator(
-            self.config.params,
-            self.config.dt,
-            self.config.valve,
-            self.config.supply,
-            self.config.noise,
-            magnitudes=_isolator_ranges(sampler, isolator_magnitudes),
-            prior=prior,
-            temperature=temperature,
-            confidence=confidence,
-            min_dwell=min_dwell,
-            num_threads=num_threads,
-        )
-        nh = len(HYPOTHESES)
-        low = np.concatenate([self.config.obs_low, np.zeros(nh + 1)])
-        high = np.concatenate([self.config.obs_high, np.ones(nh + 1)])
+        self.isolator = FaultIsolator.of_batch(self._core.isolator)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        self.observation_space = spaces.Box(low, high, shape=(4 + nh + 1,), dtype=np.float64)
-        self._plant = PlantBatch(1, self.config)
         self._hist = History() if render_mode is not None else None
-        self._obs = np.zeros(4 + nh + 1)
-        self._h = 0.0
-        self._k = 0
         self._ready = False
 
-    def _observation(self, belief: np.ndarray) -> np.ndarray:
-        o = self._obs
-        o[:4] = self._plant.obs[0]
-        o[4:-1] = belief
-        o[-1] = self._k / self.horizon
-        return o.copy()
-
-    def _info(self, belief: np.ndarray) -> dict[str, Any]:
-        info = self._plant.info_one(0)
-        iso = self.isolator
-        info.update(
-            belief=belief.copy(),
-            hypotheses=HYPOTHESES,
-            true_hypothesis=self._plant.kind[0],
-            decision=iso.decision,
-            detected=iso.detected,
-            detection_step=iso.detection_step,
-            isolated=iso.isolated,
-            isolation_step=iso.isolation_step,
-        )
-        return info
+    def _observation(self) -> np.ndarray:
+        o = self._core.obs[0].copy()
+        o[:4] = (o[:4] - self._off) / self._scale
+        return o
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        check_options(options, ())
         super().reset(seed=seed)
-        self._plant.reset_plant(0, self.np_random)
-        self.isolator.reset()
-        o = self._plant.obs[0]
-        b = self.isolator.observe(o[0], o[1])
-        self._h = _entropy(b)
-        self._k = 0
+        self._core.reset(np.array([0]), [self.np_random])
         self._ready = True
+        self._k = 0
+        self._limit = self.spec.max_episode_steps if self.spec is not None else None
         if self._hist is not None:
             self._hist.clear()
-            self._hist.push(0.0, o)
-        return self._observation(b), self._info(b)
+            self._hist.push(0.0, self._core.plant.obs[0])
+        return self._observation(), self._core.info_one(0)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if not self._ready:
             raise RuntimeError("call reset() before step() (the episode has ended)")
         a = check_action(action, (2,))
-        pl = self._plant
-        pl.step(a[None, :])
-        self.isolator.step(pl.u[0, 0], pl.u[0, 1])
-        o = pl.obs[0]
-        b = self.isolator.observe(o[0], o[1])
+        r, term = self._core.step(a[None, :])
         self._k += 1
-        h = _entropy(b)
-        r = self.info_weight * (self._h - h) + float(pl.rewards[0])
-        self._h = h
-        terminated = self._k >= self.horizon
-        if terminated:
+        terminated = bool(term[0])
+        truncated = not terminated and self._limit is not None and self._k >= self._limit
+        if terminated or truncated:
             self._ready = False
-            if self.isolator.decision == pl.kind[0]:
-                r += self.correct_reward
         if self._hist is not None:
-            self._hist.push(self._k * self.dt, o)
-        return self._observation(b), r, terminated, False, self._info(b)
+            self._hist.push(self._k * self.dt, self._core.plant.obs[0])
+        return self._observation(), float(r[0]), terminated, truncated, self._core.info_one(0)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:
@@ -262,5 +233,5 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
             self._hist,
             self.config.params,
             "NHMSActiveDiagnosis-v0",
-            (HYPOTHESES, self.isolator.belief),
+            (HYPOTHESES, self._core.isolator.belief[0]),
         )

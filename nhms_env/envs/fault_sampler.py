@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -40,6 +41,26 @@ DEFAULT_MAGNITUDES: dict[str, tuple[float, float]] = {
 }
 # Kinds whose drawn magnitude gets a random sign (sensor biases can go either way).
 _SIGNED = {"position_sensor", "pressure_sensor"}
+
+
+def _check_onset(onset: Any) -> Any:
+    if hasattr(onset, "rvs"):
+        return onset
+    if isinstance(onset, int | float | np.floating | np.integer) and not isinstance(onset, bool):
+        onset = (onset, onset)
+    try:
+        a, b = (float(v) for v in onset)
+    except (TypeError, ValueError):
+        raise ValueError(
+            "onset must be a time >= 0 s, a range (low, high) or a frozen scipy.stats "
+            f"distribution, got {onset!r}"
+        ) from None
+    if not (math.isfinite(a) and math.isfinite(b) and 0.0 <= a <= b):
+        raise ValueError(
+            f"onset must be a time >= 0 s or a range (low, high) with 0 <= low <= high s, "
+            f"got {onset!r}"
+        )
+    return (a, b)
 
 
 def make_fault(kind: str, magnitude: float, start: float = 0.0) -> Fault:
@@ -85,9 +106,14 @@ class FaultSampler:
     magnitudes : mapping, optional
         ``kind -> (low, high)`` ranges overriding :data:`DEFAULT_MAGNITUDES`; the magnitude is
         uniform on the range (sensor biases get a random sign as well).
-    onset : (float, float)
-        Range of the onset time, s; drawn uniformly on the sample grid ``k dt`` of the env.
-        ``(0, 0)`` (default): the fault is present from the start of the episode.
+    onset : float, (float, float) or distribution
+        Onset time of the fault, s: a fixed time; a range ``(low, high)``, drawn uniformly on
+        the env's sample grid ``k dt`` (e.g. ``(0, 0.5)``: uniform over the first half of a
+        1 s episode); or a frozen ``scipy.stats`` distribution (any object with
+        ``rvs(random_state=...)``), drawn with the env's Generator, clipped at 0 and rounded up
+        to the sample grid. ``0`` (default): the fault is present from the start, and the
+        plant starts at its *faulty* equilibrium (the fault predates the episode). Any later
+        onset starts the plant at its fault-free equilibrium; the diagnoser is told nothing.
 
     Notes
     -----
@@ -98,7 +124,7 @@ class FaultSampler:
     kinds: Sequence[str] = HYPOTHESES
     probabilities: Sequence[float] | None = None
     magnitudes: Mapping[str, tuple[float, float]] = field(default_factory=dict)
-    onset: tuple[float, float] = (0.0, 0.0)
+    onset: Any = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         kinds = tuple(self.kinds)
@@ -136,12 +162,7 @@ class FaultSampler:
             except ValueError as exc:
                 raise ValueError(f"magnitudes[{k!r}] = {(lo, hi)} is not allowed: {exc}") from exc
         object.__setattr__(self, "magnitudes", mags)
-        a, b = (float(v) for v in self.onset)
-        if not (math.isfinite(a) and math.isfinite(b) and 0.0 <= a <= b):
-            raise ValueError(
-                f"onset must be a range (low, high) with 0 <= low <= high s, got {self.onset!r}"
-            )
-        object.__setattr__(self, "onset", (a, b))
+        object.__setattr__(self, "onset", _check_onset(self.onset))
 
     def typical(self, kind: str) -> float:
         """Mid-range magnitude of ``kind`` (the isolator's linearisation point)."""
@@ -167,7 +188,16 @@ class FaultSampler:
         m = float(rng.uniform(lo, hi))
         if kind in _SIGNED and rng.random() < 0.5:
             m = -m
+        return kind, (make_fault(kind, m, self.draw_onset(rng, dt)),)
+
+    def draw_onset(self, rng: np.random.Generator, dt: float = 1e-3) -> float:
+        """One onset time on the sample grid, s (see ``onset``)."""
+        if not isinstance(self.onset, tuple):
+            t = float(np.asarray(self.onset.rvs(random_state=rng)).reshape(-1)[0])
+            if not math.isfinite(t):
+                raise ValueError(f"the onset distribution drew {t}, not a finite time")
+            return math.ceil(max(t, 0.0) / dt - 1e-9) * dt
         a, b = self.onset
         ka, kb = math.ceil(a / dt - 1e-9), math.floor(b / dt + 1e-9)
         k0 = int(rng.integers(ka, kb + 1)) if kb > ka else ka
-        return kind, (make_fault(kind, m, k0 * dt),)
+        return k0 * dt

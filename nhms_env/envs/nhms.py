@@ -10,14 +10,89 @@ import numpy as np
 from gymnasium import spaces
 
 from ..faults import Fault
+from ..model import steady_pressure
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
-from ._core import EnvConfig, PlantBatch
+from ._config import EnvConfig
+from ._core import PlantBatch
 from ._pid import PIDConfig
 from ._render import History, render_frame
 from .fault_sampler import FaultSampler
 
-__all__ = ["NHMSEnv"]
+__all__ = ["REWARDS", "NHMSEnv", "check_options", "normalizer", "regulation_scale"]
+
+#: Reward choices of NHMS-v0.
+REWARDS = ("regulation", "energy")
+_UNSET: Any = object()
+
+
+def build_config(
+    *, reward: str, regulation_weight: float, normalize_obs: bool, **kw: Any
+) -> tuple[EnvConfig, str, float]:
+    """Validated NHMS-v0 configuration; ``fault_sampler`` left unset draws ``FaultSampler()``
+    unless a fixed ``faults`` schedule is given (``faults=()``: a fault-free plant)."""
+    if kw["fault_sampler"] is _UNSET:
+        kw["fault_sampler"] = FaultSampler() if kw["faults"] is None else None
+    if reward not in REWARDS:
+        raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
+    rw = regulation_weight
+    if isinstance(rw, bool) or not isinstance(rw, int | float) or not (rw >= 0 and rw < np.inf):
+        raise ValueError(f"regulation_weight must be a finite number >= 0, got {rw!r}")
+    if not isinstance(normalize_obs, bool):
+        raise ValueError(f"normalize_obs must be True or False, got {normalize_obs!r}")
+    return EnvConfig.build(**kw), reward, float(rw)
+
+
+def plant_rewards(plant: PlantBatch, kind: str, weight: float) -> np.ndarray:
+    """Rewards of the last step: the kernel's energy cost, plus (``"regulation"``) the squared
+    position error ``-weight ((y - setpoint) / s_y)^2`` of the true position."""
+    r = plant.rewards.copy()
+    if kind == "regulation":
+        cfg = plant.cfg
+        err = (plant.stepper.state[:, 0] - cfg.setpoint) / regulation_scale(cfg)
+        r -= weight * err * err
+    return r
+
+
+def check_options(options: Any, allowed: tuple[str, ...]) -> None:
+    """ValueError for reset options other than ``allowed`` (None and {} always pass)."""
+    if options is None:
+        return
+    if not isinstance(options, dict):
+        raise ValueError(f"options must be a dict or None, got {type(options).__name__}")
+    bad = sorted(set(options) - set(allowed))
+    if bad:
+        what = f"allowed: {list(allowed)}" if allowed else "this env takes no reset options"
+        raise ValueError(f"unknown reset option(s) {bad}; {what}")
+
+
+def regulation_scale(cfg: EnvConfig) -> float:
+    """Position change of a ``supply_range`` change of the load pressure at rest, m."""
+    p = cfg.params
+    return p.A * max(cfg.supply_range, 1.0) / (10.0 * p.k)
+
+
+def normalizer(cfg: EnvConfig, on: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Offset and scale of the normalised observation (identity when ``on`` is False).
+
+    ``(y1 - y_rest) / s_y``, ``(y2 - pL_rest) / supply_range``, ``(u1 - valve) / valve_range``,
+    ``(u2 - supply) / supply_range``, with the nominal rest position and load pressure at the
+    operating point and ``s_y`` = :func:`regulation_scale` (a zero range scales by 1).
+    """
+    if not on:
+        return np.zeros(4), np.ones(4)
+    p = cfg.params
+    pl0 = steady_pressure(cfg.valve, cfg.supply, p.cL, p.flow_gain)
+    off = np.array([p.A * pl0 / (10.0 * p.k), pl0, cfg.valve, cfg.supply])
+    scale = np.array(
+        [
+            regulation_scale(cfg),
+            cfg.supply_range or 1.0,
+            cfg.valve_range or 1.0,
+            cfg.supply_range or 1.0,
+        ]
+    )
+    return off, scale
 
 
 def check_action(action: Any, shape: tuple[int, ...]) -> np.ndarray:
@@ -75,8 +150,12 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Rewards
 
-    The plant itself has no diagnosis goal; the reward is the perturbation cost
-    *r = -energy_weight * (a0^2 + a1^2) / 2* (0 for no perturbation). Diagnosis rewards are in
+    Default `reward="regulation"` (fault-tolerant position holding): *r = -regulation_weight
+    ((y - y_ref) / s_y)^2 - energy_weight (a0^2 + a1^2) / 2*, with y the true position,
+    y_ref the nominal rest position at the operating point (or the PID setpoint) and
+    s_y = A supply_range / (10 k) (the position change of a supply_range change of pL;
+    0.083 m by default). A drawn fault (leakage, actuator) moves the rest position; the agent
+    has to hold it. `reward="energy"`: the perturbation cost alone. Diagnosis rewards are in
     `nhms_env/NHMSActiveDiagnosis-v0`, or in a wrapper built on the ground truth in `info`.
 
     ## Starting State
@@ -87,8 +166,11 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
 
     ## Episode End
 
-    No termination (a `SimulationError` is raised if the integration diverges). Truncation
-    after `max_episode_steps` steps (default 2000 = 2 s) through `gymnasium.make`'s TimeLimit.
+    No termination: the plant has no terminal state (a `SimulationError` is raised if the
+    integration diverges). Truncation after `max_episode_steps` steps (default 2000 = 2 s, as
+    registered): the env reads the limit from its spec and returns `truncated=True` itself at
+    the same step as `gymnasium.make`'s TimeLimit; `step()` after the end raises until
+    `reset()`. Only `reset(options=None)` (or `{}`) is accepted.
 
     ## Info
 
@@ -103,11 +185,20 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
     - `dt`: sample interval, s (default 1e-3).
     - `valve`, `supply`: operating point, m and bar (default 1e-4 m, 80 bar).
     - `valve_range`, `supply_range`: perturbation half-ranges, m and bar (5e-5 m, 10 bar).
-    - `faults`: a fixed schedule of fault objects, or
-    - `fault_sampler`: a `FaultSampler` drawing a random fault at every reset.
+    - `faults`: a fixed schedule of fault objects (`()`: fault-free), or
+    - `fault_sampler`: a `FaultSampler` drawing a random fault at every reset (default
+      `FaultSampler()` when no `faults` are given; `None` with no faults: fault-free).
     - `noise`: `SensorNoise` (default 1e-5 m, 0.0963 bar).
     - `pid`: `PIDConfig`, `True` (default gains) or `None` (open loop, default).
     - `energy_weight`: weight of the perturbation cost (default 1).
+    - `reward`: "regulation" (default) or "energy"; `regulation_weight` (default 1).
+    - `plant_uncertainty`: `PlantUncertainty`, a mapping of relative sds or "NAME=SD,..."
+      (e.g. `{"cL": 0.1, "flow_gain": 0.05, "beta": 0.1, "pressure_std": 0.2}`): each
+      episode's true plant is drawn log-normally around `params` (and the noise levels), from
+      a child of the episode's Generator; `info["plant"]` holds the drawn values.
+    - `normalize_obs`: observations as `(obs - offset) / scale` (docs/envs.md: y1 about the
+      nominal rest position in units of s_y, y2 about the rest pressure in supply_range
+      units, u1, u2 as the applied normalised actions); default False (physical units).
     - `num_threads`: numba threads for the stepper (default 1: a single plant gains nothing
       from threads, and parallel launches are slow on a loaded machine); None keeps numba's.
     - `render_mode`: None or "rgb_array" (matplotlib Agg, headless): the last second of
@@ -138,61 +229,72 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
         valve_range: float = 5e-5,
         supply_range: float = 10.0,
         faults: Sequence[Fault] | None = None,
-        fault_sampler: FaultSampler | None = None,
+        fault_sampler: FaultSampler | None = _UNSET,
         noise: SensorNoise | None = None,
         pid: PIDConfig | bool | None = None,
         energy_weight: float = 1.0,
+        reward: str = "regulation",
+        regulation_weight: float = 1.0,
+        plant_uncertainty: Any = None,
+        normalize_obs: bool = False,
         num_threads: int | None = 1,
         render_mode: str | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.config = EnvConfig.build(
-            params=params,
-            dt=dt,
-            valve=valve,
-            supply=supply,
-            valve_range=valve_range,
-            supply_range=supply_range,
-            faults=faults,
-            fault_sampler=fault_sampler,
-            noise=noise,
-            pid=pid,
-            energy_weight=energy_weight,
-            num_threads=num_threads,
-        )
+        self.config, self.reward_kind, self.regulation_weight = build_config(
+            params=params, dt=dt, valve=valve, supply=supply, valve_range=valve_range,
+            supply_range=supply_range, faults=faults, fault_sampler=fault_sampler, noise=noise,
+            pid=pid, energy_weight=energy_weight, num_threads=num_threads,
+            plant_uncertainty=plant_uncertainty, reward=reward,
+            regulation_weight=regulation_weight, normalize_obs=normalize_obs,
+        )  # fmt: skip
+        self.normalize_obs = normalize_obs
+        self._off, self._scale = normalizer(self.config, normalize_obs)
         self.render_mode = render_mode
         self.dt = self.config.dt
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.observation_space = spaces.Box(
-            self.config.obs_low, self.config.obs_high, shape=(4,), dtype=np.float64
+            (self.config.obs_low - self._off) / self._scale,
+            (self.config.obs_high - self._off) / self._scale,
+            shape=(4,),
+            dtype=np.float64,
         )
         self._plant = PlantBatch(1, self.config)
         self._hist = History() if render_mode is not None else None
         self._ready = False
+        self._k = 0
+        self._limit: int | None = None
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        check_options(options, ())
         super().reset(seed=seed)
         self._plant.reset_plant(0, self.np_random)
         self._ready = True
+        self._k = 0
+        self._limit = self.spec.max_episode_steps if self.spec is not None else None
         if self._hist is not None:
             self._hist.clear()
             self._hist.push(0.0, self._plant.obs[0])
-        return self._plant.obs[0].copy(), self._plant.info_one(0)
+        return (self._plant.obs[0] - self._off) / self._scale, self._plant.info_one(0)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if not self._ready:
-            raise RuntimeError("call reset() before step()")
+            raise RuntimeError("call reset() before step() (the episode has ended)")
         a = check_action(action, (2,))
         pl = self._plant
         pl.step(a[None, :])
-        r = float(pl.rewards[0])
-        obs = pl.obs[0].copy()
+        r = float(plant_rewards(pl, self.reward_kind, self.regulation_weight)[0])
+        self._k += 1
+        truncated = self._limit is not None and self._k >= self._limit
+        if truncated:
+            self._ready = False
         if self._hist is not None:
-            self._hist.push(float(pl.stepper.k[0] * self.dt), obs)
-        return obs, r, False, False, pl.info_one(0)
+            self._hist.push(float(pl.stepper.k[0] * self.dt), pl.obs[0])
+        obs = (pl.obs[0] - self._off) / self._scale
+        return obs, r, False, truncated, pl.info_one(0)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

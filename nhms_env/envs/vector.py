@@ -17,10 +17,11 @@ from gymnasium.vector.utils import batch_space
 from ..faults import Fault
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
-from ._core import EnvConfig, PlantBatch
+from ._core import PlantBatch
 from ._pid import PIDConfig
+from ._render import History, render_frame
 from .fault_sampler import FaultSampler
-from .nhms import check_action
+from .nhms import _UNSET, build_config, check_action, check_options, normalizer, plant_rewards
 
 __all__ = ["NHMSVectorEnv"]
 
@@ -50,13 +51,16 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         faster than 1 for 256 sub-envs on a quiet 2-core machine). On a machine shared with
         other busy processes a parallel launch can stall; 1 runs a serial kernel.
         ``benchmarks/env.py`` reports both.
+    render_mode : None or "rgb_array"
+        ``render()`` returns one frame per sub-env (a tuple, as ``SyncVectorEnv``).
     **others
-        As :class:`nhms_env.envs.NHMSEnv` (no rendering).
+        As :class:`nhms_env.envs.NHMSEnv`.
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012
         "autoreset_mode": AutoresetMode.NEXT_STEP,
-        "render_modes": [],
+        "render_modes": ["rgb_array"],
+        "render_fps": 25,
     }
 
     def __init__(
@@ -71,10 +75,14 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         valve_range: float = 5e-5,
         supply_range: float = 10.0,
         faults: Sequence[Fault] | None = None,
-        fault_sampler: FaultSampler | None = None,
+        fault_sampler: FaultSampler | None = _UNSET,
         noise: SensorNoise | None = None,
         pid: PIDConfig | bool | None = None,
         energy_weight: float = 1.0,
+        reward: str = "regulation",
+        regulation_weight: float = 1.0,
+        plant_uncertainty: Any = None,
+        normalize_obs: bool = False,
         num_threads: int | None = None,
         render_mode: str | None = None,
     ) -> None:
@@ -88,29 +96,25 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             raise ValueError(
                 f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}"
             )
-        if render_mode is not None:
-            raise ValueError(
-                f"the vector env does not render; render_mode must be None, got {render_mode!r}"
-            )
-        self.config = EnvConfig.build(
-            params=params,
-            dt=dt,
-            valve=valve,
-            supply=supply,
-            valve_range=valve_range,
-            supply_range=supply_range,
-            faults=faults,
-            fault_sampler=fault_sampler,
-            noise=noise,
-            pid=pid,
-            energy_weight=energy_weight,
-            num_threads=num_threads,
-        )
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.config, self.reward_kind, self.regulation_weight = build_config(
+            params=params, dt=dt, valve=valve, supply=supply, valve_range=valve_range,
+            supply_range=supply_range, faults=faults, fault_sampler=fault_sampler, noise=noise,
+            pid=pid, energy_weight=energy_weight, num_threads=num_threads,
+            plant_uncertainty=plant_uncertainty, reward=reward,
+            regulation_weight=regulation_weight, normalize_obs=normalize_obs,
+        )  # fmt: skip
+        self.render_mode = render_mode
+        self._off, self._scale = normalizer(self.config, normalize_obs)
         self.num_envs = int(num_envs)
         self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self.single_observation_space = spaces.Box(
-            self.config.obs_low, self.config.obs_high, shape=(4,), dtype=np.float64
+            (self.config.obs_low - self._off) / self._scale,
+            (self.config.obs_high - self._off) / self._scale,
+            shape=(4,),
+            dtype=np.float64,
         )
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -121,6 +125,7 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._rngs: list[np.random.Generator | None] = [None] * n
         self._ready = False
         self._masks: dict[str, np.ndarray] | None = None
+        self._hists = [History() for _ in range(n)] if render_mode is not None else None
 
     def _infos(self) -> dict[str, Any]:
         info = self._plant.info_arrays()
@@ -140,6 +145,9 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._plant.reset_plant(i, rng)
         self._steps[i] = 0
         self._autoreset[i] = False
+        if self._hists is not None:
+            self._hists[i].clear()
+            self._hists[i].push(0.0, self._plant.obs[i])
 
     def reset(
         self,
@@ -159,6 +167,7 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         if seed is not None:
             # VectorEnv.np_random is for the vector env itself (e.g. user sampling).
             self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
+        check_options(options, ("reset_mask",))
         mask = np.ones(n, dtype=bool)
         if options is not None and "reset_mask" in options:
             mask = np.asarray(options["reset_mask"])
@@ -171,7 +180,7 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
             # An explicit seed (or a first reset) starts a new Generator; otherwise it continues.
             self._reset_one(int(i), seeds[int(i)] if not (seed is None and self._rngs[i]) else None)
         self._ready = True
-        return self._plant.obs.copy(), self._infos()
+        return (self._plant.obs - self._off) / self._scale, self._infos()
 
     def step(
         self, actions: Any
@@ -181,13 +190,13 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         n = self.num_envs
         a = check_action(actions, (n, 2))
         pl = self._plant
-        ended = self._autoreset
+        ended = self._autoreset.copy()  # _reset_one clears the flags in place
         if ended.any():
             # NEXT_STEP autoreset: these sub-envs restart now and their action is ignored.
             a[ended] = 0.0
         pl.step(a)
         self._steps += 1
-        reward = pl.rewards.copy()
+        reward = plant_rewards(pl, self.reward_kind, self.regulation_weight)
         if ended.any():
             for i in np.flatnonzero(ended):
                 self._reset_one(int(i), None)
@@ -198,4 +207,15 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         else:
             truncated = np.zeros(n, dtype=bool)
         self._autoreset = terminated | truncated
-        return pl.obs.copy(), reward, terminated, truncated, self._infos()
+        if self._hists is not None:
+            t = pl.stepper.k * self.config.dt
+            for i, h in enumerate(self._hists):
+                h.push(float(t[i]), pl.obs[i])
+        obs = (pl.obs - self._off) / self._scale
+        return obs, reward, terminated, truncated, self._infos()
+
+    def render(self) -> tuple[np.ndarray, ...] | None:
+        """One rgb_array frame per sub-env (as ``SyncVectorEnv``), or None without a mode."""
+        if self._hists is None:
+            return None
+        return tuple(render_frame(h, self.config.params, "NHMS-v0") for h in self._hists)

@@ -151,7 +151,7 @@ def test_vector_reset_mask_and_seed_list() -> None:
 
 
 def test_actions_clipped_and_nan_rejected() -> None:
-    env = NHMSEnv(valve=1e-4, valve_range=2e-5, supply=80.0, supply_range=5.0)
+    env = NHMSEnv(valve=1e-4, valve_range=2e-5, supply=80.0, supply_range=5.0, reward="energy")
     env.reset(seed=0)
     obs, r, *_ = env.step(np.array([5.0, -7.0]))
     assert obs[2] == pytest.approx(1.2e-4) and obs[3] == pytest.approx(75.0)

@@ -1,0 +1,208 @@
+"""The batched engine of NHMSActiveDiagnosis-v0: plants, isolators, observations, rewards.
+
+One :class:`ActiveBatch` steps ``n`` episodes at once (the single env is a batch of one, the
+vector env and the benchmark use larger ones): the plants through :class:`PlantBatch`, the
+diagnosers through :class:`BatchFaultIsolator`, both driven by the same applied commands.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._config import EnvConfig
+from ._core import PlantBatch
+from .batch_isolator import BatchFaultIsolator
+from .fault_sampler import DEFAULT_MAGNITUDES, HYPOTHESES, FaultSampler
+
+__all__ = ["ActiveBatch", "ActiveSettings", "isolator_nuisance"]
+
+_NH = len(HYPOTHESES)
+
+
+def _isolator_ranges(
+    sampler: FaultSampler, given: Mapping[str, tuple[float, float]] | None
+) -> dict[str, tuple[float, float]]:
+    """The isolator's magnitude prior: ``given``, else the sampler's ranges (a degenerate
+    range, e.g. a fixed test magnitude, falls back to the default range of its kind)."""
+    if given is not None:
+        return dict(given)
+    out = {}
+    for k, (lo, hi) in sampler.magnitudes.items():
+        out[k] = (lo, hi) if hi > lo else DEFAULT_MAGNITUDES[k]
+    return out
+
+
+def isolator_nuisance(cfg: EnvConfig, given: Mapping[str, float] | None) -> dict[str, float]:
+    """The isolator's nuisance prior: ``given``, else the relative sds of the env's
+    ``plant_uncertainty`` for the parameters the isolator can marginalise (c_L, flow gain,
+    beta); nothing uncertain -> the nominal model is trusted exactly."""
+    if given is not None:
+        return dict(given)
+    pu = cfg.plant_uncertainty
+    if pu is None:
+        return {}
+    return {k: float(pu.std[k]) for k in ("cL", "flow_gain", "beta") if pu.std.get(k, 0.0) > 0}
+
+
+def entropy(p: np.ndarray) -> np.ndarray:
+    """Entropy (nats) of each row of ``p``."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = np.where(p > 0, p * np.log(np.where(p > 0, p, 1.0)), 0.0)
+    return np.asarray(-t.sum(axis=-1))
+
+
+@dataclass(frozen=True)
+class ActiveSettings:
+    """Reward and episode settings of the active env (validated)."""
+
+    horizon: int
+    info_weight: float
+    correct_reward: float
+    shaping_gamma: float | None
+    normalize_obs: bool
+
+    @classmethod
+    def build(
+        cls,
+        horizon: Any,
+        info_weight: Any,
+        correct_reward: Any,
+        shaping_gamma: Any,
+        normalize_obs: Any,
+    ) -> ActiveSettings:
+        if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
+            raise ValueError(f"horizon must be a positive integer number of steps, got {horizon!r}")
+        for name, v in (("info_weight", info_weight), ("correct_reward", correct_reward)):
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not math.isfinite(v)
+                or v < 0
+            ):
+                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
+        if shaping_gamma is not None and not (
+            isinstance(shaping_gamma, int | float)
+            and not isinstance(shaping_gamma, bool)
+            and 0.0 < shaping_gamma <= 1.0
+        ):
+            raise ValueError(
+                f"shaping_gamma must be None or the learner's discount in (0, 1], "
+                f"got {shaping_gamma!r}"
+            )
+        if not isinstance(normalize_obs, bool):
+            raise ValueError(f"normalize_obs must be True or False, got {normalize_obs!r}")
+        g = None if shaping_gamma is None else float(shaping_gamma)
+        return cls(int(horizon), float(info_weight), float(correct_reward), g, normalize_obs)
+
+
+class ActiveBatch:
+    """``n`` active-diagnosis episodes: reset some, step all, read observations and infos."""
+
+    def __init__(
+        self, n: int, cfg: EnvConfig, st: ActiveSettings, isolator_kw: dict[str, Any]
+    ) -> None:
+        self.n = n
+        self.cfg = cfg
+        self.st = st
+        self.plant = PlantBatch(n, cfg)
+        self.isolator = BatchFaultIsolator(
+            n, cfg.params, cfg.dt, cfg.valve, cfg.supply, cfg.noise, **isolator_kw
+        )
+        self.k = np.zeros(n, dtype=np.int64)
+        self._phi = np.zeros(n)
+        self._h = np.zeros(n)
+        self.obs = np.zeros((n, 4 + _NH + 1))
+
+    def potential(self, b: np.ndarray) -> np.ndarray:
+        """Shaping potential: -info_weight H(b) + correct_reward max(b)."""
+        return -self.st.info_weight * entropy(b) + self.st.correct_reward * b.max(axis=1)
+
+    def reset(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        """Restart the episodes ``rows`` (indices) with their Generators."""
+        for i, rng in zip(rows, rngs, strict=True):
+            self.plant.reset_plant(int(i), rng)
+        mask = np.zeros(self.n, dtype=bool)
+        mask[rows] = True
+        self.isolator.reset(mask)
+        # Score sample 0 of the reset episodes (the others are re-scored with their old data
+        # at no cost: their sums are not touched, see BatchFaultIsolator.observe_rows).
+        b = self.isolator.observe_rows(self.plant.obs[:, :2], mask)
+        self.k[rows] = 0
+        self._h[rows] = entropy(b[rows])
+        self._phi[rows] = self.potential(b[rows])
+        self._fill_obs(rows)
+
+    def _fill_obs(self, rows: np.ndarray | slice) -> None:
+        o = self.obs
+        o[rows, :4] = self.plant.obs[rows]
+        o[rows, 4:-1] = self.isolator.belief[rows]
+        o[rows, -1] = self.k[rows] / self.st.horizon
+
+    def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Step every episode; returns (rewards, terminated)."""
+        pl = self.plant
+        pl.step(actions)
+        iso = self.isolator
+        iso.step(pl.u[:, 0], pl.u[:, 1])
+        b = iso.observe(pl.obs[:, :2])
+        self.k += 1
+        st = self.st
+        term = self.k >= st.horizon
+        r = pl.rewards.copy()
+        correct = iso.decisions == self.truth_index()
+        if st.shaping_gamma is None:
+            h = entropy(b)
+            r += st.info_weight * (self._h - h)
+            self._h = h
+            r += np.where(term, st.correct_reward * correct, 0.0)
+        else:
+            g = st.shaping_gamma
+            phi = self.potential(b)
+            final = st.correct_reward * correct - st.info_weight * entropy(b)
+            r += np.where(term, final - self._phi, g * phi - self._phi)
+            self._phi = phi
+        self._fill_obs(slice(None))
+        return r, term
+
+    def truth_index(self) -> np.ndarray:
+        """Index into HYPOTHESES of every episode's true scenario (-1 if not a hypothesis)."""
+        return np.array([HYPOTHESES.index(k) if k in HYPOTHESES else -1 for k in self.plant.kind])
+
+    def info_one(self, i: int) -> dict[str, Any]:
+        info = self.plant.info_one(i)
+        iso = self.isolator
+        j = int(iso.isolated[i])
+        info.update(
+            belief=iso.belief[i].copy(),
+            hypotheses=HYPOTHESES,
+            true_hypothesis=self.plant.kind[i],
+            decision=HYPOTHESES[int(iso.decisions[i])],
+            detected=bool(iso.detected[i]),
+            detection_step=None if iso.detection_step[i] < 0 else int(iso.detection_step[i]),
+            onset_estimate=None
+            if iso.onset_step[i] < 0
+            else float(iso.onset_step[i] * self.cfg.dt),
+            isolated=None if j < 0 else HYPOTHESES[j],
+            isolation_step=None if iso.isolation_step[i] < 0 else int(iso.isolation_step[i]),
+        )
+        return info
+
+    def info_arrays(self) -> dict[str, Any]:
+        info = self.plant.info_arrays()
+        iso = self.isolator
+        info.update(
+            belief=iso.belief.copy(),
+            true_hypothesis=self.truth_index(),
+            decision=iso.decisions,
+            detected=iso.detected.copy(),
+            detection_step=iso.detection_step.copy(),
+            onset_estimate=np.where(iso.onset_step >= 0, iso.onset_step * self.cfg.dt, np.nan),
+            isolated=iso.isolated.copy(),
+            isolation_step=iso.isolation_step.copy(),
+        )
+        return info

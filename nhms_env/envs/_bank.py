@@ -1,0 +1,230 @@
+"""The isolator's model bank: copies of the nominal plant for a batch of episodes.
+
+Per episode the bank holds ``R = 1 + D + 4 K`` plant copies, all driven by the commands
+applied to the real plant:
+
+* row 0, the *centre*: the nominal model with its uncertain parameters at the current
+  nuisance centre (log-factors ``centre``), no fault;
+* rows 1..D: the centre with one nuisance log-factor moved by ``step_j`` (finite-difference
+  sensitivities of the outputs to the nuisance);
+* K simulated fault kinds x (low, high) magnitude x two onset models: the fault present
+  before the episode (the plant at its faulty equilibrium, "start"), and the fault switching
+  on at the estimated onset from the fault-free equilibrium ("onset"; before a detection its
+  onset lies beyond any episode, so these rows equal the centre).
+
+:meth:`ModelBank.replay` re-runs chosen episodes from sample 0 with a new centre and onset
+(from the stored command history) and returns every sample's outputs, so the isolator can
+rebuild its sums after a detection.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from ..faults import Fault
+from ..params import NHMSParameters
+from ..stepper import NHMSStepper
+from .fault_sampler import FAULT_KINDS, make_fault
+
+__all__ = ["NUISANCE_NAMES", "SIMULATED", "ModelBank"]
+
+#: Fault kinds whose signature needs simulated copies (sensor biases are exact).
+SIMULATED: tuple[str, ...] = ("leakage", "friction", "valve_actuator", "supply_actuator")
+#: Nominal value of each kind's magnitude (theta = magnitude - nominal).
+NOMINAL: dict[str, float] = {"friction": 1.0, "valve_actuator": 1.0}
+#: Plant parameters the isolator can treat as nuisance ("flow_gain" scales Cd).
+NUISANCE_NAMES: tuple[str, ...] = ("cL", "flow_gain", "beta")
+#: Far-future onset of the onset-model rows before a detection, s.
+_NEVER = 1e6
+# Index of each FAULT_KINDS entry among the simulated kinds (-1: sensor bias).
+_SIM_INDEX = [SIMULATED.index(k) if k in SIMULATED else -1 for k in FAULT_KINDS]
+_SENSOR_CHANNEL = {"position_sensor": 0, "pressure_sensor": 1}
+
+
+def _field(name: str) -> str:
+    return "Cd" if name == "flow_gain" else name
+
+
+class ModelBank:
+    """``n`` episodes' plant copies (see the module docstring).
+
+    Parameters
+    ----------
+    n : int
+        Episodes.
+    params : NHMSParameters
+        The nominal model.
+    dt : float
+        Sample interval, s.
+    valve, supply : float
+        Operating point, m and bar (the copies' rest equilibria).
+    nuisance : mapping name -> float
+        Prior standard deviation of each nuisance log-factor (names of
+        :data:`NUISANCE_NAMES`); zero entries are dropped.
+    magnitudes : mapping kind -> (low, high)
+        The two magnitudes of each simulated kind's copies.
+    """
+
+    def __init__(
+        self,
+        n: int,
+        params: NHMSParameters,
+        dt: float,
+        valve: float,
+        supply: float,
+        nuisance: Mapping[str, float],
+        magnitudes: Mapping[str, tuple[float, float]],
+    ) -> None:
+        self.n = n
+        self.params = params
+        self.dt = dt
+        self.valve = valve
+        self.supply = supply
+        self.names = tuple(k for k in NUISANCE_NAMES if nuisance.get(k, 0.0) > 0.0)
+        self.prior_sd = np.array([nuisance[k] for k in self.names])
+        self.steps = 0.5 * self.prior_sd  # finite-difference step in log-factor
+        self.D = len(self.names)
+        self.K = len(SIMULATED)
+        self.R = 1 + self.D + 4 * self.K
+        self.theta = np.array(
+            [[magnitudes[k][c] - NOMINAL.get(k, 0.0) for c in (0, 1)] for k in SIMULATED]
+        )
+        self.mags = {k: tuple(magnitudes[k]) for k in SIMULATED}
+        self.stepper = NHMSStepper(n * self.R, dt)
+        self.centre = np.zeros((n, self.D))
+        self.onset = np.full(n, -1, dtype=np.int64)  # sample index of the onset model, -1 none
+        self._cache: dict[tuple[float, ...], NHMSParameters] = {}
+
+    # ---------------------------------------------------------------- layout
+    def _params_at(self, logf: np.ndarray) -> NHMSParameters:
+        key = tuple(float(v) for v in logf)
+        p = self._cache.get(key)
+        if p is None:
+            ch = {
+                _field(k): getattr(self.params, _field(k)) * math.exp(v)
+                for k, v in zip(self.names, key, strict=True)
+                if v != 0.0
+            }
+            p = self.params.replace(**ch) if ch else self.params
+            if len(self._cache) > 4096:
+                self._cache.clear()
+            self._cache[key] = p
+        return p
+
+    def row_specs(self, centre: np.ndarray, onset: int) -> list[tuple[NHMSParameters, tuple]]:
+        """(params, faults) of the R rows of one episode with this centre and onset."""
+        pc = self._params_at(centre)
+        specs: list[tuple[NHMSParameters, tuple[Fault, ...]]] = [(pc, ())]
+        for j in range(self.D):
+            c = centre.copy()
+            c[j] += self.steps[j]
+            specs.append((self._params_at(c), ()))
+        t_on = _NEVER if onset < 0 else onset * self.dt
+        for start in (0.0, t_on):
+            for kind in SIMULATED:
+                for m in self.mags[kind]:
+                    specs.append((pc, (make_fault(kind, m, start),)))
+        return specs
+
+    def configure(self, b: int, centre: np.ndarray, onset: int) -> None:
+        """(Re)start episode ``b``'s rows at sample 0 with this centre and onset model."""
+        self.centre[b] = centre
+        self.onset[b] = onset
+        base = b * self.R
+        for r, (p, fl) in enumerate(self.row_specs(centre, onset)):
+            self.stepper.configure(
+                base + r, params=p, faults=fl, valve=self.valve, supply=self.supply
+            )
+
+    def step(self, valve: np.ndarray, supply: np.ndarray) -> None:
+        """Advance every copy by one sample; ``valve``, ``supply`` (n,) per episode."""
+        self.stepper.step(np.repeat(valve, self.R), np.repeat(supply, self.R))
+
+    def outputs(self) -> np.ndarray:
+        """Current (y [m], pL [bar]) of every copy, shape (n, R, 2)."""
+        x = self.stepper.state
+        return x[:, [0, 2]].reshape(self.n, self.R, 2)
+
+    # ------------------------------------------------------------ signatures
+    def signatures(
+        self, Y: np.ndarray, k: np.ndarray, onset: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Centre outputs, nuisance sensitivities and fault signatures from copy outputs.
+
+        ``Y`` (..., R, 2) copy outputs at samples ``k`` (broadcast against ``...``) with the
+        onset models ``onset`` (sample index, -1 none). Returns ``c`` (..., 2), ``N``
+        (..., D, 2), ``S1`` and ``S2`` (..., V, 2) with V = 2 len(FAULT_KINDS): the kinds of
+        :data:`FAULT_KINDS` present from the start, then with the estimated onset.
+        """
+        c = Y[..., 0, :]
+        N = (Y[..., 1 : 1 + self.D, :] - c[..., None, :]) / self.steps[:, None]
+        lead = Y.shape[:-2]
+        nk = len(FAULT_KINDS)
+        S1 = np.zeros((*lead, 2 * nk, 2))
+        S2 = np.zeros((*lead, 2 * nk, 2))
+        t1, t2 = self.theta[:, 0:1], self.theta[:, 1:2]
+        den = t1 * t2 * (t2 - t1)
+        active = np.asarray(k >= onset) & np.asarray(onset >= 0)
+        for model in (0, 1):
+            base = 1 + self.D + model * 2 * self.K
+            d = Y[..., base : base + 2 * self.K, :] - c[..., None, :]
+            d1, d2 = d[..., 0::2, :], d[..., 1::2, :]
+            s1 = (d1 * t2 * t2 - d2 * t1 * t1) / den
+            s2 = (d2 * t1 - d1 * t2) / den
+            for v, kind in enumerate(FAULT_KINDS):
+                j = _SIM_INDEX[v]
+                col = model * nk + v
+                if j >= 0:
+                    S1[..., col, :] = s1[..., j, :]
+                    S2[..., col, :] = s2[..., j, :]
+                else:
+                    ch = _SENSOR_CHANNEL[kind]
+                    S1[..., col, ch] = 1.0 if model == 0 else active
+        return c, N, S1, S2
+
+    # ---------------------------------------------------------------- replay
+    def replay(
+        self,
+        episodes: Sequence[int],
+        centres: np.ndarray,
+        onsets: np.ndarray,
+        commands: np.ndarray,
+        n_samples: int,
+    ) -> np.ndarray:
+        """Restart ``episodes`` with new centres and onsets and re-run their commands.
+
+        ``commands`` (len(episodes), >= n_samples - 1, 2) are the applied (valve, supply) of
+        each step. Returns the copies' outputs at samples 0..n_samples-1, shape
+        (n_samples, len(episodes), R, 2); the episodes' rows are left at sample
+        ``n_samples - 1``, as if they had been stepped all along.
+        """
+        m = len(episodes)
+        R = self.R
+        tmp = NHMSStepper(m * R, self.dt)
+        specs = []
+        for i, b in enumerate(episodes):
+            self.centre[b] = centres[i]
+            self.onset[b] = onsets[i]
+            sp = self.row_specs(centres[i], int(onsets[i]))
+            specs.append(sp)
+            for r, (p, fl) in enumerate(sp):
+                tmp.configure(i * R + r, params=p, faults=fl, valve=self.valve, supply=self.supply)
+        out = np.empty((n_samples, m, R, 2))
+        out[0] = tmp.state[:, [0, 2]].reshape(m, R, 2)
+        for k in range(n_samples - 1):
+            tmp.step(np.repeat(commands[:, k, 0], R), np.repeat(commands[:, k, 1], R))
+            out[k + 1] = tmp.state[:, [0, 2]].reshape(m, R, 2)
+        st = self.stepper
+        for i, b in enumerate(episodes):
+            for r, (p, fl) in enumerate(specs[i]):
+                st.configure(b * R + r, params=p, faults=fl, valve=self.valve, supply=self.supply)
+        rows = (np.asarray(episodes)[:, None] * R + np.arange(R)).ravel()
+        st.state[rows] = tmp.state
+        st.k[rows] = tmp.k
+        # integrator bookkeeping (step-size guess, current segment) of the replayed rows
+        st._h[rows] = tmp._h
+        st._jseg[rows] = tmp._jseg
+        return out
