@@ -14,6 +14,7 @@ from .isolator import FaultIsolator
 from .nhms import NHMSEnv
 from .policies import (
     CEMResult,
+    GaussianPolicy,
     PassivePolicy,
     Policy,
     PRBSPolicy,
@@ -30,6 +31,7 @@ __all__ = [
     "HYPOTHESES",
     "CEMResult",
     "FaultIsolator",
+    "GaussianPolicy",
     "FaultSampler",
     "NHMSActiveDiagnosisEnv",
     "NHMSEnv",

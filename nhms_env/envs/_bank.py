@@ -89,10 +89,12 @@ class ModelBank:
         self.D = len(self.names)
         self.K = len(SIMULATED)
         self.R = 1 + self.D + 4 * self.K
-        self.theta = np.array(
+        #: default fault parameters of the (low, high) copies of each simulated kind (K, 2)
+        self.theta0 = np.array(
             [[magnitudes[k][c] - NOMINAL.get(k, 0.0) for c in (0, 1)] for k in SIMULATED]
         )
-        self.mags = {k: tuple(magnitudes[k]) for k in SIMULATED}
+        #: per episode and onset model (predating, onset): the copies' fault parameters
+        self.theta = np.tile(self.theta0, (n, 2, 1, 1))
         self.stepper = NHMSStepper(n * self.R, dt)
         self.centre = np.zeros((n, self.D))
         self.onset = np.full(n, -1, dtype=np.int64)  # sample index of the onset model, -1 none
@@ -114,8 +116,11 @@ class ModelBank:
             self._cache[key] = p
         return p
 
-    def row_specs(self, centre: np.ndarray, onset: int) -> list[tuple[NHMSParameters, tuple]]:
-        """(params, faults) of the R rows of one episode with this centre and onset."""
+    def row_specs(
+        self, centre: np.ndarray, onset: int, theta: np.ndarray
+    ) -> list[tuple[NHMSParameters, tuple]]:
+        """(params, faults) of the R rows of one episode with this centre, onset and copy
+        parameters ``theta`` (2, K, 2)."""
         pc = self._params_at(centre)
         specs: list[tuple[NHMSParameters, tuple[Fault, ...]]] = [(pc, ())]
         for j in range(self.D):
@@ -123,18 +128,21 @@ class ModelBank:
             c[j] += self.steps[j]
             specs.append((self._params_at(c), ()))
         t_on = _NEVER if onset < 0 else onset * self.dt
-        for start in (0.0, t_on):
-            for kind in SIMULATED:
-                for m in self.mags[kind]:
+        for model, start in enumerate((0.0, t_on)):
+            for j, kind in enumerate(SIMULATED):
+                for c in (0, 1):
+                    m = float(theta[model, j, c]) + NOMINAL.get(kind, 0.0)
                     specs.append((pc, (make_fault(kind, m, start),)))
         return specs
 
     def configure(self, b: int, centre: np.ndarray, onset: int) -> None:
-        """(Re)start episode ``b``'s rows at sample 0 with this centre and onset model."""
+        """(Re)start episode ``b``'s rows at sample 0 with this centre and onset model and
+        the default copy parameters."""
         self.centre[b] = centre
         self.onset[b] = onset
+        self.theta[b] = self.theta0
         base = b * self.R
-        for r, (p, fl) in enumerate(self.row_specs(centre, onset)):
+        for r, (p, fl) in enumerate(self.row_specs(centre, onset, self.theta[b])):
             self.stepper.configure(
                 base + r, params=p, faults=fl, valve=self.valve, supply=self.supply
             )
@@ -150,12 +158,13 @@ class ModelBank:
 
     # ------------------------------------------------------------ signatures
     def signatures(
-        self, Y: np.ndarray, k: np.ndarray, onset: np.ndarray
+        self, Y: np.ndarray, k: np.ndarray, onset: np.ndarray, theta: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Centre outputs, nuisance sensitivities and fault signatures from copy outputs.
 
         ``Y`` (..., R, 2) copy outputs at samples ``k`` (broadcast against ``...``) with the
-        onset models ``onset`` (sample index, -1 none). Returns ``c`` (..., 2), ``N``
+        onset models ``onset`` (sample index, -1 none) and copy parameters ``theta``
+        (..., 2, K, 2). Returns ``c`` (..., 2), ``N``
         (..., D, 2), ``S1`` and ``S2`` (..., V, 2) with V = 2 len(FAULT_KINDS): the kinds of
         :data:`FAULT_KINDS` present from the start, then with the estimated onset.
         """
@@ -165,13 +174,14 @@ class ModelBank:
         nk = len(FAULT_KINDS)
         S1 = np.zeros((*lead, 2 * nk, 2))
         S2 = np.zeros((*lead, 2 * nk, 2))
-        t1, t2 = self.theta[:, 0:1], self.theta[:, 1:2]
-        den = t1 * t2 * (t2 - t1)
         active = np.asarray(k >= onset) & np.asarray(onset >= 0)
         for model in (0, 1):
             base = 1 + self.D + model * 2 * self.K
             d = Y[..., base : base + 2 * self.K, :] - c[..., None, :]
             d1, d2 = d[..., 0::2, :], d[..., 1::2, :]
+            t1 = theta[..., model, :, 0:1]
+            t2 = theta[..., model, :, 1:2]
+            den = t1 * t2 * (t2 - t1)
             s1 = (d1 * t2 * t2 - d2 * t1 * t1) / den
             s2 = (d2 * t1 - d1 * t2) / den
             for v, kind in enumerate(FAULT_KINDS):
@@ -191,10 +201,12 @@ class ModelBank:
         episodes: Sequence[int],
         centres: np.ndarray,
         onsets: np.ndarray,
+        thetas: np.ndarray,
         commands: np.ndarray,
         n_samples: int,
     ) -> np.ndarray:
-        """Restart ``episodes`` with new centres and onsets and re-run their commands.
+        """Restart ``episodes`` with new centres, onsets and copy parameters (len, 2, K, 2) and
+        re-run their commands.
 
         ``commands`` (len(episodes), >= n_samples - 1, 2) are the applied (valve, supply) of
         each step. Returns the copies' outputs at samples 0..n_samples-1, shape
@@ -208,7 +220,8 @@ class ModelBank:
         for i, b in enumerate(episodes):
             self.centre[b] = centres[i]
             self.onset[b] = onsets[i]
-            sp = self.row_specs(centres[i], int(onsets[i]))
+            self.theta[b] = thetas[i]
+            sp = self.row_specs(centres[i], int(onsets[i]), thetas[i])
             specs.append(sp)
             for r, (p, fl) in enumerate(sp):
                 tmp.configure(i * R + r, params=p, faults=fl, valve=self.valve, supply=self.supply)

@@ -24,7 +24,10 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-__all__ = ["Sums", "increments", "quartic", "residual_stats"]
+__all__ = ["LAG_KEYS", "Sums", "increments", "quartic", "residual_stats", "sandwich"]
+
+#: The lag-1 cross sums (zero for the first sample of an episode).
+LAG_KEYS = ("Lee", "Le1", "Le2", "L11", "L12", "L22", "LeS", "LSS", "LS1", "LS2")
 
 
 @dataclass
@@ -224,35 +227,65 @@ LOG_2PI = math.log(2.0 * math.pi)
 
 
 #: Sums kept per time block for the sandwich temper (see :func:`sandwich`).
-BLOCK_KEYS = ("b1", "b2", "a11", "a12", "a22", "c1", "c2")
+BLOCK_KEYS = ("be", "A", "b1", "b2", "a11", "a12", "a22", "c1", "c2")
 
 
 def block_zeros(b: int, nb: int, v: int, d: int) -> dict[str, np.ndarray]:
-    """Per-block sums, shapes (B, nb, V) and (B, nb, V, D)."""
-    return {k: np.zeros((b, nb, v, d) if k in ("c1", "c2") else (b, nb, v)) for k in BLOCK_KEYS}
+    """Per-block sums: (B, nb, D), (B, nb, D, D), (B, nb, V) and (B, nb, V, D)."""
+    shapes = {"be": (b, nb, d), "A": (b, nb, d, d), "c1": (b, nb, v, d), "c2": (b, nb, v, d)}
+    return {k: np.zeros(shapes.get(k, (b, nb, v))) for k in BLOCK_KEYS}
 
 
-def sandwich(blocks: dict[str, np.ndarray], theta: np.ndarray, delta: np.ndarray) -> np.ndarray:
-    """Empirical over model-based variance of each variant's score for theta (B,V), >= 1.
+def sandwich(
+    blocks: dict[str, np.ndarray],
+    s: Sums,
+    p0_inv: np.ndarray,
+    theta: np.ndarray,
+    delta: np.ndarray,
+) -> np.ndarray:
+    """Empirical over model-based variance of each variant's efficient score for theta (B,V),
+    >= 1.
 
-    The score of theta at (theta, delta) splits into per-block contributions ``g_b``; under the
-    model they are independent with variance ``I_b`` (the block's Fisher information), so
-    ``sum g_b^2 / sum I_b`` estimates how much the residual's unmodelled, time-correlated
-    part inflates the score's variance (a batch-means sandwich estimator, as in Chandler &
-    Bate's adjustment of a misspecified log-likelihood).
+    The score of theta at (theta, delta), made orthogonal to the nuisance's score (the
+    *efficient* score: what the nuisance cannot absorb), splits into per-block contributions
+    ``g_b``; under the model they are independent with variance ``I_b`` (the block's
+    efficient information), so ``sum g_b^2 / sum I_b`` estimates how much the unmodelled,
+    time-correlated part of the residual inflates the score's variance (a batch-means
+    sandwich estimator, as in Chandler & Bate's adjustment of a misspecified likelihood). A
+    variant whose signature lies almost inside the nuisance's span has little efficient
+    information, so linearisation error alone gives it a large factor.
     """
-    t = theta[:, None, :]
+    t = theta[:, None, :]  # (B,1,V)
     t2 = t * t
-    dl = delta[:, None, :, :]
-    g = (
+    dl = delta[:, None, :, :]  # (B,1,V,D)
+    gt = (
         blocks["b1"]
         + 2.0 * t * blocks["b2"]
         - (blocks["a11"] * t + 3.0 * blocks["a12"] * t2 + 2.0 * blocks["a22"] * t2 * t)
         - ((blocks["c1"] + 2.0 * t[..., None] * blocks["c2"]) * dl).sum(-1)
     )
-    info = blocks["a11"] + 4.0 * t * blocks["a12"] + 4.0 * t2 * blocks["a22"]
+    # nuisance score per block and variant: N W (e - d(theta) - N delta)
+    gd = (
+        blocks["be"][:, :, None, :]
+        - blocks["c1"] * t[..., None]
+        - blocks["c2"] * t2[..., None]
+        - np.einsum("bkij,bkvj->bkvi", blocks["A"], np.broadcast_to(dl, blocks["c1"].shape))
+    )
+    cross = s.c1 + 2.0 * theta[..., None] * s.c2  # (B,V,D) total I_theta,delta
+    L = np.einsum("bvi,bij->bvj", cross, np.linalg.inv(s.A + p0_inv))  # (B,V,D)
+    Lb = L[:, None]
+    g = gt - (Lb * gd).sum(-1)
+    cb = blocks["c1"] + 2.0 * t[..., None] * blocks["c2"]
+    info = (
+        blocks["a11"]
+        + 4.0 * t * blocks["a12"]
+        + 4.0 * t2 * blocks["a22"]
+        - 2.0 * (Lb * cb).sum(-1)
+        + np.einsum("bkvi,bkij,bkvj->bkv", np.broadcast_to(Lb, cb.shape), blocks["A"], Lb * 1.0)
+    )
     num = (g * g).sum(axis=1)
     den = info.sum(axis=1)
+    tiny = 1e-12 * (blocks["a11"].sum(axis=1) + 1e-300)
     with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(den > 0, num / den, 1.0)
-    return np.maximum(r, 1.0)
+        r = np.where(den > tiny, num / np.maximum(den, tiny), np.where(num > 0, np.inf, 1.0))
+    return np.maximum(np.nan_to_num(r, nan=1.0, posinf=1e12), 1.0)

@@ -44,6 +44,7 @@ def build_active(
         "magnitudes": _isolator_ranges(sampler, kw.pop("isolator_magnitudes", None)),
         "prior": kw.pop("prior", None),
         "nuisance": isolator_nuisance(cfg, kw.pop("isolator_nuisance", None)),
+        "onset_prior": kw.pop("onset_prior", None),
         "temperature": kw.pop("temperature", 1.0),
         "confidence": kw.pop("confidence", 0.95),
         "min_dwell": kw.pop("min_dwell", 20),
@@ -51,6 +52,8 @@ def build_active(
     }
     if kw:
         raise ValueError(f"unknown argument(s) {sorted(kw)} for NHMSActiveDiagnosis-v0")
+    if iso["onset_prior"] is None:
+        iso["onset_prior"] = sampler.predates_probability(cfg.dt)
     engine = ActiveBatch(n, cfg, st, iso)
     nh = len(HYPOTHESES)
     off, scale = normalizer(cfg, st.normalize_obs)
@@ -138,7 +141,9 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
     (1 - alpha, 0.95), `min_dwell` (samples, 20), `prior` (isolator prior over `HYPOTHESES`,
     default uniform), `isolator_magnitudes` (the isolator's magnitude ranges, default the
     sampler's), `isolator_nuisance` (relative sds of c_L, flow_gain, beta the isolator
-    integrates out; default those of `plant_uncertainty`, none without it).
+    integrates out; default those of `plant_uncertainty`, none without it), `onset_prior`
+    (the isolator's prior probability that a fault predates the episode; default the
+    sampler's probability of onset 0).
     Invalid arguments raise `ValueError` at construction.
 
     ## Version History
@@ -171,6 +176,7 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
         isolator_magnitudes: Mapping[str, tuple[float, float]] | None = None,
         plant_uncertainty: Any = None,
         isolator_nuisance: Mapping[str, float] | None = None,
+        onset_prior: float | None = None,
         shaping_gamma: float | None = None,
         normalize_obs: bool = False,
         num_threads: int | None = 1,

@@ -190,6 +190,16 @@ class FaultSampler:
             m = -m
         return kind, (make_fault(kind, m, self.draw_onset(rng, dt)),)
 
+    def predates_probability(self, dt: float = 1e-3) -> float:
+        """Probability that a drawn fault is present from the first sample (onset 0)."""
+        if not isinstance(self.onset, tuple):
+            return 0.0
+        a, b = self.onset
+        ka, kb = math.ceil(a / dt - 1e-9), math.floor(b / dt + 1e-9)
+        if ka > 0:
+            return 0.0
+        return 1.0 / (kb - ka + 1) if kb > ka else 1.0
+
     def draw_onset(self, rng: np.random.Generator, dt: float = 1e-3) -> float:
         """One onset time on the sample grid, s (see ``onset``)."""
         if not isinstance(self.onset, tuple):

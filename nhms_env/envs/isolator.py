@@ -49,6 +49,9 @@ class FaultIsolator:
         Relative standard deviation of the uncertain plant parameters ``cL``, ``flow_gain``
         and ``beta`` (log-normal prior, integrated out); default :data:`DEFAULT_NUISANCE`
         (0.1, 0.05, 0.1). ``{}`` trusts the nominal model exactly.
+    onset_prior : float
+        Prior probability that a fault predates the episode (the plant starts at its faulty
+        equilibrium); the rest goes to an onset during the episode (estimated by detection).
     temperature : float
         Fixed factor on the data-driven temper (dispersion x AR(1) autocorrelation time of the
         best model's residual); 1 by default.
@@ -59,6 +62,8 @@ class FaultIsolator:
         Belief ``1 - alpha`` a fault hypothesis must hold, after detection, to be isolated.
     min_dwell : int
         Consecutive samples the belief must stay >= ``confidence`` before isolation.
+    max_rebuilds : int
+        Onset re-estimations per episode (each later alarm moves the onset estimate).
     num_threads : int or None
         numba threads for the bank's stepper.
     """
@@ -76,17 +81,20 @@ class FaultIsolator:
         magnitudes: Mapping[str, tuple[float, float]] | None = None,
         prior: Mapping[str, float] | None = None,
         nuisance: Mapping[str, float] | None = None,
+        onset_prior: float = 0.5,
         temperature: float = 1.0,
         cusum_k: float = 0.5,
         cusum_h: float = 10.0,
         confidence: float = 0.95,
         min_dwell: int = 20,
+        max_rebuilds: int = 3,
         num_threads: int | None = 1,
     ) -> None:
         self.batch = BatchFaultIsolator(
             1, params, dt, valve, supply, noise, magnitudes=magnitudes, prior=prior,
-            nuisance=nuisance, temperature=temperature, cusum_k=cusum_k, cusum_h=cusum_h,
-            confidence=confidence, min_dwell=min_dwell, num_threads=num_threads,
+            nuisance=nuisance, onset_prior=onset_prior, temperature=temperature,
+            cusum_k=cusum_k, cusum_h=cusum_h, confidence=confidence, min_dwell=min_dwell,
+            max_rebuilds=max_rebuilds, num_threads=num_threads,
         )  # fmt: skip
         self.params = params
         self.dt = dt

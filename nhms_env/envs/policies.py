@@ -11,6 +11,7 @@ import numpy as np
 
 __all__ = [
     "CEMResult",
+    "GaussianPolicy",
     "PRBSPolicy",
     "PassivePolicy",
     "Policy",
@@ -109,6 +110,35 @@ class PRBSPolicy(Policy):
         if k % self.period == 0:
             self._bits = np.where(self._rng.random(2) < 0.5, -1.0, 1.0)
         return np.asarray(self._a * self._bits)
+
+
+@dataclass
+class GaussianPolicy(Policy):
+    """White Gaussian perturbation: ``a ~ N(0, std^2)`` per channel and step (clipped to
+    [-1, 1] by the env), from a numpy Generator seeded by ``reset(seed)``.
+
+    Parameters
+    ----------
+    std : float or (float, float)
+        Standard deviation per channel (normalised units), in [0, 10].
+    seed : int, optional
+        Default seed of the draws; ``reset(seed)`` overrides it.
+    """
+
+    std: float | Sequence[float] = 1.0
+    seed: int | None = 0
+
+    def __post_init__(self) -> None:
+        self._s = _pair("std", self.std, 0.0, 10.0)
+        self.reset(self.seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        s = self.seed if seed is None else seed
+        # a stream apart from the env's own (the same integer seeds both)
+        self._rng = np.random.default_rng(None if s is None else [int(s), 0x47415553])
+
+    def act(self, obs: np.ndarray, k: int) -> np.ndarray:
+        return np.asarray(self._s * self._rng.standard_normal(2))
 
 
 def run_episode(env: Any, policy: Policy, seed: int) -> dict[str, Any]:

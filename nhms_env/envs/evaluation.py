@@ -1,0 +1,162 @@
+"""Many NHMSActiveDiagnosis-v0 episodes at once, for benchmarks and statistical tests.
+
+:func:`run_episodes` steps a batch of episodes in lockstep through the env's own engine (the
+plants and the isolators of all episodes in one stepper call each per sample), so episode i
+is exactly ``run_episode(NHMSActiveDiagnosisEnv(**env_kwargs), policy, seeds[i])``.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+
+from .active_diagnosis import build_active
+from .fault_sampler import HYPOTHESES
+from .policies import Policy
+
+__all__ = ["EpisodeBatch", "run_episodes"]
+
+
+@dataclass(frozen=True)
+class EpisodeBatch:
+    """Outcome of :func:`run_episodes`, one entry per episode.
+
+    Attributes
+    ----------
+    seeds : ndarray of int
+    truth, decision : ndarray of int
+        Index into :data:`HYPOTHESES` of the true scenario and of the final decision.
+    belief : ndarray, shape (episodes, 7)
+        Final belief.
+    detection_step, isolation_step, isolated, onset_step : ndarray of int
+        -1 where there was none; ``onset_step`` is the true onset sample (-1: no fault).
+    energy : ndarray
+        Mean per-step 0.5 ||a||^2 of the applied (clipped) perturbation.
+    returns : ndarray
+        Episode return.
+    """
+
+    seeds: np.ndarray
+    truth: np.ndarray
+    decision: np.ndarray
+    belief: np.ndarray
+    detection_step: np.ndarray
+    isolation_step: np.ndarray
+    isolated: np.ndarray
+    onset_step: np.ndarray
+    energy: np.ndarray
+    returns: np.ndarray
+
+    @property
+    def correct(self) -> np.ndarray:
+        """Final decision equals the truth."""
+        return np.asarray(self.decision == self.truth)
+
+    @property
+    def confidence(self) -> np.ndarray:
+        """Belief of the final decision."""
+        return np.asarray(self.belief[np.arange(self.truth.size), self.decision])
+
+    def to_frame(self) -> Any:
+        import pandas as pd
+
+        return pd.DataFrame(
+            {
+                "seed": self.seeds,
+                "truth": [HYPOTHESES[i] for i in self.truth],
+                "decision": [HYPOTHESES[i] for i in self.decision],
+                "correct": self.correct,
+                "confidence": self.confidence,
+                "detection_step": self.detection_step,
+                "isolation_step": self.isolation_step,
+                "isolated": [HYPOTHESES[i] if i >= 0 else "" for i in self.isolated],
+                "onset_step": self.onset_step,
+                "energy": self.energy,
+                "return": self.returns,
+            }
+        )
+
+    def summary(self) -> str:
+        n = self.truth.size
+        return (
+            f"{n} episodes: accuracy {self.correct.mean():.3f}, mean confidence "
+            f"{self.confidence.mean():.3f}, energy {self.energy.mean():.4g}"
+        )
+
+
+def _onset_step(faults: tuple, dt: float) -> int:
+    if not faults:
+        return -1
+    return int(round(min(f.start for f in faults) / dt))
+
+
+def run_episodes(
+    env_kwargs: Mapping[str, Any],
+    policy: Policy,
+    seeds: Sequence[int],
+    *,
+    batch: int = 256,
+) -> EpisodeBatch:
+    """Run one episode per seed with ``policy`` (copied per episode, ``reset(seed)``).
+
+    Parameters
+    ----------
+    env_kwargs : mapping
+        Arguments of :class:`NHMSActiveDiagnosisEnv`.
+    policy : Policy
+        Perturbation policy; each episode gets a deep copy reset with its seed.
+    seeds : sequence of int
+        Episode seeds (as ``env.reset(seed=s)``).
+    batch : int
+        Episodes stepped together.
+    """
+    seeds = [int(s) for s in seeds]
+    if not seeds:
+        raise ValueError("seeds must hold at least one episode seed")
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise ValueError(f"batch must be a positive integer, got {batch!r}")
+    parts = [
+        _run_chunk(env_kwargs, policy, seeds[i : i + batch]) for i in range(0, len(seeds), batch)
+    ]
+    return EpisodeBatch(
+        **{k: np.concatenate([getattr(p, k) for p in parts]) for k in EpisodeBatch.__annotations__}
+    )
+
+
+def _run_chunk(env_kwargs: Mapping[str, Any], policy: Policy, seeds: list[int]) -> EpisodeBatch:
+    n = len(seeds)
+    cfg, st, core, _ = build_active(n, dict(env_kwargs))
+    rngs = [seeding.np_random(s)[0] for s in seeds]
+    core.reset(np.arange(n), rngs)
+    pols = [copy.deepcopy(policy) for _ in range(n)]
+    for p, s in zip(pols, seeds, strict=True):
+        p.reset(s)
+    total = np.zeros(n)
+    energy = np.zeros(n)
+    a = np.zeros((n, 2))
+    for k in range(st.horizon):
+        obs = core.obs
+        for i, p in enumerate(pols):
+            a[i] = p.act(obs[i], k)
+        np.clip(a, -1.0, 1.0, out=a)
+        energy += 0.5 * (a * a).sum(axis=1)
+        r, _ = core.step(a)
+        total += r
+    iso = core.isolator
+    return EpisodeBatch(
+        seeds=np.array(seeds),
+        truth=core.truth_index(),
+        decision=iso.decisions.copy(),
+        belief=iso.belief.copy(),
+        detection_step=iso.detection_step.copy(),
+        isolation_step=iso.isolation_step.copy(),
+        isolated=iso.isolated.copy(),
+        onset_step=np.array([_onset_step(f, cfg.dt) for f in core.plant.faults]),
+        energy=energy / st.horizon,
+        returns=total,
+    )
