@@ -96,21 +96,22 @@ def increments(
     """The sums' increments of one sample (or, with ``time_axis``, of samples along axis 0).
 
     Shapes (after an optional leading time axis): ``e`` (B,2), ``N`` (B,D,2), ``S1, S2``
-    (B,V,2); ``prev`` the same arrays one sample earlier (None: no lag terms). ``w`` (2,) is
-    the inverse noise variance per output.
+    (B,V,2); ``prev`` the same arrays one sample earlier (None: no lag terms). ``w`` (B,2) or
+    (2,) is the inverse noise variance per output.
     """
     we = e * w
+    wv = w[..., None, :]  # against (..., D or V, 2)
     out = {
         "E": (e * we).sum(-1),
         "be": (N * we[..., None, :]).sum(-1),
-        "A": np.einsum("...ic,...jc->...ij", N * w, N),
+        "A": np.einsum("...ic,...jc->...ij", N * wv, N),
         "b1": (S1 * we[..., None, :]).sum(-1),
         "b2": (S2 * we[..., None, :]).sum(-1),
-        "a11": (S1 * w * S1).sum(-1),
-        "a12": (S1 * w * S2).sum(-1),
-        "a22": (S2 * w * S2).sum(-1),
-        "c1": np.einsum("...ic,...vc->...vi", N * w, S1),
-        "c2": np.einsum("...ic,...vc->...vi", N * w, S2),
+        "a11": (S1 * wv * S1).sum(-1),
+        "a12": (S1 * wv * S2).sum(-1),
+        "a22": (S2 * wv * S2).sum(-1),
+        "c1": np.einsum("...ic,...vc->...vi", N * wv, S1),
+        "c2": np.einsum("...ic,...vc->...vi", N * wv, S2),
     }
     if prev is None:
         z = np.zeros_like
@@ -126,15 +127,15 @@ def increments(
             Lee=(e * wpe).sum(-1),
             Le1=(S1 * wpe[..., None, :]).sum(-1) + (p1 * we[..., None, :]).sum(-1),
             Le2=(S2 * wpe[..., None, :]).sum(-1) + (p2 * we[..., None, :]).sum(-1),
-            L11=(S1 * w * p1).sum(-1),
-            L12=(S1 * w * p2).sum(-1) + (S2 * w * p1).sum(-1),
-            L22=(S2 * w * p2).sum(-1),
+            L11=(S1 * wv * p1).sum(-1),
+            L12=(S1 * wv * p2).sum(-1) + (S2 * wv * p1).sum(-1),
+            L22=(S2 * wv * p2).sum(-1),
             LeS=(N * wpe[..., None, :]).sum(-1) + (pN * we[..., None, :]).sum(-1),
-            LSS=np.einsum("...ic,...jc->...ij", N * w, pN),
-            LS1=np.einsum("...ic,...vc->...vi", N * w, p1)
-            + np.einsum("...ic,...vc->...vi", pN * w, S1),
-            LS2=np.einsum("...ic,...vc->...vi", N * w, p2)
-            + np.einsum("...ic,...vc->...vi", pN * w, S2),
+            LSS=np.einsum("...ic,...jc->...ij", N * wv, pN),
+            LS1=np.einsum("...ic,...vc->...vi", N * wv, p1)
+            + np.einsum("...ic,...vc->...vi", pN * wv, S1),
+            LS2=np.einsum("...ic,...vc->...vi", N * wv, p2)
+            + np.einsum("...ic,...vc->...vi", pN * wv, S2),
         )
     if time_axis:
         out = {k: v.sum(axis=0) for k, v in out.items()}

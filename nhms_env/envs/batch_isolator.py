@@ -162,7 +162,10 @@ class BatchFaultIsolator:
         self.bank = ModelBank(n, params, dt, float(valve), float(supply), self.nuisance, mags)
         self.D = self.bank.D
         self._p0_inv = np.diag(1.0 / self.bank.prior_sd**2) if self.D else np.zeros((0, 0))
-        self._w = np.array([1.0 / noise.position_std**2, 1.0 / noise.pressure_std**2])
+        self._w0 = np.array([1.0 / noise.position_std**2, 1.0 / noise.pressure_std**2])
+        self._w = np.tile(self._w0, (n, 1))  # per episode, updated at each rebuild
+        self._dsum = np.zeros((n, 2))  # winsorised sums of (e_k - e_k-1)^2 / 2
+        self._dn = np.zeros(n)
         with np.errstate(divide="ignore"):
             self._log_w = np.log([self.onset_prior, 1.0 - self.onset_prior])
         self._threads = _Threads(num_threads)
@@ -231,6 +234,9 @@ class BatchFaultIsolator:
         self._dhat[idx] = 0.0
         self._pred[idx] = 0.0
         self._fresh[idx] = True
+        self._w[idx] = self._w0
+        self._dsum[idx] = 0.0
+        self._dn[idx] = 0.0
 
     def step(self, valve: np.ndarray, supply: np.ndarray) -> None:
         """Advance every episode's bank by one sample under its applied commands (m, bar)."""
@@ -261,6 +267,7 @@ class BatchFaultIsolator:
         kr = k[rows]
         for key, val in (("y", y), ("N", N), ("c", c)):
             self._h[key][rows, kr] = val[rows]
+        self._noise_update(e, mask)
         alarms = self._detect(e, N, k, mask)
         inc = ev.increments(self._w, e, N, S1, S2, tuple(self._prev))  # type: ignore[arg-type]
         for key in ev.LAG_KEYS:
@@ -289,7 +296,7 @@ class BatchFaultIsolator:
         whose most probable hypothesis is no fault (before a detection, or after one the data
         did not confirm); returns the episodes that alarmed now."""
         pred = np.einsum("bi,bic->bc", self._dhat, N)
-        var = 1.0 / self._w + np.einsum("bic,bij,bjc->bc", N, self._M, N)
+        var = self.noise_variance + np.einsum("bic,bij,bjc->bc", N, self._M, N)
         z = (e - pred) / np.sqrt(var)
         out = []
         watch = mask & (self.rebuilds < self.max_rebuilds) & (self.decisions == 0)
@@ -312,15 +319,36 @@ class BatchFaultIsolator:
                 self._last_zero[b] = k[b]
         return np.array(out, dtype=np.int64)
 
+    @property
+    def noise_variance(self) -> np.ndarray:
+        """Per episode, the sensor noise variances (m^2, bar^2) estimated from first
+        differences of the residual (robust to its slow model-error part), the nominal ones
+        until 20 samples are in."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            est = self._dsum / self._dn[:, None]
+        return np.where(self._dn[:, None] >= 20, est, 1.0 / self._w0)
+
+    def _noise_update(self, e: np.ndarray, mask: np.ndarray) -> None:
+        """Add each masked episode's (e_k - e_k-1)^2 / 2, winsorised at 16 x the current
+        estimate (a sensor-bias step is one large difference, not noise)."""
+        use = mask & ~self._fresh
+        d = 0.5 * (e - self._prev[0]) ** 2
+        d = np.minimum(d, 16.0 * self.noise_variance)
+        self._dsum[use] += d[use]
+        self._dn[use] += 1.0
+
     def _rebuild(self, idx: np.ndarray) -> None:
         """Re-centre the bank of episodes ``idx`` on the no-fault nuisance estimate (from the
         samples before the estimated onset, or all while undetected), with the current onset
         model, and re-sum their history from the replay."""
-        bank, w = self.bank, self._w
+        bank = self.bank
+        ok = self._dn[idx] >= 20
+        self._w[idx[ok]] = 1.0 / np.maximum(self.noise_variance[idx[ok]], 0.25 / self._w0)
         centres = bank.centre[idx].copy()
         onsets = np.where(self.detected[idx], self.onset_step[idx], 1)
         for i, b in enumerate(idx):
             k0 = int(self.onset_step[b]) if self.detected[b] else int(self.n_samples[b])
+            w = self._w[b]
             if self.D and k0 > 0:
                 Nh = self._h["N"][b, :k0]
                 eh = self._h["y"][b, :k0] - self._h["c"][b, :k0]
@@ -335,6 +363,7 @@ class BatchFaultIsolator:
         with self._threads:
             Y = bank.replay(idx, centres, onsets, thetas, self._h["u"][idx], n)
         for i, b in enumerate(idx):
+            w = self._w[b : b + 1]
             nb = int(self.n_samples[b])
             kk = np.arange(nb)[:, None]
             c, N, S1, S2 = bank.signatures(

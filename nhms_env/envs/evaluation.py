@@ -92,7 +92,7 @@ class EpisodeBatch:
 def _onset_step(faults: tuple, dt: float) -> int:
     if not faults:
         return -1
-    return int(round(min(f.start for f in faults) / dt))
+    return round(min(f.start for f in faults) / dt)
 
 
 def run_episodes(
