@@ -9,6 +9,16 @@ from __future__ import annotations
 
 from ._pid import PIDConfig
 from .active_diagnosis import NHMSActiveDiagnosisEnv
+from .active_vector import NHMSActiveDiagnosisVectorEnv
+from .batch_isolator import DEFAULT_NUISANCE, BatchFaultIsolator
+from .design import (
+    CEMEnergyResult,
+    DesignResult,
+    design_input,
+    optimise_cem_energy,
+    sinusoid_at,
+)
+from .evaluation import EpisodeBatch, run_episodes
 from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, HYPOTHESES, FaultSampler, make_fault
 from .isolator import FaultIsolator
 from .nhms import NHMSEnv
@@ -27,13 +37,19 @@ from .vector import NHMSVectorEnv
 
 __all__ = [
     "DEFAULT_MAGNITUDES",
+    "DEFAULT_NUISANCE",
     "FAULT_KINDS",
     "HYPOTHESES",
+    "BatchFaultIsolator",
+    "CEMEnergyResult",
     "CEMResult",
+    "DesignResult",
+    "EpisodeBatch",
     "FaultIsolator",
     "FaultSampler",
     "GaussianPolicy",
     "NHMSActiveDiagnosisEnv",
+    "NHMSActiveDiagnosisVectorEnv",
     "NHMSEnv",
     "NHMSVectorEnv",
     "PIDConfig",
@@ -41,10 +57,14 @@ __all__ = [
     "PassivePolicy",
     "Policy",
     "SinusoidPolicy",
+    "design_input",
     "make_fault",
     "optimise_cem",
+    "optimise_cem_energy",
     "register_envs",
     "run_episode",
+    "run_episodes",
+    "sinusoid_at",
     "training_seeds",
 ]
 
@@ -66,4 +86,5 @@ def register_envs() -> None:
         register(
             id=ENV_IDS[1],
             entry_point="nhms_env.envs.active_diagnosis:NHMSActiveDiagnosisEnv",
+            vector_entry_point="nhms_env.envs.active_vector:NHMSActiveDiagnosisVectorEnv",
         )

@@ -259,30 +259,27 @@ def sandwich(
     t = theta[:, None, :]  # (B,1,V)
     t2 = t * t
     dl = delta[:, None, :, :]  # (B,1,V,D)
-    gt = (
+    cross = s.c1 + 2.0 * theta[..., None] * s.c2  # (B,V,D): total I_theta,delta
+    Lb = np.matmul(cross, np.linalg.inv(s.A + p0_inv))[:, None]  # (B,1,V,D)
+    cb = blocks["c1"] + 2.0 * t[..., None] * blocks["c2"]  # (B,nb,V,D)
+    LA = np.matmul(Lb, blocks["A"])  # (B,nb,V,D): L A_b
+    # theta score minus L x the nuisance score, N W (e - d(theta) - N delta), per block
+    g = (
         blocks["b1"]
         + 2.0 * t * blocks["b2"]
         - (blocks["a11"] * t + 3.0 * blocks["a12"] * t2 + 2.0 * blocks["a22"] * t2 * t)
-        - ((blocks["c1"] + 2.0 * t[..., None] * blocks["c2"]) * dl).sum(-1)
+        - (cb * dl).sum(-1)
+        - (Lb * blocks["be"][:, :, None, :]).sum(-1)
+        + t * (Lb * blocks["c1"]).sum(-1)
+        + t2 * (Lb * blocks["c2"]).sum(-1)
+        + (LA * dl).sum(-1)
     )
-    # nuisance score per block and variant: N W (e - d(theta) - N delta)
-    gd = (
-        blocks["be"][:, :, None, :]
-        - blocks["c1"] * t[..., None]
-        - blocks["c2"] * t2[..., None]
-        - np.einsum("bkij,bkvj->bkvi", blocks["A"], np.broadcast_to(dl, blocks["c1"].shape))
-    )
-    cross = s.c1 + 2.0 * theta[..., None] * s.c2  # (B,V,D) total I_theta,delta
-    L = np.einsum("bvi,bij->bvj", cross, np.linalg.inv(s.A + p0_inv))  # (B,V,D)
-    Lb = L[:, None]
-    g = gt - (Lb * gd).sum(-1)
-    cb = blocks["c1"] + 2.0 * t[..., None] * blocks["c2"]
     info = (
         blocks["a11"]
         + 4.0 * t * blocks["a12"]
         + 4.0 * t2 * blocks["a22"]
         - 2.0 * (Lb * cb).sum(-1)
-        + np.einsum("bkvi,bkij,bkvj->bkv", np.broadcast_to(Lb, cb.shape), blocks["A"], Lb * 1.0)
+        + (LA * Lb).sum(-1)
     )
     num = (g * g).sum(axis=1)
     den = info.sum(axis=1)

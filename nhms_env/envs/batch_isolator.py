@@ -421,7 +421,9 @@ class BatchFaultIsolator:
         usable = self._usable()
         self.dispersion, self.rho, t_ar = po.temper(s, f, self.n_samples, usable)
         self.temper = self.temperature * t_ar
-        sandwich = ev.sandwich(self._blocks, s, self._p0_inv, f.theta, f.delta)
+        used = int(self.n_samples.max()) // BLOCK + 1
+        blocks = {key: arr[:, :used] for key, arr in self._blocks.items()}
+        sandwich = ev.sandwich(blocks, s, self._p0_inv, f.theta, f.delta)
         T = np.maximum(self.temper[:, None], self.temperature * sandwich)
         self.variant_temper = T
         lbf = po.log_bayes_factors(f, T, self._grids, self._spacing)
