@@ -56,7 +56,7 @@ def best_of(fn, setup=None, repeats: int = 3) -> float:
 
 
 def single(steps: int, zero: bool) -> float:
-    env = gym.make("nhms_env/NHMS-v0", max_episode_steps=None)
+    env = gym.make("nhms_env/NHMS-v0", horizon=None)
     acts = np.zeros((steps, 2)) if zero else actions(steps, None)
     env.reset(seed=0)
     for a in acts[:200]:

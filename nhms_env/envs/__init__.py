@@ -80,7 +80,6 @@ def register_envs() -> None:
             id=ENV_IDS[0],
             entry_point="nhms_env.envs.nhms:NHMSEnv",
             vector_entry_point="nhms_env.envs.vector:NHMSVectorEnv",
-            max_episode_steps=2000,
         )
     if ENV_IDS[1] not in registry:
         register(

@@ -122,8 +122,9 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
 
     Terminates after `horizon` steps (default 1000 = 1 s): the elapsed fraction is part of the
     observation and the decision is scored there, so the end is a true terminal state (no
-    truncation of its own; `gym.make(..., max_episode_steps=m)` truncates earlier). `step()`
-    after the end raises until `reset()`.
+    truncation of its own; `gym.make(..., max_episode_steps=m)` adds Gymnasium's TimeLimit,
+    which truncates earlier). `step()` after the terminal step raises until `reset()`, as in
+    NHMS-v0 after its truncation.
 
     ## Info
 
@@ -210,7 +211,6 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
         self._core.reset(np.array([0]), [self.np_random])
         self._ready = True
         self._k = 0
-        self._limit = self.spec.max_episode_steps if self.spec is not None else None
         if self._hist is not None:
             self._hist.clear()
             self._hist.push(0.0, self._core.plant.obs[0])
@@ -223,12 +223,11 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
         r, term = self._core.step(a[None, :])
         self._k += 1
         terminated = bool(term[0])
-        truncated = not terminated and self._limit is not None and self._k >= self._limit
-        if terminated or truncated:
+        if terminated:
             self._ready = False
         if self._hist is not None:
             self._hist.push(self._k * self.dt, self._core.plant.obs[0])
-        return self._observation(), float(r[0]), terminated, truncated, self._core.info_one(0)
+        return self._observation(), float(r[0]), terminated, False, self._core.info_one(0)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

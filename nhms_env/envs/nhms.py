@@ -167,10 +167,11 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
     ## Episode End
 
     No termination: the plant has no terminal state (a `SimulationError` is raised if the
-    integration diverges). Truncation after `max_episode_steps` steps (default 2000 = 2 s, as
-    registered): the env reads the limit from its spec and returns `truncated=True` itself at
-    the same step as `gymnasium.make`'s TimeLimit; `step()` after the end raises until
-    `reset()`. Only `reset(options=None)` (or `{}`) is accepted.
+    integration diverges). Truncated after `horizon` steps (default 2000 = 2 s) by the env
+    itself, which then refuses `step()` until `reset()`, as NHMSActiveDiagnosis-v0 does after
+    its terminal step (`horizon=None`: never; `gymnasium.make(..., max_episode_steps=m)`
+    adds Gymnasium's TimeLimit on top, which does not refuse). Only `reset(options=None)`
+    (or `{}`) is accepted.
 
     ## Info
 
@@ -190,6 +191,7 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
       `FaultSampler()` when no `faults` are given; `None` with no faults: fault-free).
     - `noise`: `SensorNoise` (default 1e-5 m, 0.0963 bar).
     - `pid`: `PIDConfig`, `True` (default gains) or `None` (open loop, default).
+    - `horizon`: steps after which the env truncates (default 2000; None: never).
     - `energy_weight`: weight of the perturbation cost (default 1).
     - `reward`: "regulation" (default) or "energy"; `regulation_weight` (default 1).
     - `plant_uncertainty`: `PlantUncertainty`, a mapping of relative sds or "NAME=SD,..."
@@ -237,9 +239,16 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
         regulation_weight: float = 1.0,
         plant_uncertainty: Any = None,
         normalize_obs: bool = False,
+        horizon: int | None = 2000,
         num_threads: int | None = 1,
         render_mode: str | None = None,
     ) -> None:
+        if horizon is not None and (
+            isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1
+        ):
+            raise ValueError(f"horizon must be None or a positive number of steps, got {horizon!r}")
+        self.horizon = None if horizon is None else int(horizon)
+        self._k = 0
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.config, self.reward_kind, self.regulation_weight = build_config(
@@ -263,8 +272,6 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
         self._plant = PlantBatch(1, self.config)
         self._hist = History() if render_mode is not None else None
         self._ready = False
-        self._k = 0
-        self._limit: int | None = None
 
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
@@ -274,7 +281,6 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
         self._plant.reset_plant(0, self.np_random)
         self._ready = True
         self._k = 0
-        self._limit = self.spec.max_episode_steps if self.spec is not None else None
         if self._hist is not None:
             self._hist.clear()
             self._hist.push(0.0, self._plant.obs[0])
@@ -288,7 +294,7 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
         pl.step(a[None, :])
         r = float(plant_rewards(pl, self.reward_kind, self.regulation_weight)[0])
         self._k += 1
-        truncated = self._limit is not None and self._k >= self._limit
+        truncated = self.horizon is not None and self._k >= self.horizon
         if truncated:
             self._ready = False
         if self._hist is not None:

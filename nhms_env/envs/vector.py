@@ -38,7 +38,7 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     autoreset is ``AutoresetMode.NEXT_STEP`` (a sub-env that ended is reset by the next
     ``step``, whose action for it is ignored, reward 0, not terminated/truncated); infos are
     dicts of arrays with ``_key`` masks (all True: every key is present for every sub-env).
-    Truncation after ``max_episode_steps`` (default 2000, as registered).
+    Truncation after ``max_episode_steps`` (default 2000, the single env's ``horizon``).
 
     Parameters
     ----------

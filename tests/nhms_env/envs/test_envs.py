@@ -36,7 +36,7 @@ def test_check_env_active() -> None:
 def test_registration_idempotent() -> None:
     register_envs()
     register_envs()
-    assert gym.spec("nhms_env/NHMS-v0").max_episode_steps == 2000
+    assert gym.make("nhms_env/NHMS-v0").unwrapped.horizon == 2000  # the env truncates itself
     assert "nhms_env/NHMSActiveDiagnosis-v0" in gym.registry
 
 
@@ -101,7 +101,7 @@ def test_vector_matches_single(pid: bool | None, threads: int | None) -> None:
     VO_, VR_ = np.array(VO), np.array(VR)
     assert np.array(VC).sum() > 0  # episodes did end and autoreset
     for i in range(n):
-        env = gym.make("nhms_env/NHMS-v0", max_episode_steps=horizon, **kw)
+        env = gym.make("nhms_env/NHMS-v0", horizon=horizon, **kw)
         o, _ = env.reset(seed=100 + i)
         so, sr, pending = [o], [], False
         for a in acts[:, i]:
@@ -177,12 +177,12 @@ def test_info_ground_truth() -> None:
 def test_pid_holds_position() -> None:
     """Paper Fig. 10: with the PID on, a small leakage is compensated by the valve."""
     fault = [LeakageFault(0.2, 0.03)]
-    env = NHMSEnv(pid=PIDConfig(), faults=fault)
+    env = NHMSEnv(pid=PIDConfig(), faults=fault, horizon=None)
     env.reset(seed=0)
     y_ref = env.config.setpoint
     for _ in range(3000):
         obs, _, _, _, info = env.step(np.zeros(2))
-    open_loop = NHMSEnv(faults=fault)
+    open_loop = NHMSEnv(faults=fault, horizon=None)
     open_loop.reset(seed=0)
     for _ in range(3000):
         _, _, _, _, info_ol = open_loop.step(np.zeros(2))
