@@ -193,6 +193,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a few episodes, to check it works")
     ap.add_argument("--per-class", type=int, default=None, help="episodes per class per cell")
+    ap.add_argument(
+        "--grid-per-class",
+        type=int,
+        default=None,
+        help="episodes per class in the mismatch grid and magnitude cells (default --per-class)",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out_active_diagnosis"))
@@ -208,20 +214,22 @@ def main() -> None:
     if args.quick:
         cells += [("none", "fixed 0.25 s")]
     seeds = _stratified_seeds(FaultSampler(), 1e-3, per, args.seed)
+    grid_seeds = _stratified_seeds(FaultSampler(), 1e-3, args.grid_per_class or per, args.seed)
     designed = {e: design_input(e, nuisance=NUISANCE).policy for e in energies}
     print(f"designed inputs: { {e: (p.amplitude, p.frequency) for e, p in designed.items()} }")
     t1 = time.perf_counter()
-    cem_kw = dict(iterations=1, population=3, per_hypothesis=1) if args.quick else {}
+    cem_kw = dict(iterations=1, population=2, per_hypothesis=1) if args.quick else {}
     cem_res = optimise_cem_energy(env_kwargs(*HEAD), e_main, seed=args.seed, **cem_kw)
     cem = {e_main: cem_res.policy}
     print(f"{cem_res.summary()} ({time.perf_counter() - t1:.0f} s)")
     jobs = []
     chunk = max(1, len(seeds) // (2 * args.workers))
 
-    def add(cell: tuple, name: str, e: float, scale: float = 1.0) -> None:
+    def add(cell: tuple, name: str, e: float, scale: float = 1.0, grid: bool = False) -> None:
         pol = policy_for(name, e, designed, cem)
-        for i in range(0, len(seeds), chunk):
-            jobs.append((cell, name, e, scale, pol, seeds[i : i + chunk]))
+        ss = grid_seeds if grid else seeds
+        for i in range(0, len(ss), chunk):
+            jobs.append((cell, name, e, scale, pol, ss[i : i + chunk]))
 
     for name in ("passive", "random", "sinusoid", "prbs", "cem", "designed"):
         add(HEAD, name, 0.0 if name == "passive" else e_main)
@@ -232,10 +240,10 @@ def main() -> None:
     for cell in cells:
         if cell != HEAD:
             for name in ("random", "designed"):
-                add(cell, name, e_main)
+                add(cell, name, e_main, grid=True)
     for scale in [] if args.quick else [0.5, 0.25]:
         for name in ("random", "designed"):
-            add(HEAD, name, e_main, scale)
+            add(HEAD, name, e_main, scale, grid=True)
     ctx = mp.get_context("spawn")  # a forked numba/OpenMP parent is not safe to copy
     with ctx.Pool(args.workers) as pool:
         parts = pool.map(_job, jobs, chunksize=1)
@@ -257,7 +265,7 @@ def run_sb3(df: pd.DataFrame, seeds: list[int], args: argparse.Namespace) -> str
         from nhms_env.envs.sb3 import evaluate_sb3_policy, train_ppo
     except ImportError as exc:
         return f"SB3 skipped: {exc} (install the optional extra: pip install 'nhms[rl]')"
-    steps = 4_000 if args.quick else 200_000
+    steps = 1_024 if args.quick else 100_000
     t = time.perf_counter()
     model = train_ppo(env_kwargs(*HEAD), total_timesteps=steps, seed=args.seed, num_envs=16)
     r = evaluate_sb3_policy(model, env_kwargs(*HEAD), seeds)

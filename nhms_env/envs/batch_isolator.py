@@ -25,9 +25,15 @@ Approximations, in the order they enter (docs/envs.md, "The isolator", says why 
 5. **Quasi-likelihood temper.** Each variant's log-likelihood ratio is divided by the larger
    of ``temperature x dispersion x (1 + rho) / (1 - rho)`` (residual mean square in noise
    units, >= 1, and lag-1 autocorrelation of the best model's residual) and ``temperature x``
-   the variant's batch-means sandwich factor (empirical / model variance of its magnitude
-   score over 50-sample blocks): what 1-4 leave out is treated as noise of unknown size and
+   the variant's batch-means sandwich factor (empirical / model variance of its efficient
+   magnitude score over 20-sample blocks, at its upper 90 % chi-square bound for the number
+   of informative blocks): what 1-4 leave out is treated as noise of unknown size and
    correlation.
+
+6. **Moderated belief.** Each hypothesis' log Bayes factor is taken as known to within
+   ``evidence_error`` (5 %) of its size: the gaps between log posteriors are shrunk by
+   MacKay's probit factor, so the signature and nuisance approximations cannot decide
+   between two hypotheses that both fit by hundreds of nats.
 
 The result is a quasi-Bayesian posterior; its calibration is measured, not proven
 (benchmarks/results/active_diagnosis.md: reliability diagrams and ECE).
@@ -76,6 +82,22 @@ def _check_number(name: str, v: object, lo: float, hi: float, *, open_lo: bool =
             f"{name} must be a number in {'(' if open_lo else '['}{lo}, {hi}], got {v!r}"
         )
     return x
+
+
+def moderated_softmax(logits: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """Softmax of logits known only to +- ``sd`` (rows): each gap to the largest logit is
+    shrunk by ``1 / sqrt(1 + pi/8 (sd_h^2 + sd_top^2))`` (MacKay's probit approximation of a
+    Gaussian-uncertain logistic), so two hypotheses with evidence 650 +- 13 nats apart by 7
+    share the belief instead of the 7 nats naming one."""
+    top = np.nanargmax(np.where(np.isfinite(logits), logits, -np.inf), axis=1)
+    rows = np.arange(logits.shape[0])
+    lt = logits[rows, top][:, None]
+    st = sd[rows, top][:, None]
+    sd = np.where(np.isfinite(sd), sd, 0.0)
+    with np.errstate(invalid="ignore"):
+        gap = (lt - logits) / np.sqrt(1.0 + np.pi / 8.0 * (sd * sd + st * st))
+    p = np.exp(-np.where(np.isfinite(gap), gap, np.inf))
+    return np.asarray(p / p.sum(axis=1, keepdims=True))
 
 
 def _log_prior(prior: Mapping[str, float] | None) -> np.ndarray:
@@ -133,8 +155,12 @@ class BatchFaultIsolator:
         confidence: float = 0.95,
         min_dwell: int = 20,
         max_rebuilds: int = 3,
+        evidence_error: float = 0.05,
         num_threads: int | None = 1,
     ) -> None:
+        self.evidence_error = _check_number(
+            "evidence_error", evidence_error, 0.0, 1.0, open_lo=False
+        )
         self.temperature = _check_number("temperature", temperature, 0.0, math.inf)
         self.confidence = _check_number("confidence", confidence, 0.5, 1.0 - 1e-12)
         self.onset_prior = _check_number("onset_prior", onset_prior, 0.0, 1.0, open_lo=False)
@@ -430,10 +456,8 @@ class BatchFaultIsolator:
         lbf = np.where(usable, lbf, -np.inf)
         self._lbf = lbf
         kinds = np.logaddexp(self._log_w[0] + lbf[:, :_NK], self._log_w[1] + lbf[:, _NK:])
-        lp = self._log_prior + np.concatenate([np.zeros((self.n, 1)), kinds], axis=1)
-        lp -= lp.max(axis=1, keepdims=True)
-        p = np.exp(lp)
-        self.belief = p / p.sum(axis=1, keepdims=True)
+        lbf7 = np.concatenate([np.zeros((self.n, 1)), kinds], axis=1)
+        self.belief = moderated_softmax(self._log_prior + lbf7, self.evidence_error * np.abs(lbf7))
 
     def _onset_better(self, j: np.ndarray) -> np.ndarray:
         """Per episode: does the onset model of hypothesis j (index into HYPOTHESES, > 0)

@@ -64,6 +64,9 @@ class FaultIsolator:
         Consecutive samples the belief must stay >= ``confidence`` before isolation.
     max_rebuilds : int
         Onset re-estimations per episode (each later alarm moves the onset estimate).
+    evidence_error : float
+        Relative uncertainty of each log Bayes factor (model error of the approximations):
+        the belief is the moderated softmax of the log posteriors (0: plain softmax).
     num_threads : int or None
         numba threads for the bank's stepper.
     """
@@ -88,13 +91,14 @@ class FaultIsolator:
         confidence: float = 0.95,
         min_dwell: int = 20,
         max_rebuilds: int = 3,
+        evidence_error: float = 0.05,
         num_threads: int | None = 1,
     ) -> None:
         self.batch = BatchFaultIsolator(
             1, params, dt, valve, supply, noise, magnitudes=magnitudes, prior=prior,
             nuisance=nuisance, onset_prior=onset_prior, temperature=temperature,
             cusum_k=cusum_k, cusum_h=cusum_h, confidence=confidence, min_dwell=min_dwell,
-            max_rebuilds=max_rebuilds, num_threads=num_threads,
+            max_rebuilds=max_rebuilds, evidence_error=evidence_error, num_threads=num_threads,
         )  # fmt: skip
         self.params = params
         self.dt = dt

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from scipy.stats import binom, binomtest
+from scipy.stats import binom, binomtest, chi2
 from scipy.stats import multivariate_normal as mvn
 
 from nhms_env import FaultSampler
@@ -83,7 +83,9 @@ def test_residual_statistics_and_sandwich_match_direct_sums() -> None:
         q = q - np.einsum("i,kic->kc", Lv, N[:, 0])  # efficient score direction
         g = np.add.reduceat((q * w * r).sum(-1), starts)
         info = np.add.reduceat((q * w * q).sum(-1), starts)
-        assert sand[0, v] == pytest.approx(max((g * g).sum() / info.sum(), 1.0), rel=1e-9)
+        m = int((info > 0.01 * info.max()).sum())  # informative blocks: chi-square upper bound
+        want = (g * g).sum() / info.sum() * m / chi2.ppf(0.1, m)
+        assert sand[0, v] == pytest.approx(max(want, 1.0), rel=1e-9)
 
 
 def test_batch_equals_single_episodes() -> None:

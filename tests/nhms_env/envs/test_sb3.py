@@ -1,0 +1,89 @@
+"""Issue 12 item 5: the envs with Stable-Baselines3 and Gymnasium's tooling (optional extra
+``nhms[rl]``; skipped with a reason when stable-baselines3 is not installed)."""
+
+from __future__ import annotations
+
+import pickle
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import nhms_env  # noqa: F401  (registers the envs)
+from nhms_env import FaultSampler
+
+sb3 = pytest.importorskip("stable_baselines3", reason="optional extra nhms[rl] not installed")
+
+from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: E402
+from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
+from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
+
+from nhms_env.envs.sb3 import SB3VecEnv  # noqa: E402
+
+IDS = ["nhms_env/NHMS-v0", "nhms_env/NHMSActiveDiagnosis-v0"]
+SHORT = {"nhms_env/NHMS-v0": {"horizon": 60}, "nhms_env/NHMSActiveDiagnosis-v0": {"horizon": 60}}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", IDS)
+def test_checkers_wrappers_pickling_and_seeding(env_id: str) -> None:
+    kw = SHORT[env_id] | {"normalize_obs": True}
+    env = gym.make(env_id, **kw)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+    sb3_check_env(gym.make(env_id, **kw).unwrapped, warn=True)
+    wrapped = gym.wrappers.ClipAction(gym.wrappers.RescaleAction(gym.make(env_id, **kw), -2, 2))
+    wrapped.reset(seed=0)
+    wrapped.step(wrapped.action_space.sample())
+    clone = pickle.loads(pickle.dumps(gym.make(env_id, **kw)))
+    a, _ = clone.reset(seed=5)
+    b, _ = gym.make(env_id, **kw).reset(seed=5)
+    np.testing.assert_array_equal(a, b)
+    for venv in (
+        DummyVecEnv([lambda: gym.make(env_id, **kw)] * 2),
+        make_vec_env(env_id, n_envs=2, seed=3, env_kwargs=kw),
+    ):
+        venv.seed(3)
+        o1 = venv.reset()
+        venv.seed(3)
+        o2 = venv.reset()
+        np.testing.assert_array_equal(o1, o2)
+        for _ in range(70):  # across an episode end (auto-reset inside the VecEnv)
+            o, _r, _done, _infos = venv.step(np.zeros((2, 2)))
+        assert o.shape == (2, *env.observation_space.shape)
+
+
+@pytest.mark.slow
+def test_adapter_resets_in_the_same_step() -> None:
+    from nhms_env.envs import NHMSActiveDiagnosisVectorEnv
+
+    venv = SB3VecEnv(NHMSActiveDiagnosisVectorEnv(3, horizon=5))
+    venv.seed(10)
+    obs = venv.reset()
+    assert obs.shape == (3, 12) and obs.dtype == np.float32
+    for _k in range(5):
+        obs, _, done, infos = venv.step(np.zeros((3, 2)))
+    assert done.all() and all("terminal_observation" in i for i in infos)
+    assert np.all(obs[:, -1] == 0.0)  # already the next episode's first observation
+    assert all(infos[i]["terminal_observation"][-1] == 1.0 for i in range(3))
+    obs, _rew, done, _ = venv.step(np.zeros((3, 2)))
+    assert not done.any() and np.allclose(obs[:, -1], 0.2)  # the action was not ignored
+    assert len(venv.get_images()) == 3
+
+
+@pytest.mark.slow
+def test_ppo_and_sac_train() -> None:
+    from stable_baselines3 import PPO, SAC
+
+    from nhms_env.envs.sb3 import evaluate_sb3_policy, train_ppo
+
+    kw = {"horizon": 64, "fault_sampler": FaultSampler(onset=(0.0, 0.03))}
+    model = train_ppo(kw, total_timesteps=512, num_envs=2)
+    assert isinstance(model, PPO)
+    r = evaluate_sb3_policy(model, kw, [0, 1])
+    assert r.truth.size == 2 and np.isfinite(r.returns).all()
+    env = gym.make("nhms_env/NHMS-v0", horizon=50)
+    SAC("MlpPolicy", env, learning_starts=50, seed=0, verbose=0).learn(120)
