@@ -108,7 +108,7 @@ def policy_for(name: str, energy: float, designed: dict, cem: dict) -> Any:
 
 def _job(args: tuple) -> pd.DataFrame:
     cell, policy_name, energy, scale, policy, seeds = args
-    r: EpisodeBatch = run_episodes(env_kwargs(*cell, scale=scale), policy, seeds)
+    r: EpisodeBatch = run_episodes(env_kwargs(cell[0], cell[1], scale=scale), policy, seeds)
     df = r.to_frame()
     df["mismatch"], df["onset"] = cell
     df["policy"], df["budget"], df["scale"] = policy_name, energy, scale
@@ -200,6 +200,10 @@ def main() -> None:
         help="episodes per class in the mismatch grid and magnitude cells (default --per-class)",
     )
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--cem-iterations", type=int, default=4)
+    ap.add_argument("--cem-population", type=int, default=8)
+    ap.add_argument("--cem-per-hypothesis", type=int, default=3)
+    ap.add_argument("--sb3-steps", type=int, default=100_000)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out_active_diagnosis"))
     args = ap.parse_args()
@@ -218,7 +222,15 @@ def main() -> None:
     designed = {e: design_input(e, nuisance=NUISANCE).policy for e in energies}
     print(f"designed inputs: { {e: (p.amplitude, p.frequency) for e, p in designed.items()} }")
     t1 = time.perf_counter()
-    cem_kw = dict(iterations=1, population=2, per_hypothesis=1) if args.quick else {}
+    cem_kw = (
+        dict(iterations=1, population=2, per_hypothesis=1)
+        if args.quick
+        else {
+            "iterations": args.cem_iterations,
+            "population": args.cem_population,
+            "per_hypothesis": args.cem_per_hypothesis,
+        }
+    )
     cem_res = optimise_cem_energy(env_kwargs(*HEAD), e_main, seed=args.seed, **cem_kw)
     cem = {e_main: cem_res.policy}
     print(f"{cem_res.summary()} ({time.perf_counter() - t1:.0f} s)")
@@ -265,7 +277,7 @@ def run_sb3(df: pd.DataFrame, seeds: list[int], args: argparse.Namespace) -> str
         from nhms_env.envs.sb3 import evaluate_sb3_policy, train_ppo
     except ImportError as exc:
         return f"SB3 skipped: {exc} (install the optional extra: pip install 'nhms[rl]')"
-    steps = 1_024 if args.quick else 100_000
+    steps = 1_024 if args.quick else args.sb3_steps
     t = time.perf_counter()
     model = train_ppo(env_kwargs(*HEAD), total_timesteps=steps, seed=args.seed, num_envs=16)
     r = evaluate_sb3_policy(model, env_kwargs(*HEAD), seeds)

@@ -130,8 +130,8 @@ class ModelBank:
         t_on = _NEVER if onset < 0 else onset * self.dt
         for model, start in enumerate((0.0, t_on)):
             for j, kind in enumerate(SIMULATED):
-                for c in (0, 1):
-                    m = float(theta[model, j, c]) + NOMINAL.get(kind, 0.0)
+                for end in (0, 1):
+                    m = float(theta[model, j, end]) + NOMINAL.get(kind, 0.0)
                     specs.append((pc, (make_fault(kind, m, start),)))
         return specs
 
@@ -198,7 +198,7 @@ class ModelBank:
     # ---------------------------------------------------------------- replay
     def replay(
         self,
-        episodes: Sequence[int],
+        episodes: Sequence[int] | np.ndarray,
         centres: np.ndarray,
         onsets: np.ndarray,
         thetas: np.ndarray,

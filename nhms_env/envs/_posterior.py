@@ -7,13 +7,30 @@ with the estimated onset), D nuisance directions, G grid nodes of a kind's magni
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 
 from . import _evidence as ev
-from ._bank import NOMINAL
+from ._bank import NOMINAL, NUISANCE_NAMES
+from .fault_sampler import HYPOTHESES
 
-__all__ = ["Fit", "fit", "log_bayes_factors", "magnitude_grid", "no_fault_stats", "temper"]
+__all__ = [
+    "DEFAULT_NUISANCE",
+    "Fit",
+    "check_number",
+    "fit",
+    "log_bayes_factors",
+    "log_prior",
+    "magnitude_grid",
+    "moderated_softmax",
+    "no_fault_stats",
+    "nuisance_log_sd",
+    "temper",
+]
+
+#: Default nuisance prior: relative sd of c_L, the flow gain and beta (issue 12's mismatch).
+DEFAULT_NUISANCE: dict[str, float] = {"cL": 0.1, "flow_gain": 0.05, "beta": 0.1}
 
 
 def magnitude_grid(kind: str, lo: float, hi: float, size: int) -> np.ndarray:
@@ -122,3 +139,53 @@ def log_bayes_factors(
         lap = f.loglik[:, cols] / T + 0.5 * (ev.LOG_2PI - np.log(curv)) - math.log(h * g.size)
         out[:, cols] = np.where(narrow, lap, on_grid)
     return out
+
+
+def check_number(name: str, v: object, lo: float, hi: float, *, open_lo: bool = True) -> float:
+    ok = isinstance(v, int | float | np.floating) and not isinstance(v, bool)
+    x = float(v) if ok else math.nan  # type: ignore[arg-type]
+    if not (ok and math.isfinite(x) and (x > lo if open_lo else x >= lo) and x <= hi):
+        raise ValueError(
+            f"{name} must be a number in {'(' if open_lo else '['}{lo}, {hi}], got {v!r}"
+        )
+    return x
+
+
+def moderated_softmax(logits: np.ndarray, sd: np.ndarray) -> np.ndarray:
+    """Softmax of logits known only to +- ``sd`` (rows): each gap to the largest logit is
+    shrunk by ``1 / sqrt(1 + pi/8 (sd_h^2 + sd_top^2))`` (MacKay's probit approximation of a
+    Gaussian-uncertain logistic), so two hypotheses with evidence 650 +- 13 nats apart by 7
+    share the belief instead of the 7 nats naming one."""
+    top = np.nanargmax(np.where(np.isfinite(logits), logits, -np.inf), axis=1)
+    rows = np.arange(logits.shape[0])
+    lt = logits[rows, top][:, None]
+    st = sd[rows, top][:, None]
+    sd = np.where(np.isfinite(sd), sd, 0.0)
+    with np.errstate(invalid="ignore"):
+        gap = (lt - logits) / np.sqrt(1.0 + np.pi / 8.0 * (sd * sd + st * st))
+    p = np.exp(-np.where(np.isfinite(gap), gap, np.inf))
+    return np.asarray(p / p.sum(axis=1, keepdims=True))
+
+
+def log_prior(prior: Mapping[str, float] | None) -> np.ndarray:
+    pr = np.full(len(HYPOTHESES), 1.0 / len(HYPOTHESES))
+    if prior is not None:
+        unknown = set(prior) - set(HYPOTHESES)
+        if unknown:
+            raise ValueError(f"prior keys must be in {HYPOTHESES}, got {sorted(unknown)}")
+        pr = np.array([float(prior.get(h, 0.0)) for h in HYPOTHESES])
+        if not (np.isfinite(pr).all() and (pr >= 0).all() and pr.sum() > 0):
+            raise ValueError(f"prior must be non-negative with a positive sum, got {prior!r}")
+        pr = pr / pr.sum()
+    with np.errstate(divide="ignore"):
+        return np.log(pr)
+
+
+def nuisance_log_sd(nuisance: Mapping[str, float] | None) -> dict[str, float]:
+    """Relative sds -> log-normal log-sds (``sqrt(log(1 + r^2))``)."""
+    nz = dict(DEFAULT_NUISANCE if nuisance is None else nuisance)
+    for k, v in nz.items():
+        if k not in NUISANCE_NAMES:
+            raise ValueError(f"nuisance keys must be in {NUISANCE_NAMES}, got {k!r}")
+        check_number(f"nuisance[{k!r}]", v, 0.0, 1.0, open_lo=False)
+    return {k: math.sqrt(math.log1p(float(v) ** 2)) for k, v in nz.items()}

@@ -52,14 +52,14 @@ from ..params import NHMSParameters
 from ..simulator import SensorNoise
 from . import _evidence as ev
 from . import _posterior as po
-from ._bank import NOMINAL, NUISANCE_NAMES, SIMULATED, ModelBank
+from ._bank import NOMINAL, ModelBank
 from ._core import _Threads
+from ._posterior import DEFAULT_NUISANCE, check_number, log_prior, moderated_softmax
+from ._rebuild import rebuild
 from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, HYPOTHESES
 
 __all__ = ["DEFAULT_NUISANCE", "BatchFaultIsolator"]
 
-#: Default nuisance prior: relative sd of c_L, the flow gain and beta (issue 12's mismatch).
-DEFAULT_NUISANCE: dict[str, float] = {"cL": 0.1, "flow_gain": 0.05, "beta": 0.1}
 _GRID = 101
 BLOCK = 20  #: samples per block of the sandwich temper
 RECENTRE_AT = (100, 200, 400)  #: samples at which an undetected episode is re-linearised
@@ -72,56 +72,6 @@ _HIST = ("y", "u", "N", "c")
 def _most_probable(belief: np.ndarray) -> int:
     """Index of the most probable hypothesis; ties go to the first in HYPOTHESES order."""
     return int(np.flatnonzero(belief >= belief.max() * (1.0 - _TIE_RTOL))[0])
-
-
-def _check_number(name: str, v: object, lo: float, hi: float, *, open_lo: bool = True) -> float:
-    ok = isinstance(v, int | float | np.floating) and not isinstance(v, bool)
-    x = float(v) if ok else math.nan  # type: ignore[arg-type]
-    if not (ok and math.isfinite(x) and (x > lo if open_lo else x >= lo) and x <= hi):
-        raise ValueError(
-            f"{name} must be a number in {'(' if open_lo else '['}{lo}, {hi}], got {v!r}"
-        )
-    return x
-
-
-def moderated_softmax(logits: np.ndarray, sd: np.ndarray) -> np.ndarray:
-    """Softmax of logits known only to +- ``sd`` (rows): each gap to the largest logit is
-    shrunk by ``1 / sqrt(1 + pi/8 (sd_h^2 + sd_top^2))`` (MacKay's probit approximation of a
-    Gaussian-uncertain logistic), so two hypotheses with evidence 650 +- 13 nats apart by 7
-    share the belief instead of the 7 nats naming one."""
-    top = np.nanargmax(np.where(np.isfinite(logits), logits, -np.inf), axis=1)
-    rows = np.arange(logits.shape[0])
-    lt = logits[rows, top][:, None]
-    st = sd[rows, top][:, None]
-    sd = np.where(np.isfinite(sd), sd, 0.0)
-    with np.errstate(invalid="ignore"):
-        gap = (lt - logits) / np.sqrt(1.0 + np.pi / 8.0 * (sd * sd + st * st))
-    p = np.exp(-np.where(np.isfinite(gap), gap, np.inf))
-    return np.asarray(p / p.sum(axis=1, keepdims=True))
-
-
-def _log_prior(prior: Mapping[str, float] | None) -> np.ndarray:
-    pr = np.full(len(HYPOTHESES), 1.0 / len(HYPOTHESES))
-    if prior is not None:
-        unknown = set(prior) - set(HYPOTHESES)
-        if unknown:
-            raise ValueError(f"prior keys must be in {HYPOTHESES}, got {sorted(unknown)}")
-        pr = np.array([float(prior.get(h, 0.0)) for h in HYPOTHESES])
-        if not (np.isfinite(pr).all() and (pr >= 0).all() and pr.sum() > 0):
-            raise ValueError(f"prior must be non-negative with a positive sum, got {prior!r}")
-        pr = pr / pr.sum()
-    with np.errstate(divide="ignore"):
-        return np.log(pr)
-
-
-def _nuisance(nuisance: Mapping[str, float] | None) -> dict[str, float]:
-    """Relative sds -> log-normal log-sds (``sqrt(log(1 + r^2))``)."""
-    nz = dict(DEFAULT_NUISANCE if nuisance is None else nuisance)
-    for k, v in nz.items():
-        if k not in NUISANCE_NAMES:
-            raise ValueError(f"nuisance keys must be in {NUISANCE_NAMES}, got {k!r}")
-        _check_number(f"nuisance[{k!r}]", v, 0.0, 1.0, open_lo=False)
-    return {k: math.sqrt(math.log1p(float(v) ** 2)) for k, v in nz.items()}
 
 
 class BatchFaultIsolator:
@@ -158,12 +108,12 @@ class BatchFaultIsolator:
         evidence_error: float = 0.05,
         num_threads: int | None = 1,
     ) -> None:
-        self.evidence_error = _check_number(
+        self.evidence_error = check_number(
             "evidence_error", evidence_error, 0.0, 1.0, open_lo=False
         )
-        self.temperature = _check_number("temperature", temperature, 0.0, math.inf)
-        self.confidence = _check_number("confidence", confidence, 0.5, 1.0 - 1e-12)
-        self.onset_prior = _check_number("onset_prior", onset_prior, 0.0, 1.0, open_lo=False)
+        self.temperature = check_number("temperature", temperature, 0.0, math.inf)
+        self.confidence = check_number("confidence", confidence, 0.5, 1.0 - 1e-12)
+        self.onset_prior = check_number("onset_prior", onset_prior, 0.0, 1.0, open_lo=False)
         for name, v in (("min_dwell", min_dwell), ("max_rebuilds", max_rebuilds)):
             if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
@@ -181,8 +131,8 @@ class BatchFaultIsolator:
         CUSUM(k=cusum_k, h=cusum_h)  # validates both
         self.min_dwell, self.max_rebuilds = int(min_dwell), int(max_rebuilds)
         self.cusum = (float(cusum_k), float(cusum_h))
-        self._log_prior = _log_prior(prior)
-        self.nuisance = _nuisance(nuisance)
+        self._log_prior = log_prior(prior)
+        self.nuisance = po.nuisance_log_sd(nuisance)
         self.n = n = int(n)
         self.params, self.dt, self.noise, self.magnitudes = params, dt, noise, mags
         self.bank = ModelBank(n, params, dt, float(valve), float(supply), self.nuisance, mags)
@@ -207,10 +157,17 @@ class BatchFaultIsolator:
         ]
         self._prev = [np.zeros((n, 2)), np.zeros((n, self.D, 2))]
         self._prev += [np.zeros((n, 2 * _NK, 2)), np.zeros((n, 2 * _NK, 2))]
-        for name in ("n_samples", "_last_zero", "rebuilds", "_dwell"):
-            setattr(self, name, np.zeros((n, 4) if name == "_last_zero" else n, dtype=np.int64))
-        for name in ("detection_step", "onset_step", "isolation_step", "isolated", "_dwell_h"):
-            setattr(self, name, np.full(n, -1, dtype=np.int64))
+        self.block = BLOCK
+        i64 = np.int64
+        self.n_samples = np.zeros(n, dtype=i64)  #: samples scored per episode
+        self.rebuilds = np.zeros(n, dtype=i64)  #: onset (re-)estimations per episode
+        self.detection_step = np.full(n, -1, dtype=i64)  #: first alarm, -1 none
+        self.onset_step = np.full(n, -1, dtype=i64)  #: estimated onset sample, -1 none
+        self.isolation_step = np.full(n, -1, dtype=i64)  #: first isolation, -1 none
+        self.isolated = np.full(n, -1, dtype=i64)  #: index of the isolated hypothesis
+        self._last_zero = np.zeros((n, 4), dtype=i64)
+        self._dwell = np.zeros(n, dtype=i64)
+        self._dwell_h = np.full(n, -1, dtype=i64)
         self.detected = np.zeros(n, dtype=bool)
         self.belief = np.zeros((n, len(HYPOTHESES)))
         self.temper, self.dispersion, self.rho = np.ones(n), np.ones(n), np.zeros(n)
@@ -325,7 +282,8 @@ class BatchFaultIsolator:
         var = self.noise_variance + np.einsum("bic,bij,bjc->bc", N, self._M, N)
         z = (e - pred) / np.sqrt(var)
         out = []
-        watch = mask & (self.rebuilds < self.max_rebuilds) & (self.decisions == 0)
+        again = self.rebuilds < self.max_rebuilds
+        watch = mask & (~self.detected | (again & (self.decisions == 0)))
         for b in np.flatnonzero(watch):
             dets = self._det[b]
             zb = (z[b, 0], -z[b, 0], z[b, 1], -z[b, 1])
@@ -364,71 +322,8 @@ class BatchFaultIsolator:
         self._dn[use] += 1.0
 
     def _rebuild(self, idx: np.ndarray) -> None:
-        """Re-centre the bank of episodes ``idx`` on the no-fault nuisance estimate (from the
-        samples before the estimated onset, or all while undetected), with the current onset
-        model, and re-sum their history from the replay."""
-        bank = self.bank
-        ok = self._dn[idx] >= 20
-        self._w[idx[ok]] = 1.0 / np.maximum(self.noise_variance[idx[ok]], 0.25 / self._w0)
-        centres = bank.centre[idx].copy()
-        onsets = np.where(self.detected[idx], self.onset_step[idx], 1)
-        for i, b in enumerate(idx):
-            k0 = int(self.onset_step[b]) if self.detected[b] else int(self.n_samples[b])
-            w = self._w[b]
-            if self.D and k0 > 0:
-                Nh = self._h["N"][b, :k0]
-                eh = self._h["y"][b, :k0] - self._h["c"][b, :k0]
-                A = np.einsum("kic,kjc->ij", Nh * w, Nh)
-                be = np.einsum("kic,kc->i", Nh * w, eh)
-                m = -centres[i]
-                d = m + np.linalg.solve(A + self._p0_inv, be - A @ m)
-                lim = 3.0 * bank.prior_sd
-                centres[i] = np.clip(centres[i] + d, -lim, lim)
-        thetas = np.stack([self._copy_thetas(int(b)) for b in idx])
-        n = int(self.n_samples[idx].max())
-        with self._threads:
-            Y = bank.replay(idx, centres, onsets, thetas, self._h["u"][idx], n)
-        for i, b in enumerate(idx):
-            w = self._w[b : b + 1]
-            nb = int(self.n_samples[b])
-            kk = np.arange(nb)[:, None]
-            c, N, S1, S2 = bank.signatures(
-                Y[:nb, i : i + 1], kk, onsets[i : i + 1], thetas[i : i + 1]
-            )
-            e = self._h["y"][b : b + 1, :nb].transpose(1, 0, 2) - c
-            lagged = (e[:-1], N[:-1], S1[:-1], S2[:-1])
-            per = ev.increments(w, e, N, S1, S2, None)
-            lag = ev.increments(w, e[1:], N[1:], S1[1:], S2[1:], lagged, time_axis=True)
-            tot = {key: per[key].sum(axis=0) for key in per}
-            for key in ev.LAG_KEYS:
-                tot[key] = lag[key]
-            self.sums.set_rows(tot, np.array([b]))
-            starts = np.arange(0, nb, BLOCK)
-            for key, arr in self._blocks.items():
-                arr[b] = 0.0
-                arr[b, : starts.size] = np.add.reduceat(per[key][:, 0], starts, axis=0)
-            self._h["N"][b, :nb] = N[:, 0]
-            self._h["c"][b, :nb] = c[:, 0]
-            for arr, new in zip(self._prev, (e, N, S1, S2), strict=True):
-                arr[b] = new[-1, 0]
-
-    def _copy_thetas(self, b: int) -> np.ndarray:
-        """Fault parameters of episode b's copies (2, K, 2): after a detection, 0.85 and 1.15
-        times each kind's current estimate (re-linearisation of the signature about it),
-        unless the estimate is near nominal; before, the prior range's ends."""
-        bank = self.bank
-        out = bank.theta0[None].repeat(2, axis=0)
-        if not self.detected[b]:
-            return out
-        for j, kind in enumerate(SIMULATED):
-            g = self._grids[FAULT_KINDS.index(kind)]
-            for model in (0, 1):
-                t = float(
-                    np.clip(self.theta_hat[b, model * _NK + FAULT_KINDS.index(kind)], g[0], g[-1])
-                )
-                if abs(t) >= 0.25 * np.abs(bank.theta0[j]).min():
-                    out[model, j] = (0.85 * t, 1.15 * t)
-        return out
+        """Re-centre and replay the banks of episodes ``idx`` (see :func:`_rebuild.rebuild`)."""
+        rebuild(self, idx)
 
     # ------------------------------------------------------------- posterior
     def _usable(self) -> np.ndarray:

@@ -201,10 +201,10 @@ def _separations(
     pairs = [(i, "no_fault") for i in FAULT_KINDS]
     pairs += [(i, j) for i in FAULT_KINDS for j in FAULT_KINDS if i != j]
     out = np.empty((C, len(pairs)))
-    for p, (i, j) in enumerate(pairs):
-        basis = Nf if j == "no_fault" else np.concatenate([Nf, S[j][:, None, :]], axis=1)
+    for p, (fi, fj) in enumerate(pairs):
+        basis = Nf if fj == "no_fault" else np.concatenate([Nf, S[fj][:, None, :]], axis=1)
         for c in range(C):
-            x = S[i][c]
+            x = S[fi][c]
             B = basis[c].T
             if B.shape[1]:
                 coef, *_ = np.linalg.lstsq(B, x, rcond=None)

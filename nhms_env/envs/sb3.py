@@ -50,8 +50,8 @@ class SB3VecEnv(VecEnv):
             obs, _ = self.venv.reset(options={"reset_mask": done})
         for key in ("decision", "true_hypothesis"):
             if key in info:
-                for i in range(self.num_envs):
-                    infos[i][key] = int(info[key][i])
+                for j in range(self.num_envs):
+                    infos[j][key] = int(info[key][j])
         return np.asarray(obs, dtype=np.float32), np.asarray(rew, dtype=np.float32), done, infos
 
     def close(self) -> None:

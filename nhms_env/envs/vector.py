@@ -209,8 +209,8 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._autoreset = terminated | truncated
         if self._hists is not None:
             t = pl.stepper.k * self.config.dt
-            for i, h in enumerate(self._hists):
-                h.push(float(t[i]), pl.obs[i])
+            for j, h in enumerate(self._hists):
+                h.push(float(t[j]), pl.obs[j])
         obs = (pl.obs - self._off) / self._scale
         return obs, reward, terminated, truncated, self._infos()
 
