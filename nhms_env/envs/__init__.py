@@ -1,8 +1,11 @@
-"""Gymnasium environments of the NHMS: the plant, its native vector env and active diagnosis.
+"""Gymnasium environments of the NHMS: the plant, active diagnosis, their native vector envs.
 
 ``register_envs()`` (called by ``import nhms_env``) registers ``nhms_env/NHMS-v0`` and
-``nhms_env/NHMSActiveDiagnosis-v0`` with string entry points, so nothing heavy is imported
-until an env is made.
+``nhms_env/NHMSActiveDiagnosis-v0``, each with a native vector entry point, with string
+entry points, so nothing heavy is imported until an env is made. The diagnoser
+(:class:`FaultIsolator`, batched :class:`BatchFaultIsolator`), the batched evaluation
+(:func:`run_episodes`), the policies and the input design are re-exported here; the SB3
+adapter lives in :mod:`nhms_env.envs.sb3` (optional extra ``nhms[rl]``).
 """
 
 from __future__ import annotations
