@@ -1,19 +1,33 @@
-"""Gymnasium environments of the NHMS: the plant, its native vector env and active diagnosis.
+"""Gymnasium environments of the NHMS: the plant, active diagnosis, their native vector envs.
 
 ``register_envs()`` (called by ``import nhms_env``) registers ``nhms_env/NHMS-v0`` and
-``nhms_env/NHMSActiveDiagnosis-v0`` with string entry points, so nothing heavy is imported
-until an env is made.
+``nhms_env/NHMSActiveDiagnosis-v0``, each with a native vector entry point, with string
+entry points, so nothing heavy is imported until an env is made. The diagnoser
+(:class:`FaultIsolator`, batched :class:`BatchFaultIsolator`), the batched evaluation
+(:func:`run_episodes`), the policies and the input design are re-exported here; the SB3
+adapter lives in :mod:`nhms_env.envs.sb3` (optional extra ``nhms[rl]``).
 """
 
 from __future__ import annotations
 
 from ._pid import PIDConfig
 from .active_diagnosis import NHMSActiveDiagnosisEnv
+from .active_vector import NHMSActiveDiagnosisVectorEnv
+from .batch_isolator import DEFAULT_NUISANCE, BatchFaultIsolator
+from .design import (
+    CEMEnergyResult,
+    DesignResult,
+    design_input,
+    optimise_cem_energy,
+    sinusoid_at,
+)
+from .evaluation import EpisodeBatch, run_episodes
 from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, HYPOTHESES, FaultSampler, make_fault
 from .isolator import FaultIsolator
 from .nhms import NHMSEnv
 from .policies import (
     CEMResult,
+    GaussianPolicy,
     PassivePolicy,
     Policy,
     PRBSPolicy,
@@ -26,12 +40,19 @@ from .vector import NHMSVectorEnv
 
 __all__ = [
     "DEFAULT_MAGNITUDES",
+    "DEFAULT_NUISANCE",
     "FAULT_KINDS",
     "HYPOTHESES",
+    "BatchFaultIsolator",
+    "CEMEnergyResult",
     "CEMResult",
+    "DesignResult",
+    "EpisodeBatch",
     "FaultIsolator",
     "FaultSampler",
+    "GaussianPolicy",
     "NHMSActiveDiagnosisEnv",
+    "NHMSActiveDiagnosisVectorEnv",
     "NHMSEnv",
     "NHMSVectorEnv",
     "PIDConfig",
@@ -39,10 +60,14 @@ __all__ = [
     "PassivePolicy",
     "Policy",
     "SinusoidPolicy",
+    "design_input",
     "make_fault",
     "optimise_cem",
+    "optimise_cem_energy",
     "register_envs",
     "run_episode",
+    "run_episodes",
+    "sinusoid_at",
     "training_seeds",
 ]
 
@@ -58,10 +83,10 @@ def register_envs() -> None:
             id=ENV_IDS[0],
             entry_point="nhms_env.envs.nhms:NHMSEnv",
             vector_entry_point="nhms_env.envs.vector:NHMSVectorEnv",
-            max_episode_steps=2000,
         )
     if ENV_IDS[1] not in registry:
         register(
             id=ENV_IDS[1],
             entry_point="nhms_env.envs.active_diagnosis:NHMSActiveDiagnosisEnv",
+            vector_entry_point="nhms_env.envs.active_vector:NHMSActiveDiagnosisVectorEnv",
         )

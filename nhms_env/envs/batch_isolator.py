@@ -1,0 +1,393 @@
+"""Batched model-bank fault isolator: nuisance marginalisation and onset detection.
+
+Approximations, in the order they enter (docs/envs.md, "The isolator", says why each):
+
+1. **Linearised nuisance.** The uncertain plant parameters (log-factors of c_L, flow gain and
+   beta, Gaussian prior with the given relative sds) enter the predicted outputs linearly,
+   through finite-difference sensitivities of bank copies around a *centre*. The centre is
+   moved to the no-fault nuisance estimate (re-linearisation, the bank replayed from sample
+   0) at samples 100, 200 and 400 while nothing is detected, and at each detection from the
+   samples before the estimated onset.
+2. **Additive fault signatures.** Each fault kind's output shift is a quadratic in its
+   magnitude, fitted through two copies at the centre parameters, added to the nuisance
+   effect (no fault x nuisance cross terms).
+3. **Exact Gaussian marginalisation of the nuisance** under 1-2 and white Gaussian noise of
+   the nominal levels; the magnitude is integrated over a uniform prior on a grid (Laplace's
+   method once the likelihood is narrower than the grid).
+4. **Two onset models per fault kind**, mixed with prior weights ``onset_prior`` and
+   ``1 - onset_prior``: the fault predates the episode (plant at its faulty equilibrium), or
+   it switches on at an estimated onset from the fault-free equilibrium: the first sample
+   until a detection, then the change time of the alarming CUSUM (``detectors.CUSUM`` on the
+   standardised innovations of the nuisance-adapted no-fault model; its last zero + 1). The
+   onset is a plug-in estimate (no integral over it). While the posterior still prefers no
+   fault after a detection (an alarm the data did not confirm), the CUSUMs keep watching
+   and a later alarm moves the onset, up to ``max_rebuilds`` times.
+5. **Quasi-likelihood temper.** Each variant's log-likelihood ratio is divided by the larger
+   of ``temperature x dispersion x (1 + rho) / (1 - rho)`` (residual mean square in noise
+   units, >= 1, and lag-1 autocorrelation of the best model's residual) and ``temperature x``
+   the variant's batch-means sandwich factor (empirical / model variance of its efficient
+   magnitude score over 20-sample blocks, at its upper 90 % chi-square bound for the number
+   of informative blocks): what 1-4 leave out is treated as noise of unknown size and
+   correlation.
+
+6. **Moderated belief.** Each hypothesis' log Bayes factor is taken as known to within
+   ``evidence_error`` (5 %) of its size: the gaps between log posteriors are shrunk by
+   MacKay's probit factor, so the signature and nuisance approximations cannot decide
+   between two hypotheses that both fit by hundreds of nats.
+
+The result is a quasi-Bayesian posterior; its calibration is measured, not proven
+(benchmarks/results/active_diagnosis.md: reliability diagrams and ECE).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from detectors import CUSUM
+
+from ..params import NHMSParameters
+from ..simulator import SensorNoise
+from . import _evidence as ev
+from . import _posterior as po
+from ._bank import NOMINAL, ModelBank
+from ._core import _Threads
+from ._posterior import DEFAULT_NUISANCE, check_number, log_prior, moderated_softmax
+from ._rebuild import rebuild
+from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, HYPOTHESES
+
+__all__ = ["DEFAULT_NUISANCE", "BatchFaultIsolator"]
+
+_GRID = 101
+BLOCK = 20  #: samples per block of the sandwich temper
+RECENTRE_AT = (100, 200, 400)  #: samples at which an undetected episode is re-linearised
+RELINEARISE_AFTER = (20, 60, 150, 400)  #: samples after a detection: signatures re-linearised
+_TIE_RTOL = 1e-6  #: beliefs within this relative distance of the largest are a tie
+_NK = len(FAULT_KINDS)
+_HIST = ("y", "u", "N", "c")
+
+
+def _most_probable(belief: np.ndarray) -> int:
+    """Index of the most probable hypothesis; ties go to the first in HYPOTHESES order."""
+    return int(np.flatnonzero(belief >= belief.max() * (1.0 - _TIE_RTOL))[0])
+
+
+class BatchFaultIsolator:
+    """Beliefs over :data:`HYPOTHESES` for ``n`` episodes at once (see :class:`FaultIsolator`
+    for the parameters; ``onset_prior`` is the prior probability that a fault predates the
+    episode, ``max_rebuilds`` the number of onset re-estimations per episode).
+
+    ``reset(mask)`` restarts some episodes; ``step(valve, supply)`` advances every episode's
+    bank under its applied commands (arrays (n,)); ``observe(y)`` scores the measurements
+    ``y`` (n, 2) of every episode and returns the beliefs (n, 7).
+    """
+
+    hypotheses = HYPOTHESES
+
+    def __init__(
+        self,
+        n: int,
+        params: NHMSParameters,
+        dt: float,
+        valve: float,
+        supply: float,
+        noise: SensorNoise,
+        *,
+        magnitudes: Mapping[str, tuple[float, float]] | None = None,
+        prior: Mapping[str, float] | None = None,
+        nuisance: Mapping[str, float] | None = None,
+        onset_prior: float = 0.5,
+        temperature: float = 1.0,
+        cusum_k: float = 0.5,
+        cusum_h: float = 10.0,
+        confidence: float = 0.95,
+        min_dwell: int = 20,
+        max_rebuilds: int = 3,
+        evidence_error: float = 0.05,
+        num_threads: int | None = 1,
+    ) -> None:
+        self.evidence_error = check_number(
+            "evidence_error", evidence_error, 0.0, 1.0, open_lo=False
+        )
+        self.temperature = check_number("temperature", temperature, 0.0, math.inf)
+        self.confidence = check_number("confidence", confidence, 0.5, 1.0 - 1e-12)
+        self.onset_prior = check_number("onset_prior", onset_prior, 0.0, 1.0, open_lo=False)
+        for name, v in (("min_dwell", min_dwell), ("max_rebuilds", max_rebuilds)):
+            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        if noise.position_std <= 0 or noise.pressure_std <= 0:
+            raise ValueError(
+                "noise standard deviations must be > 0 for a likelihood-based isolator"
+            )
+        mags = dict(DEFAULT_MAGNITUDES)
+        mags.update(dict(magnitudes or {}))
+        theta = np.array([[m - NOMINAL.get(k, 0.0) for m in mags[k]] for k in mags])
+        if np.any(theta[:, 0] == theta[:, 1]) or np.any(theta == 0):
+            raise ValueError(
+                "magnitude ranges of the fault kinds need low != high, both != nominal"
+            )
+        CUSUM(k=cusum_k, h=cusum_h)  # validates both
+        self.min_dwell, self.max_rebuilds = int(min_dwell), int(max_rebuilds)
+        self.cusum = (float(cusum_k), float(cusum_h))
+        self._log_prior = log_prior(prior)
+        self.nuisance = po.nuisance_log_sd(nuisance)
+        self.n = n = int(n)
+        self.params, self.dt, self.noise, self.magnitudes = params, dt, noise, mags
+        self.bank = ModelBank(n, params, dt, float(valve), float(supply), self.nuisance, mags)
+        self.D = self.bank.D
+        self._p0_inv = np.diag(1.0 / self.bank.prior_sd**2) if self.D else np.zeros((0, 0))
+        self._w0 = np.array([1.0 / noise.position_std**2, 1.0 / noise.pressure_std**2])
+        self._w = np.tile(self._w0, (n, 1))  # per episode, updated at each rebuild
+        self._dsum = np.zeros((n, 2))  # winsorised sums of (e_k - e_k-1)^2 / 2
+        self._dn = np.zeros(n)
+        with np.errstate(divide="ignore"):
+            self._log_w = np.log([self.onset_prior, 1.0 - self.onset_prior])
+        self._threads = _Threads(num_threads)
+        self._grids = [po.magnitude_grid(k, *mags[k], _GRID) for k in FAULT_KINDS]
+        self._spacing = np.array([abs(g[-1] - g[-2]) for g in self._grids])
+        self.sums = ev.Sums.zeros(n, 2 * _NK, self.D)
+        self._h: dict[str, np.ndarray] = {}
+        self._blocks: dict[str, np.ndarray] = {}
+        self._cap = 0
+        self._alloc(1024)
+        self._det = [
+            [CUSUM(k=cusum_k, h=cusum_h, two_sided=False) for _ in range(4)] for _ in range(n)
+        ]
+        self._prev = [np.zeros((n, 2)), np.zeros((n, self.D, 2))]
+        self._prev += [np.zeros((n, 2 * _NK, 2)), np.zeros((n, 2 * _NK, 2))]
+        self.block = BLOCK
+        i64 = np.int64
+        self.n_samples = np.zeros(n, dtype=i64)  #: samples scored per episode
+        self.rebuilds = np.zeros(n, dtype=i64)  #: onset (re-)estimations per episode
+        self.detection_step = np.full(n, -1, dtype=i64)  #: first alarm, -1 none
+        self.onset_step = np.full(n, -1, dtype=i64)  #: estimated onset sample, -1 none
+        self.isolation_step = np.full(n, -1, dtype=i64)  #: first isolation, -1 none
+        self.isolated = np.full(n, -1, dtype=i64)  #: index of the isolated hypothesis
+        self._last_zero = np.zeros((n, 4), dtype=i64)
+        self._dwell = np.zeros(n, dtype=i64)
+        self._dwell_h = np.full(n, -1, dtype=i64)
+        self.detected = np.zeros(n, dtype=bool)
+        self.belief = np.zeros((n, len(HYPOTHESES)))
+        self.temper, self.dispersion, self.rho = np.ones(n), np.ones(n), np.zeros(n)
+        self.theta_hat = np.zeros((n, 2 * _NK))
+        self.variant_temper = np.ones((n, 2 * _NK))
+        self._fit: po.Fit | None = None
+        self._M = np.zeros((n, self.D, self.D))
+        self._dhat = np.zeros((n, self.D))
+        self._pred = np.zeros((n, 2))
+        self._fresh = np.ones(n, dtype=bool)
+        self.reset()
+
+    def _alloc(self, cap: int) -> None:
+        n, D = self.n, self.D
+        shapes = {"y": (n, cap, 2), "u": (n, cap, 2), "N": (n, cap, D, 2), "c": (n, cap, 2)}
+        new = {k: np.zeros(s) for k, s in shapes.items()}
+        blocks = ev.block_zeros(n, cap // BLOCK + 1, 2 * _NK, D)
+        for key, arr in self._h.items():
+            new[key][:, : self._cap] = arr
+        for key, arr in self._blocks.items():
+            blocks[key][:, : arr.shape[1]] = arr
+        self._h, self._blocks, self._cap = new, blocks, cap
+
+    # ----------------------------------------------------------------- state
+    def reset(self, mask: np.ndarray | None = None) -> None:
+        """Restart the episodes in ``mask`` (default all) at the operating point."""
+        idx = np.arange(self.n) if mask is None else np.flatnonzero(np.asarray(mask))
+        for b in idx:
+            self.bank.configure(int(b), np.zeros(self.D), 1)
+            for d in self._det[b]:
+                d.reset()
+        self.sums.clear_rows(idx)
+        for arr in (*self._blocks.values(), *self._prev):
+            arr[idx] = 0.0
+        for arr in (self.n_samples, self._last_zero, self.rebuilds, self._dwell):
+            arr[idx] = 0
+        for arr in (self.detection_step, self.onset_step, self.isolation_step, self.isolated):
+            arr[idx] = -1
+        self._dwell_h[idx] = -1
+        self.detected[idx] = False
+        p = np.exp(self._log_prior - self._log_prior.max())
+        self.belief[idx] = p / p.sum()
+        self.temper[idx], self.dispersion[idx], self.rho[idx] = self.temperature, 1.0, 0.0
+        self.theta_hat[idx] = 0.0
+        if self.D:
+            self._M[idx] = np.linalg.inv(self._p0_inv)
+        self._dhat[idx] = 0.0
+        self._pred[idx] = 0.0
+        self._fresh[idx] = True
+        self._w[idx] = self._w0
+        self._dsum[idx] = 0.0
+        self._dn[idx] = 0.0
+
+    def step(self, valve: np.ndarray, supply: np.ndarray) -> None:
+        """Advance every episode's bank by one sample under its applied commands (m, bar)."""
+        v = np.asarray(valve, dtype=np.float64).reshape(self.n)
+        s = np.asarray(supply, dtype=np.float64).reshape(self.n)
+        k = self.n_samples
+        if int(k.max()) >= self._cap:
+            self._alloc(2 * self._cap)
+        rows = np.arange(self.n)
+        self._h["u"][rows, k - 1] = np.stack([v, s], axis=1)
+        with self._threads:
+            self.bank.step(v, s)
+
+    def observe(self, y: np.ndarray) -> np.ndarray:
+        """Score the measurements (n, 2) of the current sample; returns the beliefs (n, 7)."""
+        return self.observe_rows(y, np.ones(self.n, dtype=bool))
+
+    def observe_rows(self, y: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """As :meth:`observe` for the episodes in ``mask`` only (the others are unchanged)."""
+        y = np.asarray(y, dtype=np.float64).reshape(self.n, 2)
+        rows = np.flatnonzero(mask)
+        k = self.n_samples.copy()
+        bank = self.bank
+        c, N, S1, S2 = bank.signatures(bank.outputs(), k, bank.onset, bank.theta)
+        e = y - c
+        if int(k.max()) >= self._cap:
+            self._alloc(2 * self._cap)
+        kr = k[rows]
+        for key, val in (("y", y), ("N", N), ("c", c)):
+            self._h[key][rows, kr] = val[rows]
+        self._noise_update(e, mask)
+        alarms = self._detect(e, N, k, mask)
+        inc = ev.increments(self._w, e, N, S1, S2, tuple(self._prev))  # type: ignore[arg-type]
+        for key in ev.LAG_KEYS:
+            inc[key][self._fresh] = 0.0
+        self.sums.add({key: v[rows] for key, v in inc.items()}, rows)
+        blk = kr // BLOCK
+        for key, arr in self._blocks.items():
+            arr[rows, blk] += inc[key][rows]
+        for arr, new in zip(self._prev, (e, N, S1, S2), strict=True):
+            arr[rows] = new[rows]
+        self._fresh[rows] = False
+        self.n_samples[rows] += 1
+        recentre = mask & ~self.detected & np.isin(self.n_samples, RECENTRE_AT)
+        since = self.n_samples - self.detection_step - 1
+        relin = mask & self.detected & np.isin(since, RELINEARISE_AFTER)
+        todo = np.union1d(alarms, np.flatnonzero(recentre | relin)).astype(np.int64)
+        if todo.size:
+            self._rebuild(todo)
+        self._posterior()
+        self._decide(k, mask)
+        return self.belief.copy()
+
+    # ------------------------------------------------------------- detection
+    def _detect(self, e: np.ndarray, N: np.ndarray, k: np.ndarray, mask: np.ndarray) -> np.ndarray:
+        """CUSUMs on the standardised innovations of the no-fault model, for the episodes
+        whose most probable hypothesis is no fault (before a detection, or after one the data
+        did not confirm); returns the episodes that alarmed now."""
+        pred = np.einsum("bi,bic->bc", self._dhat, N)
+        var = self.noise_variance + np.einsum("bic,bij,bjc->bc", N, self._M, N)
+        z = (e - pred) / np.sqrt(var)
+        out = []
+        again = self.rebuilds < self.max_rebuilds
+        watch = mask & (~self.detected | (again & (self.decisions == 0)))
+        for b in np.flatnonzero(watch):
+            dets = self._det[b]
+            zb = (z[b, 0], -z[b, 0], z[b, 1], -z[b, 1])
+            for i in range(4):
+                if dets[i].update(float(zb[i])) == 0.0:
+                    self._last_zero[b, i] = k[b]
+                if dets[i].alarm and b not in out:
+                    out.append(int(b))
+                    self.onset_step[b] = self._last_zero[b, i] + 1
+            if out and out[-1] == b:
+                if not self.detected[b]:
+                    self.detection_step[b] = k[b]
+                self.detected[b] = True
+                self.rebuilds[b] += 1
+                for d in dets:
+                    d.reset()
+                self._last_zero[b] = k[b]
+        return np.array(out, dtype=np.int64)
+
+    @property
+    def noise_variance(self) -> np.ndarray:
+        """Per episode, the sensor noise variances (m^2, bar^2) estimated from first
+        differences of the residual (robust to its slow model-error part), the nominal ones
+        until 20 samples are in."""
+        with np.errstate(invalid="ignore", divide="ignore"):
+            est = self._dsum / self._dn[:, None]
+        return np.where(self._dn[:, None] >= 20, est, 1.0 / self._w0)
+
+    def _noise_update(self, e: np.ndarray, mask: np.ndarray) -> None:
+        """Add each masked episode's (e_k - e_k-1)^2 / 2, winsorised at 16 x the current
+        estimate (a sensor-bias step is one large difference, not noise)."""
+        use = mask & ~self._fresh
+        d = 0.5 * (e - self._prev[0]) ** 2
+        d = np.minimum(d, 16.0 * self.noise_variance)
+        self._dsum[use] += d[use]
+        self._dn[use] += 1.0
+
+    def _rebuild(self, idx: np.ndarray) -> None:
+        """Re-centre and replay the banks of episodes ``idx`` (see :func:`_rebuild.rebuild`)."""
+        rebuild(self, idx)
+
+    # ------------------------------------------------------------- posterior
+    def _usable(self) -> np.ndarray:
+        """(B, V) variants with prior weight: the predating model if onset_prior > 0, the
+        onset model if onset_prior < 1."""
+        u = np.ones((self.n, 2 * _NK), dtype=bool)
+        u[:, :_NK] = self.onset_prior > 0.0
+        u[:, _NK:] = self.onset_prior < 1.0
+        return u
+
+    def _posterior(self) -> None:
+        s = self.sums
+        f = po.Fit(s, -self.bank.centre, self._p0_inv, self._grids)
+        self._fit = f
+        self._M, self._dhat, self.theta_hat = f.M, f.d0, f.theta
+        usable = self._usable()
+        self.dispersion, self.rho, t_ar = po.temper(s, f, self.n_samples, usable)
+        self.temper = self.temperature * t_ar
+        used = int(self.n_samples.max()) // BLOCK + 1
+        blocks = {key: arr[:, :used] for key, arr in self._blocks.items()}
+        sandwich = ev.sandwich(blocks, s, self._p0_inv, f.theta, f.delta)
+        T = np.maximum(self.temper[:, None], self.temperature * sandwich)
+        self.variant_temper = T
+        lbf = po.log_bayes_factors(f, T, self._grids, self._spacing)
+        lbf = np.where(usable, lbf, -np.inf)
+        self._lbf = lbf
+        kinds = np.logaddexp(self._log_w[0] + lbf[:, :_NK], self._log_w[1] + lbf[:, _NK:])
+        lbf7 = np.concatenate([np.zeros((self.n, 1)), kinds], axis=1)
+        self.belief = moderated_softmax(self._log_prior + lbf7, self.evidence_error * np.abs(lbf7))
+
+    def _onset_better(self, j: np.ndarray) -> np.ndarray:
+        """Per episode: does the onset model of hypothesis j (index into HYPOTHESES, > 0)
+        carry more prior-weighted evidence than the predating one?"""
+        jj = np.maximum(j - 1, 0)
+        rows = np.arange(self.n)
+        lbf = self._lbf
+        return np.asarray(self._log_w[1] + lbf[rows, _NK + jj] > self._log_w[0] + lbf[rows, jj])
+
+    def _decide(self, k: np.ndarray, mask: np.ndarray) -> None:
+        """Sequential decision: isolate once a fault's belief held >= confidence for
+        min_dwell samples after detection."""
+        b = self.belief
+        j = self.decisions
+        conf = self.detected & (j > 0) & (b[np.arange(self.n), j] >= self.confidence)
+        dwell = np.where(conf & (j == self._dwell_h), self._dwell + 1, np.where(conf, 1, 0))
+        self._dwell = np.where(mask, dwell, self._dwell)
+        self._dwell_h = np.where(mask, np.where(conf, j, -1), self._dwell_h)
+        new = mask & (self.isolation_step < 0) & (self._dwell >= self.min_dwell)
+        self.isolation_step[new] = k[new]
+        self.isolated[new] = j[new]
+
+    # ------------------------------------------------------------------ read
+    @property
+    def decisions(self) -> np.ndarray:
+        """Index into :data:`HYPOTHESES` of each episode's most probable hypothesis."""
+        b = self.belief
+        return np.asarray((b >= b.max(axis=1, keepdims=True) * (1.0 - _TIE_RTOL)).argmax(axis=1))
+
+    def magnitude_estimates(self, b: int) -> dict[str, float]:
+        """Maximum-likelihood magnitude of each fault kind in episode ``b`` (of the onset model
+        with the larger prior-weighted evidence), units of :class:`FaultSampler`."""
+        out = {}
+        for j, kind in enumerate(FAULT_KINDS):
+            better = bool(self._onset_better(np.full(self.n, j + 1))[b])
+            t = self.theta_hat[b, _NK + j if better else j]
+            out[kind] = float(t) + NOMINAL.get(kind, 0.0)
+        return out
