@@ -5,6 +5,14 @@ feeds both the fixed-threshold and the adaptive GLRT, CUSUM, GLR-CUSUM).
 Target (issue 6): <= 60 s per 1000 runs on 2 cores. Run:
 ``python benchmarks/montecarlo.py [--runs N] [--workers 1 2] [--baseline DIR --repeats R]``.
 
+Plant-model mismatch (issue 12): ``--plant-uncertainty cL=0.1,flow_gain=0.05 [--valve V]
+[--out DIR]`` runs the full benchmark (every scenario and detector) twice on the same seeds,
+once on the nominal plant and once with each run's plant drawn, and prints what the mismatch
+does to the detectors at their nominal thresholds: P_FA (Clopper-Pearson 95 %), ARL0 (95 %),
+P_D per fault, each nominal vs mismatched, with the paired (same noise) discordant runs and
+McNemar's exact p. ``--compare NOMINAL_DIR MISMATCH_DIR`` compares two existing
+``nhms benchmark --out`` directories instead.
+
 Prints ours against the target and the 1 -> 2 worker speed-up. With ``--baseline DIR`` (a
 source tree of another version, e.g. ``git worktree add /tmp/main main``) the same benchmark
 runs with both versions in fresh processes, alternately, and the script prints the time
@@ -25,6 +33,9 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
+
+import pandas as pd
 
 # benchmarks/detectors.py would shadow the detectors package when run as a script.
 sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(__file__)]
@@ -118,18 +129,106 @@ def _compare(baseline: Path, runs: int, workers: int, repeats: int) -> None:
                 print(f"  ours     {a}\n  baseline {b}")
 
 
+def _ci(k: int, n: int) -> str:
+    from statsmodels.stats.proportion import proportion_confint
+
+    lo, hi = proportion_confint(k, n, alpha=0.05, method="beta")
+    return f"{k / n:.3f} [{lo:.3f}, {hi:.3f}]"
+
+
+def _paired(a: pd.Series, b: pd.Series) -> str:
+    """Discordant runs (a only / b only) and McNemar's exact p of paired 0/1 outcomes."""
+    from statsmodels.stats.contingency_tables import mcnemar
+
+    x, y = a.to_numpy(dtype=bool), b.to_numpy(dtype=bool)
+    table = [[int((x & y).sum()), int((x & ~y).sum())], [int((~x & y).sum()), int((~x & ~y).sum())]]
+    p = mcnemar(table, exact=True).pvalue if table[0][1] + table[1][0] else 1.0
+    return f"{table[0][1]:>3}/{table[1][0]:<3} p={p:.2g}"
+
+
+def _arl(row: Any) -> str:
+    return f"{row.arl_s:.4g} s [{row.ci_low_s:.4g}, {row.ci_high_s:.4g}]"
+
+
+def compare_plants(nominal: Path, mismatch: Path) -> None:
+    """Print what the mismatch does at the nominal thresholds (two ``--out`` directories)."""
+    runs = {k: pd.read_csv(d / "runs.csv") for k, d in (("nom", nominal), ("mis", mismatch))}
+    arl = {
+        k: pd.read_csv(d / "arl.csv").set_index("detector")
+        for k, d in (("nom", nominal), ("mis", mismatch))
+    }
+    for k, d in (("nominal", nominal), ("mismatch", mismatch)):
+        print(f"{k}: {(d / 'summary.txt').read_text().splitlines()[1]}")
+    key = ["scenario", "run", "detector"]
+    both = runs["nom"].merge(runs["mis"], on=key, suffixes=("_nom", "_mis"), validate="1:1")
+    ff = both[both.scenario == "fault_free"]
+    print(
+        "\nIn control (fault-free runs), nominal thresholds; "
+        "paired = runs alarmed only nominal / only with mismatch"
+    )
+    print(
+        f"{'detector':<15} {'P_FA nominal':<22} {'P_FA mismatch':<22} {'paired':<16} "
+        "ARL0 nominal -> mismatch"
+    )
+    for det, g in ff.groupby("detector", sort=False):
+        n = len(g)
+        a, b = g.false_alarm_nom, g.false_alarm_mis
+        print(
+            f"{det:<15} {_ci(int(a.sum()), n):<22} {_ci(int(b.sum()), n):<22} "
+            f"{_paired(a, b):<16} {_arl(arl['nom'].loc[det])} -> {_arl(arl['mis'].loc[det])}"
+        )
+    print("\nDetection probability at the nominal threshold (P_D nominal -> mismatch, paired)")
+    for (sc, name), g in both[both.scenario != "fault_free"].groupby(
+        ["scenario", "detector"], sort=False
+    ):
+        n = len(g)
+        a, b = g.delay_s_nom.notna(), g.delay_s_mis.notna()
+        print(
+            f"{sc!s:<22} {name!s:<15} {_ci(int(a.sum()), n):<22} -> {_ci(int(b.sum()), n):<22} "
+            f"{_paired(a, b)}"
+        )
+
+
+def _plant_run(a: argparse.Namespace) -> None:
+    from nhms_env.experiments.montecarlo import BenchmarkConfig, run_benchmark
+
+    out = Path(a.out or tempfile.mkdtemp(prefix="nhms_plants_"))
+    dirs = {}
+    for name, unc in (("nominal", None), ("mismatch", a.plant_uncertainty)):
+        cfg = BenchmarkConfig(runs=a.runs, valve=a.valve, plant_uncertainty=unc)
+        print(f"load before {name}: {_uptime()}", flush=True)
+        t0 = time.perf_counter()
+        run_benchmark(cfg, out=out / name, force=True, workers=max(a.workers), progress=False)
+        print(
+            f"  {name}: {time.perf_counter() - t0:.1f} s on {max(a.workers)} worker(s)", flush=True
+        )
+        dirs[name] = out / name
+    print(f"load after: {_uptime()}")
+    compare_plants(dirs["nominal"], dirs["mismatch"])
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--runs", type=int, default=1000)
     ap.add_argument("--workers", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--baseline", type=Path, default=None, metavar="DIR")
     ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--plant-uncertainty", default=None, metavar="NAME=SD,...")
+    ap.add_argument("--valve", type=float, default=1.6e-3)
+    ap.add_argument("--out", type=Path, default=None, metavar="DIR")
+    ap.add_argument("--compare", type=Path, nargs=2, default=None, metavar="DIR")
     a = ap.parse_args()
     print(
         f"machine: {platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, "
         f"python {platform.python_version()}"
     )
     print(f"date: {datetime.datetime.now().isoformat(timespec='seconds')}")
+    if a.compare is not None:
+        compare_plants(*a.compare)
+        return
+    if a.plant_uncertainty is not None:
+        _plant_run(a)
+        return
     if a.baseline is not None:
         _compare(a.baseline.resolve(), a.runs, max(a.workers), a.repeats)
         return

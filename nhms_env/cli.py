@@ -277,7 +277,30 @@ def build_parser() -> argparse.ArgumentParser:
         "grid spans 1/10 to 10 times its nominal threshold; @THRESHOLD sets the nominal "
         "threshold (default: the built-in's, or the detector's default)",
     )
-    p.add_argument("--valve", type=float, default=1.6e-3, help="valve opening, m")
+    p.add_argument(
+        "--valve",
+        type=float,
+        default=1.6e-3,
+        help="valve opening, m (default 1.6e-3, the reproduction's match of the paper's SNR, "
+        "where the residual is valid on ~0.2 %% of the samples and far from Gaussian; 2e-4 "
+        "is a valid operating point)",
+    )
+    p.add_argument(
+        "--plant-uncertainty",
+        default=None,
+        metavar="NAME=SD,...",
+        help="draw each run's true plant around the nominal model with these relative "
+        "standard deviations (log-normal), e.g. cL=0.1,flow_gain=0.05; names: any "
+        "NHMSParameters field, flow_gain, pressure_std, position_std. The residual and the "
+        "detectors keep the nominal model",
+    )
+    p.add_argument(
+        "--plant-offset",
+        default=None,
+        metavar="NAME=OFFSET,...",
+        help="fixed relative offsets of the true plant from the nominal model, e.g. cL=0.05 "
+        "(a plant leaking 5 %% more than the model); combines with --plant-uncertainty",
+    )
     p.add_argument(
         "--workers", type=_positive(int), default=None, help="local processes (default: CPU count)"
     )
@@ -435,6 +458,7 @@ def _cmd_benchmark(a: argparse.Namespace) -> int:
         detectors=a.detectors,
         valve=a.valve,
         chunk_size=a.chunk_size,
+        plant_uncertainty=_plant_uncertainty(a.plant_uncertainty, a.plant_offset),
     )
     res = run_benchmark(
         cfg,
@@ -446,9 +470,30 @@ def _cmd_benchmark(a: argparse.Namespace) -> int:
         resume=a.resume,
         progress=not a.quiet,
     )
-    print(res.summary_text())
-    print(f"wrote {Path(a.out)} in {res.elapsed:.1f} s")
+    _print(res.summary())
+    _print(f"wrote {Path(a.out)} in {res.elapsed:.1f} s")
     return 0
+
+
+def _plant_uncertainty(std: str | None, offset: str | None) -> Any:
+    """``--plant-uncertainty`` and ``--plant-offset`` as one PlantUncertainty (or None)."""
+    from .uncertainty import PlantUncertainty
+
+    parts: dict[str, Any] = {}
+    for option, text, kw in (
+        ("--plant-uncertainty", std, "std"),
+        ("--plant-offset", offset, "offset"),
+    ):
+        if text is None:
+            continue
+        if not text.strip():
+            raise ValueError(f"{option}: give NAME=VALUE pairs, e.g. cL=0.1,flow_gain=0.05")
+        given: dict[str, Any] = {kw: text}
+        try:
+            parts[kw] = dict(getattr(PlantUncertainty(**given), kw))
+        except ValueError as exc:
+            raise ValueError(f"{option}: {exc}") from None
+    return PlantUncertainty(**parts) if parts else None
 
 
 _COMMANDS = {

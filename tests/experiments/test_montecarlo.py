@@ -12,7 +12,7 @@ SMALL = dict(runs=4, scenarios="fault_free,leak_step_0.2", detectors="cusum,glr_
 
 
 def _frames(res) -> list[pd.DataFrame]:  # type: ignore[no-untyped-def]
-    return [res.runs, res.roc, res.summary_table, res.arl]
+    return [res.runs, res.roc, res.summary_table, res.arl, res.plants]
 
 
 def _equal(a, b) -> None:  # type: ignore[no-untyped-def]
@@ -133,8 +133,9 @@ def test_result_convention(serial) -> None:  # type: ignore[no-untyped-def]
     pd.testing.assert_frame_equal(frame, serial.summary_table)
     frame.loc[0, "runs"] = -1
     assert serial.summary_table.loc[0, "runs"] == 4  # a copy
-    for name in ("runs", "roc", "arl"):
+    for name in ("runs", "roc", "arl", "plants"):
         pd.testing.assert_frame_equal(serial.to_frame(name), getattr(serial, name))
+    assert "plant: the nominal model" in text and "valid on" in text
     with pytest.raises(ValueError, match="table must be one of"):
         serial.to_frame("nope")
     for kind in ("roc", "delay", "arl"):

@@ -14,6 +14,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 import psutil
 import pytest
@@ -201,3 +202,75 @@ def test_resume_without_checkpoint(nhms, tmp_path: Path) -> None:  # type: ignor
     run = nhms("benchmark", "--out", str(out), "--runs", "2", "--resume")
     run.assert_user_error("nothing to resume")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_plant_uncertainty_and_offset_from_the_command_line(nhms, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Issue 12's command: each run's drawn plant in plants.csv, the setting in the summary."""
+    from nhms_env.experiments.scenarios import plant_parameters
+
+    out = tmp_path / "b"
+    run = nhms(
+        "benchmark", "--out", str(out), "--runs", "3", "--workers", "1", "--quiet",
+        "--scenarios", "fault_free", "--detectors", "cusum",
+        "--plant-uncertainty", "cL=0.1,flow_gain=0.05", "--plant-offset", "beta=0.1",
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    plants = pd.read_csv(out / "plants.csv")
+    assert list(plants.columns[:5]) == ["scenario", "run", "beta", "cL", "flow_gain"]
+    assert plants["run"].tolist() == [0, 1, 2] and plants["cL"].nunique() == 3
+    assert np.allclose(plants["beta"], 1.1 * plant_parameters().beta, rtol=1e-12, atol=0)
+    pd.testing.assert_frame_equal(plants, pd.read_parquet(out / "plants.parquet"))
+    for text in (run.stdout, (out / "summary.txt").read_text(), (out / "README.md").read_text()):
+        assert "relative sd cL=0.1, flow_gain=0.05" in text and "offset beta=+0.1" in text
+        assert "valid on" in text and "excess kurtosis" in text
+
+
+@pytest.mark.parametrize(
+    ("args", "needle"),
+    [
+        (
+            ["--plant-uncertainty", "cL=abc"],
+            "--plant-uncertainty: plant_uncertainty: cL='abc' is not a number",
+        ),
+        (["--plant-uncertainty", "nope=0.1"], "unknown name(s) ['nope']"),
+        (["--plant-uncertainty", "cL=-0.1"], "relative standard deviation"),
+        (["--plant-uncertainty", " "], "--plant-uncertainty: give NAME=VALUE pairs"),
+        (["--plant-offset", "cL=-2"], "--plant-offset: plant offset['cL'] must be in (-1, 10]"),
+        (["--plant-offset", "cL"], "--plant-offset"),
+    ],
+)
+def test_bad_plant_uncertainty(nhms, tmp_path: Path, args: list[str], needle: str) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "b"
+    nhms("benchmark", "--out", str(out), "--runs", "2", *args).assert_user_error(needle)
+    assert not out.exists()
+
+
+def test_closed_stdout_is_not_an_error(tmp_path: Path) -> None:
+    """A reader that closes stdout (``nhms benchmark ... | head -1``) made the command exit 2
+    after its results were complete; now the results are kept and the status is 0."""
+    out = tmp_path / "b"
+    cmd = [str(NHMS), "benchmark", "--out", str(out), "--runs", "2", "--workers", "1"]
+    cmd += ["--quiet", "--scenarios", "fault_free", "--detectors", "cusum"]
+    p = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=dict(os.environ, MPLBACKEND="Agg")
+    )
+    assert p.stdout is not None
+    p.stdout.close()
+    _, err = p.communicate(timeout=300)
+    assert p.returncode == 0, err
+    assert err == b""
+    assert (out / "summary.csv").is_file() and (out / "plants.csv").is_file()
+
+
+def test_valve_gives_a_valid_operating_point(nhms, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "b"
+    run = nhms(
+        "benchmark", "--out", str(out), "--runs", "2", "--workers", "1", "--quiet",
+        "--scenarios", "leak_step_0.1", "--detectors", "cusum,glr_cusum", "--valve", "2e-4",
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    assert "valve 0.0002 m" in run.stdout and "valid on 100 % of the samples" in run.stdout
+    assert "does not hold" not in run.stdout
+    summary = pd.read_csv(out / "summary.csv").set_index(["scenario", "detector"])
+    # a 0.1 leak is a many-sigma step where the residual is valid
+    assert summary.loc[("leak_step_0.1", "glr_cusum"), "p_detect"] == 1.0

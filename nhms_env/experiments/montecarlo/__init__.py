@@ -15,6 +15,19 @@ Seeds: run ``i`` of scenario ``j`` uses ``SeedSequence(seed, spawn_key=(j, i))``
 not depend on chunking, worker count or backend (local processes or Dask), and the chunks that
 finished before a cluster was lost are kept beside the output and resumed (``resume=True``).
 
+Plant-model mismatch (``BenchmarkConfig(plant_uncertainty=...)``, ``nhms benchmark
+--plant-uncertainty cL=0.1,flow_gain=0.05 [--plant-offset cL=0.05]``): each run's true plant is
+drawn from ``plant_seed`` of its seed (the same noise with and without uncertainty) while the
+residual and the detectors keep the nominal model, as on a real rig. The ``plants`` table
+reports every run's drawn plant and its in-control residual.
+
+What the detectors are compared on: the Eq. (28) leakage residual at the configured valve
+opening. At the default, 1.6e-3 m (the opening at which the reproduction matches the paper's
+SNR), Eq. (29)'s linearisation does not hold: the residual is valid on about 0.2 % of the
+samples and far from Gaussian (excess kurtosis about -1.1). The summary, ``summary.txt`` and
+``README.md`` of every result state the measured valid fraction and kurtosis; ``valve=2e-4``
+is a valid operating point (valid everywhere, kurtosis about 0).
+
 The modules, one job each:
 
 ``_specs``
@@ -25,18 +38,21 @@ The modules, one job each:
     :class:`BenchmarkConfig` (with the memory estimate), seeds and the chunk list;
 ``_chunk`` / ``_passes``
     the chunk runner: simulation and residuals / one run's detector passes and scores;
+``_plants``
+    the drawn plants and the in-control residual statistics (the ``plants`` table);
 ``_backends`` / ``_scheduler``
     in-process, local processes, Dask (interrupts, lost clusters) / connecting to Dask;
 ``_checkpoint``
     finished chunks kept for ``resume``;
-``_tables`` / ``_result``
-    the tables / :class:`BenchmarkResult` (summary, frames, figures, files);
+``_tables`` / ``_result`` / ``_readme``
+    the tables / :class:`BenchmarkResult` (summary, frames, figures, files) / the output
+    directory's ``README.md``;
 ``_run``
     :func:`run_benchmark`, which ties them together.
 
 A comparison at equal in-control ARL adds a module that calibrates each spec's threshold
-(``DetectorSpec.with_nominal``) and reuses the chunk runner and back-ends; per-run plant
-uncertainty changes only ``_chunk.simulate_residuals`` and one configuration field.
+(``DetectorSpec.with_nominal``) and reuses the chunk runner and back-ends (with plant
+uncertainty too: the calibration runs see the configuration's plants).
 """
 
 from ._backends import NO_WORKER_TIMEOUT

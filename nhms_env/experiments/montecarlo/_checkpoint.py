@@ -6,8 +6,8 @@ beside the output directory, in ``OUT.checkpoint/`` (an nhms results directory w
 manifest: one ``.npz`` of plain arrays per chunk and ``checkpoint.json`` naming the
 configuration's fingerprint). ``--resume`` loads them, runs only the missing chunks, writes
 ``OUT`` and then deletes the checkpoint. A checkpoint is never read for another configuration
-(the fingerprint covers every setting, every detector and the nhms version) and holds no
-pickles.
+(the fingerprint covers every setting, the plant uncertainty, every detector and the nhms
+version) and holds no pickles.
 """
 
 from __future__ import annotations
@@ -44,6 +44,16 @@ def _version() -> str:
         return "unknown"
 
 
+def _uncertainty(cfg: BenchmarkConfig) -> dict[str, Any] | None:
+    unc = cfg.uncertainty
+    if unc is None:
+        return None
+    return {
+        "std": {k: repr(v) for k, v in sorted(unc.std.items())},
+        "offset": {k: repr(v) for k, v in sorted(unc.offset.items())},
+    }
+
+
 def _description(cfg: BenchmarkConfig) -> dict[str, Any]:
     return {
         "nhms": _version(),
@@ -57,6 +67,8 @@ def _description(cfg: BenchmarkConfig) -> dict[str, Any]:
         "window": cfg.window,
         "scenarios": [repr(s) for s in cfg.scenarios],
         "detectors": [d.describe() for d in cfg.specs],
+        "plant_uncertainty": _uncertainty(cfg),
+        "plant_columns": list(cfg.plant_columns),
     }
 
 
@@ -87,7 +99,8 @@ def save(path: Path, cfg: BenchmarkConfig, chunks: list[dict[str, Any]]) -> None
                         c["fault_samples"],
                     ],
                     dtype=np.int64,
-                )
+                ),
+                "plants": np.asarray(c["plants"], dtype=float),
             }
             for i, spec in enumerate(cfg.specs):
                 for k in _KEYS:
@@ -128,8 +141,8 @@ def _read_index(path: Path, cfg: BenchmarkConfig) -> list[str]:
         raise _bad(
             path,
             "was written for another benchmark configuration (runs, seed, scenarios, "
-            "detectors, chunk size or nhms version differ): resume with the original "
-            "arguments, or delete the checkpoint to start afresh",
+            "detectors, plant uncertainty, chunk size or nhms version differ): resume with "
+            "the original arguments, or delete the checkpoint to start afresh",
         )
     return files
 
@@ -150,6 +163,7 @@ def load(path: Path, cfg: BenchmarkConfig) -> list[dict[str, Any]]:
         try:
             with np.load(path / name, allow_pickle=False) as z:
                 meta = [int(v) for v in z["meta"]]
+                plants = np.array(z["plants"])
                 det = {
                     spec.name: {k: np.array(z[f"d{i}_{k}"]) for k in _KEYS}
                     for i, spec in enumerate(cfg.specs)
@@ -163,6 +177,7 @@ def load(path: Path, cfg: BenchmarkConfig) -> list[dict[str, Any]]:
             and det[s.name]["nominal"].shape == (hi - lo, 3)
             for s in cfg.specs
         )
+        good = good and plants.shape == (hi - lo, len(cfg.plant_columns))
         if not good:
             raise _bad(path, f"has a chunk {name!r} that does not fit this configuration")
         out.append(
@@ -171,6 +186,7 @@ def load(path: Path, cfg: BenchmarkConfig) -> list[dict[str, Any]]:
                 "lo": lo,
                 "hi": hi,
                 "det": det,
+                "plants": plants,
                 "monitored_samples_pre": meta[3],
                 "fault_samples": meta[4],
             }

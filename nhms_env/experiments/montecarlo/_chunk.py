@@ -1,29 +1,46 @@
 """The chunk runner: simulate runs ``[lo, hi)`` of one scenario and score every detector.
 
-Every run: simulate (one ``simulate_batch`` call per chunk), compute the leakage residual,
-estimate the in-control mean and standard deviation on the run's training segment, and run
-every detector on the monitoring segment (:mod:`._passes`). The result is plain arrays, so
-it pickles cheaply to worker processes and Dask, and saves to a checkpoint.
+Every run: simulate (one ``simulate_batch`` call per chunk; with ``plant_uncertainty`` each
+run's true plant drawn from its own seed), compute the leakage residual with the nominal
+model, estimate the in-control mean and standard deviation on the run's training segment, and
+run every detector on the monitoring segment (:mod:`._passes`). The result is plain arrays,
+so it pickles cheaply to worker processes and Dask, and saves to a checkpoint.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ..._threads import NumbaThreads
+from ...uncertainty import PlantDraw
 from ..scenarios import PAPER, plant_parameters
 from ._config import BenchmarkConfig, Task, run_seed
 from ._passes import RunStreams, Segments, score
+from ._plants import plant_rows
 from ._resolve import resolve_all
 
-__all__ = ["run_chunk", "segments", "simulate_residuals"]
+__all__ = ["SimulatedRuns", "run_chunk", "segments", "simulate_residuals", "simulate_runs"]
 
 
-def simulate_residuals(cfg: BenchmarkConfig, j: int, lo: int, hi: int) -> np.ndarray:
-    """Leakage residual of runs ``[lo, hi)`` of scenario ``j``, shape (runs, samples), cm^3/s.
+@dataclass(frozen=True)
+class SimulatedRuns:
+    """Runs ``[lo, hi)`` of one scenario: residuals (cm^3/s) and validity masks, shape (runs,
+    samples), and each run's true plant."""
 
-    The one place that builds the plants: per-run plant draws slot in here.
+    residual: np.ndarray
+    valid: np.ndarray
+    plants: tuple[PlantDraw, ...]
+
+
+def simulate_runs(cfg: BenchmarkConfig, j: int, lo: int, hi: int) -> SimulatedRuns:
+    """Simulate runs ``[lo, hi)`` of scenario ``j`` and compute their leakage residuals.
+
+    The one place that builds the plants: the simulator draws run ``i``'s true plant from
+    ``plant_seed(run_seed(seed, j, i))`` (nominal without ``plant_uncertainty``), while the
+    residual uses the nominal parameters and noise level.
     """
     from ...residuals import leakage_residual
     from ...simulator import simulate_batch
@@ -39,15 +56,20 @@ def simulate_residuals(cfg: BenchmarkConfig, j: int, lo: int, hi: int) -> np.nda
         params=prm,
         noise=PAPER.noise,
         seeds=[run_seed(cfg.seed, j, i) for i in range(lo, hi)],
+        plant_uncertainty=cfg.uncertainty,
     )
-    return np.stack(
-        [
-            leakage_residual(
-                batch.y2[r], batch.u1[r], batch.u2[r], prm, noise_std=PAPER.pressure_std
-            ).values
-            for r in range(hi - lo)
-        ]
+    res = [
+        leakage_residual(batch.y2[r], batch.u1[r], batch.u2[r], prm, noise_std=PAPER.pressure_std)
+        for r in range(hi - lo)
+    ]
+    return SimulatedRuns(
+        np.stack([r.values for r in res]), np.stack([r.valid for r in res]), batch.plants
     )
+
+
+def simulate_residuals(cfg: BenchmarkConfig, j: int, lo: int, hi: int) -> np.ndarray:
+    """Leakage residual of runs ``[lo, hi)`` of scenario ``j``, shape (runs, samples), cm^3/s."""
+    return simulate_runs(cfg, j, lo, hi).residual
 
 
 def segments(cfg: BenchmarkConfig, j: int, n_samples: int) -> Segments:
@@ -68,16 +90,16 @@ def run_chunk(task: Task) -> dict[str, Any]:
 
     Returns plain arrays (picklable for processes and Dask): per detector the first-alarm
     indices over its grid before (``before``) and after (``after``) the fault onset, -1 for
-    none, and the nominal figures (``nominal``: delay s, reversion s, false alarm 0/1).
+    none, and the nominal figures (``nominal``: delay s, reversion s, false alarm 0/1); per
+    run the drawn plant and its in-control residual statistics (``plants``, columns
+    :attr:`BenchmarkConfig.plant_columns`).
     """
-    import numba
-
     cfg, j, lo, hi = task
-    threads = numba.get_num_threads()
-    # One core per task: parallelism comes from the pool, not from numba threads.
-    numba.set_num_threads(1)
-    try:
-        res = simulate_residuals(cfg, j, lo, hi)
+    # One core per task: parallelism comes from the pool. NumbaThreads(1) selects the serial
+    # kernels without starting numba's threading layer or changing its thread count.
+    with NumbaThreads(1):
+        sim = simulate_runs(cfg, j, lo, hi)
+        res = sim.residual
         resolved = resolve_all(cfg.specs)
         dt = PAPER.dt
         m0 = round(cfg.monitor_start / dt)
@@ -104,8 +126,7 @@ def run_chunk(task: Task) -> dict[str, Any]:
             "lo": lo,
             "hi": hi,
             "det": det,
+            "plants": plant_rows(cfg, sim.plants, res, sim.valid, slice(a, b)),
             "monitored_samples_pre": seg.end_pre - seg.warm,
             "fault_samples": 0 if not seg.faulty else seg.k_end - seg.k_on,  # type: ignore[operator]
         }
-    finally:
-        numba.set_num_threads(threads)

@@ -1,25 +1,39 @@
-"""What a benchmark runs: runs, seeds, scenarios, detectors, timing of the segments, and
-what that costs in memory (refused up front above :data:`MAX_RESULT_BYTES`)."""
+"""What a benchmark runs: runs, seeds, scenarios, detectors, timing of the segments, the
+plant-model mismatch, and what that costs in memory (refused up front above
+:data:`MAX_RESULT_BYTES`)."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from ...uncertainty import UNCERTAIN_NAMES, PlantUncertainty
 from ..scenarios import BENCHMARK_SCENARIOS, PAPER, Scenario
 from ._specs import DetectorSpec, benchmark_detectors, parse_detectors, parse_names
 
-__all__ = ["MAX_RESULT_BYTES", "BenchmarkConfig", "Task", "run_seed", "tasks"]
+__all__ = [
+    "MAX_RESULT_BYTES",
+    "NOISE_COLUMNS",
+    "RESIDUAL_COLUMNS",
+    "BenchmarkConfig",
+    "Task",
+    "run_seed",
+    "tasks",
+]
 
 #: The results of every run are held in memory until the tables are built: per run, scenario
 #: and detector two first-alarm indices per grid threshold and one row of the per-run table.
 #: Larger benchmarks are refused before any work (split them by scenario or detector).
 MAX_RESULT_BYTES = 2 * 2**30
 _ROW_BYTES = 160  # one per-run table row (7 columns) and its CSV/Parquet copies
+_PLANT_ROW_BYTES = 120  # one plants-table row: scenario, run, and its copies
+#: Per-run statistics of the in-control residual (training segment) in the plants table.
+RESIDUAL_COLUMNS = ("train_mean", "train_std", "valid_fraction", "excess_kurtosis")
+NOISE_COLUMNS = ("pressure_std", "position_std")
 
 
 def _count(v: Any, name: str, minimum: int) -> int:
@@ -78,6 +92,14 @@ class BenchmarkConfig:
         Eq. (40) window, samples.
     chunk_size : int
         Runs per task.
+    plant_uncertainty : PlantUncertainty, mapping or str, optional
+        The true plant of every run is drawn around the nominal model
+        (:class:`~nhms_env.PlantUncertainty`: relative standard deviations such as
+        ``{"cL": 0.1, "flow_gain": 0.05}`` or ``"cL=0.1,flow_gain=0.05"``, or an instance
+        with fixed offsets) from ``plant_seed`` of the run's seed, so run ``i`` sees the same
+        noise with and without uncertainty. The residual generator and the detectors keep
+        the nominal model, as on a real rig. Default None: the plant is the model. Stored as
+        a :class:`~nhms_env.PlantUncertainty` (one that perturbs nothing as None).
 
     Raises
     ------
@@ -96,8 +118,13 @@ class BenchmarkConfig:
     monitor_start: float = 10.0
     window: int = PAPER.window
     chunk_size: int = 25
+    plant_uncertainty: PlantUncertainty | Mapping[str, float] | str | None = None
 
     def __post_init__(self) -> None:
+        unc = self.plant_uncertainty
+        if unc is not None:
+            unc = PlantUncertainty.parse(unc)
+            object.__setattr__(self, "plant_uncertainty", None if unc.is_exact else unc)
         for name in ("runs", "chunk_size", "window"):
             object.__setattr__(self, name, _count(getattr(self, name), name, 1))
         object.__setattr__(self, "seed", _count(self.seed, "seed", 0))
@@ -159,6 +186,46 @@ class BenchmarkConfig:
                         f"({warm_end:g} s)"
                     )
 
+    # PlantUncertainty holds read-only mappings, which pickle cannot copy: workers and
+    # checkpoints get plain dicts and rebuild it.
+    def __getstate__(self) -> dict[str, Any]:
+        state = dict(self.__dict__)
+        unc = state.get("plant_uncertainty")
+        if unc is not None:
+            state["plant_uncertainty"] = (dict(unc.std), dict(unc.offset))
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        unc = state.get("plant_uncertainty")
+        if isinstance(unc, tuple):
+            state = {**state, "plant_uncertainty": PlantUncertainty(std=unc[0], offset=unc[1])}
+        self.__dict__.update(state)
+
+    @property
+    def uncertainty(self) -> PlantUncertainty | None:
+        """``plant_uncertainty`` as stored (a PlantUncertainty, or None for the nominal plant)."""
+        unc = self.plant_uncertainty
+        assert unc is None or isinstance(unc, PlantUncertainty)
+        return unc
+
+    @property
+    def drawn_names(self) -> tuple[str, ...]:
+        """The plant quantities drawn per run (uncertain or offset), in draw order; the noise
+        levels are always reported (:data:`NOISE_COLUMNS`)."""
+        unc = self.uncertainty
+        if unc is None:
+            return ()
+        return tuple(
+            n
+            for n in UNCERTAIN_NAMES
+            if n not in NOISE_COLUMNS and (unc.std.get(n, 0.0) or unc.offset.get(n, 0.0))
+        )
+
+    @property
+    def plant_columns(self) -> tuple[str, ...]:
+        """Columns of a run's row in the plants table (after ``scenario`` and ``run``)."""
+        return (*self.drawn_names, *NOISE_COLUMNS, *RESIDUAL_COLUMNS)
+
     @property
     def specs(self) -> tuple[DetectorSpec, ...]:
         """The detectors (never None after construction)."""
@@ -169,6 +236,7 @@ class BenchmarkConfig:
     def result_bytes(self) -> float:
         """Estimated memory of the per-run results and tables, bytes."""
         per_run = sum(16 * len(s.grid) + 24 + _ROW_BYTES for s in self.specs)
+        per_run += 16 * len(self.plant_columns) + _PLANT_ROW_BYTES
         return float(self.runs) * len(self.scenarios) * per_run
 
     @property

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -11,11 +11,12 @@ import numpy as np
 import pandas as pd
 
 from ._config import BenchmarkConfig
+from ._plants import describe_uncertainty, residual_statement
 
 __all__ = ["TABLES", "BenchmarkResult"]
 
 #: Tables of a result, by name (``to_frame(name)``, ``NAME.csv`` and ``NAME.parquet``).
-TABLES = ("summary", "runs", "roc", "arl")
+TABLES = ("summary", "runs", "roc", "arl", "plants")
 _KINDS = ("roc", "delay", "arl")
 _SUMMARY_COLUMNS = [
     "scenario",
@@ -59,6 +60,13 @@ class BenchmarkResult:
     config : BenchmarkConfig
     elapsed : float
         Wall time of the runs, s.
+    plants : DataFrame
+        Per (scenario, run): the true plant's drawn values (``config.drawn_names``; none
+        without ``plant_uncertainty``), its noise levels ``pressure_std`` (bar) and
+        ``position_std`` (m), and the run's in-control residual on its training segment:
+        ``train_mean`` and ``train_std`` (cm^3/s, the in-control estimates the detectors get),
+        ``valid_fraction`` (samples where Eq. (29)'s linearisation holds) and
+        ``excess_kurtosis`` (0 for a Gaussian).
     """
 
     runs: pd.DataFrame
@@ -67,9 +75,11 @@ class BenchmarkResult:
     arl: pd.DataFrame
     config: BenchmarkConfig
     elapsed: float
+    plants: pd.DataFrame = field(default_factory=pd.DataFrame)
 
     def to_frame(self, table: str = "summary") -> pd.DataFrame:
-        """A copy of one table: ``"summary"`` (default), ``"runs"``, ``"roc"`` or ``"arl"``."""
+        """A copy of one table: ``"summary"`` (default), ``"runs"``, ``"roc"``, ``"arl"`` or
+        ``"plants"``."""
         if table not in TABLES:
             raise ValueError(f"table must be one of {TABLES}, got {table!r}")
         frame = self.summary_table if table == "summary" else getattr(self, table)
@@ -82,14 +92,24 @@ class BenchmarkResult:
                 index=False, float_format=lambda v: f"{v:.3g}"
             )
 
+    def setting_text(self) -> str:
+        """Two lines: the plant the runs were simulated with, and the residual the detectors
+        were compared on (valid fraction and kurtosis measured on the fault-free runs)."""
+        c = self.config
+        return (
+            f"{describe_uncertainty(c.uncertainty)}\n{residual_statement(c, self.plants)}"
+            if not self.plants.empty
+            else describe_uncertainty(c.uncertainty)
+        )
+
     def summary(self) -> str:
-        """What was run, and the summary table at the nominal thresholds."""
+        """What was run (plant, residual), and the summary table at the nominal thresholds."""
         c = self.config
         head = (
             f"Monte Carlo benchmark: {c.runs} runs x {len(c.scenarios)} scenarios x "
             f"{len(c.specs)} detectors, seed {c.seed}, {self.elapsed:.1f} s"
         )
-        return f"{head}\n{self.summary_text()}"
+        return f"{head}\n{self.setting_text()}\n{self.summary_text()}"
 
     def plot(self, *, kind: str = "roc", scenario: str | None = None, ax: Any = None) -> Any:
         """A figure of the results.
@@ -143,7 +163,8 @@ class BenchmarkResult:
         return fig
 
     def write(self, directory: str | Path) -> None:
-        """Write every table (CSV and Parquet), the figures and ``summary.txt``."""
+        """Write every table (CSV and Parquet), the figures, ``summary.txt`` (:meth:`summary`)
+        and ``README.md`` (what was run and what each file holds)."""
         d = Path(directory)
         for name in TABLES:
             frame = self.to_frame(name)
@@ -151,7 +172,14 @@ class BenchmarkResult:
             frame.to_parquet(d / f"{name}.parquet", index=False)
         for kind, fname in (("roc", "roc.png"), ("delay", "delay_vs_far.png"), ("arl", "arl.png")):
             self.plot(kind=kind).savefig(d / fname, dpi=100)
-        (d / "summary.txt").write_text(self.summary_text() + "\n")
+        (d / "summary.txt").write_text(self.summary() + "\n")
+        (d / "README.md").write_text(self.readme())
+
+    def readme(self) -> str:
+        """The output directory's ``README.md``."""
+        from ._readme import readme
+
+        return readme(self)
 
 
 def _axes(ax: Any, size: tuple[float, float]) -> tuple[Any, Any]:

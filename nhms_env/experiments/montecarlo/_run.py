@@ -14,6 +14,7 @@ from . import _checkpoint
 from ._backends import ExecutionLost, execute
 from ._chunk import run_chunk
 from ._config import BenchmarkConfig, tasks
+from ._plants import plants_frame
 from ._resolve import resolve_all
 from ._result import BenchmarkResult
 from ._scheduler import CONNECT_TIMEOUT
@@ -169,7 +170,9 @@ def run_benchmark(
     t0 = time.perf_counter()
     new = _execute(config, todo, done, nw, scheduler, timeout, progress, ckpt)
     elapsed = time.perf_counter() - t0
-    res = BenchmarkResult(*build_tables(config, done + new), config, elapsed)
+    chunks = done + new
+    runs, roc, summary, arl = build_tables(config, chunks)
+    res = BenchmarkResult(runs, roc, summary, arl, config, elapsed, plants_frame(config, chunks))
     if out is not None:
         with output_dir(out, force) as tmp:
             res.write(tmp)

@@ -1,0 +1,115 @@
+"""The ``README.md`` of a benchmark's output directory: what was run, on which plant and which
+residual, and what each file holds."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..scenarios import PAPER, plant_parameters
+from ._plants import describe_uncertainty, residual_statement
+
+if TYPE_CHECKING:
+    from ._result import BenchmarkResult
+
+__all__ = ["readme"]
+
+_FILES = (
+    ("summary", "per (scenario, detector) at the nominal threshold: P_D, delays, reversion, P_FA"),
+    ("runs", "per (scenario, run, detector) at the nominal threshold: delay, reversion, alarm"),
+    ("roc", "per (scenario, detector, threshold): P_D, P_FA, mean delay, false alarms/h, ARL0"),
+    ("arl", "in-control ARL per detector at the nominal threshold, with its 95 % interval"),
+    (
+        "plants",
+        "per (scenario, run): the true plant's drawn values and noise levels, and the run's "
+        "in-control residual (mean, sd, valid fraction, excess kurtosis)",
+    ),
+)
+
+
+def _nominal(name: str) -> float:
+    prm = plant_parameters()
+    if name == "flow_gain":
+        return float(prm.Cd * prm.w)
+    return float(getattr(prm, name))
+
+
+def _plant_section(res: BenchmarkResult) -> list[str]:
+    cfg = res.config
+    lines = ["## Plant", "", describe_uncertainty(cfg.uncertainty) + "."]
+    names = [*cfg.drawn_names]
+    unc = cfg.uncertainty
+    if unc is not None:
+        names += [
+            n for n in ("pressure_std", "position_std") if unc.std.get(n) or unc.offset.get(n)
+        ]
+    if names and not res.plants.empty:
+        lines += [
+            "",
+            "| quantity | nominal | drawn mean | drawn sd | min | max |",
+            "|---|---|---|---|---|---|",
+        ]
+        nominal_noise = {
+            "pressure_std": PAPER.pressure_std,
+            "position_std": PAPER.noise.position_std,
+        }
+        for n in names:
+            v = res.plants[n].to_numpy(dtype=float)
+            nom = nominal_noise[n] if n in nominal_noise else _nominal(n)
+            sd = float(v.std(ddof=1)) if v.size > 1 else np.nan
+            lines.append(
+                f"| {n} | {nom:.6g} | {v.mean():.6g} | {sd:.3g} | {v.min():.6g} | {v.max():.6g} |"
+            )
+    lines += [
+        "",
+        "Run i of scenario j is seeded by `SeedSequence(seed, spawn_key=(j, i))`; its plant is "
+        "drawn from `plant_seed` of that seed, so its noise is the same with and without plant "
+        "uncertainty. The residual and the detectors use the nominal model.",
+    ]
+    return lines
+
+
+def _residual_section(res: BenchmarkResult) -> list[str]:
+    cfg = res.config
+    lines = ["## What the detectors are compared on", ""]
+    if not res.plants.empty:
+        lines.append(residual_statement(cfg, res.plants) + ".")
+    lines += [
+        "",
+        "Each run's in-control mean and standard deviation are estimated on its own training "
+        f"segment ({cfg.train[0]:g}-{cfg.train[1]:g} s) and given to the detectors; monitoring "
+        f"starts at {cfg.monitor_start:g} s and every detector is scored from the end of the "
+        f"windowed GLRT's warm-up ({cfg.window} samples). The valid fraction is the share of "
+        "samples where Eq. (29)'s linearisation holds (noise sd small against p - y2, y2 < p); "
+        "the excess kurtosis is 0 for a Gaussian residual.",
+    ]
+    return lines
+
+
+def readme(res: BenchmarkResult) -> str:
+    """Markdown text for ``README.md`` in the output directory of ``res``."""
+    cfg = res.config
+    dets = ", ".join(f"{s.name} (nominal {s.nominal:g})" for s in cfg.specs)
+    lines = [
+        "# nhms benchmark",
+        "",
+        f"{cfg.runs} runs per scenario, seed {cfg.seed}, valve opening {cfg.valve:g} m, supply "
+        f"{PAPER.supply:g} bar, {cfg.duration:g} s at {1 / PAPER.dt:g} Hz, pressure noise sd "
+        f"{PAPER.pressure_std:g} bar; {res.elapsed:.1f} s of wall time.",
+        "",
+        f"Scenarios: {', '.join(s.name for s in cfg.scenarios)}.",
+        "",
+        f"Detectors: {dets}.",
+        "",
+        *_plant_section(res),
+        "",
+        *_residual_section(res),
+        "",
+        "## Files",
+        "",
+        *(f"- `{name}.csv`, `{name}.parquet`: {what}" for name, what in _FILES),
+        "- `roc.png`, `delay_vs_far.png`, `arl.png`: the figures; `summary.txt`: the summary.",
+        "",
+    ]
+    return "\n".join(lines)
