@@ -15,6 +15,7 @@ The task function must be picklable by reference (a module-level function).
 from __future__ import annotations
 
 import contextlib
+import gc
 import signal
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -108,9 +109,16 @@ def _terminate(ex: Any) -> None:
     procs = list((getattr(ex, "_processes", None) or {}).values())
     for p in procs:
         p.terminate()
-    ex.shutdown(wait=False, cancel_futures=True)
     for p in procs:
         p.join(timeout=5.0)
+    # With the workers gone nothing reads the task queue: its feeder thread must not wait to
+    # flush it. Waiting for the manager thread then lets the queues (and their named
+    # semaphores) be freed before the CLI's os._exit, instead of being reported as leaked
+    # by multiprocessing's resource tracker.
+    queue = getattr(ex, "_call_queue", None)
+    if queue is not None:
+        queue.cancel_join_thread()
+    ex.shutdown(wait=True, cancel_futures=True)
 
 
 def _processes(
@@ -138,6 +146,10 @@ def _processes(
             report(r)
     except BaseException:
         _terminate(ex)
+        # Free the pool's queues now (they hold named semaphores): the CLI ends with
+        # os._exit, and semaphores still registered then are reported as leaked.
+        del ex
+        gc.collect()
         raise
     ex.shutdown(wait=True)
     return out
