@@ -6,12 +6,12 @@ Target (issue 6): <= 60 s per 1000 runs on 2 cores. Run:
 ``python benchmarks/montecarlo.py [--runs N] [--workers 1 2] [--baseline DIR --repeats R]``.
 
 Plant-model mismatch (issue 12): ``--plant-uncertainty cL=0.1,flow_gain=0.05 [--valve V]
-[--out DIR]`` runs the full benchmark (every scenario and detector) twice on the same seeds,
-once on the nominal plant and once with each run's plant drawn, and prints what the mismatch
-does to the detectors at their nominal thresholds: P_FA (Clopper-Pearson 95 %), ARL0 (95 %),
-P_D per fault, each nominal vs mismatched, with the paired (same noise) discordant runs and
-McNemar's exact p. ``--compare NOMINAL_DIR MISMATCH_DIR`` compares two existing
-``nhms benchmark --out`` directories instead.
+[--in-control-from training|model] [--out DIR]`` runs the full benchmark (every scenario and
+detector) twice on the same seeds, once on the nominal plant and once with each run's plant
+drawn, and prints what the mismatch does to the detectors at their nominal thresholds: P_FA
+(Clopper-Pearson 95 %), ARL0 (95 %), P_D per fault, each nominal vs mismatched, with the
+paired (same noise) discordant runs and McNemar's exact p. ``--compare NOMINAL_DIR
+MISMATCH_DIR`` compares two existing ``nhms benchmark --out`` directories instead.
 
 Prints ours against the target and the 1 -> 2 worker speed-up. With ``--baseline DIR`` (a
 source tree of another version, e.g. ``git worktree add /tmp/main main``) the same benchmark
@@ -193,9 +193,12 @@ def _plant_run(a: argparse.Namespace) -> None:
     from nhms_env.experiments.montecarlo import BenchmarkConfig, run_benchmark
 
     out = Path(a.out or tempfile.mkdtemp(prefix="nhms_plants_"))
+    out.mkdir(parents=True, exist_ok=True)
     dirs = {}
     for name, unc in (("nominal", None), ("mismatch", a.plant_uncertainty)):
-        cfg = BenchmarkConfig(runs=a.runs, valve=a.valve, plant_uncertainty=unc)
+        cfg = BenchmarkConfig(
+            runs=a.runs, valve=a.valve, plant_uncertainty=unc, in_control_from=a.in_control_from
+        )
         print(f"load before {name}: {_uptime()}", flush=True)
         t0 = time.perf_counter()
         run_benchmark(cfg, out=out / name, force=True, workers=max(a.workers), progress=False)
@@ -215,6 +218,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--plant-uncertainty", default=None, metavar="NAME=SD,...")
     ap.add_argument("--valve", type=float, default=1.6e-3)
+    ap.add_argument("--in-control-from", choices=("training", "model"), default="training")
     ap.add_argument("--out", type=Path, default=None, metavar="DIR")
     ap.add_argument("--compare", type=Path, nargs=2, default=None, metavar="DIR")
     a = ap.parse_args()

@@ -302,6 +302,14 @@ def build_parser() -> argparse.ArgumentParser:
         "(a plant leaking 5 %% more than the model); combines with --plant-uncertainty",
     )
     p.add_argument(
+        "--in-control-from",
+        choices=("training", "model"),
+        default="training",
+        help="the detectors' in-control mean and sd: each run's own training segment "
+        "(default), or the nominal model's, estimated once from simulated nominal runs "
+        "(detectors configured from the model, as on a rig whose plant is not the model)",
+    )
+    p.add_argument(
         "--workers", type=_positive(int), default=None, help="local processes (default: CPU count)"
     )
     p.add_argument("--chunk-size", type=_positive(int), default=25, help="runs per task")
@@ -459,6 +467,7 @@ def _cmd_benchmark(a: argparse.Namespace) -> int:
         valve=a.valve,
         chunk_size=a.chunk_size,
         plant_uncertainty=_plant_uncertainty(a.plant_uncertainty, a.plant_offset),
+        in_control_from=a.in_control_from,
     )
     res = run_benchmark(
         cfg,

@@ -262,3 +262,54 @@ def test_chunk_runner_leaves_numba_threads_alone() -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, timeout=300, check=True
     )
     assert out.stdout.split() == ["False", "True"], out.stdout + out.stderr
+
+
+def test_in_control_from_is_checked_and_fingerprinted() -> None:
+    with pytest.raises(ValueError, match=r"in_control_from must be one of \('training', 'model'\)"):
+        BenchmarkConfig(in_control_from="rig")
+    assert fingerprint(BenchmarkConfig(in_control_from="model")) != fingerprint(BenchmarkConfig())
+
+
+def test_model_calibrated_detectors_false_alarm_where_the_plant_is_off() -> None:
+    """Detectors configured from the nominal model (its in-control mean and sd) on plants with
+    c_L uncertain by only 2 %: at x_v = 2e-4 m a run's residual is off by delta = (E[r] - mu) /
+    sigma model standard deviations (about 0.92 Z). The two-sided CUSUM (k = 0.5, h = 15)
+    drifts up by |delta| - k per sample, so every run with |delta| > 0.6 must alarm within its
+    8800 monitored samples; a run with |delta| < 0.1 drifts down by >= 0.4 per sample (ARL
+    >= 1e6 samples per side by Siegmund's approximation, so P(alarm) < 0.02). Re-calibrated on
+    each run's training segment, the same plants raise no more alarms than nominal ones."""
+    from nhms_env.experiments.montecarlo._in_control import model_in_control
+
+    kw = dict(runs=40, scenarios="fault_free", detectors="cusum", valve=2e-4, chunk_size=20)
+    cfg = BenchmarkConfig.from_names(plant_uncertainty={"cL": 0.02}, in_control_from="model", **kw)
+    res = run_benchmark(cfg, workers=1, progress=False)
+    mu, sigma = model_in_control(cfg)
+    assert abs(mu - _predicted_mean(plant_parameters().cL)) < 4 * sigma / np.sqrt(50 * 9000)
+    delta = (np.array([_predicted_mean(c) for c in res.plants["cL"]]) - mu) / sigma
+    alarmed = res.runs["false_alarm"].to_numpy()
+    assert alarmed[np.abs(delta) > 0.6].all()
+    quiet = np.abs(delta) < 0.1
+    assert alarmed[quiet].sum() <= stats.binom.ppf(0.999, quiet.sum(), 0.02)
+    assert np.abs(delta).max() > 0.6 and quiet.any()  # both cases occur with this seed
+    assert "the nominal model's mean" in res.summary()
+    # the same plants, detectors re-calibrated on each run: the mismatch is absorbed
+    training = run_benchmark(
+        BenchmarkConfig.from_names(plant_uncertainty={"cL": 0.02}, **kw), workers=1, progress=False
+    )
+    n = len(alarmed)
+    assert training.runs["false_alarm"].sum() <= stats.binom.ppf(0.999, n, 0.02)
+    assert "each run's own training segment" in training.summary()
+
+
+def test_model_calibration_does_not_depend_on_chunking() -> None:
+    kw = dict(runs=3, scenarios="fault_free,leak_step_0.1", detectors="cusum,ewma", valve=2e-4)
+    one = BenchmarkConfig.from_names(
+        in_control_from="model", chunk_size=1, plant_uncertainty=UNC, **kw
+    )
+    three = BenchmarkConfig.from_names(
+        in_control_from="model", chunk_size=3, plant_uncertainty=UNC, **kw
+    )
+    _equal(
+        run_benchmark(one, workers=1, progress=False),
+        run_benchmark(three, workers=1, progress=False),
+    )

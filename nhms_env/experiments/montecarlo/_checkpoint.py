@@ -68,6 +68,7 @@ def _description(cfg: BenchmarkConfig) -> dict[str, Any]:
         "scenarios": [repr(s) for s in cfg.scenarios],
         "detectors": [d.describe() for d in cfg.specs],
         "plant_uncertainty": _uncertainty(cfg),
+        "in_control_from": cfg.in_control_from,
         "plant_columns": list(cfg.plant_columns),
     }
 

@@ -3,8 +3,10 @@
 Every run: simulate (one ``simulate_batch`` call per chunk; with ``plant_uncertainty`` each
 run's true plant drawn from its own seed), compute the leakage residual with the nominal
 model, estimate the in-control mean and standard deviation on the run's training segment, and
-run every detector on the monitoring segment (:mod:`._passes`). The result is plain arrays,
-so it pickles cheaply to worker processes and Dask, and saves to a checkpoint.
+run every detector on the monitoring segment (:mod:`._passes`); with
+``in_control_from="model"`` the detectors get the nominal model's in-control estimates instead
+(:mod:`._in_control`). The result is plain arrays, so it pickles cheaply to worker processes
+and Dask, and saves to a checkpoint.
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from ..._threads import NumbaThreads
 from ...uncertainty import PlantDraw
 from ..scenarios import PAPER, plant_parameters
 from ._config import BenchmarkConfig, Task, run_seed
+from ._in_control import model_in_control, run_in_control
 from ._passes import RunStreams, Segments, score
 from ._plants import plant_rows
 from ._resolve import resolve_all
@@ -114,11 +117,10 @@ def run_chunk(task: Task) -> dict[str, Any]:
                 "after": np.full((n, g), -1, dtype=np.int64),
                 "nominal": np.full((n, 3), np.nan),
             }
+        model = model_in_control(cfg) if cfg.in_control_from == "model" else None
         for r in range(n):
-            train = res[r, a:b]
-            streams = RunStreams(
-                res[r, m0:], float(train.mean()), float(train.std(ddof=1)), resolved
-            )
+            mu, sigma = model or run_in_control(res[r, a:b])
+            streams = RunStreams(res[r, m0:], mu, sigma, resolved)
             for spec in cfg.specs:
                 score(streams, spec, seg, dt, det[spec.name], r)
         return {

@@ -16,6 +16,7 @@ from ..scenarios import BENCHMARK_SCENARIOS, PAPER, Scenario
 from ._specs import DetectorSpec, benchmark_detectors, parse_detectors, parse_names
 
 __all__ = [
+    "IN_CONTROL_FROM",
     "MAX_RESULT_BYTES",
     "NOISE_COLUMNS",
     "RESIDUAL_COLUMNS",
@@ -34,6 +35,8 @@ _PLANT_ROW_BYTES = 120  # one plants-table row: scenario, run, and its copies
 #: Per-run statistics of the in-control residual (training segment) in the plants table.
 RESIDUAL_COLUMNS = ("train_mean", "train_std", "valid_fraction", "excess_kurtosis")
 NOISE_COLUMNS = ("pressure_std", "position_std")
+#: Where the detectors' in-control mean and sd come from (:mod:`._in_control`).
+IN_CONTROL_FROM = ("training", "model")
 
 
 def _count(v: Any, name: str, minimum: int) -> int:
@@ -100,6 +103,12 @@ class BenchmarkConfig:
         noise with and without uncertainty. The residual generator and the detectors keep
         the nominal model, as on a real rig. Default None: the plant is the model. Stored as
         a :class:`~nhms_env.PlantUncertainty` (one that perturbs nothing as None).
+    in_control_from : {"training", "model"}
+        Where the detectors' in-control mean and standard deviation come from: each run's
+        own training segment (default; re-calibrates every run, so a constant mismatch is
+        absorbed), or the nominal model's, estimated once from simulated nominal runs (the
+        detectors configured from the model, as on a rig whose plant is not the model). See
+        :mod:`._in_control`.
 
     Raises
     ------
@@ -119,8 +128,13 @@ class BenchmarkConfig:
     window: int = PAPER.window
     chunk_size: int = 25
     plant_uncertainty: PlantUncertainty | Mapping[str, float] | str | None = None
+    in_control_from: str = "training"
 
     def __post_init__(self) -> None:
+        if self.in_control_from not in IN_CONTROL_FROM:
+            raise ValueError(
+                f"in_control_from must be one of {IN_CONTROL_FROM}, got {self.in_control_from!r}"
+            )
         unc = self.plant_uncertainty
         if unc is not None:
             unc = PlantUncertainty.parse(unc)

@@ -22,7 +22,13 @@ import pandas as pd
 from ...uncertainty import PlantDraw, PlantUncertainty
 from ._config import BenchmarkConfig
 
-__all__ = ["describe_uncertainty", "plant_rows", "plants_frame", "residual_statement"]
+__all__ = [
+    "describe_in_control",
+    "describe_uncertainty",
+    "plant_rows",
+    "plants_frame",
+    "residual_statement",
+]
 
 #: Below this median valid fraction the summary says the linearisation does not hold.
 _VALID_ENOUGH = 0.95
@@ -95,6 +101,23 @@ def describe_uncertainty(unc: PlantUncertainty | None) -> str:
     return (
         f"plant: drawn per run around the nominal model (log-normal, {'; '.join(parts)}); "
         "the residual and the detectors keep the nominal model"
+    )
+
+
+def describe_in_control(cfg: BenchmarkConfig) -> str:
+    """One line: where the detectors' in-control mean and standard deviation came from."""
+    if cfg.in_control_from == "training":
+        return (
+            f"in control: each run's own training segment ({cfg.train[0]:g}-{cfg.train[1]:g} s) "
+            "gives the detectors its mean and sd (a constant mismatch is absorbed)"
+        )
+    from ._in_control import MODEL_RUNS, model_in_control
+
+    mu, sigma = model_in_control(cfg)
+    return (
+        f"in control: the nominal model's mean {mu:.4g} and sd {sigma:.4g} cm^3/s (pooled "
+        f"training segments of {MODEL_RUNS} simulated nominal runs), the same for every run: "
+        "detectors configured from the model"
     )
 
 

@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..scenarios import PAPER, plant_parameters
-from ._plants import describe_uncertainty, residual_statement
+from ._plants import describe_in_control, describe_uncertainty, residual_statement
 
 if TYPE_CHECKING:
     from ._result import BenchmarkResult
@@ -77,8 +77,9 @@ def _residual_section(res: BenchmarkResult) -> list[str]:
         lines.append(residual_statement(cfg, res.plants) + ".")
     lines += [
         "",
-        "Each run's in-control mean and standard deviation are estimated on its own training "
-        f"segment ({cfg.train[0]:g}-{cfg.train[1]:g} s) and given to the detectors; monitoring "
+        describe_in_control(cfg) + ".",
+        "",
+        f"Training segment {cfg.train[0]:g}-{cfg.train[1]:g} s; monitoring "
         f"starts at {cfg.monitor_start:g} s and every detector is scored from the end of the "
         f"windowed GLRT's warm-up ({cfg.window} samples). The valid fraction is the share of "
         "samples where Eq. (29)'s linearisation holds (noise sd small against p - y2, y2 < p); "

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 
 from ._config import BenchmarkConfig
-from ._plants import describe_uncertainty, residual_statement
+from ._plants import describe_in_control, describe_uncertainty, residual_statement
 
 __all__ = ["TABLES", "BenchmarkResult"]
 
@@ -64,7 +64,8 @@ class BenchmarkResult:
         Per (scenario, run): the true plant's drawn values (``config.drawn_names``; none
         without ``plant_uncertainty``), its noise levels ``pressure_std`` (bar) and
         ``position_std`` (m), and the run's in-control residual on its training segment:
-        ``train_mean`` and ``train_std`` (cm^3/s, the in-control estimates the detectors get),
+        ``train_mean`` and ``train_std`` (cm^3/s; the detectors' in-control estimates unless
+        ``config.in_control_from == "model"``),
         ``valid_fraction`` (samples where Eq. (29)'s linearisation holds) and
         ``excess_kurtosis`` (0 for a Gaussian).
     """
@@ -93,14 +94,14 @@ class BenchmarkResult:
             )
 
     def setting_text(self) -> str:
-        """Two lines: the plant the runs were simulated with, and the residual the detectors
-        were compared on (valid fraction and kurtosis measured on the fault-free runs)."""
+        """Three lines: the plant the runs were simulated with, where the detectors'
+        in-control estimates came from, and the residual they were compared on (valid
+        fraction and kurtosis measured on the fault-free runs)."""
         c = self.config
-        return (
-            f"{describe_uncertainty(c.uncertainty)}\n{residual_statement(c, self.plants)}"
-            if not self.plants.empty
-            else describe_uncertainty(c.uncertainty)
-        )
+        lines = [describe_uncertainty(c.uncertainty), describe_in_control(c)]
+        if not self.plants.empty:
+            lines.append(residual_statement(c, self.plants))
+        return "\n".join(lines)
 
     def summary(self) -> str:
         """What was run (plant, residual), and the summary table at the nominal thresholds."""
