@@ -274,3 +274,10 @@ def test_valve_gives_a_valid_operating_point(nhms, tmp_path: Path) -> None:  # t
     summary = pd.read_csv(out / "summary.csv").set_index(["scenario", "detector"])
     # a 0.1 leak is a many-sigma step where the residual is valid
     assert summary.loc[("leak_step_0.1", "glr_cusum"), "p_detect"] == 1.0
+
+
+def test_in_control_from_choices(nhms, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    out = tmp_path / "b"
+    run = nhms("benchmark", "--out", str(out), "--runs", "2", "--in-control-from", "rig")
+    run.assert_user_error("--in-control-from", "invalid choice: 'rig'")
+    assert not out.exists()

@@ -19,7 +19,10 @@ Plant-model mismatch (``BenchmarkConfig(plant_uncertainty=...)``, ``nhms benchma
 --plant-uncertainty cL=0.1,flow_gain=0.05 [--plant-offset cL=0.05]``): each run's true plant is
 drawn from ``plant_seed`` of its seed (the same noise with and without uncertainty) while the
 residual and the detectors keep the nominal model, as on a real rig. The ``plants`` table
-reports every run's drawn plant and its in-control residual.
+reports every run's drawn plant and its in-control residual. By default the detectors get each
+run's in-control mean and sd from its own training segment, which absorbs a constant mismatch;
+``in_control_from="model"`` (``--in-control-from model``) gives them the nominal model's
+instead, as a rig configured from the model (:mod:`._in_control`).
 
 What the detectors are compared on: the Eq. (28) leakage residual at the configured valve
 opening. At the default, 1.6e-3 m (the opening at which the reproduction matches the paper's
@@ -38,8 +41,9 @@ The modules, one job each:
     :class:`BenchmarkConfig` (with the memory estimate), seeds and the chunk list;
 ``_chunk`` / ``_passes``
     the chunk runner: simulation and residuals / one run's detector passes and scores;
-``_plants``
-    the drawn plants and the in-control residual statistics (the ``plants`` table);
+``_plants`` / ``_in_control``
+    the drawn plants and the in-control residual statistics (the ``plants`` table) / the
+    in-control mean and sd the detectors get (per run, or the nominal model's);
 ``_backends`` / ``_scheduler``
     in-process, local processes, Dask (interrupts, lost clusters) / connecting to Dask;
 ``_checkpoint``
