@@ -22,7 +22,7 @@ from .registry import (
     resolve_detector,
     unregister_detector,
 )
-from .thresholds import pfa_for_threshold, threshold_for_pfa
+from .thresholds import GLRTThreshold, glrt_threshold, pfa_for_threshold, threshold_for_pfa
 from .windowed import FixedThresholdGLRT, WindowedGLRT
 
 __all__ = [
@@ -37,6 +37,7 @@ __all__ = [
     "DetectorProtocol",
     "FixedThresholdGLRT",
     "GLRTScanResult",
+    "GLRTThreshold",
     "HysteresisAlarm",
     "VarianceCUSUM",
     "WindowedGLRT",
@@ -48,6 +49,7 @@ __all__ = [
     "detector_names",
     "glrt_scan",
     "glrt_statistic",
+    "glrt_threshold",
     "make_detector",
     "pfa_for_threshold",
     "register_detector",
