@@ -10,9 +10,20 @@ Never imports ``nhms_env``.
 from ._check import DetectorCheckError, check_detector
 from ._result import DetectionResult
 from .adaptive import AdaptiveGLRT, HysteresisAlarm, adaptive_cusum
-from .arl import cusum_arl
+from .arl import (
+    ARLEstimate,
+    arl0_for_false_alarms_per_hour,
+    arl0_samples,
+    arl0_seconds,
+    arl_interval,
+    cusum_arl,
+    false_alarms_per_hour,
+)
 from .base import Detector, DetectorProtocol
+from .calibration import ARLCalibration, calibrate_arl, measure_arl0, threshold_for_arl
+from .calibration_check import CalibrationCheck, check_calibration
 from .cusum import CUSUM, EWMA, GLRCUSUM, VarianceCUSUM
+from .data_calibration import ARNoise, DataCalibration, calibrate_threshold
 from .glrt import GLRTScanResult, glrt_scan, glrt_statistic
 from .metrics import DetectionMetrics, arl_estimate, detection_metrics, run_lengths
 from .registry import (
@@ -29,7 +40,12 @@ __all__ = [
     "CUSUM",
     "EWMA",
     "GLRCUSUM",
+    "ARLCalibration",
+    "ARLEstimate",
+    "ARNoise",
     "AdaptiveGLRT",
+    "CalibrationCheck",
+    "DataCalibration",
     "DetectionMetrics",
     "DetectionResult",
     "Detector",
@@ -42,19 +58,29 @@ __all__ = [
     "VarianceCUSUM",
     "WindowedGLRT",
     "adaptive_cusum",
+    "arl0_for_false_alarms_per_hour",
+    "arl0_samples",
+    "arl0_seconds",
     "arl_estimate",
+    "arl_interval",
+    "calibrate_arl",
+    "calibrate_threshold",
+    "check_calibration",
     "check_detector",
     "cusum_arl",
     "detection_metrics",
     "detector_names",
+    "false_alarms_per_hour",
     "glrt_scan",
     "glrt_statistic",
     "glrt_threshold",
     "make_detector",
+    "measure_arl0",
     "pfa_for_threshold",
     "register_detector",
     "resolve_detector",
     "run_lengths",
+    "threshold_for_arl",
     "threshold_for_pfa",
     "unregister_detector",
 ]

@@ -29,8 +29,9 @@ Unknown jump (maximum over candidates)
     at the Bartlett-corrected level, with the exact start-of-range excess; candidates with a
     segment of fewer than :data:`LOCAL_MIN_SEGMENT` samples are not locally Gaussian (one
     sample changes such a segment's variance by a large factor) and their exceedances are
-    counted one by one (Bonferroni, an upper bound on their share). Distant clusters are
-    combined as a Poisson count: ``pfa = 1 - exp(-Lambda)``.
+    counted one by one (Bonferroni, an upper bound on their share). Clusters are added
+    within ``u``-blocks of width ``8/c`` and the blocks combined as independent (Poisson
+    ``1 - exp(-Lambda)`` for long ranges, plain addition for short ones).
 """
 
 from __future__ import annotations
@@ -144,6 +145,7 @@ class ScanTail:
         self._separate = segment < LOCAL_MIN_SEGMENT
         # step to the next candidate in u = ln(t/(1-t)), centred on n0
         self._du = np.log((n0 + 0.5) / (n - n0 - 0.5)) - np.log((n0 - 0.5) / (n - n0 + 0.5))
+        self._u = np.log(n0 / (n - n0))
         local = np.flatnonzero(~self._separate)
         self._start = int(local[0]) if local.size else -1
         self._n_local = int(local.size)
@@ -155,22 +157,34 @@ class ScanTail:
             p[self._exact] = known_jump_tail(c, self._n1[self._exact], self._n2[self._exact])
         return p
 
-    def expected_clusters(self, c: float) -> float:
-        """Lambda: expected number of exceedance clusters over the candidate range."""
+    def _terms(self, c: float) -> NDArray:
+        # each candidate's probability of being the first of its cluster above c
         p = self.tails(c)
         x = np.sqrt(c / self._scale * self._du)
-        first = np.where(self._separate, 1.0, _siegmund.g_inf(x))
-        lam = float(np.sum(p * first))
+        terms = p * np.where(self._separate, 1.0, _siegmund.g_inf(x))
         if self._start >= 0:
             i = self._start
-            lam += float(p[i]) * _siegmund.endpoint_excess(float(x[i]), self._n_local)
-        return lam
+            terms[i] += float(p[i]) * _siegmund.endpoint_excess(float(x[i]), self._n_local)
+        return terms
+
+    def expected_clusters(self, c: float) -> float:
+        """Lambda: expected number of exceedance clusters over the candidate range."""
+        return float(np.sum(self._terms(c)))
 
     def sf(self, c: float) -> float:
-        """The approximate false-alarm probability of threshold ``c``."""
+        """The approximate false-alarm probability of threshold ``c``.
+
+        Clusters within ``8/c`` of each other in ``u`` (where the local walk has moved
+        about four overshoot scales away) are added; blocks of that width are combined as
+        independent, which tends to Poisson ``1 - exp(-Lambda)`` for long ranges.
+        """
         if c <= 0.0:
             return 1.0
-        return -math.expm1(-self.expected_clusters(c))
+        block = np.floor((self._u - self._u[0]) * c / 8.0).astype(np.int64)
+        per_block = np.bincount(block, weights=self._terms(c))
+        if np.any(per_block >= 1.0):
+            return 1.0
+        return -math.expm1(float(np.sum(np.log1p(-per_block))))
 
     def isf(self, pfa: float) -> float:
         """The threshold whose approximate false-alarm probability is ``pfa``."""

@@ -8,16 +8,16 @@ from __future__ import annotations
 
 import itertools
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
-from scipy import stats
 
 from ._checks import positive
-from ._result import rising_edges
+from ._result import DetectionResult, alarm_events
+from .arl import arl_interval
 
 __all__ = ["DetectionMetrics", "arl_estimate", "detection_metrics", "run_lengths"]
 
@@ -77,23 +77,35 @@ class DetectionMetrics:
     ----------
     faults : pandas.DataFrame
         One row per fault interval: ``start``, ``end`` (samples, end exclusive),
-        ``detected`` (bool), ``detection_index``, ``detection_delay`` [s] (first
-        alarm sample within the interval minus its start), ``missed``,
-        ``reverted`` (alarm off again before the next fault / end of record),
-        ``reversion_index``, ``reversion_time`` [s] (first alarm-off sample at
-        or after the fault end minus the end; NaN if missed or never reverted).
+        ``detected`` (bool), ``detection_index``, ``detection_delay`` [s] (first alarm event
+        in ``[start, end + grace)`` minus ``start``), ``missed``, ``reverted`` (the alarm is
+        off for good before the next fault or the end of the record), ``reversion_index``
+        (first sample of that final off stretch), ``reversion_time`` [s]
+        (``reversion_index - end``: negative when the alarm dropped out before the fault
+        ended; NaN if missed or never reverted), ``early_reversion`` (bool).
     false_alarms : int
-        Alarms raised (False -> True) at samples outside every fault interval.
+        Alarm events (see :func:`detection_metrics`) outside every fault interval and its
+        grace window.
     fault_free_time : float
-        Duration without an active fault [s].
+        Duration outside the faults and their grace windows [s].
     dt : float
         Sampling interval [s].
+    grace : float
+        Grace window after each fault end within which a first alarm is still a (late)
+        detection [s].
+    restarts : bool
+        Whether every alarm sample was counted as an event.
+    false_alarm_indices : ndarray of int
+        Sample indices of the false alarms.
     """
 
     faults: pd.DataFrame
     false_alarms: int
     fault_free_time: float
     dt: float
+    grace: float = 0.0
+    restarts: bool = False
+    false_alarm_indices: NDArray = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
 
     @property
     def false_alarm_rate_per_hour(self) -> float:
@@ -102,9 +114,9 @@ class DetectionMetrics:
             return float("nan")
         return self.false_alarms / (self.fault_free_time / 3600.0)
 
-    def summary(self) -> pd.DataFrame:
+    def summary_frame(self) -> pd.DataFrame:
         """One-row table: faults, detected, missed, mean delay [s], mean reversion [s],
-        false alarms and their rate per hour."""
+        early reversions, false alarms and their rate per hour."""
         f = self.faults
         return pd.DataFrame(
             {
@@ -113,49 +125,125 @@ class DetectionMetrics:
                 "missed": [int(f["missed"].sum())],
                 "mean_detection_delay_s": [float(f["detection_delay"].mean())],
                 "mean_reversion_time_s": [float(f["reversion_time"].mean())],
+                "early_reversions": [int(f["early_reversion"].sum())],
                 "false_alarms": [self.false_alarms],
                 "false_alarm_rate_per_hour": [self.false_alarm_rate_per_hour],
             }
+        )
+
+    def summary(self) -> str:
+        """The detection and false-alarm figures as text (the table: :meth:`summary_frame`)."""
+        f = self.faults
+        delay = float(f["detection_delay"].mean())
+        reversion = float(f["reversion_time"].mean())
+        return (
+            f"{len(f)} fault(s): {int(f['detected'].sum())} detected, {int(f['missed'].sum())} "
+            f"missed; mean delay {delay:.4g} s, mean reversion {reversion:.4g} s "
+            f"({int(f['early_reversion'].sum())} early); {self.false_alarms} false alarm(s) in "
+            f"{self.fault_free_time:.4g} s fault-free ({self.false_alarm_rate_per_hour:.4g} per h)"
         )
 
     def to_frame(self) -> pd.DataFrame:
         """The per-fault table."""
         return self.faults
 
+    def plot(self, *, ax: Any = None) -> Any:
+        """Fault intervals (shaded) and alarm events (ticks) against time [s]."""
+        from matplotlib.figure import Figure
 
-def detection_metrics(alarm: ArrayLike, fault_active: Any, *, dt: float = 1e-3) -> DetectionMetrics:
+        if ax is None:
+            fig = Figure(figsize=(8, 2.5))
+            ax = fig.add_subplot()
+        else:
+            fig = ax.figure
+        f = self.faults
+        for s, e, hit, at in zip(
+            f["start"], f["end"], f["detected"], f["detection_index"], strict=True
+        ):
+            ax.axvspan(float(s) * self.dt, float(e) * self.dt, color="tab:orange", alpha=0.25)
+            if hit:
+                ax.axvline(float(at) * self.dt, color="tab:green", lw=1.2)
+        for i in self.false_alarm_indices:
+            ax.axvline(i * self.dt, color="tab:red", lw=0.8)
+        ax.set_yticks([])
+        ax.set_xlabel("time [s]")
+        return fig
+
+
+def _events(alarm: Any, restarts: Any) -> tuple[NDArray, NDArray, bool]:
+    """Alarm array, event indices and the restart flag, from an array or a DetectionResult."""
+    if isinstance(alarm, DetectionResult):
+        flag = alarm.restarts if restarts is None else restarts
+        a = _alarm_array(alarm.alarm)
+        initial = bool(np.asarray(alarm.initial_alarm).reshape(-1)[0]) if a.size else False
+    else:
+        flag = False if restarts is None else restarts
+        a = _alarm_array(alarm)
+        initial = False
+    if not isinstance(flag, bool | np.bool_):
+        raise ValueError(f"restarts must be True, False or None, got {restarts!r}")
+    return a, alarm_events(a, initial, bool(flag)), bool(flag)
+
+
+def _reversion(a: NDArray, detected_at: int, limit: int) -> int:
+    # first sample of the final off stretch in [detected_at, limit), or -1 if on at the limit
+    if a[limit - 1]:
+        return -1
+    on = np.flatnonzero(a[detected_at:limit])
+    return detected_at + int(on[-1]) + 1 if on.size else detected_at
+
+
+def detection_metrics(
+    alarm: Any,
+    fault_active: Any,
+    *,
+    dt: float = 1e-3,
+    grace: float = 0.0,
+    restarts: bool | None = None,
+) -> DetectionMetrics:
     """Detection delay, missed detections, reversion time and false alarms.
+
+    Alarm *events* are counted, not alarm samples: the rising edges of a level alarm, or
+    every alarm sample of a detector that restarts after each alarm (the CUSUM family,
+    EWMA), as ``DetectionResult.alarms`` lists them. A fault is detected by the first event
+    in ``[start, end + grace)``; an alarm already on when the fault starts is not a
+    detection (it rose before the fault) unless it falls and rises again inside.
 
     Parameters
     ----------
-    alarm : array_like of bool, shape (samples,)
-        Alarm state per sample (e.g. ``DetectionResult.alarm``).
+    alarm : DetectionResult or array_like of bool, shape (samples,)
+        The detector's 1-D result (its ``restarts`` and initial state are used) or the
+        alarm state per sample.
     fault_active : array_like of bool, shape (samples,), or list of (start, end)
         Ground truth: True while a fault is active, or sample intervals (end exclusive).
     dt : float
         Sampling interval [s].
+    grace : float
+        Grace window after each fault end [s]: a first event in it is a late detection,
+        and events in it are not false alarms (it stops at the next fault's start).
+    restarts : bool, optional
+        Count every alarm sample as an event; default: the result's own flag for a
+        DetectionResult, False for a plain array.
 
     Returns
     -------
     DetectionMetrics
     """
-    a = _alarm_array(alarm)
+    a, events, flag = _events(alarm, restarts)
     step = positive(dt, "dt")
+    extra = round(positive(grace, "grace", allow_zero=True) / step)
     n = a.shape[0]
     ivs = _intervals(fault_active, n)
     rows = []
-    inside = np.zeros(n, dtype=bool)
+    covered = np.zeros(n, dtype=bool)
     for i, (s, e) in enumerate(ivs):
-        inside[s:e] = True
-        hits = np.flatnonzero(a[s:e])
-        detected = hits.size > 0
-        det_idx = s + int(hits[0]) if detected else -1
-        rev_idx = -1
-        if detected:
-            limit = ivs[i + 1][0] if i + 1 < len(ivs) else n
-            off = np.flatnonzero(~a[e:limit])
-            if off.size:
-                rev_idx = e + int(off[0])
+        limit = ivs[i + 1][0] if i + 1 < len(ivs) else n
+        stop = min(e + extra, limit)
+        covered[s:stop] = True
+        inside = events[(events >= s) & (events < stop)]
+        detected = inside.size > 0
+        det_idx = int(inside[0]) if detected else -1
+        rev_idx = _reversion(a, det_idx, limit) if detected else -1
         rows.append(
             {
                 "start": s,
@@ -167,23 +255,34 @@ def detection_metrics(alarm: ArrayLike, fault_active: Any, *, dt: float = 1e-3) 
                 "reverted": rev_idx >= 0,
                 "reversion_index": rev_idx,
                 "reversion_time": (rev_idx - e) * step if rev_idx >= 0 else np.nan,
+                "early_reversion": 0 <= rev_idx < e,
             }
         )
-    cols = [
-        "start",
-        "end",
-        "detected",
-        "missed",
-        "detection_index",
-        "detection_delay",
-        "reverted",
-        "reversion_index",
-        "reversion_time",
-    ]
-    faults = pd.DataFrame(rows, columns=cols)
-    raised = rising_edges(a)
-    false_alarms = int(np.count_nonzero(~inside[raised]))
-    return DetectionMetrics(faults, false_alarms, float(np.count_nonzero(~inside)) * step, step)
+    faults = pd.DataFrame(rows, columns=_COLUMNS)
+    false_idx = events[~covered[events]]
+    return DetectionMetrics(
+        faults,
+        int(false_idx.size),
+        float(np.count_nonzero(~covered)) * step,
+        step,
+        extra * step,
+        flag,
+        false_idx,
+    )
+
+
+_COLUMNS = [
+    "start",
+    "end",
+    "detected",
+    "missed",
+    "detection_index",
+    "detection_delay",
+    "reverted",
+    "reversion_index",
+    "reversion_time",
+    "early_reversion",
+]
 
 
 def run_lengths(alarm: ArrayLike) -> tuple[NDArray, NDArray]:
@@ -217,22 +316,12 @@ def arl_estimate(
     *,
     censored: ArrayLike | None = None,
 ) -> pd.DataFrame:
-    """Average run length with a confidence interval.
+    """Average run length with a confidence interval, as a one-row table.
 
-    Without censoring the interval is the Student-t interval of the mean
-    (run lengths are near-geometric, so n >= 30 runs are advisable). With
-    censored runs (no alarm before the end of the record) the ARL is the
-    exponential maximum-likelihood estimate ``sum(lengths) / alarms`` with the
-    chi-square interval for a time-censored exponential sample.
-
-    Parameters
-    ----------
-    run_lengths : array_like of int
-        Samples up to and including the alarm, one per run (>= 1).
-    confidence : float
-        Two-sided confidence level in (0, 1).
-    censored : array_like of bool, optional
-        True for runs that ended without an alarm.
+    ``arl_interval(run_lengths, confidence, censored=censored).to_frame()``: the exact
+    interval for geometric run lengths without censoring (coverage >= 0.95 from 5 runs;
+    the Student-t interval used before covered 0.886 at 5 runs), the time-censored
+    exponential interval with censoring (see :func:`detectors.arl_interval`).
 
     Returns
     -------
@@ -240,47 +329,4 @@ def arl_estimate(
         One row: ``n_runs``, ``n_alarms``, ``arl``, ``std``, ``se``, ``ci_low``,
         ``ci_high``, ``confidence``, ``method``.
     """
-    rl = np.asarray(run_lengths, dtype=float)
-    if rl.ndim != 1 or rl.size < 2:
-        raise ValueError(
-            f"run_lengths must be a 1-D array of at least 2 runs, got shape {rl.shape}"
-        )
-    if not np.all(np.isfinite(rl)) or np.any(rl < 1):
-        raise ValueError("run_lengths must be finite and >= 1 (samples up to the alarm)")
-    c = float(confidence)
-    if not 0.0 < c < 1.0:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
-    alpha = 1.0 - c
-    cens = np.zeros(rl.shape, bool) if censored is None else np.asarray(censored, dtype=bool)
-    if cens.shape != rl.shape:
-        raise ValueError("censored must have the same shape as run_lengths")
-    n = rl.size
-    d = int(np.count_nonzero(~cens))
-    if not cens.any():
-        mean = float(rl.mean())
-        std = float(rl.std(ddof=1))
-        se = std / np.sqrt(n)
-        q = float(stats.t.ppf(1 - alpha / 2, n - 1))
-        # a run length is at least one sample, so the t interval is cut at 1
-        lo, hi, method = max(1.0, mean - q * se), mean + q * se, "t"
-    else:
-        total = float(rl.sum())
-        mean = total / d if d else float("inf")
-        std = float("nan")
-        se = mean / np.sqrt(d) if d else float("inf")
-        lo = 2 * total / stats.chi2.ppf(1 - alpha / 2, 2 * d + 2)
-        hi = 2 * total / stats.chi2.ppf(alpha / 2, 2 * d) if d else float("inf")
-        method = "exponential-censored"
-    return pd.DataFrame(
-        {
-            "n_runs": [n],
-            "n_alarms": [d],
-            "arl": [mean],
-            "std": [std],
-            "se": [se],
-            "ci_low": [lo],
-            "ci_high": [hi],
-            "confidence": [c],
-            "method": [method],
-        }
-    )
+    return arl_interval(run_lengths, confidence, censored=censored).to_frame()

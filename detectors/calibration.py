@@ -1,0 +1,535 @@
+"""Streams calibrated to an in-control average run length (ARL0).
+
+:func:`threshold_for_arl` returns the value of a detector's threshold parameter
+(``detector.threshold_param``) that gives in-control ARL ``arl0`` samples: under white
+standard normal input (the detector's own standardisation, ``mu0`` and ``sigma``, applies),
+a run length counting the samples from a fresh detector (after ``reset()``) up to and
+including its first alarm, warm-up included. :func:`calibrate_arl` returns the same with
+its uncertainty, and :func:`measure_arl0` the ARL0 a configured detector actually has.
+
+How (``method="auto"``):
+
+``"markov-chain"``
+    :class:`CUSUM` (the class itself): Brook & Evans' chain, exact to about 1e-5 relative
+    per side, two sides combined as in :func:`detectors.cusum_arl` (within 0.2% of
+    simulation). Two-sided ``k = 0.5``, ARL0 465 gives ``h = 4.9992``.
+``"direct"``
+    Other ``threshold_crossing`` detectors when ``4 arl0`` samples per run fit at least 200
+    runs into ``max_samples``: one pass per run with the threshold at ``inf`` gives every
+    threshold's run length; the estimate and its exact interval are model-free apart from
+    memorylessness of the censored tail.
+``"tail-fit"``
+    Longer ARL0 (operational rates: one hour at 1 kHz is 3.6e6 samples): a generalised
+    Pareto fit to block maxima of threshold-free runs, extrapolated to the target
+    (:mod:`detectors._arl_tail`); validated against direct simulation in the tests and
+    docs/calibration.md.
+``"search"``
+    Detectors without ``threshold_crossing``: bisection on the threshold, every step
+    simulated on the same seeds (common random numbers).
+
+``client`` (a ``dask.distributed.Client``) spreads the runs over a cluster; run ``i`` always
+uses the ``i``-th child of the seed, so the result equals the local one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from numpy.typing import NDArray
+from scipy import optimize
+
+from . import _arl_sim as sim
+from . import _arl_tail as tail
+from ._checks import _real, integer, positive
+from ._random import seed_sequence
+from .arl import ARLEstimate, arl_interval, cusum_arl
+
+__all__ = ["ARLCalibration", "calibrate_arl", "measure_arl0", "threshold_for_arl"]
+
+#: default simulation budget (samples) of the simulated methods
+DEFAULT_MAX_SAMPLES = 20_000_000
+_METHODS = ("auto", "markov-chain", "direct", "tail-fit", "search")
+_DIRECT_RUNS = 1000
+_MIN_DIRECT_RUNS = 200
+_TAIL_RUNS = 200
+_SEARCH_RUNS = 300
+
+
+def _threshold_name(detector: Any) -> str:
+    if isinstance(detector, type):
+        raise ValueError(
+            f"detector must be a configured detector instance, got the class {detector.__name__}"
+        )
+    name = getattr(detector, "threshold_param", None)
+    if not isinstance(name, str) or not name:
+        raise ValueError(
+            f"detector {type(detector).__name__} declares no threshold_param (the name of its "
+            "threshold parameter), so it cannot be calibrated"
+        )
+    for hook in ("run", "reset"):
+        if not callable(getattr(detector, hook, None)):
+            raise ValueError(f"detector {type(detector).__name__} has no {hook}() method")
+    return name
+
+
+def _current_threshold(detector: Any, name: str) -> float:
+    value = getattr(detector, name, None)
+    if value is None:
+        return math.inf
+    v = _real(value, f"{type(detector).__name__}.{name}", "a number")
+    return v
+
+
+def _check_arl0(arl0: Any) -> float:
+    a = _real(arl0, "arl0", "a number of samples > 1")
+    if not (a > 1.0 and math.isfinite(a)):
+        raise ValueError(f"arl0 must be a finite number of samples > 1, got {arl0!r}")
+    return a
+
+
+def _round_length(n: float) -> int:
+    return int(math.ceil(n / sim.BASE) * sim.BASE)
+
+
+@dataclass(frozen=True)
+class ARLCalibration:
+    """A detector threshold calibrated to an in-control ARL, with its uncertainty.
+
+    Attributes
+    ----------
+    detector : str
+        ``repr`` of the detector that was calibrated.
+    threshold_param : str
+        Name of the calibrated parameter.
+    threshold : float
+        Its calibrated value.
+    arl0_target : float
+        Requested ARL0 [samples].
+    arl0, arl0_low, arl0_high : float
+        Estimated ARL0 at ``threshold`` and its interval [samples] (all equal for the
+        Markov chain, whose numerical error is negligible).
+    threshold_low, threshold_high : float
+        Interval of thresholds whose ARL0 could be ``arl0_target`` (NaN where unavailable).
+    confidence : float
+    method : str
+        ``"markov-chain"``, ``"direct"``, ``"tail-fit"`` or ``"search"``.
+    n_runs, run_length, samples : int
+        Simulated runs, samples per run and in total (0 for the chain).
+    warmup : int
+        Samples at the start of a run in which the statistic did not move.
+    block_length : int
+        Block length of the tail fit [samples] (0 otherwise).
+    curve_threshold, curve_arl : ndarray
+        ARL0 [samples] against threshold around the result, for :meth:`plot`.
+    """
+
+    detector: str
+    threshold_param: str
+    threshold: float
+    arl0_target: float
+    arl0: float
+    arl0_low: float
+    arl0_high: float
+    threshold_low: float
+    threshold_high: float
+    confidence: float
+    method: str
+    n_runs: int = 0
+    run_length: int = 0
+    samples: int = 0
+    warmup: int = 0
+    block_length: int = 0
+    curve_threshold: NDArray = field(default_factory=lambda: np.zeros(0))
+    curve_arl: NDArray = field(default_factory=lambda: np.zeros(0))
+
+    def apply(self, detector: Any) -> Any:
+        """A copy of ``detector`` with the calibrated threshold."""
+        return sim.with_threshold(detector, self.threshold_param, self.threshold)
+
+    def to_frame(self) -> pd.DataFrame:
+        """One-row table of the scalar fields."""
+        row = {k: v for k, v in self.__dict__.items() if not k.startswith("curve_")}
+        return pd.DataFrame([row])
+
+    def summary(self) -> str:
+        """The calibrated threshold and its accuracy, as text."""
+        pct = f"{100 * self.confidence:g}%"
+        text = (
+            f"{self.detector}: {self.threshold_param} = {self.threshold:.5g} for ARL0 = "
+            f"{self.arl0_target:.5g} samples ({self.method})\n  estimated ARL0 {self.arl0:.5g},"
+            f" {pct} interval [{self.arl0_low:.5g}, {self.arl0_high:.5g}]"
+        )
+        if math.isfinite(self.threshold_low) or math.isfinite(self.threshold_high):
+            text += (
+                f"; threshold {pct} interval [{self.threshold_low:.5g}, {self.threshold_high:.5g}]"
+            )
+        if self.samples:
+            text += (
+                f"\n  {self.n_runs} runs of {self.run_length} samples ({self.samples:.3g} in all)"
+            )
+        return text
+
+    def plot(self, *, ax: Any = None) -> Any:
+        """ARL0 against the threshold (log scale), the result marked."""
+        from matplotlib.figure import Figure
+
+        if ax is None:
+            fig = Figure(figsize=(6, 3.5))
+            ax = fig.add_subplot()
+        else:
+            fig = ax.figure
+        if self.curve_threshold.size:
+            ax.plot(self.curve_threshold, self.curve_arl, lw=1.0)
+        ax.errorbar(
+            [self.threshold],
+            [self.arl0],
+            yerr=[[self.arl0 - self.arl0_low], [self.arl0_high - self.arl0]],
+            fmt="o",
+            capsize=4,
+        )
+        ax.axhline(self.arl0_target, color="k", ls=":", lw=0.8)
+        ax.set_yscale("log")
+        ax.set_xlabel(self.threshold_param)
+        ax.set_ylabel("ARL0 [samples]")
+        return fig
+
+
+def _is_plain_cusum(detector: Any) -> bool:
+    from .cusum import CUSUM
+
+    return type(detector) is CUSUM
+
+
+def _cusum_arl_of(detector: Any, h: float) -> float:
+    p = detector.get_params()
+    sigma = positive(p["sigma"], "sigma")
+    return cusum_arl(
+        p["k"], h, -float(p["mu0"]) / sigma, two_sided=bool(p["two_sided"]), scale=1.0 / sigma
+    )
+
+
+def _calibrate_cusum(detector: Any, arl0: float, confidence: float) -> ARLCalibration:
+    def f(h: float) -> float:
+        return math.log(_cusum_arl_of(detector, h)) - math.log(arl0)
+
+    lo, hi = 1e-6, 1.0
+    if f(lo) > 0:
+        raise ValueError(
+            f"arl0 = {arl0} is below the CUSUM's ARL at h -> 0 ({math.exp(f(lo)) * arl0:.4g})"
+        )
+    while f(hi) < 0:
+        hi *= 2.0
+    h = float(optimize.brentq(f, lo, hi, xtol=1e-7, rtol=1e-10))
+    a = _cusum_arl_of(detector, h)
+    grid = np.linspace(0.8 * h, 1.2 * h, 9)
+    return ARLCalibration(
+        repr(detector), "h", h, arl0, a, a, a, h, h, confidence, "markov-chain",
+        curve_threshold=grid, curve_arl=np.array([_cusum_arl_of(detector, g) for g in grid]),
+    )  # fmt: skip
+
+
+def _design(
+    arl0: float, method: str, n_runs: Any, run_length: Any, budget: float
+) -> tuple[str, int, int]:
+    if run_length is not None:
+        length = _round_length(integer(run_length, "run_length", minimum=sim.BASE))
+    else:
+        length = 0
+    runs = None if n_runs is None else integer(n_runs, "n_runs", minimum=10)
+    direct_length = length or _round_length(4.0 * arl0)
+    if method in ("auto", "direct"):
+        r = runs if runs is not None else min(_DIRECT_RUNS, int(budget // direct_length))
+        if method == "direct" or r >= _MIN_DIRECT_RUNS:
+            return "direct", max(r, 1), direct_length
+    r = runs if runs is not None else _TAIL_RUNS
+    return "tail-fit", r, length or int(budget // r) // sim.BASE * sim.BASE
+
+
+def _validated_clone(detector: Any, name: str, value: float, arl0: float) -> Any:
+    try:
+        return sim.with_threshold(detector, name, value)
+    except ValueError as exc:
+        raise ValueError(
+            f"ARL0 = {arl0:.5g} samples needs {name} = {value:.5g} for "
+            f"{type(detector).__name__}, which it refuses ({exc}); ask for a shorter ARL0 or "
+            "raise the detector's bound (for AdaptiveGLRT, h >= h1)"
+        ) from exc
+
+
+def _check_bounded(runs: list[sim.RunData], h: float, name: str, arl0: float, conf: float) -> None:
+    tops = np.array([r.record_v[-1] for r in runs])
+    top = float(tops.max())
+    if h >= top and np.count_nonzero(tops == top) >= 2:
+        below = float(np.nextafter(top, -np.inf))
+        best = tail.direct_estimate(runs, below, conf)
+        raise ValueError(
+            f"the statistic never exceeds {top:.5g} (reached in {np.count_nonzero(tops == top)} "
+            f"runs), so no {name} at or above it alarms: the longest finite ARL0 is about "
+            f"{best.arl:.4g} samples ({100 * conf:g}% interval [{best.ci_low:.4g}, "
+            f"{best.ci_high:.4g}]), below the requested {arl0:.5g}"
+        )
+
+
+def _direct_curve(
+    runs: list[sim.RunData], lo: float, hi: float, conf: float
+) -> tuple[NDArray, NDArray]:
+    grid = np.linspace(lo, hi, 11)
+    return grid, np.array([tail.direct_estimate(runs, g, conf).arl for g in grid])
+
+
+def _simulated(
+    detector: Any,
+    name: str,
+    arl0: float,
+    design: tuple[str, int, int],
+    root: np.random.SeedSequence,
+    confidence: float,
+    client: Any,
+    noise: Any,
+) -> ARLCalibration:
+    mode, n_runs, length = design
+    runs = sim.simulate(
+        sim.never_alarming(detector, name), root, n_runs, length, noise, client=client
+    )
+    warm = tail.warmup_of(runs)
+    if arl0 <= warm + 1:
+        raise ValueError(
+            f"arl0 = {arl0:.5g} samples is within the detector's warm-up of {warm} samples, in "
+            "which it cannot alarm"
+        )
+    block = 0
+    if mode == "direct":
+        found = tail.direct_threshold(runs, arl0, confidence)
+        if found is None:
+            raise ValueError(
+                f"arl0 = {arl0:.5g} samples is shorter than the ARL of every threshold the "
+                "simulated statistic reached"
+            )
+        h, h_lo, h_hi = found
+        est = tail.direct_estimate(runs, h, confidence)
+        lo = h_lo if math.isfinite(h_lo) else 0.9 * h
+        grid, curve = _direct_curve(runs, lo, h_hi if math.isfinite(h_hi) else 1.1 * h, confidence)
+    else:
+        fit = tail.fit_tail(runs)
+        h, h_lo, h_hi = fit.threshold(arl0, confidence)
+        est = fit.estimate(h, confidence)
+        block = fit.block
+        grid = np.linspace(fit.u, max(h_hi, h) if math.isfinite(h_hi) else h, 11)
+        curve = np.array([fit.estimate(g, confidence).arl for g in grid])
+    _check_bounded(runs, h, name, arl0, confidence)
+    _validated_clone(detector, name, h, arl0)
+    return ARLCalibration(
+        repr(detector), name, h, arl0, est.arl, est.ci_low, est.ci_high, h_lo, h_hi,
+        confidence, mode, n_runs, length, n_runs * length, warm, block, grid, curve,
+    )  # fmt: skip
+
+
+def _search(
+    detector: Any,
+    name: str,
+    arl0: float,
+    design: tuple[int, int],
+    root: np.random.SeedSequence,
+    confidence: float,
+    client: Any,
+    noise: Any,
+) -> ARLCalibration:
+    n_runs, length = design
+
+    def arl_at(h: float) -> ARLEstimate:
+        det = _validated_clone(detector, name, h, arl0)
+        rl = np.array(sim.simulate(det, root, n_runs, length, noise, free=False, client=client))
+        cens = rl < 0
+        return arl_interval(np.where(cens, length, rl), confidence, censored=cens)
+
+    h0 = _current_threshold(detector, name)
+    lo = hi = h0 if math.isfinite(h0) and h0 > 0 else 1.0
+    if arl_at(lo).arl < arl0:
+        for _ in range(60):
+            lo, hi = hi, 2.0 * hi
+            if arl_at(hi).arl >= arl0:
+                break
+    else:
+        for _ in range(60):
+            hi, lo = lo, 0.5 * lo
+            if arl_at(lo).arl < arl0:
+                break
+    for _ in range(40):
+        mid = math.sqrt(lo * hi)
+        if arl_at(mid).arl >= arl0:
+            hi = mid
+        else:
+            lo = mid
+        if hi / lo - 1.0 < 1e-4:
+            break
+    est = arl_at(hi)
+    return ARLCalibration(
+        repr(detector), name, hi, arl0, est.arl, est.ci_low, est.ci_high, math.nan, math.nan,
+        confidence, "search", n_runs, length, n_runs * length,
+    )  # fmt: skip
+
+
+def calibrate_arl(
+    detector: Any,
+    arl0: float,
+    *,
+    seed: Any = None,
+    method: str = "auto",
+    n_runs: int | None = None,
+    run_length: int | None = None,
+    max_samples: float = DEFAULT_MAX_SAMPLES,
+    confidence: float = 0.95,
+    client: Any = None,
+    noise: Any = None,
+) -> ARLCalibration:
+    """Calibrate a detector's threshold to an in-control ARL; the result carries its accuracy.
+
+    Parameters
+    ----------
+    detector : detector instance
+        A configured detector with a ``threshold_param`` (any protocol-conforming one; it
+        needs ``clone`` or ``set_params`` to change the threshold, ``reset`` and ``run``).
+    arl0 : float
+        Target in-control ARL [samples] (module docstring for the run-length convention).
+    seed : None, int, SeedSequence or numpy.random.Generator
+        Root of the simulation's seeds; the same seed gives the same threshold.
+    method : {"auto", "markov-chain", "direct", "tail-fit", "search"}
+        See the module docstring; ``"auto"`` picks the first that applies.
+    n_runs, run_length : int, optional
+        Simulation design (defaults: 1000 runs of ``4 arl0`` samples for ``"direct"``, 200
+        runs sharing ``max_samples`` for ``"tail-fit"``, 300 runs for ``"search"``).
+    max_samples : float
+        Budget of simulated samples; a design above it is refused with a ValueError that
+        states its size. The default 2e7 takes about a minute for a windowed GLRT with
+        1200 candidates on a two-core machine.
+    confidence : float
+        Level of the reported intervals.
+    client : dask.distributed.Client, optional
+        Run the simulation on this cluster.
+    noise : object, optional
+        In-control input other than white standard normal noise: an object with
+        ``start(rng) -> state`` and ``sample(rng, n, state) -> (samples, state)`` (see
+        :func:`detectors.calibrate_threshold`).
+
+    Returns
+    -------
+    ARLCalibration
+    """
+    name = _threshold_name(detector)
+    target = _check_arl0(arl0)
+    if method not in _METHODS:
+        raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
+    conf = _real(confidence, "confidence", "a number in (0, 1)")
+    if not 0.0 < conf < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    budget = positive(max_samples, "max_samples")
+    root = seed_sequence(seed)
+    if method == "markov-chain" or (
+        method == "auto" and noise is None and _is_plain_cusum(detector)
+    ):
+        if not (_is_plain_cusum(detector) and noise is None):
+            raise ValueError("method='markov-chain' applies to CUSUM under white noise only")
+        return _calibrate_cusum(detector, target, conf)
+    white = sim.WhiteNoise() if noise is None else noise
+    crossing = bool(getattr(detector, "threshold_crossing", False))
+    if method == "search" or (method == "auto" and not crossing):
+        runs = _SEARCH_RUNS if n_runs is None else integer(n_runs, "n_runs", minimum=10)
+        length = _round_length(4.0 * target if run_length is None else run_length)
+        cost = 40.0 * runs * target
+        if cost > budget:
+            raise ValueError(
+                f"calibrating {type(detector).__name__} (no threshold_crossing) to ARL0 = "
+                f"{target:.5g} by search needs about {cost:.3g} simulated samples, above "
+                f"max_samples = {budget:.3g}; raise max_samples, lower n_runs, or declare "
+                "threshold_crossing = True if its statistic allows it"
+            )
+        return _search(detector, name, target, (runs, length), root, conf, client, white)
+    if not crossing:
+        raise ValueError(f"method={method!r} needs a threshold_crossing detector")
+    design = _design(target, method, n_runs, run_length, budget)
+    if design[1] * design[2] > budget:
+        raise ValueError(
+            f"{design[1]} runs of {design[2]} samples ({float(design[1]) * design[2]:.3g} "
+            f"samples) exceed max_samples = {budget:.3g}"
+        )
+    return _simulated(detector, name, target, design, root, conf, client, white)
+
+
+def threshold_for_arl(detector: Any, arl0: float, *, seed: Any = None, **kwargs: Any) -> float:
+    """The value of ``detector.threshold_param`` that gives in-control ARL ``arl0`` samples.
+
+    ``calibrate_arl(detector, arl0, seed=seed, **kwargs).threshold``; see
+    :func:`calibrate_arl` for the options (``method``, ``max_samples``, ``client``, ...).
+    """
+    return calibrate_arl(detector, arl0, seed=seed, **kwargs).threshold
+
+
+def measure_arl0(
+    detector: Any,
+    *,
+    seed: Any = None,
+    method: str = "auto",
+    n_runs: int | None = None,
+    run_length: int | None = None,
+    max_samples: float = DEFAULT_MAX_SAMPLES,
+    confidence: float = 0.95,
+    client: Any = None,
+    noise: Any = None,
+) -> ARLEstimate:
+    """The in-control ARL [samples] a configured detector actually has, with an interval.
+
+    Run lengths as in :func:`threshold_for_arl`. The plain CUSUM is computed by its Markov
+    chain; other detectors are simulated (``n_runs`` runs, default 400, sharing
+    ``max_samples``): a ``threshold_crossing`` detector is read directly when at least 30
+    runs alarm (``method="direct"`` forces it), else from the tail fit (``"tail-fit"``);
+    other detectors are run at their threshold (a censored exponential interval). Use a
+    seed independent of the calibration's to check a calibrated threshold.
+
+    Returns
+    -------
+    ARLEstimate
+        ``.seconds(fs)`` converts to seconds for a sampling rate ``fs``.
+    """
+    name = _threshold_name(detector)
+    if method not in ("auto", "markov-chain", "direct", "tail-fit"):
+        raise ValueError(
+            f"method must be 'auto', 'markov-chain', 'direct' or 'tail-fit', got {method!r}"
+        )
+    conf = _real(confidence, "confidence", "a number in (0, 1)")
+    if not 0.0 < conf < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    budget = positive(max_samples, "max_samples")
+    h = _current_threshold(detector, name)
+    if method in ("auto", "markov-chain") and noise is None and _is_plain_cusum(detector):
+        a = _cusum_arl_of(detector, h)
+        return ARLEstimate(a, a, a, conf, 0, 0, "markov-chain")
+    if method == "markov-chain":
+        raise ValueError("method='markov-chain' applies to CUSUM under white noise only")
+    if math.isinf(h):
+        return ARLEstimate(math.inf, math.inf, math.inf, conf, 0, 0, "never-alarms")
+    runs_n = 400 if n_runs is None else integer(n_runs, "n_runs", minimum=2)
+    if run_length is None:
+        length = int(budget // runs_n) // sim.BASE * sim.BASE
+    else:
+        length = _round_length(integer(run_length, "run_length", minimum=sim.BASE))
+    if runs_n * length > budget:
+        raise ValueError(f"{runs_n} runs of {length} samples exceed max_samples = {budget:.3g}")
+    white = sim.WhiteNoise() if noise is None else noise
+    root = seed_sequence(seed)
+    if not getattr(detector, "threshold_crossing", False):
+        rl = np.array(
+            sim.simulate(detector, root, runs_n, length, white, free=False, client=client)
+        )
+        cens = rl < 0
+        return arl_interval(np.where(cens, length, rl), conf, censored=cens)
+    runs = sim.simulate(
+        sim.never_alarming(detector, name), root, runs_n, length, white, client=client
+    )
+    direct = tail.direct_estimate(runs, h, conf)
+    if method == "direct" or (method == "auto" and direct.n_alarms >= 30):
+        return direct
+    return tail.fit_tail(runs).estimate(h, conf)

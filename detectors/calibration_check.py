@@ -1,0 +1,268 @@
+"""A calibration check users can run on any detector: nominal against realised false alarms.
+
+For each requested figure the check calibrates the detector's threshold with this package's
+own machinery and then measures, on independent simulated in-control data (white standard
+normal noise, seeds disjoint from the calibration's), the figure that threshold actually
+gives:
+
+``arl0``
+    in-control average run length [samples] (:func:`detectors.calibrate_arl`, then
+    :func:`detectors.measure_arl0` by direct simulation);
+``pfa``
+    probability of an alarm within the first ``n_samples`` samples after ``reset()``
+    (threshold: the simulated ``1 - pfa`` quantile of the running maximum of the statistic
+    for ``threshold_crossing`` detectors; realised: the fraction of independent runs that
+    alarm, with a Clopper-Pearson interval).
+
+A row passes when the realised figure is consistent with the nominal one given both the
+calibration's stated uncertainty and the measurement's (a two-sided test at
+``1 - confidence`` in log ARL for ``arl0``, and on the binomial counts for ``pfa``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from . import _arl_sim as sim
+from ._checks import _real, integer, positive
+from ._random import seed_sequence
+from .calibration import _threshold_name, calibrate_arl, measure_arl0
+
+__all__ = ["CalibrationCheck", "check_calibration"]
+
+_COLUMNS = [
+    "figure",
+    "nominal",
+    "threshold",
+    "calibration_low",
+    "calibration_high",
+    "realised",
+    "realised_low",
+    "realised_high",
+    "method",
+    "passed",
+]
+
+
+@dataclass(frozen=True)
+class CalibrationCheck:
+    """Nominal against realised false-alarm figures of one detector.
+
+    Attributes
+    ----------
+    detector : str
+        ``repr`` of the checked detector.
+    threshold_param : str
+    rows : pandas.DataFrame
+        One row per figure: ``figure`` (``"arl0"`` [samples] or ``"pfa"``), ``nominal``,
+        ``threshold`` (calibrated value), ``calibration_low/high`` (the calibration's own
+        interval of the figure at that threshold), ``realised`` with
+        ``realised_low/high`` (independent measurement), ``method``, ``passed``.
+    confidence : float
+    """
+
+    detector: str
+    threshold_param: str
+    rows: pd.DataFrame
+    confidence: float
+
+    @property
+    def passed(self) -> bool:
+        """True if every row passed."""
+        return bool(self.rows["passed"].all())
+
+    def to_frame(self) -> pd.DataFrame:
+        """The table."""
+        return self.rows
+
+    def summary(self) -> str:
+        """The table as text, with the verdict."""
+        with pd.option_context("display.width", 160, "display.max_columns", 20):
+            table = self.rows.to_string(index=False, float_format=lambda v: f"{v:.4g}")
+        verdict = "PASSED" if self.passed else "FAILED"
+        return f"calibration check of {self.detector} ({self.threshold_param}): {verdict}\n{table}"
+
+    def plot(self, *, ax: Any = None) -> Any:
+        """Realised against nominal (log-log), with intervals and the identity line."""
+        from matplotlib.figure import Figure
+
+        if ax is None:
+            fig = Figure(figsize=(4.5, 4))
+            ax = fig.add_subplot()
+        else:
+            fig = ax.figure
+        r = self.rows
+        ax.errorbar(
+            r["nominal"],
+            r["realised"],
+            yerr=[r["realised"] - r["realised_low"], r["realised_high"] - r["realised"]],
+            fmt="o",
+            capsize=3,
+        )
+        lo = float(min(r["nominal"].min(), r["realised_low"].min()))
+        hi = float(max(r["nominal"].max(), r["realised_high"].max()))
+        ax.plot([lo, hi], [lo, hi], "k:", lw=0.8)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("nominal")
+        ax.set_ylabel("realised")
+        return fig
+
+
+def _log_se(low: float, high: float, conf: float) -> float:
+    z = float(stats.norm.isf(0.5 * (1.0 - conf)))
+    if not (low > 0 and math.isfinite(high)):
+        return math.inf
+    return (math.log(high) - math.log(low)) / (2.0 * z)
+
+
+def _arl_row(detector: Any, arl0: float, root: Any, conf: float, budget: float) -> dict[str, Any]:
+    cal = calibrate_arl(
+        detector, arl0, seed=sim.child(root, 0), confidence=conf, max_samples=budget
+    )
+    runs = 1000
+    length = max(sim.BASE, int(8 * arl0) // sim.BASE * sim.BASE)
+    if runs * length > budget:
+        runs = max(100, int(budget // length))
+    got = measure_arl0(
+        cal.apply(detector),
+        seed=sim.child(root, 1),
+        method="direct",
+        n_runs=runs,
+        run_length=length,
+        max_samples=max(budget, runs * length),
+        confidence=conf,
+    )
+    se = math.hypot(
+        _log_se(cal.arl0_low, cal.arl0_high, conf) if cal.method != "markov-chain" else 0.0,
+        _log_se(got.ci_low, got.ci_high, conf),
+    )
+    z = float(stats.norm.isf(0.5 * (1.0 - conf)))
+    ok = math.isfinite(got.arl) and abs(math.log(got.arl) - math.log(arl0)) <= z * se
+    return {
+        "figure": "arl0",
+        "nominal": arl0,
+        "threshold": cal.threshold,
+        "calibration_low": cal.arl0_low,
+        "calibration_high": cal.arl0_high,
+        "realised": got.arl,
+        "realised_low": got.ci_low,
+        "realised_high": got.ci_high,
+        "method": cal.method,
+        "passed": ok,
+    }
+
+
+def _pfa_row(
+    detector: Any, name: str, pfa: float, n: int, root: Any, conf: float, n_runs: int
+) -> dict[str, Any]:
+    if not getattr(detector, "threshold_crossing", False):
+        raise ValueError(
+            f"pfa checks need a threshold_crossing detector; {type(detector).__name__} is not"
+        )
+    length = math.ceil(n / sim.BASE) * sim.BASE
+    free = sim.never_alarming(detector, name)
+    cal_runs = sim.simulate(free, sim.child(root, 2), n_runs, length, sim.WhiteNoise())
+    maxima = np.array([_max_within(r, n) for r in cal_runs])
+    k = max(1, round(pfa * (n_runs + 1)))
+    thr = float(np.sort(maxima)[::-1][k - 1])
+    c_lo, c_hi = stats.beta.ppf([0.5 * (1 - conf), 0.5 * (1 + conf)], k, n_runs - k + 1)
+    test = sim.simulate(free, sim.child(root, 3), n_runs, length, sim.WhiteNoise())
+    hits = int(sum(_max_within(r, n) > thr for r in test))
+    r_lo = float(stats.beta.ppf(0.5 * (1 - conf), hits, n_runs - hits + 1)) if hits else 0.0
+    r_hi = (
+        float(stats.beta.ppf(0.5 * (1 + conf), hits + 1, n_runs - hits)) if hits < n_runs else 1.0
+    )
+    # realised count against Binomial(n_runs, p) for p anywhere in the calibration's interval
+    ok = (
+        stats.binom.ppf(0.5 * (1 - conf), n_runs, c_lo)
+        <= hits
+        <= stats.binom.ppf(0.5 * (1 + conf), n_runs, c_hi)
+    )
+    sim.with_threshold(detector, name, thr)
+    return {
+        "figure": "pfa",
+        "nominal": pfa,
+        "threshold": thr,
+        "calibration_low": float(c_lo),
+        "calibration_high": float(c_hi),
+        "realised": hits / n_runs,
+        "realised_low": r_lo,
+        "realised_high": r_hi,
+        "method": f"order statistic of {n_runs} runs of {n} samples",
+        "passed": bool(ok),
+    }
+
+
+def _max_within(run: sim.RunData, n: int) -> float:
+    j = int(np.searchsorted(run.record_t, n, side="left"))
+    return float(run.record_v[j - 1]) if j else -math.inf
+
+
+def check_calibration(
+    detector: Any,
+    *,
+    pfa: float | None = None,
+    arl0: float | None = None,
+    seed: Any = None,
+    n_samples: int | None = None,
+    n_runs: int = 4000,
+    confidence: float = 0.99,
+    max_samples: float = 2e7,
+) -> CalibrationCheck:
+    """Nominal against realised false-alarm figures for any protocol-conforming detector.
+
+    Parameters
+    ----------
+    detector : detector instance
+        A configured detector with a ``threshold_param``.
+    pfa : float, optional
+        Check the probability of an alarm within ``n_samples`` samples of a fresh start.
+    arl0 : float, optional
+        Check the in-control ARL [samples]. Without ``pfa`` and ``arl0``: ``arl0 = 5000``.
+    seed : None, int, SeedSequence or numpy.random.Generator
+    n_samples : int, optional
+        Record length of the ``pfa`` check (default: the detector's ``window`` if it has
+        one, else 1000).
+    n_runs : int
+        Runs of the ``pfa`` calibration and of its independent measurement.
+    confidence : float
+        Level of the intervals and of the pass test.
+    max_samples : float
+        Budget of each ``arl0`` calibration and measurement.
+
+    Returns
+    -------
+    CalibrationCheck
+        ``summary()`` (str), ``to_frame()``, ``passed``.
+    """
+    name = _threshold_name(detector)
+    conf = _real(confidence, "confidence", "a number in (0, 1)")
+    if not 0.0 < conf < 1.0:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    budget = positive(max_samples, "max_samples")
+    runs = integer(n_runs, "n_runs", minimum=100)
+    root = seed_sequence(seed)
+    if pfa is None and arl0 is None:
+        arl0 = 5000.0
+    rows = []
+    if arl0 is not None:
+        rows.append(_arl_row(detector, positive(arl0, "arl0"), root, conf, budget))
+    if pfa is not None:
+        p = _real(pfa, "pfa", "a probability in (0, 1)")
+        if not 0.0 < p < 1.0:
+            raise ValueError(f"pfa must be a probability in (0, 1), got {pfa!r}")
+        if p * runs < 10:
+            raise ValueError(f"pfa = {p} needs n_runs >= {math.ceil(10 / p)} (10 expected alarms)")
+        default_n = getattr(detector, "window", None)
+        n = integer(
+            n_samples if n_samples is not None else (default_n or 1000), "n_samples", minimum=1
+        )
+        rows.append(_pfa_row(detector, name, p, n, root, conf, runs))
+    return CalibrationCheck(repr(detector), name, pd.DataFrame(rows, columns=_COLUMNS), conf)
