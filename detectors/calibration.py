@@ -51,8 +51,9 @@ from .arl import ARLEstimate, arl_interval, cusum_arl
 __all__ = ["ARLCalibration", "calibrate_arl", "measure_arl0", "threshold_for_arl"]
 
 #: default simulation budget (samples) of the simulated methods
-DEFAULT_MAX_SAMPLES = 20_000_000
+DEFAULT_MAX_SAMPLES = 15_000_000
 _METHODS = ("auto", "markov-chain", "direct", "tail-fit", "search")
+_MEASURE_METHODS = ("auto", "markov-chain", "direct", "tail-fit", "alarms")
 _DIRECT_RUNS = 1000
 _MIN_DIRECT_RUNS = 200
 _TAIL_RUNS = 200
@@ -260,18 +261,32 @@ def _validated_clone(detector: Any, name: str, value: float, arl0: float) -> Any
         ) from exc
 
 
-def _check_bounded(runs: list[sim.RunData], h: float, name: str, arl0: float, conf: float) -> None:
+def _check_bounded(runs: list[sim.RunData], name: str, arl0: float, conf: float) -> bool:
+    """True if the statistic has an upper bound that several runs reached (an atom at the
+    top, as the clipped g of AdaptiveGLRT has at h); raises ValueError when ``arl0`` needs
+    a threshold at or above it."""
     tops = np.array([r.record_v[-1] for r in runs])
     top = float(tops.max())
-    if h >= top and np.count_nonzero(tops == top) >= 2:
-        below = float(np.nextafter(top, -np.inf))
-        best = tail.direct_estimate(runs, below, conf)
+    reached = int(np.count_nonzero(tops == top))
+    if reached < 2:
+        return False
+    best = tail.direct_estimate(runs, float(np.nextafter(top, -np.inf)), conf)
+    if best.ci_high < arl0:
         raise ValueError(
-            f"the statistic never exceeds {top:.5g} (reached in {np.count_nonzero(tops == top)} "
-            f"runs), so no {name} at or above it alarms: the longest finite ARL0 is about "
-            f"{best.arl:.4g} samples ({100 * conf:g}% interval [{best.ci_low:.4g}, "
-            f"{best.ci_high:.4g}]), below the requested {arl0:.5g}"
+            f"the statistic never exceeds {top:.5g} (reached in {reached} runs), so no {name} "
+            f"at or above it alarms: the longest finite ARL0 is about {best.arl:.4g} samples "
+            f"({100 * conf:g}% interval [{best.ci_low:.4g}, {best.ci_high:.4g}]), below the "
+            f"requested {arl0:.5g}; raise the detector's bound (for AdaptiveGLRT, h)"
         )
+    return True
+
+
+def _directly_reached(runs: list[sim.RunData], arl0: float, conf: float) -> bool:
+    """True if half the runs or more alarm at the threshold the direct estimate gives."""
+    found = tail.direct_threshold(runs, arl0, conf)
+    return found is not None and 2 * tail.direct_estimate(runs, found[0], conf).n_alarms >= len(
+        runs
+    )
 
 
 def _direct_curve(
@@ -290,6 +305,7 @@ def _simulated(
     confidence: float,
     client: Any,
     noise: Any,
+    forced: bool = False,
 ) -> ARLCalibration:
     mode, n_runs, length = design
     runs = sim.simulate(
@@ -302,6 +318,10 @@ def _simulated(
             "which it cannot alarm"
         )
     block = 0
+    if _check_bounded(runs, name, arl0, confidence):
+        mode = "direct"
+    if mode == "tail-fit" and not forced and _directly_reached(runs, arl0, confidence):
+        mode = "direct"
     if mode == "direct":
         found = tail.direct_threshold(runs, arl0, confidence)
         if found is None:
@@ -320,7 +340,6 @@ def _simulated(
         block = fit.block
         grid = np.linspace(fit.u, max(h_hi, h) if math.isfinite(h_hi) else h, 11)
         curve = np.array([fit.estimate(g, confidence).arl for g in grid])
-    _check_bounded(runs, h, name, arl0, confidence)
     _validated_clone(detector, name, h, arl0)
     return ARLCalibration(
         repr(detector), name, h, arl0, est.arl, est.ci_low, est.ci_high, h_lo, h_hi,
@@ -398,14 +417,15 @@ def calibrate_arl(
     seed : None, int, SeedSequence or numpy.random.Generator
         Root of the simulation's seeds; the same seed gives the same threshold.
     method : {"auto", "markov-chain", "direct", "tail-fit", "search"}
-        See the module docstring; ``"auto"`` picks the first that applies.
+        See the module docstring; ``"auto"`` picks the first that applies (and reads the
+        result directly when the tail-fit design's runs reach ``arl0`` in half of them).
     n_runs, run_length : int, optional
         Simulation design (defaults: 1000 runs of ``4 arl0`` samples for ``"direct"``, 200
         runs sharing ``max_samples`` for ``"tail-fit"``, 300 runs for ``"search"``).
     max_samples : float
         Budget of simulated samples; a design above it is refused with a ValueError that
-        states its size. The default 2e7 takes about a minute for a windowed GLRT with
-        1200 candidates on a two-core machine.
+        states its size. The default 1.5e7 takes about a minute for a windowed GLRT with
+        1200 candidates on a quiet two-core machine (2.5e5 samples/s).
     confidence : float
         Level of the reported intervals.
     client : dask.distributed.Client, optional
@@ -456,7 +476,9 @@ def calibrate_arl(
             f"{design[1]} runs of {design[2]} samples ({float(design[1]) * design[2]:.3g} "
             f"samples) exceed max_samples = {budget:.3g}"
         )
-    return _simulated(detector, name, target, design, root, conf, client, white)
+    return _simulated(
+        detector, name, target, design, root, conf, client, white, forced=method != "auto"
+    )
 
 
 def threshold_for_arl(detector: Any, arl0: float, *, seed: Any = None, **kwargs: Any) -> float:
@@ -484,10 +506,12 @@ def measure_arl0(
 
     Run lengths as in :func:`threshold_for_arl`. The plain CUSUM is computed by its Markov
     chain; other detectors are simulated (``n_runs`` runs, default 400, sharing
-    ``max_samples``): a ``threshold_crossing`` detector is read directly when at least 30
-    runs alarm (``method="direct"`` forces it), else from the tail fit (``"tail-fit"``);
-    other detectors are run at their threshold (a censored exponential interval). Use a
-    seed independent of the calibration's to check a calibrated threshold.
+    ``max_samples``): a ``threshold_crossing`` detector is read from its threshold-free
+    statistic directly when at least 30 runs alarm (``method="direct"`` forces it), else
+    from the tail fit (``"tail-fit"``); other detectors, or any with ``method="alarms"``,
+    are run as configured and their own first alarms read (a censored exponential
+    interval), which checks the ``threshold_crossing`` promise itself. Use a seed
+    independent of the calibration's to check a calibrated threshold.
 
     Returns
     -------
@@ -495,10 +519,8 @@ def measure_arl0(
         ``.seconds(fs)`` converts to seconds for a sampling rate ``fs``.
     """
     name = _threshold_name(detector)
-    if method not in ("auto", "markov-chain", "direct", "tail-fit"):
-        raise ValueError(
-            f"method must be 'auto', 'markov-chain', 'direct' or 'tail-fit', got {method!r}"
-        )
+    if method not in _MEASURE_METHODS:
+        raise ValueError(f"method must be one of {_MEASURE_METHODS}, got {method!r}")
     conf = _real(confidence, "confidence", "a number in (0, 1)")
     if not 0.0 < conf < 1.0:
         raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
@@ -520,7 +542,7 @@ def measure_arl0(
         raise ValueError(f"{runs_n} runs of {length} samples exceed max_samples = {budget:.3g}")
     white = sim.WhiteNoise() if noise is None else noise
     root = seed_sequence(seed)
-    if not getattr(detector, "threshold_crossing", False):
+    if method == "alarms" or not getattr(detector, "threshold_crossing", False):
         rl = np.array(
             sim.simulate(detector, root, runs_n, length, white, free=False, client=client)
         )
@@ -532,4 +554,7 @@ def measure_arl0(
     direct = tail.direct_estimate(runs, h, conf)
     if method == "direct" or (method == "auto" and direct.n_alarms >= 30):
         return direct
-    return tail.fit_tail(runs).estimate(h, conf)
+    fit = tail.fit_tail(runs)
+    if h <= fit.u:  # below the fitted tail: the runs answer directly
+        return direct
+    return fit.estimate(h, conf)

@@ -7,12 +7,15 @@ gives:
 
 ``arl0``
     in-control average run length [samples] (:func:`detectors.calibrate_arl`, then
-    :func:`detectors.measure_arl0` by direct simulation);
+    :func:`detectors.measure_arl0` with ``method="alarms"``);
 ``pfa``
     probability of an alarm within the first ``n_samples`` samples after ``reset()``
     (threshold: the simulated ``1 - pfa`` quantile of the running maximum of the statistic
     for ``threshold_crossing`` detectors; realised: the fraction of independent runs that
     alarm, with a Clopper-Pearson interval).
+
+The realised figures come from the configured detector's own alarms, so a detector that
+breaks its ``threshold_crossing`` promise (an alarm that is not a statistic crossing) fails.
 
 A row passes when the realised figure is consistent with the nominal one given both the
 calibration's stated uncertainty and the measurement's (a two-sided test at
@@ -133,7 +136,7 @@ def _arl_row(detector: Any, arl0: float, root: Any, conf: float, budget: float) 
     got = measure_arl0(
         cal.apply(detector),
         seed=sim.child(root, 1),
-        method="direct",
+        method="alarms",
         n_runs=runs,
         run_length=length,
         max_samples=max(budget, runs * length),
@@ -173,8 +176,10 @@ def _pfa_row(
     k = max(1, round(pfa * (n_runs + 1)))
     thr = float(np.sort(maxima)[::-1][k - 1])
     c_lo, c_hi = stats.beta.ppf([0.5 * (1 - conf), 0.5 * (1 + conf)], k, n_runs - k + 1)
-    test = sim.simulate(free, sim.child(root, 3), n_runs, length, sim.WhiteNoise())
-    hits = int(sum(_max_within(r, n) > thr for r in test))
+    # realised: the configured detector's own alarms, not its statistic
+    tuned = sim.with_threshold(detector, name, thr)
+    rl = sim.simulate(tuned, sim.child(root, 3), n_runs, length, sim.WhiteNoise(), free=False)
+    hits = int(sum(0 < v <= n for v in rl))
     r_lo = float(stats.beta.ppf(0.5 * (1 - conf), hits, n_runs - hits + 1)) if hits else 0.0
     r_hi = (
         float(stats.beta.ppf(0.5 * (1 + conf), hits + 1, n_runs - hits)) if hits < n_runs else 1.0
@@ -185,7 +190,6 @@ def _pfa_row(
         <= hits
         <= stats.binom.ppf(0.5 * (1 + conf), n_runs, c_hi)
     )
-    sim.with_threshold(detector, name, thr)
     return {
         "figure": "pfa",
         "nominal": pfa,

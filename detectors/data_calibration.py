@@ -115,11 +115,17 @@ def _fit_ar(x: NDArray, max_order: int) -> tuple[ARNoise, int]:
     aic = n * np.log(np.maximum(var, 1e-300)) + 2.0 * np.arange(max_order + 1)
     order = int(np.argmin(aic))
     phi = phis[order]
-    if order and np.any(np.abs(np.roots(np.concatenate(([1.0], -phi)))) >= 1.0):
-        raise ValueError(
-            f"the fitted AR({order}) model of the residual is not stationary: the stretch "
-            "drifts or holds a fault; choose a stretch without trend"
-        )
+    if order:
+        # Yule-Walker is always stationary; a root near the unit circle means the stretch
+        # drifts (or holds a fault) and its memory is not identified by its length
+        root = float(np.abs(np.roots(np.concatenate(([1.0], -phi)))).max())
+        memory = math.inf if root >= 1.0 else -1.0 / math.log(root)
+        if memory > n / 20:
+            raise ValueError(
+                f"the residual's fitted AR({order}) model is nearly non-stationary (memory "
+                f"{memory:.3g} samples, more than a twentieth of the {n}-sample stretch): the "
+                "stretch drifts or holds a fault; choose a longer stretch without trend"
+            )
     innov = signal.lfilter(np.concatenate(([1.0], -phi)), [1.0], d)[order:]
     return ARNoise(mean, phi, innov - innov.mean()), order
 
@@ -284,6 +290,15 @@ def calibrate_threshold(
         noise=noise,
     )
     tuned = cal.apply(detector)
+    share = budget / 20.0
+    direct_length = math.ceil(4.0 * target / sim.BASE) * sim.BASE
+    boot_runs = int(min(200, share // direct_length))
+    # each refit's ARL0: direct runs when 50 or more of 4 ARL0 fit its share, else the tail fit
+    design: dict[str, Any] = (
+        {"n_runs": boot_runs, "run_length": direct_length, "method": "direct"}
+        if boot_runs >= 50
+        else {"n_runs": 100}
+    )
     boot = np.empty(boots)
     for b in range(boots):
         rng = np.random.default_rng(sim.child(root, 1 + b))
@@ -297,10 +312,10 @@ def calibrate_threshold(
         boot[b] = measure_arl0(
             tuned,
             seed=sim.child(root, 10_000 + b),
-            max_samples=budget / 20,
-            n_runs=200,
+            max_samples=max(share, design.get("n_runs", 0) * design.get("run_length", 0)),
             client=client,
             noise=refit,
+            **design,
         ).arl
     boot = boot[~np.isnan(boot)]
     lo, hi = _interval(cal, boot, conf)

@@ -190,7 +190,9 @@ def test_arl_censored_exponential():
     assert isinstance(est, ARLEstimate) and est.method == "exponential-censored"
     assert est.ci_low <= 200 <= est.ci_high
     assert "exponential-censored" in est.summary()
-    assert est.seconds(1000.0) == pytest.approx((est.arl / 1e3, est.ci_low / 1e3, est.ci_high / 1e3))
+    assert est.seconds(1000.0) == pytest.approx(
+        (est.arl / 1e3, est.ci_low / 1e3, est.ci_high / 1e3)
+    )
     none = arl_interval([5, 5], censored=[True, True])
     assert math.isinf(none.arl) and math.isinf(none.ci_high) and 0 < none.ci_low < 10
 

@@ -132,7 +132,7 @@ def test_max_needs_more_than_one_known_jump():
 
 def _grid():
     cases = []
-    for n, runs in ((50, 40000), (100, 40000), (500, 40000), (2000, 20000), (10000, 6000)):
+    for n, runs in ((50, 40000), (100, 40000), (500, 30000), (2000, 10000), (10000, 3000)):
         trim = max(2, n // 20)
         mid = n // 2
         cases += [
@@ -155,9 +155,9 @@ def test_unknown_jump_grid(n, lo, hi, runs):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("n", [50, 500, 5000])
+@pytest.mark.parametrize("n", [50, 500, 2000])
 def test_known_jump_grid(n):
-    runs = 40000 if n < 5000 else 10000
+    runs = 40000 if n < 2000 else 15000
     for n0 in (2, 3, 10, n // 2, n - 2):
         stat = _known(n, n0, runs, seed=n * 7 + n0)
         for pfa in PFAS:

@@ -1,0 +1,85 @@
+"""Data-driven calibration on a user's coloured residual (AR sieve model, bootstrap interval)."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy import signal, stats
+
+from detectors import CUSUM, EWMA, ARNoise, DataCalibration, calibrate_threshold, measure_arl0
+
+PHI, SIGMA_E, MEAN = 0.5, 0.4, 2.0
+SIGMA_X = SIGMA_E / math.sqrt(1 - PHI**2)
+
+
+def _ar1(n, seed):
+    e = np.random.default_rng(seed).standard_normal(n + 500)
+    return MEAN + SIGMA_E * signal.lfilter([1.0], [1.0, -PHI], e)[500:]
+
+
+TRUTH = ARNoise(MEAN, np.array([PHI]), SIGMA_E * np.random.default_rng(99).standard_normal(200_000))
+
+
+def test_ar_noise_reproduces_the_process():
+    rng = np.random.default_rng(1)
+    y, state = TRUTH.sample(rng, 50_000, TRUTH.start(rng))
+    y2, _ = TRUTH.sample(rng, 50_000, state)
+    z = np.concatenate((y, y2))
+    n = z.size
+    assert abs(z.mean() - MEAN) < 4 * SIGMA_X * math.sqrt((1 + PHI) / (1 - PHI) / n)
+    assert z.std() == pytest.approx(SIGMA_X, rel=0.02)
+    # lag-1 autocorrelation, including across the chunk boundary
+    assert np.corrcoef(z[:-1], z[1:])[0, 1] == pytest.approx(PHI, abs=0.01)
+
+
+def test_calibrate_threshold_result_and_fit():
+    x = _ar1(6000, seed=3)
+    det = CUSUM(k=0.5, mu0=MEAN, sigma=SIGMA_X)
+    res = calibrate_threshold(det, x, arl0=0.2, fs=1000.0, seed=1, n_boot=10, max_samples=1e6)
+    assert isinstance(res, DataCalibration) and res.ar_order >= 1
+    assert res.noise.phi[0] == pytest.approx(PHI, abs=0.05)
+    assert res.arl0_target == 200.0 and res.arl0_low < 200.0 < res.arl0_high
+    assert "AR(" in res.summary() and " s " in res.summary()
+    frame = res.to_frame()
+    assert frame.arl0_target_s[0] == pytest.approx(0.2)
+    assert res.apply(det).h == res.threshold and res.plot().axes
+    # white-noise calibration would be far too low a threshold for coloured noise
+    assert res.threshold > 1.5 * CUSUM().clone(h=1.0).h
+
+
+@pytest.mark.slow
+def test_calibrated_arl0_on_fresh_ar1_data_within_stated_interval():
+    # each replicate: a new 4000-sample stretch, calibration with its 90% interval, and the
+    # ARL0 of its threshold measured on the true AR(1) process (fresh data, 2000 runs)
+    det = EWMA(lam=0.2, mu0=MEAN, sigma=SIGMA_X)
+    reps, covered = 16, 0
+    for r in range(reps):
+        x = _ar1(4000, seed=100 + r)
+        res = calibrate_threshold(det, x, arl0=200, seed=r, n_boot=20, max_samples=5e5)
+        got = measure_arl0(
+            res.apply(det), seed=1000 + r, noise=TRUTH, method="direct", n_runs=2000,
+            run_length=1600, max_samples=2000 * 1700,
+        )  # fmt: skip
+        covered += res.arl0_low <= got.arl <= res.arl0_high
+    # stated rate 0.9: fail only if the count is below the 1% quantile of Binomial(reps, 0.9)
+    assert covered >= stats.binom.ppf(0.01, reps, 0.9), covered
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"residual": np.ones(500)}, "constant"),
+        ({"residual": np.zeros(50)}, "residual"),
+        ({"residual": np.r_[np.zeros(300), np.nan]}, "residual"),
+        ({"arl0": -1.0}, "arl0"),
+        ({"fs": 0.0}, "fs"),
+        ({"n_boot": -1}, "n_boot"),
+        ({"confidence": 2.0}, "confidence"),
+        ({"residual": np.cumsum(np.random.default_rng(0).standard_normal(3000))}, "stationary"),
+    ],
+)
+def test_bad_arguments(kwargs, match):
+    args = {"residual": _ar1(1000, seed=0), "arl0": 200.0, "n_boot": 2, "max_samples": 2e5}
+    args.update(kwargs)
+    with pytest.raises(ValueError, match=match):
+        calibrate_threshold(CUSUM(), **args)
