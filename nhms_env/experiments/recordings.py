@@ -271,7 +271,7 @@ def _read_for_residual(
 
 
 class LowValidityWarning(UserWarning):
-    """Fewer than half of a computed leakage residual's samples are valid (MODEL_NOTES 7)."""
+    """Fewer than half of a computed leakage residual's samples are valid (docs/MODEL.md#validity-ratio)."""
 
 
 @dataclass(frozen=True)
@@ -307,7 +307,7 @@ class _Computed:
             warnings.warn(
                 f"only {s['valid_fraction']:.1%} of the leakage residual's samples are valid "
                 f"(median validity ratio {s['median_validity_ratio']:.3g}; the Euler "
-                "approximation needs it << 1 and y2 < p, MODEL_NOTES 7)",
+                "approximation needs it << 1 and y2 < p, docs/MODEL.md#validity-ratio)",
                 LowValidityWarning,
                 stacklevel=3,
             )
@@ -342,7 +342,7 @@ def validate_recording(
     if it has one, else the leakage residual (Eq. 28) from ``pressure``, ``valve``, ``supply``.
     Writes ``validation.txt``, ``validation.csv``, ``validation.parquet``, ``validation.png``
     and ``summary.json`` to ``out``. When the leakage residual is computed here, its valid
-    fraction and median validity ratio ``sigma / (p - y2)`` (MODEL_NOTES 7) go to
+    fraction and median validity ratio ``sigma / (p - y2)`` (docs/MODEL.md#validity-ratio) go to
     ``validation.txt`` and ``summary.json`` (``null`` for a residual read from the file), and a
     :class:`LowValidityWarning` is issued when fewer than half of the samples are valid.
     Non-finite numbers in ``summary.json`` are written as ``write_json`` documents (NaN as

@@ -1,6 +1,6 @@
 """Scenarios: the paper's simulated case (Sec. VI) and the Monte Carlo benchmark's fault set.
 
-All scenarios run the plant with the test rig's base leakage (MODEL_NOTES 6,
+All scenarios run the plant with the test rig's base leakage (docs/MODEL.md#base-leakage,
 :meth:`NHMSParameters.with_base_leakage`) at rest with a constant valve opening and an 80 bar
 supply; the residual model uses the same nominal parameters.
 """
@@ -64,7 +64,7 @@ class PaperCase:
 
 PAPER = PaperCase()
 
-#: The paper's reported numbers (MODEL_NOTES, last table), s unless stated.
+#: The paper's reported numbers (docs/MODEL.md#paper-numbers), s unless stated.
 PAPER_VALUES: dict[str, float] = {
     "glrt_max": 71.53,
     "glrt_argmax_time": 14.0,
@@ -79,7 +79,7 @@ __all__ += ["PAPER_VALUES"]
 
 
 def plant_parameters() -> NHMSParameters:
-    """Table I with the test rig's base leakage 0.19 cm^3/s/bar (MODEL_NOTES 6)."""
+    """Table I with the test rig's base leakage 0.19 cm^3/s/bar (docs/MODEL.md#base-leakage)."""
     return NHMSParameters.with_base_leakage()
 
 
