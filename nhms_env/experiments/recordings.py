@@ -271,7 +271,7 @@ def _read_for_residual(
 
 
 class LowValidityWarning(UserWarning):
-    """Fewer than half of a computed leakage residual's samples are valid (docs/MODEL.md#validity-ratio)."""
+    """Fewer than half of a leakage residual's samples are valid (docs/MODEL.md#validity-ratio)."""
 
 
 @dataclass(frozen=True)
