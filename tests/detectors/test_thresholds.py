@@ -69,13 +69,19 @@ def test_numpy_reference_equals_glrt_scan():
         np.testing.assert_allclose(glrt_scan(row).statistic, r, rtol=1e-9)
 
 
-def _assert_calibrated(maxima, thr, pfa, n):
+#: family-wise level of one test's checks: each of its k checks runs at level FAMILY_LEVEL / k
+#: (Bonferroni), so an exact threshold fails a test with probability at most 1 %
+FAMILY_LEVEL = 0.01
+assert len(PFAS) == 4  # the default number of checks of _assert_calibrated
+
+
+def _assert_calibrated(maxima, thr, pfa, n, *, checks=4):
     runs = maxima.size
     count = int(np.count_nonzero(maxima > thr))
-    upper = stats.binom.ppf(0.995, runs, pfa)
+    upper = stats.binom.ppf(1.0 - 0.5 * FAMILY_LEVEL / checks, runs, pfa)
     assert count <= upper, f"realised {count / runs:.4g} > allowed {upper / runs:.4g} at {pfa}"
     if n >= 500:
-        lower = stats.binom.ppf(0.005, runs, 0.5 * pfa)
+        lower = stats.binom.ppf(0.5 * FAMILY_LEVEL / checks, runs, 0.5 * pfa)
         assert count >= lower, f"realised {count / runs:.4g} below half of {pfa} (wasteful)"
 
 
@@ -83,7 +89,7 @@ def test_default_range_n100_keeps_pfa():
     # the DeLong tail gave 0.114 here (issue 11); two-sample segments dominate the maximum
     maxima = _maxima(100, 2, 98, 20000, seed=11)
     for pfa in (0.05, 0.01):
-        _assert_calibrated(maxima, threshold_for_pfa(pfa, n_samples=100), pfa, 100)
+        _assert_calibrated(maxima, threshold_for_pfa(pfa, n_samples=100), pfa, 100, checks=2)
 
 
 @pytest.mark.parametrize(("n", "n0"), [(20, 2), (20, 10), (1000, 2), (1000, 10)])
@@ -147,7 +153,7 @@ def _grid():
 @pytest.mark.slow
 @pytest.mark.parametrize(("n", "lo", "hi", "runs"), _grid())
 def test_unknown_jump_grid(n, lo, hi, runs):
-    maxima = _maxima(n, lo, hi, runs, seed=n * 31 + lo, scale=2.5, offset=-7.0)
+    maxima = _maxima(n, lo, hi, runs, seed=[2026, n, lo, hi], scale=2.5, offset=-7.0)
     for pfa in PFAS:
         _assert_calibrated(
             maxima, threshold_for_pfa(pfa, n_samples=n, n0_min=lo, n0_max=hi), pfa, n
@@ -158,12 +164,14 @@ def test_unknown_jump_grid(n, lo, hi, runs):
 @pytest.mark.parametrize("n", [50, 500, 2000])
 def test_known_jump_grid(n):
     runs = 40000 if n < 2000 else 15000
-    for n0 in (2, 3, 10, n // 2, n - 2):
-        stat = _known(n, n0, runs, seed=n * 7 + n0)
+    jumps = (2, 3, 10, n // 2, n - 2)
+    level = 1.0 - FAMILY_LEVEL / (len(jumps) * len(PFAS))
+    for n0 in jumps:
+        stat = _known(n, n0, runs, seed=[2026, n, n0])
         for pfa in PFAS:
             thr = threshold_for_pfa(pfa, n_samples=n, n0_min=n0, known_jump=True)
             count = int(np.count_nonzero(stat > thr))
-            lo, hi = stats.binom.interval(0.99, runs, pfa)
+            lo, hi = stats.binom.interval(level, runs, pfa)
             assert lo <= count <= hi, (n0, pfa, count / runs)
 
 
