@@ -5,44 +5,106 @@ family and Roberts' EWMA, one detector protocol with a conformance check, and
 detection metrics.
 
 Never imports ``nhms_env``.
+
+The public names are imported on first use (PEP 562), so ``import detectors`` loads neither
+numba, pandas nor scipy; the kernel modules' users import ``_kernels`` (numba cache
+coherence) before any kernel runs.
 """
 
-from . import _kernels  # noqa: F401  (numba cache coherence, before any kernel runs)
-from ._check import (
-    CheckResult,
-    DetectorCheck,
-    DetectorCheckError,
-    DetectorCheckReport,
-    check_detector,
-    detector_checks,
-)
-from ._result import DetectionResult
-from .adaptive import AdaptiveGLRT, HysteresisAlarm, adaptive_cusum
-from .arl import (
-    ARLEstimate,
-    arl0_for_false_alarms_per_hour,
-    arl0_samples,
-    arl0_seconds,
-    arl_interval,
-    cusum_arl,
-    false_alarms_per_hour,
-)
-from .base import Detector, DetectorProtocol
-from .calibration import ARLCalibration, calibrate_arl, measure_arl0, threshold_for_arl
-from .calibration_check import CalibrationCheck, check_calibration
-from .cusum import CUSUM, EWMA, GLRCUSUM, VarianceCUSUM
-from .data_calibration import ARNoise, DataCalibration, calibrate_threshold
-from .glrt import GLRTScanResult, glrt_scan, glrt_statistic
-from .metrics import DetectionMetrics, arl_estimate, detection_metrics, run_lengths
-from .registry import (
-    detector_names,
-    make_detector,
-    register_detector,
-    resolve_detector,
-    unregister_detector,
-)
-from .thresholds import GLRTThreshold, glrt_threshold, pfa_for_threshold, threshold_for_pfa
-from .windowed import FixedThresholdGLRT, WindowedGLRT
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from ._check import (
+        CheckResult,
+        DetectorCheck,
+        DetectorCheckError,
+        DetectorCheckReport,
+        check_detector,
+        detector_checks,
+    )
+    from ._result import DetectionResult
+    from .adaptive import AdaptiveGLRT, HysteresisAlarm, adaptive_cusum
+    from .arl import (
+        ARLEstimate,
+        arl0_for_false_alarms_per_hour,
+        arl0_samples,
+        arl0_seconds,
+        arl_interval,
+        cusum_arl,
+        false_alarms_per_hour,
+    )
+    from .base import Detector, DetectorProtocol
+    from .calibration import ARLCalibration, calibrate_arl, measure_arl0, threshold_for_arl
+    from .calibration_check import CalibrationCheck, check_calibration
+    from .cusum import CUSUM, EWMA, GLRCUSUM, VarianceCUSUM
+    from .data_calibration import ARNoise, DataCalibration, calibrate_threshold
+    from .glrt import GLRTScanResult, glrt_scan, glrt_statistic
+    from .metrics import DetectionMetrics, arl_estimate, detection_metrics, run_lengths
+    from .registry import (
+        detector_names,
+        make_detector,
+        register_detector,
+        resolve_detector,
+        unregister_detector,
+    )
+    from .thresholds import GLRTThreshold, glrt_threshold, pfa_for_threshold, threshold_for_pfa
+    from .windowed import FixedThresholdGLRT, WindowedGLRT
+
+_WHERE = {
+    "ARLCalibration": "calibration",
+    "ARLEstimate": "arl",
+    "ARNoise": "data_calibration",
+    "AdaptiveGLRT": "adaptive",
+    "CUSUM": "cusum",
+    "CalibrationCheck": "calibration_check",
+    "CheckResult": "_check",
+    "DataCalibration": "data_calibration",
+    "DetectionMetrics": "metrics",
+    "DetectionResult": "_result",
+    "Detector": "base",
+    "DetectorCheck": "_check",
+    "DetectorCheckError": "_check",
+    "DetectorCheckReport": "_check",
+    "DetectorProtocol": "base",
+    "EWMA": "cusum",
+    "FixedThresholdGLRT": "windowed",
+    "GLRCUSUM": "cusum",
+    "GLRTScanResult": "glrt",
+    "GLRTThreshold": "thresholds",
+    "HysteresisAlarm": "adaptive",
+    "VarianceCUSUM": "cusum",
+    "WindowedGLRT": "windowed",
+    "adaptive_cusum": "adaptive",
+    "arl0_for_false_alarms_per_hour": "arl",
+    "arl0_samples": "arl",
+    "arl0_seconds": "arl",
+    "arl_estimate": "metrics",
+    "arl_interval": "arl",
+    "calibrate_arl": "calibration",
+    "calibrate_threshold": "data_calibration",
+    "check_calibration": "calibration_check",
+    "check_detector": "_check",
+    "cusum_arl": "arl",
+    "detection_metrics": "metrics",
+    "detector_checks": "_check",
+    "detector_names": "registry",
+    "false_alarms_per_hour": "arl",
+    "glrt_scan": "glrt",
+    "glrt_statistic": "glrt",
+    "glrt_threshold": "thresholds",
+    "make_detector": "registry",
+    "measure_arl0": "calibration",
+    "pfa_for_threshold": "thresholds",
+    "register_detector": "registry",
+    "resolve_detector": "registry",
+    "run_lengths": "metrics",
+    "threshold_for_arl": "calibration",
+    "threshold_for_pfa": "thresholds",
+    "unregister_detector": "registry",
+}
 
 __all__ = [
     "CUSUM",
@@ -96,3 +158,16 @@ __all__ = [
     "threshold_for_pfa",
     "unregister_detector",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f".{module}", __name__), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

@@ -24,7 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _adaptive_kernels
+from . import _adaptive_kernels, _kernels  # noqa: F401  (_kernels salts numba's cache stamps before any kernel runs)
 from ._checks import as_signal, finite, positive, threshold
 from .base import Detector
 from .glrt import DEFAULT_VAR_FLOOR

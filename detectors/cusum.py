@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _cusum_kernels
+from . import _cusum_kernels, _kernels  # noqa: F401  (_kernels salts numba's cache stamps before any kernel runs)
 from ._checks import as_sample, finite, integer, positive, threshold
 from .base import Detector
 

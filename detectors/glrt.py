@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _glrt_kernels as _k
+from . import _kernels  # noqa: F401  (_kernels salts numba's cache stamps before any kernel runs)
 from ._checks import as_signal, integer, positive
 
 __all__ = ["GLRTScanResult", "glrt_scan", "glrt_statistic"]

@@ -44,6 +44,7 @@ from scipy import stats
 
 from . import _glrt_kernels as _k
 from . import _glrt_null as _null
+from . import _kernels  # noqa: F401  (_kernels salts numba's cache stamps before any kernel runs)
 from ._checks import _real, integer, positive, threshold
 from ._random import generator
 from .glrt import DEFAULT_VAR_FLOOR, _candidate_range

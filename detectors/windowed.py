@@ -8,7 +8,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _window_blocks, _window_stream
+from . import _kernels, _window_blocks, _window_stream  # noqa: F401  (_kernels salts numba's cache stamps before any kernel runs)
 from ._checks import integer, positive, threshold
 from .base import Detector
 from .glrt import DEFAULT_VAR_FLOOR

@@ -2,7 +2,8 @@
 
 The models are built with the Fault Diagnosis Toolbox (``faultdiagnosistoolbox``), the field's
 own tool for structural analysis; this is the only module of the project that imports it, and
-it imports it lazily so that ``import nhms_env`` stays fast.
+it imports it (and pandas) only when a model is built, so that importing the constants
+below stays fast.
 
 Kinds of model (``KINDS``):
 
@@ -34,9 +35,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 if TYPE_CHECKING:
+    import pandas as pd
     from matplotlib.figure import Figure
 
 __all__ = [
@@ -330,6 +331,17 @@ def _residual_label(kind: str, mso: Sequence[str], constraints: Sequence[str]) -
     return f"no balance equation ({', '.join(mso)})"
 
 
+def _fault_matrix(im: Any) -> pd.DataFrame:
+    """Faults x faults 0/1 table (rows ``fault``, columns ``from``) of an isolability matrix."""
+    import pandas as pd
+
+    return pd.DataFrame(
+        np.asarray(im, dtype=np.int64),
+        index=pd.Index(FAULTS, name="fault"),
+        columns=pd.Index(FAULTS, name="from"),
+    )
+
+
 @dataclass(frozen=True, eq=False)
 class StructuralReport:
     """Structural redundancy, MSO sets, fault signature and isolability of an NHMS model.
@@ -443,11 +455,7 @@ class StructuralReport:
         model = structural_model(self.kind)
         with _quiet_toolbox():
             im = model.IsolabilityAnalysisFSM(fsm, permute=False)
-        return pd.DataFrame(
-            np.asarray(im, dtype=np.int64),
-            index=pd.Index(FAULTS, name="fault"),
-            columns=pd.Index(FAULTS, name="from"),
-        )
+        return _fault_matrix(im)
 
     def to_frame(self) -> pd.DataFrame:
         """One row per MSO: its residual label, constraints and fault signature."""
@@ -567,10 +575,10 @@ def structural_analysis(kind: str, *, causality: str = "mixed") -> StructuralRep
     im = np.asarray(im, dtype=np.int64)
     msos = tuple(tuple(constraints[i] for i in m) for m in raw)
     names = [f"MSO{i + 1}" for i in range(len(msos))]
+    import pandas as pd
+
     fault_signature = pd.DataFrame(fsm, index=pd.Index(names, name="MSO"), columns=list(FAULTS))
-    isolability = pd.DataFrame(
-        im, index=pd.Index(FAULTS, name="fault"), columns=pd.Index(FAULTS, name="from")
-    )
+    isolability = _fault_matrix(im)
     non_isolable = tuple(
         (FAULTS[i], FAULTS[j])
         for i in range(len(FAULTS))

@@ -1,15 +1,16 @@
 """Gymnasium environments of the NHMS: the plant, active diagnosis, their native vector envs.
 
-``register_envs()`` (called by ``import nhms_env``) registers ``nhms_env/NHMS-v0`` and
-``nhms_env/NHMSActiveDiagnosis-v0``, each with a native vector entry point, with string
-entry points, so nothing heavy is imported until an env is made. The diagnoser
-(:class:`FaultIsolator`, batched :class:`BatchFaultIsolator`), the batched evaluation
-(:func:`run_episodes`), the policies and the input design are re-exported here; the SB3
-adapter lives in :mod:`nhms_env.envs.sb3` (optional extra ``nhms[rl]``).
+``register_envs()`` (run when Gymnasium is imported, arranged by ``import nhms_env``)
+registers ``nhms_env/NHMS-v0`` and ``nhms_env/NHMSActiveDiagnosis-v0``, each with a native
+vector entry point, with string entry points, so nothing heavy is imported until an env is
+made. The diagnoser (:class:`FaultIsolator`, batched :class:`BatchFaultIsolator`), the
+batched evaluation (:func:`run_episodes`), the policies and the input design are re-exported
+here; the SB3 adapter lives in :mod:`nhms_env.envs.sb3` (optional extra ``nhms[rl]``).
 """
 
 from __future__ import annotations
 
+from .._registration import ENV_IDS, register_envs  # noqa: F401  (ENV_IDS: importable here)
 from ._pid import PIDConfig
 from .active_diagnosis import NHMSActiveDiagnosisEnv
 from .active_vector import NHMSActiveDiagnosisVectorEnv
@@ -70,23 +71,3 @@ __all__ = [
     "sinusoid_at",
     "training_seeds",
 ]
-
-ENV_IDS = ("nhms_env/NHMS-v0", "nhms_env/NHMSActiveDiagnosis-v0")
-
-
-def register_envs() -> None:
-    """Register the envs with Gymnasium (idempotent: already registered ids are kept)."""
-    from gymnasium.envs.registration import register, registry
-
-    if ENV_IDS[0] not in registry:
-        register(
-            id=ENV_IDS[0],
-            entry_point="nhms_env.envs.nhms:NHMSEnv",
-            vector_entry_point="nhms_env.envs.vector:NHMSVectorEnv",
-        )
-    if ENV_IDS[1] not in registry:
-        register(
-            id=ENV_IDS[1],
-            entry_point="nhms_env.envs.active_diagnosis:NHMSActiveDiagnosisEnv",
-            vector_entry_point="nhms_env.envs.active_vector:NHMSActiveDiagnosisVectorEnv",
-        )

@@ -1,0 +1,75 @@
+"""``import detectors``, ``import validation`` and ``import nhms_env`` load no heavy library.
+
+Facts about ``sys.modules`` in a fresh interpreter, not timings (those are in
+benchmarks/imports.py); and the lazy names stay complete: every name of ``__all__`` resolves,
+``dir()`` lists it, and the envs are registered with Gymnasium after ``import nhms_env``.
+"""
+
+from __future__ import annotations
+
+import importlib
+import subprocess
+import sys
+
+import pytest
+
+PACKAGES = ("detectors", "validation", "nhms_env")
+#: Loaded only when used (benchmarks/imports.py prints which ones an eager import loads).
+HEAVY = ("gymnasium", "pandas", "scipy.stats", "statsmodels", "matplotlib", "numba")
+HEAVY += ("distributed", "faultdiagnosistoolbox")
+
+
+def _run(code: str) -> str:
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert out.returncode == 0, out.stderr
+    return out.stdout
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_import_loads_no_heavy_library(package: str) -> None:
+    loaded = _run(
+        f"import sys, {package}\n"
+        f"print(' '.join(m for m in {HEAVY!r} if m in sys.modules))\n"
+        # numba-compiled kernel modules are the package's own: none may be imported yet
+        f"print(' '.join(m for m in sys.modules if 'kernel' in m))\n"
+    ).split("\n")
+    assert loaded[0] == "", f"import {package} loaded {loaded[0]}"
+    assert loaded[1] == "", f"import {package} imported the kernel modules {loaded[1]}"
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_every_public_name_resolves_and_is_listed(package: str) -> None:
+    module = importlib.import_module(package)
+    assert set(module.__all__) <= set(dir(module))
+    for name in module.__all__:
+        assert getattr(module, name) is not None, name
+    with pytest.raises(AttributeError, match="no_such_name"):
+        module.no_such_name  # noqa: B018
+
+
+def test_envs_registered_once_gymnasium_is_imported() -> None:
+    out = _run(
+        "import sys, nhms_env\n"
+        "assert 'gymnasium' not in sys.modules\n"
+        "import gymnasium as gym\n"
+        "env = gym.make('nhms_env/NHMS-v0')\n"
+        "print(type(env.unwrapped).__name__, 'nhms_env/NHMSActiveDiagnosis-v0' in gym.registry)\n"
+    )
+    assert out.split() == ["NHMSEnv", "True"]
+
+
+def test_envs_registered_when_gymnasium_came_first() -> None:
+    out = _run(
+        "import gymnasium as gym, nhms_env\n"
+        "print(type(gym.make('nhms_env/NHMS-v0').unwrapped).__name__)\n"
+    )
+    assert out.split() == ["NHMSEnv"]
+
+
+def test_kernels_salted_when_a_detector_module_is_imported_directly() -> None:
+    # numba cache coherence must not depend on going through the package's namespace
+    out = _run(
+        "import sys\nfrom detectors.cusum import CUSUM\n"
+        "print('detectors._kernels' in sys.modules)\n"
+    )
+    assert out.split() == ["True"]
