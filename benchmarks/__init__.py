@@ -1,1 +1,2 @@
-"""Benchmark scripts (not installed); run each as a script: ``python benchmarks/env.py``."""
+"""Benchmark scripts (not installed); run each from the repository root as a module:
+``python -m benchmarks.env``."""

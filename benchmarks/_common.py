@@ -11,18 +11,24 @@ import os
 import platform
 import subprocess
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
 
 @dataclass(frozen=True)
 class Best:
-    """The best (smallest) wall and CPU time, in s, over the repeats, and the last result."""
+    """The best (smallest) wall and CPU time, in s, over the repeats, and the last result.
+
+    Unpacks as ``wall, cpu, result = best_of(...)``.
+    """
 
     wall: float
     cpu: float
     result: Any
+
+    def __iter__(self) -> Iterator[Any]:
+        return iter((self.wall, self.cpu, self.result))
 
 
 def best_of(
@@ -54,6 +60,11 @@ def uptime() -> str:
         ).stdout.strip()
     except OSError:
         return f"load average: {os.getloadavg()[0]:.2f} (uptime unavailable)"
+
+
+def load() -> str:
+    """The 1-minute load average, ``"load 1.23"``, for lines printed between sections."""
+    return f"load {os.getloadavg()[0]:.2f}"
 
 
 def cpu_model() -> str:

@@ -80,7 +80,3 @@ def run_child(code: str, layer: str | None = None, timeout: float = 900.0) -> di
         raise RuntimeError(f"benchmark child failed:\n{out.stderr[-2000:]}")
     result: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
     return result
-
-
-def uptime() -> str:
-    return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()

@@ -1,8 +1,8 @@
 """Benchmarks of false-alarm calibration: ours against the alternative, ratio printed.
 
-Run:  python benchmarks/calibration.py              (pfa table, CUSUM, EWMA, windowed GLRT
+Run:  python -m benchmarks.calibration              (pfa table, CUSUM, EWMA, windowed GLRT
                                                      at one hour of 1 kHz samples)
-      python benchmarks/calibration.py --only pfa   (or cusum, ewma, glrt)
+      python -m benchmarks.calibration --only pfa   (or cusum, ewma, glrt)
 
 * ``pfa``: realised false-alarm probability of ``threshold_for_pfa`` (asymptotic, default
   candidate range) against the DeLong/Andrews continuous-time tail it replaces, on the
@@ -22,9 +22,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import sys
-import time
 from collections.abc import Callable
 from functools import partial
 from typing import Any
@@ -32,9 +29,8 @@ from typing import Any
 import numpy as np
 from scipy import optimize, special, stats
 
-# benchmarks/detectors.py would shadow the package when this runs as a script
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(__file__)]
-from detectors import (  # noqa: E402
+from benchmarks._common import best_of, clopper_pearson, load, machine_header
+from detectors import (
     CUSUM,
     EWMA,
     WindowedGLRT,
@@ -44,17 +40,13 @@ from detectors import (  # noqa: E402
     measure_arl0,
     threshold_for_pfa,
 )
-from detectors import _arl_sim as sim  # noqa: E402
-
-
-def load() -> str:
-    return f"load {os.getloadavg()[0]:.2f}"
+from detectors import _arl_sim as sim
 
 
 def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
-    t0 = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - t0, out
+    """Wall time of one call (these calibrations are too slow to repeat) and its result."""
+    wall, _, out = best_of(fn, 1)
+    return wall, out
 
 
 def delong_threshold(pfa: float, n: int, lo: int, hi: int) -> float:
@@ -87,7 +79,7 @@ def bench_pfa() -> None:
             ours = float(np.mean(maxima > threshold_for_pfa(pfa, n_samples=n)))
             old = float(np.mean(maxima > delong_threshold(pfa, n, 2, n - 2)))
             k = round(ours * runs)
-            lo, hi = stats.beta.ppf([0.005, 0.995], [k, k + 1], [runs - k + 1, runs - k])
+            lo, hi = clopper_pearson(k, runs, 0.99)
             print(f"{n:6d} {runs:8d} {pfa:6.2f} | {ours:8.4f} [{lo:.4f}, {hi:.4f}] | {old:8.4f}")
         print(f"{'':6} simulation {t:.1f} s")
 
@@ -178,7 +170,7 @@ def main() -> None:
     parser.add_argument("--only", choices=("pfa", "cusum", "ewma", "glrt"), action="append")
     args = parser.parse_args()
     chosen = args.only or ["pfa", "cusum", "ewma", "glrt"]
-    print(f"nproc {os.cpu_count()}, {load()}")
+    print(machine_header())
     for name in chosen:
         {"pfa": bench_pfa, "cusum": bench_cusum, "ewma": bench_ewma, "glrt": bench_glrt}[name]()
 

@@ -1,6 +1,6 @@
 """Throughput of NHMS-v0 (issue 5, section 5): ours vs gymnasium.vector.SyncVectorEnv.
 
-Run:  python benchmarks/env.py [--steps 20000] [--vec-steps 400] [--num-envs 256]
+Run:  python -m benchmarks.env [--steps 20000] [--vec-steps 400] [--num-envs 256]
 
 Measures env.step through gymnasium.make (TimeLimit, OrderEnforcing, PassiveEnvChecker
 included) and the native vector env (vectorization_mode="vector_entry_point") beside
@@ -21,29 +21,17 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import os
-import platform
-import subprocess
-import sys
-import time
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
-_HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
-sys.path.insert(0, os.path.dirname(_HERE))  # the repository, for benchmarks._load
-import gymnasium as gym  # noqa: E402
-
-import nhms_env  # noqa: E402, F401  (registers the envs)
-from benchmarks._load import competing_openmp, run_child  # noqa: E402
+import nhms_env  # noqa: F401  (registers the envs)
+from benchmarks._common import best_of, machine_header, uptime
+from benchmarks._load import competing_openmp, run_child
 
 TARGET_SINGLE = 2e4
 TARGET_VECTOR = 2e6
-
-
-def uptime() -> str:
-    return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
 
 
 _CHILD = """
@@ -115,18 +103,6 @@ def actions(steps: int, n: int | None) -> np.ndarray:
     return a if n is None else np.repeat(a[:, None, :], n, axis=1)
 
 
-def best_of(fn, setup=None, repeats: int = 3) -> float:
-    """Best wall time of ``fn`` over ``repeats``; ``setup`` (untimed) runs before each."""
-    out = []
-    for _ in range(repeats):
-        if setup is not None:
-            setup()
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return min(out)
-
-
 def single(steps: int, zero: bool) -> float:
     env = gym.make("nhms_env/NHMS-v0", horizon=None)
     acts = np.zeros((steps, 2)) if zero else actions(steps, None)
@@ -138,7 +114,7 @@ def single(steps: int, zero: bool) -> float:
         for a in acts:
             env.step(a)
 
-    return steps / best_of(run, lambda: env.reset(seed=0))
+    return steps / best_of(run, setup=lambda: env.reset(seed=0)).wall
 
 
 def vector(
@@ -162,8 +138,8 @@ def vector(
         for a in acts:
             venv.step(a)
 
-    rate = n * steps / best_of(run, lambda: venv.reset(seed=0))
-    t_reset = best_of(lambda: venv.reset(seed=0))
+    rate = n * steps / best_of(run, setup=lambda: venv.reset(seed=0)).wall
+    t_reset = best_of(lambda: venv.reset(seed=0)).wall
     venv.close()
     return rate, t_reset
 
@@ -182,12 +158,8 @@ def main() -> None:
     if args.busy_only:
         busy_machine(args.num_envs, args.busy_steps)
         return
-    print(
-        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, "
-        f"python {platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}"
-    )
-    print(f"date: {time.strftime('%Y-%m-%d %H:%M:%S')}")
-    print(f"uptime before: {uptime()}")
+    print(machine_header())
+    print(f"numpy {np.__version__}, gymnasium {gym.__version__}")
     n = args.num_envs
     s_zero = single(args.steps, True)
     s_pert = single(args.steps, False)

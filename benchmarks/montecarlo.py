@@ -3,7 +3,7 @@ simulated, turned into a residual and run through four detectors (the windowed-G
 feeds both the fixed-threshold and the adaptive GLRT, CUSUM, GLR-CUSUM).
 
 Target (issue 6): <= 60 s per 1000 runs on 2 cores. Run:
-``python benchmarks/montecarlo.py [--runs N] [--workers 1 2] [--baseline DIR --repeats R]``.
+``python -m benchmarks.montecarlo [--runs N] [--workers 1 2] [--baseline DIR --repeats R]``.
 
 Plant-model mismatch (issue 12): ``--plant-uncertainty cL=0.1,flow_gain=0.05 [--valve V]
 [--in-control-from training|model] [--out DIR]`` runs the full benchmark (every scenario and
@@ -23,10 +23,8 @@ load average is printed with the timings (copy the output to benchmarks/results/
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -37,11 +35,9 @@ from typing import Any
 
 import pandas as pd
 
-# benchmarks/detectors.py would shadow the detectors package when run as a script.
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(__file__)]
-
-from nhms_env.experiments.montecarlo import BenchmarkConfig, run_benchmark  # noqa: E402
-from nhms_env.experiments.scenarios import Scenario, paper_scenario  # noqa: E402
+from benchmarks._common import machine_header, rate, uptime
+from nhms_env.experiments.montecarlo import BenchmarkConfig, run_benchmark
+from nhms_env.experiments.scenarios import Scenario, paper_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 DETECTORS = "glrt_fixed,glrt_adaptive,cusum,glr_cusum"
@@ -64,13 +60,6 @@ res = run_benchmark(cfg, workers=workers, progress=False)
 print(json.dumps({{"seconds": time.perf_counter() - t0, "cpu_seconds": time.process_time() - c0,
                   "summary": res.summary_text()}}))
 """
-
-
-def _uptime() -> str:
-    try:
-        return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
-    except OSError:
-        return "uptime unavailable"
 
 
 def _config(runs: int) -> BenchmarkConfig:
@@ -103,7 +92,7 @@ def _compare(baseline: Path, runs: int, workers: int, repeats: int) -> None:
     tables: dict[str, str] = {}
     for i in range(repeats):
         for name, tree in (("ours", ROOT), ("baseline", baseline)):
-            print(f"load before {name} #{i + 1}: {_uptime()}", flush=True)
+            print(f"load before {name} #{i + 1}: {uptime()}", flush=True)
             r = _timed(tree, runs, workers)
             times[name].append(float(r["seconds"]))  # type: ignore[arg-type]
             cpu[name].append(float(r["cpu_seconds"]))  # type: ignore[arg-type]
@@ -130,10 +119,7 @@ def _compare(baseline: Path, runs: int, workers: int, repeats: int) -> None:
 
 
 def _ci(k: int, n: int) -> str:
-    from statsmodels.stats.proportion import proportion_confint
-
-    lo, hi = proportion_confint(k, n, alpha=0.05, method="beta")
-    return f"{k / n:.3f} [{lo:.3f}, {hi:.3f}]"
+    return rate(k, n, digits=3)
 
 
 def _paired(a: pd.Series, b: pd.Series) -> str:
@@ -199,14 +185,14 @@ def _plant_run(a: argparse.Namespace) -> None:
         cfg = BenchmarkConfig(
             runs=a.runs, valve=a.valve, plant_uncertainty=unc, in_control_from=a.in_control_from
         )
-        print(f"load before {name}: {_uptime()}", flush=True)
+        print(f"load before {name}: {uptime()}", flush=True)
         t0 = time.perf_counter()
         run_benchmark(cfg, out=out / name, force=True, workers=max(a.workers), progress=False)
         print(
             f"  {name}: {time.perf_counter() - t0:.1f} s on {max(a.workers)} worker(s)", flush=True
         )
         dirs[name] = out / name
-    print(f"load after: {_uptime()}")
+    print(f"load after: {uptime()}")
     compare_plants(dirs["nominal"], dirs["mismatch"])
 
 
@@ -222,11 +208,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=None, metavar="DIR")
     ap.add_argument("--compare", type=Path, nargs=2, default=None, metavar="DIR")
     a = ap.parse_args()
-    print(
-        f"machine: {platform.node()} {platform.machine()}, {os.cpu_count()} CPUs, "
-        f"python {platform.python_version()}"
-    )
-    print(f"date: {datetime.datetime.now().isoformat(timespec='seconds')}")
+    print(machine_header())
     if a.compare is not None:
         compare_plants(*a.compare)
         return
@@ -245,7 +227,7 @@ def main() -> None:
     )
     for w in a.workers:
         cfg = _config(a.runs)
-        print(f"load before {w} worker(s): {_uptime()}")
+        print(f"load before {w} worker(s): {uptime()}")
         t0 = time.perf_counter()
         res = run_benchmark(cfg, workers=w, progress=False)
         times[w] = time.perf_counter() - t0
@@ -257,7 +239,7 @@ def main() -> None:
         )
     if 1 in times and 2 in times:
         print(f"speed-up 1 -> 2 workers: {times[1] / times[2]:.2f}x")
-    print(f"load after: {_uptime()}")
+    print(f"load after: {uptime()}")
     print(res.summary_text())
 
 

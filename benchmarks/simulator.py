@@ -1,6 +1,6 @@
 """Benchmark of the NHMS simulator (issue 2 section 6); not part of the test suite.
 
-Run: ``python benchmarks/simulator.py [--ref-horizon 5] [--runs 1024] [--out PATH]``.
+Run: ``python -m benchmarks.simulator [--ref-horizon 5] [--runs 1024] [--out PATH]``.
 
 1. A 20 s, 1 kHz PRBS scenario (valve changes every sample around 2e-4 m): ``simulate``
    against the way a user would otherwise write it, ``scipy.integrate.solve_ivp`` called once
@@ -20,27 +20,18 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import datetime as _dt
 import os
-import platform
-import subprocess
-import sys
 import time
 from typing import Any
 
-# Running this file puts benchmarks/ first on sys.path, where benchmarks/detectors.py would
-# shadow the detectors package that nhms_env imports.
-_HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _HERE]
-sys.path.insert(0, os.path.dirname(_HERE))  # the repository, for benchmarks._load
+import numpy as np
+from scipy.integrate import solve_ivp
 
-import numpy as np  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
-
-import nhms_env._runner as _runner  # noqa: E402
-import nhms_env.simulator as sim  # noqa: E402
-from benchmarks._load import competing_openmp, run_child, uptime  # noqa: E402
-from nhms_env import (  # noqa: E402
+import nhms_env._runner as _runner
+import nhms_env.simulator as sim
+from benchmarks._common import machine, uptime
+from benchmarks._load import competing_openmp, run_child
+from nhms_env import (
     LeakageFault,
     NHMSParameters,
     simulate,
@@ -48,32 +39,12 @@ from nhms_env import (  # noqa: E402
     simulate_reference,
     steady_state,
 )
-from nhms_env.model import rhs_kernel  # noqa: E402
+from nhms_env.model import rhs_kernel
 
 BASE = NHMSParameters.with_base_leakage()
 DT = 1e-3
 DUR = 20.0
 N = round(DUR / DT)
-
-
-def machine() -> dict[str, str]:
-    model = "?"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    up = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
-    return {
-        "cores (nproc)": str(os.cpu_count()),
-        "cpu": model,
-        "python": platform.python_version(),
-        "date": _dt.datetime.now().isoformat(timespec="seconds"),
-        "uptime": up,
-    }
 
 
 def prbs_valve(n: int, seed: int = 1) -> np.ndarray:
@@ -346,10 +317,7 @@ def main() -> None:
         e = errs(np.vstack([tr.y, tr.v, tr.pL, tr.z]), rf)
         emit(f"| {name} | {e[0]:.2e} | {e[1]:.2e} | {ts:.3f} | {tref:.1f} |")
     emit()
-    emit(
-        f"Targets: pL <= 1e-3 bar, y <= 1e-6 m. Load after the run: "
-        f"{subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}"
-    )
+    emit(f"Targets: pL <= 1e-3 bar, y <= 1e-6 m. Load after the run: {uptime()}")
     emit()
     busy_machine(emit, args.busy_runs)
     with open(args.out, "w") as fh:

@@ -21,7 +21,7 @@ The per-candidate loops index whole arrays with unsigned offsets: numba then emi
 negative-index wraparound, the loops vectorise, and no array views (whose reference
 counting costs more than a short loop) are created. The serial pieces into which
 ``evaluate`` is split are inlined by numba (``inline="always"``): as separate compiled
-calls they made the whole step ~10% slower (benchmarks/detectors.py, 1199 candidates).
+calls they made the whole step ~10% slower (benchmarks/bench_detectors.py, 1199 candidates).
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Benchmarks of the detectors package: ours vs the alternative, with the ratio.
 
-Run:  python benchmarks/detectors.py            (24-hour stream shortened to 1 hour)
-      python benchmarks/detectors.py --full     (the full 8.64e7-sample stream)
+Run:  python -m benchmarks.bench_detectors          (24-hour stream shortened to 1 hour)
+      python -m benchmarks.bench_detectors --full   (the full 8.64e7-sample stream)
 
 Times are best-of-repeats wall-clock (time.perf_counter) and process CPU time
 (time.process_time); the machine is shared, so the 1-minute load is printed too.
@@ -11,16 +11,13 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import resource
-import sys
 import time
 
 import numpy as np
 
-# This script's own name would shadow the package when run as a script.
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(__file__)]
-from detectors import CUSUM, AdaptiveGLRT, WindowedGLRT, glrt_scan  # noqa: E402
+from benchmarks._common import best_of, machine_header, ratio_row, uptime
+from detectors import CUSUM, AdaptiveGLRT, WindowedGLRT, glrt_scan
 
 
 def rss_mib() -> float:
@@ -32,26 +29,8 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
-def best_of(fn, repeats=3):
-    wall, cpu = [], []
-    out = None
-    for _ in range(repeats):
-        t0, c0 = time.perf_counter(), time.process_time()
-        out = fn()
-        wall.append(time.perf_counter() - t0)
-        cpu.append(time.process_time() - c0)
-    return min(wall), min(cpu), out
-
-
 def row(name, ours, alt, unit, target=None):
-    ratio = ours / alt
-    tgt = (
-        ""
-        if target is None
-        else f"  target {target:.3g} {unit}: {'met' if ours >= target else 'NOT met'}"
-    )
-    print(f"{name:<44s} ours {ours:10.4g} {unit}  alternative {alt:10.4g} {unit}", end="")
-    print(f"  ratio {ratio:8.3g}x{tgt}")
+    print(ratio_row(name, ours, alt, unit, target))
 
 
 def naive_scan(x, lo, hi):
@@ -225,18 +204,7 @@ def main():
         "--only", choices=["scan", "windowed", "streaming", "cusum", "stream"], default=None
     )
     args = ap.parse_args()
-    cpu = next(
-        (
-            ln.split(":", 1)[1].strip()
-            for ln in open("/proc/cpuinfo")
-            if ln.startswith("model name")
-        ),
-        "?",
-    )
-    print(
-        f"machine: {os.cpu_count()} cores, {cpu}, Python {platform.python_version()}, "
-        f"load {os.getloadavg()[0]:.2f} (1 min), {time.strftime('%Y-%m-%d %H:%M')}"
-    )
+    print(machine_header())
     rng = np.random.default_rng(0)
     parts = {
         "scan": lambda: bench_scan(rng),
@@ -248,7 +216,7 @@ def main():
     for name, fn in parts.items():
         if args.only in (None, name):
             fn()
-    print(f"load at the end: {os.getloadavg()[0]:.2f} (1 min)")
+    print(f"at the end: {uptime()}")
 
 
 if __name__ == "__main__":

@@ -2,8 +2,8 @@
 
 Run from the repository root:
 
-    python benchmarks/validation.py            # speed, memory, reading (about a minute)
-    python benchmarks/validation.py --size     # + Monte Carlo sizes, calibration, power
+    python -m benchmarks.bench_validation          # speed, memory, reading (about a minute)
+    python -m benchmarks.bench_validation --size   # + Monte Carlo sizes, calibration, power
 
 Speed compares ``validation.validate_residual`` with what a user would write with the same
 libraries: the Ljung-Box table from ``acorr_ljungbox`` and the ACF from ``acf(..., fft=False)``
@@ -14,13 +14,7 @@ one. Results are recorded in benchmarks/results/validation.md.
 from __future__ import annotations
 
 import argparse
-import importlib
 import io
-import os
-import platform
-import statistics
-import sys
-import time
 import tracemalloc
 import warnings
 from collections.abc import Callable
@@ -37,25 +31,17 @@ import statsmodels
 from statsmodels.stats.diagnostic import acorr_ljungbox, lilliefors, normal_ad
 from statsmodels.tsa.stattools import acf
 
-# This script is called validation.py: its own directory, first on sys.path, would shadow
-# the validation package, hence the path fix and the import by name.
-_HERE = Path(__file__).parent.resolve()
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
-validation: Any = importlib.import_module("validation")
-ResidualReport = validation.ResidualReport
-validate_residual = validation.validate_residual
+import validation
+from benchmarks import _common
+from benchmarks._common import machine_header, rate
+from validation import ResidualReport, validate_residual
 
 FS = 1000.0
 
 
 def best_of(func: Callable[[], object], repeats: int = 3) -> float:
-    """Median wall time in seconds over ``repeats`` runs."""
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        func()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times)
+    """Best wall time in seconds over ``repeats`` runs."""
+    return _common.best_of(func, repeats).wall
 
 
 def peak_mib(func: Callable[[], object]) -> float:
@@ -129,14 +115,8 @@ def speed(n: int, alt_sizes: list[int]) -> None:
     print()
 
 
-def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    ci = scipy.stats.binomtest(k, n).proportion_ci(confidence_level=confidence, method="exact")
-    return float(ci.low), float(ci.high)
-
-
 def fmt(k: int, n: int) -> str:
-    lo, hi = clopper_pearson(k, n)
-    return f"{k / n:.4f} [{lo:.4f}, {hi:.4f}]"
+    return rate(k, n)
 
 
 def _previous_normality_pvalue(x: np.ndarray, report: Any) -> float:
@@ -313,17 +293,6 @@ def reading(n: int) -> None:
     print()
 
 
-def _cpu() -> str:
-    try:
-        with open("/proc/cpuinfo") as info:
-            for line in info:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown CPU"
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=1_000_000, help="samples for the speed test")
@@ -338,12 +307,11 @@ def main() -> None:
     parser.add_argument("--read-rows", type=int, default=1_000_000, help="rows for the reader")
     args = parser.parse_args()
     warnings.simplefilter("error")
+    print(machine_header())
     print(
-        f"Machine: {platform.machine()}, {_cpu()}, {os.cpu_count()} CPUs, Python "
-        f"{platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
-        f"statsmodels {statsmodels.__version__}; date {time.strftime('%Y-%m-%d')}\n"
+        f"numpy {np.__version__}, scipy {scipy.__version__}, "
+        f"statsmodels {statsmodels.__version__}\n"
     )
-    print(f"Load average at start: {os.getloadavg()[0]:.2f} (1 min)\n")
     speed(args.n, args.alt_sizes)
     reading(args.read_rows)
     if args.size:
