@@ -5,6 +5,8 @@ OpenMP layer (GNU OpenMP, default spin-waiting: what a torch training loop or a 
 experiment does to the cores) and stops it on exit. It ends by itself after ``limit`` s even
 if the benchmark dies. :func:`run_child` runs a measurement snippet in a fresh interpreter, so
 that each threading layer is measured in a process of its own (numba picks the layer once).
+:func:`busy_machine` runs the default-threads / one-thread / OpenMP cases (``CASES``) quiet and
+loaded, and :func:`busy_table` prints them.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ import json
 import os
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass
 from typing import Any
 
 _COMPETITOR = """
@@ -80,3 +83,58 @@ def run_child(code: str, layer: str | None = None, timeout: float = 900.0) -> di
         raise RuntimeError(f"benchmark child failed:\n{out.stderr[-2000:]}")
     result: dict[str, Any] = json.loads(out.stdout.strip().splitlines()[-1])
     return result
+
+
+#: (label, NUMBA_THREADING_LAYER, num_threads); the second is the one-thread reference and the
+#: last the alternative (numba's GNU OpenMP layer on 2 threads).
+CASES: tuple[tuple[str, str | None, int | None], ...] = (
+    ("nhms default (num_threads=None)", None, None),
+    ("1 thread (num_threads=1)", None, 1),
+    ("numba omp layer, 2 threads", "omp", 2),
+)
+
+
+@dataclass(frozen=True)
+class BusyMachine:
+    """Rates per (case label, "quiet"/"loaded"), each case's layer and threads, the loads."""
+
+    rates: dict[tuple[str, str], float]
+    info: dict[str, str]
+    loads: dict[str, str]
+
+
+def busy_machine(child: Callable[[int | None], str]) -> BusyMachine:
+    """Run ``child(num_threads)`` (code printing JSON with ``rate``, ``layer``, ``threads``) for
+    every case of ``CASES``, quiet and beside :func:`competing_openmp`."""
+    from benchmarks._common import uptime
+
+    rates: dict[tuple[str, str], float] = {}
+    info: dict[str, str] = {}
+    loads: dict[str, str] = {}
+    for load in ("quiet", "loaded"):
+        ctx = competing_openmp() if load == "loaded" else contextlib.nullcontext()
+        with ctx:
+            loads[load] = uptime()
+            for label, layer, threads in CASES:
+                r = run_child(child(threads), layer)
+                rates[(label, load)] = float(r["rate"])
+                info[label] = f"{r['layer']}, {r['threads']} thread(s)"
+    return BusyMachine(rates, info, loads)
+
+
+def busy_table(busy: BusyMachine, unit: str, fmt: str) -> list[str]:
+    """The markdown table of :func:`busy_machine`: rates in ``unit`` formatted with ``fmt``,
+    and each against one thread."""
+    one = CASES[1][0]
+    lines = [
+        f"| case | layer, threads | quiet {unit} | loaded {unit} | "
+        "quiet / 1 thread | loaded / 1 thread |",
+        "|---|---|---:|---:|---:|---:|",
+    ]
+    for label, _, _ in CASES:
+        q, lo = busy.rates[(label, "quiet")], busy.rates[(label, "loaded")]
+        lines.append(
+            f"| {label} | {busy.info[label]} | {q:{fmt}} | {lo:{fmt}} | "
+            f"{q / busy.rates[(one, 'quiet')]:.2f}x | {lo / busy.rates[(one, 'loaded')]:.2f}x |"
+        )
+    return lines

@@ -20,15 +20,14 @@ layer on 2 threads. nhms's default must never be slower than one thread, loaded 
 from __future__ import annotations
 
 import argparse
-import contextlib
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
 
 import nhms_env  # noqa: F401  (registers the envs)
+from benchmarks import _load
 from benchmarks._common import best_of, machine_header, uptime
-from benchmarks._load import competing_openmp, run_child
 
 TARGET_SINGLE = 2e4
 TARGET_VECTOR = 2e6
@@ -59,42 +58,16 @@ print(json.dumps({{"rate": n * steps / best, "layer": _threads.threading_layer()
                   "threads": _threads.resolve_threads(threads)}}))
 """
 
-# (label, NUMBA_THREADING_LAYER, num_threads); the last is the alternative (numba's GNU
-# OpenMP layer on 2 threads, what the env defaulted to before nhms chose its threads).
-_CASES = (
-    ("nhms default (num_threads=None)", None, None),
-    ("1 thread (num_threads=1)", None, 1),
-    ("numba omp layer, 2 threads", "omp", 2),
-)
-
 
 def busy_machine(n: int, steps: int) -> None:
     """Print the default-vs-one-thread table, quiet and beside a competing OpenMP process."""
-    rates: dict[tuple[str, str], float] = {}
-    info: dict[str, str] = {}
-    for load in ("quiet", "loaded"):
-        ctx = competing_openmp() if load == "loaded" else contextlib.nullcontext()
-        with ctx:
-            print(f"uptime ({load}): {uptime()}")
-            for label, layer, threads in _CASES:
-                r = run_child(_CHILD.format(n=n, steps=steps, threads=threads), layer)
-                rates[(label, load)] = float(r["rate"])
-                info[label] = f"{r['layer']}, {r['threads']} thread(s)"
-    one = _CASES[1][0]
+    busy = _load.busy_machine(lambda threads: _CHILD.format(n=n, steps=steps, threads=threads))
+    for load, line in busy.loads.items():
+        print(f"uptime ({load}): {line}")
     print()
     print(f"Busy machine: native vector x{n}, {steps} steps, best of 3 (fresh process per case)")
     print()
-    print(
-        "| case | layer, threads | quiet env-steps/s | loaded env-steps/s | "
-        "quiet / 1 thread | loaded / 1 thread |"
-    )
-    print("|---|---|---:|---:|---:|---:|")
-    for label, _, _ in _CASES:
-        q, lo = rates[(label, "quiet")], rates[(label, "loaded")]
-        print(
-            f"| {label} | {info[label]} | {q:,.0f} | {lo:,.0f} | "
-            f"{q / rates[(one, 'quiet')]:.2f}x | {lo / rates[(one, 'loaded')]:.2f}x |"
-        )
+    print("\n".join(_load.busy_table(busy, "env-steps/s", ",.0f")))
 
 
 def actions(steps: int, n: int | None) -> np.ndarray:

@@ -19,7 +19,6 @@ Run: ``python -m benchmarks.simulator [--ref-horizon 5] [--runs 1024] [--out PAT
 from __future__ import annotations
 
 import argparse
-import contextlib
 import os
 import time
 from typing import Any
@@ -29,8 +28,8 @@ from scipy.integrate import solve_ivp
 
 import nhms_env._runner as _runner
 import nhms_env.simulator as sim
+from benchmarks import _load
 from benchmarks._common import machine, uptime
-from benchmarks._load import competing_openmp, run_child
 from nhms_env import (
     LeakageFault,
     NHMSParameters,
@@ -92,43 +91,20 @@ for _ in range(2):
 print(json.dumps({{"rate": {runs} * 20000 / best, "layer": _threads.threading_layer(),
                   "threads": _threads.resolve_threads({threads!r})}}))
 """
-_CASES = (
-    ("nhms default (num_threads=None)", None, None),
-    ("1 thread (num_threads=1)", None, 1),
-    ("numba omp layer, 2 threads", "omp", 2),
-)
 
 
 def busy_machine(emit: Any, runs: int) -> None:
     """``simulate_batch``'s default threads against one thread, quiet and beside a competing
     OpenMP process (benchmarks/_load.py), each case in a fresh interpreter."""
-    rates: dict[tuple[str, str], float] = {}
-    info: dict[str, str] = {}
-    loads: dict[str, str] = {}
-    for load in ("quiet", "loaded"):
-        ctx = competing_openmp() if load == "loaded" else contextlib.nullcontext()
-        with ctx:
-            loads[load] = uptime()
-            for label, layer, threads in _CASES:
-                r = run_child(_CHILD.format(runs=runs, threads=threads), layer)
-                rates[(label, load)] = float(r["rate"])
-                info[label] = f"{r['layer']}, {r['threads']} thread(s)"
-    one = _CASES[1][0]
+    busy = _load.busy_machine(lambda threads: _CHILD.format(runs=runs, threads=threads))
     emit(f"## 4. Busy machine: `simulate_batch` {runs} runs x 20 s, default vs one thread")
     emit()
-    emit(f"Quiet: {loads['quiet']}; loaded (a competing OpenMP process): {loads['loaded']}")
+    quiet, loaded = busy.loads["quiet"], busy.loads["loaded"]
+    emit(f"Quiet: {quiet}; loaded (a competing OpenMP process): {loaded}")
     emit()
-    emit(
-        "| case | layer, threads | quiet run-samples/s | loaded run-samples/s | "
-        "quiet / 1 thread | loaded / 1 thread |"
-    )
-    emit("|---|---|---:|---:|---:|---:|")
-    for label, _, _ in _CASES:
-        q, lo = rates[(label, "quiet")], rates[(label, "loaded")]
-        emit(
-            f"| {label} | {info[label]} | {q:.3g} | {lo:.3g} | "
-            f"{q / rates[(one, 'quiet')]:.2f}x | {lo / rates[(one, 'loaded')]:.2f}x |"
-        )
+    for line in _load.busy_table(busy, "run-samples/s", ".3g"):
+        emit(line)
+    emit()
 
 
 def errs(states: np.ndarray, ref: np.ndarray) -> tuple[float, float]:

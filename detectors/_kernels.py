@@ -15,26 +15,22 @@ It relies on numba's cache objects (``dispatcher._cache._cache_file._source_stam
 from __future__ import annotations
 
 import hashlib
+import importlib
 from pathlib import Path
 from types import ModuleType
 from typing import Any
 
-from . import (
-    _adaptive_kernels,
-    _cusum_kernels,
-    _glrt_kernels,
-    _window_blocks,
-    _window_eval,
-    _window_stream,
-)
-
-KERNEL_MODULES: tuple[ModuleType, ...] = (
-    _adaptive_kernels,
-    _cusum_kernels,
-    _glrt_kernels,
-    _window_blocks,
-    _window_eval,
-    _window_stream,
+#: Every module of this package that defines cached kernels.
+KERNEL_MODULES: tuple[ModuleType, ...] = tuple(
+    importlib.import_module(f".{name}", __package__)
+    for name in (
+        "_adaptive_kernels",
+        "_cusum_kernels",
+        "_glrt_kernels",
+        "_window_blocks",
+        "_window_eval",
+        "_window_stream",
+    )
 )
 
 

@@ -128,13 +128,9 @@ class DetectionResult:
         -------
         matplotlib.figure.Figure
         """
-        from matplotlib.figure import Figure
+        from ._plot import figure_and_axes
 
-        if ax is None:
-            fig = Figure(figsize=(8, 3.5))
-            ax = fig.add_subplot()
-        else:
-            fig = ax.figure
+        fig, ax = figure_and_axes(ax, (8, 3.5))
         stat = np.atleast_2d(self.statistic)
         alarm = np.atleast_2d(self.alarm)
         t = np.arange(stat.shape[1]) * dt

@@ -229,13 +229,9 @@ class ARLEstimate:
 
     def plot(self, *, ax: Any = None) -> Any:
         """The estimate with its interval (log scale)."""
-        from matplotlib.figure import Figure
+        from ._plot import figure_and_axes
 
-        if ax is None:
-            fig = Figure(figsize=(4, 3))
-            ax = fig.add_subplot()
-        else:
-            fig = ax.figure
+        fig, ax = figure_and_axes(ax, (4, 3))
         lo = self.arl - self.ci_low
         hi = self.ci_high - self.arl
         ax.errorbar([0], [self.arl], yerr=[[lo], [hi]], fmt="o", capsize=4)

@@ -176,13 +176,9 @@ class ARLCalibration:
 
     def plot(self, *, ax: Any = None) -> Any:
         """ARL0 against the threshold (log scale), the result marked."""
-        from matplotlib.figure import Figure
+        from ._plot import figure_and_axes
 
-        if ax is None:
-            fig = Figure(figsize=(6, 3.5))
-            ax = fig.add_subplot()
-        else:
-            fig = ax.figure
+        fig, ax = figure_and_axes(ax, (6, 3.5))
         if self.curve_threshold.size:
             ax.plot(self.curve_threshold, self.curve_arl, lw=1.0)
         ax.errorbar(

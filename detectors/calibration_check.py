@@ -93,13 +93,9 @@ class CalibrationCheck:
 
     def plot(self, *, ax: Any = None) -> Any:
         """Realised against nominal (log-log), with intervals and the identity line."""
-        from matplotlib.figure import Figure
+        from ._plot import figure_and_axes
 
-        if ax is None:
-            fig = Figure(figsize=(4.5, 4))
-            ax = fig.add_subplot()
-        else:
-            fig = ax.figure
+        fig, ax = figure_and_axes(ax, (4.5, 4))
         r = self.rows
         ax.errorbar(
             r["nominal"],

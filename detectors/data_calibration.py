@@ -208,13 +208,9 @@ class DataCalibration:
 
     def plot(self, *, ax: Any = None) -> Any:
         """Histogram of the bootstrap ARL0s (log scale) with the target and the interval."""
-        from matplotlib.figure import Figure
+        from ._plot import figure_and_axes
 
-        if ax is None:
-            fig = Figure(figsize=(6, 3.5))
-            ax = fig.add_subplot()
-        else:
-            fig = ax.figure
+        fig, ax = figure_and_axes(ax, (6, 3.5))
         finite = self.bootstrap_arl0[np.isfinite(self.bootstrap_arl0)]
         if finite.size:
             ax.hist(np.log10(finite), bins=min(20, max(5, finite.size // 3)))

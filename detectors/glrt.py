@@ -109,13 +109,9 @@ class GLRTScanResult:
         -------
         matplotlib.figure.Figure
         """
-        from matplotlib.figure import Figure
+        from ._plot import figure_and_axes
 
-        if ax is None:
-            fig = Figure(figsize=(7, 3.5))
-            ax = fig.add_subplot()
-        else:
-            fig = ax.figure
+        fig, ax = figure_and_axes(ax, (7, 3.5))
         xs = self.candidates if dt is None else t0 + self.candidates * dt
         ax.plot(xs, self.statistic, lw=0.9)
         i = int(np.argmax(self.statistic))

@@ -149,13 +149,9 @@ class DetectionMetrics:
 
     def plot(self, *, ax: Any = None) -> Any:
         """Fault intervals (shaded) and alarm events (ticks) against time [s]."""
-        from matplotlib.figure import Figure
+        from ._plot import figure_and_axes
 
-        if ax is None:
-            fig = Figure(figsize=(8, 2.5))
-            ax = fig.add_subplot()
-        else:
-            fig = ax.figure
+        fig, ax = figure_and_axes(ax, (8, 2.5))
         f = self.faults
         for s, e, hit, at in zip(
             f["start"], f["end"], f["detected"], f["detection_index"], strict=True

@@ -175,13 +175,9 @@ class GLRTThreshold:
 
     def plot(self, *, ax: Any = None) -> Any:
         """False-alarm probability against the threshold (log scale), this one marked."""
-        from matplotlib.figure import Figure
+        from ._plot import figure_and_axes
 
-        if ax is None:
-            fig = Figure(figsize=(6, 3.5))
-            ax = fig.add_subplot()
-        else:
-            fig = ax.figure
+        fig, ax = figure_and_axes(ax, (6, 3.5))
         if self.null_tail is not None and self.null_tail.size:
             k = np.arange(1, self.null_tail.size + 1)
             ax.step(self.null_tail, k / (self.n_sim + 1), where="post", label="simulated")

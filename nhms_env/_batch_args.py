@@ -22,6 +22,7 @@ from ._sim_inputs import (
     make_rng,
     prepare_checked,
 )
+from ._validate import positive_integer
 from .faults import Fault
 from .measurement import SensorNoise
 from .params import NHMSParameters
@@ -118,9 +119,7 @@ def resolve(n: int, args: dict[str, Any], seeds: Any, n_runs: Any) -> BatchArgs:
     if seed_list is not None:
         sizes["seeds"] = len(seed_list)
     if n_runs is not None:
-        if isinstance(n_runs, bool) or not isinstance(n_runs, int | np.integer) or n_runs < 1:
-            raise ValueError(f"n_runs must be a positive integer, got {n_runs!r:.40}")
-        sizes["n_runs"] = int(n_runs)
+        sizes["n_runs"] = positive_integer("n_runs", n_runs)
     if not sizes:
         raise ValueError("simulate_batch needs n_runs, seeds or a per-run argument list")
     if len(set(sizes.values())) != 1:

@@ -37,6 +37,14 @@ def real_number(name: str, value: object, unit: str = "", *, finite: bool = True
     return v
 
 
+def positive_integer(name: str, value: object, what: str = "a positive integer") -> int:
+    """``value`` as an int >= 1 (Python or numpy integer, not bool), or a ValueError saying
+    ``name`` must be ``what``."""
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValueError(f"{name} must be {what}, got {value!r:.40}")
+    return int(value)
+
+
 def real_array(name: str, value: object, unit: str = "") -> np.ndarray:
     """A float64 copy of ``value`` (scalar or array-like of real numbers), not yet checked for
     finiteness or shape; a ValueError naming ``name`` for text, mappings, sets, ragged or

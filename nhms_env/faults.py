@@ -7,10 +7,11 @@ Each fault is active on ``[start, end)`` (``end=None``: until the end of the run
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from ._validate import real_number
 
 __all__ = [
     "ACTUATORS",
@@ -27,12 +28,7 @@ ACTUATORS = ("valve", "supply")
 
 
 def _finite(owner: str, name: str, value: object, unit: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
-        raise ValueError(f"{owner}.{name} must be a real number ({unit}), got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise ValueError(f"{owner}.{name} must be finite ({unit}), got {v}")
-    return v
+    return real_number(f"{owner}.{name}", value, unit)
 
 
 def _check_interval(owner: str, start: object, end: object) -> tuple[float, float | None]:
@@ -148,7 +144,7 @@ class FrictionFault(Fault):
         object.__setattr__(self, "start", s)
         object.__setattr__(self, "end", e)
         for name in ("coulomb", "stiction", "viscous"):
-            v = _finite("FrictionFault", name, getattr(self, name), "multiplier")
+            v = _finite("FrictionFault", name, getattr(self, name), "")
             if v <= 0.0 and name != "viscous":
                 raise ValueError(f"FrictionFault.{name} must be > 0, got {v}")
             if v < 0.0:
@@ -196,7 +192,7 @@ class SensorFault(Fault):
         unit = "m" if self.sensor == "position" else "bar"
         object.__setattr__(self, "bias", _finite("SensorFault", "bias", self.bias, unit))
         object.__setattr__(self, "drift", _finite("SensorFault", "drift", self.drift, unit + "/s"))
-        ns = _finite("SensorFault", "noise_scale", self.noise_scale, "multiplier")
+        ns = _finite("SensorFault", "noise_scale", self.noise_scale, "")
         if ns < 0.0:
             raise ValueError(f"SensorFault.noise_scale must be >= 0, got {ns}")
         object.__setattr__(self, "noise_scale", ns)
@@ -238,7 +234,7 @@ class ActuatorFault(Fault):
         object.__setattr__(self, "end", e)
         unit = "m" if self.actuator == "valve" else "bar"
         object.__setattr__(self, "bias", _finite("ActuatorFault", "bias", self.bias, unit))
-        g = _finite("ActuatorFault", "gain", self.gain, "multiplier")
+        g = _finite("ActuatorFault", "gain", self.gain, "")
         if g < 0.0:
             raise ValueError(f"ActuatorFault.gain must be >= 0, got {g}")
         object.__setattr__(self, "gain", g)

@@ -43,6 +43,7 @@ from ._sim_inputs import (
     prepare,
     prepare_checked,
 )
+from ._validate import positive_integer
 from .faults import Fault
 from .measurement import SensorNoise, measure
 from .params import NHMSParameters
@@ -278,10 +279,8 @@ def simulate_batch(
     }
     b = _ba.resolve(n, args, seeds, n_runs)
     check_memory("simulate_batch", b.n_runs, n, BATCH_ARRAYS + 2 * _ba.per_run_commands(b))
-    if num_threads is not None and (
-        isinstance(num_threads, bool) or not isinstance(num_threads, int) or num_threads < 1
-    ):
-        raise ValueError(f"num_threads must be None or a positive int, got {num_threads!r:.40}")
+    if num_threads is not None:
+        positive_integer("num_threads", num_threads, "None or a positive int")
     unc = None if plant_uncertainty is None else PlantUncertainty.parse(plant_uncertainty)
     t = np.arange(n) * h
     _ba.check_values(b, t)

@@ -28,7 +28,7 @@ from ._schedule import (
     compile_schedule,
 )
 from ._sim_inputs import SUPPLY_LIMIT, VALVE_LIMIT, check_initial_state, check_params, rest_state
-from ._validate import real_array
+from ._validate import positive_integer, real_array
 from .faults import Fault
 from .params import NHMSParameters
 
@@ -56,8 +56,7 @@ class NHMSStepper:
     """
 
     def __init__(self, n: int, dt: float = 1e-3) -> None:
-        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
-            raise ValueError(f"n must be a positive integer number of plants, got {n!r}")
+        positive_integer("n", n, "a positive integer number of plants")
         if not (isinstance(dt, int | float) and np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive finite number of seconds, got {dt!r}")
         self.n = int(n)
