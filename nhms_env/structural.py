@@ -134,6 +134,22 @@ def _quiet_toolbox() -> Iterator[None]:
         warnings.warn(f"faultdiagnosistoolbox: {rest}", RuntimeWarning, stacklevel=3)
 
 
+def _diagnosis_model(
+    fdt: Any, unknowns: list[str], params: list[str], rels: list[Any], name: str
+) -> Any:
+    """The toolbox's symbolic model of ``rels`` with the NHMS faults and known signals."""
+    model_def = {
+        "type": "Symbolic",
+        "x": unknowns,
+        "f": [f"f_{n}" for n in FAULTS],
+        "z": list(_KNOWN),
+        "parameters": params,
+        "rels": rels,
+    }
+    with _quiet_toolbox():
+        return fdt.DiagnosisModel(model_def, name=name)
+
+
 def _check_kind(kind: object) -> str:
     if not isinstance(kind, str) or kind not in KINDS:
         raise ValueError(f"kind must be one of {', '.join(map(repr, KINDS))}, got {kind!r}")
@@ -234,16 +250,7 @@ def _dynamic_model(
         fdt.DiffConstraint("zdot", "z"),
     ]
     names += ["d2", "d3", "d4"]
-    model_def = {
-        "type": "Symbolic",
-        "x": unknowns,
-        "f": [f"f_{n}" for n in FAULTS],
-        "z": list(_KNOWN),
-        "parameters": params,
-        "rels": rels,
-    }
-    with _quiet_toolbox():
-        model = fdt.DiagnosisModel(model_def, name="NHMS dynamic (Eqs. 1-14)")
+    model = _diagnosis_model(fdt, unknowns, params, rels, "NHMS dynamic (Eqs. 1-14)")
     model.e = names
     return model
 
@@ -268,16 +275,7 @@ def _steady_state_model() -> Any:
         *_measurements(s, f),
         fdt.DiffConstraint("ydot", "y"),  # d1
     ]
-    model_def = {
-        "type": "Symbolic",
-        "x": unknowns,
-        "f": [f"f_{n}" for n in FAULTS],
-        "z": list(_KNOWN),
-        "parameters": params,
-        "rels": rels,
-    }
-    with _quiet_toolbox():
-        model = fdt.DiagnosisModel(model_def, name="NHMS steady state (Eqs. 18-26)")
+    model = _diagnosis_model(fdt, unknowns, params, rels, "NHMS steady state (Eqs. 18-26)")
     model.e = ["s1", "s2", "s3", "s4", "m1", "m2", "a1", "a2", "d1"]
     return model
 
