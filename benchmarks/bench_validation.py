@@ -120,7 +120,7 @@ def fmt(k: int, n: int) -> str:
 
 
 def _previous_normality_pvalue(x: np.ndarray, report: Any) -> float:
-    """The normality verdict before: Simes over D'Agostino-Pearson, JB, Lilliefors, AD, SW."""
+    """The alternative normality verdict: Simes over D'Agostino-Pearson, JB, Lilliefors, AD, SW."""
     extra = [
         float(scipy.stats.normaltest(x).pvalue),
         float(scipy.stats.jarque_bera(x).pvalue),

@@ -5,7 +5,7 @@ Run:  python -m benchmarks.calibration              (pfa table, CUSUM, EWMA, win
       python -m benchmarks.calibration --only pfa   (or cusum, ewma, glrt)
 
 * ``pfa``: realised false-alarm probability of ``threshold_for_pfa`` (asymptotic, default
-  candidate range) against the DeLong/Andrews continuous-time tail it replaces, on the
+  candidate range) against the DeLong/Andrews continuous-time tail (the alternative), on the
   same simulated records.
 * ``cusum``, ``ewma``: ``threshold_for_arl`` against brute force (bisection on the threshold,
   each step a direct simulation of runs to their first alarm, common random numbers): wall
@@ -50,7 +50,7 @@ def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
 
 
 def delong_threshold(pfa: float, n: int, lo: int, hi: int) -> float:
-    """The replaced approximation: DeLong's tail for the sup of a 2-D Bessel process."""
+    """The alternative approximation: DeLong's tail for the sup of a 2-D Bessel process."""
     t1, t2 = lo / n, hi / n
     span = math.log(t2 * (1 - t1) / (t1 * (1 - t2)))
 

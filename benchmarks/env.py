@@ -1,4 +1,4 @@
-"""Throughput of NHMS-v0 (issue 5, section 5): ours vs gymnasium.vector.SyncVectorEnv.
+"""Throughput of NHMS-v0: ours vs gymnasium.vector.SyncVectorEnv.
 
 Run:  python -m benchmarks.env [--steps 20000] [--vec-steps 400] [--num-envs 256]
 

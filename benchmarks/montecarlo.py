@@ -2,10 +2,10 @@
 simulated, turned into a residual and run through four detectors (the windowed-GLRT pass that
 feeds both the fixed-threshold and the adaptive GLRT, CUSUM, GLR-CUSUM).
 
-Target (issue 6): <= 60 s per 1000 runs on 2 cores. Run:
+Target: <= 60 s per 1000 runs on 2 cores. Run:
 ``python -m benchmarks.montecarlo [--runs N] [--workers 1 2] [--baseline DIR --repeats R]``.
 
-Plant-model mismatch (issue 12): ``--plant-uncertainty cL=0.1,flow_gain=0.05 [--valve V]
+Plant-model mismatch: ``--plant-uncertainty cL=0.1,flow_gain=0.05 [--valve V]
 [--in-control-from training|model] [--out DIR]`` runs the full benchmark (every scenario and
 detector) twice on the same seeds, once on the nominal plant and once with each run's plant
 drawn, and prints what the mismatch does to the detectors at their nominal thresholds: P_FA

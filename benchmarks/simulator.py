@@ -1,4 +1,4 @@
-"""Benchmark of the NHMS simulator (issue 2 section 6); not part of the test suite.
+"""Benchmark of the NHMS simulator; not part of the test suite.
 
 Run: ``python -m benchmarks.simulator [--ref-horizon 5] [--runs 1024] [--out PATH]``.
 

@@ -6,9 +6,9 @@ pressure equation arbitrarily stiff (docs/MODEL.md#orifice-sign; eigenvalues bel
 so explicit schemes at the sample rate are unstable. We use Rodas3 (Sandu et al. 1997,
 "Benchmarking stiff ODE solvers for atmospheric chemistry problems II"): a linearly implicit
 Rosenbrock method of order 3 with an embedded order-2 solution for step-size control, L-stable
-and stiffly accurate, four stages for three right-hand-side evaluations and one Jacobian. It
-replaced the second-order ode23s formula, which needed ~4x the steps (13 per sample under a
-valve input that changes every sample, at a larger error). No Newton iteration can fail to
+and stiffly accurate, four stages for three right-hand-side evaluations and one Jacobian. The
+second-order ode23s formula needs ~4x the steps (13 per sample under a valve input that
+changes every sample, at a larger error). No Newton iteration can fail to
 converge. The Jacobian is analytic; only its orifice slope is taken at
 ``max(|dp|, h |pLdot|)`` (see :func:`nhms_env.model.jacobian_scalar`); the model itself is
 never regularised.

@@ -12,8 +12,8 @@ is safe for the way nhms is used (measured in ``benchmarks/env.py``):
   set before the OpenMP runtime starts and would change every other OpenMP library in the
   process. TBB's master thread takes over the work of a descheduled worker.
 * **Other libraries' threads.** The ``omp`` layer calls ``omp_set_num_threads`` when it starts,
-  which is the same runtime torch uses: ``torch.set_num_threads(1)`` was undone by the first
-  env step.
+  which is the same runtime torch uses: ``torch.set_num_threads(1)`` is undone by the first
+  env step on that layer.
 * **fork.** A process that has used GNU OpenMP cannot fork a child that uses it again
   ("fork() called from a process already using GNU OpenMP"), which killed
   ``AsyncVectorEnv``/``SubprocVecEnv`` workers. TBB and ``workqueue`` are fork-safe;

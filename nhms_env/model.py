@@ -33,7 +33,7 @@ I_M, I_K, I_D, I_A, I_BETA, I_VT, I_RHO, I_W, I_CD, I_CL = range(10)
 I_S0, I_S1, I_S2, I_FC, I_FS, I_VS = range(10, 16)
 
 # The orifice Jacobian 1/sqrt(|dp|) is unbounded at dp = 0. The Jacobian (never the model) floors
-# |dp| to stay finite; a fixed larger floor (1e-10 bar was tried) understated the stiffness at
+# |dp| to stay finite; a fixed larger floor (such as 1e-10 bar) understates the stiffness at
 # rest with tiny leakage. The integrator raises the floor to the pressure change of the step
 # (see jacobian_scalar), which at rest is near 0 again.
 _JAC_DP_FLOOR = 1e-300

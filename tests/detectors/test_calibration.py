@@ -45,12 +45,12 @@ def test_cusum_two_sided_465_gives_h_5():
 
 
 def test_cusum_chain_matches_published_one_sided_value():
-    # one-sided k = 0.5, h = 5: 930.89 (integral-equation value); was 930.85 with 400 states
+    # one-sided k = 0.5, h = 5: 930.89 (integral-equation value; 400 states give 930.85)
     assert cusum_arl(0.5, 5.0, two_sided=False) == pytest.approx(930.89, abs=0.01)
 
 
 def test_cusum_arl_large_h_is_an_answer_not_an_error():
-    # was numpy.linalg.LinAlgError
+    # an answer, not a numpy.linalg.LinAlgError
     assert math.isinf(cusum_arl(0.5, 1e6))
     assert cusum_arl(0.5, 1e6, 2.0) == pytest.approx((1e6 + 1.166) / 1.5, rel=1e-5)
     # the chain and Siegmund's approximation meet where both hold

@@ -69,7 +69,7 @@ def test_update_equals_run_equals_chunked_run_bit_for_bit(x, window, mode, thres
 
 
 def test_engine_state_persists_and_stays_bounded():
-    # update no longer rebuilds an O(window) engine per call: the state holds it, its size
+    # update does not rebuild an O(window) engine per call: the state holds it, its size
     # depends on the window only, and a 2-D run leaves the detector's own state untouched
     rng = np.random.default_rng(3)
     det = AdaptiveGLRT(window=300)

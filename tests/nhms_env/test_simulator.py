@@ -595,7 +595,7 @@ def test_batch_takes_per_run_initial_states_and_a_generator_for_seeds() -> None:
 
 
 def test_batch_run_builds_only_its_own_derived_arrays() -> None:
-    # run(i) of a big batch used to derive every run's x_v, p, cL, ... (memory grew with runs)
+    # run(i) of a big batch derives only run i's x_v, p, cL, ... (memory must not grow with runs)
     faults = [LeakageFault(0.1, 0.1)]
     b = simulate_batch(0.3, valve=2e-4, seeds=list(range(20)), faults=faults)
     r = b.run(7)

@@ -126,7 +126,7 @@ def test_bad_values_are_value_errors_naming_the_argument(
 
 
 def test_numpy_integers_are_real_numbers() -> None:
-    # rejected before: NHMSParameters(M=np.int64(41)) was "must be a real number"
+    # numpy integers are real numbers: NHMSParameters(M=np.int64(41)) is accepted
     prm = NHMSParameters(M=np.int64(41), k=np.int32(11400))
     assert prm.M == 41.0 and isinstance(prm.M, float)
     nz = SensorNoise(position_std=np.int64(0), pressure_std=np.float32(0.1))
@@ -196,7 +196,7 @@ def test_fuzz_parameters_and_noise(
 
 def test_cli_refuses_sizes_with_one_line(nhms: Callable[..., Any], tmp_path: Path) -> None:
     for args, needle in (
-        (("--duration", "1e7"), "duration"),  # was a MemoryError traceback
+        (("--duration", "1e7"), "duration"),  # a clear error, not a MemoryError traceback
         (("--duration", "1e308", "--dt", "5e307"), "duration"),  # spun ignoring SIGINT
     ):
         r = nhms("simulate", *args, "--out", str(tmp_path / "o"), cwd=tmp_path)

@@ -88,7 +88,7 @@ def _find_libgomp() -> str | None:
 def test_env_steps_leave_the_openmp_thread_count_alone() -> None:
     # What torch saw, without torch: numba's OpenMP layer calls omp_set_num_threads on the
     # process's GNU OpenMP runtime when it starts, so a count another library set (here 1)
-    # was replaced by numba's after the first env step.
+    # would be replaced by numba's after the first env step.
     code = (
         "import ctypes, ctypes.util\n"
         "gomp = ctypes.CDLL(ctypes.util.find_library('gomp'), mode=ctypes.RTLD_GLOBAL)\n"
