@@ -113,8 +113,25 @@ class _Scalar2State(Detector):
     def _checked_params(self) -> tuple[Any, ...]:
         raise NotImplementedError
 
+    #: Names in ``_cusum_kernels`` of the batch kernel ``(x, s, *params, stat, alarm)`` and
+    #: the step ``(s0, s1, v, *params) -> (s0, s1, stat, alarm)``.
+    _kernel_names: tuple[str, str]
+
     def init_state(self) -> _ScalarState:
         return _ScalarState(self._checked_params(), np.zeros(2))
+
+    def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
+        stat = np.empty(x.shape[0])
+        alarm = np.empty(x.shape[0], dtype=np.bool_)
+        _z_out_of_range(x, state.params.mu0, state.params.sigma)
+        getattr(_k, self._kernel_names[0])(x, state.s, *state.params, stat, alarm)
+        return stat, alarm
+
+    def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
+        _z_check_one(v, state.params.mu0, state.params.sigma)
+        s = state.s
+        s[0], s[1], stat, alarm = getattr(_k, self._kernel_names[1])(s[0], s[1], v, *state.params)
+        return stat, alarm
 
 
 class CUSUM(_Scalar2State):
@@ -143,6 +160,7 @@ class CUSUM(_Scalar2State):
     """
 
     threshold_param = "h"
+    _kernel_names = ("cusum_process", "cusum_step")
 
     def __init__(
         self,
@@ -166,13 +184,6 @@ class CUSUM(_Scalar2State):
             threshold(self.h, "h"),
             _flag(self.two_sided, "two_sided"),
         )
-
-    def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
-        stat = np.empty(x.shape[0])
-        alarm = np.empty(x.shape[0], dtype=np.bool_)
-        _z_out_of_range(x, state.params.mu0, state.params.sigma)
-        _k.cusum_process(x, state.s, *state.params, stat, alarm)
-        return stat, alarm
 
     def update(self, x: float) -> float:
         """Feed one sample; return max(S+, S-) after it (before a restart)."""
@@ -216,6 +227,7 @@ class VarianceCUSUM(_Scalar2State):
     """
 
     threshold_param = "h"
+    _kernel_names = ("variance_process", "variance_step")
 
     def __init__(
         self,
@@ -246,21 +258,6 @@ class VarianceCUSUM(_Scalar2State):
             threshold(self.h, "h"),
             _flag(self.two_sided, "two_sided"),
         )
-
-    def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
-        stat = np.empty(x.shape[0])
-        alarm = np.empty(x.shape[0], dtype=np.bool_)
-        _z_out_of_range(x, state.params.mu0, state.params.sigma)
-        _k.variance_process(x, state.s, *state.params, stat, alarm)
-        return stat, alarm
-
-    def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
-        _z_check_one(v, state.params.mu0, state.params.sigma)
-        s = state.s
-        su, sd, stat, alarm = _k.variance_step(s[0], s[1], v, *state.params)
-        s[0] = su
-        s[1] = sd
-        return stat, alarm
 
 
 def _expm1(v: float) -> float:
@@ -293,6 +290,7 @@ class EWMA(_Scalar2State):
     """
 
     threshold_param = "L"
+    _kernel_names = ("ewma_process", "ewma_step")
 
     def __init__(
         self,
@@ -319,21 +317,6 @@ class EWMA(_Scalar2State):
             threshold(self.L, "L"),
             _flag(self.exact_limits, "exact_limits"),
         )
-
-    def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
-        stat = np.empty(x.shape[0])
-        alarm = np.empty(x.shape[0], dtype=np.bool_)
-        _z_out_of_range(x, state.params.mu0, state.params.sigma)
-        _k.ewma_process(x, state.s, *state.params, stat, alarm)
-        return stat, alarm
-
-    def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
-        _z_check_one(v, state.params.mu0, state.params.sigma)
-        s = state.s
-        w, dd, stat, alarm = _k.ewma_step(s[0], s[1], v, *state.params)
-        s[0] = w
-        s[1] = dd
-        return stat, alarm
 
 
 @dataclass(slots=True)
