@@ -66,31 +66,19 @@ FAULTS: tuple[str, ...] = (
 CAUSALITIES: tuple[str, ...] = ("mixed", "int", "der")
 """Causality assumptions of the toolbox's isolability analysis (mixed, integral, derivative)."""
 
+_DYNAMIC_LOCATIONS = {
+    "leakage": "c3",
+    "friction": "c4",
+    "position_sensor": "m1",
+    "pressure_sensor": "m2",
+    "valve_actuator": "a1",
+    "supply_actuator": "a2",
+}
 FAULT_LOCATIONS: dict[str, dict[str, str]] = {
-    "dynamic": {
-        "leakage": "c3",
-        "friction": "c4",
-        "position_sensor": "m1",
-        "pressure_sensor": "m2",
-        "valve_actuator": "a1",
-        "supply_actuator": "a2",
-    },
-    "steady_state": {
-        "leakage": "s4",
-        "friction": "s1",
-        "position_sensor": "m1",
-        "pressure_sensor": "m2",
-        "valve_actuator": "a1",
-        "supply_actuator": "a2",
-    },
-    "dynamic_eq16": {
-        "leakage": "c3",
-        "friction": "c4",
-        "position_sensor": "m1",
-        "pressure_sensor": "m2",
-        "valve_actuator": "a1",
-        "supply_actuator": "a2",
-    },
+    "dynamic": _DYNAMIC_LOCATIONS,
+    "steady_state": {**_DYNAMIC_LOCATIONS, "leakage": "s4", "friction": "s1"},
+    # the same constraints as "dynamic"; only the unknown set differs
+    "dynamic_eq16": dict(_DYNAMIC_LOCATIONS),
 }
 """Constraint in which each fault enters, per kind of model."""
 
