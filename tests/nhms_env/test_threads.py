@@ -68,7 +68,7 @@ _STEP_EVERYTHING = """
 
 @pytest.mark.skipif(not HAS_TORCH, reason="torch is not installed (not a dependency of nhms)")
 def test_env_steps_leave_torch_thread_count_alone() -> None:
-    # numba's OpenMP layer calls omp_set_num_threads when it starts: set_num_threads(1) was
+    # numba's OpenMP layer calls omp_set_num_threads when it starts: set_num_threads(1) would be
     # back to 2 after the first env step (torch already in use, as in a training loop)
     code = "import torch, nhms_env\ntorch.set_num_threads(1)\n"
     code += "assert torch.get_num_threads() == 1\n" + textwrap.dedent(_STEP_EVERYTHING)
