@@ -1,6 +1,6 @@
-"""Throughput of NHMS-v0 (issue 5, section 5): ours vs gymnasium.vector.SyncVectorEnv.
+"""Throughput of NHMS-v0: ours vs gymnasium.vector.SyncVectorEnv.
 
-Run:  python benchmarks/env.py [--steps 20000] [--vec-steps 400] [--num-envs 256]
+Run:  python -m benchmarks.env [--steps 20000] [--vec-steps 400] [--num-envs 256]
 
 Measures env.step through gymnasium.make (TimeLimit, OrderEnforcing, PassiveEnvChecker
 included) and the native vector env (vectorization_mode="vector_entry_point") beside
@@ -20,30 +20,17 @@ layer on 2 threads. nhms's default must never be slower than one thread, loaded 
 from __future__ import annotations
 
 import argparse
-import contextlib
-import os
-import platform
-import subprocess
-import sys
-import time
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
-_HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != _HERE]
-sys.path.insert(0, os.path.dirname(_HERE))  # the repository, for benchmarks._load
-import gymnasium as gym  # noqa: E402
-
-import nhms_env  # noqa: E402, F401  (registers the envs)
-from benchmarks._load import competing_openmp, run_child  # noqa: E402
+import nhms_env  # noqa: F401  (registers the envs)
+from benchmarks import _load
+from benchmarks._common import best_of, machine_header, uptime
 
 TARGET_SINGLE = 2e4
 TARGET_VECTOR = 2e6
-
-
-def uptime() -> str:
-    return subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
 
 
 _CHILD = """
@@ -71,60 +58,22 @@ print(json.dumps({{"rate": n * steps / best, "layer": _threads.threading_layer()
                   "threads": _threads.resolve_threads(threads)}}))
 """
 
-# (label, NUMBA_THREADING_LAYER, num_threads); the last is the alternative (numba's GNU
-# OpenMP layer on 2 threads, what the env defaulted to before nhms chose its threads).
-_CASES = (
-    ("nhms default (num_threads=None)", None, None),
-    ("1 thread (num_threads=1)", None, 1),
-    ("numba omp layer, 2 threads", "omp", 2),
-)
-
 
 def busy_machine(n: int, steps: int) -> None:
     """Print the default-vs-one-thread table, quiet and beside a competing OpenMP process."""
-    rates: dict[tuple[str, str], float] = {}
-    info: dict[str, str] = {}
-    for load in ("quiet", "loaded"):
-        ctx = competing_openmp() if load == "loaded" else contextlib.nullcontext()
-        with ctx:
-            print(f"uptime ({load}): {uptime()}")
-            for label, layer, threads in _CASES:
-                r = run_child(_CHILD.format(n=n, steps=steps, threads=threads), layer)
-                rates[(label, load)] = float(r["rate"])
-                info[label] = f"{r['layer']}, {r['threads']} thread(s)"
-    one = _CASES[1][0]
+    busy = _load.busy_machine(lambda threads: _CHILD.format(n=n, steps=steps, threads=threads))
+    for load, line in busy.loads.items():
+        print(f"uptime ({load}): {line}")
     print()
     print(f"Busy machine: native vector x{n}, {steps} steps, best of 3 (fresh process per case)")
     print()
-    print(
-        "| case | layer, threads | quiet env-steps/s | loaded env-steps/s | "
-        "quiet / 1 thread | loaded / 1 thread |"
-    )
-    print("|---|---|---:|---:|---:|---:|")
-    for label, _, _ in _CASES:
-        q, lo = rates[(label, "quiet")], rates[(label, "loaded")]
-        print(
-            f"| {label} | {info[label]} | {q:,.0f} | {lo:,.0f} | "
-            f"{q / rates[(one, 'quiet')]:.2f}x | {lo / rates[(one, 'loaded')]:.2f}x |"
-        )
+    print("\n".join(_load.busy_table(busy, "env-steps/s", ",.0f")))
 
 
 def actions(steps: int, n: int | None) -> np.ndarray:
     k = np.arange(steps)[:, None] * 1e-3
     a = np.concatenate([np.sin(2 * np.pi * 3 * k), np.sin(2 * np.pi * 2 * k + 1.0)], axis=1)
     return a if n is None else np.repeat(a[:, None, :], n, axis=1)
-
-
-def best_of(fn, setup=None, repeats: int = 3) -> float:
-    """Best wall time of ``fn`` over ``repeats``; ``setup`` (untimed) runs before each."""
-    out = []
-    for _ in range(repeats):
-        if setup is not None:
-            setup()
-        t0 = time.perf_counter()
-        fn()
-        out.append(time.perf_counter() - t0)
-    return min(out)
 
 
 def single(steps: int, zero: bool) -> float:
@@ -138,7 +87,7 @@ def single(steps: int, zero: bool) -> float:
         for a in acts:
             env.step(a)
 
-    return steps / best_of(run, lambda: env.reset(seed=0))
+    return steps / best_of(run, setup=lambda: env.reset(seed=0)).wall
 
 
 def vector(
@@ -162,8 +111,8 @@ def vector(
         for a in acts:
             venv.step(a)
 
-    rate = n * steps / best_of(run, lambda: venv.reset(seed=0))
-    t_reset = best_of(lambda: venv.reset(seed=0))
+    rate = n * steps / best_of(run, setup=lambda: venv.reset(seed=0)).wall
+    t_reset = best_of(lambda: venv.reset(seed=0)).wall
     venv.close()
     return rate, t_reset
 
@@ -182,12 +131,8 @@ def main() -> None:
     if args.busy_only:
         busy_machine(args.num_envs, args.busy_steps)
         return
-    print(
-        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cpus, "
-        f"python {platform.python_version()}, numpy {np.__version__}, gymnasium {gym.__version__}"
-    )
-    print(f"date: {time.strftime('%Y-%m-%d %H:%M:%S')}")
-    print(f"uptime before: {uptime()}")
+    print(machine_header())
+    print(f"numpy {np.__version__}, gymnasium {gym.__version__}")
     n = args.num_envs
     s_zero = single(args.steps, True)
     s_pert = single(args.steps, False)

@@ -1,6 +1,6 @@
-"""Benchmark of the NHMS simulator (issue 2 section 6); not part of the test suite.
+"""Benchmark of the NHMS simulator; not part of the test suite.
 
-Run: ``python benchmarks/simulator.py [--ref-horizon 5] [--runs 1024] [--out PATH]``.
+Run: ``python -m benchmarks.simulator [--ref-horizon 5] [--runs 1024] [--out PATH]``.
 
 1. A 20 s, 1 kHz PRBS scenario (valve changes every sample around 2e-4 m): ``simulate``
    against the way a user would otherwise write it, ``scipy.integrate.solve_ivp`` called once
@@ -19,28 +19,18 @@ Run: ``python benchmarks/simulator.py [--ref-horizon 5] [--runs 1024] [--out PAT
 from __future__ import annotations
 
 import argparse
-import contextlib
-import datetime as _dt
 import os
-import platform
-import subprocess
-import sys
 import time
 from typing import Any
 
-# Running this file puts benchmarks/ first on sys.path, where benchmarks/detectors.py would
-# shadow the detectors package that nhms_env imports.
-_HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or os.curdir) != _HERE]
-sys.path.insert(0, os.path.dirname(_HERE))  # the repository, for benchmarks._load
+import numpy as np
+from scipy.integrate import solve_ivp
 
-import numpy as np  # noqa: E402
-from scipy.integrate import solve_ivp  # noqa: E402
-
-import nhms_env._runner as _runner  # noqa: E402
-import nhms_env.simulator as sim  # noqa: E402
-from benchmarks._load import competing_openmp, run_child, uptime  # noqa: E402
-from nhms_env import (  # noqa: E402
+import nhms_env._runner as _runner
+import nhms_env.simulator as sim
+from benchmarks import _load
+from benchmarks._common import machine, uptime
+from nhms_env import (
     LeakageFault,
     NHMSParameters,
     simulate,
@@ -48,32 +38,12 @@ from nhms_env import (  # noqa: E402
     simulate_reference,
     steady_state,
 )
-from nhms_env.model import rhs_kernel  # noqa: E402
+from nhms_env.model import rhs_kernel
 
 BASE = NHMSParameters.with_base_leakage()
 DT = 1e-3
 DUR = 20.0
 N = round(DUR / DT)
-
-
-def machine() -> dict[str, str]:
-    model = "?"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    model = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    up = subprocess.run(["uptime"], capture_output=True, text=True).stdout.strip()
-    return {
-        "cores (nproc)": str(os.cpu_count()),
-        "cpu": model,
-        "python": platform.python_version(),
-        "date": _dt.datetime.now().isoformat(timespec="seconds"),
-        "uptime": up,
-    }
 
 
 def prbs_valve(n: int, seed: int = 1) -> np.ndarray:
@@ -121,43 +91,20 @@ for _ in range(2):
 print(json.dumps({{"rate": {runs} * 20000 / best, "layer": _threads.threading_layer(),
                   "threads": _threads.resolve_threads({threads!r})}}))
 """
-_CASES = (
-    ("nhms default (num_threads=None)", None, None),
-    ("1 thread (num_threads=1)", None, 1),
-    ("numba omp layer, 2 threads", "omp", 2),
-)
 
 
 def busy_machine(emit: Any, runs: int) -> None:
     """``simulate_batch``'s default threads against one thread, quiet and beside a competing
     OpenMP process (benchmarks/_load.py), each case in a fresh interpreter."""
-    rates: dict[tuple[str, str], float] = {}
-    info: dict[str, str] = {}
-    loads: dict[str, str] = {}
-    for load in ("quiet", "loaded"):
-        ctx = competing_openmp() if load == "loaded" else contextlib.nullcontext()
-        with ctx:
-            loads[load] = uptime()
-            for label, layer, threads in _CASES:
-                r = run_child(_CHILD.format(runs=runs, threads=threads), layer)
-                rates[(label, load)] = float(r["rate"])
-                info[label] = f"{r['layer']}, {r['threads']} thread(s)"
-    one = _CASES[1][0]
+    busy = _load.busy_machine(lambda threads: _CHILD.format(runs=runs, threads=threads))
     emit(f"## 4. Busy machine: `simulate_batch` {runs} runs x 20 s, default vs one thread")
     emit()
-    emit(f"Quiet: {loads['quiet']}; loaded (a competing OpenMP process): {loads['loaded']}")
+    quiet, loaded = busy.loads["quiet"], busy.loads["loaded"]
+    emit(f"Quiet: {quiet}; loaded (a competing OpenMP process): {loaded}")
     emit()
-    emit(
-        "| case | layer, threads | quiet run-samples/s | loaded run-samples/s | "
-        "quiet / 1 thread | loaded / 1 thread |"
-    )
-    emit("|---|---|---:|---:|---:|---:|")
-    for label, _, _ in _CASES:
-        q, lo = rates[(label, "quiet")], rates[(label, "loaded")]
-        emit(
-            f"| {label} | {info[label]} | {q:.3g} | {lo:.3g} | "
-            f"{q / rates[(one, 'quiet')]:.2f}x | {lo / rates[(one, 'loaded')]:.2f}x |"
-        )
+    for line in _load.busy_table(busy, "run-samples/s", ".3g"):
+        emit(line)
+    emit()
 
 
 def errs(states: np.ndarray, ref: np.ndarray) -> tuple[float, float]:
@@ -346,10 +293,7 @@ def main() -> None:
         e = errs(np.vstack([tr.y, tr.v, tr.pL, tr.z]), rf)
         emit(f"| {name} | {e[0]:.2e} | {e[1]:.2e} | {ts:.3f} | {tref:.1f} |")
     emit()
-    emit(
-        f"Targets: pL <= 1e-3 bar, y <= 1e-6 m. Load after the run: "
-        f"{subprocess.run(['uptime'], capture_output=True, text=True).stdout.strip()}"
-    )
+    emit(f"Targets: pL <= 1e-3 bar, y <= 1e-6 m. Load after the run: {uptime()}")
     emit()
     busy_machine(emit, args.busy_runs)
     with open(args.out, "w") as fh:

@@ -2,7 +2,8 @@
 
 The models are built with the Fault Diagnosis Toolbox (``faultdiagnosistoolbox``), the field's
 own tool for structural analysis; this is the only module of the project that imports it, and
-it imports it lazily so that ``import nhms_env`` stays fast.
+it imports it (and pandas) only when a model is built, so that importing the constants
+below stays fast.
 
 Kinds of model (``KINDS``):
 
@@ -34,9 +35,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
 
 if TYPE_CHECKING:
+    import pandas as pd
     from matplotlib.figure import Figure
 
 __all__ = [
@@ -65,31 +66,19 @@ FAULTS: tuple[str, ...] = (
 CAUSALITIES: tuple[str, ...] = ("mixed", "int", "der")
 """Causality assumptions of the toolbox's isolability analysis (mixed, integral, derivative)."""
 
+_DYNAMIC_LOCATIONS = {
+    "leakage": "c3",
+    "friction": "c4",
+    "position_sensor": "m1",
+    "pressure_sensor": "m2",
+    "valve_actuator": "a1",
+    "supply_actuator": "a2",
+}
 FAULT_LOCATIONS: dict[str, dict[str, str]] = {
-    "dynamic": {
-        "leakage": "c3",
-        "friction": "c4",
-        "position_sensor": "m1",
-        "pressure_sensor": "m2",
-        "valve_actuator": "a1",
-        "supply_actuator": "a2",
-    },
-    "steady_state": {
-        "leakage": "s4",
-        "friction": "s1",
-        "position_sensor": "m1",
-        "pressure_sensor": "m2",
-        "valve_actuator": "a1",
-        "supply_actuator": "a2",
-    },
-    "dynamic_eq16": {
-        "leakage": "c3",
-        "friction": "c4",
-        "position_sensor": "m1",
-        "pressure_sensor": "m2",
-        "valve_actuator": "a1",
-        "supply_actuator": "a2",
-    },
+    "dynamic": _DYNAMIC_LOCATIONS,
+    "steady_state": {**_DYNAMIC_LOCATIONS, "leakage": "s4", "friction": "s1"},
+    # the same constraints as "dynamic"; only the unknown set differs
+    "dynamic_eq16": dict(_DYNAMIC_LOCATIONS),
 }
 """Constraint in which each fault enters, per kind of model."""
 
@@ -131,6 +120,22 @@ def _quiet_toolbox() -> Iterator[None]:
     )
     if rest:
         warnings.warn(f"faultdiagnosistoolbox: {rest}", RuntimeWarning, stacklevel=3)
+
+
+def _diagnosis_model(
+    fdt: Any, unknowns: list[str], params: list[str], rels: list[Any], name: str
+) -> Any:
+    """The toolbox's symbolic model of ``rels`` with the NHMS faults and known signals."""
+    model_def = {
+        "type": "Symbolic",
+        "x": unknowns,
+        "f": [f"f_{n}" for n in FAULTS],
+        "z": list(_KNOWN),
+        "parameters": params,
+        "rels": rels,
+    }
+    with _quiet_toolbox():
+        return fdt.DiagnosisModel(model_def, name=name)
 
 
 def _check_kind(kind: object) -> str:
@@ -233,16 +238,7 @@ def _dynamic_model(
         fdt.DiffConstraint("zdot", "z"),
     ]
     names += ["d2", "d3", "d4"]
-    model_def = {
-        "type": "Symbolic",
-        "x": unknowns,
-        "f": [f"f_{n}" for n in FAULTS],
-        "z": list(_KNOWN),
-        "parameters": params,
-        "rels": rels,
-    }
-    with _quiet_toolbox():
-        model = fdt.DiagnosisModel(model_def, name="NHMS dynamic (Eqs. 1-14)")
+    model = _diagnosis_model(fdt, unknowns, params, rels, "NHMS dynamic (Eqs. 1-14)")
     model.e = names
     return model
 
@@ -267,16 +263,7 @@ def _steady_state_model() -> Any:
         *_measurements(s, f),
         fdt.DiffConstraint("ydot", "y"),  # d1
     ]
-    model_def = {
-        "type": "Symbolic",
-        "x": unknowns,
-        "f": [f"f_{n}" for n in FAULTS],
-        "z": list(_KNOWN),
-        "parameters": params,
-        "rels": rels,
-    }
-    with _quiet_toolbox():
-        model = fdt.DiagnosisModel(model_def, name="NHMS steady state (Eqs. 18-26)")
+    model = _diagnosis_model(fdt, unknowns, params, rels, "NHMS steady state (Eqs. 18-26)")
     model.e = ["s1", "s2", "s3", "s4", "m1", "m2", "a1", "a2", "d1"]
     return model
 
@@ -328,6 +315,17 @@ def _residual_label(kind: str, mso: Sequence[str], constraints: Sequence[str]) -
     if len(used) > 1:
         return f"combined Eqs. {' + '.join(u.split(' ')[1] for u in used)}{not_using}"
     return f"no balance equation ({', '.join(mso)})"
+
+
+def _fault_matrix(im: Any) -> pd.DataFrame:
+    """Faults x faults 0/1 table (rows ``fault``, columns ``from``) of an isolability matrix."""
+    import pandas as pd
+
+    return pd.DataFrame(
+        np.asarray(im, dtype=np.int64),
+        index=pd.Index(FAULTS, name="fault"),
+        columns=pd.Index(FAULTS, name="from"),
+    )
 
 
 @dataclass(frozen=True, eq=False)
@@ -443,11 +441,7 @@ class StructuralReport:
         model = structural_model(self.kind)
         with _quiet_toolbox():
             im = model.IsolabilityAnalysisFSM(fsm, permute=False)
-        return pd.DataFrame(
-            np.asarray(im, dtype=np.int64),
-            index=pd.Index(FAULTS, name="fault"),
-            columns=pd.Index(FAULTS, name="from"),
-        )
+        return _fault_matrix(im)
 
     def to_frame(self) -> pd.DataFrame:
         """One row per MSO: its residual label, constraints and fault signature."""
@@ -567,10 +561,10 @@ def structural_analysis(kind: str, *, causality: str = "mixed") -> StructuralRep
     im = np.asarray(im, dtype=np.int64)
     msos = tuple(tuple(constraints[i] for i in m) for m in raw)
     names = [f"MSO{i + 1}" for i in range(len(msos))]
+    import pandas as pd
+
     fault_signature = pd.DataFrame(fsm, index=pd.Index(names, name="MSO"), columns=list(FAULTS))
-    isolability = pd.DataFrame(
-        im, index=pd.Index(FAULTS, name="fault"), columns=pd.Index(FAULTS, name="from")
-    )
+    isolability = _fault_matrix(im)
     non_isolable = tuple(
         (FAULTS[i], FAULTS[j])
         for i in range(len(FAULTS))

@@ -68,7 +68,7 @@ _STEP_EVERYTHING = """
 
 @pytest.mark.skipif(not HAS_TORCH, reason="torch is not installed (not a dependency of nhms)")
 def test_env_steps_leave_torch_thread_count_alone() -> None:
-    # numba's OpenMP layer calls omp_set_num_threads when it starts: set_num_threads(1) was
+    # numba's OpenMP layer calls omp_set_num_threads when it starts: set_num_threads(1) would be
     # back to 2 after the first env step (torch already in use, as in a training loop)
     code = "import torch, nhms_env\ntorch.set_num_threads(1)\n"
     code += "assert torch.get_num_threads() == 1\n" + textwrap.dedent(_STEP_EVERYTHING)
@@ -88,7 +88,7 @@ def _find_libgomp() -> str | None:
 def test_env_steps_leave_the_openmp_thread_count_alone() -> None:
     # What torch saw, without torch: numba's OpenMP layer calls omp_set_num_threads on the
     # process's GNU OpenMP runtime when it starts, so a count another library set (here 1)
-    # was replaced by numba's after the first env step.
+    # would be replaced by numba's after the first env step.
     code = (
         "import ctypes, ctypes.util\n"
         "gomp = ctypes.CDLL(ctypes.util.find_library('gomp'), mode=ctypes.RTLD_GLOBAL)\n"
