@@ -19,6 +19,7 @@ import sys  # noqa: E402
 from collections.abc import Callable  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
+from typing import Protocol  # noqa: E402
 
 import pytest  # noqa: E402
 
@@ -46,8 +47,18 @@ def _nhms_command() -> list[str]:
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "nhms_env.cli"]
 
 
+class NhmsRunner(Protocol):
+    """The type of the ``nhms`` fixture (for annotating tests that take it)."""
+
+    def __call__(self, *args: str, cwd: Path | None = None, timeout: float = 300.0) -> CLIRun: ...
+
+
+Snapshot = Callable[[Path], dict[str, bytes]]
+"""The type of the ``snapshot`` fixture."""
+
+
 @pytest.fixture
-def nhms() -> Callable[..., CLIRun]:
+def nhms() -> NhmsRunner:
     """Run ``nhms ARGS`` in a subprocess (the installed entry point), headless."""
 
     def run(*args: str, cwd: Path | None = None, timeout: float = 300.0) -> CLIRun:
@@ -78,6 +89,6 @@ def tree_snapshot(root: Path) -> dict[str, bytes]:
 
 
 @pytest.fixture
-def snapshot() -> Callable[[Path], dict[str, bytes]]:
+def snapshot() -> Snapshot:
     """:func:`tree_snapshot` as a fixture."""
     return tree_snapshot

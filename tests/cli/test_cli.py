@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 import pandas as pd
@@ -45,7 +46,7 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return d / "recording.csv"
 
 
-def test_simulate_refuses_to_overwrite(recording: Path, capsys) -> None:  # type: ignore[no-untyped-def]
+def test_simulate_refuses_to_overwrite(recording: Path, capsys: pytest.CaptureFixture[str]) -> None:
     before = recording.read_bytes()
     rc = main(["simulate", "--out", str(recording.parent), "--duration", "2", "--seed", "9"])
     err = capsys.readouterr().err.strip()
@@ -247,7 +248,7 @@ def test_cli_accepts_validate_file_suffixes(recording: Path, tmp_path: Path, suf
     if suffix == ".pq":
         f.to_parquet(src, index=False)
     else:
-        compression = "xz" if suffix == ".CSV.XZ" else "infer"
+        compression: Literal["xz", "infer"] = "xz" if suffix == ".CSV.XZ" else "infer"
         f.to_csv(src, index=False, sep="\t" if suffix == ".tsv" else ",", compression=compression)
     out = tmp_path / "v"
     assert main(["validate", str(src), "--column", "pressure", "--out", str(out)]) == 0

@@ -12,8 +12,8 @@ import os
 import stat
 import subprocess
 import sys
-from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -22,8 +22,11 @@ import pytest
 from nhms_env.cli import main
 from nhms_env.experiments.recordings import parse_column_map
 
+if TYPE_CHECKING:
+    from tests.conftest import NhmsRunner, Snapshot
 
-def _strict_json(path: Path) -> object:
+
+def _strict_json(path: Path) -> Any:
     """Parse a JSON output, refusing the non-standard NaN/Infinity literals."""
 
     def refuse(token: str) -> None:
@@ -40,8 +43,8 @@ def frame(tmp_path_factory: pytest.TempPathFactory) -> pd.DataFrame:
     return pd.read_csv(d / "recording.csv")
 
 
-def _write(frame: pd.DataFrame, path: Path, **kw: object) -> Path:
-    frame.to_csv(path, index=False, **kw)  # type: ignore[arg-type]
+def _write(frame: pd.DataFrame, path: Path) -> Path:
+    frame.to_csv(path, index=False)
     return path
 
 
@@ -49,7 +52,7 @@ def _write(frame: pd.DataFrame, path: Path, **kw: object) -> Path:
 
 
 def test_validate_with_zero_supply_writes_inf_as_documented(
-    frame: pd.DataFrame, tmp_path: Path, nhms: Callable[..., object], snapshot: Callable[..., dict]
+    frame: pd.DataFrame, tmp_path: Path, nhms: NhmsRunner, snapshot: Snapshot
 ) -> None:
     src = _write(frame.assign(supply=0.0), tmp_path / "rec.csv")
     out = tmp_path / "v"
@@ -58,7 +61,7 @@ def test_validate_with_zero_supply_writes_inf_as_documented(
     assert "Traceback" not in r.stderr
     assert "median validity ratio sigma/(p - y2) = inf" in r.stdout
     s = _strict_json(out / "summary.json")
-    assert s["median_validity_ratio"] == "inf" and s["valid_fraction"] == 0.0  # type: ignore[index]
+    assert s["median_validity_ratio"] == "inf" and s["valid_fraction"] == 0.0
     assert "= inf" in (out / "validation.txt").read_text()
     names = {p.name for p in out.iterdir()}
     assert names == {
@@ -72,7 +75,7 @@ def test_validate_with_zero_supply_writes_inf_as_documented(
 
 
 def test_detect_infinite_thresholds_never_alarm_and_are_written_as_inf(
-    frame: pd.DataFrame, tmp_path: Path, nhms: Callable[..., object]
+    frame: pd.DataFrame, tmp_path: Path, nhms: NhmsRunner
 ) -> None:
     src = _write(frame.assign(supply=0.0), tmp_path / "rec.csv")
     out = tmp_path / "d"
@@ -82,8 +85,8 @@ def test_detect_infinite_thresholds_never_alarm_and_are_written_as_inf(
     assert "first alarm: never; alarm on 0 of 2500 samples" in r.stdout
     assert r.stdout.count("never") == 2
     s = _strict_json(out / "summary.json")
-    assert (s["threshold"], s["h1"], s["h2"]) == ("inf", "inf", "inf")  # type: ignore[index]
-    assert s["median_validity_ratio"] == "inf"  # type: ignore[index]
+    assert (s["threshold"], s["h1"], s["h2"]) == ("inf", "inf", "inf")
+    assert s["median_validity_ratio"] == "inf"
     table = pd.read_csv(out / "detection.csv")
     assert np.isinf(table["validity_ratio"]).all()  # CSV: the text inf
     assert "inf" in (out / "detection.csv").read_text()
@@ -114,15 +117,15 @@ def test_detect_infinite_thresholds_never_alarm_and_are_written_as_inf(
 def test_detect_overflowing_and_non_finite_arguments(
     frame: pd.DataFrame,
     tmp_path: Path,
-    nhms: Callable[..., object],
-    snapshot: Callable[..., dict],
+    nhms: NhmsRunner,
+    snapshot: Snapshot,
     args: list[str],
     needle: str,
 ) -> None:
     src = _write(frame, tmp_path / "rec.csv")
     before = snapshot(tmp_path)
     r = nhms("detect", str(src), *args, "--out", str(tmp_path / "d"))
-    r.assert_user_error(needle)  # type: ignore[attr-defined]
+    r.assert_user_error(needle)
     assert snapshot(tmp_path) == before and not (tmp_path / "d").exists()
 
 
@@ -135,7 +138,7 @@ def test_detect_overflowing_and_non_finite_arguments(
     ],
 )
 def test_negative_option_values_are_numbers(
-    tmp_path: Path, nhms: Callable[..., object], args: list[str]
+    tmp_path: Path, nhms: NhmsRunner, args: list[str]
 ) -> None:
     out = tmp_path / "s"
     r = nhms("simulate", "--duration", "0.3", *args, "--out", str(out), "--quiet")
@@ -145,7 +148,7 @@ def test_negative_option_values_are_numbers(
 
 
 def test_negative_gamma0_reaches_the_detector(
-    frame: pd.DataFrame, tmp_path: Path, nhms: Callable[..., object]
+    frame: pd.DataFrame, tmp_path: Path, nhms: NhmsRunner
 ) -> None:
     src = _write(frame, tmp_path / "rec.csv")
     r = nhms("detect", str(src), "--gamma0", "-5", "--out", str(tmp_path / "d"))
@@ -156,7 +159,7 @@ def test_negative_gamma0_reaches_the_detector(
 
 
 def test_columns_with_spaces_commas_and_equals_are_mapped(
-    frame: pd.DataFrame, tmp_path: Path, nhms: Callable[..., object]
+    frame: pd.DataFrame, tmp_path: Path, nhms: NhmsRunner
 ) -> None:
     renamed = frame.rename(
         columns={"pressure": "Load pressure [bar]", "valve": " valve ", "supply": "p_s, bar=abs"}
@@ -251,8 +254,8 @@ def bad_files(
 def test_bad_file_is_one_line(
     bad_files: dict[str, tuple[Path, str]],
     tmp_path: Path,
-    nhms: Callable[..., object],
-    snapshot: Callable[..., dict],
+    nhms: NhmsRunner,
+    snapshot: Snapshot,
     case: str,
 ) -> None:
     path, needle = bad_files[case]
@@ -264,7 +267,7 @@ def test_bad_file_is_one_line(
     root = path.parent
     before, here = snapshot(root), snapshot(tmp_path)
     r = nhms(cmd, str(path), "--out", str(tmp_path / "o"), "--quiet", timeout=120.0)
-    r.assert_user_error(needle)  # type: ignore[attr-defined]
+    r.assert_user_error(needle)
     assert snapshot(root) == before and snapshot(tmp_path) == here
     assert not (tmp_path / "o").exists()
 

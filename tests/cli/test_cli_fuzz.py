@@ -141,7 +141,11 @@ def recordings(draw: st.DrawFn, base: pd.DataFrame) -> tuple[str, pd.DataFrame |
     elif kind == "rename":
         f = f.rename(columns={col: draw(st.sampled_from([f" {col}", col.upper(), "a, b"]))})
     elif kind in ("nan", "inf", "text"):
-        value = {"nan": np.nan, "inf": -np.inf, "text": draw(st.text(min_size=1, max_size=5))}
+        value: dict[str, float | str] = {
+            "nan": np.nan,
+            "inf": -np.inf,
+            "text": draw(st.text(min_size=1, max_size=5)),
+        }
         f[col] = f[col].astype(object)
         f.loc[row, col] = value[kind]
     elif kind == "scale":

@@ -3,11 +3,17 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pytest
 
+if TYPE_CHECKING:
+    from tests.conftest import NhmsRunner, Snapshot
 
-def test_force_on_empty_out_keeps_the_users_files(tmp_path: Path, nhms, snapshot) -> None:  # type: ignore[no-untyped-def]
+
+def test_force_on_empty_out_keeps_the_users_files(
+    tmp_path: Path, nhms: NhmsRunner, snapshot: Snapshot
+) -> None:
     w = tmp_path / "w"
     w.mkdir()
     (w / "data.txt").write_text("keep\n")
@@ -18,7 +24,9 @@ def test_force_on_empty_out_keeps_the_users_files(tmp_path: Path, nhms, snapshot
     assert snapshot(tmp_path) == before
 
 
-def test_force_never_deletes_the_input(tmp_path: Path, nhms, snapshot) -> None:  # type: ignore[no-untyped-def]
+def test_force_never_deletes_the_input(
+    tmp_path: Path, nhms: NhmsRunner, snapshot: Snapshot
+) -> None:
     d = tmp_path / "d"
     r = nhms("simulate", "--out", str(d), "--duration", "2", "--quiet")
     assert r.returncode == 0, r.stderr
@@ -31,7 +39,9 @@ def test_force_never_deletes_the_input(tmp_path: Path, nhms, snapshot) -> None: 
     assert snapshot(tmp_path) == before
 
 
-def test_force_refuses_foreign_directories_and_links(tmp_path: Path, nhms, snapshot) -> None:  # type: ignore[no-untyped-def]
+def test_force_refuses_foreign_directories_and_links(
+    tmp_path: Path, nhms: NhmsRunner, snapshot: Snapshot
+) -> None:
     mine = tmp_path / "mine"
     mine.mkdir()
     (mine / "thesis.tex").write_text("years of work")
@@ -47,8 +57,8 @@ def test_force_refuses_foreign_directories_and_links(tmp_path: Path, nhms, snaps
 @pytest.mark.parametrize("change", ["added", "edited"])
 def test_force_replaces_only_unchanged_nhms_results(
     tmp_path: Path,
-    nhms,  # type: ignore[no-untyped-def]
-    snapshot,  # type: ignore[no-untyped-def]
+    nhms: NhmsRunner,
+    snapshot: Snapshot,
     change: str,
 ) -> None:
     out = tmp_path / "s"
