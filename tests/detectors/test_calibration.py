@@ -2,6 +2,7 @@
 honest intervals elsewhere, the same on Dask as locally."""
 
 import math
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -69,10 +70,11 @@ def test_two_sided_combination_within_simulation_interval():
     # 1/ARL = 1/ARL+ + 1/ARL- is an approximation when h > 2k: measured within 0.2%
     det = CUSUM(k=0.5, h=5.0)
     rng = np.random.default_rng(465)
-    alarms, offset = [], 0
+    alarms: list[int] = []
+    offset = 0
     while len(alarms) < 100_000:
         x = rng.standard_normal(5_000_000)
-        alarms.extend((det.run(x).alarms + offset).tolist())
+        alarms.extend((np.asarray(det.run(x).alarms) + offset).tolist())
         offset += x.size
     rl = np.diff(np.concatenate(([-1], np.asarray(alarms[:100_000]))))
     mean, se = rl.mean(), rl.std() / math.sqrt(rl.size)
@@ -223,7 +225,7 @@ def test_dask_equals_local():
         (lambda: threshold_for_arl(CUSUM, 500), "instance"),
         (lambda: threshold_for_arl(object(), 500), "threshold_param"),
         (lambda: threshold_for_arl(EWMA(), 1.0), "arl0"),
-        (lambda: threshold_for_arl(EWMA(), "500"), "arl0"),
+        (lambda: threshold_for_arl(EWMA(), cast(Any, "500")), "arl0"),
         (lambda: threshold_for_arl(EWMA(), math.inf), "arl0"),
         (lambda: threshold_for_arl(EWMA(), 500, method="magic"), "method"),
         (lambda: threshold_for_arl(EWMA(), 500, seed="a"), "seed"),

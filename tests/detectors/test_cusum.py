@@ -1,5 +1,7 @@
 """CUSUM family: published ARLs, Markov chain against Monte Carlo."""
 
+from typing import Any, cast
+
 import numpy as np
 import pytest
 
@@ -99,7 +101,7 @@ def test_glr_cusum_statistic_definition():
 
 def test_text_samples_are_rejected():
     with pytest.raises(ValueError, match="one real number"):
-        CUSUM().update("1.0")
+        CUSUM().update(cast(Any, "1.0"))
 
 
 def test_run_lengths_read_from_alarms_match_the_markov_chain_at_a_3_sigma_shift():
@@ -170,13 +172,16 @@ def test_variance_cusum_at_extreme_ratios_is_well_defined():
 
 def test_numpy_integer_and_float_parameters_are_accepted():
     x = np.random.default_rng(3).standard_normal(100)
-    a = GLRCUSUM(window=np.int64(20), h=np.float32(8.0)).run(x).statistic
+    np_: Any = np  # the hints say int/float; numpy scalars are what this test passes
+    a = GLRCUSUM(window=np_.int64(20), h=np_.float32(8.0)).run(x).statistic
     b = GLRCUSUM(window=20, h=8.0).run(x).statistic
     np.testing.assert_array_equal(a, b)
 
 
 @pytest.mark.parametrize("cls", [CUSUM, EWMA, GLRCUSUM, VarianceCUSUM])
-def test_standardised_overflow_is_refused_not_a_silent_nan(cls) -> None:  # type: ignore[no-untyped-def]
+def test_standardised_overflow_is_refused_not_a_silent_nan(
+    cls: type[CUSUM | EWMA | GLRCUSUM | VarianceCUSUM],
+) -> None:
     # EWMA(L=inf, sigma=1e-10).run([1e300, -1e300, ...]) gave [inf, nan, nan, ...]
     det = cls(sigma=1e-10)
     det.run(np.zeros(5))

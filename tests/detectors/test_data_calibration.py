@@ -1,6 +1,7 @@
 """Data-driven calibration on a user's coloured residual (AR sieve model, bootstrap interval)."""
 
 import math
+from typing import cast
 
 import numpy as np
 import pytest
@@ -42,9 +43,9 @@ def test_calibrate_threshold_result_and_fit():
     assert "AR(" in res.summary() and " s " in res.summary()
     frame = res.to_frame()
     assert frame.arl0_target_s[0] == pytest.approx(0.2)
-    assert res.apply(det).h == res.threshold and res.plot().axes
+    assert cast(CUSUM, res.apply(det)).h == res.threshold and res.plot().axes
     # white-noise calibration would be far too low a threshold for coloured noise
-    assert res.threshold > 1.5 * CUSUM().clone(h=1.0).h
+    assert res.threshold > 1.5 * cast(CUSUM, CUSUM().clone(h=1.0)).h
 
 
 @pytest.mark.slow

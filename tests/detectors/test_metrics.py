@@ -1,6 +1,7 @@
 """Detection metrics, ARL intervals and false-alarm rate conversions."""
 
 import math
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -91,7 +92,7 @@ def test_restarting_detector_counts_every_alarm_sample():
     assert detection_metrics(res.alarm, [(6, 8)]).false_alarms == 1  # plain array: edges
     assert detection_metrics(res.alarm, [(6, 8)], restarts=True).false_alarms == 3
     with pytest.raises(ValueError, match="restarts"):
-        detection_metrics(res.alarm, [(6, 8)], restarts="yes")
+        detection_metrics(res.alarm, [(6, 8)], restarts=cast(Any, "yes"))
 
 
 def test_initial_alarm_of_a_chunk_is_respected():

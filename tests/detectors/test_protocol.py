@@ -2,6 +2,7 @@
 
 import copy
 import warnings
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -328,12 +329,15 @@ def test_check_detector_argument_errors(kwargs, match):
 
 def test_numpy_integers_are_accepted_where_ints_are():
     x = np.random.default_rng(0).normal(size=300)
-    assert check_detector(D.GLRCUSUM(window=np.int16(10)), n_samples=np.int64(60), seed=np.uint8(3))
-    w = D.WindowedGLRT(np.int64(50), n0_min=np.int32(3), n0_max=np.int64(40))
+    np_: Any = np  # the hints say int/float; numpy scalars are what this test passes
+    assert check_detector(
+        D.GLRCUSUM(window=np_.int16(10)), n_samples=np_.int64(60), seed=np_.uint8(3)
+    )
+    w = D.WindowedGLRT(np_.int64(50), n0_min=np_.int32(3), n0_max=np_.int64(40))
     assert w.run(x).statistic.shape == (300,) and w.n_candidates == 38
-    assert D.glrt_statistic(x, np.int64(100)) == D.glrt_statistic(x, 100)
+    assert D.glrt_statistic(x, np_.int64(100)) == D.glrt_statistic(x, 100)
     assert np.array_equal(
-        D.glrt_scan(x, np.int32(2), np.int64(10)).statistic, D.glrt_scan(x, 2, 10).statistic
+        D.glrt_scan(x, np_.int32(2), np_.int64(10)).statistic, D.glrt_scan(x, 2, 10).statistic
     )
 
 
@@ -370,10 +374,10 @@ def test_2d_run_rows_independent_and_state_unchanged():
         (lambda: D.CUSUM(k=-1), "k must be"),
         (lambda: D.CUSUM(h=0), "h must be"),
         (lambda: D.CUSUM(sigma=0), "sigma must be"),
-        (lambda: D.CUSUM(two_sided="yes"), "two_sided must be"),
+        (lambda: D.CUSUM(two_sided=cast(Any, "yes")), "two_sided must be"),
         (lambda: D.EWMA(lam=1.5), "lam must"),
         (lambda: D.EWMA(L=-1), "L must be"),
-        (lambda: D.EWMA(exact_limits=1), "exact_limits must be"),
+        (lambda: D.EWMA(exact_limits=cast(Any, 1)), "exact_limits must be"),
         (lambda: D.GLRCUSUM(window=0), "window must be"),
         (lambda: D.VarianceCUSUM(ratio=1.0), "ratio must differ"),
         (lambda: D.HysteresisAlarm(10, 20), "h2"),
@@ -407,7 +411,8 @@ def test_parameters_are_validated_once_per_state_not_per_sample():
 
 def test_update_rejects_bad_samples():
     det = D.CUSUM()
-    for bad in (np.nan, np.inf, "a", None, 1 + 2j, np.complex128(1.0)):
+    bads: tuple[Any, ...] = (np.nan, np.inf, "a", None, 1 + 2j, np.complex128(1.0))
+    for bad in bads:
         with pytest.raises(ValueError, match="x must be"):
             det.update(bad)
 
@@ -457,19 +462,20 @@ def test_legacy_private_hooks_still_work_with_a_deprecation_warning() -> None:
             def __init__(self, h: float = 1.0) -> None:
                 self.h = h
 
-            def _new_state(self):  # type: ignore[no-untyped-def]
+            def _new_state(self) -> None:
                 return None
 
-            def _process(self, x, state):  # type: ignore[no-untyped-def]
+            def _process(self, x: np.ndarray, state: None) -> tuple[np.ndarray, np.ndarray]:
                 return np.abs(x), np.abs(x) > self.h
 
-    r = Old().run(np.array([0.0, 2.0, 0.5]))
+    # Detector fills the abstract hooks from the legacy ones when the class is created
+    r = Old().run(np.array([0.0, 2.0, 0.5]))  # type: ignore[abstract]
     assert r.alarm.tolist() == [False, True, False]
 
 
 def test_a_subclass_missing_a_hook_fails_at_construction() -> None:
     class Half(Detector):
-        def init_state(self):  # type: ignore[no-untyped-def]
+        def init_state(self) -> None:
             return None
 
     with pytest.raises(TypeError, match="abstract"):

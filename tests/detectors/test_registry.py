@@ -31,7 +31,7 @@ def test_module_class_spec_and_registration(monkeypatch: pytest.MonkeyPatch) -> 
         def init_state(self) -> None:
             return None
 
-        def process(self, x, state):  # type: ignore[no-untyped-def]
+        def process(self, x: np.ndarray, state: None) -> tuple[np.ndarray, np.ndarray]:
             return np.abs(x), np.abs(x) > self.h
 
     mod.Shewhart = Shewhart  # type: ignore[attr-defined]

@@ -8,6 +8,7 @@ around pfa / 2).
 """
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -109,11 +110,12 @@ def test_known_jump_long_segments_near_chi_square():
 
 
 def test_pfa_for_threshold_inverts_threshold_for_pfa():
-    for kw in (
+    cases: tuple[dict[str, Any], ...] = (
         {"n_samples": 100},
         {"n_samples": 1000, "n0_min": 100, "n0_max": 900},
         {"n_samples": 50, "n0_min": 2, "known_jump": True},
-    ):
+    )
+    for kw in cases:
         for pfa in (0.1, 1e-3):
             thr = threshold_for_pfa(pfa, **kw)
             assert pfa_for_threshold(thr, **kw) == pytest.approx(pfa, rel=1e-6)
@@ -192,7 +194,7 @@ def test_monte_carlo_threshold_calibrated_on_independent_data(n, lo, hi):
 
 
 def test_monte_carlo_is_seeded():
-    kw = {"n_samples": 100, "method": "monte_carlo", "n_sim": 500}
+    kw: dict[str, Any] = {"n_samples": 100, "method": "monte_carlo", "n_sim": 500}
     assert threshold_for_pfa(0.1, seed=3, **kw) == threshold_for_pfa(0.1, seed=3, **kw)
     assert threshold_for_pfa(0.1, seed=3, **kw) != threshold_for_pfa(0.1, seed=4, **kw)
     assert np.isfinite(threshold_for_pfa(0.1, seed=np.random.default_rng(5), **kw))
