@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import pytest
@@ -14,6 +14,7 @@ import nhms_env._runner as _runner
 import nhms_env.simulator as sim
 from nhms_env import (
     ActuatorFault,
+    Fault,
     FrictionFault,
     LeakageFault,
     NHMSParameters,
@@ -443,7 +444,8 @@ def test_leak_opening_on_a_plant_resting_at_the_orifice_singularity(ramp: float)
 def test_batch_runs_sharing_one_generator_draw_in_run_order() -> None:
     """Noise is drawn in threads; runs that share a Generator must still draw in run order."""
     kw: dict[str, Any] = dict(valve=2e-4, params=BASE)
-    b = simulate_batch(0.2, seeds=[np.random.default_rng(7)] * 4, **kw)
+    shared: list[Any] = [np.random.default_rng(7)] * 4  # hints: Sequence[int | SeedSequence]
+    b = simulate_batch(0.2, seeds=shared, **kw)
     g = np.random.default_rng(7)
     for i in range(4):
         tr = simulate(0.2, seed=g, **kw)
@@ -458,7 +460,7 @@ def test_batch_calls_a_shared_callable_once_and_copies_shared_arrays() -> None:
         calls.append(1)
         return 2e-4 + 1e-5 * len(calls) + 0.0 * t
 
-    faults = [[], [LeakageFault(0.05, 0.1)], [FrictionFault(0.05, coulomb=2.0)]]
+    faults: list[list[Fault]] = [[], [LeakageFault(0.05, 0.1)], [FrictionFault(0.05, coulomb=2.0)]]
     b = simulate_batch(0.1, valve=valve, faults=faults, params=BASE, seeds=[0, 1, 2])
     assert len(calls) == 1
     np.testing.assert_array_equal(b.x_v, b.u1)  # no actuator fault: applied == commanded
@@ -575,12 +577,12 @@ def test_text_inputs_noise_and_seed_are_rejected_before_integration() -> None:
     with pytest.raises(ValueError, match="noise must be a SensorNoise"):
         simulate(1.0, valve=5e-4, noise="x")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="seed must be"):
-        simulate_batch(1.0, valve=5e-4, seeds=["abc", "def"])
+        simulate_batch(1.0, valve=5e-4, seeds=cast(Any, ["abc", "def"]))
 
 
 def test_batch_takes_per_run_initial_states_and_a_generator_for_seeds() -> None:
     x0 = [[0.6, 0.0, 77.0, 0.0], [0.5, 0.0, 70.0, 0.0]]
-    b = simulate_batch(0.1, valve=5e-4, params=BASE, initial_state=x0, seeds=[1, 2])
+    b = simulate_batch(0.1, valve=5e-4, params=BASE, initial_state=np.asarray(x0), seeds=[1, 2])
     for i in range(2):
         s = simulate(0.1, valve=5e-4, params=BASE, initial_state=x0[i], seed=i + 1)
         np.testing.assert_array_equal(b.pL[i], s.pL)

@@ -34,6 +34,11 @@ from nhms_env import (
 BASE = NHMSParameters.with_base_leakage()
 
 
+def _bad(value: object) -> Any:
+    """A deliberately ill-typed argument: the hints exclude it, the test checks its refusal."""
+    return value
+
+
 @pytest.mark.parametrize(
     ("call", "needles"),
     [
@@ -94,22 +99,31 @@ def test_integrator_reports_a_step_that_cannot_advance_time() -> None:
 @pytest.mark.parametrize(
     ("call", "name"),
     [
-        (lambda: simulate(0.01, valve=2e-4 + 0j), "valve"),
+        (lambda: simulate(0.01, valve=_bad(2e-4 + 0j)), "valve"),
         (lambda: simulate(0.01, valve=np.full(10, 2e-4, dtype=complex)), "valve"),
-        (lambda: simulate(0.01, valve=2e-4, supply=[80.0 + 1j] * 10), "supply"),
+        (lambda: simulate(0.01, valve=2e-4, supply=_bad([80.0 + 1j] * 10)), "supply"),
         (lambda: simulate(0.01, valve=lambda t: 2e-4 + 0j * t), "valve"),
-        (lambda: simulate(0.01, valve=2e-4, initial_state={}), "initial_state"),
-        (lambda: simulate(0.01, valve=2e-4, initial_state="abcd"), "initial_state"),
-        (lambda: simulate(0.01, valve=2e-4, initial_state=[0, 0, 1j, 0]), "initial_state"),
-        (lambda: simulate_batch(0.01, valve=2e-4, n_runs=2, initial_state=0.0), "initial_state"),
-        (lambda: simulate_batch(0.01, valve=2e-4, n_runs=2, initial_state={}), "initial_state"),
-        (lambda: simulate_batch(0.01, valve=2e-4, noise=[SensorNoise(), "x"]), "noise"),
-        (lambda: simulate_batch(0.01, valve=2e-4, params=[BASE, 3.0]), "params"),
-        (lambda: simulate_batch(0.01, valve=2e-4, seeds=5), "seeds"),
+        (lambda: simulate(0.01, valve=2e-4, initial_state=_bad({})), "initial_state"),
+        (lambda: simulate(0.01, valve=2e-4, initial_state=_bad("abcd")), "initial_state"),
+        (
+            lambda: simulate(0.01, valve=2e-4, initial_state=_bad([0, 0, 1j, 0])),
+            "initial_state",
+        ),
+        (
+            lambda: simulate_batch(0.01, valve=2e-4, n_runs=2, initial_state=_bad(0.0)),
+            "initial_state",
+        ),
+        (
+            lambda: simulate_batch(0.01, valve=2e-4, n_runs=2, initial_state=_bad({})),
+            "initial_state",
+        ),
+        (lambda: simulate_batch(0.01, valve=2e-4, noise=_bad([SensorNoise(), "x"])), "noise"),
+        (lambda: simulate_batch(0.01, valve=2e-4, params=_bad([BASE, 3.0])), "params"),
+        (lambda: simulate_batch(0.01, valve=2e-4, seeds=_bad(5)), "seeds"),
         (lambda: steady_state("a", 80), "x_v"),  # type: ignore[arg-type]
         (lambda: steady_state(2e-4, 80 + 1j), "p"),  # type: ignore[arg-type]
         (lambda: rhs(0.0, np.array([0, 0, 1j, 0]), 1e-4, 80.0), "state"),
-        (lambda: valve_flow(1e-4j, 80.0, 10.0), "x_v"),
+        (lambda: valve_flow(_bad(1e-4j), 80.0, 10.0), "x_v"),
         (lambda: friction_steady(np.array([1j])), "v"),
         (lambda: leakage_residual(np.ones(10) * (1 + 0j), 1e-4, 80.0), "y2"),
         (lambda: friction_residual(np.ones(100), np.ones(100) * 1j), "y2"),
@@ -127,13 +141,14 @@ def test_bad_values_are_value_errors_naming_the_argument(
 
 def test_numpy_integers_are_real_numbers() -> None:
     # rejected before: NHMSParameters(M=np.int64(41)) was "must be a real number"
-    prm = NHMSParameters(M=np.int64(41), k=np.int32(11400))
+    np_: Any = np  # the hints say int/float; numpy scalars are what this test passes
+    prm = NHMSParameters(M=np_.int64(41), k=np_.int32(11400))
     assert prm.M == 41.0 and isinstance(prm.M, float)
-    nz = SensorNoise(position_std=np.int64(0), pressure_std=np.float32(0.1))
+    nz = SensorNoise(position_std=np_.int64(0), pressure_std=np_.float32(0.1))
     assert nz.position_std == 0.0 and isinstance(nz.position_std, float)
-    f = LeakageFault(np.int64(1), np.int32(1))
+    f = LeakageFault(np_.int64(1), np_.int32(1))
     assert f.start == 1.0
-    simulate(np.int64(1), dt=np.float64(1e-3), valve=np.int64(0), noise=nz, params=prm)
+    simulate(np_.int64(1), dt=np.float64(1e-3), valve=np_.int64(0), noise=nz, params=prm)
 
 
 def test_bounded_noise_never_puts_inf_into_the_measurement() -> None:
@@ -207,5 +222,6 @@ def test_cli_refuses_sizes_with_one_line(nhms: Callable[..., Any], tmp_path: Pat
 
 
 def test_friction_fault_multipliers_accept_numpy_numbers() -> None:
-    f = FrictionFault(np.float32(1.0), coulomb=np.int64(2))
+    np_: Any = np  # the hints say int/float; numpy scalars are what this test passes
+    f = FrictionFault(np_.float32(1.0), coulomb=np_.int64(2))
     assert f.coulomb == 2.0

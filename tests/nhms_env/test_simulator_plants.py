@@ -4,6 +4,8 @@ Trajectory / BatchTrajectory / Residual with the same fields, tables, summaries 
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
@@ -105,7 +107,7 @@ def test_per_run_params_and_noise() -> None:
 def test_uncertainty_needs_one_seed_per_run() -> None:
     g = np.random.default_rng(0)
     with pytest.raises(ValueError, match="plant_uncertainty"):
-        simulate_batch(0.05, valve=2e-4, seeds=[g, g], plant_uncertainty={"cL": 0.1})
+        simulate_batch(0.05, valve=2e-4, seeds=cast(Any, [g, g]), plant_uncertainty={"cL": 0.1})
     with pytest.raises(ValueError, match="plant_uncertainty"):
         simulate_batch(0.05, valve=2e-4, n_runs=2, plant_uncertainty={"bogus": 0.1})
     # a Generator to spawn from gives each run its own SeedSequence
@@ -142,7 +144,8 @@ def test_trajectory_and_batch_share_one_convention() -> None:
     df = b.to_frame()
     assert list(df.index.names) == ["run", "t"] and len(df) == 2 * tr.n_samples
     assert (
-        df.loc[0].drop(columns="label").values == tr.to_frame().drop(columns="label").values
+        np.asarray(df.loc[0].drop(columns="label").values)
+        == tr.to_frame().drop(columns="label").values
     ).all()
     assert list(b.to_frame(runs=[1]).index.get_level_values("run").unique()) == [1]
     assert isinstance(b.run(1), Trajectory) and isinstance(b, BatchTrajectory) and len(b) == 2

@@ -13,6 +13,7 @@ import os
 import subprocess
 import sys
 import textwrap
+from typing import Any, cast
 
 import numba
 import numpy as np
@@ -211,9 +212,9 @@ def test_launch_picks_serial_for_one_thread_or_one_item() -> None:
 def test_serial_and_parallel_kernels_give_identical_results() -> None:
     if resolve_threads(2) < 2:
         pytest.skip("numba's thread pool has one thread here: there is no parallel run")
-    kw = dict(valve=2e-4 + 2e-5 * np.sin(np.arange(200) * 0.3), seeds=list(range(6)))
-    one = simulate_batch(0.2, num_threads=1, **kw)  # type: ignore[arg-type]
-    two = simulate_batch(0.2, num_threads=2, **kw)  # type: ignore[arg-type]
+    kw: dict[str, Any] = dict(valve=2e-4 + 2e-5 * np.sin(np.arange(200) * 0.3), seeds=[*range(6)])
+    one = simulate_batch(0.2, num_threads=1, **kw)
+    two = simulate_batch(0.2, num_threads=2, **kw)
     np.testing.assert_array_equal(one.pL, two.pL)
     np.testing.assert_array_equal(one.y2, two.y2)
     envs = [NHMSVectorEnv(8, num_threads=k) for k in (1, 2)]
@@ -228,4 +229,4 @@ def test_num_threads_is_checked() -> None:
     with pytest.raises(ValueError, match="num_threads"):
         simulate_batch(0.05, valve=2e-4, n_runs=2, num_threads=0)
     with pytest.raises(ValueError, match="num_threads"):
-        simulate_batch(0.05, valve=2e-4, n_runs=2, num_threads=True)  # type: ignore[arg-type]
+        simulate_batch(0.05, valve=2e-4, n_runs=2, num_threads=cast(Any, True))
