@@ -20,7 +20,7 @@ from detectors import DetectionResult, Detector
 class Shewhart(Detector):
     """Alarm while |x| > h; the statistic |x| does not depend on h."""
 
-    threshold_param = "h"
+    threshold_param: ClassVar[str | None] = "h"
     threshold_crossing = True
 
     def __init__(self, h: float = 3.0) -> None:

@@ -151,7 +151,8 @@ def test_symlink_out_is_refused(tmp_path: Path) -> None:
 
 def test_directory_holding_an_input_is_refused(tmp_path: Path) -> None:
     out = tmp_path / "d"
-    _write(out, **{"rec.csv": "time,pressure\n"})
+    (out / "rec.csv").parent.mkdir(parents=True, exist_ok=True)
+    (out / "rec.csv").write_text("time,pressure\n")
     for o in (out, tmp_path):
         with pytest.raises(ValueError, match="holds the input"):
             check_output_dir(o, force=True, inputs=[out / "rec.csv"])

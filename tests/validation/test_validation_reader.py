@@ -107,11 +107,11 @@ def test_given_fs_is_used_and_checked(frame: pd.DataFrame, tmp_path: Path) -> No
 @pytest.mark.parametrize(
     "stamps",
     [
-        lambda t: (pd.Timestamp("2024-05-01 12:00") + pd.to_timedelta(t, unit="s")).dt.strftime(
-            "%Y-%m-%dT%H:%M:%S.%f"
-        ),
+        lambda t: pd.Series(
+            pd.Timestamp("2024-05-01 12:00") + pd.to_timedelta(t, unit="s")
+        ).dt.strftime("%Y-%m-%dT%H:%M:%S.%f"),
         lambda t: pd.Timestamp("2024-05-01 12:00", tz="UTC") + pd.to_timedelta(t, unit="s"),
-        lambda t: (
+        lambda t: pd.Series(
             pd.Timestamp("2024-05-01 12:00", tz="Europe/Berlin") + pd.to_timedelta(t, unit="s")
         ).dt.strftime("%Y-%m-%dT%H:%M:%S.%f%z"),
     ],
@@ -256,7 +256,7 @@ def test_flag_spellings(frame: pd.DataFrame, tmp_path: Path, cells: list, suffix
     rec = read_columns(path, ["residual"], optional=["fault_active"], flags=["fault_active"])
     np.testing.assert_array_equal(rec.flags["fault_active"], expected)
     ours = read_recording(path, required=("time", "residual"))
-    np.testing.assert_array_equal(ours.fault_active, expected)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(ours.fault_active, expected)
 
 
 @pytest.mark.parametrize("bad", ["2", "yes", ""])
@@ -333,7 +333,7 @@ def test_time_column_problems_are_named(frame: pd.DataFrame, tmp_path: Path) -> 
     with pytest.raises(ValueError, match=r"time column 'time' is missing a value at row 8"):
         read_columns(_write(f, tmp_path / "a.csv"), ["residual"])
     f = frame.copy()
-    f.loc[20, "time"] = f.loc[18, "time"]
+    f.loc[20, "time"] = f["time"].to_numpy()[18]
     with pytest.raises(
         ValueError, match=r"time column 'time' must be strictly increasing, but row 20 has"
     ):

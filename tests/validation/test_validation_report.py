@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import warnings
+from typing import Any, cast
 
 import numpy as np
 import pandas as pd
@@ -164,7 +165,7 @@ def test_same_input_same_report() -> None:
 def test_every_result_has_summary_frame_and_plot(white: ResidualReport) -> None:
     from matplotlib.figure import Figure
 
-    results = [
+    results: list[Any] = [  # the result classes share no base class
         white,
         white.whiteness,
         white.normality,
@@ -195,7 +196,9 @@ def test_plot_into_given_axes_figures_and_subfigures(white: ResidualReport) -> N
     assert white.plot(ax=axes) is fig and all(a.get_title() for a in axes.ravel())
     assert fig.get_suptitle() == ""  # the caller's figure keeps its own title
     fig = Figure()
-    left, right = fig.subfigures(1, 2)
+    panels = fig.subfigures(1, 2)
+    assert isinstance(panels, np.ndarray)  # the stubs allow one SubFigure
+    left, right = panels
     assert white.whiteness.plot(ax=left) is fig and len(left.axes) == 3
     assert white.normality.plot(ax=right) is fig and len(right.axes) == 2
     assert "Whiteness" in left.get_suptitle()
@@ -209,7 +212,7 @@ def test_plot_refuses_the_wrong_axes(white: ResidualReport) -> None:
     fig = Figure()
     one = fig.subplots()
     with pytest.raises(ValueError, match=r"6 panels, which one Axes cannot hold.*subplots\(2, 3\)"):
-        white.plot(ax=one)
+        white.plot(ax=cast(Any, one))
     with pytest.raises(ValueError, match=r"3 matplotlib Axes for the 3 panels, got 2"):
         white.whiteness.plot(ax=Figure().subplots(1, 2))
     with pytest.raises(ValueError, match=r"ax must be a matplotlib Axes or None"):

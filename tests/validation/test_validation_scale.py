@@ -175,8 +175,7 @@ def test_object_arrays_of_numbers_and_nullable_floats_are_accepted() -> None:
     x = np.random.default_rng(6).standard_normal(100)
     base = report_of(x)
     assert report_of(np.array(x.tolist(), dtype=object)).whiteness.pvalue == base.whiteness.pvalue
-    nullable = pd.Series(x, dtype="Float64")
-    nullable.iloc[10] = pd.NA
+    nullable = pd.Series(x, dtype="Float64").mask(np.arange(x.size) == 10)  # NA at row 10
     omitted = report_of(nullable, nan_policy="omit")
     assert omitted.n == 99 and omitted.n_omitted == 1
     with pytest.raises(ValueError, match=r"1 non-finite sample.*index 10"):
