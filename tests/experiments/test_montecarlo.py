@@ -2,26 +2,30 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pandas as pd
 import pytest
 
 from nhms_env.experiments.montecarlo import BenchmarkConfig, run_benchmark, run_seed
 
-SMALL = dict(runs=4, scenarios="fault_free,leak_step_0.2", detectors="cusum,glr_cusum,ewma")
+SMALL: dict[str, Any] = dict(
+    runs=4, scenarios="fault_free,leak_step_0.2", detectors="cusum,glr_cusum,ewma"
+)
 
 
-def _frames(res) -> list[pd.DataFrame]:  # type: ignore[no-untyped-def]
+def _frames(res) -> list[pd.DataFrame]:
     return [res.runs, res.roc, res.summary_table, res.arl, res.plants]
 
 
-def _equal(a, b) -> None:  # type: ignore[no-untyped-def]
+def _equal(a, b) -> None:
     for fa, fb in zip(_frames(a), _frames(b), strict=True):
         pd.testing.assert_frame_equal(fa, fb)
 
 
 @pytest.fixture(scope="module")
-def serial():  # type: ignore[no-untyped-def]
+def serial():
     cfg = BenchmarkConfig.from_names(chunk_size=4, **SMALL)
     return run_benchmark(cfg, workers=1, progress=False)
 
@@ -34,12 +38,12 @@ def test_run_seeds_are_distinct() -> None:
     )
 
 
-def test_chunking_does_not_change_results(serial) -> None:  # type: ignore[no-untyped-def]
+def test_chunking_does_not_change_results(serial) -> None:
     cfg = BenchmarkConfig.from_names(chunk_size=3, **SMALL)
     _equal(serial, run_benchmark(cfg, workers=1, progress=False))
 
 
-def test_tables_are_consistent(serial) -> None:  # type: ignore[no-untyped-def]
+def test_tables_are_consistent(serial) -> None:
     roc = serial.roc
     for _, g in roc.groupby(["scenario", "detector"]):
         g = g.sort_values("threshold")
@@ -55,14 +59,14 @@ def test_tables_are_consistent(serial) -> None:  # type: ignore[no-untyped-def]
 
 
 @pytest.mark.slow
-def test_process_pool_equals_serial(serial) -> None:  # type: ignore[no-untyped-def]
+def test_process_pool_equals_serial(serial) -> None:
     cfg = BenchmarkConfig.from_names(chunk_size=2, **SMALL)
     _equal(serial, run_benchmark(cfg, workers=2, progress=False))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("processes", [False, True])
-def test_dask_equals_local(serial, processes: bool) -> None:  # type: ignore[no-untyped-def]
+def test_dask_equals_local(serial, processes: bool) -> None:
     import distributed
 
     cfg = BenchmarkConfig.from_names(chunk_size=1, **SMALL)
@@ -98,9 +102,11 @@ def test_run_seed_names_the_bad_argument(args: tuple, name: str) -> None:
 
 
 def test_seeds_accept_numpy_integers() -> None:
-    assert BenchmarkConfig(seed=np.int64(3), runs=np.int32(2)).seed == 3
-    assert run_seed(np.int64(3), 0, 1).entropy == 3
-    for bad in ("a", -1, 1.5, None, True):
+    np_: Any = np  # the hints say int; numpy integers are what this test passes
+    assert BenchmarkConfig(seed=np_.int64(3), runs=np_.int32(2)).seed == 3
+    assert run_seed(np_.int64(3), 0, 1).entropy == 3
+    bads: tuple[Any, ...] = ("a", -1, 1.5, None, True)
+    for bad in bads:
         with pytest.raises(ValueError, match=r"^seed must be a non-negative integer"):
             BenchmarkConfig(seed=bad)
 
@@ -123,7 +129,7 @@ def test_duplicate_names_are_refused() -> None:
         BenchmarkConfig(detectors=(spec, spec))
 
 
-def test_result_convention(serial) -> None:  # type: ignore[no-untyped-def]
+def test_result_convention(serial) -> None:
     from matplotlib.figure import Figure
 
     text = serial.summary()

@@ -13,11 +13,15 @@ import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
 import psutil
 import pytest
+
+if TYPE_CHECKING:
+    from tests.conftest import NhmsRunner
 
 NHMS = Path(sys.executable).with_name("nhms")
 
@@ -117,7 +121,7 @@ def http_server(tmp_path: Path) -> Iterator[str]:
     handler = lambda *a: http.server.SimpleHTTPRequestHandler(*a, directory=str(tmp_path))  # noqa: E731
 
     class Quiet(http.server.ThreadingHTTPServer):
-        def handle_error(self, request, client_address) -> None:  # type: ignore[no-untyped-def]
+        def handle_error(self, request, client_address) -> None:
             pass
 
     srv = Quiet(("127.0.0.1", 0), handler)
@@ -145,7 +149,9 @@ def refused() -> str:
         ("refused", "cannot connect"),
     ],
 )
-def test_scheduler_that_is_not_dask(nhms, tmp_path: Path, request, server, needle) -> None:  # type: ignore[no-untyped-def]
+def test_scheduler_that_is_not_dask(
+    nhms: NhmsRunner, tmp_path: Path, request: pytest.FixtureRequest, server, needle
+) -> None:
     """A silent TCP server hung for minutes and an HTTP server gave a MemoryError traceback.
 
     With the default timeout (10 s), as a user would run it.
@@ -157,7 +163,7 @@ def test_scheduler_that_is_not_dask(nhms, tmp_path: Path, request, server, needl
     assert not out.exists()
 
 
-def test_absurd_size_is_refused_up_front(nhms, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_absurd_size_is_refused_up_front(nhms: NhmsRunner, tmp_path: Path) -> None:
     """--runs 1e12 grew to GBs before failing: now a one-line refusal naming size and limit."""
     out = tmp_path / "b"
     run = nhms("benchmark", "--out", str(out), "--runs", "1000000000000", timeout=60)
@@ -165,7 +171,7 @@ def test_absurd_size_is_refused_up_front(nhms, tmp_path: Path) -> None:  # type:
     assert list(tmp_path.iterdir()) == []
 
 
-def test_one_run_benchmark_writes_every_table(nhms, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_one_run_benchmark_writes_every_table(nhms: NhmsRunner, tmp_path: Path) -> None:
     """The issue's command raised KeyError: 'detector' after all the work and wrote nothing."""
     out = tmp_path / "bx"
     run = nhms(
@@ -191,20 +197,24 @@ def test_one_run_benchmark_writes_every_table(nhms, tmp_path: Path) -> None:  # 
         (["--detectors", "nosuchmodule:Det"], "PYTHONPATH"),
     ],
 )
-def test_bad_lists_and_seeds(nhms, tmp_path: Path, args: list[str], needle: str) -> None:  # type: ignore[no-untyped-def]
+def test_bad_lists_and_seeds(
+    nhms: NhmsRunner, tmp_path: Path, args: list[str], needle: str
+) -> None:
     out = tmp_path / "b"
     nhms("benchmark", "--out", str(out), "--runs", "2", *args).assert_user_error(needle)
     assert not out.exists()
 
 
-def test_resume_without_checkpoint(nhms, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_resume_without_checkpoint(nhms: NhmsRunner, tmp_path: Path) -> None:
     out = tmp_path / "b"
     run = nhms("benchmark", "--out", str(out), "--runs", "2", "--resume")
     run.assert_user_error("nothing to resume")
     assert list(tmp_path.iterdir()) == []
 
 
-def test_plant_uncertainty_and_offset_from_the_command_line(nhms, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_plant_uncertainty_and_offset_from_the_command_line(
+    nhms: NhmsRunner, tmp_path: Path
+) -> None:
     """Issue 12's command: each run's drawn plant in plants.csv, the setting in the summary."""
     from nhms_env.experiments.scenarios import plant_parameters
 
@@ -239,7 +249,9 @@ def test_plant_uncertainty_and_offset_from_the_command_line(nhms, tmp_path: Path
         (["--plant-offset", "cL"], "--plant-offset"),
     ],
 )
-def test_bad_plant_uncertainty(nhms, tmp_path: Path, args: list[str], needle: str) -> None:  # type: ignore[no-untyped-def]
+def test_bad_plant_uncertainty(
+    nhms: NhmsRunner, tmp_path: Path, args: list[str], needle: str
+) -> None:
     out = tmp_path / "b"
     nhms("benchmark", "--out", str(out), "--runs", "2", *args).assert_user_error(needle)
     assert not out.exists()
@@ -262,7 +274,7 @@ def test_closed_stdout_is_not_an_error(tmp_path: Path) -> None:
     assert (out / "summary.csv").is_file() and (out / "plants.csv").is_file()
 
 
-def test_valve_gives_a_valid_operating_point(nhms, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_valve_gives_a_valid_operating_point(nhms: NhmsRunner, tmp_path: Path) -> None:
     out = tmp_path / "b"
     run = nhms(
         "benchmark", "--out", str(out), "--runs", "2", "--workers", "1", "--quiet",
@@ -276,7 +288,7 @@ def test_valve_gives_a_valid_operating_point(nhms, tmp_path: Path) -> None:  # t
     assert summary.loc[("leak_step_0.1", "glr_cusum"), "p_detect"] == 1.0
 
 
-def test_in_control_from_choices(nhms, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_in_control_from_choices(nhms: NhmsRunner, tmp_path: Path) -> None:
     out = tmp_path / "b"
     run = nhms("benchmark", "--out", str(out), "--runs", "2", "--in-control-from", "rig")
     run.assert_user_error("--in-control-from", "invalid choice: 'rig'")

@@ -7,6 +7,7 @@ import pickle
 import subprocess
 import sys
 import textwrap
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -22,17 +23,19 @@ from nhms_env.experiments.montecarlo._config import tasks
 from nhms_env.experiments.scenarios import PAPER, plant_parameters
 
 UNC = {"cL": 0.1, "flow_gain": 0.05}
-SMALL = dict(runs=4, scenarios="fault_free,leak_step_0.2", detectors="cusum,glr_cusum,ewma")
+SMALL: dict[str, Any] = dict(
+    runs=4, scenarios="fault_free,leak_step_0.2", detectors="cusum,glr_cusum,ewma"
+)
 Z999 = stats.norm.ppf(0.9995)  # two-sided 99.9 %
 
 
-def _equal(a, b) -> None:  # type: ignore[no-untyped-def]
+def _equal(a, b) -> None:
     for name in ("runs", "roc", "summary", "arl", "plants"):
         pd.testing.assert_frame_equal(a.to_frame(name), b.to_frame(name))
 
 
 @pytest.fixture(scope="module")
-def uncertain():  # type: ignore[no-untyped-def]
+def uncertain():
     cfg = BenchmarkConfig.from_names(chunk_size=4, plant_uncertainty=UNC, **SMALL)
     return run_benchmark(cfg, workers=1, progress=False)
 
@@ -55,7 +58,12 @@ def test_config_takes_every_form_of_uncertainty() -> None:
         "valid_fraction",
         "excess_kurtosis",
     )
-    for bad, msg in (({"nope": 0.1}, "unknown name"), ("cL=x", "not a number"), (3, "mapping")):
+    bads: tuple[tuple[Any, str], ...] = (
+        ({"nope": 0.1}, "unknown name"),
+        ("cL=x", "not a number"),
+        (3, "mapping"),
+    )
+    for bad, msg in bads:
         with pytest.raises(ValueError, match=msg):
             BenchmarkConfig(plant_uncertainty=bad)
 
@@ -69,7 +77,7 @@ def test_config_with_uncertainty_pickles() -> None:
     assert fingerprint(back) == fingerprint(cfg)  # every setting survives
 
 
-def test_plants_table_holds_each_runs_drawn_plant(uncertain) -> None:  # type: ignore[no-untyped-def]
+def test_plants_table_holds_each_runs_drawn_plant(uncertain) -> None:
     plants = uncertain.plants
     assert list(plants.columns) == ["scenario", "run", *uncertain.config.plant_columns]
     assert (
@@ -96,20 +104,20 @@ def test_plants_table_holds_each_runs_drawn_plant(uncertain) -> None:  # type: i
     assert "relative sd cL=0.1, flow_gain=0.05" in uncertain.readme()
 
 
-def test_chunking_does_not_change_uncertain_results(uncertain) -> None:  # type: ignore[no-untyped-def]
+def test_chunking_does_not_change_uncertain_results(uncertain) -> None:
     cfg = BenchmarkConfig.from_names(chunk_size=3, plant_uncertainty=UNC, **SMALL)
     _equal(uncertain, run_benchmark(cfg, workers=1, progress=False))
 
 
 @pytest.mark.slow
-def test_process_pool_equals_serial_with_uncertainty(uncertain) -> None:  # type: ignore[no-untyped-def]
+def test_process_pool_equals_serial_with_uncertainty(uncertain) -> None:
     cfg = BenchmarkConfig.from_names(chunk_size=2, plant_uncertainty=UNC, **SMALL)
     _equal(uncertain, run_benchmark(cfg, workers=2, progress=False))
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("processes", [False, True])
-def test_dask_equals_local_with_uncertainty(uncertain, processes: bool) -> None:  # type: ignore[no-untyped-def]
+def test_dask_equals_local_with_uncertainty(uncertain, processes: bool) -> None:
     import distributed
 
     cfg = BenchmarkConfig.from_names(chunk_size=1, plant_uncertainty=UNC, **SMALL)
@@ -167,7 +175,9 @@ def test_residual_means_spread_as_the_drawn_leakage_predicts() -> None:
     Delta c_L p_L each (about 1.5 cm^3/s across runs, 400 times the noise of a 9000-sample
     mean); the nominal model's detectors see that offset. At x_v = 2e-4 m, where the residual
     is valid, so that Eq. (28)'s mean is known in closed form."""
-    kw = dict(runs=40, scenarios="fault_free", detectors="cusum", valve=2e-4, chunk_size=20)
+    kw: dict[str, Any] = dict(
+        runs=40, scenarios="fault_free", detectors="cusum", valve=2e-4, chunk_size=20
+    )
     drawn = run_benchmark(
         BenchmarkConfig.from_names(plant_uncertainty={"cL": 0.1}, **kw), workers=1, progress=False
     ).plants
@@ -198,7 +208,7 @@ def test_residual_means_spread_as_the_drawn_leakage_predicts() -> None:
     assert paired.resid.var(ddof=2) / (2 * m0.var(ddof=1)) < stats.f.ppf(0.0005, n - 2, n - 1)
 
 
-def test_checkpoint_keeps_plants_and_names_the_uncertainty(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_checkpoint_keeps_plants_and_names_the_uncertainty(tmp_path) -> None:
     cfg = BenchmarkConfig.from_names(
         runs=2, chunk_size=1, scenarios="fault_free", detectors="cusum", plant_uncertainty=UNC
     )
@@ -280,7 +290,9 @@ def test_model_calibrated_detectors_false_alarm_where_the_plant_is_off() -> None
     each run's training segment, the same plants raise no more alarms than nominal ones."""
     from nhms_env.experiments.montecarlo._in_control import model_in_control
 
-    kw = dict(runs=40, scenarios="fault_free", detectors="cusum", valve=2e-4, chunk_size=20)
+    kw: dict[str, Any] = dict(
+        runs=40, scenarios="fault_free", detectors="cusum", valve=2e-4, chunk_size=20
+    )
     cfg = BenchmarkConfig.from_names(plant_uncertainty={"cL": 0.02}, in_control_from="model", **kw)
     res = run_benchmark(cfg, workers=1, progress=False)
     mu, sigma = model_in_control(cfg)
@@ -302,7 +314,9 @@ def test_model_calibrated_detectors_false_alarm_where_the_plant_is_off() -> None
 
 
 def test_model_calibration_does_not_depend_on_chunking() -> None:
-    kw = dict(runs=3, scenarios="fault_free,leak_step_0.1", detectors="cusum,ewma", valve=2e-4)
+    kw: dict[str, Any] = dict(
+        runs=3, scenarios="fault_free,leak_step_0.1", detectors="cusum,ewma", valve=2e-4
+    )
     one = BenchmarkConfig.from_names(
         in_control_from="model", chunk_size=1, plant_uncertainty=UNC, **kw
     )

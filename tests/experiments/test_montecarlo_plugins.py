@@ -6,6 +6,7 @@ import re
 import shlex
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 import pandas as pd
@@ -27,6 +28,9 @@ from nhms_env.experiments.montecarlo._chunk import simulate_residuals
 from nhms_env.experiments.montecarlo._passes import RunStreams
 from nhms_env.experiments.montecarlo._resolve import resolve_all
 
+if TYPE_CHECKING:
+    from tests.conftest import NhmsRunner, Snapshot
+
 HERE = Path(__file__).parent
 README = HERE.parents[1] / "README.md"
 
@@ -47,7 +51,9 @@ def test_readme_example_is_short_and_complete() -> None:
     assert "class Shewhart(Detector)" in code and "shewhart:Shewhart" in cmd
 
 
-def test_readme_detector_end_to_end(nhms, tmp_path: Path, monkeypatch, snapshot) -> None:  # type: ignore[no-untyped-def]
+def test_readme_detector_end_to_end(
+    nhms: NhmsRunner, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, snapshot: Snapshot
+) -> None:
     """Exactly README's detector and command, through the real ``nhms`` entry point."""
     code, cmd = _readme_example()
     (tmp_path / "shewhart.py").write_text(code)
@@ -64,7 +70,7 @@ def test_readme_detector_end_to_end(nhms, tmp_path: Path, monkeypatch, snapshot)
     after = snapshot(tmp_path)
     assert {k: v for k, v in after.items() if not k.startswith(out.name + "/")} == before
     summary = pd.read_csv(out / "summary.csv").set_index(["scenario", "detector"])
-    row = summary.loc[("leak_step_0.2", "shewhart:Shewhart")]
+    row = cast(pd.Series, summary.loc[("leak_step_0.2", "shewhart:Shewhart")])
     runs = int(words[words.index("--runs") + 1])
     assert row["threshold"] == 3.0 and row["runs"] == runs
     roc = pd.read_csv(out / "roc.csv")
@@ -77,7 +83,7 @@ def test_readme_detector_end_to_end(nhms, tmp_path: Path, monkeypatch, snapshot)
     # An independent check of the per-run false alarms: the standardised residual of the
     # fault-free runs against h = 3, computed here without the chunk runner.
     monkeypatch.syspath_prepend(str(tmp_path))
-    from shewhart import Shewhart  # type: ignore[import-not-found]
+    from shewhart import Shewhart
 
     cfg = BenchmarkConfig.from_names(runs=runs, scenarios="leak_step_0.2", detectors="cusum")
     res = simulate_residuals(cfg, 0, 0, runs)
@@ -92,17 +98,17 @@ def test_readme_detector_end_to_end(nhms, tmp_path: Path, monkeypatch, snapshot)
 
 
 @pytest.fixture
-def plugins(monkeypatch):  # type: ignore[no-untyped-def]
+def plugins(monkeypatch: pytest.MonkeyPatch):
     monkeypatch.syspath_prepend(str(HERE))
-    import mc_plugins  # type: ignore[import-not-found]
+    import mc_plugins
 
     return mc_plugins
 
 
-SMALL = dict(runs=3, chunk_size=3, scenarios="fault_free,leak_step_0.2")
+SMALL: dict[str, Any] = dict(runs=3, chunk_size=3, scenarios="fault_free,leak_step_0.2")
 
 
-def test_per_threshold_passes_equal_one_crossing_pass(plugins) -> None:  # type: ignore[no-untyped-def]
+def test_per_threshold_passes_equal_one_crossing_pass(plugins) -> None:
     """Without threshold_crossing the detector runs once per threshold, with the same scores."""
     cfg = BenchmarkConfig.from_names(
         detectors="mc_plugins:Shewhart@2.2,mc_plugins:ShewhartPerThreshold@2.2", **SMALL
@@ -115,10 +121,12 @@ def test_per_threshold_passes_equal_one_crossing_pass(plugins) -> None:  # type:
         pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True))
     s = res.summary_table.set_index(["scenario", "detector"])
     # the level alarm's reversion is measured for both
-    assert np.isfinite(s.loc[("leak_step_0.2", "mc_plugins:Shewhart@2.2"), "mean_reversion_s"])
+    assert np.isfinite(
+        cast(float, s.loc[("leak_step_0.2", "mc_plugins:Shewhart@2.2"), "mean_reversion_s"])
+    )
 
 
-def test_duck_typed_detector(plugins) -> None:  # type: ignore[no-untyped-def]
+def test_duck_typed_detector(plugins) -> None:
     cfg = BenchmarkConfig.from_names(
         detectors="mc_plugins:DuckShewhart,mc_plugins:Shewhart", **SMALL
     )
@@ -128,7 +136,7 @@ def test_duck_typed_detector(plugins) -> None:  # type: ignore[no-untyped-def]
     pd.testing.assert_frame_equal(a.reset_index(drop=True), b.reset_index(drop=True))
 
 
-def test_in_control_estimates_reach_the_detector(plugins) -> None:  # type: ignore[no-untyped-def]
+def test_in_control_estimates_reach_the_detector(plugins) -> None:
     """mu0/sigma parameters get the training estimates; others see the standardised input."""
     rng = np.random.default_rng(5)
     x = 3.0 + 2.0 * rng.standard_normal(500)
@@ -143,7 +151,7 @@ def test_in_control_estimates_reach_the_detector(plugins) -> None:  # type: igno
     np.testing.assert_array_equal(streams.statistic(standardised), np.abs((x - 3.0) / 2.0))
 
 
-def test_registered_name_and_class_object(plugins) -> None:  # type: ignore[no-untyped-def]
+def test_registered_name_and_class_object(plugins) -> None:
     detectors.register_detector("test_shewhart", plugins.Shewhart)
     try:
         by_name = parse_detectors("test_shewhart@2.2")[0]
@@ -188,7 +196,7 @@ def test_benchmark_glrts_are_the_paper_detectors() -> None:
         ("mc_plugins:Missing", "has no 'Missing'"),
     ],
 )
-def test_bad_detector_lists(plugins, text: str, msg: str) -> None:  # type: ignore[no-untyped-def]
+def test_bad_detector_lists(plugins, text: str, msg: str) -> None:
     with pytest.raises(ValueError, match=re.escape(msg)):
         parse_detectors(text)
 
@@ -207,7 +215,7 @@ def test_spec_checks() -> None:
     with pytest.raises(ValueError, match="grid value"):
         DetectorSpec("x", "cusum", 1.0, (1.0, float("nan")))
     with pytest.raises(ValueError, match="nominal"):
-        DetectorSpec("x", "cusum", "1", (1.0,))
+        DetectorSpec("x", "cusum", cast(Any, "1"), (1.0,))
 
 
 @given(
@@ -215,7 +223,7 @@ def test_spec_checks() -> None:
     grid=st.lists(st.floats(-6, 6, width=32), min_size=1, max_size=8, unique=True),
     start=st.integers(0, 70),
 )
-def test_first_crossings_is_the_first_sample_above_each_threshold(stat, grid, start) -> None:  # type: ignore[no-untyped-def]
+def test_first_crossings_is_the_first_sample_above_each_threshold(stat, grid, start) -> None:
     from nhms_env.experiments.montecarlo._passes import first_crossings
 
     g = np.sort(np.asarray(grid))
@@ -225,7 +233,7 @@ def test_first_crossings_is_the_first_sample_above_each_threshold(stat, grid, st
         assert got[k] == (above[0] if above.size else -1)
 
 
-def test_entry_point_detector(plugins, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_entry_point_detector(plugins, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     """A detector an installed distribution publishes in the group nhms.detectors."""
     dist = tmp_path / "shewhart_plugin-1.0.dist-info"
     dist.mkdir()

@@ -8,6 +8,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 import pytest
@@ -21,14 +22,17 @@ from nhms_env.experiments.montecarlo import (
 from nhms_env.experiments.montecarlo._checkpoint import checkpoint_path, load, save
 from nhms_env.experiments.montecarlo._config import tasks
 
+if TYPE_CHECKING:
+    from tests.conftest import NhmsRunner
+
 HERE = Path(__file__).parent
 TABLES = ("summary", "runs", "roc", "arl")
 
 
 @pytest.fixture
-def plugins(monkeypatch):  # type: ignore[no-untyped-def]
+def plugins(monkeypatch: pytest.MonkeyPatch):
     monkeypatch.syspath_prepend(str(HERE))
-    import mc_plugins  # type: ignore[import-not-found]
+    import mc_plugins
 
     return mc_plugins
 
@@ -44,7 +48,7 @@ def _same_tables(a: Path, b: Path) -> None:
         pd.testing.assert_frame_equal(pd.read_csv(a / f"{t}.csv"), pd.read_csv(b / f"{t}.csv"))
 
 
-def test_checkpoint_round_trip_and_guards(plugins, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_checkpoint_round_trip_and_guards(plugins, tmp_path: Path) -> None:
     cfg = _cfg(3)
     chunks = [run_chunk(t) for t in tasks(cfg)[:2]]
     ckpt = checkpoint_path(tmp_path / "b")
@@ -70,7 +74,7 @@ def test_checkpoint_round_trip_and_guards(plugins, tmp_path: Path) -> None:  # t
     assert res.summary() and ref.summary()
 
 
-def test_foreign_checkpoint_directory_is_left_alone(plugins, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_foreign_checkpoint_directory_is_left_alone(plugins, tmp_path: Path) -> None:
     ckpt = tmp_path / "b.checkpoint"
     ckpt.mkdir()
     (ckpt / "mine.txt").write_text("keep")
@@ -80,7 +84,9 @@ def test_foreign_checkpoint_directory_is_left_alone(plugins, tmp_path: Path) -> 
 
 
 @pytest.mark.slow
-def test_dead_worker_process_keeps_finished_chunks(plugins, tmp_path: Path, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+def test_dead_worker_process_keeps_finished_chunks(
+    plugins, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """A worker process killed mid-run (OOM killer, kill -9): finished chunks are kept."""
     monkeypatch.setenv("NHMS_MC_GATE", f"kill:{tmp_path}:2")
     cfg = _cfg(8)
@@ -102,6 +108,9 @@ def test_dead_worker_process_keeps_finished_chunks(plugins, tmp_path: Path, monk
 _CLUSTER = """
 import sys, time
 from distributed import LocalCluster
+
+if TYPE_CHECKING:
+    from tests.conftest import NhmsRunner
 cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
                        scheduler_kwargs={"host": "127.0.0.1"}, dashboard_address=None)
 print(cluster.scheduler_address, flush=True)
@@ -122,8 +131,8 @@ def _start_cluster(env: dict[str, str]) -> tuple[subprocess.Popen[str], str]:
 
 @pytest.mark.slow
 def test_killed_scheduler_keeps_finished_chunks_and_resumes(
-    nhms, tmp_path: Path, monkeypatch
-) -> None:  # type: ignore[no-untyped-def]
+    nhms: NhmsRunner, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """The scheduler killed mid-run ended in a FutureCancelledError traceback, all work lost."""
     env = dict(os.environ, PYTHONPATH=str(HERE), NHMS_MC_GATE=f"block:{tmp_path}:3")
     monkeypatch.setenv("PYTHONPATH", str(HERE))

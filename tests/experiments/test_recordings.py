@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import TYPE_CHECKING
+
 import numpy as np
 import pandas as pd
 import pytest
 
 from nhms_env.experiments import parse_column_map, read_recording
+
+if TYPE_CHECKING:
+    from tests.conftest import NhmsRunner
 
 
 def _frame(n: int = 50) -> pd.DataFrame:
@@ -21,7 +27,7 @@ def kind(request: pytest.FixtureRequest) -> str:
     return str(request.param)
 
 
-def _write(tmp_path, frame: pd.DataFrame, kind: str):  # type: ignore[no-untyped-def]
+def _write(tmp_path: Path, frame: pd.DataFrame, kind: str) -> Path:
     p = tmp_path / f"rec.{kind}"
     if kind == "csv":
         frame.to_csv(p, index=False)
@@ -62,7 +68,7 @@ def test_nan_names_column_and_row(tmp_path, kind: str) -> None:
 
 def test_non_monotonic_time(tmp_path, kind: str) -> None:
     f = _frame()
-    f.loc[20, "time"] = f.loc[18, "time"]
+    f.loc[20, "time"] = f["time"].to_numpy()[18]
     p = _write(tmp_path, f, kind)
     with pytest.raises(ValueError, match=r"'time' must be strictly increasing.*row 20"):
         read_recording(p)
@@ -121,7 +127,7 @@ def test_boolean_measurement_is_refused_but_flags_are_read(tmp_path) -> None:
     f = _frame()
     f["fault_active"] = np.arange(50) >= 25
     rec = read_recording(_write(tmp_path, f, "parquet"))
-    np.testing.assert_array_equal(rec.fault_active, np.arange(50) >= 25)  # type: ignore[arg-type]
+    np.testing.assert_array_equal(rec.fault_active, np.arange(50) >= 25)
     f["valve"] = True
     with pytest.raises(ValueError, match=r"column 'valve' holds booleans"):
         read_recording(_write(tmp_path, f, "parquet"))
@@ -142,7 +148,7 @@ def test_mean_step_gives_the_exact_rate(tmp_path) -> None:
     assert 1.0 / rec.dt == 1000.0
 
 
-def test_fifo_and_directory_through_the_cli(tmp_path, nhms) -> None:  # type: ignore[no-untyped-def]
+def test_fifo_and_directory_through_the_cli(tmp_path: Path, nhms: NhmsRunner) -> None:
     import os
 
     (tmp_path / "d.csv").mkdir()
@@ -158,7 +164,7 @@ def test_fifo_and_directory_through_the_cli(tmp_path, nhms) -> None:  # type: ig
     assert not (tmp_path / "o").exists()
 
 
-def test_semicolon_file_through_the_cli(tmp_path, nhms) -> None:  # type: ignore[no-untyped-def]
+def test_semicolon_file_through_the_cli(tmp_path: Path, nhms: NhmsRunner) -> None:
     rng = np.random.default_rng(3)
     f = pd.DataFrame({"time": np.arange(300) / 1e3, "my residual": rng.standard_normal(300)})
     f.to_csv(tmp_path / "r.csv", index=False, sep=";")
