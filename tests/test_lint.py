@@ -9,6 +9,9 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
+# what mypy checks, here and in .pre-commit-config.yaml's hook: the tests too, since a test
+# that calls the API wrongly is a wrong test
+MYPY_TARGETS = ("nhms_env", "detectors", "validation", "benchmarks", "tests", "_nhms_launcher.py")
 
 
 def _run(*args: str) -> subprocess.CompletedProcess[str]:
@@ -25,5 +28,10 @@ def test_ruff_lint_and_format_clean() -> None:
 
 @pytest.mark.slow
 def test_mypy_clean() -> None:
-    res = _run(sys.executable, "-m", "mypy", "nhms_env", "detectors", "validation", "benchmarks")
+    res = _run(sys.executable, "-m", "mypy", *MYPY_TARGETS)
     assert res.returncode == 0, res.stdout + res.stderr
+
+
+def test_pre_commit_hook_checks_what_the_suite_checks() -> None:
+    config = (ROOT / ".pre-commit-config.yaml").read_text()
+    assert f"entry: python -m mypy {' '.join(MYPY_TARGETS)}\n" in config

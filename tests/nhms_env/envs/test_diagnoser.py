@@ -3,6 +3,8 @@ mismatch and an unknown onset."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -56,7 +58,7 @@ def test_quartic_is_the_exact_gaussian_marginal(seed: int, theta: float, n: int)
 
     for v in range(V):
         want = dense(theta, v) - dense(0.0, v)
-        got = float(ev.poly(tuple(a[0, v] for a in k), theta))
+        got = float(ev.poly(tuple(a[0, v] for a in k), np.asarray(theta)))
         assert got == pytest.approx(want, rel=1e-8, abs=1e-8)
 
 
@@ -90,7 +92,7 @@ def test_residual_statistics_and_sandwich_match_direct_sums() -> None:
 
 def test_batch_equals_single_episodes() -> None:
     """run_episodes (all episodes in lockstep) reproduces run_episode on the single env."""
-    kw = {
+    kw: dict[str, Any] = {
         "plant_uncertainty": FULL,
         "fault_sampler": FaultSampler(onset=(0.0, 0.15)),
         "horizon": 250,

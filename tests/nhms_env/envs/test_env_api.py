@@ -3,6 +3,8 @@ the active env's vector entry point and the potential-based shaping."""
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -40,7 +42,7 @@ def test_no_step_after_the_end() -> None:
     assert [o[2] for o in out] == [False] * 3 + [True] and not any(o[3] for o in out)
     with pytest.raises(RuntimeError, match="reset"):
         act.unwrapped.step(np.zeros(2))
-    assert gym.make("nhms_env/NHMS-v0").unwrapped.horizon == 2000
+    assert cast(NHMSEnv, gym.make("nhms_env/NHMS-v0").unwrapped).horizon == 2000
 
 
 def test_nhms_defaults_pose_a_task() -> None:
@@ -103,7 +105,10 @@ def test_potential_shaping_keeps_the_discounted_task_return(gamma: float) -> Non
 
 
 def test_active_vector_env_matches_single_env() -> None:
-    kw = {"plant_uncertainty": FULL, "fault_sampler": FaultSampler(onset=(0.0, 0.05))}
+    kw: dict[str, Any] = {
+        "plant_uncertainty": FULL,
+        "fault_sampler": FaultSampler(onset=(0.0, 0.05)),
+    }
     kw["horizon"] = 40
     venv = gym.make_vec(
         "nhms_env/NHMSActiveDiagnosis-v0", num_envs=3, vectorization_mode="vector_entry_point",

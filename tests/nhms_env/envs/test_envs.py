@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import warnings
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -36,7 +36,8 @@ def test_check_env_active() -> None:
 def test_registration_idempotent() -> None:
     register_envs()
     register_envs()
-    assert gym.make("nhms_env/NHMS-v0").unwrapped.horizon == 2000  # the env truncates itself
+    env = cast(NHMSEnv, gym.make("nhms_env/NHMS-v0").unwrapped)
+    assert env.horizon == 2000  # the env truncates itself
     assert "nhms_env/NHMSActiveDiagnosis-v0" in gym.registry
 
 

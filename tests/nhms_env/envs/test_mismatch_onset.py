@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -18,7 +19,9 @@ FULL = {"cL": 0.1, "flow_gain": 0.05, "beta": 0.1, "pressure_std": 0.2}
 
 @pytest.mark.parametrize("env_id", ["nhms_env/NHMS-v0", "nhms_env/NHMSActiveDiagnosis-v0"])
 def test_plant_drawn_per_episode_and_seeded(env_id: str) -> None:
-    kw = {"plant_uncertainty": FULL} | ({"horizon": 5} if "Active" in env_id else {})
+    kw: dict[str, Any] = {"plant_uncertainty": FULL} | (
+        {"horizon": 5} if "Active" in env_id else {}
+    )
     env = gym.make(env_id, **kw)
     _, a = env.reset(seed=3)
     _, b = env.reset(seed=3)
@@ -109,7 +112,10 @@ def test_isolator_defaults_follow_the_scenario() -> None:
 
 
 def test_vector_sub_env_matches_single_env_with_mismatch() -> None:
-    kw = {"plant_uncertainty": FULL, "fault_sampler": FaultSampler(onset=(0.0, 0.05))}
+    kw: dict[str, Any] = {
+        "plant_uncertainty": FULL,
+        "fault_sampler": FaultSampler(onset=(0.0, 0.05)),
+    }
     venv = nhms_env.NHMSVectorEnv(3, num_threads=1, max_episode_steps=None, **kw)
     acts = np.random.default_rng(1).uniform(-1, 1, (80, 3, 2))
     o, info = venv.reset(seed=20)

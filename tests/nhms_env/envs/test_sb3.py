@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pickle
 import warnings
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -23,7 +24,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 from nhms_env.envs.sb3 import SB3VecEnv  # noqa: E402
 
 IDS = ["nhms_env/NHMS-v0", "nhms_env/NHMSActiveDiagnosis-v0"]
-SHORT = {"nhms_env/NHMS-v0": {"horizon": 60}, "nhms_env/NHMSActiveDiagnosis-v0": {"horizon": 60}}
+SHORT: dict[str, dict[str, Any]] = {
+    "nhms_env/NHMS-v0": {"horizon": 60},
+    "nhms_env/NHMSActiveDiagnosis-v0": {"horizon": 60},
+}
 
 
 @pytest.mark.slow
@@ -35,7 +39,9 @@ def test_checkers_wrappers_pickling_and_seeding(env_id: str) -> None:
         warnings.simplefilter("error")
         check_env(env.unwrapped)
     sb3_check_env(gym.make(env_id, **kw).unwrapped, warn=True)
-    wrapped = gym.wrappers.ClipAction(gym.wrappers.RescaleAction(gym.make(env_id, **kw), -2, 2))
+    wrapped = gym.wrappers.ClipAction(
+        gym.wrappers.RescaleAction(gym.make(env_id, **kw), np.float64(-2), np.float64(2))
+    )
     wrapped.reset(seed=0)
     wrapped.step(wrapped.action_space.sample())
     clone = pickle.loads(pickle.dumps(gym.make(env_id, **kw)))
@@ -53,7 +59,7 @@ def test_checkers_wrappers_pickling_and_seeding(env_id: str) -> None:
         np.testing.assert_array_equal(o1, o2)
         for _ in range(70):  # across an episode end (auto-reset inside the VecEnv)
             o, _r, _done, _infos = venv.step(np.zeros((2, 2)))
-        assert o.shape == (2, *env.observation_space.shape)
+        assert o.shape == (2, *cast(tuple[int, ...], env.observation_space.shape))
 
 
 @pytest.mark.slow
