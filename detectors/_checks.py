@@ -69,6 +69,20 @@ def as_signal(x: Any, name: str = "x", *, allow_2d: bool = True, min_len: int = 
 
 _NOT_REAL = (str, bytes, bool, np.bool_, complex, np.complexfloating)
 
+#: longest window of the windowed detectors: their state keeps O(window) arrays
+MAX_WINDOW = 10**7
+
+
+def window_length(value: Any, name: str = "window", *, minimum: int = 1) -> int:
+    """Validate a window length in samples: an integer from ``minimum`` to :data:`MAX_WINDOW`."""
+    w = integer(value, name, minimum=minimum)
+    if w > MAX_WINDOW:
+        raise ValueError(
+            f"{name} must be at most {MAX_WINDOW:g} samples (the detector keeps O(window) "
+            f"arrays), got {w}"
+        )
+    return w
+
 
 def _real(value: Any, name: str, what: str) -> float:
     """``value`` as a float; text and complex numbers are refused.
@@ -84,6 +98,8 @@ def _real(value: Any, name: str, what: str) -> float:
         raise ValueError(f"{name} must be {what}, got {value!r}")
     try:
         return float(value)
+    except OverflowError:  # an integer beyond the float range: the range checks name it
+        return math.inf if value > 0 else -math.inf
     except (TypeError, ValueError) as exc:
         raise ValueError(f"{name} must be {what}, got {value!r}") from exc
 

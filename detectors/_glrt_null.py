@@ -119,7 +119,8 @@ def known_jump_tail(c: float, n1: NDArray, n2: NDArray) -> NDArray:
     v = c * np.sin(0.5 * np.pi * _NODES) ** 2
     dv = c * (0.5 * np.pi) * np.sin(np.pi * _NODES)
     # density of V: q = 1 - exp(-v/N) ~ Beta(1/2, b), dq/dv = exp(-v/N)/N
-    q = -np.expm1(-v / n)
+    # floored: at a subnormal c, q underflows to 0 (and 0 * log 0 would be NaN)
+    q = np.maximum(-np.expm1(-v / n), np.finfo(float).tiny)
     log_f = -0.5 * np.log(q) + (b - 1.0) * (-v / n) - special.betaln(0.5, b) - v / n - math.log(n)
     weight = _WEIGHTS * np.exp(log_f) * dv
     room = np.maximum(c - v, 1e-300)[:, None]
@@ -180,11 +181,14 @@ class ScanTail:
         """
         if c <= 0.0:
             return 1.0
-        block = np.floor((self._u - self._u[0]) * c / 8.0).astype(np.int64)
+        # numbered by rank, not by value: at a huge c the blocks' values would be huge
+        with np.errstate(over="ignore"):  # beyond the float range is one block, as it is
+            edges = np.floor((self._u - self._u[0]) * c / 8.0)
+        _, block = np.unique(edges, return_inverse=True)
         per_block = np.bincount(block, weights=self._terms(c))
         if np.any(per_block >= 1.0):
             return 1.0
-        return -math.expm1(float(np.sum(np.log1p(-per_block))))
+        return 0.0 - math.expm1(float(np.sum(np.log1p(-per_block))))
 
     def isf(self, pfa: float) -> float:
         """The threshold whose approximate false-alarm probability is ``pfa``."""

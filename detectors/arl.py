@@ -34,7 +34,7 @@ import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 from scipy import linalg, special, stats
 
-from ._checks import _real, finite, integer, positive
+from ._checks import _real, _real_array, finite, integer, positive
 
 __all__ = [
     "ARLEstimate",
@@ -97,6 +97,11 @@ def _siegmund(drift: float, h: float, sd: float) -> float:
     # one-sided ARL of a CUSUM with N(drift, sd^2) increments, in units of sd
     d = drift / sd
     b = h / sd + _SIEGMUND_SHIFT
+    if not (math.isfinite(d) and math.isfinite(b)):
+        # noise negligible beside h or the drift: the sum moves by the drift alone and first
+        # exceeds h at sample floor(h / drift) + 1
+        steps = h / drift if drift > 0.0 else math.inf
+        return math.floor(steps) + 1.0 if math.isfinite(steps) else math.inf
     if abs(d) < 1e-12:
         return b * b
     x = -2.0 * d * b
@@ -106,10 +111,11 @@ def _siegmund(drift: float, h: float, sd: float) -> float:
 
 
 def _one_sided_normal(drift: float, sd: float, h: float, m: int) -> float:
-    m_needed = math.ceil(h / (_MAX_STATE_WIDTH * sd))
-    if m_needed > _MAX_STATES:
+    # as a ratio first: h / sd overflows for a huge h or a subnormal sd
+    width_ratio = h / sd / _MAX_STATE_WIDTH
+    if not width_ratio <= _MAX_STATES:
         return _siegmund(drift, h, sd)
-    states = max(m, m_needed)
+    states = max(m, math.ceil(width_ratio))
 
     def cdf(y: NDArray) -> NDArray:
         return special.ndtr((y - drift) / sd)
@@ -140,7 +146,7 @@ def cusum_arl(
         ``h <= 2k``, within 0.2% of simulation at ``k = 0.5, h = 5``).
     n_states : int
         Transient states of the finer of the two chains (the coarser has half as many;
-        more are used when ``h`` needs them to keep states narrower than 0.1).
+        more are used when ``h`` needs them to keep states narrower than 0.1), 10 to 4000.
     scale : float
         Standard deviation of ``z`` (1 in control).
 
@@ -155,6 +161,8 @@ def cusum_arl(
     d = finite(shift, "shift")
     sd = positive(scale, "scale")
     m = integer(n_states, "n_states", minimum=10)
+    if m > _MAX_STATES:  # the chain's solves are O(m^2) in time and memory
+        raise ValueError(f"n_states must be at most {_MAX_STATES}, got {m}")
     if not isinstance(two_sided, bool | np.bool_):
         raise ValueError(f"two_sided must be True or False, got {two_sided!r}")
     up = _one_sided_normal(d - kk, sd, hh, m)
@@ -280,7 +288,7 @@ def arl_interval(
     -------
     ARLEstimate
     """
-    rl = np.asarray(run_lengths, dtype=float)
+    rl = _real_array(run_lengths, "run_lengths")
     if rl.ndim != 1 or rl.size < 1:
         raise ValueError(f"run_lengths must be a non-empty 1-D array, got shape {rl.shape}")
     if not np.all(np.isfinite(rl)) or np.any(rl < 1):

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _cusum_kernels
-from ._checks import as_sample, finite, integer, positive, threshold
+from ._checks import as_sample, finite, positive, threshold, window_length
 from .base import Detector
 
 __all__ = ["CUSUM", "EWMA", "GLRCUSUM", "VarianceCUSUM"]
@@ -381,7 +381,7 @@ class GLRCUSUM(Detector):
         p = _GlrParams(
             finite(self.mu0, "mu0"),
             positive(self.sigma, "sigma"),
-            integer(self.window, "window", minimum=1),
+            window_length(self.window),
             threshold(self.h, "h"),
         )
         return _GlrState(p, np.zeros(p.window), np.zeros(2))

@@ -231,8 +231,9 @@ def detection_metrics(
     """
     a, events, flag = _events(alarm, restarts)
     step = positive(dt, "dt")
-    extra = round(positive(grace, "grace", allow_zero=True) / step)
     n = a.shape[0]
+    # a grace beyond the record covers all of it (and round(inf) would raise)
+    extra = round(min(positive(grace, "grace", allow_zero=True) / step, float(n)))
     ivs = _intervals(fault_active, n)
     rows = []
     covered = np.zeros(n, dtype=bool)

@@ -66,10 +66,20 @@ def _check_pfa(pfa: Any) -> float:
     return p
 
 
+#: most samples per record the null distribution is computed for (its arrays are
+#: O(n_samples): 1e7 candidates take about 1 GB)
+MAX_RECORD_SAMPLES = 10**7
+
+
 def _range(n_samples: Any, n0_min: Any, n0_max: Any, known_jump: Any) -> tuple[int, int, int]:
     if not isinstance(known_jump, bool | np.bool_):
         raise ValueError(f"known_jump must be True or False, got {known_jump!r}")
     n = integer(n_samples, "n_samples", minimum=4)
+    if n > MAX_RECORD_SAMPLES:
+        raise ValueError(
+            f"n_samples must be at most {MAX_RECORD_SAMPLES:g} (the null distribution's arrays "
+            f"grow with it), got {n}"
+        )
     if known_jump:
         n0 = n // 2 if n0_min is None else n0_min
         if n0_max is not None and n0_max != n0:
@@ -104,7 +114,8 @@ def _default_n_sim(p: float) -> int:
     # 1/sqrt(k), so k >= (z/eps)^2 holds it within eps with the given probability
     z = float(stats.norm.isf(0.5 * (1.0 - _MC_CONFIDENCE)))
     k = math.ceil((z / _MC_RELATIVE_ERROR) ** 2)
-    return max(10_000, math.ceil(k / p))
+    # bounded: k / p overflows for a subnormal p (the sample budget refuses it anyway)
+    return max(10_000, math.ceil(min(k / p, 1e300)))
 
 
 @dataclass(frozen=True)
@@ -206,9 +217,10 @@ def _monte_carlo(
     m = _default_n_sim(p) if n_sim is None else integer(n_sim, "n_sim", minimum=100)
     cap = positive(max_samples, "max_samples")
     if m * n > cap:
+        total = f"{m * n:.3g}" if m * n < 10**300 else "over 1e300"  # an int may exceed floats
         raise ValueError(
             f"method='monte_carlo' with pfa={p:g} needs {m} simulated records of {n} samples "
-            f"({float(m) * n:.3g} samples), above max_samples={cap:.3g}; use "
+            f"({total} samples), above max_samples={cap:.3g}; use "
             "method='asymptotic', a larger pfa or n_sim, or raise max_samples"
         )
     rng = generator(seed)

@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _window_blocks, _window_stream
-from ._checks import integer, positive, threshold
+from ._checks import integer, positive, threshold, window_length
 from .base import Detector
 from .glrt import DEFAULT_VAR_FLOOR
 
@@ -36,7 +36,7 @@ def window_params(
     window: Any, n0_min: Any, n0_max: Any, mode: Any, thr: Any, var_floor: Any
 ) -> WindowParams:
     """Validate the windowed GLRT's parameters; ValueError naming the first bad one."""
-    w = integer(window, "window", minimum=4)
+    w = window_length(window, minimum=4)
     lo = integer(n0_min, "n0_min")
     hi = w - 2 if n0_max is None else integer(n0_max, "n0_max")
     if not 2 <= lo <= hi <= w - 2:
