@@ -127,7 +127,7 @@ def resolve(n: int, args: dict[str, Any], seeds: Any, n_runs: Any) -> BatchArgs:
         raise ValueError(f"per-run arguments disagree on the number of runs: {sizes}")
     R = next(iter(sizes.values()))
     if R < 1:
-        raise ValueError("simulate_batch needs at least one run")
+        raise ValueError(f"simulate_batch needs at least one run (n_runs or seeds), got {sizes}")
     return BatchArgs(R, single, lists, seed_list, spawn_from)
 
 

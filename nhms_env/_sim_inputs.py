@@ -21,7 +21,7 @@ from ._schedule import (
     check_faults,
     compile_schedule,
 )
-from ._validate import is_real, real_array, real_number
+from ._validate import is_real, real_array, real_number, to_float
 from .faults import Fault
 from .measurement import SensorNoise
 from .model import steady_pressure
@@ -51,9 +51,9 @@ def check_time(duration: object, dt: object) -> tuple[float, int]:
     """(dt [s], number of samples) of a run of ``duration`` [s] sampled every ``dt`` [s]."""
     vals = []
     for name, v in (("duration", duration), ("dt", dt)):
-        if not is_real(v) or not math.isfinite(float(v)) or float(v) <= 0.0:  # type: ignore[arg-type]
+        if not is_real(v) or not math.isfinite(to_float(v)) or to_float(v) <= 0.0:
             raise ValueError(f"{name} must be a positive finite number of seconds, got {v!r:.40}")
-        vals.append(float(v))  # type: ignore[arg-type]
+        vals.append(to_float(v))
     d, h = vals
     if d > MAX_DURATION:
         raise ValueError(
@@ -80,11 +80,12 @@ def check_memory(what: str, runs: int, n: int, arrays_per_sample: int) -> None:
     """Refuse a simulation whose arrays would exceed :data:`MEMORY_LIMIT` before allocating."""
     # read where users set it: nhms_env.simulator re-exports this module's default
     limit = getattr(sys.modules.get("nhms_env.simulator"), "MEMORY_LIMIT", MEMORY_LIMIT)
-    need = 8.0 * arrays_per_sample * runs * n
+    need = 8.0 * arrays_per_sample * min(runs * n, 2**1000)  # within the float range
     if need > limit:
         size = f"{runs} runs x {n} samples" if runs > 1 else f"{n} samples"
+        names = "n_runs, duration/dt" if runs > 1 else "duration/dt"
         raise ValueError(
-            f"duration/dt: {what} of {size} would allocate about {format_bytes(need)} "
+            f"{names}: {what} of {size} would allocate about {format_bytes(need)} "
             f"({arrays_per_sample} float64 arrays per sample), above the limit of "
             f"{format_bytes(limit)} (nhms_env.simulator.MEMORY_LIMIT); use fewer runs, "
             "a shorter duration or a larger dt, or simulate in chunks"

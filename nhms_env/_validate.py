@@ -24,6 +24,15 @@ def is_real(value: object) -> bool:
     return isinstance(value, REAL_TYPES) and not isinstance(value, bool | np.bool_)
 
 
+def to_float(value: Any) -> float:
+    """``float(value)`` of a real number; an integer beyond the float range is +-inf (where
+    ``float`` raises OverflowError), so the range checks that follow name the argument."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf if value > 0 else -math.inf
+
+
 def real_number(name: str, value: object, unit: str = "", *, finite: bool = True) -> float:
     """``value`` as a float, or a ValueError naming ``name`` (``unit`` goes in the message)."""
     what = f" in {unit}" if unit else ""
@@ -31,7 +40,7 @@ def real_number(name: str, value: object, unit: str = "", *, finite: bool = True
         kind = "a complex number" if isinstance(value, complex | np.complexfloating) else None
         got = kind or f"{type(value).__name__} {value!r:.40}"
         raise ValueError(f"{name} must be a real number{what}, got {got}")
-    v = float(value)  # type: ignore[arg-type]
+    v = to_float(value)
     if finite and not math.isfinite(v):
         raise ValueError(f"{name} must be finite{what}, got {v}")
     return v
@@ -61,4 +70,7 @@ def real_array(name: str, value: object, unit: str = "") -> np.ndarray:
             raise ValueError(f"{name} must hold real numbers{what}, got {bad!r:.40}")
     elif kind not in "iuf":
         raise ValueError(f"{name} must be numeric{what}, got an array of dtype {arr.dtype}")
-    return np.array(arr, dtype=np.float64)
+    try:
+        return np.array(arr, dtype=np.float64)
+    except OverflowError:  # an integer beyond the float range
+        raise ValueError(f"{name} must hold finite real numbers{what}, got {value!r:.40}") from None

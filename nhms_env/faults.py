@@ -12,6 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._validate import to_float
+
 __all__ = [
     "ACTUATORS",
     "SENSORS",
@@ -29,7 +31,7 @@ ACTUATORS = ("valve", "supply")
 def _finite(owner: str, name: str, value: object, unit: str) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float | np.floating | np.integer):
         raise ValueError(f"{owner}.{name} must be a real number ({unit}), got {value!r}")
-    v = float(value)
+    v = to_float(value)
     if not math.isfinite(v):
         raise ValueError(f"{owner}.{name} must be finite ({unit}), got {v}")
     return v

@@ -324,7 +324,10 @@ def steady_state(
     pL = steady_pressure(xv, pp, prm.cL, prm.flow_gain)
     if prm.k == 0.0:
         raise ValueError("steady_state needs a spring (params.k > 0) to fix the rest position")
-    return (prm.A * pL / (10.0 * prm.k), 0.0, pL, 0.0)
+    y = prm.A / (10.0 * prm.k) * pL  # the ratio first: A pL overflows at extreme pressures
+    if not math.isfinite(y):
+        raise ValueError(f"steady_state: p = {pp} bar puts the rest position beyond 1e308 m")
+    return (y, 0.0, pL, 0.0)
 
 
 def friction_steady(

@@ -8,7 +8,7 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
-from ._validate import is_real
+from ._validate import is_real, to_float
 
 __all__ = ["EXPERIMENT_BASE_LEAKAGE", "PARAMETER_NAMES", "NHMSParameters"]
 
@@ -107,7 +107,7 @@ class NHMSParameters:
                     f"NHMSParameters.{f.name} must be a real number in {_UNITS[f.name]}, "
                     f"got {value!r}"
                 )
-            value = float(value)
+            value = to_float(value)
             if not math.isfinite(value):
                 raise ValueError(
                     f"NHMSParameters.{f.name} must be finite ({_UNITS[f.name]}), got {value}"

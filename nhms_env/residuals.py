@@ -286,11 +286,17 @@ def estimate_velocity(
     y = _as_array("y1", y1)
     if not (real_number("dt", dt, "s") > 0):
         raise ValueError(f"dt must be a positive finite number of seconds, got {dt}")
-    m = max(round(window / dt) | 1, polyorder + 2 + (polyorder % 2 == 0))
+    w = real_number("window", window, "s")
+    if not 0.0 < w / dt <= y.size:  # as a ratio first: window / dt overflows round()
+        raise ValueError(
+            f"window must be positive and at most len(y1) * dt = {y.size * dt:g} s "
+            f"({y.size} samples), got {window} s"
+        )
+    m = max(round(w / dt) | 1, polyorder + 2 + (polyorder % 2 == 0))
     if m % 2 == 0:
         m += 1
     if y.size < m:
-        raise ValueError(f"y1 needs at least {m} samples for a {window} s velocity filter")
+        raise ValueError(f"y1 needs at least {m} samples for a window = {window} s velocity filter")
     return np.asarray(savgol_filter(y, m, polyorder, deriv=1, delta=dt, mode="interp"))
 
 

@@ -29,6 +29,7 @@ from typing import Any
 
 import numpy as np
 
+from ._validate import to_float
 from .params import PARAMETER_NAMES, NHMSParameters
 
 __all__ = ["UNCERTAIN_NAMES", "PlantDraw", "PlantUncertainty", "plant_seed"]
@@ -69,7 +70,7 @@ def _mapping(value: Any, what: str) -> dict[str, float]:
             raise ValueError(f"{what}: names must be strings, got {k!r}")
         if isinstance(v, bool | str | bytes) or not isinstance(v, int | float | np.number):
             raise ValueError(f"{what}[{k!r}] must be a real number, got {v!r}")
-        out[k] = float(v)
+        out[k] = to_float(v)
     return out
 
 
