@@ -54,7 +54,11 @@ def _from_objects(arr: NDArray[np.object_], name: str) -> NDArray[np.float64]:
         word = _element_word(value)
         if word is not None:
             raise _refuse(name, word, f"{name}[{', '.join(map(str, index))}]")
-        out[index] = np.nan if value is None or type(value).__name__ == "NAType" else value
+        try:
+            out[index] = np.nan if value is None or type(value).__name__ == "NAType" else value
+        except OverflowError:  # an integer beyond the float range
+            where = f"{name}[{', '.join(map(str, index))}]"
+            raise ValueError(f"{where} is beyond the float range: {value!r:.40}") from None
     return out
 
 

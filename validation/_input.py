@@ -24,7 +24,10 @@ def _real_number(value: object) -> float | None:
     """``value`` as a float if it is a real number (not text, not a boolean), else None."""
     if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
         return None
-    return float(value)
+    try:
+        return float(value)
+    except OverflowError:  # an integer beyond the float range: the range checks name it
+        return math.inf if isinstance(value, numbers.Integral) and int(value) > 0 else -math.inf
 
 
 def check_alpha(alpha: float) -> float:
@@ -77,9 +80,9 @@ def _lag_list(lags: object) -> list[int]:
     for v in values:
         if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
             raise ValueError(message)
-        if not float(v).is_integer():
+        if not isinstance(v, numbers.Integral) and not float(v).is_integer():
             raise ValueError(f"lags must be integers, got {lags!r}")
-        out.append(int(float(v)))
+        out.append(int(v) if isinstance(v, numbers.Integral) else int(float(v)))
     if not out:
         raise ValueError("lags must not be an empty sequence")
     return out

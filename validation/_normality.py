@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -147,7 +148,8 @@ def _estimates(std: Standardised, alpha: float) -> tuple[Estimate, Estimate, flo
     sigma = Estimate(
         value=std.to_units(s_u),
         low=std.to_units(s_u * np.sqrt((n - 1) / chi_hi)),
-        high=std.to_units(s_u * np.sqrt((n - 1) / chi_lo)),
+        # chi_lo is 0 for alpha below ~1e-300: the interval then has no upper end
+        high=std.to_units(s_u * np.sqrt((n - 1) / chi_lo)) if chi_lo > 0.0 else math.inf,
         confidence=1.0 - alpha,
     )
     mean = Estimate(
