@@ -286,13 +286,15 @@ def estimate_velocity(
     y = _as_array("y1", y1)
     if not (real_number("dt", dt, "s") > 0):
         raise ValueError(f"dt must be a positive finite number of seconds, got {dt}")
-    w = real_number("window", window, "s")
-    if not 0.0 < w / dt <= y.size:  # as a ratio first: window / dt overflows round()
+    ratio = real_number("window", window, "s") / dt
+    if not ratio > 0.0:
+        raise ValueError(f"window must be a positive number of seconds, got {window}")
+    if not ratio <= y.size:  # checked before round(), which overflows at window / dt = inf
         raise ValueError(
-            f"window must be positive and at most len(y1) * dt = {y.size * dt:g} s "
-            f"({y.size} samples), got {window} s"
+            f"y1 needs at least window / dt = {ratio:.4g} samples for a window = {window} s "
+            f"velocity filter, got {y.size}"
         )
-    m = max(round(w / dt) | 1, polyorder + 2 + (polyorder % 2 == 0))
+    m = max(round(ratio) | 1, polyorder + 2 + (polyorder % 2 == 0))
     if m % 2 == 0:
         m += 1
     if y.size < m:
