@@ -190,6 +190,10 @@ def report_finite(rep: Any) -> None:
         _finite(one.whiteness.pvalue, one.normality.pvalue)
 
 
+def frame_no_nan(frame: Any) -> None:
+    _no_nan(np.asarray(frame.select_dtypes("number")))
+
+
 def nothing(_: object) -> None:
     return None
 
@@ -521,7 +525,7 @@ TARGETS: list[Target] = [
         "arl_estimate(confidence)",
         "confidence",
         lambda v: D.arl_estimate([10, 20, 30], v),
-        lambda f: _no_nan(np.asarray(f.select_dtypes("number"))),  # type: ignore[attr-defined]
+        frame_no_nan,
     ),
     Target("run_lengths(alarm)", "alarm", lambda v: D.run_lengths(v), nothing, arrays),
     Target(
