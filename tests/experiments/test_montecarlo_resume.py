@@ -109,8 +109,6 @@ _CLUSTER = """
 import sys, time
 from distributed import LocalCluster
 
-if TYPE_CHECKING:
-    from tests.conftest import NhmsRunner
 cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=False, protocol="tcp",
                        scheduler_kwargs={"host": "127.0.0.1"}, dashboard_address=None)
 print(cluster.scheduler_address, flush=True)
