@@ -286,11 +286,19 @@ def estimate_velocity(
     y = _as_array("y1", y1)
     if not (real_number("dt", dt, "s") > 0):
         raise ValueError(f"dt must be a positive finite number of seconds, got {dt}")
-    m = max(round(window / dt) | 1, polyorder + 2 + (polyorder % 2 == 0))
+    ratio = real_number("window", window, "s") / dt
+    if not ratio > 0.0:
+        raise ValueError(f"window must be a positive number of seconds, got {window}")
+    if not ratio <= y.size:  # checked before round(), which overflows at window / dt = inf
+        raise ValueError(
+            f"y1 needs at least window / dt = {ratio:.4g} samples for a window = {window} s "
+            f"velocity filter, got {y.size}"
+        )
+    m = max(round(ratio) | 1, polyorder + 2 + (polyorder % 2 == 0))
     if m % 2 == 0:
         m += 1
     if y.size < m:
-        raise ValueError(f"y1 needs at least {m} samples for a {window} s velocity filter")
+        raise ValueError(f"y1 needs at least {m} samples for a window = {window} s velocity filter")
     return np.asarray(savgol_filter(y, m, polyorder, deriv=1, delta=dt, mode="interp"))
 
 
