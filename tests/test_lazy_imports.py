@@ -15,8 +15,8 @@ import pytest
 
 PACKAGES = ("detectors", "validation", "nhms_env")
 #: Loaded only when used (benchmarks/imports.py prints which ones an eager import loads).
-HEAVY = ("gymnasium", "pandas", "scipy.stats", "statsmodels", "matplotlib", "numba")
-HEAVY += ("distributed", "faultdiagnosistoolbox")
+HEAVY: tuple[str, ...] = ("gymnasium", "pandas", "scipy.stats", "statsmodels", "matplotlib")
+HEAVY += ("numba", "distributed", "faultdiagnosistoolbox")
 
 
 def _run(code: str) -> str:
