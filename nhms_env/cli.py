@@ -112,6 +112,14 @@ def _non_negative(s: str) -> float:
     return float(v)
 
 
+def _non_negative_int(s: str) -> int:
+    """An integer >= 0."""
+    v = _to_number(int, s, "an integer >= 0")
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {s!r}")
+    return int(v)
+
+
 def _threshold(s: str) -> float:
     """An alarm threshold: a number > 0, or inf (never alarm; anything above ~1.8e308 is inf)."""
     v = _to_number(float, s, "a positive number or inf")
@@ -241,18 +249,60 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--threshold",
         type=_threshold,
-        default=100.0,
-        help="fixed threshold of Eq. (40); inf never alarms",
+        default=None,
+        help="fixed threshold of Eq. (40) (default 100); inf never alarms",
     )
     p.add_argument("--delta", type=_positive(), default=50.0)
-    p.add_argument("--h", type=_positive(), default=90.0)
+    p.add_argument("--h", type=_positive(), default=90.0, help="upper bound of Eq. (41) g")
     p.add_argument("--gamma0", type=_finite, default=30.0)
     p.add_argument(
-        "--h1", type=_threshold, default=30.0, help="rising alarm threshold; inf never alarms"
+        "--h1",
+        type=_threshold,
+        default=None,
+        help="rising alarm threshold (default 30); inf never alarms",
     )
     p.add_argument(
         "--h2", type=_non_negative, default=None, help="falling threshold (default h1/2)"
     )
+    p.add_argument(
+        "--calibrate",
+        default=None,
+        metavar="START:END",
+        help="calibrate the thresholds on this fault-free stretch (s of the time column, "
+        "START <= time < END, >= 200 samples) to in-control ARL0 --arl0, then detect on the "
+        "whole recording at them (AR model of the stretch, bootstrap interval; "
+        "docs/calibration.md)",
+    )
+    p.add_argument(
+        "--arl0",
+        type=_positive(),
+        default=None,
+        metavar="SECONDS",
+        help="in-control average run length to calibrate to, s (with --calibrate)",
+    )
+    p.add_argument(
+        "--calibrate-for",
+        choices=("both", "adaptive", "fixed"),
+        default="both",
+        help="thresholds --calibrate sets: the adaptive GLRT's h1, the fixed threshold, or "
+        "both (default)",
+    )
+    p.add_argument(
+        "--calibration-samples",
+        type=_positive(),
+        default=15e6,
+        metavar="N",
+        help="simulated samples per calibrated detector (default 1.5e7; cost is linear)",
+    )
+    p.add_argument(
+        "--calibration-refits",
+        type=_non_negative_int,
+        default=40,
+        metavar="N",
+        help="bootstrap refits of the in-control model for the ARL0 interval (default 40; "
+        "0: simulation interval only)",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the calibration (default 0)")
     _add_out(p)
 
     p = sub.add_parser(
@@ -439,6 +489,12 @@ def _cmd_detect(a: argparse.Namespace) -> int:
         gamma0=a.gamma0,
         h1=a.h1,
         h2=a.h2,
+        calibrate=a.calibrate,
+        arl0=a.arl0,
+        calibrate_for=a.calibrate_for,
+        seed=a.seed,
+        calibration_samples=a.calibration_samples,
+        calibration_refits=a.calibration_refits,
     )
     _print(res.summary())
     _print(f"wrote {Path(a.out)}")

@@ -98,6 +98,10 @@ class RecordingDetection:
         Where the files were written.
     metrics : pandas.DataFrame or None
         Detection metrics per detector and fault, when the file has ``fault_active``.
+    calibration : RecordingCalibration or None
+        The thresholds calibrated on a fault-free stretch (``nhms detect --calibrate``):
+        stretch, fitted model, each threshold with its ARL0 interval; None when the
+        thresholds were given.
     """
 
     table: pd.DataFrame
@@ -108,6 +112,7 @@ class RecordingDetection:
     median_validity_ratio: float | None
     out: Path
     metrics: pd.DataFrame | None = field(default=None)
+    calibration: Any = field(default=None)
 
     def to_frame(self) -> pd.DataFrame:
         """The per-sample table."""
@@ -119,7 +124,8 @@ class RecordingDetection:
         return float(on.iloc[0]) if len(on) else math.nan
 
     def summary(self) -> str:
-        """First alarms and the residual's validity, as ``nhms detect`` prints them."""
+        """First alarms, the residual's validity and any calibration, as ``nhms detect``
+        prints them."""
         lines = []
         n = len(self.table)
         for name in ("fixed_alarm", "adaptive_alarm"):
@@ -128,6 +134,8 @@ class RecordingDetection:
             k = int(self.table[name].sum())
             lines.append(f"{name:15s} first alarm: {first}; alarm on {k} of {n} samples")
         lines.append(validity_text(self.valid_fraction, self.median_validity_ratio))
+        if self.calibration is not None:
+            lines.append(self.calibration.summary())
         return "\n".join(lines)
 
     def plot(self, *, ax: Any = None) -> Figure:
