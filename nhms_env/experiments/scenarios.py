@@ -77,6 +77,9 @@ PAPER_VALUES: dict[str, float] = {
 }
 __all__ += ["PAPER_VALUES"]
 
+#: A valve opening where Eq. (29) holds (validity ratio << 1), for the reference validation, m.
+REFERENCE_VALVE = 2e-4
+
 
 def plant_parameters() -> NHMSParameters:
     """Table I with the test rig's base leakage 0.19 cm^3/s/bar (docs/MODEL.md#base-leakage)."""

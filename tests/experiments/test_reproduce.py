@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from detectors import detection_metrics
 from nhms_env.experiments import (
     PAPER,
     PAPER_VALUES,
@@ -16,14 +17,16 @@ from nhms_env.experiments import (
     reproduce,
     simulated_case,
 )
+from nhms_env.experiments._experiment_calibration import calibrated_experiment
 from nhms_env.experiments.paper import (
     MODEL_EXACT_RIG,
     ExperimentRig,
+    ExperimentRun,
     experiment_case,
     holding_pressure,
     validity_ratio,
 )
-from nhms_env.experiments.reproduce import RESULT_KEYS
+from nhms_env.experiments.reproduce import CALIBRATED_KEYS, RESULT_KEYS
 
 #: The operating point `nhms reproduce` selects with its default grid (docs/reproduction.md).
 CHOSEN_VALVE = 1.6e-3
@@ -96,20 +99,23 @@ def test_rig_draw_is_seeded_and_bounded() -> None:
 def test_experiment_like_case_detects_and_reverts() -> None:
     sp = holding_pressure(CHOSEN_VALVE)
     out = experiment_case([sp], [4, 5], duration=28.0)
-    assert [e["seed"] for e in out] == [4, 5]
-    assert out[0]["params"] != out[1]["params"]
+    assert [e.seed for e in out] == [4, 5]
+    assert out[0].params != out[1].params
     for e in out:
-        n = e["analysis"].numbers
+        n = e.analysis.numbers
         # Every rig detects the 0.2 leak and reverts after it (docs/reproduction.md).
         assert 0.0 <= n["adaptive_detection_delay"] < 0.5
         assert 0.0 <= n["adaptive_reversion_time"] < 1.0
         # Detection starts after the discarded settling period.
-        assert e["t"][0] == pytest.approx(ExperimentRig().settle)
+        assert e.t[0] == pytest.approx(ExperimentRig().settle)
         # The PI loop holds the position: the set point drifts by less than 0.1 mm.
-        y = e["y1"]
+        y = e.y1
         assert abs(y[-1000:].mean() - y[1000:15000].mean()) < 1e-4
-    again = experiment_case([sp], [4], duration=28.0)[0]["analysis"].numbers
-    np.testing.assert_equal(again, out[0]["analysis"].numbers)  # NaN-aware, exact
+    again = experiment_case([sp], [4], duration=28.0)[0].analysis.numbers
+    np.testing.assert_equal(again, out[0].analysis.numbers)  # NaN-aware, exact
+    frame = out[0].to_frame()
+    assert len(frame) == out[0].t.size and {"residual", "g", "alarm"} <= set(frame.columns)
+    assert "rig seed 4" in out[0].summary()
 
 
 @pytest.mark.slow
@@ -125,8 +131,17 @@ def test_reproduce_writes_everything(tmp_path) -> None:
         progress=False,
     )
     data = json.loads((out / "results.json").read_text())
-    for k in RESULT_KEYS:
+    for k in (*RESULT_KEYS, *CALIBRATED_KEYS):
         assert k in data
+    # the calibrated case: the sum over the rigs, seed 0's delays, and the claim itself
+    cal = data["experiment"]["calibrated"]
+    assert len(cal["runs"]) == 2 and cal["arl0_s"] == 3600.0
+    assert data["experiment_calibrated_false_alarms"] == sum(r["false_alarms"] for r in cal["runs"])
+    assert data["experiment_calibrated_false_alarms"] == 0
+    assert data["experiment_calibrated_detection_delay"] == cal["runs"][0]["detection_delay"]
+    assert data["experiment_calibrated_reversion_time"] == cal["runs"][0]["reversion_time"]
+    assert cal["runs"][0]["seed"] == data["seeds"][0]
+    assert "experiment_calibrated_false_alarms" in rep.summary()
     assert data["glrt_max"] == pytest.approx(rep.results["glrt_max"])
     assert data["operating_point"]["valve_opening_m"] in (1.5e-3, 1.6e-3)
     ex = data["experiment"]
@@ -144,11 +159,51 @@ def test_reproduce_writes_everything(tmp_path) -> None:
         "fig09_adaptive.png",
         "fig10_experiment_residual.png",
         "fig11_experiment_detector.png",
+        "fig11_experiment_detector_calibrated.png",
         "fig03_05_validation_chosen.png",
         "search.csv",
     ):
         assert (out / name).stat().st_size > 0, name
     text = (out / "REPORT.md").read_text()
     assert "71.53" in text and "Validity ratio" in text
+    assert "calibrated h1" in text and "False alarms over the 2 rigs: 0 at the calibrated" in text
     with pytest.raises(ValueError, match="--force"):
         reproduce(out, progress=False)
+
+
+def _fake_run() -> ExperimentRun:
+    z = np.zeros(3)
+    fa = np.zeros(16000, bool)
+    fa[14000:15000] = True
+    case = analyse_residual(np.random.default_rng(0).standard_normal(16000), fa)
+    return ExperimentRun(1, 60.0, plant_parameters(), z, z, z, z, z, z.astype(bool), case)
+
+
+def test_experiment_run_keeps_dict_access_with_a_deprecation_warning() -> None:
+    run = _fake_run()
+    with pytest.warns(DeprecationWarning, match=r"\.seed instead of \['seed'\]"):
+        assert run["seed"] == 1
+    with pytest.warns(DeprecationWarning):
+        assert run["analysis"] is run.analysis
+    with pytest.raises(KeyError):
+        run["no such key"]
+
+
+@pytest.mark.slow
+def test_calibrated_threshold_raises_no_false_alarm_on_the_rigs() -> None:
+    """h1 calibrated to ARL0 = 1 h on each rig's first 10 s: no false alarm on any rig, where
+    the paper's h1 = 10 raises some on each (docs/reproduction.md)."""
+    sp = holding_pressure(CHOSEN_VALVE)
+    runs = experiment_case([sp], [0, 1], mode="growing")
+    cal = calibrated_experiment(runs, mode="growing", seed=0)
+    for c, r in zip(cal, runs, strict=True):
+        assert c.stretch[1] <= PAPER.exp_fault_start
+        assert c.calibration.n_samples == 10_000
+        # counted again from the alarm itself, not read from the run's numbers
+        m = detection_metrics(c.analysis.alarm, r.fault_active, dt=PAPER.dt)
+        assert m.false_alarms == c.row()["false_alarms"] == 0
+        assert r.analysis.numbers["adaptive_false_alarms"] >= 1
+        assert c.h1 > PAPER.exp_h1 and c.h == pytest.approx(c.h1 + 80) and c.h2 == c.h1 / 2
+        delay = c.row()["detection_delay"]
+        assert np.isfinite(delay) and delay >= r.analysis.numbers["adaptive_detection_delay"]
+        assert "calibrated h1" in c.summary() and len(c.to_frame()) == 1
