@@ -89,6 +89,7 @@ class CalibratedRun:
             "simulation_arl0_high_s": c.calibration.arl0_high / fs,
             "bootstrap_refits": int(c.bootstrap_arl0.size),
             "simulated_samples": int(c.calibration.samples),
+            "simulated_run_length_s": c.calibration.run_length / fs,
             "fixed_false_alarms": int(f["adaptive_false_alarms"]),
             "fixed_detection_delay": f["adaptive_detection_delay"],
             "fixed_reversion_time": f["adaptive_reversion_time"],

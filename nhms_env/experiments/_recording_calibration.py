@@ -272,7 +272,10 @@ def calibrate_recording(
                 n_boot=n_boot,
             )  # fmt: skip
         except ValueError as exc:
-            raise ValueError(f"--calibrate ({name}, {_OPTIONS[name]}): {exc}") from None
+            raise ValueError(
+                f"--calibrate ({name}, {_OPTIONS[name]}): {exc} (simulation budget: "
+                "--calibration-samples; bootstrap refits: --calibration-refits)"
+            ) from None
     return RecordingCalibration(
         start, end, float(t[sl][0]), float(t[sl][-1]), int(x.size), arl0, 1.0 / dt, results
     )

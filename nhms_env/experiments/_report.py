@@ -332,8 +332,12 @@ def _calibrated(inp: ReportInputs) -> list[str]:
         f"calibrated h1, {c['fixed_false_alarms']} at h1 = 10.** The price is the delay: "
         f"detection {_ms(c['seed_spread']['detection_delay'])} s against "
         f"{_ms(ex['seed_spread']['detection_delay'])} s at h1 = 10, reversion "
-        f"{_ms(c['seed_spread']['reversion_time'])} s (negative: the alarm dropped before "
-        "the fault ended).",
+        f"{_ms(c['seed_spread']['reversion_time'])} s"
+        + (
+            " (negative: the alarm dropped before the fault ended)."
+            if c["seed_spread"]["reversion_time"]["min"] < 0
+            else "."
+        ),
         "",
         "| seed | AR order | calibrated h1 | ARL0 interval [s] | false alarms h1 = 10 / "
         "calibrated | detection delay [s] h1 = 10 / calibrated | reversion [s] h1 = 10 / "
@@ -356,8 +360,10 @@ def _calibrated(inp: ReportInputs) -> list[str]:
         "",
         "The ARL0 interval is the calibration's "
         + ("bootstrap interval" if r0["bootstrap_refits"] else "simulation interval only")
-        + f" ({r0['method']}: the simulated runs are {r0['simulated_samples'] / 200 / 1e3:.3g} "
-        "s long and the tail of g is extrapolated to the target). The records hold "
+        + f" ({r0['method']}: the simulated runs are {r0['simulated_run_length_s']:.3g} s "
+        "long, so the tail of g is extrapolated to the target; the calibrated h1 varies "
+        f"from {min(r['h1'] for r in c['runs']):.4g} to {max(r['h1'] for r in c['runs']):.4g} "
+        "over the rigs). The records hold "
         f"≈ {ex['fault_free_s']:.3g} s of fault-free data per rig, so zero false alarms checks "
         "the calibration at the scale of the records, not at one hour.",
     ]
@@ -409,7 +415,9 @@ def _differences(results: dict[str, Any], reports: dict[str, Any]) -> list[str]:
     fa = results["false_alarms_detail"]
     out.append(
         f"* false alarms: ours fixed {fa['fixed_threshold']}, adaptive {fa['adaptive']}, "
-        f"experiment {fa['experiment']}; the paper reports none."
+        f"experiment {fa['experiment']}; the paper reports none. At h1 calibrated to the "
+        f"rigs' residual (ARL0 = {results['experiment']['calibrated']['arl0_s']:g} s): "
+        f"{results['experiment_calibrated_false_alarms']} over all rigs."
     )
     out += [
         "",
