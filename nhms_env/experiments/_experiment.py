@@ -148,6 +148,14 @@ class ExperimentRig:
 MODEL_EXACT_RIG = ExperimentRig(0.0, 0.0, 0.0, 0.0, 1e-5, 0.0, 0.0)
 
 
+def _deprecated_mapping(instead: str) -> None:
+    warnings.warn(
+        f"experiment_case results are ExperimentRun objects, not dicts: use {instead}",
+        DeprecationWarning,
+        stacklevel=3,
+    )
+
+
 @dataclass(frozen=True)
 class ExperimentRun:
     """One (rig seed, set point) run of the experiment-like case.
@@ -190,12 +198,17 @@ class ExperimentRun:
     def __getitem__(self, key: str) -> Any:
         if key not in self.__dataclass_fields__:
             raise KeyError(key)
-        warnings.warn(
-            f"experiment_case results are ExperimentRun objects: use .{key} instead of [{key!r}]",
-            DeprecationWarning,
-            stacklevel=2,
-        )
+        _deprecated_mapping(f".{key} instead of [{key!r}]")
         return getattr(self, key)
+
+    def __contains__(self, key: object) -> bool:
+        _deprecated_mapping(f"hasattr(run, {key!r}) instead of {key!r} in run")
+        return key in self.__dataclass_fields__
+
+    def keys(self) -> list[str]:
+        """The former dict's keys (deprecated: use the attributes)."""
+        _deprecated_mapping("dataclasses.fields(run) instead of run.keys()")
+        return list(self.__dataclass_fields__)
 
     def to_frame(self) -> pd.DataFrame:
         """One row per sample: time [s], y1 [m], y2 [bar], u1 [m], residual [cm^3/s],

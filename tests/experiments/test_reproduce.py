@@ -187,6 +187,10 @@ def test_experiment_run_keeps_dict_access_with_a_deprecation_warning() -> None:
         assert run["analysis"] is run.analysis
     with pytest.raises(KeyError):
         run["no such key"]
+    with pytest.warns(DeprecationWarning):
+        assert "residual" in run and "nope" not in run
+    with pytest.warns(DeprecationWarning):
+        assert "analysis" in run.keys()
 
 
 @pytest.mark.slow
