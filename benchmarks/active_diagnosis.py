@@ -2,6 +2,8 @@
 
 Run:  python benchmarks/active_diagnosis.py --out out_active            (default, ~1 h)
       python benchmarks/active_diagnosis.py --quick --out out_quick     (a few minutes)
+      python benchmarks/active_diagnosis.py --headline-only --energies 0.0025,0.005 \
+          --main-energy 0.005 --cem-iterations 0 --sb3-steps 0     (headline cell only)
 
 Scenario: NHMSActiveDiagnosis-v0, 1 s episodes, the default FaultSampler (7 classes) with
 the onset fixed at 0.25 s or uniform on [0, 0.5] s (the plant starts fault-free; the
@@ -16,7 +18,9 @@ actions): passive (E = 0); random (white Gaussian, sd sqrt(E)); sinusoid (3 Hz v
 supply, energy split evenly); PRBS (+-sqrt(E), 50-step bits); CEM (two-tone sinusoid at E,
 cross-entropy search on disjoint training seeds, scored by the log-belief in the truth);
 designed (auxiliary-signal design: the two-tone sinusoid at E maximising the worst-case
-nuisance-projected separation of the hypotheses' predicted outputs); SB3 (PPO on the native
+nuisance-projected separation of the hypotheses' predicted outputs); pulsed (half of E in
+one 5-step pulse on both channels at 0.6 s, after the latest onset, to reach friction's
+breakaway; the other half in a PRBS carrier: `nhms_env.envs.pulsed_at`); SB3 (PPO on the native
 vector env through the SB3 adapter, only with the optional extra ``nhms[rl]``; its energy is
 its own).
 
@@ -47,6 +51,7 @@ from nhms_env.envs import (  # noqa: E402
     GaussianPolicy,
     PassivePolicy,
     PRBSPolicy,
+    pulsed_at,
 )
 from nhms_env.envs.design import (  # noqa: E402
     _stratified_seeds,
@@ -103,6 +108,8 @@ def policy_for(name: str, energy: float, designed: dict, cem: dict) -> Any:
         return designed[energy]
     if name == "cem":
         return cem[energy]
+    if name == "pulsed":
+        return pulsed_at(energy)
     raise ValueError(name)
 
 
@@ -189,7 +196,10 @@ def md(df: pd.DataFrame, floatfmt: str = ".3g") -> str:
     return "\n".join(lines)
 
 
-def main() -> None:
+PERTURBING = ("random", "sinusoid", "prbs", "designed", "pulsed")
+
+
+def parse_args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a few episodes, to check it works")
     ap.add_argument("--per-class", type=int, default=None, help="episodes per class per cell")
@@ -199,41 +209,62 @@ def main() -> None:
         default=None,
         help="episodes per class in the mismatch grid and magnitude cells (default --per-class)",
     )
+    ap.add_argument(
+        "--headline-only",
+        action="store_true",
+        help="only the headline cell (full mismatch, random onset) and its energy curve",
+    )
+    ap.add_argument(
+        "--energies",
+        type=str,
+        default=None,
+        help="comma-separated energy budgets of the curve (default 0.0025,0.01,0.04)",
+    )
+    ap.add_argument(
+        "--main-energy",
+        type=float,
+        default=0.01,
+        help="energy of the CEM search, the grid, and the reliability tables (default 0.01)",
+    )
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--cem-iterations", type=int, default=4)
+    ap.add_argument("--cem-iterations", type=int, default=4, help="0 skips CEM")
     ap.add_argument("--cem-population", type=int, default=8)
     ap.add_argument("--cem-per-hypothesis", type=int, default=3)
-    ap.add_argument("--sb3-steps", type=int, default=100_000)
+    ap.add_argument("--sb3-steps", type=int, default=100_000, help="0 skips SB3")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out_active_diagnosis"))
     args = ap.parse_args()
-    per = args.per_class or (2 if args.quick else 30)
-    if per < 1 or args.workers < 1:
-        raise SystemExit("--per-class and --workers must be >= 1")
+    args.per = args.per_class or (2 if args.quick else 30)
+    if args.per < 1 or args.workers < 1:
+        ap.error("--per-class and --workers must be >= 1")
+    try:
+        energies = [float(e) for e in args.energies.split(",")] if args.energies else None
+    except ValueError:
+        ap.error(f"--energies must be comma-separated numbers, got {args.energies!r}")
+    if energies is None:
+        energies = [args.main_energy] if args.quick else [0.0025, args.main_energy, 0.04]
+    if not all(math.isfinite(e) and e > 0 for e in [*energies, args.main_energy]):
+        ap.error("--energies and --main-energy must be positive numbers")
+    args.energy_list = sorted(set(energies) | {args.main_energy})
+    return args
+
+
+def main() -> None:
+    args = parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    e_main = 0.01
-    energies = [e_main] if args.quick else [0.0025, e_main, 0.04]
-    cells = [HEAD] if args.quick else [(m, o) for m in MISMATCH for o in ONSETS]
-    if args.quick:
-        cells += [("none", "fixed 0.25 s")]
-    seeds = _stratified_seeds(FaultSampler(), 1e-3, per, args.seed)
-    grid_seeds = _stratified_seeds(FaultSampler(), 1e-3, args.grid_per_class or per, args.seed)
+    e_main, energies = args.main_energy, args.energy_list
+    if args.headline_only:
+        cells = [HEAD]
+    elif args.quick:
+        cells = [HEAD, ("none", "fixed 0.25 s")]
+    else:
+        cells = [(m, o) for m in MISMATCH for o in ONSETS]
+    seeds = _stratified_seeds(FaultSampler(), 1e-3, args.per, args.seed)
+    grid_seeds = _stratified_seeds(FaultSampler(), 1e-3, args.grid_per_class or args.per, args.seed)
     designed = {e: design_input(e, nuisance=NUISANCE).policy for e in energies}
     print(f"designed inputs: { {e: (p.amplitude, p.frequency) for e, p in designed.items()} }")
-    t1 = time.perf_counter()
-    cem_kw = (
-        dict(iterations=1, population=2, per_hypothesis=1)
-        if args.quick
-        else {
-            "iterations": args.cem_iterations,
-            "population": args.cem_population,
-            "per_hypothesis": args.cem_per_hypothesis,
-        }
-    )
-    cem_res = optimise_cem_energy(env_kwargs(*HEAD), e_main, seed=args.seed, **cem_kw)
-    cem = {e_main: cem_res.policy}
-    print(f"{cem_res.summary()} ({time.perf_counter() - t1:.0f} s)")
+    cem = run_cem(args, e_main)
     jobs = []
     chunk = max(1, len(seeds) // (2 * args.workers))
 
@@ -243,18 +274,16 @@ def main() -> None:
         for i in range(0, len(ss), chunk):
             jobs.append((cell, name, e, scale, pol, ss[i : i + chunk]))
 
-    for name in ("passive", "random", "sinusoid", "prbs", "cem", "designed"):
-        add(HEAD, name, 0.0 if name == "passive" else e_main)
+    add(HEAD, "passive", 0.0)
     for e in energies:
-        if e != e_main:
-            for name in ("random", "sinusoid", "prbs", "designed"):
-                add(HEAD, name, e)
+        for name in PERTURBING + (("cem",) if e in cem else ()):
+            add(HEAD, name, e)
     for cell in cells:
         if cell != HEAD:
-            for name in ("random", "designed"):
+            for name in ("random", "designed", "pulsed"):
                 add(cell, name, e_main, grid=True)
-    for scale in [] if args.quick else [0.5, 0.25]:
-        for name in ("random", "designed"):
+    for scale in [] if (args.quick or args.headline_only) else [0.5, 0.25]:
+        for name in ("random", "designed", "pulsed"):
             add(HEAD, name, e_main, scale, grid=True)
     ctx = mp.get_context("spawn")  # a forked numba/OpenMP parent is not safe to copy
     with ctx.Pool(args.workers) as pool:
@@ -271,8 +300,30 @@ def main() -> None:
     write_report(df, summ, args, time.perf_counter() - t0, sb3_note)
 
 
+def run_cem(args: argparse.Namespace, e_main: float) -> dict[float, Any]:
+    """The CEM-optimised sinusoid at ``e_main`` ({} when ``--cem-iterations 0``)."""
+    if args.cem_iterations == 0:
+        print("CEM skipped (--cem-iterations 0)")
+        return {}
+    t1 = time.perf_counter()
+    cem_kw = (
+        dict(iterations=1, population=2, per_hypothesis=1)
+        if args.quick
+        else {
+            "iterations": args.cem_iterations,
+            "population": args.cem_population,
+            "per_hypothesis": args.cem_per_hypothesis,
+        }
+    )
+    cem_res = optimise_cem_energy(env_kwargs(*HEAD), e_main, seed=args.seed, **cem_kw)
+    print(f"{cem_res.summary()} ({time.perf_counter() - t1:.0f} s)")
+    return {e_main: cem_res.policy}
+
+
 def run_sb3(df: pd.DataFrame, seeds: list[int], args: argparse.Namespace) -> str:
     """Train and evaluate the SB3 agent on the headline cell (skipped without nhms[rl])."""
+    if args.sb3_steps == 0:
+        return "SB3 skipped (--sb3-steps 0)"
     try:
         from nhms_env.envs.sb3 import evaluate_sb3_policy, train_ppo
     except ImportError as exc:
@@ -289,45 +340,60 @@ def run_sb3(df: pd.DataFrame, seeds: list[int], args: argparse.Namespace) -> str
     return f"SB3 PPO: {steps} training steps in {time.perf_counter() - t:.0f} s"
 
 
+def _mcnemar_by_energy(head: pd.DataFrame, summ_head: pd.DataFrame) -> list[str]:
+    """Per energy: the most accurate policy against every other there and against passive."""
+    out = []
+    passive = head[head["policy"] == "passive"]
+    for e in sorted(b for b in summ_head["budget"].unique() if b > 0):
+        at = summ_head[summ_head["budget"] == e]
+        if len(at) < 2 and passive.empty:
+            continue
+        best = at.sort_values("accuracy", kind="stable").iloc[-1]["policy"]
+        sub = pd.concat([head[head["budget"] == e], passive])
+        out += [f"### McNemar (exact), {best} vs the others at E = {e:g}", ""]
+        out += [md(mcnemar_table(sub, best)), ""]
+    return out
+
+
+def _confusion(g: pd.DataFrame) -> str:
+    conf = pd.crosstab(g["truth"], g["decision"]).reindex(
+        index=list(HYPOTHESES), columns=list(HYPOTHESES), fill_value=0
+    )
+    return md(conf.rename(columns=lambda c: c[:8]).reset_index(names="truth"))
+
+
 def write_report(
     df: pd.DataFrame, summ: pd.DataFrame, args: argparse.Namespace, wall: float, sb3: str
 ) -> None:
+    e_main = args.main_energy
     out = [f"wall {wall:.0f} s; {len(df)} episodes; {sb3}", ""]
-    head = df[(df["mismatch"] == HEAD[0]) & (df["onset"] == HEAD[1]) & (df["scale"] == 1.0)]
-    main_e = head[head["budget"].isin([0.0, 0.01]) | (head["policy"] == "sb3-ppo")]
+    in_head = (df["mismatch"] == HEAD[0]) & (df["onset"] == HEAD[1]) & (df["scale"] == 1.0)
+    head = df[in_head]
     cols = ["policy", "budget", "energy", "accuracy", "ci_low", "ci_high", "ece", "log_score"]
     cols += ["isolations", "false_isolations", "delay_median_ms", "delay_p90_ms"]
     s = summ[(summ["mismatch"] == HEAD[0]) & (summ["onset"] == HEAD[1]) & (summ["scale"] == 1.0)]
     out += ["## Headline cell: full mismatch, random onset", "", md(s[cols]), ""]
-    best = s[s["budget"] == 0.01].sort_values("accuracy").iloc[-1]["policy"]
-    out += [f"### McNemar (exact), {best} vs the others at E = 0.01", ""]
-    out += [
-        md(mcnemar_table(main_e[main_e["budget"].isin([0.01]) | (main_e["policy"] != best)], best)),
-        "",
-    ]
+    out += _mcnemar_by_energy(head, s)
+    main_e = head[head["budget"].isin([0.0, e_main]) | (head["policy"] == "sb3-ppo")]
     for name, g in main_e.groupby("policy", sort=False):
         t, ece = reliability(g)
-        out += [
-            f"### Reliability, {name} (ECE {ece:.3f})",
-            "",
-            md(t.reset_index(names="confidence bin")),
-            "",
-        ]
-        conf = pd.crosstab(g["truth"], g["decision"]).reindex(
-            index=list(HYPOTHESES), columns=list(HYPOTHESES), fill_value=0
-        )
-        out += [f"### Confusion, {name} (rows truth, columns decision)", ""]
-        out += [md(conf.rename(columns=lambda c: c[:8]).reset_index(names="truth")), ""]
-    grid = summ[(summ["scale"] == 1.0) & (summ["budget"] == 0.01)]
+        out += [f"### Reliability, {name} at E = {g['budget'].iloc[0]:g} (ECE {ece:.3f})", ""]
+        out += [md(t.reset_index(names="confidence bin")), ""]
+    for key, g in head.groupby(["budget", "policy"], sort=True):
+        budget, pol_name = float(key[0]), str(key[1])  # type: ignore[arg-type]
+        out += [f"### Confusion, {pol_name} at E = {budget:g} (rows truth, columns decision)", ""]
+        out += [_confusion(g), ""]
+    grid = summ[(summ["scale"] == 1.0) & (summ["budget"] == e_main)]
     piv = grid.pivot_table(index=["mismatch", "onset"], columns="policy", values="accuracy")
-    out += ["## Mismatch x onset grid, accuracy at E = 0.01", "", md(piv.reset_index()), ""]
+    out += [f"## Mismatch x onset grid, accuracy at E = {e_main:g}", "", md(piv.reset_index())]
     curve = s.pivot_table(index="budget", columns="policy", values="accuracy")
-    out += ["## Accuracy vs energy (headline cell)", "", md(curve.reset_index()), ""]
+    out += ["", "## Accuracy vs energy (headline cell)", "", md(curve.reset_index()), ""]
     small = summ[(summ["mismatch"] == HEAD[0]) & (summ["onset"] == HEAD[1])]
-    small = small[small["budget"] == 0.01].pivot_table(
+    small = small[small["budget"] == e_main].pivot_table(
         index="scale", columns="policy", values="accuracy"
     )
-    out += ["## Fault magnitude scale (headline cell, E = 0.01)", "", md(small.reset_index()), ""]
+    out += [f"## Fault magnitude scale (headline cell, E = {e_main:g})", ""]
+    out += [md(small.reset_index()), ""]
     text = "\n".join(out)
     (args.out / "results.md").write_text(text)
     print(text)

@@ -36,6 +36,7 @@ from .policies import (
     run_episode,
     training_seeds,
 )
+from .pulsed import PulsedPRBSPolicy, pulsed_at
 from .vector import NHMSVectorEnv
 
 __all__ = [
@@ -59,11 +60,13 @@ __all__ = [
     "PRBSPolicy",
     "PassivePolicy",
     "Policy",
+    "PulsedPRBSPolicy",
     "SinusoidPolicy",
     "design_input",
     "make_fault",
     "optimise_cem",
     "optimise_cem_energy",
+    "pulsed_at",
     "register_envs",
     "run_episode",
     "run_episodes",
