@@ -226,6 +226,12 @@ def parse_args() -> argparse.Namespace:
         default=0.01,
         help="energy of the CEM search, the grid, and the reliability tables (default 0.01)",
     )
+    ap.add_argument(
+        "--policies",
+        type=str,
+        default=",".join(PERTURBING),
+        help=f"comma-separated perturbing policies of the curve (default {','.join(PERTURBING)})",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cem-iterations", type=int, default=4, help="0 skips CEM")
     ap.add_argument("--cem-population", type=int, default=8)
@@ -246,6 +252,10 @@ def parse_args() -> argparse.Namespace:
     if not all(math.isfinite(e) and e > 0 for e in [*energies, args.main_energy]):
         ap.error("--energies and --main-energy must be positive numbers")
     args.energy_list = sorted(set(energies) | {args.main_energy})
+    args.policy_list = tuple(p for p in args.policies.split(",") if p)
+    unknown = sorted(set(args.policy_list) - set(PERTURBING))
+    if unknown:
+        ap.error(f"--policies: unknown {unknown}; choose from {', '.join(PERTURBING)}")
     return args
 
 
@@ -276,7 +286,7 @@ def main() -> None:
 
     add(HEAD, "passive", 0.0)
     for e in energies:
-        for name in PERTURBING + (("cem",) if e in cem else ()):
+        for name in args.policy_list + (("cem",) if e in cem else ()):
             add(HEAD, name, e)
     for cell in cells:
         if cell != HEAD:
