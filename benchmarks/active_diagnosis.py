@@ -239,6 +239,12 @@ def parse_args() -> argparse.Namespace:
     ap.add_argument("--sb3-steps", type=int, default=100_000, help="0 skips SB3")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=Path("out_active_diagnosis"))
+    ap.add_argument(
+        "--from-episodes",
+        type=Path,
+        default=None,
+        help="run nothing: write the tables from an episodes CSV of an earlier run",
+    )
     args = ap.parse_args()
     args.per = args.per_class or (2 if args.quick else 30)
     if args.per < 1 or args.workers < 1:
@@ -263,6 +269,11 @@ def main() -> None:
     args = parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    if args.from_episodes is not None:
+        df = pd.read_csv(args.from_episodes, keep_default_na=False, na_values=[""])
+        df["isolated"] = df["isolated"].fillna("")
+        write_report(df, summarise(df), args, 0.0, f"tables from {args.from_episodes}")
+        return
     e_main, energies = args.main_energy, args.energy_list
     if args.headline_only:
         cells = [HEAD]
@@ -295,10 +306,7 @@ def main() -> None:
     for scale in [] if (args.quick or args.headline_only) else [0.5, 0.25]:
         for name in ("random", "designed", "pulsed"):
             add(HEAD, name, e_main, scale, grid=True)
-    ctx = mp.get_context("spawn")  # a forked numba/OpenMP parent is not safe to copy
-    with ctx.Pool(args.workers) as pool:
-        parts = pool.map(_job, jobs, chunksize=1)
-    df = pd.concat(parts, ignore_index=True)
+    df = run_jobs(jobs, args, t0)
     sb3_note = run_sb3(df, seeds, args)
     if sb3_note.startswith("SB3 skipped"):
         print(sb3_note)
@@ -308,6 +316,22 @@ def main() -> None:
     summ = summarise(df)
     summ.to_csv(args.out / "summary.csv", index=False)
     write_report(df, summ, args, time.perf_counter() - t0, sb3_note)
+
+
+def run_jobs(jobs: list[tuple], args: argparse.Namespace, t0: float) -> pd.DataFrame:
+    """Run the jobs in the order given; every finished job is appended to
+    ``episodes.partial.csv`` at once, so an interrupted run keeps what it measured
+    (``--from-episodes`` reports from it)."""
+    partial = args.out / "episodes.partial.csv"
+    partial.unlink(missing_ok=True)
+    parts = []
+    ctx = mp.get_context("spawn")  # a forked numba/OpenMP parent is not safe to copy
+    with ctx.Pool(args.workers) as pool:
+        for i, part in enumerate(pool.imap(_job, jobs, chunksize=1)):
+            part.to_csv(partial, mode="a", header=i == 0, index=False)
+            parts.append(part)
+            print(f"job {i + 1}/{len(jobs)} done ({time.perf_counter() - t0:.0f} s)", flush=True)
+    return pd.concat(parts, ignore_index=True)
 
 
 def run_cem(args: argparse.Namespace, e_main: float) -> dict[float, Any]:

@@ -48,7 +48,8 @@ class PulsedPRBSPolicy(Policy):
     pulse_share : float
         Fraction of the energy in the pulses, in [0, 1].
     pulses : int
-        Number of pulses (>= 1), evenly spaced from ``pulse_start`` to ``pulse_end``.
+        Number of pulses (>= 1), evenly spaced from ``pulse_start`` to ``pulse_end`` (one
+        pulse fires at ``pulse_start``).
     pulse_width : int
         Steps per pulse (>= 1).
     pulse_start, pulse_end : float
