@@ -161,24 +161,37 @@ def pulsed_at(
     energy: float,
     *,
     pulse_share: float = 0.5,
+    pulses: int = 1,
     min_width: int = 5,
+    pulse_start: float = 0.6,
+    pulse_end: float | None = None,
+    split: float = 0.5,
+    period: int = 50,
     horizon: int = 1000,
-    **kwargs: object,
+    seed: int | None = 0,
+    dt: float = 1e-3,
 ) -> PulsedPRBSPolicy:
-    """:class:`PulsedPRBSPolicy` of mean energy ``energy`` with the narrowest pulse of at
-    least ``min_width`` steps whose amplitude stays within 1 (one pulse of full amplitude on
-    both channels carries 1 unit of energy per step)."""
+    """:class:`PulsedPRBSPolicy` of mean energy ``energy`` whose pulses are the narrowest of
+    at least ``min_width`` steps that stay within amplitude 1 (a full-amplitude step on both
+    channels carries 1 unit of 0.5 ||a||^2). ``pulse_end`` defaults to ``pulse_start``;
+    the other arguments are the policy's."""
     if not (isinstance(energy, int | float) and math.isfinite(energy) and energy > 0):
         raise ValueError(f"energy must be a positive finite number, got {energy!r}")
     if isinstance(min_width, bool) or not isinstance(min_width, int) or min_width < 1:
         raise ValueError(f"min_width must be a positive integer, got {min_width!r}")
-    pulses = int(kwargs.get("pulses", 1))  # type: ignore[call-overload]
-    need = pulse_share * float(energy) * horizon / pulses
-    width = max(min_width, math.ceil(need - 1e-9))
+    if isinstance(pulses, bool) or not isinstance(pulses, int) or pulses < 1:
+        raise ValueError(f"pulses must be a positive integer, got {pulses!r}")
+    need = pulse_share * float(energy) * horizon / pulses  # pulse steps at amplitude 1
     return PulsedPRBSPolicy(
         float(energy),
         pulse_share=pulse_share,
-        pulse_width=width,
+        pulses=pulses,
+        pulse_width=max(min_width, math.ceil(need - 1e-9)),
+        pulse_start=pulse_start,
+        pulse_end=pulse_start if pulse_end is None else pulse_end,
+        split=split,
+        period=period,
         horizon=horizon,
-        **kwargs,  # type: ignore[arg-type]
+        seed=seed,
+        dt=dt,
     )

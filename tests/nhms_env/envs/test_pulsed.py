@@ -67,6 +67,16 @@ def test_bad_arguments_raise(kwargs: dict, match: str) -> None:
         PulsedPRBSPolicy(**kwargs)
 
 
+def test_pulsed_at_widens_the_pulse_to_stay_within_amplitude_one() -> None:
+    assert pulsed_at(0.0025).pulse_width == 5
+    wide = pulsed_at(0.04)
+    assert wide.pulse_width == 20 and wide.pulse_amplitude.max() == pytest.approx(1.0)
+    with pytest.raises(ValueError, match="min_width"):
+        pulsed_at(0.01, min_width=0)
+    with pytest.raises(ValueError, match="energy"):
+        pulsed_at(-1.0)
+
+
 @pytest.mark.slow
 def test_pulse_reveals_friction_at_low_energy() -> None:
     """At E = 0.0025 under full mismatch and a random onset, PRBS leaves friction in the
