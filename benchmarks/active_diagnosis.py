@@ -232,6 +232,11 @@ def parse_args() -> argparse.Namespace:
         default=",".join(PERTURBING),
         help=f"comma-separated perturbing policies of the curve (default {','.join(PERTURBING)})",
     )
+    ap.add_argument(
+        "--no-passive",
+        action="store_true",
+        help="skip the passive baseline (an extra energy point for a run that has it)",
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--cem-iterations", type=int, default=4, help="0 skips CEM")
     ap.add_argument("--cem-population", type=int, default=8)
@@ -295,7 +300,8 @@ def main() -> None:
         for i in range(0, len(ss), chunk):
             jobs.append((cell, name, e, scale, pol, ss[i : i + chunk]))
 
-    add(HEAD, "passive", 0.0)
+    if not args.no_passive:
+        add(HEAD, "passive", 0.0)
     for e in energies:
         for name in args.policy_list + (("cem",) if e in cem else ()):
             add(HEAD, name, e)
