@@ -6,12 +6,12 @@ stiffness sigma0 (not changed by a friction fault) dominates and the friction pa
 (Fc, Fs, sigma2) barely show: friction is then invisible and decided as no_fault. The force
 has to reach breakaway for friction to show, and a perturbation's energy grows with the
 square of its amplitude, so a few short strong pulses buy far more friction evidence per unit
-of energy than the same energy spread thin. On the nominal model (the design tool of
-:mod:`.design`, onset at the first sample, mid-range magnitudes) one 5-step pulse on both
-channels carrying 1.25 units of energy separates friction from no fault by 89 noise units
-(the nuisance-projected GLR non-centrality), against 16 for PRBS carrying 2.5 units over the
-whole second. The flow faults (leakage, valve gain, supply bias) instead need sustained,
-moderate excitation of the pressure dynamics, which the PRBS carrier gives.
+of energy than the same energy spread thin. On the nominal model (the separation of
+:mod:`.design`: onset at the first sample, mid-range magnitudes, nuisance projected out, in
+noise units) at E = 0.0025 over 1 s, ``pulsed_at(0.0025)`` (half the energy in one 5-step
+pulse on both channels, half in the carrier) separates friction from no fault by 86, a PRBS
+carrying the whole budget by 9. The flow faults (leakage, valve gain, supply bias) instead
+need sustained, moderate excitation of the pressure dynamics, which the PRBS carrier gives.
 
 The pulses are placed after the latest possible onset (the default sampler's random onsets
 lie in the first half of the episode), so the fault is active when they fire, and early
