@@ -1,9 +1,10 @@
 """A perturbation that concentrates part of its energy in time: PRBS carrier plus pulses.
 
-Why: at a small energy budget a perturbation spread evenly over the episode (PRBS, sinusoid,
-white noise) keeps the piston in the LuGre model's pre-sliding regime, where the bristle
-stiffness sigma0 (not changed by a friction fault) dominates and the friction parameters
-(Fc, Fs, sigma2) barely show: friction is then invisible and decided as no_fault. The force
+Why: measured, at a small energy budget a perturbation spread evenly over the episode (PRBS,
+sinusoid) leaves a third to a half of the friction faults decided as no_fault. Our reading
+of the LuGre model: a small force keeps the piston in the pre-sliding regime, where the
+bristle stiffness sigma0 (not changed by a friction fault) dominates and the friction
+parameters (Fc, Fs, sigma2) barely show. The force
 has to reach breakaway for friction to show, and a perturbation's energy grows with the
 square of its amplitude, so a few short strong pulses buy far more friction evidence per unit
 of energy than the same energy spread thin. On the nominal model (the separation of
