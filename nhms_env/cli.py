@@ -310,6 +310,24 @@ def build_parser() -> argparse.ArgumentParser:
         "(detectors configured from the model, as on a rig whose plant is not the model)",
     )
     p.add_argument(
+        "--arl0",
+        type=_positive(),
+        default=None,
+        metavar="SECONDS",
+        help="also compare the detectors at equal false-alarm rate: calibrate every detector "
+        "to this in-control ARL (seconds at 1 kHz, e.g. 3600), measure the ARL0 it gets, and "
+        "table detection probability and mean delay per scenario at that threshold "
+        "(equal_arl.csv/.parquet/.png)",
+    )
+    p.add_argument(
+        "--arl0-samples",
+        type=_positive(),
+        default=None,
+        metavar="N",
+        help="simulated in-control samples per detector for the calibration, and again for "
+        "the measurement (default 1e7; more narrows the intervals at linear cost)",
+    )
+    p.add_argument(
         "--workers", type=_positive(int), default=None, help="local processes (default: CPU count)"
     )
     p.add_argument("--chunk-size", type=_positive(int), default=25, help="runs per task")
@@ -459,6 +477,8 @@ def _cmd_benchmark(a: argparse.Namespace) -> int:
             if name.split(".")[0] == "distributed":
                 logging.getLogger(name).setLevel(logging.CRITICAL)
         logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    if a.arl0_samples is not None and a.arl0 is None:
+        raise ValueError("--arl0-samples applies to the equal-ARL comparison: give --arl0 too")
     cfg = BenchmarkConfig.from_names(
         runs=a.runs,
         seed=a.seed,
@@ -468,6 +488,8 @@ def _cmd_benchmark(a: argparse.Namespace) -> int:
         chunk_size=a.chunk_size,
         plant_uncertainty=_plant_uncertainty(a.plant_uncertainty, a.plant_offset),
         in_control_from=a.in_control_from,
+        arl0_s=a.arl0,
+        **({} if a.arl0_samples is None else {"arl0_max_samples": a.arl0_samples}),
     )
     res = run_benchmark(
         cfg,

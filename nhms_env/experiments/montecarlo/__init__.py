@@ -51,32 +51,45 @@ The modules, one job each:
 ``_tables`` / ``_result`` / ``_readme``
     the tables / :class:`BenchmarkResult` (summary, frames, figures, files) / the output
     directory's ``README.md``;
+``_equal_arl`` / ``_equal_table``
+    the comparison at equal in-control ARL (``BenchmarkConfig(arl0_s=...)``, ``nhms
+    benchmark --arl0 SECONDS``): every detector calibrated to the same ARL0 and that ARL0
+    measured (:func:`calibrate_detectors`, through :func:`detectors.calibrate_arl` and
+    :func:`detectors.measure_arl0`) / its table, text and figure (:class:`EqualARL`);
 ``_run``
     :func:`run_benchmark`, which ties them together.
 
-A comparison at equal in-control ARL adds a module that calibrates each spec's threshold
-(``DetectorSpec.with_nominal``) and reuses the chunk runner and back-ends (with plant
-uncertainty too: the calibration runs see the configuration's plants).
+At equal ARL the calibrated thresholds are added to the detectors' grids, so the runs give
+their first alarms from the same passes as every grid threshold's (docs/benchmark.md).
 """
 
 from ._backends import NO_WORKER_TIMEOUT
 from ._chunk import run_chunk
-from ._config import MAX_RESULT_BYTES, BenchmarkConfig, run_seed
+from ._config import ARL0_SAMPLES, MAX_ARL0_S, MAX_RESULT_BYTES, BenchmarkConfig, run_seed
+from ._equal_arl import DetectorCalibration, StatisticNoise, calibrate_detectors
+from ._equal_table import EQUAL_ARL_COLUMNS, EqualARL
 from ._result import BenchmarkResult
 from ._run import BenchmarkIncompleteError, run_benchmark
 from ._scheduler import CONNECT_TIMEOUT
 from ._specs import DETECTORS, DetectorSpec, benchmark_detectors, detector_spec, parse_detectors
 
 __all__ = [
+    "ARL0_SAMPLES",
     "CONNECT_TIMEOUT",
     "DETECTORS",
+    "EQUAL_ARL_COLUMNS",
+    "MAX_ARL0_S",
     "MAX_RESULT_BYTES",
     "NO_WORKER_TIMEOUT",
     "BenchmarkConfig",
     "BenchmarkIncompleteError",
     "BenchmarkResult",
+    "DetectorCalibration",
     "DetectorSpec",
+    "EqualARL",
+    "StatisticNoise",
     "benchmark_detectors",
+    "calibrate_detectors",
     "detector_spec",
     "parse_detectors",
     "run_benchmark",

@@ -75,7 +75,10 @@ def _description(cfg: BenchmarkConfig) -> dict[str, Any]:
 
 def fingerprint(cfg: BenchmarkConfig) -> str:
     """SHA-256 of everything that determines the chunks' results."""
-    text = json.dumps(_description(cfg), sort_keys=True)
+    desc = _description(cfg)
+    if cfg.arl0_s is not None:  # the calibrated thresholds are in the grids already
+        desc.update(arl0_s=repr(cfg.arl0_s), arl0_max_samples=repr(cfg.arl0_max_samples))
+    text = json.dumps(desc, sort_keys=True)
     return hashlib.sha256(text.encode()).hexdigest()
 
 

@@ -16,7 +16,9 @@ from ..scenarios import BENCHMARK_SCENARIOS, PAPER, Scenario
 from ._specs import DetectorSpec, benchmark_detectors, parse_detectors, parse_names
 
 __all__ = [
+    "ARL0_SAMPLES",
     "IN_CONTROL_FROM",
+    "MAX_ARL0_S",
     "MAX_RESULT_BYTES",
     "NOISE_COLUMNS",
     "RESIDUAL_COLUMNS",
@@ -37,6 +39,12 @@ RESIDUAL_COLUMNS = ("train_mean", "train_std", "valid_fraction", "excess_kurtosi
 NOISE_COLUMNS = ("pressure_std", "position_std")
 #: Where the detectors' in-control mean and sd come from (:mod:`._in_control`).
 IN_CONTROL_FROM = ("training", "model")
+#: Longest in-control ARL a comparison at equal ARL may ask for, s (11.6 days; beyond it the
+#: tail extrapolation would reach far past anything validated against direct simulation).
+MAX_ARL0_S = 1e6
+#: Default simulation budget of each detector's calibration, and again of its measurement,
+#: samples (docs/benchmark.md: what it costs and how precise it is).
+ARL0_SAMPLES = 1e7
 
 
 def _count(v: Any, name: str, minimum: int) -> int:
@@ -109,6 +117,16 @@ class BenchmarkConfig:
         absorbed), or the nominal model's, estimated once from simulated nominal runs (the
         detectors configured from the model, as on a rig whose plant is not the model). See
         :mod:`._in_control`.
+    arl0_s : float, optional
+        Compare the detectors at equal in-control ARL: calibrate every detector's threshold
+        to this ARL0 (seconds at the benchmark's 1 kHz, in (0, :data:`MAX_ARL0_S`]), measure
+        the ARL0 it actually has, and table detection probability and mean delay per
+        scenario at that threshold (``BenchmarkResult.equal_arl``; :mod:`._equal_arl`).
+        Default None: no calibration.
+    arl0_max_samples : float
+        Simulated in-control samples per detector for its calibration, and as many again
+        for the measurement of its ARL0 (``max_samples`` of :func:`detectors.calibrate_arl`
+        and :func:`detectors.measure_arl0`); at least 1e5.
 
     Raises
     ------
@@ -129,8 +147,11 @@ class BenchmarkConfig:
     chunk_size: int = 25
     plant_uncertainty: PlantUncertainty | Mapping[str, float] | str | None = None
     in_control_from: str = "training"
+    arl0_s: float | None = None
+    arl0_max_samples: float = ARL0_SAMPLES
 
     def __post_init__(self) -> None:
+        self._check_arl0()
         if self.in_control_from not in IN_CONTROL_FROM:
             raise ValueError(
                 f"in_control_from must be one of {IN_CONTROL_FROM}, got {self.in_control_from!r}"
@@ -161,6 +182,25 @@ class BenchmarkConfig:
                 f"{_human(MAX_RESULT_BYTES)}: use fewer runs (at most about "
                 f"{self.max_runs} here) or split the benchmark by scenario or detector"
             )
+
+    def _check_arl0(self) -> None:
+        a = self.arl0_s
+        if a is not None:
+            ok = not isinstance(a, bool) and isinstance(a, int | float | np.integer | np.floating)
+            if not (ok and 2 * PAPER.dt <= a <= MAX_ARL0_S):
+                raise ValueError(
+                    f"arl0_s (--arl0) must be an in-control ARL in seconds from "
+                    f"{2 * PAPER.dt:g} (two samples) to {MAX_ARL0_S:g} (11.6 days), got {a!r}"
+                )
+            object.__setattr__(self, "arl0_s", float(a))
+        b = self.arl0_max_samples
+        ok = not isinstance(b, bool) and isinstance(b, int | float | np.integer | np.floating)
+        if not (ok and 1e5 <= b < math.inf):
+            raise ValueError(
+                f"arl0_max_samples (--arl0-samples) must be a finite number of samples >= 1e5, "
+                f"got {b!r}"
+            )
+        object.__setattr__(self, "arl0_max_samples", float(b))
 
     def _check_scenarios(self) -> None:
         if not isinstance(self.scenarios, tuple) or not self.scenarios:

@@ -28,6 +28,13 @@ _FILES = (
 )
 
 
+_EQUAL_FILES = (
+    "- `equal_arl.csv`, `equal_arl.parquet`: per (scenario, detector) at the threshold "
+    "calibrated to the common in-control ARL: the measured ARL0 with its 95 % interval and how "
+    "it was measured, detection probability, mean delay; `equal_arl.png`: its figure"
+)
+
+
 def _nominal(name: str) -> float:
     prm = plant_parameters()
     if name == "flow_gain":
@@ -107,9 +114,11 @@ def readme(res: BenchmarkResult) -> str:
         "",
         *_residual_section(res),
         "",
+        *([] if res.equal_arl is None else [*res.equal_arl.readme_lines(), ""]),
         "## Files",
         "",
         *(f"- `{name}.csv`, `{name}.parquet`: {what}" for name, what in _FILES),
+        *([] if res.equal_arl is None else [_EQUAL_FILES]),
         "- `roc.png`, `delay_vs_far.png`, `arl.png`: the figures; `summary.txt`: the summary.",
         "",
     ]

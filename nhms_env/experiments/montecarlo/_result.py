@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -13,11 +13,16 @@ import pandas as pd
 from ._config import BenchmarkConfig
 from ._plants import describe_in_control, describe_uncertainty, residual_statement
 
+if TYPE_CHECKING:
+    from ._equal_table import EqualARL
+
 __all__ = ["TABLES", "BenchmarkResult"]
 
 #: Tables of a result, by name (``to_frame(name)``, ``NAME.csv`` and ``NAME.parquet``).
 TABLES = ("summary", "runs", "roc", "arl", "plants")
-_KINDS = ("roc", "delay", "arl")
+#: The table of a comparison at equal in-control ARL (only with ``config.arl0_s``).
+EQUAL_ARL = "equal_arl"
+_KINDS = ("roc", "delay", "arl", EQUAL_ARL)
 _SUMMARY_COLUMNS = [
     "scenario",
     "detector",
@@ -68,6 +73,11 @@ class BenchmarkResult:
         ``config.in_control_from == "model"``),
         ``valid_fraction`` (samples where Eq. (29)'s linearisation holds) and
         ``excess_kurtosis`` (0 for a Gaussian).
+    equal_arl : EqualARL or None
+        With ``config.arl0_s``: every detector calibrated to that in-control ARL, its
+        measured ARL0, and detection probability and mean delay per scenario at the
+        calibrated threshold (``to_frame("equal_arl")``, ``plot(kind="equal_arl")``). The
+        calibrated thresholds are then also points of ``roc`` (``config``'s grids hold them).
     """
 
     runs: pd.DataFrame
@@ -77,12 +87,20 @@ class BenchmarkResult:
     config: BenchmarkConfig
     elapsed: float
     plants: pd.DataFrame = field(default_factory=pd.DataFrame)
+    equal_arl: EqualARL | None = None
+
+    @property
+    def tables(self) -> tuple[str, ...]:
+        """The names of this result's tables (``"equal_arl"`` too with ``config.arl0_s``)."""
+        return TABLES if self.equal_arl is None else (*TABLES, EQUAL_ARL)
 
     def to_frame(self, table: str = "summary") -> pd.DataFrame:
-        """A copy of one table: ``"summary"`` (default), ``"runs"``, ``"roc"``, ``"arl"`` or
-        ``"plants"``."""
-        if table not in TABLES:
-            raise ValueError(f"table must be one of {TABLES}, got {table!r}")
+        """A copy of one table: ``"summary"`` (default), ``"runs"``, ``"roc"``, ``"arl"``,
+        ``"plants"``, or ``"equal_arl"`` (with ``config.arl0_s``)."""
+        if table == EQUAL_ARL and self.equal_arl is not None:
+            return self.equal_arl.to_frame()
+        if table not in self.tables:
+            raise ValueError(f"table must be one of {self.tables}, got {table!r}")
         frame = self.summary_table if table == "summary" else getattr(self, table)
         return frame.copy()
 
@@ -110,16 +128,20 @@ class BenchmarkResult:
             f"Monte Carlo benchmark: {c.runs} runs x {len(c.scenarios)} scenarios x "
             f"{len(c.specs)} detectors, seed {c.seed}, {self.elapsed:.1f} s"
         )
-        return f"{head}\n{self.setting_text()}\n{self.summary_text()}"
+        text = f"{head}\n{self.setting_text()}\n{self.summary_text()}"
+        if self.equal_arl is not None:
+            text += "\n\n" + self.equal_arl.summary()
+        return text
 
     def plot(self, *, kind: str = "roc", scenario: str | None = None, ax: Any = None) -> Any:
         """A figure of the results.
 
         Parameters
         ----------
-        kind : {"roc", "delay", "arl"}
-            ROC curves (P_D against P_FA), mean delay against false alarms per hour, or the
-            in-control ARL at the nominal thresholds.
+        kind : {"roc", "delay", "arl", "equal_arl"}
+            ROC curves (P_D against P_FA), mean delay against false alarms per hour, the
+            in-control ARL at the nominal thresholds, or (with ``config.arl0_s``) mean delay
+            per scenario at the common ARL0 beside the measured ARL0s (:meth:`EqualARL.plot`).
         scenario : str, optional
             For ``"roc"`` and ``"delay"``: one faulty scenario (default: one panel each).
         ax : matplotlib Axes, optional
@@ -131,9 +153,13 @@ class BenchmarkResult:
         """
         if kind not in _KINDS:
             raise ValueError(f"kind must be one of {_KINDS}, got {kind!r}")
+        if kind in ("arl", EQUAL_ARL) and scenario is not None:
+            raise ValueError(f"scenario does not apply to kind={kind!r}")
+        if kind == EQUAL_ARL:
+            if self.equal_arl is None:
+                raise ValueError("kind='equal_arl' needs a benchmark run with config.arl0_s")
+            return self.equal_arl.plot(ax=ax)
         if kind == "arl":
-            if scenario is not None:
-                raise ValueError("scenario does not apply to kind='arl'")
             fig, ax = _axes(ax, (7, 3.5))
             _arl_bars(ax, self.arl)
             return fig
@@ -167,11 +193,14 @@ class BenchmarkResult:
         """Write every table (CSV and Parquet), the figures, ``summary.txt`` (:meth:`summary`)
         and ``README.md`` (what was run and what each file holds)."""
         d = Path(directory)
-        for name in TABLES:
+        for name in self.tables:
             frame = self.to_frame(name)
             frame.to_csv(d / f"{name}.csv", index=False)
             frame.to_parquet(d / f"{name}.parquet", index=False)
-        for kind, fname in (("roc", "roc.png"), ("delay", "delay_vs_far.png"), ("arl", "arl.png")):
+        figures = [("roc", "roc.png"), ("delay", "delay_vs_far.png"), ("arl", "arl.png")]
+        if self.equal_arl is not None:
+            figures.append((EQUAL_ARL, f"{EQUAL_ARL}.png"))
+        for kind, fname in figures:
             self.plot(kind=kind).savefig(d / fname, dpi=100)
         (d / "summary.txt").write_text(self.summary() + "\n")
         (d / "README.md").write_text(self.readme())

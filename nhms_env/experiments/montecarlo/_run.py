@@ -14,6 +14,8 @@ from . import _checkpoint
 from ._backends import ExecutionLost, execute
 from ._chunk import run_chunk
 from ._config import BenchmarkConfig, tasks
+from ._equal_arl import calibrate_detectors, with_calibrated_grids
+from ._equal_table import equal_arl_result
 from ._plants import plants_frame
 from ._resolve import resolve_all
 from ._result import BenchmarkResult
@@ -142,8 +144,8 @@ def run_benchmark(
     Raises
     ------
     ValueError
-        For bad arguments, an unusable ``out``, a detector that cannot be built, or a
-        checkpoint that does not match ``config``.
+        For bad arguments, an unusable ``out``, a detector that cannot be built (or, with
+        ``config.arl0_s``, calibrated), or a checkpoint that does not match ``config``.
     ConnectionError
         If the scheduler does not answer as a Dask scheduler within ``scheduler_timeout``.
     BenchmarkIncompleteError
@@ -162,17 +164,35 @@ def run_benchmark(
     timeout = _timeout(scheduler_timeout)
     ckpt = _checkpoint_dir(out, checkpoint)
     resolve_all(config.specs)
+    parallel = scheduler is not None or nw > 1
+    t0 = time.perf_counter()
+    calibrations = None
+    if config.arl0_s is not None:
+        if not resume:
+            _prior(config, ckpt, False)  # a stale checkpoint is refused before calibrating
+        calibrations = calibrate_detectors(
+            _with_factories(config, parallel),
+            workers=nw,
+            scheduler=scheduler,
+            scheduler_timeout=timeout,
+            progress=progress,
+        )
+        config = with_calibrated_grids(config, calibrations)
+    calibration_s = time.perf_counter() - t0
     done = _prior(config, ckpt, bool(resume))
     have = {(c["scenario"], c["lo"]) for c in done}
-    parallel = scheduler is not None or nw > 1
     run_cfg = _with_factories(config, parallel)
     todo = [(run_cfg, j, lo, hi) for _, j, lo, hi in tasks(config) if (j, lo) not in have]
-    t0 = time.perf_counter()
     new = _execute(config, todo, done, nw, scheduler, timeout, progress, ckpt)
     elapsed = time.perf_counter() - t0
     chunks = done + new
     runs, roc, summary, arl = build_tables(config, chunks)
-    res = BenchmarkResult(runs, roc, summary, arl, config, elapsed, plants_frame(config, chunks))
+    equal = (
+        None if calibrations is None else equal_arl_result(config, roc, calibrations, calibration_s)
+    )
+    res = BenchmarkResult(
+        runs, roc, summary, arl, config, elapsed, plants_frame(config, chunks), equal
+    )
     if out is not None:
         with output_dir(out, force) as tmp:
             res.write(tmp)
