@@ -198,14 +198,14 @@ def _covers(cal) -> bool:  # type: ignore[no-untyped-def]
 
 @pytest.mark.slow
 def test_measured_interval_covers_the_target_at_short_arl0(plugins) -> None:  # type: ignore[no-untyped-def]
-    """At ARL0 = 0.6 s (600 samples) every simulated detector is calibrated and measured by
-    direct simulation (hundreds of alarms each): the measured interval covers the target
-    within the calibration's own sampling error."""
+    """At ARL0 = 2 s (2000 samples; the GLRTs with a 100-sample window) every simulated
+    detector is calibrated and measured by direct simulation (hundreds of alarms each): the
+    measured interval covers the target within the calibration's own sampling error."""
     cfg = BenchmarkConfig.from_names(
         detectors="glrt_fixed,glrt_adaptive,glr_cusum,ewma,variance_cusum,mc_plugins:Shewhart",
         window=100,
-        arl0_s=0.6,
-        arl0_max_samples=1.5e6,
+        arl0_s=2.0,
+        arl0_max_samples=2e6,
     )
     for cal in calibrate_detectors(cfg, workers=2):
         assert cal.calibration.method == "direct", cal.name

@@ -176,8 +176,11 @@ def _calibrate(
     s_cal, s_meas = seeds(cfg.seed)
     try:
         cal = calibrate_arl(det, target, seed=s_cal, max_samples=budget, client=client, noise=noise)
+        # A statistic the calibration read directly (bounded, such as Eq. (41)'s clipped g,
+        # where no tail fit applies) is measured directly too.
+        how = "direct" if cal.method == "direct" else "auto"
         est = measure_arl0(
-            cal.apply(det), seed=s_meas, max_samples=budget, client=client, noise=noise
+            cal.apply(det), seed=s_meas, method=how, max_samples=budget, client=client, noise=noise
         )
     except ValueError as exc:
         raise ValueError(

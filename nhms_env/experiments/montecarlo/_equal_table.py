@@ -44,8 +44,9 @@ _EXTRA_COLUMNS = [
     "false_alarm_probability",
     "runs",
     "calibration_samples",
-    "measurement_runs",
-    "measurement_alarms",
+    "measurement_n",
+    "measurement_events",
+    "simulation_budget",
 ]
 #: How the measured ARL0 was obtained, by ``arl0_method`` (for the text and the README).
 MEASURE_METHODS = {
@@ -75,8 +76,11 @@ class EqualARL:
         ``threshold_param``, ``calibration_method``, the calibration's own ARL0 interval
         (``calibration_arl0_low_s``/``_high_s``), ``threshold_low``/``threshold_high``
         (thresholds whose ARL0 could be the target), ``false_alarm_probability`` (fault-free
-        runs that alarm in their monitored time), ``runs``, ``calibration_samples``,
-        ``measurement_runs``, ``measurement_alarms``.
+        runs that alarm in their monitored time), ``runs`` (per scenario),
+        ``calibration_samples`` (simulated for the calibration; 0 for the chain),
+        ``measurement_n`` and ``measurement_events`` (runs and alarms of a direct
+        measurement, block maxima and fitted exceedances of a tail fit, 0 for the chain) and
+        ``simulation_budget`` (``BenchmarkConfig.arl0_max_samples``).
     elapsed : float
         Wall time of the calibrations and measurements, s.
     """
@@ -249,8 +253,9 @@ def equal_arl_result(
                     "false_alarm_probability": r["p_false_alarm"],
                     "runs": cfg.runs,
                     "calibration_samples": cal.samples,
-                    "measurement_runs": est.n_runs,
-                    "measurement_alarms": est.n_alarms,
+                    "measurement_n": est.n_runs,
+                    "measurement_events": est.n_alarms,
+                    "simulation_budget": cfg.arl0_max_samples,
                 }
             )
     table = pd.DataFrame(rows, columns=EQUAL_ARL_COLUMNS + _EXTRA_COLUMNS)
