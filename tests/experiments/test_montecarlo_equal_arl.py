@@ -18,6 +18,8 @@ from nhms_env.experiments.montecarlo import (
     EQUAL_ARL_COLUMNS,
     MAX_ARL0_S,
     BenchmarkConfig,
+    DetectorCalibration,
+    EqualARL,
     StatisticNoise,
     benchmark_detectors,
     calibrate_detectors,
@@ -285,3 +287,19 @@ def test_result_object_follows_the_convention(plugins) -> None:  # type: ignore[
         plain.to_frame("equal_arl")
     with pytest.raises(ValueError, match="arl0_s"):
         plain.plot(kind="equal_arl")
+
+
+def test_plot_of_a_measurement_without_alarms_draws_its_bound_silently() -> None:
+    """A measured ARL0 of inf (no alarm in the measurement, as the adaptive GLRT at one
+    hour) is drawn as its lower bound, without numpy warnings about inf - inf."""
+    import warnings
+
+    cal = detectors.ARLCalibration("d", "h", 1.0, 1e3, 1e3, 9e2, 1.1e3, 0.9, 1.1, 0.95, "direct")
+    never = detectors.ARLEstimate(math.inf, 2e3, math.inf, 0.95, 400, 0, "exponential-censored")
+    table = pd.DataFrame(columns=EQUAL_ARL_COLUMNS)
+    eq = EqualARL(1.0, 1000.0, (DetectorCalibration("d", cal, never),), table)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = eq.plot()
+    ax = fig.axes[1]
+    assert [tuple(line.get_ydata()) for line in ax.lines if line.get_marker() == "^"] == [(2.0,)]

@@ -184,7 +184,7 @@ def _calibrate(
         )
     except ValueError as exc:
         raise ValueError(
-            f"--arl0 {cfg.arl0_s:g}: detector {spec.name!r} cannot be calibrated to an "
+            f"arl0_s = {cfg.arl0_s:g} (--arl0): detector {spec.name!r} cannot be calibrated to an "
             f"in-control ARL of {cfg.arl0_s:g} s ({target:.6g} samples): {exc}"
         ) from None
     return index, DetectorCalibration(spec.name, cal, est)

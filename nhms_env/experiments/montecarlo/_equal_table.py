@@ -208,7 +208,20 @@ def _arl0_panel(ax: Any, cals: tuple[DetectorCalibration, ...], target_s: float,
     est = np.array([c.measured.arl for c in cals]) / fs
     lo = np.array([c.measured.ci_low for c in cals]) / fs
     hi = np.array([c.measured.ci_high for c in cals]) / fs
-    ax.errorbar(x, est, yerr=[est - lo, hi - est], fmt="o", capsize=4, color="tab:blue")
+    # no alarm in the measurement: the estimate (and the upper end) is inf; draw the lower
+    # end alone, as a bound
+    fin = np.isfinite(est) & np.isfinite(hi)
+    ax.errorbar(
+        x[fin],
+        est[fin],
+        yerr=[est[fin] - lo[fin], hi[fin] - est[fin]],
+        fmt="o",
+        capsize=4,
+        color="tab:blue",
+        label="measured, 95 %",
+    )
+    if (~fin).any():
+        ax.plot(x[~fin], lo[~fin], "^", color="tab:blue", label="lower 95 % bound (no alarm)")
     ax.axhline(target_s, color="k", ls=":", lw=0.8, label="target")
     ax.set_xticks(x, [c.name for c in cals], rotation=25, ha="right", fontsize=7)
     ax.set_yscale("log")
