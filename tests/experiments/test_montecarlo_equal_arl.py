@@ -303,3 +303,25 @@ def test_plot_of_a_measurement_without_alarms_draws_its_bound_silently() -> None
         fig = eq.plot()
     ax = fig.axes[1]
     assert [tuple(line.get_ydata()) for line in ax.lines if line.get_marker() == "^"] == [(2.0,)]
+
+
+def test_worker_dying_during_calibration_is_an_incomplete_benchmark(  # type: ignore[no-untyped-def]
+    plugins, tmp_path: Path, monkeypatch
+) -> None:
+    """A calibration worker killed (OOM killer, kill -9) is reported as a lost benchmark
+    (nothing kept, nothing written), not as an internal error."""
+    from nhms_env.experiments.montecarlo import BenchmarkIncompleteError
+
+    monkeypatch.setenv("NHMS_MC_GATE", f"kill:{tmp_path}:3")
+    cfg = BenchmarkConfig.from_names(
+        runs=2,
+        scenarios="leak_step_0.2",
+        detectors="cusum,mc_plugins:Gate",
+        arl0_s=0.5,
+        arl0_max_samples=2e5,
+    )
+    out = tmp_path / "b"
+    with pytest.raises(BenchmarkIncompleteError, match="while calibrating") as info:
+        run_benchmark(cfg, out=out, workers=2, progress=False)
+    assert info.value.finished == 0 and info.value.checkpoint is None
+    assert not out.exists() and not (tmp_path / "b.checkpoint").exists()

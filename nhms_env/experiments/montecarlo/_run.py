@@ -170,13 +170,22 @@ def run_benchmark(
     if config.arl0_s is not None:
         if not resume:
             _prior(config, ckpt, False)  # a stale checkpoint is refused before calibrating
-        calibrations = calibrate_detectors(
-            _with_factories(config, parallel),
-            workers=nw,
-            scheduler=scheduler,
-            scheduler_timeout=timeout,
-            progress=progress,
-        )
+        try:
+            calibrations = calibrate_detectors(
+                _with_factories(config, parallel),
+                workers=nw,
+                scheduler=scheduler,
+                scheduler_timeout=timeout,
+                progress=progress,
+            )
+        except ExecutionLost as lost:
+            raise BenchmarkIncompleteError(
+                f"{lost.reason} while calibrating the detectors to --arl0 (before any run; "
+                "nothing was kept)",
+                0,
+                len(tasks(config)),
+                None,
+            ) from None
         config = with_calibrated_grids(config, calibrations)
     calibration_s = time.perf_counter() - t0
     done = _prior(config, ckpt, bool(resume))
