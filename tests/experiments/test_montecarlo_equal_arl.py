@@ -48,15 +48,15 @@ Z999 = float(stats.norm.ppf(0.9995))
 
 
 @pytest.fixture
-def plugins(monkeypatch):  # type: ignore[no-untyped-def]
+def plugins(monkeypatch):
     monkeypatch.syspath_prepend(str(HERE))
     monkeypatch.setenv("PYTHONPATH", str(HERE))
-    import mc_plugins  # type: ignore[import-not-found]
+    import mc_plugins
 
     return mc_plugins
 
 
-def test_columns_files_and_a_third_party_row(nhms, plugins, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_columns_files_and_a_third_party_row(nhms, plugins, tmp_path: Path) -> None:
     out = tmp_path / "b"
     run = nhms("benchmark", "--out", str(out), *CLI)
     assert run.returncode == 0, run.stderr
@@ -81,7 +81,7 @@ def test_columns_files_and_a_third_party_row(nhms, plugins, tmp_path: Path) -> N
         assert len(hit) == 1 and hit.p_detect.iloc[0] == r.detection_probability
 
 
-def test_same_seed_identical_table_other_seed_not(nhms, plugins, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+def test_same_seed_identical_table_other_seed_not(nhms, plugins, tmp_path: Path) -> None:
     tables = []
     for name, seed in (("a", "3"), ("b", "3"), ("c", "4")):
         run = nhms("benchmark", "--out", str(tmp_path / name), *CLI, "--seed", seed)
@@ -105,7 +105,7 @@ def test_same_seed_identical_table_other_seed_not(nhms, plugins, tmp_path: Path)
         ("1e-9", "--arl0"),
     ],
 )
-def test_bad_arl0_is_one_line_and_writes_nothing(  # type: ignore[no-untyped-def]
+def test_bad_arl0_is_one_line_and_writes_nothing(
     nhms, tmp_path: Path, snapshot, value: str, needle: str
 ) -> None:
     before = snapshot(tmp_path)
@@ -114,7 +114,7 @@ def test_bad_arl0_is_one_line_and_writes_nothing(  # type: ignore[no-untyped-def
     assert snapshot(tmp_path) == before
 
 
-def test_arl0_samples_alone_and_bad_budget(nhms, tmp_path: Path, snapshot) -> None:  # type: ignore[no-untyped-def]
+def test_arl0_samples_alone_and_bad_budget(nhms, tmp_path: Path, snapshot) -> None:
     before = snapshot(tmp_path)
     nhms("benchmark", "--out", str(tmp_path / "b"), "--arl0-samples", "1e6").assert_user_error(
         "--arl0"
@@ -124,7 +124,7 @@ def test_arl0_samples_alone_and_bad_budget(nhms, tmp_path: Path, snapshot) -> No
     assert snapshot(tmp_path) == before
 
 
-def test_arl0_within_warm_up_is_a_user_error(nhms, tmp_path: Path, snapshot) -> None:  # type: ignore[no-untyped-def]
+def test_arl0_within_warm_up_is_a_user_error(nhms, tmp_path: Path, snapshot) -> None:
     """The windowed GLRT cannot alarm in its first 1200 samples: ARL0 = 0.5 s is refused
     before any run, naming the detector."""
     before = snapshot(tmp_path)
@@ -147,7 +147,7 @@ def test_cusum_threshold_is_threshold_for_arl() -> None:
         assert math.isclose(cal.measured.arl, arl0_s * 1000.0, rel_tol=1e-6)
 
 
-def test_third_party_threshold_against_its_exact_arl(plugins) -> None:  # type: ignore[no-untyped-def]
+def test_third_party_threshold_against_its_exact_arl(plugins) -> None:
     """Shewhart |z| > h has ARL0 = 1 / (2 Phi(-h)) exactly: the calibrated h lies in the
     calibration's own threshold interval around the exact one, and the measured interval
     covers the exact ARL0 of the calibrated h."""
@@ -189,7 +189,7 @@ def test_statistic_noise_equals_the_benchmark_chain(cuts: list[int], seed: int) 
     assert np.array_equal(paper.statistic, det.run(got).statistic)
 
 
-def _covers(cal) -> bool:  # type: ignore[no-untyped-def]
+def _covers(cal) -> bool:
     """The measured 95 % interval covers the target, widened by the calibration's own
     99.9 % sampling error in log ARL (read from its 95 % interval at the threshold)."""
     c = cal.calibration
@@ -199,7 +199,7 @@ def _covers(cal) -> bool:  # type: ignore[no-untyped-def]
 
 
 @pytest.mark.slow
-def test_measured_interval_covers_the_target_at_short_arl0(plugins) -> None:  # type: ignore[no-untyped-def]
+def test_measured_interval_covers_the_target_at_short_arl0(plugins) -> None:
     """At ARL0 = 2 s (2000 samples; the GLRTs with a 100-sample window) every simulated
     detector is calibrated and measured by direct simulation (hundreds of alarms each): the
     measured interval covers the target within the calibration's own sampling error."""
@@ -219,7 +219,7 @@ def test_measured_interval_covers_the_target_at_short_arl0(plugins) -> None:  # 
 @pytest.mark.slow
 def test_non_crossing_detector_by_search_and_refused_at_operational_rates(
     plugins, nhms, tmp_path: Path
-) -> None:  # type: ignore[no-untyped-def]
+) -> None:
     """A detector without threshold_crossing is calibrated by search (run at each trial
     threshold) and run again at the calibrated threshold; at one hour the search would need
     ~1e11 samples, refused in one line."""
@@ -244,7 +244,7 @@ def test_non_crossing_detector_by_search_and_refused_at_operational_rates(
 
 
 @pytest.mark.slow
-def test_dask_and_processes_equal_in_process(plugins) -> None:  # type: ignore[no-untyped-def]
+def test_dask_and_processes_equal_in_process(plugins) -> None:
     import distributed
 
     cfg = BenchmarkConfig.from_names(
@@ -265,7 +265,7 @@ def test_dask_and_processes_equal_in_process(plugins) -> None:  # type: ignore[n
     pd.testing.assert_frame_equal(serial, dask.to_frame("equal_arl"))
 
 
-def test_result_object_follows_the_convention(plugins) -> None:  # type: ignore[no-untyped-def]
+def test_result_object_follows_the_convention(plugins) -> None:
     from matplotlib.figure import Figure
 
     cfg = BenchmarkConfig.from_names(
@@ -305,7 +305,7 @@ def test_plot_of_a_measurement_without_alarms_draws_its_bound_silently() -> None
     assert [tuple(line.get_ydata()) for line in ax.lines if line.get_marker() == "^"] == [(2.0,)]
 
 
-def test_worker_dying_during_calibration_is_an_incomplete_benchmark(  # type: ignore[no-untyped-def]
+def test_worker_dying_during_calibration_is_an_incomplete_benchmark(
     plugins, tmp_path: Path, monkeypatch
 ) -> None:
     """A calibration worker killed (OOM killer, kill -9) is reported as a lost benchmark
