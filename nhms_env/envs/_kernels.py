@@ -1,8 +1,8 @@
 """One compiled call per env step for all plants: actions, PID, integration, measurement, reward.
 
-The Python path of a vector step used to cost more than the integration itself (command
-checks, state copies for failure recovery, a PID, sensor-fault arithmetic and clipping as some
-thirty numpy calls). Here each plant's step is one function, :func:`_plant_step`, run by a
+Written in Python, a vector step costs more than the integration itself (command checks,
+state copies for failure recovery, a PID, sensor-fault arithmetic and clipping as some thirty
+numpy calls). Here each plant's step is one function, :func:`_plant_step`, run by a
 serial and a parallel driver; both drivers run the same body, so a plant's result does not
 depend on the batch size or on the number of threads.
 
