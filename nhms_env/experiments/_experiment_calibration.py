@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
@@ -125,6 +126,7 @@ def calibrated_experiment(
     max_samples: float = 3e6,
     n_boot: int = 0,
     case: PaperCase = PAPER,
+    workers: int | None = None,
 ) -> list[CalibratedRun]:
     """Each run re-analysed at h1 calibrated on its first ``stretch`` seconds to ``arl0``.
 
@@ -143,49 +145,71 @@ def calibrated_experiment(
         Seed of the calibration; run ``i`` uses the ``i``-th child of ``SeedSequence(seed)``.
     max_samples, n_boot : float, int
         Simulation budget and bootstrap refits of :func:`detectors.calibrate_threshold`.
+    workers : int, optional
+        Processes the rigs are calibrated in (default: the machine's cores, at most one per
+        rig). The calibrations are independent and seeded per rig, so the result does not
+        depend on it; the compiled calibration holds the GIL, hence processes, not threads.
     """
-    from detectors import AdaptiveGLRT, calibrate_threshold
-
-    from .paper import analyse_residual
+    from .montecarlo._backends import execute
 
     if not (math.isfinite(stretch) and stretch > 0):
         raise ValueError(f"stretch must be a positive number of seconds, got {stretch!r}")
-    out = []
-    children = np.random.SeedSequence(seed).spawn(len(runs))
-    for run, child in zip(runs, children, strict=True):
+    for run in runs:
         t0 = float(run.t[0])
         if t0 + stretch > case.exp_fault_start:
             raise ValueError(
                 f"stretch must end before the fault at {case.exp_fault_start} s: the record "
                 f"starts at {t0:g} s, so at most {case.exp_fault_start - t0:g} s, got {stretch}"
             )
-        n = round(stretch / case.dt)
-        det = AdaptiveGLRT(
-            case.delta, _UNBOUNDED, case.gamma0, case.exp_h1, None, window=case.window,
-            n0_min=2, mode=mode,
-        )  # fmt: skip
-        cal = calibrate_threshold(
-            det, run.residual[:n], arl0=arl0, fs=1.0 / case.dt, seed=child,
-            max_samples=max_samples, n_boot=n_boot,
-        )  # fmt: skip
-        h1 = float(cal.threshold)
-        h = max(case.h, h1 + (case.h - case.exp_h1))
-        again = analyse_residual(
-            run.residual, run.fault_active, mode=mode, case=dataclasses.replace(case, h=h),
-            h1=h1, fig7_end=case.exp_fault_start + case.fig7_end - case.fault_start - t0,
-            t0=t0,
-        )  # fmt: skip
-        out.append(
-            CalibratedRun(
-                run.seed,
-                run.set_point,
-                (t0, t0 + n * case.dt),
-                cal,
-                h1,
-                h,
-                h1 / 2.0,
-                run.analysis,
-                again,
-            )
-        )
-    return out
+    n_workers = (os.cpu_count() or 1) if workers is None else workers
+    if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    children = np.random.SeedSequence(seed).spawn(len(runs))
+    tasks = [
+        _Task(i, run, child, mode, arl0, stretch, max_samples, n_boot, case)
+        for i, (run, child) in enumerate(zip(runs, children, strict=True))
+    ]
+    done = execute(_calibrate_one, tasks, workers=min(n_workers, max(1, len(tasks))))
+    return [r for _, r in sorted(done, key=lambda item: item[0])]
+
+
+@dataclass(frozen=True)
+class _Task:
+    index: int
+    run: ExperimentRun
+    seed: np.random.SeedSequence
+    mode: str
+    arl0: float
+    stretch: float
+    max_samples: float
+    n_boot: int
+    case: PaperCase
+
+
+def _calibrate_one(task: _Task) -> tuple[int, CalibratedRun]:
+    """One rig: calibrate h1 on its stretch, then analyse its whole record at that h1."""
+    from detectors import AdaptiveGLRT, calibrate_threshold
+
+    from .paper import analyse_residual
+
+    run, case, mode = task.run, task.case, task.mode
+    t0 = float(run.t[0])
+    n = round(task.stretch / case.dt)
+    det = AdaptiveGLRT(
+        case.delta, _UNBOUNDED, case.gamma0, case.exp_h1, None, window=case.window,
+        n0_min=2, mode=mode,
+    )  # fmt: skip
+    cal = calibrate_threshold(
+        det, run.residual[:n], arl0=task.arl0, fs=1.0 / case.dt, seed=task.seed,
+        max_samples=task.max_samples, n_boot=task.n_boot,
+    )  # fmt: skip
+    h1 = float(cal.threshold)
+    h = max(case.h, h1 + (case.h - case.exp_h1))
+    again = analyse_residual(
+        run.residual, run.fault_active, mode=mode, case=dataclasses.replace(case, h=h),
+        h1=h1, fig7_end=case.exp_fault_start + case.fig7_end - case.fault_start - t0,
+        t0=t0,
+    )  # fmt: skip
+    return task.index, CalibratedRun(
+        run.seed, run.set_point, (t0, t0 + n * case.dt), cal, h1, h, h1 / 2.0, run.analysis, again
+    )
