@@ -30,6 +30,12 @@ SHORT: dict[str, dict[str, Any]] = {
 }
 
 
+def _array(obs: object) -> np.ndarray:
+    """The adapter's observations are one array (SB3 types them as array, dict or tuple)."""
+    assert isinstance(obs, np.ndarray), type(obs)
+    return obs
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id", IDS)
 def test_checkers_wrappers_pickling_and_seeding(env_id: str) -> None:
@@ -59,7 +65,7 @@ def test_checkers_wrappers_pickling_and_seeding(env_id: str) -> None:
         np.testing.assert_array_equal(o1, o2)
         for _ in range(70):  # across an episode end (auto-reset inside the VecEnv)
             o, _r, _done, _infos = venv.step(np.zeros((2, 2)))
-        assert o.shape == (2, *cast(tuple[int, ...], env.observation_space.shape))
+        assert _array(o).shape == (2, *cast(tuple[int, ...], env.observation_space.shape))
 
 
 @pytest.mark.slow
@@ -68,14 +74,16 @@ def test_adapter_resets_in_the_same_step() -> None:
 
     venv = SB3VecEnv(NHMSActiveDiagnosisVectorEnv(3, horizon=5))
     venv.seed(10)
-    obs = venv.reset()
+    obs = _array(venv.reset())
     assert obs.shape == (3, 12) and obs.dtype == np.float32
     for _k in range(5):
-        obs, _, done, infos = venv.step(np.zeros((3, 2)))
+        out, _, done, infos = venv.step(np.zeros((3, 2)))
+    obs = _array(out)
     assert done.all() and all("terminal_observation" in i for i in infos)
     assert np.all(obs[:, -1] == 0.0)  # already the next episode's first observation
     assert all(infos[i]["terminal_observation"][-1] == 1.0 for i in range(3))
-    obs, _rew, done, _ = venv.step(np.zeros((3, 2)))
+    out, _rew, done, _ = venv.step(np.zeros((3, 2)))
+    obs = _array(out)
     assert not done.any() and np.allclose(obs[:, -1], 0.2)  # the action was not ignored
     assert len(venv.get_images()) == 3
 
