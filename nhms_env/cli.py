@@ -634,10 +634,12 @@ def _report(exc: BaseException, command: str, guard: Any) -> int:
     if os.environ.get("NHMS_DEBUG") and not isinstance(exc, KeyboardInterrupt):
         with contextlib.suppress(Exception):
             traceback.print_exception(exc, file=sys.stderr)
-    if isinstance(exc, KeyboardInterrupt):
-        sig = (
-            exc if isinstance(exc, Interrupted) else Interrupted(getattr(guard, "received", 0) or 2)
-        )
+    received = getattr(guard, "received", None)
+    # A signal that arrived is why the run ended, whatever exception came out of it: an
+    # extension module interrupted inside its initialisation reports ImportError, not
+    # KeyboardInterrupt (numpy and numba load lazily, inside the command).
+    if isinstance(exc, KeyboardInterrupt) or isinstance(received, int):
+        sig = exc if isinstance(exc, Interrupted) else Interrupted(received or 2)
         left = "; --out was left as it was" if command else ""
         _say(f"{prefix}: interrupted by {sig.name}{left}")
         return sig.exit_status

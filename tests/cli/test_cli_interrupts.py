@@ -192,3 +192,22 @@ def test_in_process_main_restores_the_signal_handlers(tmp_path: Path) -> None:
     handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     assert main(["simulate", "--duration", "-1", "--out", str(tmp_path / "x")]) == 2
     assert {s: signal.getsignal(s) for s in handlers} == handlers
+
+
+@pytest.mark.parametrize(
+    ("exc", "status"),
+    [(ImportError("initialization failed"), 130), (ValueError("half-read"), 130)],
+)
+def test_an_arrived_signal_wins_over_the_exception_it_caused(
+    exc: BaseException, status: int, capsys: pytest.CaptureFixture[str]
+) -> None:
+    # numpy/numba load inside the command; a SIGINT during an extension's initialisation
+    # comes out as ImportError("initialization failed"), seen once in 18 interrupt tries
+    from types import SimpleNamespace
+
+    from nhms_env.cli import _report
+
+    assert _report(exc, "simulate", SimpleNamespace(received=2)) == status
+    err = capsys.readouterr().err
+    assert err == "nhms simulate: interrupted by SIGINT; --out was left as it was\n"
+    assert _report(exc, "simulate", SimpleNamespace(received=None)) in (1, 2)
