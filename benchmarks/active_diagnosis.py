@@ -1,8 +1,9 @@
 """Active fault diagnosis with resolution: policies at equal energy under plant-model mismatch.
 
-Run:  python benchmarks/active_diagnosis.py --out out_active            (default, ~1 h)
-      python benchmarks/active_diagnosis.py --quick --out out_quick     (a few minutes)
-      python benchmarks/active_diagnosis.py --headline-only --energies 0.0025,0.005 \
+Run from the repository root:
+      python -m benchmarks.active_diagnosis --out out_active            (default, ~1 h)
+      python -m benchmarks.active_diagnosis --quick --out out_quick     (a few minutes)
+      python -m benchmarks.active_diagnosis --headline-only --energies 0.0025,0.005 \
           --main-energy 0.005 --cem-iterations 0 --sb3-steps 0     (headline cell only)
 
 Scenario: NHMSActiveDiagnosis-v0, 1 s episodes, the default FaultSampler (7 classes) with
@@ -32,34 +33,30 @@ from __future__ import annotations
 import argparse
 import math
 import multiprocessing as mp
-import os
-import sys
 import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
+from scipy.stats import binomtest
+from statsmodels.stats.contingency_tables import mcnemar
 
-sys.path[:] = [p for p in sys.path if os.path.abspath(p or ".") != os.path.dirname(__file__)]
-import pandas as pd  # noqa: E402
-from scipy.stats import binomtest  # noqa: E402
-from statsmodels.stats.contingency_tables import mcnemar  # noqa: E402
-
-from nhms_env import FaultSampler, PlantUncertainty  # noqa: E402
-from nhms_env.envs import (  # noqa: E402
+from nhms_env import FaultSampler, PlantUncertainty
+from nhms_env.envs import (
     HYPOTHESES,
     GaussianPolicy,
     PassivePolicy,
     PRBSPolicy,
     pulsed_at,
 )
-from nhms_env.envs.design import (  # noqa: E402
+from nhms_env.envs.design import (
     _stratified_seeds,
     design_input,
     optimise_cem_energy,
     sinusoid_at,
 )
-from nhms_env.envs.evaluation import EpisodeBatch, run_episodes  # noqa: E402
+from nhms_env.envs.evaluation import EpisodeBatch, run_episodes
 
 FULL = {"cL": 0.1, "flow_gain": 0.05, "beta": 0.1, "pressure_std": 0.2}
 NUISANCE = {"cL": 0.1, "flow_gain": 0.05, "beta": 0.1}

@@ -4,7 +4,8 @@
 registers ``nhms_env/NHMS-v0`` and ``nhms_env/NHMSActiveDiagnosis-v0``, each with a native
 vector entry point, with string entry points, so nothing heavy is imported until an env is
 made. The diagnoser (:class:`FaultIsolator`, batched :class:`BatchFaultIsolator`), the
-batched evaluation (:func:`run_episodes`), the policies and the input design are re-exported
+batched evaluation (:func:`run_episodes`), the stop-rule calibration
+(:func:`calibrate_isolation`), the policies and the input design are re-exported
 here; the SB3 adapter lives in :mod:`nhms_env.envs.sb3` (optional extra ``nhms[rl]``).
 """
 
@@ -24,6 +25,12 @@ from .design import (
 )
 from .evaluation import EpisodeBatch, run_episodes
 from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, HYPOTHESES, FaultSampler, make_fault
+from .isolation_stop import (
+    DecisionTrace,
+    IsolationCalibration,
+    calibrate_isolation,
+    record_decisions,
+)
 from .isolator import FaultIsolator
 from .nhms import NHMSEnv
 from .policies import (
@@ -48,11 +55,13 @@ __all__ = [
     "BatchFaultIsolator",
     "CEMEnergyResult",
     "CEMResult",
+    "DecisionTrace",
     "DesignResult",
     "EpisodeBatch",
     "FaultIsolator",
     "FaultSampler",
     "GaussianPolicy",
+    "IsolationCalibration",
     "NHMSActiveDiagnosisEnv",
     "NHMSActiveDiagnosisVectorEnv",
     "NHMSEnv",
@@ -63,11 +72,13 @@ __all__ = [
     "Policy",
     "PulsedPRBSPolicy",
     "SinusoidPolicy",
+    "calibrate_isolation",
     "design_input",
     "make_fault",
     "optimise_cem",
     "optimise_cem_energy",
     "pulsed_at",
+    "record_decisions",
     "register_envs",
     "run_episode",
     "run_episodes",

@@ -8,7 +8,7 @@ is exactly ``run_episode(NHMSActiveDiagnosisEnv(**env_kwargs), policy, seeds[i])
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -115,24 +115,42 @@ def run_episodes(
     batch : int
         Episodes stepped together.
     """
-    seeds = [int(s) for s in seeds]
-    if not seeds:
-        raise ValueError("seeds must hold at least one episode seed")
-    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
-        raise ValueError(f"batch must be a positive integer, got {batch!r}")
+    seeds = _check_run_args(seeds, batch)
     parts = [
         _run_chunk(env_kwargs, policy, seeds[i : i + batch]) for i in range(0, len(seeds), batch)
     ]
+    return _concat(parts)
+
+
+def _check_run_args(seeds: Sequence[int], batch: int) -> list[int]:
+    out = [int(s) for s in seeds]
+    if not out:
+        raise ValueError("seeds must hold at least one episode seed")
+    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
+        raise ValueError(f"batch must be a positive integer, got {batch!r}")
+    return out
+
+
+def _concat(parts: Sequence[EpisodeBatch]) -> EpisodeBatch:
     return EpisodeBatch(
         **{k: np.concatenate([getattr(p, k) for p in parts]) for k in EpisodeBatch.__annotations__}
     )
 
 
-def _run_chunk(env_kwargs: Mapping[str, Any], policy: Policy, seeds: list[int]) -> EpisodeBatch:
+def _run_chunk(
+    env_kwargs: Mapping[str, Any],
+    policy: Policy,
+    seeds: list[int],
+    on_step: Callable[[int, Any], None] | None = None,
+) -> EpisodeBatch:
+    """Run ``seeds`` in lockstep; ``on_step(k, core)`` sees the engine once the isolator has
+    scored sample k (0 at the reset, k + 1 after step k)."""
     n = len(seeds)
     cfg, st, core, _ = build_active(n, dict(env_kwargs))
     rngs = [seeding.np_random(s)[0] for s in seeds]
     core.reset(np.arange(n), rngs)
+    if on_step is not None:
+        on_step(0, core)
     pols = [copy.deepcopy(policy) for _ in range(n)]
     for p, s in zip(pols, seeds, strict=True):
         p.reset(s)
@@ -147,6 +165,8 @@ def _run_chunk(env_kwargs: Mapping[str, Any], policy: Policy, seeds: list[int]) 
         energy += 0.5 * (a * a).sum(axis=1)
         r, _ = core.step(a)
         total += r
+        if on_step is not None:
+            on_step(k + 1, core)
     iso = core.isolator
     return EpisodeBatch(
         seeds=np.array(seeds),
