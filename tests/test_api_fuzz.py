@@ -25,6 +25,7 @@ from hypothesis import strategies as st
 import detectors as D
 import nhms_env as E
 import validation as V
+from nhms_env.envs import DecisionTrace, calibrate_isolation
 
 Call = Callable[[Any], object]
 Check = Callable[[object], None]
@@ -81,6 +82,13 @@ SPECIAL_SCALARS: list[Any] = [
 
 _rng = np.random.default_rng(0)
 STREAM = _rng.standard_normal(300) + np.r_[np.zeros(150), 3.0 * np.ones(150)]
+_TRACE = DecisionTrace(
+    truth=np.array([1, 2, 0]),
+    onset_step=np.array([3, 0, -1]),
+    decision=_rng.integers(0, 3, (3, 40)).astype(np.int8),
+    top_belief=_rng.choice([0.6, 0.95, 0.999], (3, 40)),
+    detected=np.ones((3, 40), dtype=bool),
+)
 SPECIAL_ARRAYS: list[Any] = [
     np.array([]),
     np.zeros(300),  # constant
@@ -526,6 +534,31 @@ TARGETS: list[Target] = [
         "confidence",
         lambda v: D.arl_estimate([10, 20, 30], v),
         frame_no_nan,
+    ),
+    Target(
+        "calibrate_isolation(alpha)",
+        "alpha",
+        lambda v: calibrate_isolation(_TRACE, alpha=v),
+        nothing,
+    ),
+    Target(
+        "calibrate_isolation(level)",
+        "level",
+        lambda v: calibrate_isolation(_TRACE, level=v),
+        nothing,
+    ),
+    Target(
+        "DecisionTrace.first_isolation(confidence)",
+        "confidence",
+        lambda v: _TRACE.first_isolation(v, 5),
+        nothing,
+    ),
+    Target(
+        "DecisionTrace.first_isolation(min_dwell)",
+        "min_dwell",
+        lambda v: _TRACE.first_isolation(0.9, v),
+        nothing,
+        sizes,
     ),
     Target("run_lengths(alarm)", "alarm", lambda v: D.run_lengths(v), nothing, arrays),
     Target(

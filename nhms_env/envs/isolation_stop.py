@@ -361,9 +361,18 @@ def _nonempty(name: str, v: Sequence[Any]) -> list[Any]:
     return list(v)
 
 
+def _as_float(v: object) -> float:
+    """A real number as float; NaN for anything else (bools, text, integers beyond float)."""
+    if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
+        return math.nan
+    try:
+        return float(v)
+    except OverflowError:
+        return math.nan
+
+
 def _check_unit(name: str, v: object) -> float:
-    ok = isinstance(v, int | float | np.floating) and not isinstance(v, bool)
-    x = float(v) if ok else math.nan  # type: ignore[arg-type]
+    x = _as_float(v)
     if not (math.isfinite(x) and 0.0 < x < 1.0):
         raise ValueError(f"{name} must be a number in (0, 1), got {v!r}")
     return x
@@ -374,8 +383,7 @@ def _check_level(level: object) -> float:
 
 
 def _check_confidence(c: object) -> float:
-    ok = isinstance(c, int | float | np.floating) and not isinstance(c, bool)
-    x = float(c) if ok else math.nan  # type: ignore[arg-type]
+    x = _as_float(c)
     if not (math.isfinite(x) and 0.5 < x < 1.0):
         raise ValueError(f"confidence must be a number in (0.5, 1), got {c!r}")
     return x
