@@ -392,6 +392,28 @@ def _mcnemar_by_energy(head: pd.DataFrame, summ_head: pd.DataFrame) -> list[str]
     return out
 
 
+def _grid_pairs(df: pd.DataFrame, e_main: float, ref: str = "pulsed") -> list[str]:
+    """Per grid cell and magnitude scale: episodes, ``ref``'s accuracy with its interval, and
+    its exact McNemar test against each other policy run on the same episodes."""
+    at = df[df["budget"] == e_main]
+    if ref not in set(at["policy"]):
+        return []
+    rows = []
+    for key, g in at.groupby(["mismatch", "onset", "scale"], sort=False):
+        a = g[g["policy"] == ref]
+        if a.empty:
+            continue
+        n, k = len(a), int(a["correct"].sum())
+        lo, hi = ci(k, n)
+        row: dict[str, Any] = dict(zip(["mismatch", "onset", "scale"], key, strict=True))
+        row |= {"episodes": n, f"{ref}": k / n, "ci_low": lo, "ci_high": hi}
+        for t in mcnemar_table(g, ref).itertuples(index=False):
+            row[f"vs {t.policy}"] = f"{t[1]}/{t[2]} p={t.p:.2g}"
+        rows.append(row)
+    head = f"### {ref} per cell (E = {e_main:g}): accuracy, and McNemar's discordant pairs"
+    return [head, "", md(pd.DataFrame(rows).fillna("-")), ""]
+
+
 def _confusion(g: pd.DataFrame) -> str:
     conf = pd.crosstab(g["truth"], g["decision"]).reindex(
         index=list(HYPOTHESES), columns=list(HYPOTHESES), fill_value=0
@@ -423,6 +445,7 @@ def write_report(
     grid = summ[(summ["scale"] == 1.0) & (summ["budget"] == e_main)]
     piv = grid.pivot_table(index=["mismatch", "onset"], columns="policy", values="accuracy")
     out += [f"## Mismatch x onset grid, accuracy at E = {e_main:g}", "", md(piv.reset_index())]
+    out += ["", *_grid_pairs(df, e_main)]
     curve = s.pivot_table(index="budget", columns="policy", values="accuracy")
     out += ["", "## Accuracy vs energy (headline cell)", "", md(curve.reset_index()), ""]
     small = summ[(summ["mismatch"] == HEAD[0]) & (summ["onset"] == HEAD[1])]

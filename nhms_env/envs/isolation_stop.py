@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from scipy.stats import beta as _beta
 
 from .evaluation import EpisodeBatch, _check_run_args, _concat, _run_chunk
 from .policies import Policy
@@ -61,9 +60,11 @@ _STOP_COLUMNS = (
 
 def _upper_bound(wrong: int, made: int, level: float) -> float:
     """One-sided Clopper-Pearson upper bound of a binomial proportion (1 when nothing made)."""
+    from scipy.stats import beta
+
     if made == 0 or wrong >= made:
         return 1.0
-    return float(_beta.ppf(level, wrong + 1, made - wrong))
+    return float(beta.ppf(level, wrong + 1, made - wrong))
 
 
 @dataclass(frozen=True)
