@@ -51,7 +51,7 @@ def _held_out_row(name: str, rule: str, c: float, d: int, test: DecisionTrace) -
     return {
         "policy": name,
         "rule": rule,
-        "confidence": c,
+        "confidence": f"{c:.6g}",  # 0.9995 is not 1
         "min_dwell": d,
         "episodes": int(row["episodes"]),
         "isolations": m,
