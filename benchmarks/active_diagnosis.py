@@ -387,6 +387,8 @@ def _mcnemar_by_energy(head: pd.DataFrame, summ_head: pd.DataFrame) -> list[str]
             continue
         best = at.sort_values("accuracy", kind="stable").iloc[-1]["policy"]
         sub = pd.concat([head[head["budget"] == e], passive])
+        if len(at) == 1:  # a policy at its own energy (SB3): against all, on the same seeds
+            sub = head
         out += [f"### McNemar (exact), {best} vs the others at E = {e:g}", ""]
         out += [md(mcnemar_table(sub, best)), ""]
     return out
