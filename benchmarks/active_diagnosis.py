@@ -50,6 +50,7 @@ from nhms_env.envs import (
     PRBSPolicy,
     pulsed_at,
 )
+from nhms_env.envs.belief_calibration import _binned
 from nhms_env.envs.design import (
     _stratified_seeds,
     design_input,
@@ -126,16 +127,9 @@ def ci(k: int, n: int) -> tuple[float, float]:
 
 
 def reliability(df: pd.DataFrame, bins: int = 10) -> tuple[pd.DataFrame, float]:
-    """Reliability table (confidence bins: count, mean confidence, accuracy) and the ECE."""
-    edges = np.linspace(1.0 / len(HYPOTHESES), 1.0, bins + 1)
-    i = np.clip(np.digitize(df["confidence"], edges[1:-1]), 0, bins - 1)
-    g = df.assign(bin=i).groupby("bin")
-    t = pd.DataFrame(
-        {"n": g.size(), "confidence": g["confidence"].mean(), "accuracy": g["correct"].mean()}
-    )
-    t.index = [f"[{edges[j]:.2f}, {edges[j + 1]:.2f})" for j in t.index]
-    ece = float((t["n"] * (t["confidence"] - t["accuracy"]).abs()).sum() / len(df))
-    return t, ece
+    """Reliability table (confidence bins: count, mean confidence, accuracy) and the ECE, as
+    :func:`nhms_env.envs.reliability` computes them from the episodes' decisions."""
+    return _binned(df["confidence"].to_numpy(), df["correct"].to_numpy(), len(HYPOTHESES), bins)
 
 
 def summarise(df: pd.DataFrame) -> pd.DataFrame:

@@ -4,9 +4,10 @@
 registers ``nhms_env/NHMS-v0`` and ``nhms_env/NHMSActiveDiagnosis-v0``, each with a native
 vector entry point, with string entry points, so nothing heavy is imported until an env is
 made. The diagnoser (:class:`FaultIsolator`, batched :class:`BatchFaultIsolator`), the
-batched evaluation (:func:`run_episodes`), the stop-rule calibration
-(:func:`calibrate_isolation`), the policies and the input design are re-exported
-here; the SB3 adapter lives in :mod:`nhms_env.envs.sb3` (optional extra ``nhms[rl]``).
+batched evaluation (:func:`run_episodes`), the stop-rule and belief calibration
+(:func:`calibrate_isolation`, :func:`calibrate_belief`, :func:`reliability`), the policies
+and the input design are re-exported here; the SB3 adapter lives in
+:mod:`nhms_env.envs.sb3` (optional extra ``nhms[rl]``).
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from ._pid import PIDConfig
 from .active_diagnosis import NHMSActiveDiagnosisEnv
 from .active_vector import NHMSActiveDiagnosisVectorEnv
 from .batch_isolator import DEFAULT_NUISANCE, BatchFaultIsolator
+from .belief_calibration import BeliefCalibration, Reliability, calibrate_belief, reliability
 from .design import (
     CEMEnergyResult,
     DesignResult,
@@ -53,6 +55,7 @@ __all__ = [
     "FAULT_KINDS",
     "HYPOTHESES",
     "BatchFaultIsolator",
+    "BeliefCalibration",
     "CEMEnergyResult",
     "CEMResult",
     "DecisionTrace",
@@ -71,7 +74,9 @@ __all__ = [
     "PassivePolicy",
     "Policy",
     "PulsedPRBSPolicy",
+    "Reliability",
     "SinusoidPolicy",
+    "calibrate_belief",
     "calibrate_isolation",
     "design_input",
     "make_fault",
@@ -80,6 +85,7 @@ __all__ = [
     "pulsed_at",
     "record_decisions",
     "register_envs",
+    "reliability",
     "run_episode",
     "run_episodes",
     "sinusoid_at",

@@ -1,8 +1,8 @@
-"""The isolator's sequential stop, calibrated on training episodes and judged on held-out ones.
+"""The diagnoser's stop rule and belief, calibrated on training episodes, judged on held-out ones.
 
 Run from the repository root:
-      python -m benchmarks.isolation_stop --out out_stop                (about 10 min, 2 cores)
-      python -m benchmarks.isolation_stop --per-class 3 --out out_q     (a minute)
+      python -m benchmarks.diagnoser_calibration --out out_cal          (about 10 min, 2 cores)
+      python -m benchmarks.diagnoser_calibration --per-class 3 --out q  (a minute)
 
 Scenario: the headline cell of ``benchmarks.active_diagnosis`` (full plant mismatch drawn per
 episode, onset uniform on [0, 0.5] s, the isolator's nominal model with its nuisance prior).
@@ -13,8 +13,12 @@ episodes so that the one-sided 95 % upper bound of wrong / first isolations is <
 held-out episodes then give the realised rate under the default rule (0.95, 20 samples) and
 under the calibrated one, with Clopper-Pearson intervals. The final decision and belief do
 not depend on the stop rule (it does not feed back), so the accuracy is the same under both.
+The final beliefs of the same training episodes fit :func:`nhms_env.envs.calibrate_belief`
+(a temperature and a lapse); the held-out episodes give the ECE and the log score before
+and after (:func:`nhms_env.envs.reliability`).
 
-Writes results.md and stop_table.csv (every candidate rule on both sets) to --out.
+Writes results.md, stop_table.csv (every candidate rule on both sets) and reliability.png
+(held-out reliability diagrams before and after) to --out.
 """
 
 from __future__ import annotations
@@ -30,7 +34,13 @@ import pandas as pd
 from benchmarks._common import clopper_pearson, load, machine_header
 from benchmarks.active_diagnosis import HEAD, env_kwargs, md, policy_for
 from nhms_env import FaultSampler
-from nhms_env.envs import DecisionTrace, calibrate_isolation, record_decisions
+from nhms_env.envs import (
+    DecisionTrace,
+    calibrate_belief,
+    calibrate_isolation,
+    record_decisions,
+    reliability,
+)
 from nhms_env.envs.design import _stratified_seeds
 
 POLICIES = ("pulsed", "prbs", "sinusoid", "random")
@@ -64,6 +74,46 @@ def _held_out_row(name: str, rule: str, c: float, d: int, test: DecisionTrace) -
     }
 
 
+def _belief_section(policies: list[str], traces: list[DecisionTrace], out: Path) -> list[str]:
+    """Fit the belief map on each policy's training episodes; held-out ECE before and after."""
+    from matplotlib.figure import Figure
+
+    rows, fig = [], Figure(figsize=(3.2 * len(policies), 6.4))
+    axes = fig.subplots(2, len(policies), squeeze=False)
+    for i, name in enumerate(policies):
+        train, test = traces[2 * i].episodes, traces[2 * i + 1].episodes
+        assert train is not None and test is not None
+        cal = calibrate_belief(train.belief, train.truth)
+        before = reliability(test.belief, test.truth)
+        after = reliability(cal.apply(test.belief), test.truth)
+        rows.append(
+            {
+                "policy": name,
+                "temperature": cal.temperature,
+                "lapse": cal.lapse,
+                "ece_before": before.ece,
+                "ece_after": after.ece,
+                "log_score_before": before.log_score,
+                "log_score_after": after.log_score,
+                "accuracy": before.accuracy,
+            }
+        )
+        for row, (label, r) in enumerate((("raw", before), ("recalibrated", after))):
+            ax = axes[row, i]
+            t = r.table
+            ax.plot([0, 1], [0, 1], color="k", lw=0.8)
+            ax.scatter(t["confidence"], t["accuracy"], s=20 + 200 * t["n"] / t["n"].max())
+            ax.set_title(f"{name}, {label}: ECE {r.ece:.3f}", fontsize="small")
+            ax.set_xlim(0, 1.02)
+            ax.set_ylim(0, 1.02)
+    fig.supxlabel("stated confidence")
+    fig.supylabel("observed accuracy")
+    fig.savefig(out / "reliability.png", dpi=90)
+    text = ["## Held-out final beliefs: raw vs recalibrated (temperature and lapse fitted on "]
+    text[0] += "the training episodes)"
+    return [*text, "", md(pd.DataFrame(rows)), ""]
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--per-class", type=int, default=30, help="episodes per class, each set")
@@ -72,7 +122,7 @@ def main() -> None:
     ap.add_argument("--policies", default=",".join(POLICIES))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--out", type=Path, default=Path("out_isolation_stop"))
+    ap.add_argument("--out", type=Path, default=Path("out_diagnoser_calibration"))
     args = ap.parse_args()
     if args.per_class < 1 or args.workers < 1:
         ap.error("--per-class and --workers must be >= 1")
@@ -112,6 +162,7 @@ def main() -> None:
     held = pd.DataFrame(rows)
     pd.concat(tables, ignore_index=True).to_csv(args.out / "stop_table.csv", index=False)
     lines += ["", "## Held-out episodes: default rule vs calibrated rule", "", md(held), ""]
+    lines += _belief_section(policies, traces, args.out)
     text = "\n".join(lines)
     (args.out / "results.md").write_text(text)
     print(text)
