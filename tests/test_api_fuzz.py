@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 import detectors as D
 import nhms_env as E
 import validation as V
-from nhms_env.envs import DecisionTrace, calibrate_isolation
+from nhms_env.envs import DecisionTrace, calibrate_belief, calibrate_isolation, reliability
 
 Call = Callable[[Any], object]
 Check = Callable[[object], None]
@@ -557,6 +557,20 @@ TARGETS: list[Target] = [
         "DecisionTrace.first_isolation(min_dwell)",
         "min_dwell",
         lambda v: _TRACE.first_isolation(0.9, v),
+        nothing,
+        sizes,
+    ),
+    Target(
+        "calibrate_belief(belief)",
+        "belief",
+        lambda v: calibrate_belief(v, np.zeros(np.shape(v)[0] if np.ndim(v) else 1, dtype=int)),
+        nothing,
+        arrays,
+    ),
+    Target(
+        "reliability(bins)",
+        "bins",
+        lambda v: reliability(np.full((3, 2), 0.5), np.array([0, 1, 0]), bins=v),
         nothing,
         sizes,
     ),
