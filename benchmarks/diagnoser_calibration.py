@@ -1,7 +1,7 @@
 """The diagnoser's stop rule and belief, calibrated on training episodes, judged on held-out ones.
 
 Run from the repository root:
-      python -m benchmarks.diagnoser_calibration --out out_cal          (about 10 min, 2 cores)
+      python -m benchmarks.diagnoser_calibration --out out_cal          (about 4 min, 2 cores)
       python -m benchmarks.diagnoser_calibration --per-class 3 --out q  (a minute)
 
 Scenario: the headline cell of ``benchmarks.active_diagnosis`` (full plant mismatch drawn per
