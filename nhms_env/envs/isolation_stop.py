@@ -95,10 +95,15 @@ class DecisionTrace:
     episodes: EpisodeBatch | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
-        n = np.shape(self.truth)[0] if np.ndim(self.truth) == 1 else -1
+        if np.ndim(self.truth) != 1 or np.shape(self.truth)[0] < 1:
+            raise ValueError(
+                f"truth must be a 1-D array of >= 1 hypothesis indices, got shape "
+                f"{np.shape(self.truth)}"
+            )
+        n = np.shape(self.truth)[0]
         for name in ("decision", "top_belief", "detected"):
             shape = np.shape(getattr(self, name))
-            if n < 1 or len(shape) != 2 or shape[0] != n or shape[1] < 1:
+            if len(shape) != 2 or shape[0] != n or shape[1] < 1:
                 raise ValueError(
                     f"{name} must have shape (episodes, samples) with episodes = len(truth) "
                     f">= 1, got {shape} for {np.shape(self.truth)} truths"

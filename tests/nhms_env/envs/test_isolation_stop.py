@@ -190,6 +190,10 @@ def test_bad_traces_are_refused() -> None:
         DecisionTrace(
             good.truth, good.onset_step, good.decision[:3], good.top_belief, good.detected
         )
+    with pytest.raises(ValueError, match="truth"):
+        DecisionTrace(
+            good.truth[:, None], good.onset_step, good.decision, good.top_belief, good.detected
+        )
     with pytest.raises(ValueError, match="onset_step"):
         DecisionTrace(
             good.truth, good.onset_step[:2], good.decision, good.top_belief, good.detected
