@@ -14,11 +14,11 @@ held-out episodes then give the realised rate under the default rule (0.95, 20 s
 under the calibrated one, with Clopper-Pearson intervals. The final decision and belief do
 not depend on the stop rule (it does not feed back), so the accuracy is the same under both.
 The final beliefs of the same training episodes fit :func:`nhms_env.envs.calibrate_belief`
-(a temperature and a lapse); the held-out episodes give the ECE and the log score before
-and after (:func:`nhms_env.envs.reliability`).
+(a temperature and a lapse, and the isotonic map of the top belief); the held-out episodes
+give the ECE and the log score before and after (:func:`nhms_env.envs.reliability`).
 
 Writes results.md, stop_table.csv (every candidate rule on both sets) and reliability.png
-(held-out reliability diagrams before and after) to --out.
+(held-out reliability diagrams: raw, temperature, isotonic) to --out.
 """
 
 from __future__ import annotations
@@ -78,27 +78,32 @@ def _belief_section(policies: list[str], traces: list[DecisionTrace], out: Path)
     """Fit the belief map on each policy's training episodes; held-out ECE before and after."""
     from matplotlib.figure import Figure
 
-    rows, fig = [], Figure(figsize=(3.2 * len(policies), 6.4))
-    axes = fig.subplots(2, len(policies), squeeze=False)
+    rows, fig = [], Figure(figsize=(3.2 * len(policies), 9.6))
+    axes = fig.subplots(3, len(policies), squeeze=False)
     for i, name in enumerate(policies):
         train, test = traces[2 * i].episodes, traces[2 * i + 1].episodes
         assert train is not None and test is not None
         cal = calibrate_belief(train.belief, train.truth)
+        iso = calibrate_belief(train.belief, train.truth, method="isotonic")
         before = reliability(test.belief, test.truth)
         after = reliability(cal.apply(test.belief), test.truth)
+        after_iso = reliability(iso.apply(test.belief), test.truth)
         rows.append(
             {
                 "policy": name,
                 "temperature": cal.temperature,
                 "lapse": cal.lapse,
-                "ece_before": before.ece,
-                "ece_after": after.ece,
-                "log_score_before": before.log_score,
-                "log_score_after": after.log_score,
+                "ece_raw": before.ece,
+                "ece_temperature": after.ece,
+                "ece_isotonic": after_iso.ece,
+                "log_score_raw": before.log_score,
+                "log_score_temperature": after.log_score,
+                "log_score_isotonic": after_iso.log_score,
                 "accuracy": before.accuracy,
             }
         )
-        for row, (label, r) in enumerate((("raw", before), ("recalibrated", after))):
+        panels = (("raw", before), ("temperature", after), ("isotonic", after_iso))
+        for row, (label, r) in enumerate(panels):
             ax = axes[row, i]
             t = r.table
             ax.plot([0, 1], [0, 1], color="k", lw=0.8)
@@ -109,8 +114,8 @@ def _belief_section(policies: list[str], traces: list[DecisionTrace], out: Path)
     fig.supxlabel("stated confidence")
     fig.supylabel("observed accuracy")
     fig.savefig(out / "reliability.png", dpi=90)
-    text = ["## Held-out final beliefs: raw vs recalibrated (temperature and lapse fitted on "]
-    text[0] += "the training episodes)"
+    text = ["## Held-out final beliefs: raw vs recalibrated (temperature and lapse, or isotonic, "]
+    text[0] += "fitted on the training episodes)"
     return [*text, "", md(pd.DataFrame(rows)), ""]
 
 

@@ -181,6 +181,8 @@ class BeliefCalibration:
     episodes: int
     log_score_before: float
     log_score_after: float
+    method: str = "temperature"
+    knots: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False, compare=False)
 
     def apply(self, belief: object) -> np.ndarray:
         """Recalibrated beliefs, same shape; the most probable hypothesis is unchanged."""
@@ -188,17 +190,52 @@ class BeliefCalibration:
         if b.ndim != 2:
             raise ValueError(f"belief must have shape (episodes, hypotheses), got {b.shape}")
         b, _ = _check_beliefs(b, np.zeros(b.shape[0], dtype=np.int64))
+        if self.method == "isotonic":
+            assert self.knots is not None
+            return _remap_top(b, *self.knots)
         return _recalibrate(b, self.temperature, self.lapse)
 
     def summary(self) -> str:
+        if self.method == "isotonic":
+            n_knots = 0 if self.knots is None else self.knots[0].size
+            what = f"isotonic map of the top belief ({n_knots} knots)"
+        else:
+            what = f"temperature {self.temperature:.3g}, lapse {self.lapse:.3g}"
         return (
-            f"belief recalibration: temperature {self.temperature:.3g}, lapse {self.lapse:.3g} "
-            f"on {self.episodes} training episodes (log score {self.log_score_before:.3f} -> "
-            f"{self.log_score_after:.3f})"
+            f"belief recalibration: {what} on {self.episodes} training episodes (log score "
+            f"{self.log_score_before:.3f} -> {self.log_score_after:.3f})"
         )
 
 
-def calibrate_belief(belief: object, truth: object, *, lapse: bool = True) -> BeliefCalibration:
+def _remap_top(b: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Replace each row's top belief c by the map's g(c) (linear between the knots, constant
+    beyond), rescale the others to share 1 - g(c) in their proportions (uniformly when they
+    were all 0), never letting g(c) fall below the largest other belief (the decision)."""
+    n, k = b.shape
+    rows = np.arange(n)
+    top = b.argmax(axis=1)
+    c = b[rows, top]
+    others = b.copy()
+    others[rows, top] = 0.0
+    rest = others.sum(axis=1)
+    second = others.max(axis=1)
+    g = np.interp(c, x, y)
+    # g >= second (1 - g) / rest keeps the top the largest after rescaling
+    with np.errstate(divide="ignore", invalid="ignore"):
+        keep = np.where(rest > 0, second / (rest + second) * (1.0 + 1e-9), 1.0 / k)
+    g = np.clip(np.maximum(g, keep), 1.0 / k, 1.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(rest > 0, (1.0 - g) / rest, 0.0)
+    out = others * scale[:, None]
+    flat = rest <= 0
+    out[flat] = ((1.0 - g[flat]) / (k - 1))[:, None]
+    out[rows, top] = g
+    return np.asarray(out)
+
+
+def calibrate_belief(
+    belief: object, truth: object, *, lapse: bool = True, method: str = "temperature"
+) -> BeliefCalibration:
     """Fit a temperature (and a lapse) to training beliefs by maximum likelihood.
 
     The estimate is the posterior mode under a N(0, 1) prior on log T (and a flat one on
@@ -215,14 +252,34 @@ def calibrate_belief(belief: object, truth: object, *, lapse: bool = True) -> Be
     lapse : bool
         Fit the lapse ε too (default). Without it, a truth of belief exactly 0 cannot be
         fitted, and is refused.
+    method : {"temperature", "isotonic"}
+        ``"temperature"``: the two-parameter map above. ``"isotonic"``: a non-decreasing map
+        of the top belief to the accuracy observed at it (isotonic regression on the training
+        decisions, each pooled block's accuracy shrunk to ``(right + 1) / (n + 2)`` so that no
+        confidence becomes exactly 0 or 1; the other hypotheses keep their proportions). It
+        bends each confidence level on its own, where a temperature bends all together, but
+        needs more training episodes (hundreds) to be smooth; ``lapse`` is then unused.
     """
     from scipy.optimize import minimize
 
     b, t = _check_beliefs(belief, truth)
     if not isinstance(lapse, bool):
         raise ValueError(f"lapse must be True or False, got {lapse!r}")
+    if method not in ("temperature", "isotonic"):
+        raise ValueError(f"method must be 'temperature' or 'isotonic', got {method!r}")
     n = b.shape[0]
     rows = np.arange(n)
+    if method == "isotonic":
+        knots = _isotonic_knots(b, t)
+        return BeliefCalibration(
+            temperature=1.0,
+            lapse=0.0,
+            episodes=n,
+            log_score_before=_log_score(b, t),
+            log_score_after=_log_score(_remap_top(b, *knots), t),
+            method="isotonic",
+            knots=knots,
+        )
     if not lapse and np.any(b[rows, t] == 0.0):
         raise ValueError(
             f"{int(np.sum(b[rows, t] == 0.0))} episodes give their truth belief 0: no "
@@ -256,3 +313,22 @@ def calibrate_belief(belief: object, truth: object, *, lapse: bool = True) -> Be
 def _log_score(b: np.ndarray, t: np.ndarray) -> float:
     """Mean log belief in the truth, floored at log 1e-6 per episode (as :func:`reliability`)."""
     return float(np.log(np.maximum(b[np.arange(t.size), t], 1e-6)).mean())
+
+
+def _isotonic_knots(b: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Knots (top belief, calibrated top belief) of the isotonic map, one per pooled block."""
+    from scipy.optimize import isotonic_regression
+
+    top = b.argmax(axis=1)
+    c = b[np.arange(t.size), top]
+    right = (top == t).astype(np.float64)
+    x, inv = np.unique(c, return_inverse=True)
+    count = np.bincount(inv).astype(np.float64)
+    hits = np.bincount(inv, weights=right)
+    fit = isotonic_regression(hits / count, weights=count, increasing=True).x
+    # pooled blocks share one fitted value: shrink each block's accuracy towards 1/2
+    block = np.concatenate([[0], np.cumsum(np.diff(fit) != 0)])
+    n_b = np.bincount(block, weights=count)
+    k_b = np.bincount(block, weights=hits)
+    y = np.maximum.accumulate(((k_b + 1.0) / (n_b + 2.0))[block])
+    return x, y

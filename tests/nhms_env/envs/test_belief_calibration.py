@@ -177,3 +177,67 @@ def test_bad_bins_and_lapse() -> None:
         reliability(b, np.zeros(2, dtype=int), bins=0)
     with pytest.raises(ValueError, match="lapse"):
         calibrate_belief(b, np.zeros(2, dtype=int), lapse=1)  # type: ignore[arg-type]
+
+
+def _capped(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
+    """Beliefs whose top confidence c is right with probability min(c, 0.75): calibrated
+    below 0.75, overconfident above (what no single temperature bends), and the ideal map."""
+    c = rng.uniform(0.3, 1.0, n)
+    b = np.repeat(((1 - c) / (K - 1))[:, None], K, axis=1)
+    top = rng.integers(0, K, n)
+    b[np.arange(n), top] = c
+    a = np.minimum(c, 0.75)
+    ideal = np.repeat(((1 - a) / (K - 1))[:, None], K, axis=1)
+    ideal[np.arange(n), top] = a
+    return b, top, a, ideal
+
+
+def _truths(rng: np.random.Generator, top: np.ndarray, a: np.ndarray) -> np.ndarray:
+    other = (top + rng.integers(1, K, top.size)) % K
+    return np.where(rng.random(top.size) < a, top, other)
+
+
+def test_isotonic_map_reaches_the_ideal_maps_calibration() -> None:
+    """Held out, the isotonic map's ECE is within 4 sds (the ideal map's ECE spread over 40
+    fresh draws of the truth) of the ideal map's own ECE on the same sample, while the raw
+    beliefs fail that check: the check has power."""
+    rng = np.random.default_rng(5)
+    n = 3000
+    b_tr, top_tr, a_tr, _ = _capped(rng, n)
+    cal = calibrate_belief(b_tr, _truths(rng, top_tr, a_tr), method="isotonic")
+    assert cal.method == "isotonic" and "isotonic" in cal.summary()
+    b, top, a, ideal = _capped(rng, n)
+    t = _truths(rng, top, a)
+    sd = float(np.std([reliability(ideal, _truths(rng, top, a)).ece for _ in range(40)], ddof=1))
+    floor = reliability(ideal, t).ece
+    assert reliability(cal.apply(b), t).ece <= floor + 4 * sd
+    assert reliability(b, t).ece > floor + 4 * sd
+
+
+@settings(max_examples=100, deadline=None)
+@given(
+    arrays(np.float64, (6, K), elements=st.floats(0.0, 1.0)),
+    st.lists(st.floats(0.0, 1.0), min_size=1, max_size=6),
+)
+def test_isotonic_remap_keeps_every_decision(raw: np.ndarray, ys: list[float]) -> None:
+    raw = raw + 1e-3
+    b = raw / raw.sum(axis=1, keepdims=True)
+    top = np.sort(b, axis=1)
+    distinct = top[:, -1] > top[:, -2] * (1 + 1e-6)
+    x = np.linspace(1 / K, 1.0, len(ys))
+    cal = BeliefCalibration(1.0, 0.0, 1, 0.0, 0.0, method="isotonic", knots=(x, np.sort(ys)))
+    out = cal.apply(b)
+    np.testing.assert_allclose(out.sum(axis=1), 1.0, rtol=1e-12)
+    assert np.all(out >= 0)
+    np.testing.assert_array_equal(out.argmax(axis=1)[distinct], b.argmax(axis=1)[distinct])
+
+
+def test_isotonic_handles_certain_beliefs_and_bad_method() -> None:
+    b = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.2, 0.8, 0.0]])
+    t = np.array([0, 1, 1])
+    cal = calibrate_belief(b, t, method="isotonic")
+    out = cal.apply(b)
+    assert np.all(np.isfinite(out)) and np.all(out[:, 0][:2] < 1.0)
+    np.testing.assert_allclose(out[0, 1:], out[0, 1])  # the rest spread evenly
+    with pytest.raises(ValueError, match="method"):
+        calibrate_belief(b, t, method="platt")
