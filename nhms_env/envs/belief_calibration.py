@@ -10,7 +10,8 @@ benchmark's mismatch it is calibrated for the perturbations that excite the faul
 (ECE 0.02-0.05), but under white-noise perturbation the no-fault plant's mismatch is read as
 a flow fault with confidence, and the ECE is 0.16 (benchmarks/results/active_diagnosis.md).
 :func:`calibrate_belief` fits a map from the belief to a calibrated one on training episodes
-of the scenario it will serve, by maximum likelihood (the log score) over two parameters:
+of the scenario it will serve. By default (``method="temperature"``) it is the posterior mode
+(the log score, with a weak N(0, 1) prior on log T) over two parameters:
 
 * a **temperature** T, ``b_T ∝ b ** (1 / T)`` (T > 1 softens an overconfident belief; the
   ranking of the hypotheses, hence the decision, is unchanged);
@@ -19,8 +20,13 @@ of the scenario it will serve, by maximum likelihood (the log score) over two pa
   ``1 - ε (K - 1) / K``, and keeps a truth the bank gave belief 0 from costing an infinite
   log score).
 
-It changes no decision; it makes the stated confidences mean what they say, in the scenario
-it was fitted on. Check it on held-out episodes.
+``method="isotonic"`` instead maps the top belief through a non-decreasing step function of
+the accuracy observed at it (isotonic regression), which bends each confidence level on its
+own. Neither changes a decision (the isolator's rule: the first hypothesis within 1e-6 of the
+largest; a temperature keeps the order of the beliefs, though two within 1e-6 of each other
+before may differ by more after, or the reverse, at an extreme T); both make the stated
+confidences mean what they say, in the scenario they were fitted on. Check on held-out
+episodes.
 """
 
 from __future__ import annotations
@@ -38,6 +44,14 @@ _LOG_T = (math.log(0.01), math.log(100.0))  #: bounds of log T in the fit
 #: (the likelihood alone then sharpens without end); negligible once the data are mixed
 _LOG_T_PRIOR_SD = 1.0
 _LOGIT_EPS = (-25.0, 0.0)  #: bounds of logit(lapse): at most 1/2
+
+
+_TIE_RTOL = 1e-6  #: as the isolator: beliefs this close to the largest are a tie
+
+
+def _decisions(b: np.ndarray) -> np.ndarray:
+    """The isolator's decision per row: the first hypothesis within 1e-6 of the largest."""
+    return np.asarray((b >= b.max(axis=1, keepdims=True) * (1.0 - _TIE_RTOL)).argmax(axis=1))
 
 
 def _check_beliefs(belief: object, truth: object) -> tuple[np.ndarray, np.ndarray]:
@@ -124,7 +138,7 @@ def reliability(belief: object, truth: object, *, bins: int = 10) -> Reliability
     if isinstance(bins, bool) or not isinstance(bins, int | np.integer) or not 1 <= bins <= 10**6:
         raise ValueError(f"bins must be an integer in [1, 1e6], got {bins!r}")
     n, k = b.shape
-    decision = b.argmax(axis=1)
+    decision = _decisions(b)
     correct = decision == t
     table, ece = _binned(b[np.arange(n), decision], correct, k, int(bins))
     return Reliability(
@@ -145,7 +159,10 @@ def _binned(conf: np.ndarray, correct: np.ndarray, k: int, bins: int) -> tuple[A
     table = pd.DataFrame(
         {"n": g.size(), "confidence": g["confidence"].mean(), "accuracy": g["correct"].mean()}
     )
-    table.index = [f"[{edges[j]:.2f}, {edges[j + 1]:.2f})" for j in table.index]
+    last = bins - 1
+    table.index = [
+        f"[{edges[j]:.2f}, {edges[j + 1]:.2f}{']' if j == last else ')'}" for j in table.index
+    ]
     ece = float((table["n"] * (table["confidence"] - table["accuracy"]).abs()).sum() / conf.size)
     return table, ece
 
@@ -174,6 +191,10 @@ class BeliefCalibration:
     log_score_before, log_score_after : float
         Mean log belief in the truth on the training episodes, before and after (floored at
         log 1e-6 per episode, as :func:`reliability`).
+    method : str
+        ``"temperature"`` or ``"isotonic"``.
+    knots : tuple of ndarray or None
+        The isotonic map's knots (top belief, calibrated top belief); None otherwise.
     """
 
     temperature: float
@@ -213,20 +234,22 @@ def _remap_top(b: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     were all 0), never letting g(c) fall below the largest other belief (the decision)."""
     n, k = b.shape
     rows = np.arange(n)
-    top = b.argmax(axis=1)
+    top = _decisions(b)
     c = b[rows, top]
     others = b.copy()
     others[rows, top] = 0.0
     rest = others.sum(axis=1)
     second = others.max(axis=1)
     g = np.interp(c, x, y)
-    # g >= second (1 - g) / rest keeps the top the largest after rescaling
+    # g > second (1 - g) / rest keeps the top the largest after rescaling (g > 1/k when the
+    # others were all 0 and share 1 - g evenly)
     with np.errstate(divide="ignore", invalid="ignore"):
-        keep = np.where(rest > 0, second / (rest + second) * (1.0 + 1e-9), 1.0 / k)
+        keep = np.where(rest > 0, second / (rest + second), 1.0 / k) * (1.0 + 1e-9)
     g = np.clip(np.maximum(g, keep), 1.0 / k, 1.0)
+    # proportions first (each <= 1): (1 - g) / rest overflows for a subnormal rest
     with np.errstate(divide="ignore", invalid="ignore"):
-        scale = np.where(rest > 0, (1.0 - g) / rest, 0.0)
-    out = others * scale[:, None]
+        prop = np.where(rest[:, None] > 0, others / rest[:, None], 0.0)
+    out = prop * (1.0 - g)[:, None]
     flat = rest <= 0
     out[flat] = ((1.0 - g[flat]) / (k - 1))[:, None]
     out[rows, top] = g
@@ -236,7 +259,7 @@ def _remap_top(b: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
 def calibrate_belief(
     belief: object, truth: object, *, lapse: bool = True, method: str = "temperature"
 ) -> BeliefCalibration:
-    """Fit a temperature (and a lapse) to training beliefs by maximum likelihood.
+    """Fit a temperature and a lapse (or an isotonic map) to training beliefs.
 
     The estimate is the posterior mode under a N(0, 1) prior on log T (and a flat one on
     the lapse's logit): with every training decision right and confident, the likelihood
@@ -319,7 +342,7 @@ def _isotonic_knots(b: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarra
     """Knots (top belief, calibrated top belief) of the isotonic map, one per pooled block."""
     from scipy.optimize import isotonic_regression
 
-    top = b.argmax(axis=1)
+    top = _decisions(b)
     c = b[np.arange(t.size), top]
     right = (top == t).astype(np.float64)
     x, inv = np.unique(c, return_inverse=True)

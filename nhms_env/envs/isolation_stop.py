@@ -1,4 +1,4 @@
-"""Calibrating the isolator's sequential stop: when it isolates, it is right 1 - alpha of the time.
+"""Calibrating the isolator's sequential stop: a bounded rate of wrong isolations, measured.
 
 The isolator names a fault (``isolated``, ``isolation_step``) the first time, after a
 detection, that one fault hypothesis holds a belief >= ``confidence`` for ``min_dwell``
@@ -6,7 +6,7 @@ consecutive samples. Were the belief an exact posterior, stopping at 0.95 would 
 most 5 % of the time (optional stopping of a posterior martingale). The isolator's belief is
 quasi-Bayesian (docs/envs.md, "The isolator"): its final beliefs are calibrated under the
 benchmark's mismatch, but the belief *path* is not, so the first crossing of 0.95 is wrong
-more often than 5 % (13-23 % under the full mismatch and a random onset,
+more often than 5 % (14-23 % under the full mismatch and a random onset,
 benchmarks/results/active_diagnosis.md).
 
 The stop rule does not feed back into the episode (the belief, the observation and the
@@ -40,6 +40,7 @@ __all__ = [
     "record_decisions",
 ]
 
+_MAX_CONFIDENCE = 1.0 - 1e-12  #: the isolator's own upper bound on ``confidence``
 #: Candidate beliefs ``1 - alpha`` of the stop rule.
 DEFAULT_CONFIDENCES = (0.95, 0.98, 0.99, 0.995, 0.998, 0.999, 0.9995, 0.9999)
 #: Candidate dwells (consecutive samples at or above the confidence).
@@ -67,7 +68,7 @@ def _upper_bound(wrong: int, made: int, level: float) -> float:
     return float(beta.ppf(level, wrong + 1, made - wrong))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class DecisionTrace:
     """Per-sample decisions of a batch of episodes (the input of :func:`calibrate_isolation`).
 
@@ -95,6 +96,17 @@ class DecisionTrace:
     episodes: EpisodeBatch | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
+        kinds = {"truth": "iu", "onset_step": "iu", "decision": "iu", "top_belief": "fiu"}
+        for name, allowed in kinds.items():
+            arr = np.asarray(getattr(self, name))
+            if arr.dtype.kind not in allowed:
+                what = "integer" if allowed == "iu" else "real"
+                raise ValueError(f"{name} must be an {what} array, got dtype {arr.dtype}")
+            object.__setattr__(self, name, arr)
+        detected = np.asarray(self.detected)
+        if detected.dtype.kind != "b":
+            raise ValueError(f"detected must be a boolean array, got dtype {detected.dtype}")
+        object.__setattr__(self, "detected", detected)
         if np.ndim(self.truth) != 1 or np.shape(self.truth)[0] < 1:
             raise ValueError(
                 f"truth must be a 1-D array of >= 1 hypothesis indices, got shape "
@@ -270,7 +282,7 @@ def calibrate_isolation(
     level : float
         Confidence level of the upper bound, in (0, 1).
     confidences : sequence of float
-        Candidate beliefs, each in (0.5, 1).
+        Candidate beliefs, each in (0.5, 1 - 1e-12] (as the env's ``confidence``).
     dwells : sequence of int
         Candidate dwells, samples, each >= 1.
     """
@@ -390,8 +402,8 @@ def _check_level(level: object) -> float:
 
 def _check_confidence(c: object) -> float:
     x = _as_float(c)
-    if not (math.isfinite(x) and 0.5 < x < 1.0):
-        raise ValueError(f"confidence must be a number in (0.5, 1), got {c!r}")
+    if not (math.isfinite(x) and 0.5 < x <= _MAX_CONFIDENCE):
+        raise ValueError(f"confidence must be a number in (0.5, 1 - 1e-12], got {c!r}")
     return x
 
 

@@ -15,6 +15,7 @@ from nhms_env.envs import BeliefCalibration, calibrate_belief, reliability
 from nhms_env.envs.belief_calibration import _recalibrate
 
 K = 7
+TINY = st.sampled_from([0.0, 5e-324, 1e-310, 1e-300])  # exact zeros and subnormals
 
 
 def _softmax(z: np.ndarray) -> np.ndarray:
@@ -56,7 +57,8 @@ def test_reliability_of_a_hand_example() -> None:
 
 def test_temperature_is_recovered_within_its_standard_error() -> None:
     """Beliefs sharpened three-fold from a calibrated model: the fit finds T = 3, within 4
-    standard errors from the observed information (a 6e-5 two-sided chance to fail)."""
+    standard errors from the observed information (the seed is fixed: a wrong fit fails it,
+    a right one would fail for about 6e-5 of seeds)."""
     rng = np.random.default_rng(20261215)
     n = 3000
     z = rng.normal(0.0, 1.5, (n, K))
@@ -118,11 +120,12 @@ def test_held_out_log_score_matches_the_true_model() -> None:
 
 @settings(max_examples=100, deadline=None)
 @given(
-    arrays(np.float64, (6, K), elements=st.floats(1e-6, 1.0)),
+    arrays(np.float64, (6, K), elements=st.floats(1e-6, 1.0) | TINY),
     st.floats(0.01, 100.0),
     st.floats(0.0, 0.5),
 )
 def test_recalibration_keeps_every_decision(raw: np.ndarray, t: float, eps: float) -> None:
+    raw[:, 0] = np.maximum(raw[:, 0], 1e-6)
     b = raw / raw.sum(axis=1, keepdims=True)
     top = np.sort(b, axis=1)
     distinct = top[:, -1] > top[:, -2] * (1 + 1e-6)
@@ -214,13 +217,13 @@ def test_isotonic_map_reaches_the_ideal_maps_calibration() -> None:
     assert reliability(b, t).ece > floor + 4 * sd
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=150, deadline=None)
 @given(
-    arrays(np.float64, (6, K), elements=st.floats(0.0, 1.0)),
+    arrays(np.float64, (6, K), elements=st.floats(1e-3, 1.0) | TINY),
     st.lists(st.floats(0.0, 1.0), min_size=1, max_size=6),
 )
 def test_isotonic_remap_keeps_every_decision(raw: np.ndarray, ys: list[float]) -> None:
-    raw = raw + 1e-3
+    raw[:, 0] = np.maximum(raw[:, 0], 1e-3)  # every row holds some belief
     b = raw / raw.sum(axis=1, keepdims=True)
     top = np.sort(b, axis=1)
     distinct = top[:, -1] > top[:, -2] * (1 + 1e-6)

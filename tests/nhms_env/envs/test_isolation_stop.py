@@ -200,3 +200,31 @@ def test_bad_traces_are_refused() -> None:
         )
     with pytest.raises(ValueError, match="seeds"):
         record_decisions(KW, POLICY, [])
+    with pytest.raises(ValueError, match="detected"):
+        DecisionTrace(good.truth, good.onset_step, good.decision, good.top_belief, good.top_belief)
+    with pytest.raises(ValueError, match="decision"):
+        DecisionTrace(
+            good.truth, good.onset_step, good.decision + 0.5, good.top_belief, good.detected
+        )
+    with pytest.raises(ValueError, match="truth"):
+        DecisionTrace(
+            good.truth + 0.5, good.onset_step, good.decision, good.top_belief, good.detected
+        )
+
+
+def test_lists_are_accepted_and_traces_have_no_array_equality() -> None:
+    g = _hand_trace()
+    t = DecisionTrace(
+        g.truth.tolist(),
+        g.onset_step.tolist(),
+        g.decision.tolist(),
+        g.top_belief.tolist(),
+        g.detected.tolist(),
+    )
+    np.testing.assert_array_equal(t.first_isolation(0.95, 5)[0], g.first_isolation(0.95, 5)[0])
+    assert t != g and t == t  # identity, not an elementwise comparison
+
+
+def test_confidence_above_the_envs_bound_is_refused() -> None:
+    with pytest.raises(ValueError, match="confidence"):
+        calibrate_isolation(_hand_trace(), confidences=[1 - 1e-13])
