@@ -37,6 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import positive_integer
+
 __all__ = ["BeliefCalibration", "Reliability", "calibrate_belief", "reliability"]
 
 _LOG_T = (math.log(0.01), math.log(100.0))  #: bounds of log T in the fit
@@ -135,7 +137,7 @@ def reliability(belief: object, truth: object, *, bins: int = 10) -> Reliability
     """
 
     b, t = _check_beliefs(belief, truth)
-    if isinstance(bins, bool) or not isinstance(bins, int | np.integer) or not 1 <= bins <= 10**6:
+    if positive_integer("bins", bins, "an integer in [1, 1e6]") > 10**6:
         raise ValueError(f"bins must be an integer in [1, 1e6], got {bins!r}")
     n, k = b.shape
     decision = _decisions(b)

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import positive_integer, real_number
 from .evaluation import EpisodeBatch, _check_run_args, _concat, _run_chunk
 from .policies import Policy
 
@@ -379,19 +380,9 @@ def _nonempty(name: str, v: Sequence[Any]) -> list[Any]:
     return list(v)
 
 
-def _as_float(v: object) -> float:
-    """A real number as float; NaN for anything else (bools, text, integers beyond float)."""
-    if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
-        return math.nan
-    try:
-        return float(v)
-    except OverflowError:
-        return math.nan
-
-
 def _check_unit(name: str, v: object) -> float:
-    x = _as_float(v)
-    if not (math.isfinite(x) and 0.0 < x < 1.0):
+    x = real_number(name, v)
+    if not 0.0 < x < 1.0:
         raise ValueError(f"{name} must be a number in (0, 1), got {v!r}")
     return x
 
@@ -401,13 +392,15 @@ def _check_level(level: object) -> float:
 
 
 def _check_confidence(c: object) -> float:
-    x = _as_float(c)
-    if not (math.isfinite(x) and 0.5 < x <= _MAX_CONFIDENCE):
+    x = real_number("confidence", c)
+    if not 0.5 < x <= _MAX_CONFIDENCE:
         raise ValueError(f"confidence must be a number in (0.5, 1 - 1e-12], got {c!r}")
     return x
 
 
 def _check_dwell(d: object) -> int:
-    if isinstance(d, bool) or not isinstance(d, int | np.integer) or d < 1 or d > 2**31:
-        raise ValueError(f"min_dwell must be an integer in [1, 2**31], got {d!r}")
-    return int(d)
+    what = "an integer in [1, 2**31]"
+    n = positive_integer("min_dwell", d, what)
+    if n > 2**31:
+        raise ValueError(f"min_dwell must be {what}, got {d!r}")
+    return n
