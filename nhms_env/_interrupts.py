@@ -93,7 +93,9 @@ class InterruptGuard:
     def __exit__(self, *exc: object) -> None:
         global _active
         _active = None
-        sys.unraisablehook = self._unraisable
+        # After a signal the process only reports and exits: a half-built object's __del__
+        # may still fail on the way out, and that must not print either
+        sys.unraisablehook = self._unraisable if self.received is None else _quiet_unraisable
         for s, old in self._previous.items():
             signal.signal(s, old if old is not None else signal.SIG_DFL)
         self._previous.clear()
@@ -101,7 +103,10 @@ class InterruptGuard:
     def _unraisablehook(self, unraisable: Any) -> None:
         # An interrupt raised inside a __del__ method or a weakref callback cannot propagate;
         # Python would print it with a traceback. It is recorded already: say nothing here.
-        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+        # Once a signal has arrived, an object whose constructor it cut (llvmlite's
+        # OutputString while numba compiles) fails in its __del__ with an AttributeError
+        # instead: a consequence of the interrupt, said nothing of either.
+        if isinstance(unraisable.exc_value, KeyboardInterrupt) or self.received is not None:
             return
         self._unraisable(unraisable)
 
@@ -122,6 +127,10 @@ class InterruptGuard:
     def finish(self) -> None:
         """From now on only record signals: the run has committed its results."""
         self._depth += 1
+
+
+def _quiet_unraisable(unraisable: Any) -> None:
+    """The unraisable hook once an interrupt has decided the exit: report nothing."""
 
 
 def active_guard() -> InterruptGuard | None:

@@ -188,6 +188,57 @@ def test_swallowed_interrupt_still_ends_the_run(
     assert _everything(tmp_path) == before
 
 
+_HALF_BUILT = """
+import os, signal, sys
+import nhms_env.experiments.recordings as rec
+
+original = rec.write_json
+
+class HalfBuilt:
+    # as llvmlite's OutputString: the signal cuts __init__, then __del__ fails
+    def __init__(self):
+        os.kill(os.getpid(), signal.SIGTERM)
+        for _ in range(10000):
+            pass
+        self._ptr = None
+
+    def __del__(self):
+        if self._ptr is not None:
+            pass
+
+def write_json(path, data):
+    HalfBuilt()
+    original(path, data)
+
+rec.write_json = write_json
+sys.argv = ["nhms", *sys.argv[1:]]
+from _nhms_launcher import run
+run()
+"""
+
+
+def test_a_destructor_failing_after_the_interrupt_prints_nothing(
+    tmp_path: Path, recording: Path
+) -> None:
+    """Seen once in a clean-clone CI run: SIGTERM while numba compiled left an llvmlite
+    object half built, and its __del__ printed 'Exception ignored ... AttributeError' with a
+    traceback after the one-line message."""
+    out = tmp_path / "out"
+    before = _everything(tmp_path)
+    r = subprocess.run(
+        [sys.executable, "-c", _HALF_BUILT, "detect", str(recording), "--out", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=HANG,
+        env=dict(os.environ, MPLBACKEND="Agg"),
+        check=False,
+    )
+    assert r.returncode == 128 + signal.SIGTERM, (r.returncode, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "interrupted by SIGTERM" in lines[0], r.stderr
+    assert _everything(tmp_path) == before
+
+
 def test_in_process_main_restores_the_signal_handlers(tmp_path: Path) -> None:
     handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     assert main(["simulate", "--duration", "-1", "--out", str(tmp_path / "x")]) == 2
