@@ -165,6 +165,18 @@ run()
 """
 
 
+def _run_script(script: str, recording: Path, out: Path) -> subprocess.CompletedProcess[str]:
+    """Run the launcher through ``script`` as ``nhms detect RECORDING --out OUT --quiet``."""
+    return subprocess.run(
+        [sys.executable, "-c", script, "detect", str(recording), "--out", str(out), "--quiet"],
+        capture_output=True,
+        text=True,
+        timeout=HANG,
+        env=dict(os.environ, MPLBACKEND="Agg"),
+        check=False,
+    )
+
+
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_swallowed_interrupt_still_ends_the_run(
     tmp_path: Path,
@@ -173,15 +185,7 @@ def test_swallowed_interrupt_still_ends_the_run(
 ) -> None:
     out = tmp_path / "out"
     before = _everything(tmp_path)
-    script = _SWALLOW.replace("{sig}", sig)
-    r = subprocess.run(
-        [sys.executable, "-c", script, "detect", str(recording), "--out", str(out), "--quiet"],
-        capture_output=True,
-        text=True,
-        timeout=HANG,
-        env=dict(os.environ, MPLBACKEND="Agg"),
-        check=False,
-    )
+    r = _run_script(_SWALLOW.replace("{sig}", sig), recording, out)
     assert r.returncode == 128 + getattr(signal, sig), (r.returncode, r.stderr)
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and f"interrupted by {sig}" in lines[0], r.stderr
@@ -225,14 +229,7 @@ def test_a_destructor_failing_after_the_interrupt_prints_nothing(
     traceback after the one-line message."""
     out = tmp_path / "out"
     before = _everything(tmp_path)
-    r = subprocess.run(
-        [sys.executable, "-c", _HALF_BUILT, "detect", str(recording), "--out", str(out), "--quiet"],
-        capture_output=True,
-        text=True,
-        timeout=HANG,
-        env=dict(os.environ, MPLBACKEND="Agg"),
-        check=False,
-    )
+    r = _run_script(_HALF_BUILT, recording, out)
     assert r.returncode == 128 + signal.SIGTERM, (r.returncode, r.stderr)
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and "interrupted by SIGTERM" in lines[0], r.stderr
