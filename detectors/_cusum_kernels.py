@@ -10,6 +10,11 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+#: A standardised sample (x - mu0) / sigma must stay within this many standard deviations:
+#: beyond it squares and sums of the recursions could overflow (inf - inf = NaN). The
+#: ``*_update`` kernels return NaN, leaving the state untouched, for a sample beyond it.
+Z_LIMIT = 1e150
+
 
 @numba.njit(cache=True)
 def cusum_step(sp, sn, x, mu0, sigma, k, h, two_sided):
@@ -32,15 +37,26 @@ def cusum_step(sp, sn, x, mu0, sigma, k, h, two_sided):
 
 
 @numba.njit(cache=True)
-def cusum_process(x, st, mu0, sigma, k, h, two_sided, stat, alarm):
-    sp = st[0]
-    sn = st[1]
+def cusum_process(x, a, stat, alarm):
+    """``cusum_step`` over a chunk; ``a = [S+, S-, mu0, sigma, k, h, two_sided]``."""
+    sp = a[0]
+    sn = a[1]
+    mu0, sigma, k, h, two_sided = a[2], a[3], a[4], a[5], a[6] != 0.0
     for t in range(x.shape[0]):
-        sp, sn, s, a = cusum_step(sp, sn, x[t], mu0, sigma, k, h, two_sided)
+        sp, sn, s, al = cusum_step(sp, sn, x[t], mu0, sigma, k, h, two_sided)
         stat[t] = s
-        alarm[t] = a
-    st[0] = sp
-    st[1] = sn
+        alarm[t] = al
+    a[0] = sp
+    a[1] = sn
+
+
+@numba.njit(cache=True)
+def cusum_update(v, a):
+    """One sample into ``a`` (as ``cusum_process``); NaN, state untouched, if ``v`` is refused."""
+    if not abs(v - a[2]) / a[3] <= Z_LIMIT:
+        return np.nan
+    a[0], a[1], s, _ = cusum_step(a[0], a[1], v, a[2], a[3], a[4], a[5], a[6] != 0.0)
+    return s
 
 
 @numba.njit(cache=True)
@@ -75,15 +91,32 @@ def variance_step(su, sd, x, mu0, sigma, a_up, b_up, a_dn, b_dn, h, two_sided):
 
 
 @numba.njit(cache=True)
-def variance_process(x, st, mu0, sigma, a_up, b_up, a_dn, b_dn, h, two_sided, stat, alarm):
-    su = st[0]
-    sd = st[1]
+def variance_process(x, a, stat, alarm):
+    """``variance_step`` over a chunk; ``a = [Su, Sd, mu0, sigma, a_up, b_up, a_dn, b_dn, h,
+    two_sided]``."""
+    su = a[0]
+    sd = a[1]
+    mu0, sigma, a_up, b_up, a_dn, b_dn, h = a[2], a[3], a[4], a[5], a[6], a[7], a[8]
+    two_sided = a[9] != 0.0
     for t in range(x.shape[0]):
-        su, sd, s, a = variance_step(su, sd, x[t], mu0, sigma, a_up, b_up, a_dn, b_dn, h, two_sided)
+        su, sd, s, al = variance_step(
+            su, sd, x[t], mu0, sigma, a_up, b_up, a_dn, b_dn, h, two_sided
+        )
         stat[t] = s
-        alarm[t] = a
-    st[0] = su
-    st[1] = sd
+        alarm[t] = al
+    a[0] = su
+    a[1] = sd
+
+
+@numba.njit(cache=True)
+def variance_update(v, a):
+    """One sample into ``a`` (as ``variance_process``); NaN if ``v`` is refused."""
+    if not abs(v - a[2]) / a[3] <= Z_LIMIT:
+        return np.nan
+    a[0], a[1], s, _ = variance_step(
+        a[0], a[1], v, a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9] != 0.0
+    )
+    return s
 
 
 @numba.njit(cache=True)
@@ -111,50 +144,76 @@ def ewma_step(w, dd, x, mu0, sigma, lam, L, exact):
 
 
 @numba.njit(cache=True)
-def ewma_process(x, st, mu0, sigma, lam, L, exact, stat, alarm):
-    w = st[0]
-    dd = st[1]
+def ewma_process(x, a, stat, alarm):
+    """``ewma_step`` over a chunk; ``a = [w, Var(w), mu0, sigma, lam, L, exact]``."""
+    w = a[0]
+    dd = a[1]
+    mu0, sigma, lam, L, exact = a[2], a[3], a[4], a[5], a[6] != 0.0
     for t in range(x.shape[0]):
-        w, dd, s, a = ewma_step(w, dd, x[t], mu0, sigma, lam, L, exact)
+        w, dd, s, al = ewma_step(w, dd, x[t], mu0, sigma, lam, L, exact)
         stat[t] = s
-        alarm[t] = a
-    st[0] = w
-    st[1] = dd
+        alarm[t] = al
+    a[0] = w
+    a[1] = dd
 
 
 @numba.njit(cache=True)
-def glr_mean_process(x, buf, st, mu0, sigma, window, h, stat, alarm):
+def ewma_update(v, a):
+    """One sample into ``a`` (as ``ewma_process``); NaN if ``v`` is refused."""
+    if not abs(v - a[2]) / a[3] <= Z_LIMIT:
+        return np.nan
+    a[0], a[1], s, _ = ewma_step(a[0], a[1], v, a[2], a[3], a[4], a[5], a[6] != 0.0)
+    return s
+
+
+@numba.njit(cache=True, inline="always")
+def glr_window_step(v, buf, a):
     """Windowed GLR for a mean shift of unknown size and sign, known sigma.
 
     g_k = max over the last ``window`` change times j of (sum_{i=j..k} z_i)^2 / (2 (k-j+1)).
-    st = [ring position, samples since restart].
+    ``a = [ring position, samples since restart (capped at window), mu0, sigma, window, h]``.
     """
-    m = window
+    m = int(a[4])
+    z = (v - a[2]) / a[3]
+    pos = int(a[0])
+    buf[pos] = z
+    cnt = int(a[1]) + 1
+    if cnt > m:
+        cnt = m
+    a[1] = cnt
+    g = 0.0
+    s = 0.0
+    i = pos
+    for n in range(1, cnt + 1):
+        s += buf[i]
+        q = s * s / (2.0 * n)
+        if q > g:
+            g = q
+        i -= 1
+        if i < 0:
+            i = m - 1
+    pos += 1
+    if pos == m:
+        pos = 0
+    a[0] = pos
+    if g > a[5]:
+        a[1] = 0.0
+    return g
+
+
+@numba.njit(cache=True)
+def glr_window_process(x, buf, a, stat, alarm):
+    """``glr_window_step`` over a chunk."""
+    h = a[5]
     for t in range(x.shape[0]):
-        z = (x[t] - mu0) / sigma
-        pos = int(st[0])
-        buf[pos] = z
-        cnt = int(st[1]) + 1
-        if cnt > m:
-            cnt = m
-        st[1] = cnt
-        g = 0.0
-        s = 0.0
-        i = pos
-        for n in range(1, cnt + 1):
-            s += buf[i]
-            v = s * s / (2.0 * n)
-            if v > g:
-                g = v
-            i -= 1
-            if i < 0:
-                i = m - 1
-        pos += 1
-        if pos == m:
-            pos = 0
-        st[0] = pos
-        a = g > h
-        if a:
-            st[1] = 0.0
+        g = glr_window_step(x[t], buf, a)
         stat[t] = g
-        alarm[t] = a
+        alarm[t] = g > h
+
+
+@numba.njit(cache=True)
+def glr_window_update(v, buf, a):
+    """One sample (as ``glr_window_process``); NaN, state untouched, if ``v`` is refused."""
+    if not abs(v - a[2]) / a[3] <= Z_LIMIT:
+        return np.nan
+    return glr_window_step(v, buf, a)

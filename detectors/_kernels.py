@@ -26,6 +26,7 @@ KERNEL_MODULES: tuple[ModuleType, ...] = tuple(
     for name in (
         "_adaptive_kernels",
         "_cusum_kernels",
+        "_glr_hull",
         "_glrt_kernels",
         "_window_blocks",
         "_window_eval",

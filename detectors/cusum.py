@@ -21,7 +21,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _cusum_kernels, _kernels  # noqa: F401  (_kernels salts numba's cache stamps before any kernel runs)
+from . import _cusum_kernels, _glr_hull, _kernels  # noqa: F401  (_kernels salts numba's cache stamps before any kernel runs)
 from ._checks import as_sample, finite, positive, threshold, window_length
 from .base import Detector
 
@@ -29,6 +29,7 @@ __all__ = ["CUSUM", "EWMA", "GLRCUSUM", "VarianceCUSUM"]
 
 # numba dispatchers take the kernels' positional arguments; typed loosely for mypy
 _k: Any = _cusum_kernels
+_h: Any = _glr_hull
 
 
 def _flag(value: Any, name: str) -> bool:
@@ -39,7 +40,7 @@ def _flag(value: Any, name: str) -> bool:
 
 #: A standardised sample (x - mu0) / sigma must stay within this many standard deviations:
 #: beyond it squares and sums of the recursions could overflow (inf - inf = NaN).
-_Z_LIMIT = 1e150
+_Z_LIMIT = _cusum_kernels.Z_LIMIT
 
 
 def _z_out_of_range(x: NDArray, mu0: float, sigma: float) -> None:
@@ -62,12 +63,26 @@ def _z_check_one(v: float, mu0: float, sigma: float) -> None:
         _z_out_of_range(np.array([v]), mu0, sigma)
 
 
+def _refused(v: float, mu0: float, sigma: float) -> None:
+    """Raise the ValueError for a sample a compiled ``*_update`` kernel refused (NaN)."""
+    as_sample(v)
+    _z_check_one(v, mu0, sigma)
+    raise ValueError(f"x: sample {v!r} is not accepted (mu0 = {mu0}, sigma = {sigma})")
+
+
 @dataclass(slots=True)
 class _ScalarState:
-    """Validated kernel parameters and the two numbers of a CUSUM-like recursion."""
+    """Validated parameters and the compiled engine's array ``a = [s0, s1, *params]``.
 
-    params: tuple[Any, ...]
-    s: NDArray
+    ``update`` is one call of the compiled ``*_update(v, a)`` kernel: the recursion's two
+    numbers and its parameters stay in ``a`` between calls, and ``thr`` (the threshold)
+    gives the alarm, ``stat > thr``, exactly as the kernel decides its restart.
+    """
+
+    params: Any
+    a: NDArray
+    step: Any
+    thr: float
 
 
 class _CusumParams(NamedTuple):
@@ -100,7 +115,7 @@ class _EwmaParams(NamedTuple):
 class _GlrParams(NamedTuple):
     mu0: float
     sigma: float
-    window: int
+    window: int | None
     h: float
 
 
@@ -113,25 +128,40 @@ class _Scalar2State(Detector):
     def _checked_params(self) -> tuple[Any, ...]:
         raise NotImplementedError
 
-    #: Names in ``_cusum_kernels`` of the batch kernel ``(x, s, *params, stat, alarm)`` and
-    #: the step ``(s0, s1, v, *params) -> (s0, s1, stat, alarm)``.
+    #: Names in ``_cusum_kernels`` of the batch kernel ``(x, a, stat, alarm)`` and the
+    #: single-sample kernel ``(v, a) -> stat`` (NaN for a refused sample).
     _kernel_names: tuple[str, str]
 
     def init_state(self) -> _ScalarState:
-        return _ScalarState(self._checked_params(), np.zeros(2))
+        p = self._checked_params()
+        a = np.array([0.0, 0.0, *(float(v) for v in p)])
+        step = getattr(_k, self._kernel_names[1])
+        return _ScalarState(p, a, step, float(getattr(p, self.threshold_param or "")))
 
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
         _z_out_of_range(x, state.params.mu0, state.params.sigma)
-        getattr(_k, self._kernel_names[0])(x, state.s, *state.params, stat, alarm)
+        getattr(_k, self._kernel_names[0])(x, state.a, stat, alarm)
         return stat, alarm
 
     def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
-        _z_check_one(v, state.params.mu0, state.params.sigma)
-        s = state.s
-        s[0], s[1], stat, alarm = getattr(_k, self._kernel_names[1])(s[0], s[1], v, *state.params)
-        return stat, alarm
+        stat = state.step(v, state.a)
+        if stat != stat:
+            _refused(v, state.params.mu0, state.params.sigma)
+        return stat, stat > state.thr
+
+    def update(self, x: float) -> float:
+        """Feed one sample; return the statistic after it (before a restart)."""
+        v = x if type(x) is float else as_sample(x)
+        st = self._state
+        if st is None:
+            st = self.reset()._state
+        stat = st.step(v, st.a)
+        if stat != stat:  # NaN: a sample the kernel refused (NaN, inf, or beyond _Z_LIMIT)
+            _refused(v, st.params.mu0, st.params.sigma)
+        self._alarm_now = stat > st.thr
+        return stat
 
 
 class CUSUM(_Scalar2State):
@@ -160,7 +190,7 @@ class CUSUM(_Scalar2State):
     """
 
     threshold_param = "h"
-    _kernel_names = ("cusum_process", "cusum_step")
+    _kernel_names = ("cusum_process", "cusum_update")
 
     def __init__(
         self,
@@ -184,24 +214,6 @@ class CUSUM(_Scalar2State):
             threshold(self.h, "h"),
             _flag(self.two_sided, "two_sided"),
         )
-
-    def update(self, x: float) -> float:
-        """Feed one sample; return max(S+, S-) after it (before a restart)."""
-        v = float(x) if type(x) is float else as_sample(x)
-        if v - v != 0.0:  # NaN or inf, without a function call on the fast path
-            as_sample(v)
-        st = self._state
-        if st is None:
-            st = self.reset()._state
-        p = st.params
-        if not abs(v - p.mu0) <= _Z_LIMIT * p.sigma:
-            _z_check_one(v, p.mu0, p.sigma)
-        s = st.s
-        sp, sn, stat, alarm = _k.cusum_step(s[0], s[1], v, *p)
-        s[0] = sp
-        s[1] = sn
-        self._alarm_now = alarm
-        return stat
 
 
 class VarianceCUSUM(_Scalar2State):
@@ -227,7 +239,7 @@ class VarianceCUSUM(_Scalar2State):
     """
 
     threshold_param = "h"
-    _kernel_names = ("variance_process", "variance_step")
+    _kernel_names = ("variance_process", "variance_update")
 
     def __init__(
         self,
@@ -290,7 +302,7 @@ class EWMA(_Scalar2State):
     """
 
     threshold_param = "L"
-    _kernel_names = ("ewma_process", "ewma_step")
+    _kernel_names = ("ewma_process", "ewma_update")
 
     def __init__(
         self,
@@ -321,27 +333,40 @@ class EWMA(_Scalar2State):
 
 @dataclass(slots=True)
 class _GlrState:
+    """Parameters and the compiled engine's arrays: ``buf`` (the window's standardised
+    samples, or the two convex hulls when ``window`` is None) and ``a`` (scalars and
+    parameters, see :mod:`detectors._glr_hull` and ``_cusum_kernels.glr_window_step``)."""
+
     params: _GlrParams
     buf: NDArray
-    st: NDArray
+    a: NDArray
+    step: Any
+    batch: Any
 
 
 class GLRCUSUM(Detector):
-    """Windowed GLR (generalised CUSUM) for a mean shift of unknown size and sign.
+    """GLR (generalised CUSUM) for a mean shift of unknown size and sign, known variance.
 
     Lorden's (1971) GLR stopping rule with the unknown post-change mean replaced
-    by its maximum-likelihood estimate, restricted to the last ``window``
-    change times as in Willsky & Jones (1976) and Lai (1995); see also
-    Siegmund & Venkatraman (1995) for its ARL. With ``z = (x - mu0)/sigma``,
+    by its maximum-likelihood estimate; see Siegmund & Venkatraman (1995) for its ARL.
+    With ``z = (x - mu0)/sigma`` and the change times ``j`` since the last restart,
 
-    .. math:: g_k = \\max_{k-M < j \\le k} \\frac{(\\sum_{i=j}^{k} z_i)^2}{2 (k - j + 1)}.
+    .. math:: g_k = \\max_{j} \\frac{(\\sum_{i=j}^{k} z_i)^2}{2 (k - j + 1)}.
 
-    An alarm is raised when ``g_k > h``; the window then restarts. O(window) per sample.
+    ``window=M`` restricts ``j`` to the last M change times (Willsky & Jones 1976; Lai
+    1995), O(M) per sample. ``window=None`` takes every change time since the restart,
+    exactly, by functional pruning (Romano, Eckley, Fearnhead & Rigaill 2023): only change
+    times on the convex hulls of the partial sums can be maximal, and there are about
+    ``ln n`` of them under the null; amortised O(hull) per sample, memory bounded by a
+    fixed hull capacity (see :mod:`detectors._glr_hull` for the derivation, the exact
+    stopping rule of the scan and what happens at the capacity, which noise never reaches).
+
+    An alarm is raised when ``g_k > h``; the statistic then restarts.
 
     Parameters
     ----------
-    window : int
-        Number M of candidate change times (>= 1).
+    window : int or None
+        Number M of candidate change times (>= 1), or None for all since the restart.
     h : float
         Threshold on g (log-likelihood units), > 0 (``inf``: never alarm).
     mu0, sigma : float
@@ -353,7 +378,7 @@ class GLRCUSUM(Detector):
     threshold_crossing = True
 
     def __init__(
-        self, window: int = 200, h: float = 8.0, mu0: float = 0.0, sigma: float = 1.0
+        self, window: int | None = 200, h: float = 8.0, mu0: float = 0.0, sigma: float = 1.0
     ) -> None:
         self.window = window
         self.h = h
@@ -364,14 +389,57 @@ class GLRCUSUM(Detector):
         p = _GlrParams(
             finite(self.mu0, "mu0"),
             positive(self.sigma, "sigma"),
-            window_length(self.window),
+            None if self.window is None else window_length(self.window),
             threshold(self.h, "h"),
         )
-        return _GlrState(p, np.zeros(p.window), np.zeros(2))
+        if p.window is None:
+            buf, a = _h.new_state(p.mu0, p.sigma, p.h)
+            return _GlrState(p, buf, a, _h.glr_hull_update, _h.glr_hull_process)
+        a = np.array([0.0, 0.0, p.mu0, p.sigma, float(p.window), p.h])
+        buf = np.zeros(p.window)
+        return _GlrState(p, buf, a, _k.glr_window_update, _k.glr_window_process)
 
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         stat = np.empty(x.shape[0])
         alarm = np.empty(x.shape[0], dtype=np.bool_)
         _z_out_of_range(x, state.params.mu0, state.params.sigma)
-        _k.glr_mean_process(x, state.buf, state.st, *state.params, stat, alarm)
+        state.batch(x, state.buf, state.a, stat, alarm)
         return stat, alarm
+
+    def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
+        stat = state.step(v, state.buf, state.a)
+        if stat != stat:
+            _refused(v, state.params.mu0, state.params.sigma)
+        return stat, stat > state.params.h
+
+    def update(self, x: float) -> float:
+        """Feed one sample; return g after it (before a restart)."""
+        v = x if type(x) is float else as_sample(x)
+        st = self._state
+        if st is None:
+            st = self.reset()._state
+        stat = st.step(v, st.buf, st.a)
+        if stat != stat:  # NaN: a sample the kernel refused (NaN, inf, or beyond _Z_LIMIT)
+            _refused(v, st.params.mu0, st.params.sigma)
+        self._alarm_now = stat > st.params.h
+        return stat
+
+    def _hull_scalar(self, i: int) -> int:
+        st = self._state
+        return 0 if st is None or st.params.window is not None else int(st.a[i])
+
+    @property
+    def hull_size(self) -> tuple[int, int]:
+        """``window=None``: vertices of the (lower, upper) hull now ((0, 0) otherwise)."""
+        return self._hull_scalar(_h.NLO), self._hull_scalar(_h.NUP)
+
+    @property
+    def hull_peak(self) -> int:
+        """``window=None``: the most vertices either hull has held since ``reset()``."""
+        return self._hull_scalar(_h.PEAK)
+
+    @property
+    def hull_truncations(self) -> int:
+        """``window=None``: times a hull reached its capacity and dropped its oldest quarter
+        (0 unless the data drift for thousands of samples without an alarm)."""
+        return self._hull_scalar(_h.CUTS)

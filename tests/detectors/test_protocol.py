@@ -361,7 +361,7 @@ def test_2d_run_rows_independent_and_state_unchanged():
     state = copy.deepcopy(det._state)
     r = det.run(x)
     assert r.statistic.shape == x.shape and r.alarm.shape == x.shape
-    assert np.array_equal(det._state.s, state.s)
+    assert np.array_equal(det._state.a, state.a)
     for i in range(4):
         one = copy.deepcopy(det).run(x[i])
         assert np.array_equal(one.statistic, r.statistic[i])
