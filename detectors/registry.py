@@ -39,10 +39,19 @@ __all__ = [
 ENTRY_POINT_GROUP = "nhms.detectors"
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]*$")
+
+
+def _glr_cusum_exact(**params: Any) -> GLRCUSUM:
+    """:class:`~detectors.GLRCUSUM` over every change time since the restart (``window=None``)."""
+    return GLRCUSUM(**{"window": None, **params})
+
+
+_glr_cusum_exact.threshold_param = "h"  # type: ignore[attr-defined]  # read by the benchmark
 _BUILTINS: dict[str, Callable[..., Any]] = {
     "cusum": CUSUM,
     "ewma": EWMA,
-    "glr_cusum": GLRCUSUM,
+    "glr_cusum": GLRCUSUM,  # window=None: the exact GLR over every change time
+    "glr_cusum_exact": _glr_cusum_exact,
     "variance_cusum": VarianceCUSUM,
     "windowed_glrt": WindowedGLRT,
     "fixed_threshold_glrt": FixedThresholdGLRT,
