@@ -65,6 +65,14 @@ def hysteresis_process(x, st, h1, h2, alarm):
     st[0] = 1.0 if a else 0.0
 
 
+@numba.njit(cache=True)
+def hysteresis_update(g, st):
+    """One sample of ``hysteresis_process``; ``st = [alarm, h1, h2]``."""
+    a = hysteresis_step(g, st[0] != 0.0, st[1], st[2])
+    st[0] = 1.0 if a else 0.0
+    return a
+
+
 @numba.njit(cache=True, inline="always")
 def _adaptive_advance(s, meta, ad, w, delta, h, h1, h2):
     # Eq. (41) starts once the window is full (the GLRT's warm-up statistic is no datum)
@@ -82,6 +90,19 @@ def adaptive_sample(xv, raw, meta, scr, blk, tab, ad, w, lo, hi, growing, vf, de
     s, _ = advance(xv, raw, meta, scr, blk, tab, inv, coef, inv2, w, lo, hi, growing, vf)
     g, a = _adaptive_advance(s, meta, ad, w, delta, h, h1, h2)
     return g, a, s
+
+
+@numba.njit(cache=True)
+def adaptive_update(xv, raw, meta, scr, blk, tab, ad, p):
+    """``adaptive_sample`` returning g only, with the scalars packed in ``p = [w, lo, hi,
+    growing, var_floor, delta, h, h1, h2]`` (fewer arguments: a cheaper call from Python)."""
+    inv, coef, inv2 = tab[INV], tab[COEF], tab[INV2]
+    w = int(p[0])
+    s, _ = advance(
+        xv, raw, meta, scr, blk, tab, inv, coef, inv2, w, int(p[1]), int(p[2]), p[3] != 0.0, p[4]
+    )
+    g, _ = _adaptive_advance(s, meta, ad, w, p[5], p[6], p[7], p[8])
+    return g
 
 
 @numba.njit(cache=True)

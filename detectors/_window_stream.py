@@ -127,6 +127,17 @@ def step(xv, raw, meta, scr, blk, tab, w, lo, hi, growing, var_floor):
 
 
 @numba.njit(cache=True)
+def update(xv, raw, meta, scr, blk, tab, p):
+    """``step`` returning the statistic only, the scalars packed in ``p = [w, lo, hi,
+    growing, var_floor]`` (fewer arguments: a cheaper call from Python)."""
+    s, _ = advance(
+        xv, raw, meta, scr, blk, tab, tab[INV], tab[COEF], tab[INV2],
+        int(p[0]), int(p[1]), int(p[2]), p[3] != 0.0, p[4],
+    )  # fmt: skip
+    return s
+
+
+@numba.njit(cache=True)
 def windowed_process(
     x, raw, meta, scr, blk, tab, w, lo, hi, growing, var_floor, threshold, stat, alarm
 ):

@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _adaptive_kernels, _kernels  # noqa: F401  (_kernels salts numba's cache stamps before any kernel runs)
-from ._checks import as_signal, finite, positive, threshold
+from ._checks import as_sample, as_signal, finite, positive, threshold
 from .base import Detector
 from .glrt import DEFAULT_VAR_FLOOR
 from .windowed import WindowedGLRT, WindowParams, WindowState, window_params
@@ -120,12 +120,27 @@ class HysteresisAlarm(Detector):
         self.h2 = h2
 
     def init_state(self) -> _HysteresisState:
-        return _HysteresisState(_HysteresisParams(*_check_h1h2(self.h1, self.h2)), np.zeros(1))
+        p = _HysteresisParams(*_check_h1h2(self.h1, self.h2))
+        return _HysteresisState(p, np.array([0.0, p.h1, p.h2]))
 
     def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
         alarm = np.empty(x.shape[0], dtype=np.bool_)
         _k.hysteresis_process(x, state.st, *state.params, alarm)
         return x.copy(), alarm
+
+    def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
+        return v, _k.hysteresis_update(v, state.st)
+
+    def update(self, x: float) -> float:
+        """Feed one statistic value; return it (the alarm state follows the thresholds)."""
+        v = x if type(x) is float else as_sample(x)
+        if v - v != 0.0:  # NaN or inf
+            as_sample(v)
+        st = self._state
+        if st is None:
+            st = self.reset()._state
+        self._alarm_now = _k.hysteresis_update(v, st.st)
+        return v
 
 
 @dataclass(slots=True)
@@ -136,12 +151,16 @@ class _AdaptiveState:
     eq41: _Eq41Params
     ad: NDArray
     args: tuple[Any, ...]
+    #: ``adaptive_update``'s arguments after the sample: the arrays, then the scalars packed
+    #: in one array (fewer arguments make a cheaper call from Python)
+    fast: tuple[Any, ...]
 
     @classmethod
     def fresh(cls, win: WindowParams, eq41: _Eq41Params, gamma0: float) -> _AdaptiveState:
         w = WindowState.fresh(win)
         ad = np.array([gamma0, 0.0, 0.0])
-        return cls(w, eq41, ad, (*w.args[:5], ad, *w.args[5:], *eq41))
+        args = (*w.args[:5], ad, *w.args[5:], *eq41)
+        return cls(w, eq41, ad, args, (*args[:6], np.array([float(v) for v in args[6:]])))
 
 
 class AdaptiveGLRT(Detector):
@@ -235,6 +254,18 @@ class AdaptiveGLRT(Detector):
     def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
         g, alarm, _ = _k.adaptive_sample(v, *state.args)
         return g, alarm
+
+    def update(self, x: float) -> float:
+        """Feed one sample; return g of Eq. (41) after it (one compiled call)."""
+        v = x if type(x) is float else as_sample(x)
+        if v - v != 0.0:  # NaN or inf
+            as_sample(v)
+        st = self._state
+        if st is None:
+            st = self.reset()._state
+        g = _k.adaptive_update(v, *st.fast)
+        self._alarm_now = st.ad[2] != 0.0
+        return g
 
     def run_with_glrt(self, x: ArrayLike) -> tuple[Any, NDArray]:
         """Like ``run`` for a 1-D stream, also returning the Eq. (40) statistic per sample."""

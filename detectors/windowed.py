@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _kernels, _window_blocks, _window_stream  # noqa: F401  (_kernels salts numba's cache stamps before any kernel runs)
-from ._checks import integer, positive, threshold, window_length
+from ._checks import as_sample, integer, positive, threshold, window_length
 from .base import Detector
 from .glrt import DEFAULT_VAR_FLOOR
 
@@ -66,13 +66,16 @@ class WindowState:
     blk: NDArray
     tab: NDArray
     args: tuple[Any, ...]
+    #: ``_window_stream.update``'s arguments: the arrays, then the scalars in one array
+    fast: tuple[Any, ...]
 
     @classmethod
     def fresh(cls, params: WindowParams) -> WindowState:
         raw, meta, scr, blk, tab = _blocks.new_stream(params.window)
         p = params
         args = (raw, meta, scr, blk, tab, p.window, p.n0_min, p.n0_max, p.growing, p.var_floor)
-        return cls(params, raw, meta, scr, blk, tab, args)
+        packed = np.array([float(p.window), p.n0_min, p.n0_max, float(p.growing), p.var_floor])
+        return cls(params, raw, meta, scr, blk, tab, args, (raw, meta, scr, blk, tab, packed))
 
     @property
     def nbytes(self) -> int:
@@ -178,6 +181,18 @@ class WindowedGLRT(Detector):
     def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
         s, _ = _stream.step(v, *state.args)
         return s, s > state.params.threshold
+
+    def update(self, x: float) -> float:
+        """Feed one sample; return the statistic after it (one compiled call)."""
+        v = x if type(x) is float else as_sample(x)
+        if v - v != 0.0:  # NaN or inf
+            as_sample(v)
+        st = self._state
+        if st is None:
+            st = self.reset()._state
+        s = _stream.update(v, *st.fast)
+        self._alarm_now = s > st.params.threshold
+        return s
 
     @property
     def best_jump(self) -> int:

@@ -1,12 +1,22 @@
-"""Streaming equals batch for the windowed and adaptive GLRTs: update, run, chunked run."""
+"""Streaming equals batch for every built-in detector: update, run, chunked run."""
 
 import copy
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from detectors import AdaptiveGLRT, FixedThresholdGLRT, WindowedGLRT
+from detectors import (
+    CUSUM,
+    EWMA,
+    GLRCUSUM,
+    AdaptiveGLRT,
+    FixedThresholdGLRT,
+    HysteresisAlarm,
+    VarianceCUSUM,
+    WindowedGLRT,
+)
 from detectors.testing import signals
 
 
@@ -82,3 +92,60 @@ def test_engine_state_persists_and_stays_bounded():
     for v in rng.standard_normal(2000):
         det.update(v)
     assert det._state.window.nbytes == size <= 40 * 300 * 8
+
+
+def _compiled_update_detectors(h):
+    return [
+        CUSUM(h=h, mu0=0.3, sigma=2.0),
+        CUSUM(h=h, two_sided=False),
+        EWMA(L=h / 4.0, lam=0.2),
+        EWMA(L=h / 4.0, exact_limits=False),
+        VarianceCUSUM(h=h, two_sided=True, ratio=0.6),
+        GLRCUSUM(window=7, h=h),
+        GLRCUSUM(window=None, h=h, mu0=-0.2, sigma=0.5),
+        HysteresisAlarm(h1=h, h2=h / 3.0),
+    ]
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    x=st.lists(st.floats(-50.0, 50.0), min_size=1, max_size=200),
+    h=st.floats(1.0, 20.0),
+    as_numpy=st.booleans(),
+    data=st.data(),
+)
+def test_single_step_kernels_equal_run_bit_for_bit(x, h, as_numpy, data):
+    # update() is one compiled call on the state arrays; it must give what run() gives,
+    # for Python floats and numpy scalars alike, and so must a chunked run
+    arr = np.asarray(x)
+    cuts = sorted(set(data.draw(st.lists(st.integers(1, max(1, arr.size - 1)), max_size=5))))
+    for det in _compiled_update_detectors(h):
+        whole = det.clone().run(arr)
+        u = det.clone()
+        vals = arr if as_numpy else arr.tolist()
+        stat, alarm = [], []
+        for v in vals:
+            stat.append(u.update(v))
+            alarm.append(u.alarm)
+        assert np.array_equal(np.array(stat), whole.statistic), repr(det)
+        assert np.array_equal(np.array(alarm), whole.alarm), repr(det)
+        d = det.clone()
+        parts = [d.run(c) for c in np.split(arr, cuts) if c.size]
+        assert np.array_equal(np.concatenate([p.statistic for p in parts]), whole.statistic)
+
+
+def test_single_step_kernels_refuse_bad_samples_and_keep_their_state():
+    rng = np.random.default_rng(4)
+    x = rng.normal(size=50)
+    for det in _compiled_update_detectors(5.0):
+        ref = det.clone()
+        ref.run(x)
+        d = det.clone()
+        d.run(x)
+        for bad in (np.nan, np.inf, -np.inf, "1.0", 1e200):
+            if bad == 1e200 and isinstance(d, HysteresisAlarm):
+                continue  # a hysteresis alarm takes any finite statistic
+            with pytest.raises(ValueError):
+                d.update(bad)
+        assert d.update(0.25) == ref.update(0.25), repr(det)
+        assert d.alarm == ref.alarm
