@@ -16,8 +16,18 @@ import time
 
 import numpy as np
 
-from benchmarks._common import best_of, machine_header, ratio_row, uptime
-from detectors import CUSUM, AdaptiveGLRT, WindowedGLRT, glrt_scan
+from benchmarks._common import best_of, load, machine_header, ratio_row, uptime
+from detectors import (
+    CUSUM,
+    EWMA,
+    GLRCUSUM,
+    AdaptiveGLRT,
+    FixedThresholdGLRT,
+    HysteresisAlarm,
+    VarianceCUSUM,
+    WindowedGLRT,
+    glrt_scan,
+)
 
 
 def rss_mib() -> float:
@@ -168,6 +178,103 @@ def bench_cusum(rng):
     print(f"{'':44s} alternative: a pure-Python CUSUM class, update per sample")
 
 
+def bench_glr(rng):
+    """GLRCUSUM(window=None) (functional pruning) against Focus and the windowed kernel."""
+    n = 2_000_000
+    x = rng.normal(size=n)
+    # in control, never alarming: every change time since the start, as Focus computes it
+    exact = GLRCUSUM(window=None, h=np.inf)
+    win = GLRCUSUM(window=2000, h=np.inf)
+    exact.run(x[:10])
+    win.run(x[:10])
+
+    def ours():
+        exact.reset()
+        return exact.run(x).statistic
+
+    _, c_ours, stat = best_of(ours, 5)
+    m_win = 100_000
+    _, c_win, stat_w = best_of(lambda: (win.reset(), win.run(x[:m_win]))[1].statistic, 3)
+    line = f"{'':44s} hull: at most {exact.hull_peak} vertices per side over {n:.0e} samples"
+    try:
+        from changepoint_online import Focus, Gaussian
+    except ImportError:
+        print("changepoint-online not installed: GLRCUSUM(window=None) against Focus skipped")
+        c_focus = None
+    else:
+        m_focus = 20_000
+        xs = x[:m_focus].tolist()
+
+        def focus():
+            f = Focus(Gaussian(loc=0.0), side="both")
+            out = []
+            for v in xs:
+                f.update(v)
+                out.append(f.statistic())
+            return np.array(out)
+
+        _, c_focus, ref = best_of(focus, 2)
+        err = np.max(np.abs(stat[:m_focus] - ref) / np.maximum(ref, 1e-300))
+        line += f"; max relative difference to Focus {err:.1e}"
+    werr = np.max(np.abs(stat[:2000] - stat_w[:2000]) / np.maximum(stat_w[:2000], 1e-300))
+    line += f"; to window=2000 within its first window {werr:.1e}"
+    per = c_ours / n
+    print(f"GLRCUSUM(window=None).run: {per * 1e9:.0f} ns/sample CPU ({load()})")
+    row("vs GLRCUSUM(window=2000).run (CPU)", 1 / per, m_win / c_win, "samples/s")
+    print(f"{'':44s} speed-up {c_win / m_win / per:.1f}x (target >= 10x)")
+    if c_focus is not None:
+        row("vs changepoint-online Focus (CPU)", 1 / per, m_focus / c_focus, "samples/s")
+        print(f"{'':44s} speed-up {c_focus / m_focus / per:.0f}x (target >= 100x)")
+    print(line)
+
+
+def bench_update(rng):
+    """update() per sample against run() per sample, every built-in (CPU time).
+
+    Target: update <= 2 x run + about 1 us (the cost of one call from Python).
+    """
+    x = rng.normal(size=200_000)
+    xs = x[:20_000].tolist()
+    dets = [
+        CUSUM(),
+        EWMA(),
+        VarianceCUSUM(),
+        GLRCUSUM(window=200),
+        GLRCUSUM(window=2000),
+        GLRCUSUM(window=None),
+        WindowedGLRT(window=103),
+        FixedThresholdGLRT(1e9, window=103),
+        AdaptiveGLRT(window=103),
+        WindowedGLRT(window=1202),
+        HysteresisAlarm(),
+    ]
+    print(f"update() in a Python loop against run() of 2e5 samples, CPU per sample ({load()})")
+    for det in dets:
+        det.run(x[:300])
+        det.update(0.1)
+
+        def batch(det=det):
+            det.reset()
+            det.run(x)
+
+        def loop(det=det):
+            det.reset()
+            upd = det.update
+            for v in xs:
+                upd(v)
+
+        _, cr, _ = best_of(batch, 3)
+        _, cu, _ = best_of(loop, 3)
+        r, u = cr / len(x) * 1e6, cu / len(xs) * 1e6
+        ok = "met" if u <= 2 * r + 1.0 else "NOT met"
+        name = repr(det).split("(")[0]
+        key = {"window": getattr(det, "window", None)}
+        print(
+            f"  {name + str(key if key['window'] else ''):38s} run {r:7.3f} us  update "
+            f"{u:7.3f} us  update - 2 run = {u - 2 * r:6.3f} us (target <= 1 us: {ok})"
+        )
+
+
 def bench_stream(full):
     n_total = 86_400_000 if full else 3_600_000
     chunk = 100_000
@@ -201,7 +308,9 @@ def main():
         "--full", action="store_true", help="run the full 24-hour (8.64e7-sample) stream"
     )
     ap.add_argument(
-        "--only", choices=["scan", "windowed", "streaming", "cusum", "stream"], default=None
+        "--only",
+        choices=["scan", "windowed", "streaming", "cusum", "glr", "update", "stream"],
+        default=None,
     )
     args = ap.parse_args()
     print(machine_header())
@@ -211,6 +320,8 @@ def main():
         "windowed": lambda: bench_windowed(rng),
         "streaming": lambda: bench_streaming(rng),
         "cusum": lambda: bench_cusum(rng),
+        "glr": lambda: bench_glr(rng),
+        "update": lambda: bench_update(rng),
         "stream": lambda: bench_stream(args.full),
     }
     for name, fn in parts.items():

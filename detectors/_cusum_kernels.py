@@ -17,6 +17,15 @@ Z_LIMIT = 1e150
 
 
 @numba.njit(cache=True)
+def first_refused(x, mu0, sigma):
+    """Index of the first sample whose standardised value is not within ``Z_LIMIT``, or -1."""
+    for t in range(x.shape[0]):
+        if not abs(x[t] - mu0) / sigma <= Z_LIMIT:
+            return t
+    return -1
+
+
+@numba.njit(cache=True)
 def cusum_step(sp, sn, x, mu0, sigma, k, h, two_sided):
     z = (x - mu0) / sigma
     sp = sp + z - k

@@ -8,15 +8,17 @@ With standardised samples ``z`` and partial sums ``S_t = z_1 + ... + z_t`` (``S_
 Lorden's GLR with the post-change mean ``mu`` profiled out. Written as a maximum of
 quadratics in ``mu`` (functional pruning, Romano, Eckley, Fearnhead & Rigaill 2023),
 
-.. math:: g_n = \\max_{\\mu} \\max_{\\tau} \\left[\\mu (S_n - S_\\tau) - \\mu^2 (n - \\tau)/2\\right],
+.. math:: g_n = \\max_{\\mu} \\max_{\\tau}
+          \\left[\\mu (S_n - S_\\tau) - \\mu^2 (n - \\tau)/2\\right],
 
 for a fixed ``mu > 0`` the inner term is, up to terms free of ``tau``, ``-mu (S_tau -
 tau mu/2)``: a linear function of the point ``(tau, S_tau)``, largest at a vertex of the
 *lower* convex hull of the points ``{(tau, S_tau) : tau < n}``. So the up side (``mu >
 0``) needs only the lower hull's vertices, the down side only the upper hull's, and
 
-.. math:: g_n = \\max\\Big(\\max_{\\tau \\in \\text{lower}} \\frac{((S_n - S_\\tau)^+)^2}
-          {2(n-\\tau)}, \\max_{\\tau \\in \\text{upper}} \\frac{((S_\\tau - S_n)^+)^2}{2(n-\\tau)}\\Big)
+.. math:: g_n = \\max\\Big(
+          \\max_{\\tau \\in \\text{lower}} \\frac{((S_n - S_\\tau)^+)^2}{2(n-\\tau)},
+          \\max_{\\tau \\in \\text{upper}} \\frac{((S_\\tau - S_n)^+)^2}{2(n-\\tau)}\\Big)
 
 exactly (a vertex's quadratic has its maximum ``D^2 / (2d)`` at ``mu = D/d``, or 0 when
 ``D <= 0``). The upper hull is kept as the lower hull of ``(tau, -S_tau)``, so one set of
@@ -31,12 +33,25 @@ end vertex attains the same linear minimum.
 The maximum over a hull. The values along the hull need not be unimodal (a long segment
 with a small mean followed by one large sample gives a local maximum at each end), so no
 binary search on a slope condition is exact. Instead the vertices are scanned from the
-newest back, with an exact stopping rule: every vertex ``tau`` has ``S_n - S_tau <= S_n -
-min_t S_t`` (the running minimum since the restart), so its value is at most ``(S_n -
-min S)^2 / (2 (n - tau))``, which decreases as ``tau`` moves back; the scan stops at the
-first vertex whose bound does not beat the best value so far. Rounding is monotone, so the
-floating-point bound dominates the floating-point value and the stop is exact.
-The cost is O(hull) per sample at worst, usually a few vertices.
+newest back, with two exact stopping rules (up side; the down side is its mirror image):
+
+1. every vertex has ``S_n - S_tau <= S_n - min_t S_t =: M`` (the running minimum since the
+   restart), so its value is at most ``M^2 / (2 (n - tau))``, which only decreases as
+   ``tau`` moves back: stop at the first vertex where this does not beat the best so far;
+2. with ``a = mu / 2``, the envelope ``F(a) = max_tau q_tau(2a)`` equals, on each slope
+   interval ``[e_j, e_{j+1}]`` of the chain (``e_j`` the slope of the edge into vertex
+   ``j``), the quadratic of vertex ``j``, so ``g_n = max_j max_{a in [e_j, e_{j+1}]}
+   q_j(2a)``. All vertices older than ``j`` live at ``a <= e_j``, where ``F(a) = 2a max_tau
+   (S_n - S_tau - a (n - tau)) <= 2 e_j M``: stop when ``2 e_j M`` does not beat the best
+   (in particular at the chain's minimum, ``e_j <= 0``). The vertices scanned are evaluated
+   at their unrestricted maximum ``D^2 / (2d)``, which is at most ``max F``, so the result
+   is exactly ``max F``.
+
+The comparisons are multiplications (``D^2 > best * 2d``), one division per improvement
+only; rounding can make a stop or a comparison err only between values within a few ulp of
+each other, so the maximum is exact to a few ulp. Under the null the scan visits about 4
+vertices per side and sample (of about 9 on each hull after 2e4 samples); the worst case is
+O(hull).
 
 Memory. Under the null (exchangeable increments with a continuous law: i.i.d. noise of any
 such distribution) the number of edges of the convex minorant of ``n`` steps is distributed
@@ -76,114 +91,119 @@ STATE_LEN = 11
 
 
 @numba.njit(cache=True, inline="always")
-def _side_max(n, s, hull, rt, rs, cnt, lo):
-    # max over the vertices (rows rt, rs) of ((s - S_tau)^+)^2 / (2 (n - tau)); lo = min S
+def _side_max(n, s, tau, sums, cnt, lo):
+    # max over the chain's vertices of ((s - S_tau)^+)^2 / (2 (n - tau)); lo = min S
     dm = s - lo
     if dm <= 0.0:
         return 0.0
     dm2 = dm * dm
     best = 0.0
-    for j in range(cnt - 1, -1, -1):
-        d2 = 2.0 * (n - hull[rt, j])
+    j = cnt - 1
+    tj = tau[j]
+    sj = sums[j]
+    while True:
+        d2 = 2.0 * (n - tj)
         lim = best * d2
-        if dm2 <= lim:
+        if dm2 <= lim:  # rule 1: no older vertex can beat best
             break
-        sj = hull[rs, j]
         dd = s - sj
         if dd > 0.0:
             dd2 = dd * dd
             if dd2 > lim:
-                q = dd2 / d2
-                if q > best:
-                    best = q
+                best = dd2 / d2
         if j == 0:
             break
-        # the edge into vertex j: every older vertex is active only for slopes mu/2 below
-        # its slope e, where the envelope is at most 2 e (s - lo)
-        rise = sj - hull[rs, j - 1]
-        if rise <= 0.0 or 2.0 * rise * dm <= best * (hull[rt, j] - hull[rt, j - 1]):
+        tp = tau[j - 1]
+        sp = sums[j - 1]
+        rise = sj - sp
+        # rule 2: older vertices are active only for mu/2 below this edge's slope
+        if rise <= 0.0 or 2.0 * rise * dm <= best * (tj - tp):
             break
+        j -= 1
+        tj = tp
+        sj = sp
     return best
 
 
 @numba.njit(cache=True, inline="always")
-def _push(hull, rt, rs, cnt, t, s, a):
-    # push (t, s) onto the lower convex chain in rows rt, rs holding cnt vertices
+def _push(tau, sums, cnt, t, s, a):
+    # push (t, s) onto the lower convex chain holding cnt vertices; return the new count
+    tb = tau[cnt - 1]
+    sb = sums[cnt - 1]
     while cnt >= 2:
-        ta = hull[rt, cnt - 2]
-        sa = hull[rs, cnt - 2]
-        tb = hull[rt, cnt - 1]
-        sb = hull[rs, cnt - 1]
+        ta = tau[cnt - 2]
+        sa = sums[cnt - 2]
         # keep b if slope(a, b) < slope(b, new); tau differences are exact integers
         if (sb - sa) * (t - tb) < (s - sb) * (tb - ta):
             break
         cnt -= 1
-    cap = hull.shape[1]
+        tb = ta
+        sb = sa
+    cap = tau.shape[0]
     if cnt == cap:
         q = cap // 4
         for j in range(cap - q):
-            hull[rt, j] = hull[rt, j + q]
-            hull[rs, j] = hull[rs, j + q]
+            tau[j] = tau[j + q]
+            sums[j] = sums[j + q]
         cnt -= q
         a[CUTS] += 1.0
-    hull[rt, cnt] = t
-    hull[rs, cnt] = s
+    tau[cnt] = t
+    sums[cnt] = s
     return cnt + 1
 
 
-@numba.njit(cache=True)
-def glr_hull_reset(hull, a):
-    """Restart: only the point (0, 0) on both hulls."""
-    a[N] = 0.0
-    a[S] = 0.0
-    a[SMIN] = 0.0
-    a[SMAX] = 0.0
-    hull[TL, 0] = 0.0
-    hull[SL, 0] = 0.0
-    hull[TU, 0] = 0.0
-    hull[SU, 0] = 0.0
-    a[NLO] = 1.0
-    a[NUP] = 1.0
+@numba.njit(cache=True, inline="always")
+def _restart(tl, sl, tu, su):
+    tl[0] = 0.0
+    sl[0] = 0.0
+    tu[0] = 0.0
+    su[0] = 0.0
 
 
 @numba.njit(cache=True, inline="always")
-def glr_hull_step(v, hull, a):
-    """Feed one raw sample; return g (restarting after an alarm, g > h)."""
-    z = (v - a[MU0]) / a[SIGMA]
-    n = a[N] + 1.0
-    s = a[S] + z
-    nlo = int(a[NLO])
-    nup = int(a[NUP])
-    up = _side_max(n, s, hull, TL, SL, nlo, a[SMIN])
-    dn = _side_max(n, -s, hull, TU, SU, nup, -a[SMAX])
+def glr_hull_step(v, tl, sl, tu, su, a, n, s, nlo, nup, lo, hi, peak, mu0, sigma, h):
+    """Feed one raw sample; return ``(g, n, s, nlo, nup, lo, hi, peak)`` after it.
+
+    The scalars of ``a`` travel as arguments (kept in registers by the chunk loop); only the
+    rare capacity drop writes ``a[CUTS]``. After an alarm (g > h) the state restarts.
+    """
+    z = (v - mu0) / sigma
+    n = n + 1.0
+    s = s + z
+    up = _side_max(n, s, tl, sl, nlo, lo)
+    dn = _side_max(n, -s, tu, su, nup, -hi)
     g = up if up > dn else dn
-    if g > a[H]:
-        glr_hull_reset(hull, a)
-        return g
-    nlo = _push(hull, TL, SL, nlo, n, s, a)
-    nup = _push(hull, TU, SU, nup, n, -s, a)
-    a[NLO] = nlo
-    a[NUP] = nup
-    big = nlo if nlo > nup else nup
-    if big > a[PEAK]:
-        a[PEAK] = big
-    a[N] = n
-    a[S] = s
-    if s < a[SMIN]:
-        a[SMIN] = s
-    if s > a[SMAX]:
-        a[SMAX] = s
-    return g
+    if g > h:
+        _restart(tl, sl, tu, su)
+        return g, 0.0, 0.0, 1, 1, 0.0, 0.0, peak
+    nlo = _push(tl, sl, nlo, n, s, a)
+    nup = _push(tu, su, nup, n, -s, a)
+    if nlo > peak:
+        peak = nlo
+    if nup > peak:
+        peak = nup
+    if s < lo:
+        lo = s
+    if s > hi:
+        hi = s
+    return g, n, s, nlo, nup, lo, hi, peak
 
 
 @numba.njit(cache=True)
 def glr_hull_process(x, hull, a, stat, alarm):
     """``glr_hull_step`` over a chunk."""
-    h = a[H]
+    tl, sl, tu, su = hull[TL], hull[SL], hull[TU], hull[SU]
+    n, s, lo, hi = a[N], a[S], a[SMIN], a[SMAX]
+    nlo, nup, peak = int(a[NLO]), int(a[NUP]), int(a[PEAK])
+    mu0, sigma, h = a[MU0], a[SIGMA], a[H]
     for t in range(x.shape[0]):
-        g = glr_hull_step(x[t], hull, a)
+        g, n, s, nlo, nup, lo, hi, peak = glr_hull_step(
+            x[t], tl, sl, tu, su, a, n, s, nlo, nup, lo, hi, peak, mu0, sigma, h
+        )
         stat[t] = g
         alarm[t] = g > h
+    a[N], a[S], a[SMIN], a[SMAX] = n, s, lo, hi
+    a[NLO], a[NUP], a[PEAK] = nlo, nup, peak
 
 
 @numba.njit(cache=True)
@@ -191,16 +211,20 @@ def glr_hull_update(v, hull, a):
     """One sample (as ``glr_hull_process``); NaN, state untouched, if ``v`` is refused."""
     if not abs(v - a[MU0]) / a[SIGMA] <= Z_LIMIT:
         return np.nan
-    return glr_hull_step(v, hull, a)
+    g, a[N], a[S], nlo, nup, a[SMIN], a[SMAX], peak = glr_hull_step(
+        v, hull[TL], hull[SL], hull[TU], hull[SU], a, a[N], a[S], int(a[NLO]), int(a[NUP]),
+        a[SMIN], a[SMAX], int(a[PEAK]), a[MU0], a[SIGMA], a[H],
+    )  # fmt: skip
+    a[NLO], a[NUP], a[PEAK] = nlo, nup, peak
+    return g
 
 
 def new_state(mu0: float, sigma: float, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """A fresh ``(hull, a)`` pair."""
+    """A fresh ``(hull, a)`` pair: only the point (0, 0) on both hulls."""
     hull = np.zeros((4, HULL_CAP))
     a = np.zeros(STATE_LEN)
     a[MU0] = mu0
     a[SIGMA] = sigma
     a[H] = h
-    glr_hull_reset(hull, a)
-    a[PEAK] = 1.0
+    a[NLO] = a[NUP] = a[PEAK] = 1.0
     return hull, a

@@ -45,6 +45,8 @@ _Z_LIMIT = _cusum_kernels.Z_LIMIT
 
 def _z_out_of_range(x: NDArray, mu0: float, sigma: float) -> None:
     """Refuse samples whose standardised value is not a number within :data:`_Z_LIMIT`."""
+    if _k.first_refused(x, mu0, sigma) < 0:  # one compiled pass, no temporaries
+        return
     with np.errstate(over="ignore", invalid="ignore"):
         z = np.abs(x - mu0) / sigma
         ok = z <= _Z_LIMIT
