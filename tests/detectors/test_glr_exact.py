@@ -179,3 +179,37 @@ def test_window_none_through_the_registry_and_calibration():
     assert h > h_win > 0
     got = measure_arl0(GLRCUSUM(window=None, h=h), seed=2, max_samples=4e5)
     assert got.ci_low < 400 * 1.3 and got.ci_high > 400 / 1.3
+
+
+@pytest.mark.slow
+def test_nhms_benchmark_calibrates_the_exact_glr(nhms, tmp_path):
+    # through the real entry point: the registry name, the sweep and --arl0's calibration
+    import pandas as pd
+
+    out = tmp_path / "b"
+    run = nhms(
+        "benchmark", "--out", str(out), "--runs", "2", "--workers", "1", "--quiet",
+        "--scenarios", "leak_step_0.2", "--detectors", "glr_cusum,glr_cusum_exact",
+        "--valve", "2e-4", "--arl0", "5", "--arl0-samples", "1000000",
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr
+    eq = pd.read_csv(out / "equal_arl.csv").set_index(["scenario", "detector"])
+    row = eq.loc[("leak_step_0.2", "glr_cusum_exact")]
+    assert row["threshold_param"] == "h" and row["threshold"] > 0
+    assert row["arl0_low_s"] < 5.0 * 1.5 and row["arl0_high_s"] > 5.0 / 1.5
+    assert row["detection_probability"] == 1.0
+
+
+def test_nhms_benchmark_refuses_a_bad_window_in_one_line(nhms, tmp_path):
+    out = tmp_path / "b"
+    run = nhms(
+        "benchmark", "--out", str(out), "--runs", "2", "--quiet",
+        "--detectors", "tests.detectors.test_glr_exact:_bad_window_glr",
+    )  # fmt: skip
+    assert run.returncode == 2 and "window" in run.stderr
+    assert len(run.stderr.strip().splitlines()) == 1 and "Traceback" not in run.stderr
+    assert not out.exists()
+
+
+def _bad_window_glr(**params):
+    return GLRCUSUM(window=0, **params)
