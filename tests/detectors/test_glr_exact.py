@@ -1,6 +1,7 @@
 """GLRCUSUM(window=None): the exact GLR over every change time since the restart."""
 
 import math
+from typing import Any
 
 import numpy as np
 import pytest
@@ -115,7 +116,7 @@ def test_mean_hull_size_matches_the_permutation_cycle_law():
     # sqrt(H - pi^2/6) ~ 3.2 at n = 1e5: the mean of 200 runs within 4 standard errors
     n, runs = 100_000, 200
     rng = np.random.default_rng(5)
-    sizes = []
+    sizes: list[int] = []
     for _ in range(runs):
         det = GLRCUSUM(window=None, h=math.inf)
         det.run(rng.standard_normal(n))
@@ -194,7 +195,7 @@ def test_nhms_benchmark_calibrates_the_exact_glr(nhms, tmp_path):
     )  # fmt: skip
     assert run.returncode == 0, run.stderr
     eq = pd.read_csv(out / "equal_arl.csv").set_index(["scenario", "detector"])
-    row = eq.loc[("leak_step_0.2", "glr_cusum_exact")]
+    row: Any = eq.loc[("leak_step_0.2", "glr_cusum_exact")]
     assert row["threshold_param"] == "h" and row["threshold"] > 0
     assert row["arl0_low_s"] < 5.0 * 1.5 and row["arl0_high_s"] > 5.0 / 1.5
     assert row["detection_probability"] == 1.0
