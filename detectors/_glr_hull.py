@@ -51,7 +51,9 @@ The comparisons are multiplications (``D^2 > best * 2d``), one division per impr
 only; rounding can make a stop or a comparison err only between values within a few ulp of
 each other, so the maximum is exact to a few ulp. Under the null the scan visits about 4
 vertices per side and sample (of about 9 on each hull after 2e4 samples); the worst case is
-O(hull).
+O(hull). Its data-dependent exits cost branch mispredictions, so a hull of at most
+:data:`FULL_SCAN` vertices (the null's usual size) is instead evaluated at every vertex in a
+loop of fixed length, twice as fast there; the scan serves larger hulls.
 
 Memory. Under the null (exchangeable increments with a continuous law: i.i.d. noise of any
 such distribution) the number of edges of the convex minorant of ``n`` steps is distributed
@@ -82,6 +84,10 @@ from ._cusum_kernels import Z_LIMIT
 
 #: Vertices each hull holds at most (64 KiB of state for both hulls).
 HULL_CAP = 2048
+#: Hulls of at most this many vertices are evaluated at every vertex, without the scan's
+#: stopping rules: a loop of fixed length is twice as fast as the early exits at the
+#: null's ~10-20 vertices (benchmarks/bench_detectors.py), and exact.
+FULL_SCAN = 48
 
 TL, SL, TU, SU = 0, 1, 2, 3
 # scalars of ``a``: samples since restart, partial sum, lower / upper hull sizes, running
@@ -93,6 +99,15 @@ STATE_LEN = 11
 @numba.njit(cache=True, inline="always")
 def _side_max(n, s, tau, sums, cnt, lo):
     # max over the chain's vertices of ((s - S_tau)^+)^2 / (2 (n - tau)); lo = min S
+    if cnt <= FULL_SCAN:
+        # every vertex, without a data-dependent exit (no branch mispredictions)
+        best = 0.0
+        for j in range(cnt):
+            dd = s - sums[j]
+            dd = dd if dd > 0.0 else 0.0
+            q = dd * dd / (2.0 * (n - tau[j]))
+            best = q if q > best else best
+        return best
     dm = s - lo
     if dm <= 0.0:
         return 0.0

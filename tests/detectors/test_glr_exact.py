@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from detectors import GLRCUSUM, make_detector, measure_arl0, threshold_for_arl
-from detectors._glr_hull import HULL_CAP
+from detectors._glr_hull import FULL_SCAN, HULL_CAP
 
 
 def brute_force(x, alarm, mu0=0.0, sigma=1.0):
@@ -44,6 +44,34 @@ def test_equals_brute_force_over_all_change_times(x, h, mu0, sigma, drift):
     assert np.array_equal(r.alarm, r.statistic > h)
     ref = brute_force(x, r.alarm, mu0, sigma)
     np.testing.assert_allclose(r.statistic, ref, rtol=1e-8, atol=1e-300)
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    n=st.integers(60, 500),
+    slope=st.floats(1e-3, 1.0),
+    noise=st.floats(0.0, 0.05),
+    sign=st.sampled_from([-1.0, 1.0]),
+    h=st.one_of(st.just(math.inf), st.floats(50.0, 5e3)),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_large_hulls_use_the_pruned_scan_and_equal_brute_force(n, slope, noise, sign, h, seed):
+    # a drifting mean with little noise puts most points on one hull, beyond FULL_SCAN
+    # vertices, where the scan with its two stopping rules runs instead of the full loop
+    rng = np.random.default_rng(seed)
+    x = sign * slope * np.arange(n) * (1.0 + noise * rng.standard_normal(n))
+    det = GLRCUSUM(window=None, h=h)
+    r = det.run(x)
+    ref = brute_force(x, r.alarm)
+    np.testing.assert_allclose(r.statistic, ref, rtol=1e-8, atol=1e-300)
+
+
+def test_pruned_scan_is_exercised():
+    x = 0.01 * np.arange(400) * (1.0 + 0.01 * np.random.default_rng(2).standard_normal(400))
+    det = GLRCUSUM(window=None, h=math.inf)
+    r = det.run(x)
+    assert det.hull_peak > FULL_SCAN
+    np.testing.assert_allclose(r.statistic, brute_force(x, r.alarm), rtol=1e-8)
 
 
 @settings(max_examples=25, deadline=None)
