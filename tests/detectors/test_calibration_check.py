@@ -47,6 +47,7 @@ BUILT_INS = [
     CUSUM(two_sided=False),
     EWMA(),
     GLRCUSUM(window=40),
+    GLRCUSUM(window=None),
     VarianceCUSUM(),
     VarianceCUSUM(two_sided=True, ratio=0.7),
     WindowedGLRT(window=40),
