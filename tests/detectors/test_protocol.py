@@ -22,6 +22,7 @@ BUILT_IN = [
     D.CUSUM(),
     D.CUSUM(k=0.25, h=6.0, two_sided=False, mu0=1.0, sigma=2.0),
     D.GLRCUSUM(window=40, h=6.0),
+    D.GLRCUSUM(window=None, h=6.0, mu0=0.5, sigma=2.0),
     D.VarianceCUSUM(ratio=2.0, h=4.0, two_sided=True),
     D.VarianceCUSUM(ratio=0.5),
     D.EWMA(lam=0.2, L=3.0),
