@@ -446,6 +446,13 @@ TARGETS: list[Target] = [
         arrays,
     ),
     Target(
+        "GLRCUSUM(window=None).run(x)",
+        "x",
+        lambda v: _no_nan(D.GLRCUSUM(window=None).run(v).statistic),
+        nothing,
+        arrays,
+    ),
+    Target(
         "WindowedGLRT.run(x)",
         "x",
         lambda v: _no_nan(D.WindowedGLRT(window=40).run(v).statistic),
