@@ -1,8 +1,12 @@
 """Compiled kernels of the CUSUM family (private).
 
 Each ``*_step`` is the one definition of a detector's per-sample recursion: the
-array kernels call it in their loops and the detectors' ``update`` calls it
-directly, so batch and streaming results are identical.
+chunk kernels (``*_process``) call it in their loops and the single-sample kernels
+(``*_update``, what the detectors' ``update`` calls: one compiled call per sample, the
+state and parameters in one array) call it once, so batch and streaming results are
+identical bit for bit. A ``*_update`` kernel returns NaN, leaving the state untouched,
+for a sample it refuses (not finite, or beyond ``Z_LIMIT`` standard deviations); the
+detector then raises the ValueError.
 """
 
 from __future__ import annotations

@@ -169,8 +169,8 @@ class AdaptiveGLRT(Detector):
     The statistic is g_k of Eq. (41) (see the module docstring); the alarm is
     the hysteresis state. During the windowed GLRT's warm-up (the first
     ``window - 1`` samples) Eq. (41) is not advanced: g stays 0 and gamma
-    stays gamma0. The engine lives in the streaming state, so ``update`` costs what
-    one sample of ``run`` costs, with the same result bit for bit.
+    stays gamma0. The engine lives in the streaming state, so ``update`` costs one sample
+    of ``run`` plus one compiled call (about 1 us), with the same result bit for bit.
 
     Parameters
     ----------

@@ -55,8 +55,9 @@ class WindowState:
     """Streaming state of a windowed GLRT: its parameters and engine arrays (private).
 
     The arrays (see :mod:`detectors._window_blocks`) are O(window) and persist between
-    calls, so ``update`` costs what one sample of ``run`` costs. ``args`` are the compiled
-    step's arguments after the sample (built once: they are the same objects every call).
+    calls, so ``update`` costs one sample of ``run`` plus one compiled call from Python
+    (about 1 us). ``args`` are the compiled step's arguments after the sample (built once:
+    they are the same objects every call).
     """
 
     params: WindowParams
@@ -105,7 +106,8 @@ class WindowedGLRT(Detector):
     Chan merge per candidate of block-level and within-block Youngs-Cramer aggregates
     (see :mod:`detectors._window_eval`), and logarithms are taken only for the few
     candidates whose third-order upper bound can beat the running maximum. The engine
-    lives in the streaming state, so ``update`` costs what one sample of ``run`` costs,
+    lives in the streaming state, so ``update`` costs one sample of ``run`` plus one
+    compiled call (about 1 us, benchmarks/bench_detectors.py),
     and ``update``, ``run`` and any chunking give the same statistic bit for bit.
     Samples enter scaled by a power of two that follows the data (exact, see
     :mod:`detectors._window_blocks`), so any finite stream, at any scale, gives the
