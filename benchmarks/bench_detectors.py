@@ -228,6 +228,34 @@ def bench_glr(rng):
     print(line)
 
 
+def bench_glr_day():
+    """24 hours at 1 kHz (8.64e7 samples) through GLRCUSUM(window=None) without a restart."""
+    n_total, chunk = 86_400_000, 1_000_000
+    rng = np.random.default_rng(2025)
+    det = GLRCUSUM(window=None, mu0=1e3, sigma=0.1, h=np.inf)
+    rss = [rss_mib()]
+    cpu = 0.0
+    peaks = []
+    for i in range(n_total // chunk):
+        x = 1e3 + 0.1 * rng.standard_normal(chunk)
+        c0 = time.process_time()
+        det.run(x)
+        cpu += time.process_time() - c0
+        peaks.append(det.hull_peak)
+        if i % 12 == 0:
+            rss.append(rss_mib())
+    rss.append(rss_mib())
+    print(
+        f"GLRCUSUM(window=None), {n_total:.3g} in-control samples (24 h at 1 kHz), no restart: "
+        f"{cpu:.1f} s CPU ({cpu / n_total * 1e9:.0f} ns/sample, {load()})"
+    )
+    print(
+        f"  hull peak {det.hull_peak} vertices per side (after 1e6 / 1e7 / 8.64e7 samples: "
+        f"{peaks[0]} / {peaks[9]} / {peaks[-1]}), now {det.hull_size}; capacity drops "
+        f"{det.hull_truncations}; RSS [MiB] {', '.join(f'{r:.0f}' for r in rss)}"
+    )
+
+
 def bench_update(rng):
     """update() per sample against run() per sample, every built-in (CPU time).
 
@@ -309,7 +337,7 @@ def main():
     )
     ap.add_argument(
         "--only",
-        choices=["scan", "windowed", "streaming", "cusum", "glr", "update", "stream"],
+        choices=["scan", "windowed", "streaming", "cusum", "glr", "glr_day", "update", "stream"],
         default=None,
     )
     args = ap.parse_args()
@@ -322,6 +350,7 @@ def main():
         "cusum": lambda: bench_cusum(rng),
         "glr": lambda: bench_glr(rng),
         "update": lambda: bench_update(rng),
+        "glr_day": bench_glr_day,
         "stream": lambda: bench_stream(args.full),
     }
     for name, fn in parts.items():
