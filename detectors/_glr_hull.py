@@ -53,7 +53,9 @@ each other, so the maximum is exact to a few ulp. Under the null the scan visits
 vertices per side and sample (of about 9 on each hull after 2e4 samples); the worst case is
 O(hull). Its data-dependent exits cost branch mispredictions, so a hull of at most
 :data:`FULL_SCAN` vertices (the null's usual size) is instead evaluated at every vertex in a
-loop of fixed length, twice as fast there; the scan serves larger hulls.
+loop of fixed length, twice as fast there; the scan serves larger hulls. A drift of the
+mean that goes on without an alarm (``h = inf``) fills the hull, and then each sample costs
+up to O(HULL_CAP): about 4 us for a noiseless ramp against 0.1 us in control.
 
 Memory. Under the null (exchangeable increments with a continuous law: i.i.d. noise of any
 such distribution) the number of edges of the convex minorant of ``n`` steps is distributed
