@@ -296,9 +296,10 @@ def bench_update(rng):
         r, u = cr / len(x) * 1e6, cu / len(xs) * 1e6
         ok = "met" if u <= 2 * r + 1.0 else "NOT met"
         name = repr(det).split("(")[0]
-        key = {"window": getattr(det, "window", None)}
+        if hasattr(det, "window"):
+            name += f"(window={det.window})"
         print(
-            f"  {name + str(key if key['window'] else ''):38s} run {r:7.3f} us  update "
+            f"  {name:38s} run {r:7.3f} us  update "
             f"{u:7.3f} us  update - 2 run = {u - 2 * r:6.3f} us (target <= 1 us: {ok})"
         )
 
