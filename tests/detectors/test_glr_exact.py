@@ -242,3 +242,20 @@ def test_nhms_benchmark_refuses_a_bad_window_in_one_line(nhms, tmp_path):
 
 def _bad_window_glr(**params):
     return GLRCUSUM(window=0, **params)
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    x=st.lists(_finite, min_size=1, max_size=200),
+    window=st.integers(1, 50),
+    scale=st.sampled_from([2.0**-20, 1.0, 2.0**30]),
+)
+def test_more_change_times_never_lower_the_statistic_and_scale_is_exact(x, window, scale):
+    # before the first alarm the windowed statistic maximises over a subset of the change
+    # times; with x, mu0 and sigma scaled by a power of two the statistic is bit for bit equal
+    arr = np.asarray(x) / 10.0
+    full = GLRCUSUM(window=None, h=math.inf).run(arr).statistic
+    win = GLRCUSUM(window=window, h=math.inf).run(arr).statistic
+    assert np.all(win <= full * (1 + 1e-12))
+    scaled = GLRCUSUM(window=None, h=math.inf, mu0=0.0, sigma=scale).run(arr * scale)
+    assert np.array_equal(scaled.statistic, full)
