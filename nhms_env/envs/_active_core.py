@@ -19,7 +19,7 @@ from ._core import PlantBatch
 from .batch_isolator import BatchFaultIsolator
 from .fault_sampler import DEFAULT_MAGNITUDES, HYPOTHESES, FaultSampler
 
-__all__ = ["ActiveBatch", "ActiveSettings", "isolator_nuisance"]
+__all__ = ["ActiveBatch", "ActiveSettings", "enforce_budget", "isolator_nuisance"]
 
 _NH = len(HYPOTHESES)
 
@@ -65,6 +65,13 @@ class ActiveSettings:
     correct_reward: float
     shaping_gamma: float | None
     normalize_obs: bool
+    energy_budget: float | None = None
+
+    @property
+    def obs_size(self) -> int:
+        """Observation length: outputs and commands, belief, elapsed fraction, and with a
+        budget the remaining fraction of it."""
+        return 4 + _NH + 1 + (self.energy_budget is not None)
 
     @classmethod
     def build(
@@ -74,6 +81,7 @@ class ActiveSettings:
         correct_reward: Any,
         shaping_gamma: Any,
         normalize_obs: Any,
+        energy_budget: Any = None,
     ) -> ActiveSettings:
         if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
             raise ValueError(f"horizon must be a positive integer number of steps, got {horizon!r}")
@@ -96,8 +104,43 @@ class ActiveSettings:
             )
         if not isinstance(normalize_obs, bool):
             raise ValueError(f"normalize_obs must be True or False, got {normalize_obs!r}")
+        if energy_budget is not None and (
+            isinstance(energy_budget, bool)
+            or not isinstance(energy_budget, int | float | np.floating)
+            or not math.isfinite(energy_budget)
+            or energy_budget <= 0
+        ):
+            raise ValueError(
+                "energy_budget must be None (no budget) or a finite number > 0, the episode's "
+                f"allowed mean 0.5 ||a||^2 over the horizon, got {energy_budget!r}"
+            )
         g = None if shaping_gamma is None else float(shaping_gamma)
-        return cls(int(horizon), float(info_weight), float(correct_reward), g, normalize_obs)
+        e = None if energy_budget is None else float(energy_budget)
+        return cls(int(horizon), float(info_weight), float(correct_reward), g, normalize_obs, e)
+
+
+def enforce_budget(a: np.ndarray, energy: np.ndarray, budget: float | None, horizon: int) -> None:
+    """Clip the actions ``a`` (n, 2) to [-1, 1] and, with a ``budget``, scale down in place
+    every action that would take its episode's energy (mean 0.5 ||a||^2 over ``horizon``)
+    past the budget, to exactly what is left (then zero); adds the cost to ``energy`` (n,).
+
+    A scaled action sets its episode's energy to the budget itself, so the reported energy
+    never exceeds it by rounding; the applied action's cost equals the remainder to rounding.
+    """
+    np.clip(a, -1.0, 1.0, out=a)
+    cost = 0.5 * (a * a).sum(axis=1) / horizon
+    if budget is None:
+        energy += cost
+        return
+    left = np.maximum(budget - energy, 0.0)
+    over = cost > left
+    if over.any():
+        with np.errstate(invalid="ignore", divide="ignore"):
+            scale = np.where(over, np.sqrt(left / np.where(over, cost, 1.0)), 1.0)
+        a *= scale[:, None]
+        energy[:] = np.where(over, budget, energy + cost)
+    else:
+        energy += cost
 
 
 class ActiveBatch:
@@ -116,7 +159,10 @@ class ActiveBatch:
         self.k = np.zeros(n, dtype=np.int64)
         self._phi = np.zeros(n)
         self._h = np.zeros(n)
-        self.obs = np.zeros((n, 4 + _NH + 1))
+        #: per episode, the energy spent so far: sum of 0.5 ||a||^2 / horizon (the unit of
+        #: the budget), over the clipped and budget-scaled actions
+        self.energy = np.zeros(n)
+        self.obs = np.zeros((n, st.obs_size))
 
     def potential(self, b: np.ndarray) -> np.ndarray:
         """Shaping potential: -info_weight H(b) + correct_reward max(b)."""
@@ -133,6 +179,7 @@ class ActiveBatch:
         # at no cost: their sums are not touched, see BatchFaultIsolator.observe_rows).
         b = self.isolator.observe_rows(self.plant.obs[:, :2], mask)
         self.k[rows] = 0
+        self.energy[rows] = 0.0
         self._h[rows] = entropy(b[rows])
         self._phi[rows] = self.potential(b[rows])
         self._fill_obs(rows)
@@ -140,12 +187,17 @@ class ActiveBatch:
     def _fill_obs(self, rows: np.ndarray | slice) -> None:
         o = self.obs
         o[rows, :4] = self.plant.obs[rows]
-        o[rows, 4:-1] = self.isolator.belief[rows]
-        o[rows, -1] = self.k[rows] / self.st.horizon
+        o[rows, 4 : 4 + _NH] = self.isolator.belief[rows]
+        o[rows, 4 + _NH] = self.k[rows] / self.st.horizon
+        E = self.st.energy_budget
+        if E is not None:
+            o[rows, 5 + _NH] = np.maximum(E - self.energy[rows], 0.0) / E
 
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Step every episode; returns (rewards, terminated)."""
+        """Step every episode under ``actions`` (n, 2; clipped and, with a budget, scaled in
+        place: they are the applied actions afterwards); returns (rewards, terminated)."""
         pl = self.plant
+        enforce_budget(actions, self.energy, self.st.energy_budget, self.st.horizon)
         pl.step(actions)
         iso = self.isolator
         iso.step(pl.u[:, 0], pl.u[:, 1])
@@ -189,6 +241,7 @@ class ActiveBatch:
             else float(iso.onset_step[i] * self.cfg.dt),
             isolated=None if j < 0 else HYPOTHESES[j],
             isolation_step=None if iso.isolation_step[i] < 0 else int(iso.isolation_step[i]),
+            energy=float(self.energy[i]),
         )
         return info
 
@@ -204,5 +257,6 @@ class ActiveBatch:
             onset_estimate=np.where(iso.onset_step >= 0, iso.onset_step * self.cfg.dt, np.nan),
             isolated=iso.isolated.copy(),
             isolation_step=iso.isolation_step.copy(),
+            energy=self.energy.copy(),
         )
         return info

@@ -39,6 +39,7 @@ def build_active(
     st = ActiveSettings.build(
         kw.pop("horizon", 1000), kw.pop("info_weight", 1.0), kw.pop("correct_reward", 10.0),
         kw.pop("shaping_gamma", None), kw.pop("normalize_obs", False),
+        kw.pop("energy_budget", None),
     )  # fmt: skip
     iso = {
         "magnitudes": _isolator_ranges(sampler, kw.pop("isolator_magnitudes", None)),
@@ -55,11 +56,11 @@ def build_active(
     if iso["onset_prior"] is None:
         iso["onset_prior"] = sampler.predates_probability(cfg.dt)
     engine = ActiveBatch(n, cfg, st, iso)
-    nh = len(HYPOTHESES)
     off, scale = normalizer(cfg, st.normalize_obs)
-    low = np.concatenate([(cfg.obs_low - off) / scale, np.zeros(nh + 1)])
-    high = np.concatenate([(cfg.obs_high - off) / scale, np.ones(nh + 1)])
-    space = spaces.Box(low, high, shape=(4 + nh + 1,), dtype=np.float64)
+    extra = st.obs_size - 4
+    low = np.concatenate([(cfg.obs_low - off) / scale, np.zeros(extra)])
+    high = np.concatenate([(cfg.obs_high - off) / scale, np.ones(extra)])
+    space = spaces.Box(low, high, shape=(st.obs_size,), dtype=np.float64)
     return cfg, st, engine, space
 
 
@@ -82,9 +83,16 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
     As `NHMS-v0`: `Box(-1, 1, (2,), float32)` scaled to u1 = valve + valve_range a0 [m] and
     u2 = supply + supply_range a1 [bar]; out-of-range values are clipped, NaN raises.
 
+    **Energy budget** (`energy_budget=E`, a hard constraint): the episode's energy is the mean
+    0.5 ||a||^2 of the applied (clipped) actions over the horizon,
+    sum_k 0.5 ||a_k||^2 / horizon. An action that would take it past E is scaled down to
+    spend exactly what is left, and every later action to zero; the applied action (not the
+    requested one) drives the plant and enters the reward. `info["energy"]` is the energy
+    so far, with or without a budget.
+
     ## Observation Space
 
-    `Box((12,), float64)`:
+    `Box((12,), float64)`, `Box((13,), float64)` with an energy budget:
 
     | Num | Observation | Unit | Min | Max |
     |-----|-------------|------|-----|-----|
@@ -94,6 +102,7 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
     | 3 | u2, supply command | bar | supply - supply_range | supply + supply_range |
     | 4-10 | belief over `HYPOTHESES` (order below) | - | 0 | 1 |
     | 11 | elapsed fraction of the episode k / horizon | - | 0 | 1 |
+    | 12 | remaining budget (E - energy) / E (only with `energy_budget`) | - | 0 | 1 |
 
     With `normalize_obs=True` entries 0-3 are scaled as in NHMS-v0 (docs/envs.md).
     `HYPOTHESES` = (no_fault, leakage, friction, position_sensor, pressure_sensor,
@@ -130,14 +139,16 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
 
     The plant's ground truth as in NHMS-v0 (with `plant`, the drawn true parameters), plus
     `belief`, `hypotheses`, `true_hypothesis`, `decision`, `detected`, `detection_step`,
-    `onset_estimate` (s), `isolated`, `isolation_step`.
+    `onset_estimate` (s), `isolated`, `isolation_step`, `energy` (mean 0.5 ||a||^2 of the
+    applied actions so far over the horizon: the unit of `energy_budget`).
 
     ## Arguments
 
     `params`, `dt`, `valve`, `supply`, `valve_range`, `supply_range`, `noise`, `pid`,
     `plant_uncertainty`, `normalize_obs`, `num_threads`, `render_mode` as NHMS-v0;
     `fault_sampler` (default `FaultSampler()`, uniform over the 7 hypotheses), `horizon`
-    (steps), `info_weight` (1), `energy_weight` (0.005 per step), `correct_reward` (10),
+    (steps), `info_weight` (1), `energy_weight` (0.005 per step), `energy_budget` (None: no
+    budget; else E > 0, enforced as above), `correct_reward` (10),
     `shaping_gamma` (None), `temperature` (extra isolator temper, 1), `confidence`
     (1 - alpha, 0.95), `min_dwell` (samples, 20), `prior` (isolator prior over `HYPOTHESES`,
     default uniform), `isolator_magnitudes` (the isolator's magnitude ranges, default the
@@ -169,6 +180,7 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
         horizon: int = 1000,
         info_weight: float = 1.0,
         energy_weight: float = 0.005,
+        energy_budget: float | None = None,
         correct_reward: float = 10.0,
         temperature: float = 1.0,
         confidence: float = 0.95,
