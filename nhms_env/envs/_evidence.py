@@ -291,8 +291,8 @@ def sandwich(
     # chi-square with that many degrees of freedom (m / chi2_0.1(m): 63 for one block, 2.0
     # for ten, 1.3 for fifty), so a short transient cannot make the belief sharp at once
     m = (info > 0.01 * info.max(axis=1, keepdims=True)).sum(axis=1)
-    r = r * _CHI2_UPPER[np.clip(m, 1, _CHI2_UPPER.size - 1)]
+    r = r * CHI2_UPPER[np.clip(m, 1, CHI2_UPPER.size - 1)]
     return np.maximum(np.nan_to_num(r, nan=1.0, posinf=1e12), 1.0)
 
 
-_CHI2_UPPER = np.concatenate([[1.0], np.arange(1, 4097) / chi2.ppf(0.1, np.arange(1, 4097))])
+CHI2_UPPER = np.concatenate([[1.0], np.arange(1, 4097) / chi2.ppf(0.1, np.arange(1, 4097))])

@@ -48,13 +48,16 @@ import numpy as np
 
 from detectors import CUSUM
 
+from .._threads import launch
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
 from . import _evidence as ev
+from . import _iso_kernels as ik
+from . import _iso_step_kernels as sk
 from . import _posterior as po
 from ._bank import NOMINAL, ModelBank
 from ._core import _Threads
-from ._posterior import DEFAULT_NUISANCE, check_number, log_prior, moderated_softmax
+from ._posterior import DEFAULT_NUISANCE, check_number, log_prior
 from ._rebuild import rebuild
 from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, HYPOTHESES
 
@@ -147,14 +150,17 @@ class BatchFaultIsolator:
         self._threads = _Threads(num_threads)
         self._grids = [po.magnitude_grid(k, *mags[k], _GRID) for k in FAULT_KINDS]
         self._spacing = np.array([abs(g[-1] - g[-2]) for g in self._grids])
+        self._grid_size = np.array([g.size for g in self._grids], dtype=np.int64)
+        self._grid_table = np.zeros((_NK, int(self._grid_size.max())))
+        for j, g in enumerate(self._grids):
+            self._grid_table[j, : g.size] = g
         self.sums = ev.Sums.zeros(n, 2 * _NK, self.D)
         self._h: dict[str, np.ndarray] = {}
         self._blocks: dict[str, np.ndarray] = {}
         self._cap = 0
         self._alloc(1024)
-        self._det = [
-            [CUSUM(k=cusum_k, h=cusum_h, two_sided=False) for _ in range(4)] for _ in range(n)
-        ]
+        self._cus = np.zeros((n, 4))  # the four one-sided CUSUM sums of each episode
+        self._alarmed = np.zeros(n, dtype=bool)
         self._prev = [np.zeros((n, 2)), np.zeros((n, self.D, 2))]
         self._prev += [np.zeros((n, 2 * _NK, 2)), np.zeros((n, 2 * _NK, 2))]
         self.block = BLOCK
@@ -173,7 +179,8 @@ class BatchFaultIsolator:
         self.temper, self.dispersion, self.rho = np.ones(n), np.ones(n), np.zeros(n)
         self.theta_hat = np.zeros((n, 2 * _NK))
         self.variant_temper = np.ones((n, 2 * _NK))
-        self._fit: po.Fit | None = None
+        self._lbf = np.zeros((n, 2 * _NK))
+        self._usable = self._usable_variants()
         self._M = np.zeros((n, self.D, self.D))
         self._dhat = np.zeros((n, self.D))
         self._pred = np.zeros((n, 2))
@@ -197,8 +204,7 @@ class BatchFaultIsolator:
         idx = np.arange(self.n) if mask is None else np.flatnonzero(np.asarray(mask))
         for b in idx:
             self.bank.configure(int(b), np.zeros(self.D), 1)
-            for d in self._det[b]:
-                d.reset()
+        self._cus[idx] = 0.0
         self.sums.clear_rows(idx)
         for arr in (*self._blocks.values(), *self._prev):
             arr[idx] = 0.0
@@ -252,16 +258,15 @@ class BatchFaultIsolator:
             self._h[key][rows, kr] = val[rows]
         self._noise_update(e, mask)
         alarms = self._detect(e, N, k, mask)
-        inc = ev.increments(self._w, e, N, S1, S2, tuple(self._prev))  # type: ignore[arg-type]
-        for key in ev.LAG_KEYS:
-            inc[key][self._fresh] = 0.0
-        self.sums.add({key: v[rows] for key, v in inc.items()}, rows)
-        blk = kr // BLOCK
-        for key, arr in self._blocks.items():
-            arr[rows, blk] += inc[key][rows]
-        for arr, new in zip(self._prev, (e, N, S1, S2), strict=True):
-            arr[rows] = new[rows]
-        self._fresh[rows] = False
+        s = self.sums
+        bl = self._blocks
+        pe, pN, p1, p2 = self._prev
+        sk.accumulate(
+            mask, self._w, e, N, S1, S2, pe, pN, p1, p2, self._fresh, k // BLOCK,
+            s.E, s.be, s.A, s.b1, s.b2, s.a11, s.a12, s.a22, s.c1, s.c2, s.Lee, s.Le1, s.Le2,
+            s.L11, s.L12, s.L22, s.LeS, s.LSS, s.LS1, s.LS2, bl["be"], bl["A"], bl["b1"],
+            bl["b2"], bl["a11"], bl["a12"], bl["a22"], bl["c1"], bl["c2"],
+        )  # fmt: skip
         self.n_samples[rows] += 1
         recentre = mask & ~self.detected & np.isin(self.n_samples, RECENTRE_AT)
         since = self.n_samples - self.detection_step - 1
@@ -277,31 +282,16 @@ class BatchFaultIsolator:
     def _detect(self, e: np.ndarray, N: np.ndarray, k: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """CUSUMs on the standardised innovations of the no-fault model, for the episodes
         whose most probable hypothesis is no fault (before a detection, or after one the data
-        did not confirm); returns the episodes that alarmed now."""
-        pred = np.einsum("bi,bic->bc", self._dhat, N)
-        var = self.noise_variance + np.einsum("bic,bij,bjc->bc", N, self._M, N)
-        z = (e - pred) / np.sqrt(var)
-        out = []
+        did not confirm); returns the episodes that alarmed now (compiled:
+        :func:`._iso_step_kernels.detect`)."""
         again = self.rebuilds < self.max_rebuilds
         watch = mask & (~self.detected | (again & (self.decisions == 0)))
-        for b in np.flatnonzero(watch):
-            dets = self._det[b]
-            zb = (z[b, 0], -z[b, 0], z[b, 1], -z[b, 1])
-            for i in range(4):
-                if dets[i].update(float(zb[i])) == 0.0:
-                    self._last_zero[b, i] = k[b]
-                if dets[i].alarm and b not in out:
-                    out.append(int(b))
-                    self.onset_step[b] = self._last_zero[b, i] + 1
-            if out and out[-1] == b:
-                if not self.detected[b]:
-                    self.detection_step[b] = k[b]
-                self.detected[b] = True
-                self.rebuilds[b] += 1
-                for d in dets:
-                    d.reset()
-                self._last_zero[b] = k[b]
-        return np.array(out, dtype=np.int64)
+        n_al = sk.detect(
+            watch, e, N, self._dhat, self._M, self.noise_variance, k, self._cus,
+            self._last_zero, self.onset_step, self.detection_step, self.detected,
+            self.rebuilds, self.cusum[0], self.cusum[1], self._alarmed,
+        )  # fmt: skip
+        return np.flatnonzero(self._alarmed) if n_al else np.zeros(0, dtype=np.int64)
 
     @property
     def noise_variance(self) -> np.ndarray:
@@ -326,7 +316,7 @@ class BatchFaultIsolator:
         rebuild(self, idx)
 
     # ------------------------------------------------------------- posterior
-    def _usable(self) -> np.ndarray:
+    def _usable_variants(self) -> np.ndarray:
         """(B, V) variants with prior weight: the predating model if onset_prior > 0, the
         onset model if onset_prior < 1."""
         u = np.ones((self.n, 2 * _NK), dtype=bool)
@@ -335,24 +325,23 @@ class BatchFaultIsolator:
         return u
 
     def _posterior(self) -> None:
+        """Nuisance posterior, magnitude fit, tempers, Bayes factors and belief of every
+        episode from its sums: one compiled call (:mod:`._iso_kernels`)."""
         s = self.sums
-        f = po.Fit(s, -self.bank.centre, self._p0_inv, self._grids)
-        self._fit = f
-        self._M, self._dhat, self.theta_hat = f.M, f.d0, f.theta
-        usable = self._usable()
-        self.dispersion, self.rho, t_ar = po.temper(s, f, self.n_samples, usable)
-        self.temper = self.temperature * t_ar
+        bl = self._blocks
         used = int(self.n_samples.max()) // BLOCK + 1
-        blocks = {key: arr[:, :used] for key, arr in self._blocks.items()}
-        sandwich = ev.sandwich(blocks, s, self._p0_inv, f.theta, f.delta)
-        T = np.maximum(self.temper[:, None], self.temperature * sandwich)
-        self.variant_temper = T
-        lbf = po.log_bayes_factors(f, T, self._grids, self._spacing)
-        lbf = np.where(usable, lbf, -np.inf)
-        self._lbf = lbf
-        kinds = np.logaddexp(self._log_w[0] + lbf[:, :_NK], self._log_w[1] + lbf[:, _NK:])
-        lbf7 = np.concatenate([np.zeros((self.n, 1)), kinds], axis=1)
-        self.belief = moderated_softmax(self._log_prior + lbf7, self.evidence_error * np.abs(lbf7))
+        with self._threads:
+            launch(
+                ik.posterior_parallel, ik.posterior_serial, self.n,
+                s.E, s.be, s.A, s.b1, s.b2, s.a11, s.a12, s.a22, s.c1, s.c2, s.Lee, s.Le1, s.Le2,
+                s.L11, s.L12, s.L22, s.LeS, s.LSS, s.LS1, s.LS2, bl["be"], bl["A"], bl["b1"],
+                bl["b2"], bl["a11"], bl["a12"], bl["a22"], bl["c1"], bl["c2"], used,
+                self.bank.centre, self._p0_inv, self._grid_table, self._grid_size,
+                self._spacing, self._usable, self.n_samples, self.temperature, self._log_w,
+                self._log_prior, self.evidence_error, ev.CHI2_UPPER, self._M, self._dhat,
+                self.theta_hat, self.temper, self.dispersion, self.rho, self.variant_temper,
+                self._lbf, self.belief,
+            )  # fmt: skip
 
     def _onset_better(self, j: np.ndarray) -> np.ndarray:
         """Per episode: does the onset model of hypothesis j (index into HYPOTHESES, > 0)

@@ -1,0 +1,183 @@
+"""Compiled per-sample bookkeeping of the batched isolator: detection CUSUMs and running sums.
+
+One call each per step for all episodes, state in arrays passed explicitly:
+
+* :func:`detect` runs the four one-sided CUSUMs of every watched episode on the standardised
+  innovations of its nuisance-adapted no-fault model. The recursion is the one of
+  ``detectors.CUSUM(k, h, two_sided=False)`` (Page's: ``S = max(0, S + z - k)``, alarm when
+  ``S > h``, then restart), tested equal to it;
+* :func:`accumulate` adds one sample's increments (:func:`._evidence.increments`, in the same
+  arithmetic order) to the running sums and the current block's sums, and moves the lag
+  state on.
+
+Sums layout as in :mod:`._iso_kernels`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+
+@numba.njit(cache=True)
+def detect(
+    watch, e, N, dhat, M, noise_var, k, cus, last_zero, onset_step, detection_step, detected,
+    rebuilds, cusum_k, cusum_h, alarmed,
+):  # fmt: skip
+    """CUSUMs of the episodes in ``watch``; sets ``alarmed[b]`` for those that alarmed now
+    (and their onset, detection and rebuild counters); returns how many alarmed."""
+    n_al = 0
+    D = dhat.shape[1]
+    for b in range(e.shape[0]):
+        alarmed[b] = False
+        if not watch[b]:
+            continue
+        z = np.empty(2)
+        for c in range(2):
+            pred = 0.0
+            var = 0.0
+            for i in range(D):
+                pred += dhat[b, i] * N[b, i, c]
+                for j in range(D):
+                    var += N[b, i, c] * M[b, i, j] * N[b, j, c]
+            z[c] = (e[b, c] - pred) / math.sqrt(noise_var[b, c] + var)
+        zb = (z[0], -z[0], z[1], -z[1])
+        for i in range(4):
+            s = cus[b, i] + zb[i] - cusum_k
+            if s < 0.0:
+                s = 0.0
+            alarm = s > cusum_h
+            cus[b, i] = 0.0 if alarm else s
+            if s == 0.0:
+                last_zero[b, i] = k[b]
+            if alarm and not alarmed[b]:
+                alarmed[b] = True
+                onset_step[b] = last_zero[b, i] + 1
+        if alarmed[b]:
+            n_al += 1
+            if not detected[b]:
+                detection_step[b] = k[b]
+            detected[b] = True
+            rebuilds[b] += 1
+            for i in range(4):
+                cus[b, i] = 0.0
+                last_zero[b, i] = k[b]
+    return n_al
+
+
+@numba.njit(cache=True)
+def accumulate(
+    mask, w, e, N, S1, S2, pe, pN, p1, p2, fresh, blk,
+    E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS, LS1, LS2,
+    bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2,
+):  # fmt: skip
+    """Add sample increments of the episodes in ``mask`` to the sums and to block ``blk[b]``;
+    the lag terms are zero for a ``fresh`` episode (its first sample). Moves ``pe, pN, p1,
+    p2`` to this sample and clears ``fresh``."""
+    D = N.shape[1]
+    V = S1.shape[1]
+    for b in range(e.shape[0]):
+        if not mask[b]:
+            continue
+        q = blk[b]
+        w0 = w[b, 0]
+        w1 = w[b, 1]
+        we0 = e[b, 0] * w0
+        we1 = e[b, 1] * w1
+        E[b] += e[b, 0] * we0 + e[b, 1] * we1
+        for i in range(D):
+            x = N[b, i, 0] * we0 + N[b, i, 1] * we1
+            be[b, i] += x
+            bbe[b, q, i] += x
+            for j in range(D):
+                x = (N[b, i, 0] * w0) * N[b, j, 0] + (N[b, i, 1] * w1) * N[b, j, 1]
+                A[b, i, j] += x
+                bA[b, q, i, j] += x
+        for v in range(V):
+            s10 = S1[b, v, 0]
+            s11 = S1[b, v, 1]
+            s20 = S2[b, v, 0]
+            s21 = S2[b, v, 1]
+            x = s10 * we0 + s11 * we1
+            b1[b, v] += x
+            bb1[b, q, v] += x
+            x = s20 * we0 + s21 * we1
+            b2[b, v] += x
+            bb2[b, q, v] += x
+            x = (s10 * w0) * s10 + (s11 * w1) * s11
+            a11[b, v] += x
+            ba11[b, q, v] += x
+            x = (s10 * w0) * s20 + (s11 * w1) * s21
+            a12[b, v] += x
+            ba12[b, q, v] += x
+            x = (s20 * w0) * s20 + (s21 * w1) * s21
+            a22[b, v] += x
+            ba22[b, q, v] += x
+            for i in range(D):
+                nw0 = N[b, i, 0] * w0
+                nw1 = N[b, i, 1] * w1
+                x = nw0 * s10 + nw1 * s11
+                c1[b, v, i] += x
+                bc1[b, q, v, i] += x
+                x = nw0 * s20 + nw1 * s21
+                c2[b, v, i] += x
+                bc2[b, q, v, i] += x
+        if not fresh[b]:
+            wpe0 = pe[b, 0] * w0
+            wpe1 = pe[b, 1] * w1
+            Lee[b] += e[b, 0] * wpe0 + e[b, 1] * wpe1
+            for v in range(V):
+                s10 = S1[b, v, 0]
+                s11 = S1[b, v, 1]
+                s20 = S2[b, v, 0]
+                s21 = S2[b, v, 1]
+                q10 = p1[b, v, 0]
+                q11 = p1[b, v, 1]
+                q20 = p2[b, v, 0]
+                q21 = p2[b, v, 1]
+                Le1[b, v] += (s10 * wpe0 + s11 * wpe1) + (q10 * we0 + q11 * we1)
+                Le2[b, v] += (s20 * wpe0 + s21 * wpe1) + (q20 * we0 + q21 * we1)
+                L11[b, v] += (s10 * w0) * q10 + (s11 * w1) * q11
+                L12[b, v] += ((s10 * w0) * q20 + (s11 * w1) * q21) + (
+                    (s20 * w0) * q10 + (s21 * w1) * q11
+                )
+                L22[b, v] += (s20 * w0) * q20 + (s21 * w1) * q21
+                for i in range(D):
+                    nw0 = N[b, i, 0] * w0
+                    nw1 = N[b, i, 1] * w1
+                    pw0 = pN[b, i, 0] * w0
+                    pw1 = pN[b, i, 1] * w1
+                    LS1[b, v, i] += (nw0 * q10 + nw1 * q11) + (pw0 * s10 + pw1 * s11)
+                    LS2[b, v, i] += (nw0 * q20 + nw1 * q21) + (pw0 * s20 + pw1 * s21)
+            for i in range(D):
+                LeS[b, i] += (N[b, i, 0] * wpe0 + N[b, i, 1] * wpe1) + (
+                    pN[b, i, 0] * we0 + pN[b, i, 1] * we1
+                )
+                for j in range(D):
+                    LSS[b, i, j] += (N[b, i, 0] * w0) * pN[b, j, 0] + (N[b, i, 1] * w1) * pN[
+                        b, j, 1
+                    ]
+        for c in range(2):
+            pe[b, c] = e[b, c]
+            for i in range(D):
+                pN[b, i, c] = N[b, i, c]
+            for v in range(V):
+                p1[b, v, c] = S1[b, v, c]
+                p2[b, v, c] = S2[b, v, c]
+        fresh[b] = False
+
+
+def _salt_cache() -> None:
+    # key the cached kernels by the numpy increments they reproduce too
+    import sys
+
+    from detectors._kernels import salt_module
+
+    from . import _evidence
+
+    salt_module(sys.modules[__name__], _evidence)
+
+
+_salt_cache()
