@@ -169,6 +169,51 @@ def accumulate(
         fresh[b] = False
 
 
+@numba.njit(cache=True)
+def signatures(state, R, steps, theta, k, onset, sim_index, channel, c, N, S1, S2):
+    """Per episode, the centre outputs ``c`` (n, 2), nuisance sensitivities ``N`` (n, D, 2)
+    and fault signatures ``S1, S2`` (n, V, 2) from the bank's copy states ``state``
+    (n R, 4), as ``ModelBank.signatures`` (same arithmetic) at samples ``k``.
+
+    ``sim_index[v]`` is fault kind v's index among the simulated kinds (-1 for a sensor
+    bias, whose signature is exact: 1 on ``channel[v]``, from the onset for the onset model).
+    """
+    n = c.shape[0]
+    D = steps.shape[0]
+    nk = sim_index.shape[0]
+    K = theta.shape[2]
+    for b in range(n):
+        r0 = b * R
+        c0 = state[r0, 0]
+        c1 = state[r0, 2]
+        c[b, 0] = c0
+        c[b, 1] = c1
+        for i in range(D):
+            N[b, i, 0] = (state[r0 + 1 + i, 0] - c0) / steps[i]
+            N[b, i, 1] = (state[r0 + 1 + i, 2] - c1) / steps[i]
+        active = 1.0 if (k[b] >= onset[b] and onset[b] >= 0) else 0.0
+        for model in range(2):
+            base = r0 + 1 + D + model * 2 * K
+            for v in range(nk):
+                col = model * nk + v
+                j = sim_index[v]
+                if j >= 0:
+                    t1 = theta[b, model, j, 0]
+                    t2 = theta[b, model, j, 1]
+                    den = t1 * t2 * (t2 - t1)
+                    for ch, x in ((0, 0), (1, 2)):
+                        cc = c0 if ch == 0 else c1
+                        d1 = state[base + 2 * j, x] - cc
+                        d2 = state[base + 2 * j + 1, x] - cc
+                        S1[b, col, ch] = (d1 * t2 * t2 - d2 * t1 * t1) / den
+                        S2[b, col, ch] = (d2 * t1 - d1 * t2) / den
+                else:
+                    for ch in range(2):
+                        S1[b, col, ch] = 0.0
+                        S2[b, col, ch] = 0.0
+                    S1[b, col, channel[v]] = 1.0 if model == 0 else active
+
+
 def _salt_cache() -> None:
     # key the cached kernels by the numpy increments they reproduce too
     import sys

@@ -55,7 +55,7 @@ from . import _evidence as ev
 from . import _iso_kernels as ik
 from . import _iso_step_kernels as sk
 from . import _posterior as po
-from ._bank import NOMINAL, ModelBank
+from ._bank import NOMINAL, SIMULATED, ModelBank
 from ._core import _Threads
 from ._posterior import DEFAULT_NUISANCE, check_number, log_prior
 from ._rebuild import rebuild
@@ -70,6 +70,18 @@ RELINEARISE_AFTER = (20, 60, 150, 400)  #: samples after a detection: signatures
 _TIE_RTOL = 1e-6  #: beliefs within this relative distance of the largest are a tie
 _NK = len(FAULT_KINDS)
 _HIST = ("y", "u", "N", "c")
+
+
+_SIM_INDEX = np.array([SIMULATED.index(k) if k in SIMULATED else -1 for k in FAULT_KINDS])
+_CHANNEL = np.array([{"position_sensor": 0, "pressure_sensor": 1}.get(k, -1) for k in FAULT_KINDS])
+
+
+def _among(x: np.ndarray, values: tuple[int, ...]) -> np.ndarray:
+    """``np.isin(x, values)`` for a few values, without its sorting."""
+    out = x == values[0]
+    for v in values[1:]:
+        out |= x == v
+    return out
 
 
 def _most_probable(belief: np.ndarray) -> int:
@@ -159,6 +171,13 @@ class BatchFaultIsolator:
         self._blocks: dict[str, np.ndarray] = {}
         self._cap = 0
         self._alloc(1024)
+        V = 2 * _NK
+        self._sig = (
+            np.zeros((n, 2)),
+            np.zeros((n, self.D, 2)),
+            np.zeros((n, V, 2)),
+            np.zeros((n, V, 2)),
+        )
         self._cus = np.zeros((n, 4))  # the four one-sided CUSUM sums of each episode
         self._alarmed = np.zeros(n, dtype=bool)
         self._prev = [np.zeros((n, 2)), np.zeros((n, self.D, 2))]
@@ -249,7 +268,11 @@ class BatchFaultIsolator:
         rows = np.flatnonzero(mask)
         k = self.n_samples.copy()
         bank = self.bank
-        c, N, S1, S2 = bank.signatures(bank.outputs(), k, bank.onset, bank.theta)
+        c, N, S1, S2 = self._sig
+        sk.signatures(
+            bank.stepper.state, bank.R, bank.steps, bank.theta, k, bank.onset, _SIM_INDEX,
+            _CHANNEL, c, N, S1, S2,
+        )  # fmt: skip
         e = y - c
         if int(k.max()) >= self._cap:
             self._alloc(2 * self._cap)
@@ -268,9 +291,10 @@ class BatchFaultIsolator:
             bl["b2"], bl["a11"], bl["a12"], bl["a22"], bl["c1"], bl["c2"],
         )  # fmt: skip
         self.n_samples[rows] += 1
-        recentre = mask & ~self.detected & np.isin(self.n_samples, RECENTRE_AT)
-        since = self.n_samples - self.detection_step - 1
-        relin = mask & self.detected & np.isin(since, RELINEARISE_AFTER)
+        ns = self.n_samples
+        since = ns - self.detection_step - 1
+        recentre = mask & ~self.detected & _among(ns, RECENTRE_AT)
+        relin = mask & self.detected & _among(since, RELINEARISE_AFTER)
         todo = np.union1d(alarms, np.flatnonzero(recentre | relin)).astype(np.int64)
         if todo.size:
             self._rebuild(todo)
