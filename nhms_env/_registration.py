@@ -18,6 +18,17 @@ from collections.abc import Sequence
 from types import ModuleType
 
 ENV_IDS = ("nhms_env/NHMS-v0", "nhms_env/NHMSActiveDiagnosis-v0")
+#: The same envs without the namespace (``gym.make("NHMS-v0")`` would otherwise fail with
+#: Gymnasium's NameNotFound, which does not look into other namespaces). Kept only if no
+#: other package registered the name first.
+ALIASES = {"NHMS-v0": ENV_IDS[0], "NHMSActiveDiagnosis-v0": ENV_IDS[1]}
+_ENTRY_POINTS = {
+    ENV_IDS[0]: ("nhms_env.envs.nhms:NHMSEnv", "nhms_env.envs.vector:NHMSVectorEnv"),
+    ENV_IDS[1]: (
+        "nhms_env.envs.active_diagnosis:NHMSActiveDiagnosisEnv",
+        "nhms_env.envs.active_vector:NHMSActiveDiagnosisVectorEnv",
+    ),
+}
 
 _REGISTRATION = "gymnasium.envs.registration"
 
@@ -30,18 +41,11 @@ def register_envs() -> None:
     """
     from gymnasium.envs.registration import register, registry
 
-    if ENV_IDS[0] not in registry:
-        register(
-            id=ENV_IDS[0],
-            entry_point="nhms_env.envs.nhms:NHMSEnv",
-            vector_entry_point="nhms_env.envs.vector:NHMSVectorEnv",
-        )
-    if ENV_IDS[1] not in registry:
-        register(
-            id=ENV_IDS[1],
-            entry_point="nhms_env.envs.active_diagnosis:NHMSActiveDiagnosisEnv",
-            vector_entry_point="nhms_env.envs.active_vector:NHMSActiveDiagnosisVectorEnv",
-        )
+    ids = {i: i for i in ENV_IDS} | ALIASES
+    for env_id, target in ids.items():
+        if env_id not in registry:
+            entry, vector = _ENTRY_POINTS[target]
+            register(id=env_id, entry_point=entry, vector_entry_point=vector)
 
 
 class _RegisteringLoader(importlib.abc.Loader):

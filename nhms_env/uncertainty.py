@@ -101,6 +101,11 @@ class PlantDraw:
     position_std: float
     factors: Mapping[str, float]
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # a read-only view of the factors cannot be pickled: rebuild it from a plain dict
+        args = (self.params, self.pressure_std, self.position_std, dict(self.factors))
+        return (_plant_draw, args)
+
     def as_dict(self) -> dict[str, float]:
         """The drawn values of every uncertain name (for ``info`` and result tables)."""
         out: dict[str, float] = {}
@@ -153,6 +158,11 @@ class PlantUncertainty:
                 raise ValueError(f"plant offset[{k!r}] must be in (-1, 10], got {v}")
         object.__setattr__(self, "std", MappingProxyType(std))
         object.__setattr__(self, "offset", MappingProxyType(off))
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        # the read-only views cannot be pickled; rebuild from plain dicts (pickle, deepcopy,
+        # gym.make's copy of the env spec, subprocess vector envs)
+        return (PlantUncertainty, (dict(self.std), dict(self.offset)))
 
     @classmethod
     def parse(cls, value: Any) -> PlantUncertainty:
@@ -224,6 +234,13 @@ class PlantUncertainty:
             position_std * f.get("position_std", 1.0),
             MappingProxyType(f),
         )
+
+
+def _plant_draw(
+    params: NHMSParameters, pressure_std: float, position_std: float, factors: dict[str, float]
+) -> PlantDraw:
+    """Unpickle a :class:`PlantDraw` (its factors as a read-only view again)."""
+    return PlantDraw(params, pressure_std, position_std, MappingProxyType(factors))
 
 
 def plant_seed(seed: np.random.SeedSequence) -> np.random.SeedSequence:

@@ -131,9 +131,13 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
 
     Terminates after `horizon` steps (default 1000 = 1 s): the elapsed fraction is part of the
     observation and the decision is scored there, so the end is a true terminal state (no
-    truncation of its own; `gym.make(..., max_episode_steps=m)` adds Gymnasium's TimeLimit,
-    which truncates earlier). `step()` after the terminal step raises until `reset()`, as in
-    NHMS-v0 after its truncation.
+    truncation of its own). `step()` after the terminal step raises until `reset()`, as in
+    NHMS-v0 after its truncation. **Do not pass `gym.make(..., max_episode_steps=m)` with
+    m < horizon**: Gymnasium's TimeLimit wrapper (which the env cannot see) then truncates
+    the episode at step m, before its decision is scored (no `correct_reward`, the belief of
+    a partial episode), and lets stepping go on if the caller ignores `truncated`. Shorten
+    the episode with `horizon=m` instead; m >= horizon is harmless. The native vector env
+    receives the argument itself and refuses m < horizon (ValueError).
 
     ## Info
 

@@ -33,7 +33,9 @@ class NHMSActiveDiagnosisVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]
     ``AutoresetMode.NEXT_STEP``, ``reset(seed=int | list, options={"reset_mask": m})``, infos
     as dicts of arrays with ``_key`` masks (``decision``, ``true_hypothesis`` and
     ``isolated`` are indices into :data:`HYPOTHESES`, -1 for none). Sub-envs terminate after
-    ``horizon`` steps; ``render_mode="rgb_array"`` renders one frame per sub-env.
+    ``horizon`` steps (``max_episode_steps``, passed by ``gymnasium.make_vec``, must be None or
+    >= ``horizon`` and changes nothing); ``render_mode="rgb_array"`` renders one frame per
+    sub-env.
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012
@@ -48,7 +50,18 @@ class NHMSActiveDiagnosisVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         n = self.num_envs = int(num_envs)
+        limit = kwargs.pop("max_episode_steps", None)
         self.config, self.settings, self._core, single = build_active(n, kwargs)
+        if limit is not None and not (
+            isinstance(limit, int | np.integer)
+            and not isinstance(limit, bool)
+            and limit >= self.settings.horizon
+        ):
+            raise ValueError(
+                f"max_episode_steps must be None or >= horizon={self.settings.horizon} (the "
+                f"sub-envs terminate after horizon steps; a shorter limit would truncate before "
+                f"the decision is scored), got {limit!r}"
+            )
         self._off, self._scale = normalizer(self.config, self.settings.normalize_obs)
         self.render_mode = render_mode
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
