@@ -1,6 +1,7 @@
-"""Throughput of NHMS-v0: ours vs gymnasium.vector.SyncVectorEnv.
+"""Throughput of NHMS-v0 (ours vs gymnasium.vector.SyncVectorEnv) and of NHMSActiveDiagnosis-v0.
 
 Run:  python -m benchmarks.env [--steps 20000] [--vec-steps 400] [--num-envs 256]
+      python -m benchmarks.env --active-only   (the active env against NHMS-v0, same run)
 
 Measures env.step through gymnasium.make (TimeLimit, OrderEnforcing, PassiveEnvChecker
 included) and the native vector env (vectorization_mode="vector_entry_point") beside
@@ -10,6 +11,13 @@ steps alone, the reset before each repeat untimed and reported on its own; one m
 are inside the timed steps. The machine is shared, so `uptime` is printed before and after.
 Actions are a smooth two-tone perturbation (a realistic diagnosis input) and, for the single
 env, also zero (plant at rest).
+
+Active env (issue 18): NHMSActiveDiagnosis-v0 in the benchmark's headline cell (full plant
+mismatch c_L 10 %, flow gain 5 %, beta 10 %, pressure noise 20 %; onset U(0, 0.5) s; a
+1000-step episode, so the isolator's re-linearisations at samples 100, 200, 400 and at each
+detection are inside the timed steps) under a small two-tone perturbation, through
+gymnasium.make and as the native vector env, each next to NHMS-v0 measured in the same run;
+the ratios are the targets (>= 0.25x single, >= 0.1x vector).
 
 Busy machine: the native vector env's default threads against one thread, on a quiet machine
 and beside a competing OpenMP process that the benchmark starts and stops itself
@@ -31,6 +39,12 @@ from benchmarks._common import best_of, machine_header, uptime
 
 TARGET_SINGLE = 2e4
 TARGET_VECTOR = 2e6
+#: issue 18: the active env's throughput against NHMS-v0's in the same run
+TARGET_ACTIVE_SINGLE = 0.25
+TARGET_ACTIVE_VECTOR = 0.1
+ACTIVE_CELL: dict[str, Any] = {
+    "plant_uncertainty": {"cL": 0.1, "flow_gain": 0.05, "beta": 0.1, "pressure_std": 0.2},
+}
 
 
 _CHILD = """
@@ -117,6 +131,70 @@ def vector(
     return rate, t_reset
 
 
+def _active_kwargs() -> dict[str, Any]:
+    from nhms_env import FaultSampler
+
+    return {**ACTIVE_CELL, "fault_sampler": FaultSampler(onset=(0.0, 0.5))}
+
+
+def active_single(steps: int = 1000) -> float:
+    """Steps/s of gym.make("nhms_env/NHMSActiveDiagnosis-v0") over one episode of ``steps``."""
+    env = gym.make("nhms_env/NHMSActiveDiagnosis-v0", horizon=steps, **_active_kwargs())
+    acts = 0.1 * actions(steps, None)
+    env.reset(seed=0)
+    for a in acts[:50]:
+        env.step(a)
+
+    def run() -> None:
+        for a in acts:
+            env.step(a)
+
+    return steps / best_of(run, setup=lambda: env.reset(seed=0)).wall
+
+
+def active_vector(n: int, steps: int, num_threads: int | None) -> float:
+    """Env-steps/s of the active native vector env (``steps`` of 1000-step episodes)."""
+    venv = gym.make_vec(
+        "nhms_env/NHMSActiveDiagnosis-v0",
+        num_envs=n,
+        vectorization_mode="vector_entry_point",
+        num_threads=num_threads,
+        **_active_kwargs(),
+    )
+    acts = 0.1 * actions(steps, n)
+    venv.reset(seed=0)
+    for a in acts[:20]:
+        venv.step(a)
+
+    def run() -> None:
+        for a in acts:
+            venv.step(a)
+
+    rate = n * steps / best_of(run, repeats=2, setup=lambda: venv.reset(seed=0)).wall
+    venv.close()
+    return rate
+
+
+def active_rows(n: int, steps: int, vec_steps: int) -> None:
+    """The active env against NHMS-v0, measured in the same run, with the ratios."""
+    print(f"uptime before: {uptime()}")
+    base_single = single(steps, False)
+    act_single = active_single()
+    base_vec, _ = vector("vector_entry_point", n, 400, None)
+    act_vec = active_vector(n, vec_steps, None)
+    print(f"uptime after:  {uptime()}")
+    rows = [
+        ("gym.make, single env", base_single, act_single, TARGET_ACTIVE_SINGLE),
+        (f"native vector x{n}, numba's threads", base_vec, act_vec, TARGET_ACTIVE_VECTOR),
+    ]
+    print()
+    print("| what | NHMS-v0 (env-)steps/s | NHMSActiveDiagnosis-v0 | ratio | target | meets |")
+    print("|---|---:|---:|---:|---:|---|")
+    for name, base, act, target in rows:
+        ok = "yes" if act / base >= target else "no"
+        print(f"| {name} | {base:,.0f} | {act:,.0f} | {act / base:.4f}x | {target}x | {ok} |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=20000, help="single-env steps per repeat")
@@ -127,9 +205,19 @@ def main() -> None:
     ap.add_argument(
         "--busy-only", action="store_true", help="only the busy-machine (threads) table"
     )
+    ap.add_argument(
+        "--active-only", action="store_true", help="only the active env against NHMS-v0"
+    )
+    ap.add_argument(
+        "--active-vec-steps", type=int, default=200, help="active vector steps per repeat"
+    )
     args = ap.parse_args()
     if args.busy_only:
         busy_machine(args.num_envs, args.busy_steps)
+        return
+    if args.active_only:
+        print(machine_header())
+        active_rows(args.num_envs, args.steps, args.active_vec_steps)
         return
     print(machine_header())
     print(f"numpy {np.__version__}, gymnasium {gym.__version__}")
@@ -169,6 +257,8 @@ def main() -> None:
         f"native 1 thread {reset1 * 1e3:.1f} ms, all threads {resetn * 1e3:.1f} ms "
         f"({resetn / n * 1e6:.0f} us per sub-env)"
     )
+    print()
+    active_rows(n, args.steps, args.active_vec_steps)
     print()
     busy_machine(n, args.busy_steps)
 

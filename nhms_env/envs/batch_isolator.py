@@ -58,7 +58,7 @@ from . import _posterior as po
 from ._bank import NOMINAL, SIMULATED, ModelBank
 from ._core import _Threads
 from ._posterior import DEFAULT_NUISANCE, check_number, log_prior
-from ._rebuild import rebuild
+from ._rebuild import RebuildState, rebuild
 from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, HYPOTHESES
 
 __all__ = ["DEFAULT_NUISANCE", "BatchFaultIsolator"]
@@ -337,7 +337,12 @@ class BatchFaultIsolator:
 
     def _rebuild(self, idx: np.ndarray) -> None:
         """Re-centre and replay the banks of episodes ``idx`` (see :func:`_rebuild.rebuild`)."""
-        rebuild(self, idx)
+        st = RebuildState(
+            self.bank, self._w, self._w0, self.noise_variance, self._dn, self._h, self._p0_inv,
+            self.theta_hat, self._grids, self.detected, self.onset_step, self.n_samples,
+            self.sums, self._blocks, self._prev, self.block, self._threads,
+        )  # fmt: skip
+        rebuild(st, idx)
 
     # ------------------------------------------------------------- posterior
     def _usable_variants(self) -> np.ndarray:
