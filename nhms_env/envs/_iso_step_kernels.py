@@ -170,10 +170,11 @@ def accumulate(
 
 
 @numba.njit(cache=True)
-def signatures(state, R, steps, theta, k, onset, sim_index, channel, c, N, S1, S2):
+def signatures(Y, cy, cp, steps, theta, k, onset, sim_index, channel, c, N, S1, S2):
     """Per episode, the centre outputs ``c`` (n, 2), nuisance sensitivities ``N`` (n, D, 2)
-    and fault signatures ``S1, S2`` (n, V, 2) from the bank's copy states ``state``
-    (n R, 4), as ``ModelBank.signatures`` (same arithmetic) at samples ``k``.
+    and fault signatures ``S1, S2`` (n, V, 2) from the bank's copies ``Y`` (n, R, C), whose
+    columns ``cy`` and ``cp`` hold position and load pressure, as ``ModelBank.signatures``
+    (same arithmetic) at samples ``k``.
 
     ``sim_index[v]`` is fault kind v's index among the simulated kinds (-1 for a sensor
     bias, whose signature is exact: 1 on ``channel[v]``, from the onset for the onset model).
@@ -183,17 +184,16 @@ def signatures(state, R, steps, theta, k, onset, sim_index, channel, c, N, S1, S
     nk = sim_index.shape[0]
     K = theta.shape[2]
     for b in range(n):
-        r0 = b * R
-        c0 = state[r0, 0]
-        c1 = state[r0, 2]
+        c0 = Y[b, 0, cy]
+        c1 = Y[b, 0, cp]
         c[b, 0] = c0
         c[b, 1] = c1
         for i in range(D):
-            N[b, i, 0] = (state[r0 + 1 + i, 0] - c0) / steps[i]
-            N[b, i, 1] = (state[r0 + 1 + i, 2] - c1) / steps[i]
+            N[b, i, 0] = (Y[b, 1 + i, cy] - c0) / steps[i]
+            N[b, i, 1] = (Y[b, 1 + i, cp] - c1) / steps[i]
         active = 1.0 if (k[b] >= onset[b] and onset[b] >= 0) else 0.0
         for model in range(2):
-            base = r0 + 1 + D + model * 2 * K
+            base = 1 + D + model * 2 * K
             for v in range(nk):
                 col = model * nk + v
                 j = sim_index[v]
@@ -201,10 +201,11 @@ def signatures(state, R, steps, theta, k, onset, sim_index, channel, c, N, S1, S
                     t1 = theta[b, model, j, 0]
                     t2 = theta[b, model, j, 1]
                     den = t1 * t2 * (t2 - t1)
-                    for ch, x in ((0, 0), (1, 2)):
+                    for ch in range(2):
                         cc = c0 if ch == 0 else c1
-                        d1 = state[base + 2 * j, x] - cc
-                        d2 = state[base + 2 * j + 1, x] - cc
+                        x = cy if ch == 0 else cp
+                        d1 = Y[b, base + 2 * j, x] - cc
+                        d2 = Y[b, base + 2 * j + 1, x] - cc
                         S1[b, col, ch] = (d1 * t2 * t2 - d2 * t1 * t1) / den
                         S2[b, col, ch] = (d2 * t1 - d1 * t2) / den
                 else:
@@ -212,6 +213,56 @@ def signatures(state, R, steps, theta, k, onset, sim_index, channel, c, N, S1, S
                         S1[b, col, ch] = 0.0
                         S2[b, col, ch] = 0.0
                     S1[b, col, channel[v]] = 1.0 if model == 0 else active
+
+
+@numba.njit(cache=True)
+def resum(
+    b, Y, yh, w, steps, theta, onset, sim_index, channel, block, c_h, N_h, pe, pN, p1, p2,
+    E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS, LS1, LS2,
+    bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2,
+):  # fmt: skip
+    """Rebuild episode ``b``'s sums, block sums, centre and sensitivity history and lag state
+    from its replayed copy outputs ``Y`` (samples, R, 2) and measured outputs ``yh``
+    (samples, 2), with the copies' ``theta`` (1, 2, K, 2), ``onset`` and weights ``w``
+    (1, 2): :func:`signatures` and :func:`accumulate` sample by sample from zero."""
+    for arr in (E, Lee):
+        arr[b] = 0.0
+    for arr2 in (be, b1, b2, a11, a12, a22, Le1, Le2, L11, L12, L22, LeS):
+        arr2[b] = 0.0
+    for arr3 in (A, c1, c2, LSS, LS1, LS2, bb1, bb2, ba11, ba12, ba22, bbe):
+        arr3[b] = 0.0
+    for arr4 in (bA, bc1, bc2):
+        arr4[b] = 0.0
+    D = N_h.shape[2]
+    V = 2 * sim_index.shape[0]
+    c = np.empty((1, 2))
+    N = np.empty((1, D, 2))
+    S1 = np.empty((1, V, 2))
+    S2 = np.empty((1, V, 2))
+    e = np.empty((1, 2))
+    mask = np.ones(1, dtype=np.bool_)
+    fresh = np.ones(1, dtype=np.bool_)
+    kk = np.zeros(1, dtype=np.int64)
+    on = np.full(1, onset, dtype=np.int64)
+    blk = np.zeros(1, dtype=np.int64)
+    s = slice(b, b + 1)
+    for k in range(Y.shape[0]):
+        kk[0] = k
+        signatures(Y[k : k + 1], 0, 1, steps, theta, kk, on, sim_index, channel, c, N, S1, S2)
+        e[0, 0] = yh[k, 0] - c[0, 0]
+        e[0, 1] = yh[k, 1] - c[0, 1]
+        blk[0] = k // block
+        accumulate(
+            mask, w, e, N, S1, S2, pe[s], pN[s], p1[s], p2[s], fresh, blk,
+            E[s], be[s], A[s], b1[s], b2[s], a11[s], a12[s], a22[s], c1[s], c2[s], Lee[s],
+            Le1[s], Le2[s], L11[s], L12[s], L22[s], LeS[s], LSS[s], LS1[s], LS2[s], bbe[s],
+            bA[s], bb1[s], bb2[s], ba11[s], ba12[s], ba22[s], bc1[s], bc2[s],
+        )  # fmt: skip
+        c_h[b, k, 0] = c[0, 0]
+        c_h[b, k, 1] = c[0, 1]
+        for i in range(D):
+            N_h[b, k, i, 0] = N[0, i, 0]
+            N_h[b, k, i, 1] = N[0, i, 1]
 
 
 def _salt_cache() -> None:

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from . import _evidence as ev
+from . import _iso_step_kernels as sk
 from ._bank import SIMULATED, ModelBank
 from .fault_sampler import FAULT_KINDS
 
@@ -55,6 +56,12 @@ class RebuildState:
 
 
 _NK = len(FAULT_KINDS)
+#: index of each FAULT_KINDS entry among the simulated kinds (-1: a sensor bias) and the
+#: channel of a sensor bias (-1: simulated), the layout of the compiled signatures
+SIM_INDEX = np.array([SIMULATED.index(k) if k in SIMULATED else -1 for k in FAULT_KINDS])
+SENSOR_CHANNEL = np.array(
+    [{"position_sensor": 0, "pressure_sensor": 1}.get(k, -1) for k in FAULT_KINDS]
+)
 
 
 def no_fault_centre(st: RebuildState, b: int, centre: np.ndarray, k0: int) -> np.ndarray:
@@ -120,24 +127,16 @@ def rebuild(st: RebuildState, idx: np.ndarray) -> None:
 
 def _resum(st: RebuildState, b: int, Y: np.ndarray, onset: np.ndarray, theta: np.ndarray) -> None:
     """Episode b's sums, block sums, centre/sensitivity history and lag state from replayed
-    copy outputs ``Y`` (samples, 1, R, 2)."""
-    w = st.w[b : b + 1]
+    copy outputs ``Y`` (samples, 1, R, 2), in one compiled call (:func:`_iso_step_kernels.
+    resum`: the per-sample kernels from zero, as if the bank had been there all along)."""
     nb = int(st.n_samples[b])
-    c, N, S1, S2 = st.bank.signatures(Y[:nb], np.arange(nb)[:, None], onset, theta)
-    e = st.hist["y"][b : b + 1, :nb].transpose(1, 0, 2) - c
-    per = ev.increments(w, e, N, S1, S2, None)
-    lag = ev.increments(
-        w, e[1:], N[1:], S1[1:], S2[1:], (e[:-1], N[:-1], S1[:-1], S2[:-1]), time_axis=True
-    )
-    tot = {key: per[key].sum(axis=0) for key in per}
-    for key in ev.LAG_KEYS:
-        tot[key] = lag[key]
-    st.sums.set_rows(tot, np.array([b]))
-    starts = np.arange(0, nb, st.block)
-    for key, arr in st.blocks.items():
-        arr[b] = 0.0
-        arr[b, : starts.size] = np.add.reduceat(per[key][:, 0], starts, axis=0)
-    st.hist["N"][b, :nb] = N[:, 0]
-    st.hist["c"][b, :nb] = c[:, 0]
-    for arr, new in zip(st.prev, (e, N, S1, S2), strict=True):
-        arr[b] = new[-1, 0]
+    s, bl = st.sums, st.blocks
+    pe, pN, p1, p2 = st.prev
+    sk.resum(
+        b, np.ascontiguousarray(Y[:nb, 0]), st.hist["y"][b, :nb], st.w[b : b + 1],
+        st.bank.steps, theta, int(onset[0]), SIM_INDEX, SENSOR_CHANNEL, st.block,
+        st.hist["c"], st.hist["N"], pe, pN, p1, p2,
+        s.E, s.be, s.A, s.b1, s.b2, s.a11, s.a12, s.a22, s.c1, s.c2, s.Lee, s.Le1, s.Le2,
+        s.L11, s.L12, s.L22, s.LeS, s.LSS, s.LS1, s.LS2, bl["be"], bl["A"], bl["b1"],
+        bl["b2"], bl["a11"], bl["a12"], bl["a22"], bl["c1"], bl["c2"],
+    )  # fmt: skip

@@ -55,10 +55,10 @@ from . import _evidence as ev
 from . import _iso_kernels as ik
 from . import _iso_step_kernels as sk
 from . import _posterior as po
-from ._bank import NOMINAL, SIMULATED, ModelBank
+from ._bank import NOMINAL, ModelBank
 from ._core import _Threads
 from ._posterior import DEFAULT_NUISANCE, check_number, log_prior
-from ._rebuild import RebuildState, rebuild
+from ._rebuild import SENSOR_CHANNEL, SIM_INDEX, RebuildState, rebuild
 from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, HYPOTHESES
 
 __all__ = ["DEFAULT_NUISANCE", "BatchFaultIsolator"]
@@ -70,10 +70,6 @@ RELINEARISE_AFTER = (20, 60, 150, 400)  #: samples after a detection: signatures
 _TIE_RTOL = 1e-6  #: beliefs within this relative distance of the largest are a tie
 _NK = len(FAULT_KINDS)
 _HIST = ("y", "u", "N", "c")
-
-
-_SIM_INDEX = np.array([SIMULATED.index(k) if k in SIMULATED else -1 for k in FAULT_KINDS])
-_CHANNEL = np.array([{"position_sensor": 0, "pressure_sensor": 1}.get(k, -1) for k in FAULT_KINDS])
 
 
 def _among(x: np.ndarray, values: tuple[int, ...]) -> np.ndarray:
@@ -270,8 +266,8 @@ class BatchFaultIsolator:
         bank = self.bank
         c, N, S1, S2 = self._sig
         sk.signatures(
-            bank.stepper.state, bank.R, bank.steps, bank.theta, k, bank.onset, _SIM_INDEX,
-            _CHANNEL, c, N, S1, S2,
+            bank.stepper.state.reshape(self.n, bank.R, 4), 0, 2, bank.steps, bank.theta, k,
+            bank.onset, SIM_INDEX, SENSOR_CHANNEL, c, N, S1, S2,
         )  # fmt: skip
         e = y - c
         if int(k.max()) >= self._cap:

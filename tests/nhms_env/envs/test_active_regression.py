@@ -5,8 +5,9 @@ with the pure-numpy isolator (main before issue 18); these tests replay the same
 episodes (single env and vector env, with and without plant uncertainty) with the current
 code.
 
-* Without nuisance (the nominal cases) beliefs and rewards agree to 1e-9 (measured: 0 or
-  1e-28), decisions and the detection, onset and isolation steps exactly.
+* Without nuisance (the nominal cases) beliefs and rewards agree to 1e-9 (measured: at most
+  1.2e-10; a rebuild now adds its history's sums sample by sample where numpy summed some of
+  them pairwise), decisions and the detection, onset and isolation steps exactly.
 * With plant uncertainty the nuisance posterior is ill-conditioned (``A`` ~ 2.6e8 and nearly
   rank one at rest against a prior precision of 100: ``M u0`` cancels terms of 1.7e7 to give
   0.05), and the magnitude fit's grid maximum amplifies its rounding: main's own numpy code,
