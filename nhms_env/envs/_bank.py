@@ -216,13 +216,11 @@ class ModelBank:
         m = len(episodes)
         R = self.R
         tmp = NHMSStepper(m * R, self.dt)
-        specs = []
         for i, b in enumerate(episodes):
             self.centre[b] = centres[i]
             self.onset[b] = onsets[i]
             self.theta[b] = thetas[i]
             sp = self.row_specs(centres[i], int(onsets[i]), thetas[i])
-            specs.append(sp)
             for r, (p, fl) in enumerate(sp):
                 tmp.configure(i * R + r, params=p, faults=fl, valve=self.valve, supply=self.supply)
         out = np.empty((n_samples, m, R, 2))
@@ -231,10 +229,22 @@ class ModelBank:
             tmp.step(np.repeat(commands[:, k, 0], R), np.repeat(commands[:, k, 1], R))
             out[k + 1] = tmp.state[:, [0, 2]].reshape(m, R, 2)
         st = self.stepper
-        for i, b in enumerate(episodes):
-            for r, (p, fl) in enumerate(specs[i]):
-                st.configure(b * R + r, params=p, faults=fl, valve=self.valve, supply=self.supply)
         rows = (np.asarray(episodes)[:, None] * R + np.arange(R)).ravel()
+        # the replayed rows' configuration, copied from the replay stepper (configuring them
+        # again would compile every row's fault schedule a second time)
+        width = tmp._seg_t.shape[1]
+        if width > st._seg_t.shape[1]:
+            grow = width - st._seg_t.shape[1]
+            st._seg_t = np.pad(st._seg_t, ((0, 0), (0, grow)), constant_values=np.inf)
+            st._seg_v = np.pad(st._seg_v, ((0, 0), (0, grow), (0, 0)))
+        st._seg_t[rows] = np.inf
+        st._seg_t[rows, :width] = tmp._seg_t
+        st._seg_v[rows, :width] = tmp._seg_v
+        st._nseg[rows] = tmp._nseg
+        st.P[rows] = tmp.P
+        for j, row in enumerate(rows):
+            st.params[row] = tmp.params[j]
+            st.faults[row] = tmp.faults[j]
         st.state[rows] = tmp.state
         st.k[rows] = tmp.k
         # integrator bookkeeping (step-size guess, current segment) of the replayed rows
