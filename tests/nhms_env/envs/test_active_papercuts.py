@@ -5,6 +5,8 @@ from __future__ import annotations
 import copy
 import pickle
 import warnings
+from collections.abc import Callable
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -28,18 +30,18 @@ def _roll(env: gym.Env, seed: int, steps: int = 8) -> list[np.ndarray]:
 
 
 @pytest.mark.parametrize("clone", [copy.deepcopy, lambda o: pickle.loads(pickle.dumps(o))])
-def test_plant_uncertainty_pickles_and_deep_copies(clone) -> None:  # type: ignore[no-untyped-def]
+def test_plant_uncertainty_pickles_and_deep_copies(clone: Callable[[Any], Any]) -> None:
     c = clone(PU)
     assert c == PU and dict(c.std) == FULL and dict(c.offset) == {"beta": 0.05}
     with pytest.raises(TypeError):
-        c.std["cL"] = 1.0  # type: ignore[index]  (still read-only)
+        c.std["cL"] = 1.0  # still read-only
     draw = PU.draw(np.random.default_rng(0), nhms_env.NHMSParameters(), 0.1, 1e-5)
     d = clone(draw)
     assert d == draw and dict(d.factors) == dict(draw.factors)
 
 
 @pytest.mark.parametrize("clone", [copy.deepcopy, lambda o: pickle.loads(pickle.dumps(o))])
-def test_env_with_mismatch_pickles_and_deep_copies(clone) -> None:  # type: ignore[no-untyped-def]
+def test_env_with_mismatch_pickles_and_deep_copies(clone: Callable[[Any], Any]) -> None:
     env = NHMSActiveDiagnosisEnv(plant_uncertainty=FULL, horizon=20)
     env.reset(seed=1)
     twin = clone(env)
@@ -66,7 +68,7 @@ def test_make_with_plant_uncertainty_keeps_the_spec_and_check_env_passes() -> No
 
 @pytest.mark.parametrize("env_id", ["NHMSActiveDiagnosis-v0", "NHMS-v0"])
 def test_id_without_namespace_makes_the_same_env(env_id: str) -> None:
-    kw = {"horizon": 10} if "Active" in env_id else {}
+    kw: dict[str, Any] = {"horizon": 10} if "Active" in env_id else {}
     a = gym.make(env_id, **kw)
     b = gym.make("nhms_env/" + env_id, **kw)
     assert type(a.unwrapped) is type(b.unwrapped)

@@ -17,7 +17,7 @@ E = 0.02
 ENV = NHMSActiveDiagnosisEnv(horizon=H, energy_budget=E, normalize_obs=True)
 
 
-def _run(env: NHMSActiveDiagnosisEnv, acts: np.ndarray, seed: int = 0) -> tuple:
+def _run(env: NHMSActiveDiagnosisEnv, acts: np.ndarray, seed: int = 0) -> list[tuple]:
     obs, info = env.reset(seed=seed)
     out = [(obs, 0.0, info)]
     for a in acts:

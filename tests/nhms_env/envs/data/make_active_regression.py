@@ -56,7 +56,7 @@ def run_single(name: str, seed: int) -> dict[str, np.ndarray]:
         _, r, _, _, info = env.step(a)
         rec["belief"].append(info["belief"])
         rec["reward"].append(r)
-    h = env.unwrapped.isolator.hypotheses
+    h = env.isolator.hypotheses
     out = {k: np.asarray(v, dtype=np.float64) for k, v in rec.items()}
     out["decision"] = np.array([list(h).index(d) for d in _decisions(out["belief"])])
     out["final"] = np.array(
@@ -115,7 +115,7 @@ def record() -> dict[str, np.ndarray]:
 
 
 if __name__ == "__main__":
-    data = record()
+    data: dict[str, Any] = record()
     np.savez_compressed(OUT, **data)
     for k in sorted(data):
         if k.endswith("/final"):
