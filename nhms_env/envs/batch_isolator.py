@@ -35,6 +35,11 @@ Approximations, in the order they enter (docs/envs.md, "The isolator", says why 
    MacKay's probit factor, so the signature and nuisance approximations cannot decide
    between two hypotheses that both fit by hundreds of nats.
 
+Each step's work for all episodes is a few compiled calls over preallocated arrays: the
+signatures, detection CUSUMs and running sums (:mod:`._iso_step_kernels`) and the posterior
+from the sums (:mod:`._iso_kernels`, items 1-6 in this order); :mod:`._bank` integrates the
+copies and :mod:`._rebuild` replays them.
+
 The result is a quasi-Bayesian posterior; its calibration is measured, not proven
 (benchmarks/results/active_diagnosis.md: reliability diagrams and ECE).
 """

@@ -23,6 +23,7 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 from types import ModuleType
+from typing import Any
 
 import numpy as np
 import pytest
@@ -119,3 +120,54 @@ def test_compiled_cusums_are_detectors_cusum(z: np.ndarray, k: float, h: float) 
                 d.reset()
             ref_last = [t] * 4
         np.testing.assert_array_equal(last[0], ref_last)
+
+
+def _numpy_posterior(iso: Any) -> dict[str, np.ndarray]:
+    """The isolator's posterior from its current sums by the numpy reference functions
+    (``_posterior``, ``_evidence``), as the isolator computed it before issue 18."""
+    from nhms_env.envs import _evidence as ev
+    from nhms_env.envs import _posterior as po
+
+    nk = len(iso._grids)
+    s = iso.sums
+    f = po.Fit(s, -iso.bank.centre, iso._p0_inv, iso._grids)
+    usable = iso._usable
+    _, _, t_ar = po.temper(s, f, iso.n_samples, usable)
+    used = int(iso.n_samples.max()) // iso.block + 1
+    blocks = {key: arr[:, :used] for key, arr in iso._blocks.items()}
+    sw = ev.sandwich(blocks, s, iso._p0_inv, f.theta, f.delta)
+    T = np.maximum(iso.temperature * t_ar[:, None], iso.temperature * sw)
+    lbf = np.where(usable, po.log_bayes_factors(f, T, iso._grids, iso._spacing), -np.inf)
+    kinds = np.logaddexp(iso._log_w[0] + lbf[:, :nk], iso._log_w[1] + lbf[:, nk:])
+    lbf7 = np.concatenate([np.zeros((iso.n, 1)), kinds], axis=1)
+    b = po.moderated_softmax(iso._log_prior + lbf7, iso.evidence_error * np.abs(lbf7))
+    return {"theta": f.theta, "T": T, "lbf": lbf, "belief": b}
+
+
+@pytest.mark.parametrize("name", ["nominal", "mismatch"])
+def test_compiled_posterior_equals_the_numpy_reference(name: str) -> None:
+    """At states along a vector episode (detections and rebuilds included), the compiled
+    posterior equals the numpy functions it replaced: to 1e-12 (relative, or absolute for
+    values near 0) without nuisance; with it the
+    same decisions and beliefs to 0.05 (the nuisance posterior's conditioning, module
+    docstring)."""
+    from nhms_env.envs import NHMSActiveDiagnosisVectorEnv
+
+    kw = MAKE.case_kwargs(name) | {"horizon": 160}
+    env = NHMSActiveDiagnosisVectorEnv(num_envs=4, **kw)
+    env.reset(seed=7)
+    iso = env._core.isolator
+    acts = np.stack([MAKE.actions(7 + i, 160) for i in range(4)], axis=1)
+    for k, a in enumerate(acts[:-1]):
+        env.step(a)
+        if k % 40 != 39:
+            continue
+        ref = _numpy_posterior(iso)
+        got = {"theta": iso.theta_hat, "T": iso.variant_temper, "lbf": iso._lbf}
+        got["belief"] = iso.belief
+        if name == "nominal":
+            for key, v in ref.items():
+                np.testing.assert_allclose(got[key], v, rtol=1e-12, atol=1e-12)
+        else:
+            np.testing.assert_allclose(got["belief"], ref["belief"], atol=0.05)
+            np.testing.assert_array_equal(got["belief"].argmax(1), ref["belief"].argmax(1))
