@@ -304,29 +304,33 @@ def _episode(  # noqa: C901
     # 6. log Bayes factors, onset mixture, moderated softmax
     lbf = np.empty(V)
     for v in range(V):
+        if not usable[b, v]:
+            lbf[v] = -np.inf
+            lbf_out[b, v] = -np.inf
+            continue
         j = v % K
         ng = gsize[j]
         Tv = T[v]
-        mx = -np.inf
-        for q in range(ng):
-            x = on_grid_poly[v, q] / Tv
-            if x > mx:
-                mx = x
-        acc = 0.0
-        for q in range(ng):
-            acc += math.exp(on_grid_poly[v, q] / Tv - mx)
-        on_grid = mx + math.log(acc / ng)
         k1, k2, k3, k4 = kq[v, 0], kq[v, 1], kq[v, 2], kq[v, 3]
         t = theta[v]
         d2 = 2.0 * k2 + t * (6.0 * k3 + t * 12.0 * k4)
         curv = max(-d2 / Tv, 1e-300)
         h = spacing[j]
         if -d2 > 0 and 1.0 / math.sqrt(curv) < 2.0 * h:
+            # Laplace's method (the grid sum, not needed then, is skipped)
             val = _poly(k1, k2, k3, k4, t) / Tv + 0.5 * (_LOG_2PI - math.log(curv))
             val -= math.log(h * ng)
         else:
-            val = on_grid
-        lbf[v] = val if usable[b, v] else -np.inf
+            mx = -np.inf
+            for q in range(ng):
+                x = on_grid_poly[v, q] / Tv
+                if x > mx:
+                    mx = x
+            acc = 0.0
+            for q in range(ng):
+                acc += math.exp(on_grid_poly[v, q] / Tv - mx)
+            val = mx + math.log(acc / ng)
+        lbf[v] = val
         lbf_out[b, v] = lbf[v]
     nh = K + 1
     logits = np.empty(nh)
