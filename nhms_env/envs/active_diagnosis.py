@@ -104,7 +104,13 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
     | 11 | elapsed fraction of the episode k / horizon | - | 0 | 1 |
     | 12 | remaining budget (E - energy) / E (only with `energy_budget`) | - | 0 | 1 |
 
-    With `normalize_obs=True` entries 0-3 are scaled as in NHMS-v0 (docs/envs.md).
+    With `normalize_obs=True` entries 0-3 are scaled as in NHMS-v0 (docs/envs.md). The bounds
+    of entries 0-1 are NHMS-v0's clip envelope (twice the static position and load pressure at
+    full supply, plus margins for sensor faults: measurements are clipped to them), a
+    guarantee, not a scale: normalised they read [-37.2, 22.9] and [-26.2, 11.8], while
+    perturbing the operating point keeps both O(1) (measured: within +-0.32 in the
+    benchmark's cell, +-0.86 under full-amplitude 20 Hz square waves on both inputs, with
+    faults and mismatch). Scale a network's inputs by the observed range, not by the bounds.
     `HYPOTHESES` = (no_fault, leakage, friction, position_sensor, pressure_sensor,
     valve_actuator, supply_actuator).
 
