@@ -162,6 +162,7 @@ class ActiveBatch:
         #: per episode, the energy spent so far: sum of 0.5 ||a||^2 / horizon (the unit of
         #: the budget), over the clipped and budget-scaled actions
         self.energy = np.zeros(n)
+        self._truth = np.full(n, -1, dtype=np.int64)  # truth_index(), set at each reset
         self.obs = np.zeros((n, st.obs_size))
 
     def potential(self, b: np.ndarray) -> np.ndarray:
@@ -172,6 +173,8 @@ class ActiveBatch:
         """Restart the episodes ``rows`` (indices) with their Generators."""
         for i, rng in zip(rows, rngs, strict=True):
             self.plant.reset_plant(int(i), rng)
+            kind = self.plant.kind[int(i)]
+            self._truth[int(i)] = HYPOTHESES.index(kind) if kind in HYPOTHESES else -1
         mask = np.zeros(self.n, dtype=bool)
         mask[rows] = True
         self.isolator.reset(mask)
@@ -206,7 +209,7 @@ class ActiveBatch:
         st = self.st
         term = self.k >= st.horizon
         r = pl.rewards.copy()
-        correct = iso.decisions == self.truth_index()
+        correct = iso.decisions == self._truth
         if st.shaping_gamma is None:
             h = entropy(b)
             r += st.info_weight * (self._h - h)
@@ -223,7 +226,7 @@ class ActiveBatch:
 
     def truth_index(self) -> np.ndarray:
         """Index into HYPOTHESES of every episode's true scenario (-1 if not a hypothesis)."""
-        return np.array([HYPOTHESES.index(k) if k in HYPOTHESES else -1 for k in self.plant.kind])
+        return self._truth.copy()
 
     def info_one(self, i: int) -> dict[str, Any]:
         info = self.plant.info_one(i)

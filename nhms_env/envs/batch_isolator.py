@@ -236,6 +236,7 @@ class BatchFaultIsolator:
         self.detected[idx] = False
         p = np.exp(self._log_prior - self._log_prior.max())
         self.belief[idx] = p / p.sum()
+        self._update_decisions()
         self.temper[idx], self.dispersion[idx], self.rho[idx] = self.temperature, 1.0, 0.0
         self.theta_hat[idx] = 0.0
         if self.D:
@@ -310,7 +311,7 @@ class BatchFaultIsolator:
         did not confirm); returns the episodes that alarmed now (compiled:
         :func:`._iso_step_kernels.detect`)."""
         again = self.rebuilds < self.max_rebuilds
-        watch = mask & (~self.detected | (again & (self.decisions == 0)))
+        watch = mask & (~self.detected | (again & (self._dec == 0)))
         n_al = sk.detect(
             watch, e, N, self._dhat, self._M, self.noise_variance, k, self._cus,
             self._last_zero, self.onset_step, self.detection_step, self.detected,
@@ -372,6 +373,7 @@ class BatchFaultIsolator:
                 self.theta_hat, self.temper, self.dispersion, self.rho, self.variant_temper,
                 self._lbf, self.belief,
             )  # fmt: skip
+        self._update_decisions()
 
     def _onset_better(self, j: np.ndarray) -> np.ndarray:
         """Per episode: does the onset model of hypothesis j (index into HYPOTHESES, > 0)
@@ -385,7 +387,7 @@ class BatchFaultIsolator:
         """Sequential decision: isolate once a fault's belief held >= confidence for
         min_dwell samples after detection."""
         b = self.belief
-        j = self.decisions
+        j = self._dec
         conf = self.detected & (j > 0) & (b[np.arange(self.n), j] >= self.confidence)
         dwell = np.where(conf & (j == self._dwell_h), self._dwell + 1, np.where(conf, 1, 0))
         self._dwell = np.where(mask, dwell, self._dwell)
@@ -395,11 +397,15 @@ class BatchFaultIsolator:
         self.isolated[new] = j[new]
 
     # ------------------------------------------------------------------ read
+    def _update_decisions(self) -> None:
+        b = self.belief
+        top = b.max(axis=1, keepdims=True) * (1.0 - _TIE_RTOL)
+        self._dec = np.asarray((b >= top).argmax(axis=1))
+
     @property
     def decisions(self) -> np.ndarray:
-        """Index into :data:`HYPOTHESES` of each episode's most probable hypothesis."""
-        b = self.belief
-        return np.asarray((b >= b.max(axis=1, keepdims=True) * (1.0 - _TIE_RTOL)).argmax(axis=1))
+        """Index into :data:`HYPOTHESES` of each episode's most probable hypothesis (a copy)."""
+        return self._dec.copy()
 
     def magnitude_estimates(self, b: int) -> dict[str, float]:
         """Maximum-likelihood magnitude of each fault kind in episode ``b`` (of the onset model
