@@ -24,9 +24,11 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
+from .._runner import ATOL, RTOL, raise_failure
 from ..faults import Fault
 from ..params import NHMSParameters
 from ..stepper import NHMSStepper
+from ._iso_step_kernels import replay as _replay
 from .fault_sampler import FAULT_KINDS, make_fault
 
 __all__ = ["NUISANCE_NAMES", "SIMULATED", "ModelBank"]
@@ -224,10 +226,14 @@ class ModelBank:
             for r, (p, fl) in enumerate(sp):
                 tmp.configure(i * R + r, params=p, faults=fl, valve=self.valve, supply=self.supply)
         out = np.empty((n_samples, m, R, 2))
-        out[0] = tmp.state[:, [0, 2]].reshape(m, R, 2)
-        for k in range(n_samples - 1):
-            tmp.step(np.repeat(commands[:, k, 0], R), np.repeat(commands[:, k, 1], R))
-            out[k + 1] = tmp.state[:, [0, 2]].reshape(m, R, 2)
+        # one compiled loop over the samples (the stepper's kernel; _iso_step_kernels.replay)
+        bad = _replay(
+            tmp.state, tmp.k, np.ascontiguousarray(commands, dtype=np.float64), R, tmp.P,
+            tmp._seg_t, tmp._seg_v, tmp._nseg, tmp._jseg, tmp._h, self.dt, RTOL, ATOL,
+            tmp._status, tmp._fail_t, out,
+        )  # fmt: skip
+        if bad >= 0:
+            raise_failure(int(tmp._status[bad]), float(tmp._fail_t[bad]), tmp.state[bad], bad)
         st = self.stepper
         rows = (np.asarray(episodes)[:, None] * R + np.arange(R)).ravel()
         # the replayed rows' configuration, copied from the replay stepper (configuring them
