@@ -171,3 +171,21 @@ def test_compiled_posterior_equals_the_numpy_reference(name: str) -> None:
         else:
             np.testing.assert_allclose(got["belief"], ref["belief"], atol=0.05)
             np.testing.assert_array_equal(got["belief"].argmax(1), ref["belief"].argmax(1))
+
+
+def test_parallel_kernels_give_the_serial_results() -> None:
+    """numba's threads (the parallel posterior driver) change nothing: the same episode of
+    each sub-env bit for bit."""
+    from nhms_env.envs import NHMSActiveDiagnosisVectorEnv
+
+    kw = MAKE.case_kwargs("mismatch") | {"horizon": 120}
+    acts = np.stack([MAKE.actions(3 + i, 120) for i in range(3)], axis=1)
+    runs = []
+    for threads in (1, 2):
+        env = NHMSActiveDiagnosisVectorEnv(num_envs=3, num_threads=threads, **kw)
+        obs, _ = env.reset(seed=3)
+        rec = [obs]
+        for a in acts:
+            rec.append(env.step(a)[0])
+        runs.append(np.array(rec))
+    np.testing.assert_array_equal(runs[0], runs[1])
