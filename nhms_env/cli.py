@@ -400,6 +400,9 @@ def build_parser() -> argparse.ArgumentParser:
         help="finish a benchmark whose workers or cluster were lost: load the finished runs "
         "kept in OUT.checkpoint, compute only the missing ones",
     )
+    from ._cli_active import add_parser
+
+    add_parser(sub, _add_out)
     return parser
 
 
@@ -562,6 +565,12 @@ def _cmd_benchmark(a: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_active(a: argparse.Namespace) -> int:
+    from ._cli_active import command
+
+    return command(a, _print)
+
+
 def _plant_uncertainty(std: str | None, offset: str | None) -> Any:
     """``--plant-uncertainty`` and ``--plant-offset`` as one PlantUncertainty (or None)."""
     from .uncertainty import PlantUncertainty
@@ -589,6 +598,7 @@ _COMMANDS = {
     "validate": _cmd_validate,
     "detect": _cmd_detect,
     "benchmark": _cmd_benchmark,
+    "active": _cmd_active,
 }
 
 

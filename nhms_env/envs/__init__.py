@@ -44,6 +44,7 @@ from .policies import (
     SinusoidPolicy,
     optimise_cem,
     run_episode,
+    stratified_seeds,
     training_seeds,
 )
 from .pulsed import PulsedPRBSPolicy, pulsed_at
@@ -89,5 +90,6 @@ __all__ = [
     "run_episode",
     "run_episodes",
     "sinusoid_at",
+    "stratified_seeds",
     "training_seeds",
 ]

@@ -29,22 +29,30 @@ from ..params import NHMSParameters
 from ..simulator import SensorNoise
 from ..stepper import NHMSStepper
 from ._bank import NUISANCE_NAMES, SIMULATED, _field
-from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, HYPOTHESES, FaultSampler, make_fault
-from .policies import SinusoidPolicy
+from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, FaultSampler, make_fault
+from .policies import SinusoidPolicy, stratified_seeds
 
 __all__ = ["CEMEnergyResult", "DesignResult", "design_input", "optimise_cem_energy", "sinusoid_at"]
 
 
-def sinusoid_at(energy: float, split: float, frequency: Sequence[float], dt: float = 1e-3) -> Any:
+def sinusoid_at(
+    energy: float,
+    split: float,
+    frequency: Sequence[float],
+    dt: float = 1e-3,
+    horizon: int = 1000,
+) -> Any:
     """Two-tone sinusoid of mean perturbation energy ``energy`` (mean 0.5 ||a||^2), a fraction
-    ``split`` of it on the valve channel; amplitudes are capped at 1."""
+    ``split`` of it on the valve channel; amplitudes are capped at 1. ``energy`` is also the
+    policy's budget over ``horizon`` steps, which it never exceeds (:class:`SinusoidPolicy`)."""
     if not (math.isfinite(energy) and energy >= 0):
         raise ValueError(f"energy must be a finite number >= 0, got {energy!r}")
     if not 0.0 <= split <= 1.0:
         raise ValueError(f"split must be in [0, 1], got {split!r}")
     a0 = min(1.0, math.sqrt(4.0 * energy * split))
     a1 = min(1.0, math.sqrt(4.0 * energy * (1.0 - split)))
-    return SinusoidPolicy((a0, a1), tuple(float(f) for f in frequency), 0.0, dt)
+    freq = tuple(float(f) for f in frequency)
+    return SinusoidPolicy((a0, a1), freq, 0.0, dt, energy=float(energy), horizon=horizon)
 
 
 @dataclass(frozen=True)
@@ -282,20 +290,5 @@ def optimise_cem_energy(
 
 
 def _stratified_seeds(sampler: FaultSampler, dt: float, per: int, start: int) -> list[int]:
-    """Seeds from ``start`` whose scenario (the sampler's first draw after seeding, as in the
-    env) covers every hypothesis the sampler draws ``per`` times."""
-    from gymnasium.utils import seeding
-
-    probs = sampler.probabilities or [1.0] * len(sampler.kinds)
-    kinds = [k for k, p in zip(sampler.kinds, probs, strict=True) if p > 0]
-    seen = dict.fromkeys(kinds, 0)
-    out: list[int] = []
-    s = start
-    while min(seen.values()) < per:
-        kind, _ = sampler.sample(seeding.np_random(s)[0], dt)
-        if seen[kind] < per:
-            seen[kind] += 1
-            out.append(s)
-        s += 1
-    assert all(k in HYPOTHESES for k in seen)
-    return out
+    """:func:`~nhms_env.envs.stratified_seeds` of ``sampler`` (the name existing code uses)."""
+    return stratified_seeds(sampler, per, start, dt=dt)

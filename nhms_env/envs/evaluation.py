@@ -3,6 +3,13 @@
 :func:`run_episodes` steps a batch of episodes in lockstep through the env's own engine (the
 plants and the isolators of all episodes in one stepper call each per sample), so episode i
 is exactly ``run_episode(NHMSActiveDiagnosisEnv(**env_kwargs), policy, seeds[i])``.
+
+Every action is checked: a policy whose ``act`` raises, or returns anything but two finite
+numbers, stops the run with a :class:`PolicyError` (a ``ValueError``) that names the policy,
+the episode's seed and the step. ``energy_budget=E`` keeps every episode within E (mean
+0.5 ||a||^2 over the horizon) by the env's rule: an action that would overspend is scaled
+down to what is left, then zero (the env applies the same rule when it takes
+``energy_budget`` itself).
 """
 
 from __future__ import annotations
@@ -15,11 +22,17 @@ from typing import Any
 import numpy as np
 from gymnasium.utils import seeding
 
+from .._validate import real_number
+from ._budget import EnergyBudget
 from .active_diagnosis import build_active
 from .fault_sampler import HYPOTHESES
 from .policies import Policy
 
-__all__ = ["EpisodeBatch", "run_episodes"]
+__all__ = ["EpisodeBatch", "PolicyError", "run_episodes"]
+
+
+class PolicyError(ValueError):
+    """A policy raised, or returned an action that is not two finite numbers."""
 
 
 @dataclass(frozen=True)
@@ -101,6 +114,8 @@ def run_episodes(
     seeds: Sequence[int],
     *,
     batch: int = 256,
+    energy_budget: float | None = None,
+    name: str | None = None,
 ) -> EpisodeBatch:
     """Run one episode per seed with ``policy`` (copied per episode, ``reset(seed)``).
 
@@ -114,10 +129,23 @@ def run_episodes(
         Episode seeds (as ``env.reset(seed=s)``).
     batch : int
         Episodes stepped together.
+    energy_budget : float, optional
+        Keep every episode within this energy (see the module docstring); None: no cap.
+    name : str, optional
+        The policy's name in error messages (default its class name).
+
+    Raises
+    ------
+    PolicyError
+        If the policy raises or returns an action that is not two finite numbers.
     """
     seeds = _check_run_args(seeds, batch)
+    if energy_budget is not None and real_number("energy_budget", energy_budget) < 0:
+        raise ValueError(f"energy_budget must be >= 0 (mean 0.5 ||a||^2), got {energy_budget!r}")
+    label = type(policy).__name__ if name is None else name
     parts = [
-        _run_chunk(env_kwargs, policy, seeds[i : i + batch]) for i in range(0, len(seeds), batch)
+        _run_chunk(env_kwargs, policy, seeds[i : i + batch], budget=energy_budget, name=label)
+        for i in range(0, len(seeds), batch)
     ]
     return _concat(parts)
 
@@ -142,6 +170,9 @@ def _run_chunk(
     policy: Policy,
     seeds: list[int],
     on_step: Callable[[int, Any], None] | None = None,
+    *,
+    budget: float | None = None,
+    name: str = "policy",
 ) -> EpisodeBatch:
     """Run ``seeds`` in lockstep; ``on_step(k, core)`` sees the engine once the isolator has
     scored sample k (0 at the reset, k + 1 after step k)."""
@@ -153,15 +184,20 @@ def _run_chunk(
         on_step(0, core)
     pols = [copy.deepcopy(policy) for _ in range(n)]
     for p, s in zip(pols, seeds, strict=True):
-        p.reset(s)
+        if callable(getattr(p, "reset", None)):
+            _call(name, s, "reset", p.reset, s)
+    caps = [None if budget is None else EnergyBudget(budget, st.horizon) for _ in range(n)]
     total = np.zeros(n)
     energy = np.zeros(n)
     a = np.zeros((n, 2))
     for k in range(st.horizon):
         obs = core.obs
         for i, p in enumerate(pols):
-            a[i] = p.act(obs[i], k)
+            a[i] = _action(name, seeds[i], k, _call(name, seeds[i], k, p.act, obs[i], k))
         np.clip(a, -1.0, 1.0, out=a)
+        for i, cap in enumerate(caps):
+            if cap is not None:
+                a[i] = cap.take(a[i], k)
         energy += 0.5 * (a * a).sum(axis=1)
         r, _ = core.step(a)
         total += r
@@ -180,3 +216,29 @@ def _run_chunk(
         energy=energy / st.horizon,
         returns=total,
     )
+
+
+def _call(name: str, seed: int, where: int | str, fn: Callable[..., Any], *args: Any) -> Any:
+    try:
+        return fn(*args)
+    except Exception as exc:
+        at = where if isinstance(where, str) else f"act at step {where}"
+        text = " ".join(str(exc).split())[:300]
+        raise PolicyError(
+            f"policy {name!r} raised {type(exc).__name__} in {at} of the episode with seed "
+            f"{seed}: {text}"
+        ) from None
+
+
+def _action(name: str, seed: int, k: int, value: Any) -> np.ndarray:
+    try:
+        a = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        a = np.full(0, np.nan)
+    if a.shape != (2,) or not np.isfinite(a).all():
+        shown = " ".join(repr(value).split())[:80]
+        raise PolicyError(
+            f"policy {name!r} returned {shown} at step {k} of the episode with seed {seed}; "
+            "an action must be two finite numbers (valve, supply), shape (2,)"
+        )
+    return a

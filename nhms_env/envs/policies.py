@@ -1,4 +1,9 @@
-"""Baseline perturbation policies for active diagnosis and a cross-entropy-method optimiser."""
+"""Baseline perturbation policies for active diagnosis and a cross-entropy-method optimiser.
+
+Every policy here ends every episode of ``horizon`` steps at or below its energy budget (mean
+0.5 ||a||^2 of the normalised action over the horizon, the unit of the env's
+``energy_budget``), to a relative 1e-10 of rounding: not just on average.
+"""
 
 from __future__ import annotations
 
@@ -9,6 +14,9 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import positive_integer
+from ._budget import EnergyBudget
+
 __all__ = [
     "CEMResult",
     "GaussianPolicy",
@@ -18,6 +26,7 @@ __all__ = [
     "SinusoidPolicy",
     "optimise_cem",
     "run_episode",
+    "stratified_seeds",
     "training_seeds",
 ]
 
@@ -37,6 +46,18 @@ class PassivePolicy(Policy):
 
     def act(self, obs: np.ndarray, k: int) -> np.ndarray:
         return np.zeros(2)
+
+
+def _energy(v: float) -> float:
+    if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v >= 0):
+        raise ValueError(f"energy must be a finite number >= 0 (mean 0.5 ||a||^2), got {v!r}")
+    return float(v)
+
+
+def _horizon(v: int) -> int:
+    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+        raise ValueError(f"horizon must be a positive integer number of steps, got {v!r}")
+    return v
 
 
 def _pair(name: str, v: float | Sequence[float], lo: float, hi: float) -> np.ndarray:
@@ -60,25 +81,44 @@ class SinusoidPolicy(Policy):
         Phases, rad.
     dt : float
         Env sample interval, s.
+    energy : float, optional
+        Energy budget, mean 0.5 ||a||^2 per step over ``horizon``; default the sinusoid's
+        average power ``(amplitude_0^2 + amplitude_1^2) / 4``. Over a horizon that is not a
+        whole number of half-periods a sinusoid can spend more: once the budget is spent the
+        action is scaled down to what is left, then zero.
+    horizon : int
+        Steps the budget is spread over (the env's ``horizon``).
     """
 
     amplitude: float | Sequence[float] = 1.0
     frequency: float | Sequence[float] = (3.0, 2.0)
     phase: float | Sequence[float] = 0.0
     dt: float = 1e-3
+    energy: float | None = None
+    horizon: int = 1000
 
     def __post_init__(self) -> None:
         self._a = _pair("amplitude", self.amplitude, 0.0, 1.0)
         self._f = _pair("frequency", self.frequency, 0.0, 0.5 / self.dt)
         self._p = _pair("phase", self.phase, -1e3, 1e3)
+        nominal = 0.25 * float(self._a @ self._a)
+        budget = nominal if self.energy is None else _energy(self.energy)
+        self._budget = EnergyBudget(budget, _horizon(self.horizon))
+
+    def reset(self, seed: int | None = None) -> None:
+        self._budget.reset()
 
     def act(self, obs: np.ndarray, k: int) -> np.ndarray:
-        return np.asarray(self._a * np.sin(2.0 * math.pi * self._f * (k * self.dt) + self._p))
+        a = self._a * np.sin(2.0 * math.pi * self._f * (k * self.dt) + self._p)
+        return self._budget.take(np.asarray(a), k)
 
 
 @dataclass
 class PRBSPolicy(Policy):
     """Pseudo-random binary sequence: each channel holds +-amplitude for ``period`` steps.
+
+    Every step spends exactly ``(amplitude_0^2 + amplitude_1^2) / 2``, its budget, over any
+    horizon.
 
     Parameters
     ----------
@@ -114,8 +154,15 @@ class PRBSPolicy(Policy):
 
 @dataclass
 class GaussianPolicy(Policy):
-    """White Gaussian perturbation: ``a ~ N(0, std^2)`` per channel and step (clipped to
-    [-1, 1] by the env), from a numpy Generator seeded by ``reset(seed)``.
+    """White Gaussian perturbation of exactly its energy budget in every episode.
+
+    At ``reset(seed)`` the policy draws ``horizon`` steps of ``N(0, std^2)`` per channel
+    (numpy Generator) and scales the whole episode by one factor so that its energy, mean
+    0.5 ||a||^2 over the horizon, is exactly the budget ``(std_0^2 + std_1^2) / 2``; it
+    then clips the actions to [-1, 1] (which only lowers the energy). The unscaled draw
+    would exceed the budget in about half the episodes (by a relative sd of about
+    ``1/sqrt(horizon)``). After the horizon each step is a fresh draw, within the same
+    budget per extra step.
 
     Parameters
     ----------
@@ -123,22 +170,33 @@ class GaussianPolicy(Policy):
         Standard deviation per channel (normalised units), in [0, 10].
     seed : int, optional
         Default seed of the draws; ``reset(seed)`` overrides it.
+    horizon : int
+        Steps of an episode (the env's ``horizon``).
     """
 
     std: float | Sequence[float] = 1.0
     seed: int | None = 0
+    horizon: int = 1000
 
     def __post_init__(self) -> None:
         self._s = _pair("std", self.std, 0.0, 10.0)
+        self._budget = EnergyBudget(0.5 * float(self._s @ self._s), _horizon(self.horizon))
         self.reset(self.seed)
 
     def reset(self, seed: int | None = None) -> None:
         s = self.seed if seed is None else seed
         # a stream apart from the env's own (the same integer seeds both)
         self._rng = np.random.default_rng(None if s is None else [int(s), 0x47415553])
+        a = self._s * self._rng.standard_normal((self.horizon, 2))
+        spent = 0.5 * float(np.einsum("ij,ij->", a, a)) / self.horizon
+        if spent > 0.0:
+            a *= math.sqrt(self._budget.energy / spent)
+        self._episode = np.clip(a, -1.0, 1.0)
+        self._budget.reset()
 
     def act(self, obs: np.ndarray, k: int) -> np.ndarray:
-        return np.asarray(self._s * self._rng.standard_normal(2))
+        a = self._episode[k] if k < self.horizon else self._s * self._rng.standard_normal(2)
+        return self._budget.take(np.array(a), k)
 
 
 def run_episode(env: Any, policy: Policy, seed: int) -> dict[str, Any]:
@@ -175,12 +233,41 @@ def _decode(x: np.ndarray, dt: float) -> SinusoidPolicy:
     return SinusoidPolicy(tuple(amp), tuple(freq), 0.0, dt)
 
 
-def training_seeds(make_env: Callable[[], Any], per_hypothesis: int, start: int) -> list[int]:
-    """Seeds ``start, start + 1, ...`` chosen so that every hypothesis the env's sampler draws
-    appears ``per_hypothesis`` times (stratified training scenarios; a uniform draw of a few
-    seeds often misses the hypotheses that only a perturbation can isolate)."""
-    env = make_env()
-    sampler = env.unwrapped.config.fault_sampler
+def stratified_seeds(
+    source: Any, per_hypothesis: int, start: int = 0, *, dt: float = 1e-3
+) -> list[int]:
+    """Seeds ``start, start + 1, ...`` chosen so that every hypothesis the fault sampler draws
+    appears ``per_hypothesis`` times, in seed order (stratified scenarios: a uniform draw of a
+    few seeds often misses the hypotheses that only a perturbation can isolate).
+
+    Parameters
+    ----------
+    source : FaultSampler or callable
+        The sampler (its first draw after seeding, as in the env's reset), or a function
+        returning an env whose ``reset(seed=s)`` reports ``info["true_hypothesis"]``.
+    per_hypothesis : int
+        Episodes of each hypothesis (>= 1).
+    start : int
+        First seed tried.
+    dt : float
+        Env sample interval, s (with a sampler).
+
+    Raises
+    ------
+    ValueError
+        If ``per_hypothesis`` is not a positive integer, or 100000 seeds do not cover every
+        hypothesis.
+    """
+    from .fault_sampler import FaultSampler
+
+    positive_integer("per_hypothesis", per_hypothesis)
+    if isinstance(source, FaultSampler):
+        sampler, env = source, None
+    elif callable(source):
+        env = source()
+        sampler = env.unwrapped.config.fault_sampler
+    else:
+        raise ValueError(f"source must be a FaultSampler or an env factory, got {source!r}")
     probs = sampler.probabilities or [1.0] * len(sampler.kinds)
     kinds = [k for k, p in zip(sampler.kinds, probs, strict=True) if p > 0]
     seen = dict.fromkeys(kinds, 0)
@@ -188,12 +275,23 @@ def training_seeds(make_env: Callable[[], Any], per_hypothesis: int, start: int)
     for s in range(start, start + 100_000):
         if min(seen.values()) >= per_hypothesis:
             return out
-        _, info = env.reset(seed=s)
-        h = info["true_hypothesis"]
+        h = _hypothesis(sampler, env, s, dt)
         if seen[h] < per_hypothesis:
             seen[h] += 1
             out.append(s)
     raise ValueError(f"no {per_hypothesis} scenarios of each of {kinds} in 100000 seeds")
+
+
+def _hypothesis(sampler: Any, env: Any, seed: int, dt: float) -> str:
+    if env is not None:
+        return str(env.reset(seed=seed)[1]["true_hypothesis"])
+    from gymnasium.utils import seeding
+
+    return str(sampler.sample(seeding.np_random(seed)[0], dt)[0])
+
+
+#: The name an earlier release gave :func:`stratified_seeds` (kept for existing code).
+training_seeds = stratified_seeds
 
 
 def optimise_cem(
@@ -211,7 +309,7 @@ def optimise_cem(
     Parameters ``x = (amp_valve, amp_supply, log f_valve, log f_supply)`` (amplitudes
     normalised to [0, 1], frequencies in Hz); the env's return carries the energy penalty.
     Every candidate is scored by its mean episode return on the same stratified training
-    scenarios (:func:`training_seeds`, ``per_hypothesis`` per hypothesis, seeds from
+    scenarios (:func:`stratified_seeds`, ``per_hypothesis`` per hypothesis, seeds from
     ``10**6 + 1000 seed``, disjoint from the benchmark's evaluation seeds), so candidates
     are compared under common random numbers.
 
@@ -231,7 +329,7 @@ def optimise_cem(
     if not 1 <= elite <= population:
         raise ValueError(f"elite must be in [1, population], got {elite!r}")
     rng = np.random.default_rng(seed)
-    seeds = training_seeds(make_env, per_hypothesis, 10**6 + 1000 * seed)
+    seeds = stratified_seeds(make_env, per_hypothesis, 10**6 + 1000 * seed)
     mean = np.array([0.6, 0.6, math.log(4.0), math.log(4.0)])
     std = np.array([0.3, 0.3, 0.7, 0.7])
     env = make_env()

@@ -15,6 +15,8 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.vec_env import VecEnv
 
+from .._validate import positive_integer, real_number
+from ._budget import EnergyBudget
 from .policies import Policy
 
 __all__ = ["SB3Policy", "SB3VecEnv", "evaluate_sb3_policy", "train_ppo"]
@@ -80,17 +82,68 @@ class SB3VecEnv(VecEnv):
 
 
 class SB3Policy(Policy):
-    """A trained SB3 model as a :class:`Policy` (deterministic actions)."""
+    """A trained SB3 model as a :class:`Policy`.
 
-    def __init__(self, model: Any) -> None:
+    Parameters
+    ----------
+    model : stable_baselines3 model
+        Trained on normalised observations (``normalize_obs=True``, as :func:`train_ppo`);
+        ``normalize_obs`` (True) tells a runner to build the env that way.
+    deterministic : bool
+        The model's mode action (True) or a draw from its action distribution (False). The
+        draws are seeded per episode (``reset(seed)``; torch's generator is set from the
+        episode's own numpy Generator before each call), so they do not depend on how
+        episodes are batched.
+    energy : float, optional
+        Energy budget, mean 0.5 ||a||^2 per step over ``horizon`` steps: an action that
+        would overspend is scaled down to what is left, then zero (the env's
+        ``energy_budget`` rule). None: the model's own actions, uncapped.
+    horizon : int
+        Steps of an episode (the env's ``horizon``).
+    """
+
+    normalize_obs = True
+
+    def __init__(
+        self,
+        model: Any,
+        *,
+        deterministic: bool = True,
+        energy: float | None = None,
+        horizon: int = 1000,
+    ) -> None:
+        if not isinstance(deterministic, bool):
+            raise ValueError(f"deterministic must be True or False, got {deterministic!r}")
         self.model = model
+        self.deterministic = deterministic
+        e = None if energy is None else real_number("energy", energy)
+        if e is not None and e < 0:
+            raise ValueError(f"energy must be >= 0 (mean 0.5 ||a||^2), got {energy!r}")
+        self._budget = None if e is None else EnergyBudget(e, positive_integer("horizon", horizon))
+        self._rng = np.random.default_rng(0)
 
     def __deepcopy__(self, memo: dict) -> SB3Policy:
-        return self  # stateless: episodes share the model
+        # episodes share the (read-only) model; the budget and the draws are per episode
+        budget = None if self._budget is None else self._budget.energy
+        horizon = 1000 if self._budget is None else self._budget.horizon
+        return SB3Policy(
+            self.model, deterministic=self.deterministic, energy=budget, horizon=horizon
+        )
+
+    def reset(self, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(None if seed is None else [int(seed), 0x534233])
+        if self._budget is not None:
+            self._budget.reset()
 
     def act(self, obs: np.ndarray, k: int) -> np.ndarray:
-        a, _ = self.model.predict(np.asarray(obs, dtype=np.float32), deterministic=True)
-        return np.asarray(a, dtype=np.float64)
+        if not self.deterministic:
+            import torch
+
+            torch.manual_seed(int(self._rng.integers(2**62)))
+        x = np.asarray(obs, dtype=np.float32)
+        a, _ = self.model.predict(x, deterministic=self.deterministic)
+        a = np.clip(np.asarray(a, dtype=np.float64).reshape(-1), -1.0, 1.0)
+        return a if self._budget is None else self._budget.take(a, k)
 
 
 def train_ppo(
@@ -115,9 +168,21 @@ def train_ppo(
     return model
 
 
-def evaluate_sb3_policy(model: Any, env_kwargs: Mapping[str, Any], seeds: Sequence[int]) -> Any:
-    """Run a model trained by :func:`train_ppo` on ``seeds`` (same observation scaling)."""
+def evaluate_sb3_policy(
+    model: Any,
+    env_kwargs: Mapping[str, Any],
+    seeds: Sequence[int],
+    *,
+    deterministic: bool = True,
+    energy: float | None = None,
+) -> Any:
+    """Run a model trained by :func:`train_ppo` on ``seeds`` (same observation scaling).
+
+    ``deterministic`` chooses the mode action or a seeded draw (:class:`SB3Policy`);
+    ``energy`` caps every episode at that budget. Returns an :class:`EpisodeBatch`.
+    """
     from .evaluation import run_episodes
 
     kw = dict(env_kwargs) | {"normalize_obs": True}
-    return run_episodes(kw, SB3Policy(model), seeds)
+    pol = SB3Policy(model, deterministic=deterministic, energy=energy)
+    return run_episodes(kw, pol, seeds, name="sb3")

@@ -1,0 +1,276 @@
+"""A registry of perturbation-policy factories: one way for every tool to name and build one.
+
+``nhms active`` and :func:`nhms_env.experiments.active.run_active` build policies from a
+*spec* string, resolved in this order (as :mod:`detectors.registry` resolves detectors):
+
+1. a name registered with :func:`register_policy` (built-ins: ``passive``, ``random``,
+   ``sinusoid``, ``prbs``, ``pulsed``, ``designed``);
+2. ``"sb3:PATH.zip"``: a saved Stable-Baselines3 model (PPO, A2C, SAC, TD3 or DDPG, tried in
+   that order; optional extra ``nhms[rl]``), wrapped in :class:`~nhms_env.envs.sb3.SB3Policy`
+   (deterministic, capped at the budget);
+3. ``"package.module:Name"``: ``Name`` is imported from the module;
+4. a name published by an installed distribution in the entry-point group ``nhms.policies``
+   (``[project.entry-points."nhms.policies"] mine = "mypkg.policies:MyPolicy"``).
+
+A factory is called as ``factory(energy=E, **params)``, with ``E`` the energy budget (mean
+0.5 ||a||^2 of the normalised action per step over the episode), and must return an object
+with ``act(obs, k) -> action`` (two numbers in [-1, 1]) and, optionally, ``reset(seed)``:
+typically a subclass of :class:`~nhms_env.envs.Policy`. Names match exactly.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import math
+import re
+from collections.abc import Callable
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+__all__ = [
+    "POLICY_ENTRY_POINT_GROUP",
+    "make_policy",
+    "policy_names",
+    "register_policy",
+    "resolve_policy",
+    "unregister_policy",
+]
+
+#: Entry-point group in which installed packages publish policy factories.
+POLICY_ENTRY_POINT_GROUP = "nhms.policies"
+
+_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]*$")
+_SB3_ALGORITHMS = ("PPO", "A2C", "SAC", "TD3", "DDPG")
+
+
+def _passive(energy: float) -> Any:
+    from .policies import PassivePolicy
+
+    return PassivePolicy()
+
+
+def _random(energy: float) -> Any:
+    from .policies import GaussianPolicy
+
+    return GaussianPolicy(math.sqrt(energy))
+
+
+def _sinusoid(energy: float) -> Any:
+    from .design import sinusoid_at
+
+    return sinusoid_at(energy, 0.5, (3.0, 2.0))
+
+
+def _prbs(energy: float) -> Any:
+    from .policies import PRBSPolicy
+
+    return PRBSPolicy(min(1.0, math.sqrt(energy)), 50)
+
+
+def _pulsed(energy: float) -> Any:
+    from .pulsed import pulsed_at
+
+    return pulsed_at(energy)
+
+
+@functools.lru_cache(maxsize=16)
+def _designed_at(energy: float) -> Any:
+    from .design import design_input
+
+    return design_input(energy).policy
+
+
+def _designed(energy: float) -> Any:
+    import copy
+
+    return copy.deepcopy(_designed_at(float(energy)))
+
+
+_BUILTINS: dict[str, Callable[..., Any]] = {
+    "passive": _passive,
+    "random": _random,
+    "sinusoid": _sinusoid,
+    "prbs": _prbs,
+    "pulsed": _pulsed,
+    "designed": _designed,
+}
+_REGISTRY: dict[str, Callable[..., Any]] = dict(_BUILTINS)
+
+
+def register_policy(name: str, factory: Callable[..., Any], *, replace: bool = False) -> None:
+    """Register ``factory`` (called as ``factory(energy=E, **params)``) as ``name``.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not an identifier-like string, ``factory`` is not callable, or the
+        name is taken and ``replace`` is False.
+    """
+    if not isinstance(name, str) or not _NAME.match(name) or ":" in name:
+        raise ValueError(
+            "name must be a non-empty identifier-like string (letters, digits, _ . -), "
+            f"got {name!r}"
+        )
+    if not callable(factory):
+        raise ValueError(f"factory must be callable (a policy class or function), got {factory!r}")
+    if name in _REGISTRY and not replace:
+        raise ValueError(f"a policy named {name!r} is registered already; pass replace=True")
+    _REGISTRY[name] = factory
+
+
+def unregister_policy(name: str) -> None:
+    """Remove a registered name (built-ins included); unknown names raise ValueError."""
+    if name not in _REGISTRY:
+        raise ValueError(f"no policy named {name!r} is registered")
+    del _REGISTRY[name]
+
+
+def _entry_points() -> dict[str, metadata.EntryPoint]:
+    return {ep.name: ep for ep in metadata.entry_points(group=POLICY_ENTRY_POINT_GROUP)}
+
+
+def policy_names() -> tuple[str, ...]:
+    """Registered names and installed entry-point names, sorted."""
+    return tuple(sorted(set(_REGISTRY) | set(_entry_points())))
+
+
+def _from_module(spec: str) -> Callable[..., Any]:
+    module, _, attr = spec.partition(":")
+    if not module or not attr:
+        raise ValueError(f"policy spec {spec!r} must be 'package.module:Name'")
+    try:
+        obj: Any = importlib.import_module(module)
+    except Exception as exc:  # an import can fail in any way; report it in one line
+        raise ValueError(
+            f"policy spec {spec!r}: cannot import module {module!r} ({type(exc).__name__}: {exc})"
+        ) from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"policy spec {spec!r}: module {module!r} has no {attr!r}")
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise ValueError(f"policy spec {spec!r} names a {type(obj).__name__}, not a factory")
+    return obj
+
+
+def _from_entry_point(spec: str, ep: metadata.EntryPoint) -> Callable[..., Any]:
+    try:
+        obj = ep.load()
+    except Exception as exc:
+        raise ValueError(
+            f"policy {spec!r} (entry point {ep.value!r}) cannot be loaded "
+            f"({type(exc).__name__}: {exc})"
+        ) from None
+    if not callable(obj):
+        raise ValueError(f"entry point {spec!r} does not name a policy factory")
+    return obj
+
+
+class _SB3Factory:
+    """Loads ``path`` (a saved SB3 model) and wraps it, capped at the budget."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+
+    def __call__(self, energy: float, *, deterministic: bool = True) -> Any:
+        try:
+            import stable_baselines3 as sb3
+
+            from .sb3 import SB3Policy
+        except ImportError as exc:
+            raise ValueError(
+                f"policy spec 'sb3:{self.path}' needs stable-baselines3 ({exc}); install the "
+                "optional extra: pip install 'nhms[rl]'"
+            ) from None
+        errors = []
+        for name in _SB3_ALGORITHMS:
+            try:
+                model = getattr(sb3, name).load(self.path, device="cpu")
+            except Exception as exc:  # the wrong algorithm fails in many ways; try the next
+                errors.append(f"{name}: {type(exc).__name__}")
+                continue
+            return SB3Policy(model, deterministic=deterministic, energy=energy)
+        raise ValueError(
+            f"policy spec 'sb3:{self.path}': not a saved model of {', '.join(_SB3_ALGORITHMS)} "
+            f"({'; '.join(errors)})"
+        )
+
+
+def _sb3(spec: str) -> Callable[..., Any]:
+    path = spec[len("sb3:") :]
+    if not path.endswith(".zip") or not Path(path).expanduser().is_file():
+        raise ValueError(f"policy spec {spec!r}: give an existing saved SB3 model, 'sb3:PATH.zip'")
+    return _SB3Factory(str(Path(path).expanduser()))
+
+
+def resolve_policy(spec: str) -> Callable[..., Any]:
+    """The factory a spec names (see the module docstring).
+
+    Raises
+    ------
+    ValueError
+        If the spec is not a string, names nothing known, or cannot be imported; the message
+        names the spec and what is allowed.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise ValueError(f"a policy spec must be a non-empty string, got {spec!r}")
+    spec = spec.strip()
+    if spec in _REGISTRY:
+        return _REGISTRY[spec]
+    if spec.startswith("sb3:"):
+        return _sb3(spec)
+    if ":" in spec:
+        return _from_module(spec)
+    eps = _entry_points()
+    if spec in eps:
+        return _from_entry_point(spec, eps[spec])
+    raise ValueError(
+        f"unknown policy {spec!r}; known: {', '.join(policy_names())}, 'package.module:Name' "
+        "or 'sb3:PATH.zip'"
+    )
+
+
+def build_policy(spec: str, factory: Callable[..., Any], energy: float, **params: Any) -> Any:
+    """``factory(energy=energy, **params)``, checked to be a policy (errors name ``spec``)."""
+    try:
+        pol = factory(energy=energy, **params)
+    except ValueError as exc:
+        raise ValueError(f"policy {spec!r} at energy {energy:g}: {exc}") from None
+    except Exception as exc:  # a user's factory can fail in any way: one line naming it
+        raise ValueError(
+            f"policy {spec!r} could not be built with energy={energy:g}"
+            f"{', ' + str(params) if params else ''} ({type(exc).__name__}: {exc}); a policy "
+            "factory is called as factory(energy=E, **params)"
+        ) from None
+    if isinstance(pol, type) or not callable(getattr(pol, "act", None)):
+        raise ValueError(
+            f"policy {spec!r} built a {type(pol).__name__}, which has no act(obs, k) method "
+            "(subclass nhms_env.envs.Policy)"
+        )
+    return pol
+
+
+def make_policy(spec: str, *, energy: float, **params: Any) -> Any:
+    """Build the policy a spec names at energy budget ``energy`` with parameters ``params``.
+
+    Parameters
+    ----------
+    spec : str
+        See the module docstring.
+    energy : float
+        Energy budget, mean 0.5 ||a||^2 of the normalised action per step, >= 0.
+
+    Raises
+    ------
+    ValueError
+        If the spec cannot be resolved, ``energy`` is not a finite number >= 0, the factory
+        fails or what it returns has no ``act``.
+    """
+    from .._validate import real_number
+
+    e = real_number("energy", energy)
+    if e < 0:
+        raise ValueError(f"energy must be >= 0 (mean 0.5 ||a||^2 per step), got {energy!r}")
+    return build_policy(spec, resolve_policy(spec), e, **params)

@@ -1,0 +1,206 @@
+""":func:`run_active`: check everything, run the chunks where asked, keep what finished."""
+
+from __future__ import annotations
+
+import math
+import os
+import pickle
+import time
+from pathlib import Path
+from typing import Any
+
+from ..montecarlo import CONNECT_TIMEOUT, BenchmarkIncompleteError
+from ..montecarlo._backends import ExecutionLost, execute
+from . import _checkpoint
+from ._chunk import build, run_chunk
+from ._config import ActiveConfig, tasks
+from ._result import ActiveResult
+from ._tables import (
+    confusion_frame,
+    episodes_frame,
+    mcnemar_frame,
+    policies_frame,
+    reliability_frame,
+)
+
+__all__ = ["run_active"]
+
+
+def _factories(cfg: ActiveConfig, parallel: bool) -> list[Any]:
+    """Every policy resolved and built here once (a bad spec fails before any run); the
+    factories the tasks carry (None where a worker must resolve the spec itself)."""
+    from ...envs.policy_registry import resolve_policy
+
+    out = []
+    for j, spec in enumerate(cfg.policies):
+        factory = resolve_policy(spec)
+        build(cfg, j, factory)
+        if parallel:
+            try:
+                pickle.dumps(factory)
+            except Exception:  # not importable by reference: workers resolve the spec
+                factory = None
+        out.append(factory)
+    return out
+
+
+def _prior(cfg: ActiveConfig, ckpt: Path | None, resume: bool, expected: set) -> list[dict]:
+    if resume:
+        if ckpt is None:
+            raise ValueError("resume needs a checkpoint: give out")
+        return _checkpoint.load(ckpt, cfg, expected)
+    if ckpt is not None and ckpt.exists():
+        raise ValueError(
+            f"checkpoint {str(ckpt)!r} holds the finished episodes of an incomplete comparison: "
+            "add --resume to finish it, or delete it to start afresh"
+        )
+    return []
+
+
+def run_active(
+    config: ActiveConfig,
+    *,
+    out: str | os.PathLike[str] | None = None,
+    force: bool = False,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    progress: bool = True,
+    resume: bool = False,
+    scheduler_timeout: float = CONNECT_TIMEOUT,
+) -> ActiveResult:
+    """Run every policy of ``config`` on the same episodes, locally or on Dask.
+
+    Parameters
+    ----------
+    config : ActiveConfig
+    out : path, optional
+        Output directory (checked before any run; written only when every episode has
+        finished, never half).
+    force : bool
+        Replace earlier results nhms wrote in ``out``.
+    workers : int, optional
+        Local processes (default ``os.cpu_count()``; 1: in this process); ignored with
+        ``scheduler``.
+    scheduler : str, optional
+        Address of a running Dask scheduler (``tcp://host:port``).
+    progress : bool
+        tqdm progress bar on stderr.
+    resume : bool
+        Load the chunks kept in ``OUT.checkpoint`` by a run whose workers were lost, run only
+        the missing ones, and delete the checkpoint once ``out`` is written.
+    scheduler_timeout : float
+        Seconds to wait for the scheduler to answer.
+
+    Raises
+    ------
+    ValueError
+        For a bad argument or spec, an unusable ``out``, a checkpoint of another comparison,
+        or a policy that raises or returns anything but two finite numbers
+        (:class:`~nhms_env.envs.PolicyError`).
+    ConnectionError
+        If the scheduler does not answer within ``scheduler_timeout``.
+    BenchmarkIncompleteError
+        If the workers or the cluster were lost; the finished chunks are kept for ``resume``.
+    """
+    from .._output import check_output_dir, output_dir
+
+    if not isinstance(config, ActiveConfig):
+        raise ValueError(f"config must be an ActiveConfig, got {config!r}")
+    if out is not None:
+        check_output_dir(out, force)
+    if workers is not None and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    nw = (os.cpu_count() or 1) if workers is None else workers
+    t = scheduler_timeout
+    if isinstance(t, bool) or not isinstance(t, int | float) or not 0 < t < math.inf:
+        raise ValueError(f"scheduler_timeout must be a positive number of seconds, got {t!r}")
+    t0 = time.perf_counter()
+    factories = _factories(config, scheduler is not None or nw > 1)
+    seeds = config.episode_seeds()
+    all_tasks = tasks(config, len(seeds))
+    ckpt = None if out is None else _checkpoint.checkpoint_path(out)
+    done = _prior(config, ckpt, bool(resume), set(all_tasks))
+    have = {(c["policy"], c["lo"]) for c in done}
+    todo = [
+        (config, j, lo, hi, factories[j], seeds[lo:hi])
+        for j, lo, hi in all_tasks
+        if (j, lo) not in have
+    ]
+    new = _execute(todo, done, len(all_tasks), config, nw, scheduler, float(t), progress, ckpt)
+    episodes = episodes_frame(config, done + new)
+    res = ActiveResult(
+        config,
+        episodes,
+        policies_frame(episodes),
+        mcnemar_frame(episodes),
+        confusion_frame(episodes),
+        reliability_frame(episodes),
+        time.perf_counter() - t0,
+    )
+    if out is not None:
+        with output_dir(out, force) as tmp:
+            res.write(tmp)
+    if resume and ckpt is not None:
+        _checkpoint.delete(ckpt)
+    return res
+
+
+def _execute(
+    todo: list[Any],
+    done: list[dict[str, Any]],
+    total: int,
+    config: ActiveConfig,
+    workers: int,
+    scheduler: str | None,
+    timeout: float,
+    progress: bool,
+    ckpt: Path | None,
+) -> list[dict[str, Any]]:
+    from tqdm.auto import tqdm
+
+    bars: list[Any] = []
+
+    def start() -> None:
+        episodes = sum(len(t[5]) for t in todo) + sum(c["hi"] - c["lo"] for c in done)
+        bars.append(
+            tqdm(
+                total=episodes,
+                initial=sum(c["hi"] - c["lo"] for c in done),
+                desc="active",
+                unit="episode",
+                disable=not progress,
+            )
+        )
+
+    try:
+        return execute(
+            run_chunk,
+            todo,
+            workers=workers,
+            scheduler=scheduler,
+            scheduler_timeout=timeout,
+            progress=lambda r: bars[0].update(r["hi"] - r["lo"]),
+            started=start,
+        )
+    except ExecutionLost as lost:
+        finished = done + lost.results
+        kept = ""
+        if ckpt is not None and lost.results:
+            _checkpoint.save(ckpt, config, finished, total)
+            kept = (
+                f"; the finished episodes are kept in {str(ckpt)!r}: run the same command "
+                "with --resume to compute only the missing ones"
+            )
+        elif ckpt is not None and done:
+            kept = f"; {str(ckpt)!r} still holds the earlier finished episodes (use --resume)"
+        raise BenchmarkIncompleteError(
+            f"{lost.reason} after {len(finished)} of {total} chunks{kept}",
+            len(finished),
+            total,
+            ckpt if (ckpt is not None and finished) else None,
+        ) from None
+    finally:
+        for bar in bars:
+            bar.close()
