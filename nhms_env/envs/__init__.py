@@ -5,9 +5,9 @@ registers ``nhms_env/NHMS-v0`` and ``nhms_env/NHMSActiveDiagnosis-v0``, each wit
 vector entry point, with string entry points, so nothing heavy is imported until an env is
 made. The diagnoser (:class:`FaultIsolator`, batched :class:`BatchFaultIsolator`), the
 batched evaluation (:func:`run_episodes`), the stop-rule and belief calibration
-(:func:`calibrate_isolation`, :func:`calibrate_belief`, :func:`reliability`), the policies
-and the input design are re-exported here; the SB3 adapter lives in
-:mod:`nhms_env.envs.sb3` (optional extra ``nhms[rl]``).
+(:func:`calibrate_isolation`, :func:`calibrate_belief`, :func:`reliability`), the policies,
+their registry (:func:`make_policy`) and the input design are re-exported here; the SB3
+adapter lives in :mod:`nhms_env.envs.sb3` (optional extra ``nhms[rl]``).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ from .design import (
     optimise_cem_energy,
     sinusoid_at,
 )
-from .evaluation import EpisodeBatch, run_episodes
+from .evaluation import EpisodeBatch, PolicyError, run_episodes
 from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, HYPOTHESES, FaultSampler, make_fault
 from .isolation_stop import (
     DecisionTrace,
@@ -47,6 +47,14 @@ from .policies import (
     stratified_seeds,
     training_seeds,
 )
+from .policy_registry import (
+    POLICY_ENTRY_POINT_GROUP,
+    make_policy,
+    policy_names,
+    register_policy,
+    resolve_policy,
+    unregister_policy,
+)
 from .pulsed import PulsedPRBSPolicy, pulsed_at
 from .vector import NHMSVectorEnv
 
@@ -55,6 +63,7 @@ __all__ = [
     "DEFAULT_NUISANCE",
     "FAULT_KINDS",
     "HYPOTHESES",
+    "POLICY_ENTRY_POINT_GROUP",
     "BatchFaultIsolator",
     "BeliefCalibration",
     "CEMEnergyResult",
@@ -74,6 +83,7 @@ __all__ = [
     "PRBSPolicy",
     "PassivePolicy",
     "Policy",
+    "PolicyError",
     "PulsedPRBSPolicy",
     "Reliability",
     "SinusoidPolicy",
@@ -81,15 +91,20 @@ __all__ = [
     "calibrate_isolation",
     "design_input",
     "make_fault",
+    "make_policy",
     "optimise_cem",
     "optimise_cem_energy",
+    "policy_names",
     "pulsed_at",
     "record_decisions",
     "register_envs",
+    "register_policy",
     "reliability",
+    "resolve_policy",
     "run_episode",
     "run_episodes",
     "sinusoid_at",
     "stratified_seeds",
     "training_seeds",
+    "unregister_policy",
 ]
