@@ -34,6 +34,7 @@ import argparse
 import math
 import multiprocessing as mp
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -43,21 +44,11 @@ from scipy.stats import binomtest
 from statsmodels.stats.contingency_tables import mcnemar
 
 from nhms_env import FaultSampler, PlantUncertainty
-from nhms_env.envs import (
-    HYPOTHESES,
-    GaussianPolicy,
-    PassivePolicy,
-    PRBSPolicy,
-    pulsed_at,
-)
+from nhms_env.envs import HYPOTHESES, make_policy, stratified_seeds
 from nhms_env.envs.belief_calibration import _binned
-from nhms_env.envs.design import (
-    _stratified_seeds,
-    design_input,
-    optimise_cem_energy,
-    sinusoid_at,
-)
+from nhms_env.envs.design import optimise_cem_energy
 from nhms_env.envs.evaluation import EpisodeBatch, run_episodes
+from nhms_env.experiments.active import ActiveConfig
 
 FULL = {"cL": 0.1, "flow_gain": 0.05, "beta": 0.1, "pressure_std": 0.2}
 NUISANCE = {"cL": 0.1, "flow_gain": 0.05, "beta": 0.1}
@@ -78,37 +69,22 @@ HEAD = ("all (random)", "random U(0, 0.5) s")
 
 
 def env_kwargs(mismatch: str, onset: str, scale: float = 1.0) -> dict[str, Any]:
-    from nhms_env.envs import DEFAULT_MAGNITUDES
-
-    mags = {}
-    for k, (lo, hi) in DEFAULT_MAGNITUDES.items():
-        if k == "friction" or k == "valve_actuator":  # multipliers: scale the deviation
-            mags[k] = (1 + scale * (lo - 1), 1 + scale * (hi - 1))
-        else:
-            mags[k] = (scale * lo, scale * hi)
+    on = ONSETS[onset]
+    cell = ActiveConfig(["passive"], 0.0, onset=on if isinstance(on, tuple) else (on, on))
     return {
-        "fault_sampler": FaultSampler(onset=ONSETS[onset], magnitudes=mags),
+        "fault_sampler": replace(cell, magnitude_scale=scale).fault_sampler(),
         "plant_uncertainty": MISMATCH[mismatch],
         "isolator_nuisance": NUISANCE,
     }
 
 
 def policy_for(name: str, energy: float, designed: dict, cem: dict) -> Any:
-    if name == "passive":
-        return PassivePolicy()
-    if name == "random":
-        return GaussianPolicy(math.sqrt(energy))
-    if name == "sinusoid":
-        return sinusoid_at(energy, 0.5, (3.0, 2.0))
-    if name == "prbs":
-        return PRBSPolicy(min(1.0, math.sqrt(energy)), 50)
+    """The built-in policies through the registry (``nhms active``'s); CEM is this script's."""
     if name == "designed":
         return designed[energy]
     if name == "cem":
         return cem[energy]
-    if name == "pulsed":
-        return pulsed_at(energy)
-    raise ValueError(name)
+    return make_policy(name, energy=energy)
 
 
 def _job(args: tuple) -> pd.DataFrame:
@@ -277,9 +253,9 @@ def main() -> None:
         cells = [HEAD, ("none", "fixed 0.25 s")]
     else:
         cells = [(m, o) for m in MISMATCH for o in ONSETS]
-    seeds = _stratified_seeds(FaultSampler(), 1e-3, args.per, args.seed)
-    grid_seeds = _stratified_seeds(FaultSampler(), 1e-3, args.grid_per_class or args.per, args.seed)
-    designed = {e: design_input(e, nuisance=NUISANCE).policy for e in energies}
+    seeds = stratified_seeds(FaultSampler(), args.per, args.seed)
+    grid_seeds = stratified_seeds(FaultSampler(), args.grid_per_class or args.per, args.seed)
+    designed = {e: make_policy("designed", energy=e) for e in energies}
     print(f"designed inputs: { {e: (p.amplitude, p.frequency) for e, p in designed.items()} }")
     cem = run_cem(args, e_main)
     jobs = []

@@ -17,6 +17,7 @@ PACKAGES = (
     "nhms_env.envs",
     "nhms_env.experiments",
     "nhms_env.experiments.montecarlo",
+    "nhms_env.experiments.active",
 )
 
 

@@ -10,7 +10,7 @@ import os
 import re
 import shlex
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -33,7 +33,7 @@ if TYPE_CHECKING:
 HERE = Path(__file__).parent
 README = HERE.parents[1] / "README.md"
 E = 0.006
-SMALL = {"energy": E, "episodes_per_class": 1, "chunk_size": 4}
+SMALL: dict[str, Any] = {"energy": E, "episodes_per_class": 1, "chunk_size": 4}
 
 
 @pytest.fixture
@@ -100,7 +100,7 @@ def test_bad_specs_are_one_clear_error(plugins, spec: str, match: str) -> None:
 
 
 def test_bad_config() -> None:
-    for kw, match in [
+    cases: list[tuple[dict[str, Any], str]] = [
         ({"policies": ["prbs", "prbs"]}, "once"),
         ({"policies": "prbs"}, "sequence"),
         ({"energy": -1.0}, "energy"),
@@ -110,8 +110,9 @@ def test_bad_config() -> None:
         ({"magnitude_scale": 100.0}, "magnitude_scale 100"),
         ({"plant_uncertainty": "nope=0.1"}, "nope"),
         ({"seed": -1}, "seed"),
-    ]:
-        args = {"policies": ["prbs"], "energy": E} | kw
+    ]
+    for kw, match in cases:
+        args: dict[str, Any] = {"policies": ["prbs"], "energy": E, **kw}
         with pytest.raises(ValueError, match=match):
             ActiveConfig(**args)
 

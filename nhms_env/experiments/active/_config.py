@@ -28,6 +28,8 @@ def _plant(value: Any) -> tuple[tuple[tuple[str, float], ...], tuple[tuple[str, 
 
     if value is None:
         return (), ()
+    if isinstance(value, tuple) and len(value) == 2 and all(isinstance(v, tuple) for v in value):
+        value = PlantUncertainty(std=dict(value[0]), offset=dict(value[1]))  # the stored form
     pu = value if isinstance(value, PlantUncertainty) else PlantUncertainty(std=value)
     return tuple(sorted(pu.std.items())), tuple(sorted(pu.offset.items()))
 
@@ -178,7 +180,7 @@ class ActiveConfig:
 
 def env_enforces_budget(env_class: type) -> bool:
     """Whether the active env takes ``energy_budget`` itself (else the runner applies it)."""
-    return "energy_budget" in inspect.signature(env_class.__init__).parameters
+    return "energy_budget" in inspect.signature(env_class).parameters
 
 
 def tasks(cfg: ActiveConfig, n_episodes: int) -> list[tuple[int, int, int]]:

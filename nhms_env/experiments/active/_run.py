@@ -31,9 +31,9 @@ def _factories(cfg: ActiveConfig, parallel: bool) -> list[Any]:
     factories the tasks carry (None where a worker must resolve the spec itself)."""
     from ...envs.policy_registry import resolve_policy
 
-    out = []
+    out: list[Any] = []
     for j, spec in enumerate(cfg.policies):
-        factory = resolve_policy(spec)
+        factory: Any = resolve_policy(spec)
         build(cfg, j, factory)
         if parallel:
             try:

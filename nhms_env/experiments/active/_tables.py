@@ -155,11 +155,10 @@ def confusion_frame(episodes: pd.DataFrame) -> pd.DataFrame:
         counts = pd.crosstab(g["truth"], g["decision"]).reindex(
             index=list(HYPOTHESES), columns=list(HYPOTHESES), fill_value=0
         )
-        for t in HYPOTHESES:
-            for d in HYPOTHESES:
-                rows.append(
-                    {"policy": name, "truth": t, "decision": d, "episodes": int(counts.at[t, d])}
-                )
+        m = counts.to_numpy(dtype=np.int64)
+        for i, t in enumerate(HYPOTHESES):
+            for j, d in enumerate(HYPOTHESES):
+                rows.append({"policy": name, "truth": t, "decision": d, "episodes": int(m[i, j])})
     return pd.DataFrame(rows, columns=["policy", "truth", "decision", "episodes"])
 
 
