@@ -174,7 +174,7 @@ class _SB3Factory:
     def __init__(self, path: str) -> None:
         self.path = path
 
-    def __call__(self, energy: float, *, deterministic: bool = True) -> Any:
+    def __call__(self, energy: float, *, deterministic: bool = True, horizon: int = 1000) -> Any:
         try:
             import stable_baselines3 as sb3
 
@@ -191,7 +191,7 @@ class _SB3Factory:
             except Exception as exc:  # the wrong algorithm fails in many ways; try the next
                 errors.append(f"{name}: {type(exc).__name__}")
                 continue
-            return SB3Policy(model, deterministic=deterministic, energy=energy)
+            return SB3Policy(model, deterministic=deterministic, energy=energy, horizon=horizon)
         raise ValueError(
             f"policy spec 'sb3:{self.path}': not a saved model of {', '.join(_SB3_ALGORITHMS)} "
             f"({'; '.join(errors)})"

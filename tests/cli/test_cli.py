@@ -14,7 +14,7 @@ import pytest
 
 from nhms_env.cli import main
 
-SUBCOMMANDS = ("reproduce", "simulate", "validate", "detect", "benchmark")
+SUBCOMMANDS = ("reproduce", "simulate", "validate", "detect", "benchmark", "active")
 
 
 def test_console_script_help() -> None:

@@ -101,3 +101,38 @@ def test_ppo_and_sac_train() -> None:
     assert r.truth.size == 2 and np.isfinite(r.returns).all()
     env = gym.make("nhms_env/NHMS-v0", horizon=50)
     SAC("MlpPolicy", env, learning_starts=50, seed=0, verbose=0).learn(120)
+
+
+@pytest.fixture(scope="module")
+def ppo_zip(tmp_path_factory: pytest.TempPathFactory) -> str:
+    from nhms_env.envs.sb3 import train_ppo
+
+    kw = {"horizon": 64, "fault_sampler": FaultSampler(onset=(0.0, 0.03))}
+    path = tmp_path_factory.mktemp("sb3") / "ppo.zip"
+    train_ppo(kw, total_timesteps=512, num_envs=2).save(path)
+    return str(path)
+
+
+@pytest.mark.slow
+def test_saved_model_through_the_registry_within_budget_and_seeded(ppo_zip: str) -> None:
+    """Issue 18: ``sb3:PATH.zip`` is a policy spec; the SB3 policy ends every episode within
+    its budget; ``deterministic=False`` draws are seeded per episode, whatever the batch."""
+    from nhms_env.envs import make_policy, run_episodes
+    from nhms_env.envs.sb3 import SB3Policy, evaluate_sb3_policy
+
+    kw = {"horizon": 64, "fault_sampler": FaultSampler(onset=(0.0, 0.03)), "normalize_obs": True}
+    e = 0.002
+    pol = make_policy(f"sb3:{ppo_zip}", energy=e, horizon=64)  # the budget's horizon: the env's
+    assert isinstance(pol, SB3Policy) and pol.deterministic and pol.normalize_obs
+    seeds = list(range(6))
+    r = run_episodes(kw, pol, seeds)
+    assert (r.energy <= e * (1 + 1e-9)).all()
+    free = evaluate_sb3_policy(pol.model, kw, seeds)
+    assert free.energy.max() > e  # an untrained model spends far more than the budget
+    stoch = evaluate_sb3_policy(pol.model, kw, seeds, deterministic=False)
+    again = evaluate_sb3_policy(pol.model, kw, seeds[3:], deterministic=False)
+    np.testing.assert_array_equal(stoch.energy[3:], again.energy)  # seeded per episode
+    np.testing.assert_array_equal(stoch.belief[3:], again.belief)
+    assert not np.array_equal(stoch.energy, free.energy)  # the draws are not the mode
+    with pytest.raises(ValueError, match="deterministic"):
+        SB3Policy(pol.model, deterministic=1)  # type: ignore[arg-type]
