@@ -120,7 +120,8 @@ def test_bad_config() -> None:
 def test_magnitude_scale_scales_additive_ranges_and_deviations_from_one() -> None:
     from nhms_env.envs import DEFAULT_MAGNITUDES
 
-    m = ActiveConfig(["prbs"], E, magnitude_scale=0.5).fault_sampler().magnitudes
+    sampler = ActiveConfig(["prbs"], E, magnitude_scale=0.5).fault_sampler()
+    m = getattr(sampler, "ranges", sampler.magnitudes)  # FaultSampler(magnitude_scale=): ranges
     lo, hi = DEFAULT_MAGNITUDES["leakage"]
     assert m["leakage"] == pytest.approx((0.5 * lo, 0.5 * hi))
     lo, hi = DEFAULT_MAGNITUDES["friction"]
@@ -283,6 +284,7 @@ def test_readme_policy_end_to_end(
     run = nhms(*words[1:], "--workers", "1", cwd=tmp_path)
     assert run.returncode == 0, run.stderr
     assert "Traceback" not in run.stderr
+    assert "active: 100%" in run.stderr and "21/21" in run.stderr  # the progress bar
     out = tmp_path / words[words.index("--out") + 1]
     after = snapshot(tmp_path)
     assert {k: v for k, v in after.items() if not k.startswith(out.name + "/")} == before

@@ -123,15 +123,15 @@ class ActiveConfig:
         from ...envs import DEFAULT_MAGNITUDES, FaultSampler
 
         s = self.magnitude_scale
-        if "magnitude_scale" in {f.name for f in dataclasses.fields(FaultSampler)}:
-            return FaultSampler(onset=self.onset, magnitude_scale=s)  # type: ignore[call-arg]
-        mags = {}
-        for k, (lo, hi) in DEFAULT_MAGNITUDES.items():
-            if k in ("friction", "valve_actuator"):  # multipliers: scale the deviation from 1
-                mags[k] = (1 + s * (lo - 1), 1 + s * (hi - 1))
-            else:
-                mags[k] = (s * lo, s * hi)
         try:
+            if "magnitude_scale" in {f.name for f in dataclasses.fields(FaultSampler)}:
+                return FaultSampler(onset=self.onset, magnitude_scale=s)  # type: ignore[call-arg]
+            mags = {}
+            for k, (lo, hi) in DEFAULT_MAGNITUDES.items():
+                if k in ("friction", "valve_actuator"):  # multipliers: scale the deviation
+                    mags[k] = (1 + s * (lo - 1), 1 + s * (hi - 1))
+                else:
+                    mags[k] = (s * lo, s * hi)
             return FaultSampler(onset=self.onset, magnitudes=mags)
         except ValueError as exc:
             raise ValueError(f"magnitude_scale {s:g}: {exc}") from None
