@@ -54,9 +54,13 @@ def _energy(v: float) -> float:
     return float(v)
 
 
+#: Longest horizon a policy takes (GaussianPolicy holds an episode's draws: 160 MB at 1e7).
+MAX_HORIZON = 10**7
+
+
 def _horizon(v: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-        raise ValueError(f"horizon must be a positive integer number of steps, got {v!r}")
+    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_HORIZON:
+        raise ValueError(f"horizon must be an integer number of steps in [1, 1e7], got {v!r}")
     return v
 
 
