@@ -1,6 +1,6 @@
 """The paper's experiment-like case (Figs. 10-11): a PI loop holds the position of a test rig
 that is not the model, and the leakage residual of the record goes through Figs. 7-9's
-analysis (:func:`~nhms_env.experiments.paper.analyse_residual`)."""
+analysis (:func:`~nhms_env.experiments.paper.analyse_residual`, defined in :mod:`._analysis`)."""
 
 from __future__ import annotations
 
@@ -18,12 +18,11 @@ from ..model import steady_state
 from ..params import NHMSParameters
 from ..residuals import leakage_residual
 from ..stepper import NHMSStepper
+from ._analysis import MODES, CaseResult, analyse_residual
 from .scenarios import PAPER, PaperCase, plant_parameters
 
 if TYPE_CHECKING:
     import pandas as pd
-
-    from .paper import CaseResult
 
 __all__ = [
     "MODEL_EXACT_RIG",
@@ -280,8 +279,6 @@ def experiment_case(
     list of ExperimentRun
         Per (seed, set point), seed-major.
     """
-    from .paper import MODES, analyse_residual
-
     rg = ExperimentRig() if rig is None else rig
     if mode not in MODES:
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")

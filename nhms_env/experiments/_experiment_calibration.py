@@ -28,8 +28,8 @@ from .scenarios import PAPER, PaperCase
 if TYPE_CHECKING:
     import pandas as pd
 
+    from ._analysis import CaseResult
     from ._experiment import ExperimentRun
-    from .paper import CaseResult
 
 __all__ = ["CalibratedRun", "calibrated_experiment"]
 
@@ -190,7 +190,7 @@ def _calibrate_one(task: _Task) -> tuple[int, CalibratedRun]:
     """One rig: calibrate h1 on its stretch, then analyse its whole record at that h1."""
     from detectors import AdaptiveGLRT, calibrate_threshold
 
-    from .paper import analyse_residual
+    from ._analysis import analyse_residual
 
     run, case, mode = task.run, task.case, task.mode
     t0 = float(run.t[0])

@@ -9,7 +9,7 @@ import numpy as np
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-    from .paper import CaseResult
+    from ._analysis import CaseResult
 
 
 def _shade(ax: Any, t: np.ndarray, mask: np.ndarray, color: str, label: str | None) -> None:

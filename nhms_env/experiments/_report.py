@@ -15,9 +15,9 @@ from .scenarios import PAPER, PAPER_VALUES, REFERENCE_VALVE
 if TYPE_CHECKING:
     import pandas as pd
 
+    from ._analysis import CaseResult
     from ._experiment import ExperimentRun
     from ._experiment_calibration import CalibratedRun
-    from .paper import CaseResult
 
 __all__ = ["ReportInputs", "report_text"]
 

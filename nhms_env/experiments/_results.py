@@ -13,9 +13,9 @@ from .paper import ExperimentRig, validity_ratio
 from .scenarios import PAPER, PAPER_VALUES, plant_parameters
 
 if TYPE_CHECKING:
+    from ._analysis import CaseResult
     from ._experiment import ExperimentRun
     from ._experiment_calibration import CalibratedRun
-    from .paper import CaseResult
     from .reproduce import _Search
 
 __all__ = ["calibrated_results", "experiment_row", "results_json"]
