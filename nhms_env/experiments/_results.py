@@ -16,7 +16,7 @@ if TYPE_CHECKING:
     from ._analysis import CaseResult
     from ._experiment import ExperimentRun
     from ._experiment_calibration import CalibratedRun
-    from .reproduce import _Search
+    from ._search import OperatingPointSearch
 
 __all__ = ["calibrated_results", "experiment_row", "results_json"]
 
@@ -85,7 +85,7 @@ def calibrated_results(cal: list[CalibratedRun], stretch: float, arl0: float) ->
 
 
 def results_json(
-    sr: _Search,
+    sr: OperatingPointSearch,
     ebest: ExperimentRun,
     exp_rows: list[dict[str, Any]],
     reports: dict[str, Any],

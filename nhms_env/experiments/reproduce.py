@@ -28,15 +28,11 @@ from ._output import check_output_dir, output_dir
 from ._report import ReportInputs
 from ._report_files import write_outputs
 from ._results import calibrated_results, experiment_row, results_json
+from ._search import search_operating_point
 from .paper import (
-    MODES,
-    CaseResult,
     ExperimentRig,
     experiment_case,
     holding_pressure,
-    score,
-    simulated_case,
-    validity_ratio,
 )
 from .scenarios import PAPER, REFERENCE_VALVE, plant_parameters
 
@@ -129,46 +125,6 @@ def _check_grid(valves: Sequence[float], set_points: Sequence[float]) -> tuple[l
     return vals, sps
 
 
-@dataclass(frozen=True)
-class _Search:
-    """The operating-point search: its table, the chosen pair and the headline runs."""
-
-    table: pd.DataFrame
-    best_xv: float
-    best_mode: str
-    other_mode: str
-    best_other_xv: float
-    head: CaseResult
-    other: CaseResult
-    spread: pd.DataFrame
-
-
-def _search(vals: list[float], seeds: list[int], bar: Any) -> _Search:
-    rows = []
-    cases: dict[tuple[float, str, int], CaseResult] = {}
-    for xv in vals:
-        bar.set_postfix_str(f"x_v = {xv * 1e3:g} mm")
-        for (mode, s), r in simulated_case(xv, seeds, MODES).items():
-            cases[(xv, mode, s)] = r
-            rows.append(
-                {"x_v": xv, "mode": mode, "seed": s, **r.numbers, "score": score(r.numbers)}
-            )
-        bar.update(1)
-    search = pd.DataFrame(rows)
-    search["validity_ratio"] = search["x_v"].map(lambda v: validity_ratio(v))
-    agg = search.groupby(["x_v", "mode"])["score"].mean()
-    best_key: Any = agg.idxmin()
-    best_xv, best_mode = float(best_key[0]), str(best_key[1])
-    other_mode = next(m for m in MODES if m != best_mode)
-    best_other_xv: Any = agg.xs(other_mode, level="mode").idxmin()
-    sel = search[(search["x_v"] == best_xv) & (search["mode"] == best_mode)]
-    return _Search(
-        search, best_xv, best_mode, other_mode, float(best_other_xv),
-        cases[(best_xv, best_mode, seeds[0])], cases[(best_xv, other_mode, seeds[0])],
-        sel.drop(columns=["x_v", "mode", "seed"]).agg(["mean", "std"]),
-    )  # fmt: skip
-
-
 def _validation_reports(best_xv: float, seed: int, duration: float) -> dict[str, Any]:
     import validation
 
@@ -254,7 +210,7 @@ def reproduce(
     vals, sps = _check_grid(valves, set_points)
     seeds = list(range(seed, seed + search_seeds))
     bar = tqdm(total=len(vals) + 4, desc="reproduce", unit="step", disable=not progress)
-    sr = _search(vals, seeds, bar)
+    sr = search_operating_point(vals, seeds, bar)
 
     bar.set_postfix_str("experiment-like case (PI position hold)")
     # The experiment shares the simulated case's operating point (docs/MODEL.md#base-leakage:
