@@ -1,4 +1,7 @@
-"""Users' own test-rig recordings (CSV or Parquet): reading, residual, validation, detection.
+"""Users' own test-rig recordings (CSV or Parquet): the ``validate`` and ``detect`` commands.
+
+Reading a recording and computing its residual live in :mod:`._recording_io` (its names are
+re-exported here).
 
 Documented column names (SI-like hydraulic units as in the rest of nhms):
 
@@ -19,10 +22,9 @@ detection metrics.
 
 from __future__ import annotations
 
+import math
 import os
-import warnings
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -30,8 +32,24 @@ import numpy as np
 import pandas as pd
 
 from ..params import NHMSParameters
-from ..residuals import leakage_residual
 from ._output import output_dir, write_json
+from ._recording_calibration import (
+    CALIBRATE_FOR,
+    RecordingCalibration,
+    calibrate_recording,
+    check_arl0,
+    parse_stretch,
+)
+from ._recording_io import (
+    COLUMNS,
+    LowValidityWarning,
+    Recording,
+    parse_column_map,
+    read_for_residual,
+    read_recording,
+    residual_of,
+    write_recording,
+)
 from ._recording_results import RecordingDetection, RecordingValidation
 
 __all__ = [
@@ -46,281 +64,6 @@ __all__ = [
     "validate_recording",
     "write_recording",
 ]
-
-COLUMNS = ("time", "position", "pressure", "valve", "supply")
-
-
-@dataclass(frozen=True)
-class Recording:
-    """A uniformly sampled recording. ``data`` holds float columns keyed by documented name."""
-
-    path: Path
-    data: dict[str, np.ndarray]
-    dt: float
-    fault_active: np.ndarray | None = None
-
-    @property
-    def t(self) -> np.ndarray:
-        return self.data["time"]
-
-
-_TARGETS = (*COLUMNS, "fault_active", "residual")
-
-
-def _split_unquoted(text: str, sep: str, where: str) -> list[str]:
-    """Split at ``sep`` outside double quotes (quotes are kept for :func:`_unquote`)."""
-    parts: list[str] = []
-    cur: list[str] = []
-    quoted = False
-    for ch in text:
-        if ch == '"':
-            quoted = not quoted
-        if ch == sep and not quoted:
-            parts.append("".join(cur))
-            cur = []
-        else:
-            cur.append(ch)
-    if quoted:
-        raise ValueError(f"--columns {where!r} has an unterminated double quote")
-    parts.append("".join(cur))
-    return parts
-
-
-def _unquote(token: str, where: str) -> str:
-    t = token.strip()
-    if not t.startswith('"'):
-        if '"' in t:
-            raise ValueError(f'--columns {where!r}: quote the whole name, as in "my name"=new')
-        return t
-    if len(t) < 2 or not t.endswith('"') or '"' in t[1:-1].replace('""', ""):
-        raise ValueError(f'--columns {where!r}: quote the whole name, as in "my name"=new')
-    return t[1:-1].replace('""', '"')
-
-
-def parse_column_map(items: Sequence[str] | None) -> dict[str, str]:
-    """Parse ``--columns`` values into ``{name in the file: documented name}``.
-
-    Each item holds one or more comma-separated ``OLD=NEW`` pairs. ``NEW`` must be a documented
-    name (:data:`COLUMNS`, ``fault_active`` or ``residual``). ``OLD`` is the column's name as
-    the file spells it; spaces around an unquoted name are dropped, and a name in double quotes
-    is kept exactly, spaces, commas and ``=`` included (``""`` inside quotes is one quote):
-    ``--columns '"Pressure, load [bar]"=pressure'``.
-
-    Raises
-    ------
-    ValueError
-        A pair without ``=``, an empty or unterminated name, an undocumented ``NEW``, one file
-        column mapped twice, or two file columns mapped to the same name.
-    """
-    out: dict[str, str] = {}
-    for it in items or ():
-        for part in _split_unquoted(it, ",", it):
-            if not part.strip():
-                continue
-            pieces = _split_unquoted(part, "=", part)
-            if len(pieces) != 2:
-                raise ValueError(
-                    f"--columns expects OLD=NEW pairs, got {part.strip()!r} (double-quote a name "
-                    'that holds "=" or ",")'
-                )
-            old, new = (_unquote(x, part) for x in pieces)
-            if not old:
-                raise ValueError(f"--columns {part.strip()!r}: the file's column name is empty")
-            if new not in _TARGETS:
-                raise ValueError(
-                    f"--columns {part.strip()!r}: the new name must be one of {_TARGETS}"
-                )
-            if old in out and out[old] != new:
-                raise ValueError(f"--columns maps the column {old!r} twice ({out[old]}, {new})")
-            if new in out.values() and out.get(old) != new:
-                first = next(k for k, v in out.items() if v == new)
-                raise ValueError(
-                    f"--columns maps both {first!r} and {old!r} to {new!r}; a name can be given "
-                    "to one column only"
-                )
-            out[old] = new
-    return out
-
-
-def _kind(path: Path) -> str:
-    # One definition of the accepted suffixes, shared with validation.validate_file; imported
-    # here so that importing nhms_env.experiments does not load the statistics stack.
-    from validation._files import _CSV_SUFFIXES, _PARQUET_SUFFIXES
-
-    name = path.name.lower()
-    if name.endswith(_CSV_SUFFIXES):
-        return "csv"
-    if name.endswith(_PARQUET_SUFFIXES):
-        return "parquet"
-    raise ValueError(
-        f"FILE must be a CSV ({', '.join(_CSV_SUFFIXES)}) or Parquet "
-        f"({', '.join(_PARQUET_SUFFIXES)}) recording, got {str(path)!r}"
-    )
-
-
-def read_recording(
-    path: str | os.PathLike[str],
-    *,
-    columns: Mapping[str, str] | None = None,
-    required: Sequence[str] = COLUMNS,
-    fs: float | None = None,
-    time_rtol: float = 1e-3,
-) -> Recording:
-    """Read and check a recording with :func:`validation.read_columns`' rules.
-
-    Those rules (docs/validation.md, "Reading recordings") cover booleans, missing values,
-    the time step, datetime and ISO 8601 time columns, delimiters, compression and column
-    names with spaces; this function adds the documented names, the optional
-    ``fault_active`` flag and the CLI's wording.
-
-    Parameters
-    ----------
-    path : path
-        CSV (header row; ``,``, ``;``, tab or ``|`` delimited, optionally compressed) or
-        Parquet file.
-    columns : mapping, optional
-        Renames ``{name in the file: documented name}``.
-    required : sequence of str
-        Documented names that must be present (after renaming). ``time`` may be omitted when
-        ``fs`` is given.
-    fs : float, optional
-        Sampling frequency, Hz. Without a time column it builds one starting at 0 s; with a
-        time column (always checked: strictly increasing and uniform, in s or datetimes, and
-        kept as is) it must agree with its step to ``time_rtol``.
-    time_rtol : float
-        Allowed relative deviation of a time step from the median step.
-
-    Raises
-    ------
-    FileNotFoundError
-        If the file does not exist.
-    ValueError
-        Missing column, text or booleans in a numeric column, a missing value, a time column
-        that is not increasing or not uniform (the message names the file, the column and the
-        first bad row), a directory or FIFO, or ``fs`` disagreeing with the time column.
-    """
-    from validation import read_column_names, read_columns
-
-    p = Path(path)
-    if fs is not None and not (np.isfinite(fs) and fs > 0):
-        raise ValueError(f"--fs must be a positive sampling frequency in Hz, got {fs}")
-    mapping = {str(k): v for k, v in (columns or {}).items()}
-    names = read_column_names(p, rename=mapping)
-    need = [c for c in required if not (c == "time" and fs is not None)]
-    missing = [c for c in need if c not in names]
-    if missing:
-        raise ValueError(
-            f"column(s) {missing} missing from {str(p)!r}; its columns are {list(names)}."
-            " Rename with --columns old=new"
-        )
-    # A present time column is kept even with fs (replacing it would shift the user's
-    # times) and checked against fs below, in the CLI's words.
-    has_time = "time" in names
-    rec = read_columns(
-        p,
-        [c for c in need if c != "time"],
-        optional=("fault_active",),
-        flags=("fault_active",),
-        rename=mapping,
-        fs=None if has_time else fs,
-        time_rtol=time_rtol,
-    )
-    if rec.n < 4:
-        raise ValueError(f"{str(p)!r} has {rec.n} rows; at least 4 are needed")
-    if fs is not None and has_time and abs(fs * rec.dt - 1.0) > time_rtol:
-        raise ValueError(
-            f"--fs {fs:g} Hz disagrees with the time column, which is sampled at "
-            f"{1.0 / rec.dt:g} Hz (step {rec.dt!r} s; allowed relative difference "
-            f"{time_rtol:g}); drop --fs or fix the time column"
-        )
-    return Recording(p, {"time": rec.time, **rec.data}, rec.dt, rec.flags.get("fault_active"))
-
-
-def write_recording(path: Path, data: Mapping[str, np.ndarray]) -> None:
-    """Write columns as CSV or Parquet by the file suffix."""
-    frame = pd.DataFrame(dict(data))
-    if _kind(path) == "csv":
-        frame.to_csv(path, index=False)
-    else:
-        frame.to_parquet(path, index=False)
-
-
-#: Columns the leakage residual needs (the position is not used at rest).
-RESIDUAL_INPUTS = ("time", "pressure", "valve", "supply")
-
-
-def _read_for_residual(
-    path: Path, mapping: Mapping[str, str], fs: float | None, residual_column: str | None = None
-) -> Recording:
-    """Read a ``residual`` column if the file has one (or ``residual_column``), else the inputs."""
-    m = dict(mapping)
-    if residual_column is not None:
-        # Read the user's column under its own name (renaming it to "residual" first hid the
-        # name from the error message and made --column time lose the time axis); it is
-        # listed first so that a missing one is what the error names.
-        required = tuple(dict.fromkeys((residual_column, "time")))
-        rec = read_recording(path, columns=m, required=required, fs=fs)
-        data = {**rec.data, "residual": rec.data[residual_column]}
-        return Recording(rec.path, data, rec.dt, rec.fault_active)
-    from validation import read_column_names
-
-    has_residual = "residual" in read_column_names(path, rename=m)
-    required = ("time", "residual") if has_residual else RESIDUAL_INPUTS
-    return read_recording(path, columns=m, required=required, fs=fs)
-
-
-class LowValidityWarning(UserWarning):
-    """Fewer than half of a leakage residual's samples are valid (docs/MODEL.md#validity-ratio)."""
-
-
-@dataclass(frozen=True)
-class _Computed:
-    """A residual and, when it was computed here, its per-sample validity."""
-
-    values: np.ndarray
-    valid: np.ndarray | None
-    validity_ratio: np.ndarray | None
-
-    def summary(self) -> dict[str, float | None]:
-        if self.valid is None or self.validity_ratio is None:
-            return {"valid_fraction": None, "median_validity_ratio": None}
-        return {
-            "valid_fraction": float(self.valid.mean()),
-            "median_validity_ratio": float(np.median(self.validity_ratio)),
-        }
-
-    def text(self) -> str:
-        s = self.summary()
-        if s["valid_fraction"] is None:
-            return "residual validity: not checked (values read from the file, not computed)"
-        return (
-            f"residual validity: {s['valid_fraction']:.1%} of samples valid, median validity "
-            f"ratio sigma/(p - y2) = {s['median_validity_ratio']:.3g}"
-        )
-
-    def warn_if_low(self) -> None:
-        # Warn, not refuse: the paper's own operating point has a low valid fraction
-        # (docs/reproduction.md), so refusing would reject the reference case.
-        s = self.summary()
-        if s["valid_fraction"] is not None and s["valid_fraction"] < 0.5:
-            warnings.warn(
-                f"only {s['valid_fraction']:.1%} of the leakage residual's samples are valid "
-                f"(median validity ratio {s['median_validity_ratio']:.3g}; the Euler "
-                "approximation needs it << 1 and y2 < p, docs/MODEL.md#validity-ratio)",
-                LowValidityWarning,
-                stacklevel=3,
-            )
-
-
-def _residual(rec: Recording, params: NHMSParameters, noise_std: float) -> _Computed:
-    if "residual" in rec.data:
-        return _Computed(rec.data["residual"], None, None)
-    r = leakage_residual(
-        rec.data["pressure"], rec.data["valve"], rec.data["supply"], params, noise_std=noise_std
-    )
-    return _Computed(
-        np.asarray(r.values), np.asarray(r.valid, bool), np.asarray(r.validity_ratio, float)
-    )
 
 
 def validate_recording(
@@ -356,8 +99,8 @@ def validate_recording(
     p = Path(path)
     check_output_dir(out, force, inputs=[path])
     mapping = dict(columns or {})
-    rec = _read_for_residual(p, mapping, fs, None if column == "residual" else column)
-    comp = _residual(rec, params or NHMSParameters.with_base_leakage(), noise_std)
+    rec = read_for_residual(p, mapping, fs, None if column == "residual" else column)
+    comp = residual_of(rec, params or NHMSParameters.with_base_leakage(), noise_std)
     comp.warn_if_low()
     x = comp.values
     report = validation.validate_residual(x, 1.0 / rec.dt, alpha=alpha, name=column)
@@ -390,5 +133,252 @@ def validate_recording(
     )
 
 
-# after the helpers above, which _recording_detect imports when it runs
-from ._recording_detect import detect_recording  # noqa: E402
+#: Thresholds used when neither given nor calibrated (the paper's Fig. 8 and Fig. 9 values).
+DEFAULT_THRESHOLD = 100.0
+DEFAULT_H1 = 30.0
+#: Simulated samples per calibrated detector, and bootstrap refits (calibrate_threshold's).
+DEFAULT_CALIBRATION_SAMPLES = 15_000_000
+DEFAULT_CALIBRATION_REFITS = 40
+
+
+def _check_calibration_request(
+    calibrate: Any, arl0: Any, calibrate_for: str, threshold: Any, h1: Any
+) -> tuple[float, float] | None:
+    """The stretch, after the checks that need no data: the options come together and do not
+    contradict an explicit threshold."""
+    if calibrate is None and arl0 is None:
+        return None
+    if calibrate is None:
+        raise ValueError("--arl0 needs --calibrate START:END (the fault-free stretch to use)")
+    if arl0 is None:
+        raise ValueError("--calibrate needs --arl0 SECONDS (the in-control ARL0 to calibrate to)")
+    if calibrate_for not in CALIBRATE_FOR:
+        raise ValueError(f"--calibrate-for must be one of {CALIBRATE_FOR}, got {calibrate_for!r}")
+    if threshold is not None and calibrate_for in ("both", "fixed"):
+        raise ValueError(
+            "--threshold cannot be given with --calibrate, which sets it (use --calibrate-for "
+            "adaptive to calibrate only h1)"
+        )
+    if h1 is not None and calibrate_for in ("both", "adaptive"):
+        raise ValueError(
+            "--h1 cannot be given with --calibrate, which sets it (use --calibrate-for fixed "
+            "to calibrate only the fixed threshold)"
+        )
+    return parse_stretch(calibrate)
+
+
+def _window_samples(window: Any, dt: float, n: int) -> int:
+    if isinstance(window, bool) or not isinstance(window, int | float | np.floating):
+        raise ValueError(f"--window must be a number of seconds, got {window!r}")
+    if not (math.isfinite(window) and window > 0):
+        raise ValueError(f"--window must be a positive finite number of seconds, got {window!r}")
+    samples = float(window) / dt  # may overflow to inf: compared, never rounded, first
+    if not 3.0 <= samples <= n:
+        raise ValueError(
+            f"--window {window:g} s is {samples + 1:.4g} samples; it must be at least 4 samples "
+            f"and at most the recording's {n} samples"
+        )
+    return min(round(samples) + 1, n)
+
+
+def _alarm_events(table: pd.DataFrame, t: np.ndarray) -> list[dict[str, Any]]:
+    events = []
+    for name in ("fixed_alarm", "adaptive_alarm"):
+        a = table[name].to_numpy()
+        d = np.diff(np.concatenate(([False], a)).astype(np.int8))
+        for k in np.flatnonzero(d != 0):
+            events.append({"detector": name, "event": "on" if d[k] > 0 else "off", "time": t[k]})
+    return events
+
+
+def _metrics(table: pd.DataFrame, fault_active: np.ndarray | None, dt: float) -> Any:
+    from detectors import detection_metrics
+
+    if fault_active is None:
+        return None
+    rows = []
+    for name in ("fixed_alarm", "adaptive_alarm"):
+        m = detection_metrics(table[name].to_numpy(), fault_active, dt=dt)
+        f = m.faults.copy()
+        f.insert(0, "detector", name)
+        f["false_alarms"] = m.false_alarms
+        rows.append(f)
+    return pd.concat(rows, ignore_index=True)
+
+
+def detect_recording(
+    path: str | os.PathLike[str],
+    out: str | os.PathLike[str],
+    *,
+    columns: Mapping[str, str] | None = None,
+    fs: float | None = None,
+    force: bool = False,
+    window: float = 1.2,
+    mode: str = "sliding",
+    threshold: float | None = None,
+    delta: float = 50.0,
+    h: float = 90.0,
+    gamma0: float = 30.0,
+    h1: float | None = None,
+    h2: float | None = None,
+    params: NHMSParameters | None = None,
+    noise_std: float = 0.0963,
+    calibrate: str | tuple[float, float] | None = None,
+    arl0: float | None = None,
+    calibrate_for: str = "both",
+    seed: Any = 0,
+    calibration_samples: float = DEFAULT_CALIBRATION_SAMPLES,
+    calibration_refits: int = DEFAULT_CALIBRATION_REFITS,
+) -> RecordingDetection:
+    """Leakage residual of a recording through the fixed-threshold and adaptive GLRTs.
+
+    Writes ``detection.csv`` / ``detection.parquet`` (per sample: time, residual, Eq. 40
+    statistic, fixed-threshold alarm, Eq. 41 g, adaptive alarm), ``alarms.csv`` (alarm on/off
+    times), ``metrics.csv`` (when the file has ``fault_active``), ``detection.png`` and
+    ``summary.json``. A computed residual adds per-sample ``valid`` and ``validity_ratio``
+    columns, its valid fraction and median validity ratio to ``summary.json``, and a
+    :class:`LowValidityWarning` when fewer than half of the samples are valid. ``threshold``
+    and ``h1`` may be ``inf`` (never alarm); in ``summary.json`` it is written ``"inf"`` (see
+    :func:`validate_recording` for non-finite numbers in the outputs).
+
+    Parameters
+    ----------
+    threshold, h1 : float, optional
+        Fixed threshold of Eq. (40) (default 100) and rising threshold of Eq. (41) g
+        (default 30); refused together with a calibration that sets them.
+    calibrate : "START:END" or (start, end), optional
+        Fault-free stretch ``start <= time < end`` (s of the recording's time column, at
+        least 200 samples) on which the thresholds chosen by ``calibrate_for`` are calibrated
+        (:func:`detectors.calibrate_threshold`) to in-control ARL0 ``arl0``; the detectors
+        then run on the whole recording at those thresholds. ``h2`` defaults to half the
+        calibrated ``h1``; ``h`` is kept, so an ARL0 that needs ``h1 > h`` is refused (raise
+        ``h``). Adds ``calibration.csv``, ``calibration.txt`` and ``summary.json["calibration"]``
+        (stretch, fitted AR model, each threshold with its ARL0 interval).
+    arl0 : float, optional
+        In-control average run length to calibrate to, s (with ``calibrate`` only).
+    calibrate_for : {"both", "adaptive", "fixed"}
+        Which thresholds are calibrated: h1 of the adaptive GLRT, the fixed threshold, or both.
+    seed : int or SeedSequence
+        Seed of the calibration's simulations (same seed, same thresholds).
+    calibration_samples : float
+        Simulated samples of each detector's calibration (``max_samples``); the bootstrap
+        refits take a twentieth each.
+    calibration_refits : int
+        Bootstrap refits of the AR model for the ARL0 interval (0: simulation interval only).
+
+    Returns
+    -------
+    RecordingDetection
+        Its ``to_frame()`` is the per-sample table, ``calibration`` the calibration (or None).
+    """
+    from detectors import AdaptiveGLRT, WindowedGLRT
+
+    from ._output import check_output_dir
+
+    check_output_dir(out, force, inputs=[path])
+    stretch = _check_calibration_request(calibrate, arl0, calibrate_for, threshold, h1)
+    rec = read_for_residual(Path(path), dict(columns or {}), fs)
+    w = _window_samples(window, rec.dt, rec.t.size)
+    arl0_s = None if stretch is None else check_arl0(arl0, rec.dt)
+    comp = residual_of(rec, params or NHMSParameters.with_base_leakage(), noise_std)
+    comp.warn_if_low()
+    x = comp.values
+    cal: RecordingCalibration | None = None
+    if stretch is not None and arl0_s is not None:
+        chosen: dict[str, Any] = {}
+        if calibrate_for in ("both", "fixed"):
+            chosen["fixed_alarm"] = WindowedGLRT(w, mode=mode, threshold=DEFAULT_THRESHOLD)
+        if calibrate_for in ("both", "adaptive"):
+            chosen["adaptive_alarm"] = AdaptiveGLRT(delta, h, gamma0, DEFAULT_H1, h2, w, mode=mode)
+        cal = calibrate_recording(
+            rec.t, rec.dt, x, stretch, arl0_s, chosen, fault_active=rec.fault_active, seed=seed,
+            max_samples=calibration_samples, n_boot=calibration_refits,
+        )  # fmt: skip
+    thr = DEFAULT_THRESHOLD if threshold is None else threshold
+    hh1 = DEFAULT_H1 if h1 is None else h1
+    if cal is not None:
+        thr, hh1 = cal.threshold("fixed_alarm", thr), cal.threshold("adaptive_alarm", hh1)
+    det = AdaptiveGLRT(delta, h, gamma0, hh1, h2, window=w, mode=mode)
+    hh2 = hh1 / 2.0 if h2 is None else h2
+    res, glrt = det.run_with_glrt(x)
+    t = rec.t
+    table = pd.DataFrame(
+        {
+            "time": t,
+            "residual": x,
+            "glrt": glrt,
+            "fixed_alarm": glrt > thr,
+            "g": res.statistic,
+            "adaptive_alarm": res.alarm,
+        }
+    )
+    if comp.valid is not None:
+        table["valid"] = comp.valid
+        table["validity_ratio"] = comp.validity_ratio
+    summary: dict[str, Any] = {
+        "file": str(rec.path),
+        "samples": int(x.size),
+        "dt": rec.dt,
+        "window_samples": w,
+        "mode": mode,
+        "threshold": thr,
+        "h1": hh1,
+        "h2": hh2,
+        **comp.summary(),
+    }
+    v = comp.summary()
+    result = RecordingDetection(
+        table,
+        thr,
+        hh1,
+        hh2,
+        v["valid_fraction"],
+        v["median_validity_ratio"],
+        Path(out),
+        _metrics(table, rec.fault_active, rec.dt),
+        cal,
+    )
+    _write(out, force, path, rec, result, summary)
+    return result
+
+
+def _write(
+    out: Any, force: bool, path: Any, rec: Any, res: RecordingDetection, summary: dict[str, Any]
+) -> None:
+    from . import _plots
+    from ._analysis import CaseResult
+
+    table, t = res.table, rec.t
+    x = table["residual"].to_numpy()
+    fa = rec.fault_active if rec.fault_active is not None else np.zeros(x.size, bool)
+    cr = CaseResult(
+        {}, t - t[0], x, np.array([]), np.array([]), table["glrt"].to_numpy(),
+        table["g"].to_numpy(), table["adaptive_alarm"].to_numpy(), fa,
+    )  # fmt: skip
+    events = _alarm_events(table, t)
+    with output_dir(out, force, inputs=[path]) as tmp:
+        table.to_csv(tmp / "detection.csv", index=False)
+        table.to_parquet(tmp / "detection.parquet", index=False)
+        pd.DataFrame(events, columns=["detector", "event", "time"]).to_csv(
+            tmp / "alarms.csv", index=False
+        )
+        if res.metrics is not None:
+            res.metrics.to_csv(tmp / "metrics.csv", index=False)
+            res.metrics.to_parquet(tmp / "metrics.parquet", index=False)
+            summary["metrics"] = res.metrics.to_dict(orient="records")
+        summary["alarms"] = events
+        if res.calibration is not None:
+            summary["calibration"] = res.calibration.to_json()
+            res.calibration.to_frame().to_csv(tmp / "calibration.csv", index=False)
+            (tmp / "calibration.txt").write_text(res.calibration.summary() + "\n")
+        name = rec.path.name
+        _plots.fig9(cr, res.h1, res.h2, f"adaptive GLRT on {name}").savefig(
+            tmp / "detection.png", dpi=110
+        )
+        _plots.fig8(cr, res.threshold, float(cr.t[-1]), f"Eq. (40) on {name}").savefig(
+            tmp / "glrt.png", dpi=110
+        )
+        _plots.residual_figure(cr.t, x, fa, f"residual of {name}").savefig(
+            tmp / "residual.png", dpi=110
+        )
+        write_json(tmp / "summary.json", summary)

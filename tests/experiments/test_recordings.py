@@ -184,17 +184,17 @@ def test_semicolon_file_through_the_cli(tmp_path: Path, nhms: NhmsRunner) -> Non
 
 
 def test_residual_column_found_without_reading_errors(tmp_path) -> None:
-    # _read_for_residual asks the reader which columns exist. It used to parse the text of
+    # read_for_residual asks the reader which columns exist. It used to parse the text of
     # the error: "column 'residual' has 1 missing ... value" contains "missing" and
     # "'residual'", so a residual column with a gap was silently replaced by the leakage
     # residual computed from the inputs.
-    from nhms_env.experiments.recordings import _read_for_residual
+    from nhms_env.experiments._recording_io import read_for_residual
 
     f = _frame()
     f["residual"] = 0.1 * np.sin(np.arange(50.0))
     f.loc[9, "residual"] = np.nan
     p = _write(tmp_path, f, "csv")
     with pytest.raises(ValueError, match=r"'residual' has 1 missing.*row 9"):
-        _read_for_residual(p, {}, None)
-    rec = _read_for_residual(_write(tmp_path, f.fillna(0.0), "csv"), {}, None)
+        read_for_residual(p, {}, None)
+    rec = read_for_residual(_write(tmp_path, f.fillna(0.0), "csv"), {}, None)
     assert "residual" in rec.data and "supply" not in rec.data
