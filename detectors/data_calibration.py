@@ -256,7 +256,10 @@ def calibrate_threshold(
         Level of the ARL0 interval.
     max_samples : float
         Budget of the main calibration; each bootstrap measurement gets a twentieth of it
-        (so the whole costs about ``(1 + n_boot / 20) max_samples`` simulated samples).
+        (so the whole costs about ``(1 + n_boot / 20) max_samples`` simulated samples), or,
+        when its ARL0 is read from a tail fit, at least the 20 runs of the warm-up plus 12
+        of the main fit's blocks that a fit needs (about 1e6 samples for a windowed GLRT of
+        1201 samples, whose blocks are four warm-ups long).
     client : dask.distributed.Client, optional
 
     Returns
@@ -293,7 +296,7 @@ def calibrate_threshold(
     design: dict[str, Any] = (
         {"n_runs": boot_runs, "run_length": direct_length, "method": "direct"}
         if boot_runs >= 50
-        else {"n_runs": 100}
+        else _refit_tail_design(cal, share)
     )
     boot = np.empty(boots)
     for b in range(boots):
@@ -319,6 +322,28 @@ def calibrate_threshold(
         cal.threshold_param, cal.threshold, target, lo, hi, conf, order, noise, cal, boot,
         int(x.size), rate,
     )  # fmt: skip
+
+
+#: runs and blocks per run of a refit's tail fit: 240 blocks, 20% above the fit's minimum of
+#: 200 (``_arl_tail``), so that a refit whose memory is a little longer still fits
+_REFIT_RUNS, _REFIT_BLOCKS = 20, 12
+
+
+def _refit_tail_design(cal: Any, share: float) -> dict[str, Any]:
+    """Runs of a refit's tail fit, from the main calibration's warm-up and block length.
+
+    100 runs sharing the refit's share spent a warm-up on each run and, for a detector with
+    a long warm-up (a windowed GLRT: blocks of four warm-ups), left each run shorter than a
+    block below ~2e7 samples of budget, so every refit failed. Runs of the warm-up plus
+    twelve blocks hold a fit in the fewest samples; more runs are added while the share
+    allows (at most 200).
+    """
+    if cal.method != "tail-fit" or cal.block_length <= 0:
+        return {"n_runs": 100}
+    length = math.ceil((cal.warmup + (1 + _REFIT_BLOCKS) * cal.block_length) / sim.BASE)
+    length *= sim.BASE
+    runs = int(min(200, max(_REFIT_RUNS, share // length)))
+    return {"n_runs": runs, "run_length": length}
 
 
 def _interval(cal: Any, boot: NDArray, conf: float) -> tuple[float, float]:
