@@ -233,6 +233,8 @@ def calibrate_threshold(
     confidence: float = 0.9,
     max_samples: float = DEFAULT_MAX_SAMPLES,
     client: Any = None,
+    n_runs: int | None = None,
+    run_length: int | None = None,
 ) -> DataCalibration:
     """Calibrate ``detector``'s threshold to ARL0 on a fault-free stretch of a residual.
 
@@ -261,6 +263,10 @@ def calibrate_threshold(
         of the main fit's blocks that a fit needs (about 1e6 samples for a windowed GLRT of
         1201 samples, whose blocks are four warm-ups long).
     client : dask.distributed.Client, optional
+    n_runs, run_length : int, optional
+        Design of the main calibration (:func:`calibrate_arl`'s; default: its own). Fewer,
+        longer runs spend less of a budget on warm-ups: a windowed GLRT's tail-fit blocks
+        are four warm-ups long.
 
     Returns
     -------
@@ -287,6 +293,8 @@ def calibrate_threshold(
         confidence=conf,
         client=client,
         noise=noise,
+        n_runs=n_runs,
+        run_length=run_length,
     )
     tuned = cal.apply(detector)
     share = budget / 20.0

@@ -173,6 +173,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=6,
         help="rigs (plant/model mismatch draws) of the experiment-like case (default 6)",
     )
+    p.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="simulate every rig's threshold calibration instead of reading the ones cached "
+        "by an earlier run (cache: $NHMS_CACHE_DIR, else ~/.cache/nhms)",
+    )
 
     p = sub.add_parser(
         "simulate",
@@ -413,6 +419,7 @@ def _cmd_reproduce(a: argparse.Namespace) -> int:
         search_seeds=a.search_seeds,
         experiment_seeds=a.experiment_seeds,
         progress=not a.quiet,
+        calibration_cache=not a.no_cache,
     )
     _print(r.summary())
     _print(f"wrote {Path(a.out)}/REPORT.md in {r.elapsed:.1f} s")

@@ -10,6 +10,13 @@ Eq. (41)'s g is clipped at h, and the paper's h = 90 bounds the reachable ARL0 f
 hour on this residual. Until its first crossing of h1 the statistic does not depend on h as
 long as h >= h1, so h1 is calibrated with g unbounded and then h is set to keep the paper's
 margin ``h - h1 = 80`` above the calibrated h1; h2 = h1 / 2 as in the paper.
+
+The simulation is 24 runs of 50 048 samples per rig (1.2e6): the detector cannot move for
+its first 1201 samples, and the tail fit's blocks are four such warm-ups long, so long runs
+spend the budget on blocks rather than on warm-ups (200 runs of 15 000 samples, the former
+3e6-sample design, gave 400 blocks at 2.5 times the cost; the stated interval is wider in
+proportion, docs/reproduction.md). Calibrations are cached on disk by everything they
+depend on (:mod:`._experiment_cache`), so a second run of the same seed reads them.
 """
 
 from __future__ import annotations
@@ -19,6 +26,7 @@ import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -35,6 +43,14 @@ __all__ = ["CalibratedRun", "calibrated_experiment"]
 
 #: The calibration's own bound on g: large enough never to be reached, finite as h must be.
 _UNBOUNDED = 1e12
+#: Samples per simulated run: 782 base blocks of 64, i.e. the 1.2 s warm-up (window fill)
+#: and memory, then ten tail-fit blocks of four warm-ups (4864-5184 samples) each.
+CALIBRATION_RUN_LENGTH = 50_048
+#: Runs per rig: 24 give 240 block maxima, 20 % above the tail fit's minimum of 200.
+CALIBRATION_RUNS = 24
+#: Simulated samples per rig (1.2e6).
+CALIBRATION_SAMPLES = float(CALIBRATION_RUNS * CALIBRATION_RUN_LENGTH)
+MIN_CALIBRATION_RUNS, MAX_CALIBRATION_RUNS = 20, 2000
 
 
 @dataclass(frozen=True)
@@ -57,6 +73,9 @@ class CalibratedRun:
         The analysis at the paper's h1 = 10 (the experiment run's own).
     analysis : CaseResult
         The analysis at the calibrated h1.
+    cached : bool
+        The calibration was read from the cache (:mod:`._experiment_cache`), not simulated
+        by this call.
     """
 
     seed: int
@@ -68,6 +87,7 @@ class CalibratedRun:
     h2: float
     fixed: CaseResult
     analysis: CaseResult
+    cached: bool = False
 
     def row(self) -> dict[str, Any]:
         """Fixed and calibrated numbers side by side (seconds)."""
@@ -123,10 +143,11 @@ def calibrated_experiment(
     arl0: float = 3600.0,
     stretch: float = 10.0,
     seed: int = 0,
-    max_samples: float = 3e6,
+    max_samples: float = CALIBRATION_SAMPLES,
     n_boot: int = 0,
     case: PaperCase = PAPER,
     workers: int | None = None,
+    cache: str | os.PathLike[str] | None = None,
 ) -> list[CalibratedRun]:
     """Each run re-analysed at h1 calibrated on its first ``stretch`` seconds to ``arl0``.
 
@@ -143,13 +164,21 @@ def calibrated_experiment(
         end before the fault.
     seed : int
         Seed of the calibration; run ``i`` uses the ``i``-th child of ``SeedSequence(seed)``.
-    max_samples, n_boot : float, int
-        Simulation budget and bootstrap refits of :func:`detectors.calibrate_threshold`.
+    max_samples : float
+        Simulated samples per rig, in runs of :data:`CALIBRATION_RUN_LENGTH` samples (at
+        least :data:`MIN_CALIBRATION_RUNS` of them: the tail fit needs 200 blocks).
+    n_boot : int
+        Bootstrap refits of :func:`detectors.calibrate_threshold` (0: the simulation
+        interval only).
     workers : int, optional
         Processes the rigs are calibrated in (default: the machine's cores, at most one per
         rig). The calibrations are independent and seeded per rig, so the result does not
         depend on it; the compiled calibration holds the GIL, hence processes, not threads.
+    cache : path, optional
+        Directory of the calibration cache (:mod:`._experiment_cache`); None computes
+        every calibration.
     """
+    from . import _experiment_cache as cache_mod
     from .montecarlo._backends import execute
 
     if not (math.isfinite(stretch) and stretch > 0):
@@ -161,16 +190,44 @@ def calibrated_experiment(
                 f"stretch must end before the fault at {case.exp_fault_start} s: the record "
                 f"starts at {t0:g} s, so at most {case.exp_fault_start - t0:g} s, got {stretch}"
             )
+    n_runs = _design_runs(max_samples)
     n_workers = (os.cpu_count() or 1) if workers is None else workers
     if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
         raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    directory = None if cache is None else Path(cache)
     children = np.random.SeedSequence(seed).spawn(len(runs))
     tasks = [
-        _Task(i, run, child, mode, arl0, stretch, max_samples, n_boot, case)
+        _Task(i, run, child, mode, arl0, stretch, n_runs, n_boot, case)
         for i, (run, child) in enumerate(zip(runs, children, strict=True))
     ]
-    done = execute(_calibrate_one, tasks, workers=min(n_workers, max(1, len(tasks))))
-    return [r for _, r in sorted(done, key=lambda item: item[0])]
+    found: dict[int, Any] = {}
+    keys = {t.index: t.key() for t in tasks} if directory is not None else {}
+    for t in tasks:
+        hit = cache_mod.load(directory, keys[t.index]) if directory is not None else None
+        if hit is not None:
+            found[t.index] = hit
+    missing = [t for t in tasks if t.index not in found]
+    done = execute(_calibrate, missing, workers=min(n_workers, max(1, len(missing))))
+    for index, cal in done:
+        found[index] = cal
+        if directory is not None:
+            cache_mod.store(directory, keys[index], cal)
+    computed = {t.index for t in missing}
+    return [_finish(t, found[t.index], cached=t.index not in computed) for t in tasks]
+
+
+def _design_runs(max_samples: float) -> int:
+    if isinstance(max_samples, bool) or not isinstance(max_samples, int | float):
+        raise ValueError(f"max_samples must be a number of samples, got {max_samples!r}")
+    n_runs = int(max_samples // CALIBRATION_RUN_LENGTH) if math.isfinite(max_samples) else -1
+    if not MIN_CALIBRATION_RUNS <= n_runs <= MAX_CALIBRATION_RUNS:
+        raise ValueError(
+            f"max_samples must hold {MIN_CALIBRATION_RUNS} to {MAX_CALIBRATION_RUNS} runs of "
+            f"{CALIBRATION_RUN_LENGTH} samples (the tail fit needs 200 blocks of four warm-ups; "
+            f"{MIN_CALIBRATION_RUNS * CALIBRATION_RUN_LENGTH:.3g} to "
+            f"{MAX_CALIBRATION_RUNS * CALIBRATION_RUN_LENGTH:.3g} samples), got {max_samples!r}"
+        )
+    return n_runs
 
 
 @dataclass(frozen=True)
@@ -181,28 +238,54 @@ class _Task:
     mode: str
     arl0: float
     stretch: float
-    max_samples: float
+    n_runs: int
     n_boot: int
     case: PaperCase
 
+    def samples(self) -> int:
+        return round(self.stretch / self.case.dt)
 
-def _calibrate_one(task: _Task) -> tuple[int, CalibratedRun]:
-    """One rig: calibrate h1 on its stretch, then analyse its whole record at that h1."""
-    from detectors import AdaptiveGLRT, calibrate_threshold
+    def detector(self) -> Any:
+        from detectors import AdaptiveGLRT
 
+        c = self.case
+        return AdaptiveGLRT(
+            c.delta, _UNBOUNDED, c.gamma0, c.exp_h1, None, window=c.window, n0_min=2,
+            mode=self.mode,
+        )  # fmt: skip
+
+    def key(self) -> str:
+        """Everything the calibration depends on (:func:`._experiment_cache.cache_key`)."""
+        from ._experiment_cache import cache_key
+
+        stretch = np.ascontiguousarray(self.run.residual[: self.samples()], dtype=np.float64)
+        params = sorted(self.detector().get_params().items())
+        return cache_key(
+            "calibrate_threshold", stretch.tobytes(), params, self.arl0, 1.0 / self.case.dt,
+            self.seed.entropy, self.seed.spawn_key, self.n_runs, CALIBRATION_RUN_LENGTH,
+            self.n_boot,
+        )  # fmt: skip
+
+
+def _calibrate(task: _Task) -> tuple[int, Any]:
+    """One rig's calibration of h1 on its stretch (run in a worker process)."""
+    from detectors import calibrate_threshold
+
+    samples = task.n_runs * CALIBRATION_RUN_LENGTH
+    cal = calibrate_threshold(
+        task.detector(), task.run.residual[: task.samples()], arl0=task.arl0,
+        fs=1.0 / task.case.dt, seed=task.seed, max_samples=samples, n_boot=task.n_boot,
+        n_runs=task.n_runs, run_length=CALIBRATION_RUN_LENGTH,
+    )  # fmt: skip
+    return task.index, cal
+
+
+def _finish(task: _Task, cal: Any, *, cached: bool) -> CalibratedRun:
+    """The rig's whole record analysed again at its calibrated h1."""
     from ._analysis import analyse_residual
 
     run, case, mode = task.run, task.case, task.mode
     t0 = float(run.t[0])
-    n = round(task.stretch / case.dt)
-    det = AdaptiveGLRT(
-        case.delta, _UNBOUNDED, case.gamma0, case.exp_h1, None, window=case.window,
-        n0_min=2, mode=mode,
-    )  # fmt: skip
-    cal = calibrate_threshold(
-        det, run.residual[:n], arl0=task.arl0, fs=1.0 / case.dt, seed=task.seed,
-        max_samples=task.max_samples, n_boot=task.n_boot,
-    )  # fmt: skip
     h1 = float(cal.threshold)
     h = max(case.h, h1 + (case.h - case.exp_h1))
     again = analyse_residual(
@@ -210,6 +293,7 @@ def _calibrate_one(task: _Task) -> tuple[int, CalibratedRun]:
         h1=h1, fig7_end=case.exp_fault_start + case.fig7_end - case.fault_start - t0,
         t0=t0,
     )  # fmt: skip
-    return task.index, CalibratedRun(
-        run.seed, run.set_point, (t0, t0 + n * case.dt), cal, h1, h, h1 / 2.0, run.analysis, again
+    stretch = (t0, t0 + task.samples() * case.dt)
+    return CalibratedRun(
+        run.seed, run.set_point, stretch, cal, h1, h, h1 / 2.0, run.analysis, again, cached
     )

@@ -23,7 +23,7 @@ import pandas as pd
 
 from ..residuals import leakage_residual
 from ..simulator import simulate
-from ._experiment_calibration import calibrated_experiment
+from ._experiment_calibration import CALIBRATION_SAMPLES, calibrated_experiment
 from ._output import check_output_dir, output_dir
 from ._report import ReportInputs
 from ._report_files import write_outputs
@@ -115,6 +115,18 @@ def _check_int(value: Any, name: str, minimum: int) -> int:
     return int(value)
 
 
+def _cache_dir(cache: Any) -> Path | None:
+    from ._experiment_cache import default_cache_dir
+
+    if cache is True:
+        return default_cache_dir()
+    if cache is False or cache is None:
+        return None
+    if isinstance(cache, str | os.PathLike):
+        return Path(cache)
+    raise ValueError(f"calibration_cache must be True, False or a directory, got {cache!r}")
+
+
 def _check_grid(valves: Sequence[float], set_points: Sequence[float]) -> tuple[list, list]:
     vals = [float(v) for v in valves]
     if not vals or any(not (0.0 < v <= 1e-2) for v in vals):
@@ -160,8 +172,9 @@ def reproduce(
     progress: bool = True,
     calibration_arl0: float = CALIBRATION_ARL0,
     calibration_stretch: float = 10.0,
-    calibration_samples: float = 3e6,
+    calibration_samples: float = CALIBRATION_SAMPLES,
     calibration_refits: int = 0,
+    calibration_cache: bool | str | os.PathLike[str] = True,
 ) -> Reproduction:
     """Reproduce the paper's simulated and experiment-like cases and write the report.
 
@@ -195,9 +208,15 @@ def reproduce(
     calibration_stretch : float
         Its calibration stretch, the first seconds of each rig's analysed record, s.
     calibration_samples, calibration_refits : float, int
-        Simulation budget per rig and bootstrap refits of :func:`detectors.calibrate_threshold`
-        (refits need a budget of about 2e7 samples per rig at this window; 0 reports the
-        simulation interval only).
+        Simulated samples per rig (default 1.2e6, in runs of 50 048 samples; at least 20
+        runs) and bootstrap refits of :func:`detectors.calibrate_threshold` (each refit
+        simulates at least about 1e6 samples at this window; 0 reports the simulation
+        interval only).
+    calibration_cache : bool or path
+        Directory of the calibration cache, or True for the default
+        (:func:`~nhms_env.experiments._experiment_cache.default_cache_dir`: ``$NHMS_CACHE_DIR``,
+        else the user's cache directory), or False to simulate every calibration.
+        ``results.json["calibration_cache_hits"]`` says how many were read.
     """
     from tqdm.auto import tqdm
 
@@ -229,6 +248,7 @@ def reproduce(
     cal = calibrated_experiment(
         headline, mode=sr.best_mode, arl0=calibration_arl0, stretch=calibration_stretch,
         seed=seed, max_samples=calibration_samples, n_boot=calibration_refits,
+        cache=_cache_dir(calibration_cache),
     )  # fmt: skip
     calibrated = calibrated_results(cal, calibration_stretch, calibration_arl0)
     bar.update(1)
@@ -245,6 +265,7 @@ def reproduce(
     )
 
     bar.set_postfix_str("figures and report")
+    results["calibration_cache_hits"] = int(sum(c.cached for c in cal))
     results["elapsed_s_before_writing"] = time.perf_counter() - start
     if out is not None:
         inputs = ReportInputs(

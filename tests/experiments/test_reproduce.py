@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from detectors import detection_metrics
+from detectors import AdaptiveGLRT, detection_metrics
 from nhms_env.experiments import (
     PAPER,
     PAPER_VALUES,
@@ -129,8 +129,10 @@ def test_reproduce_writes_everything(tmp_path) -> None:
         validation_duration=10.0,
         experiment_seeds=2,
         progress=False,
+        calibration_cache=tmp_path / "cache",
     )
     data = json.loads((out / "results.json").read_text())
+    assert data["calibration_cache_hits"] == 0
     for k in (*RESULT_KEYS, *CALIBRATED_KEYS):
         assert k in data
     # the calibrated case: the sum over the rigs, seed 0's delays, and the claim itself
@@ -169,6 +171,22 @@ def test_reproduce_writes_everything(tmp_path) -> None:
     assert "calibrated h1" in text and "False alarms over the 2 rigs: 0 at the calibrated" in text
     with pytest.raises(ValueError, match="--force"):
         reproduce(out, progress=False)
+    # the same run again reads both calibrations from the cache, and nothing else changes
+    reproduce(
+        tmp_path / "again",
+        search_seeds=2,
+        valves=(1.5e-3, 1.6e-3),
+        set_points=(60.0,),
+        validation_duration=10.0,
+        experiment_seeds=2,
+        progress=False,
+        calibration_cache=tmp_path / "cache",
+    )
+    again = json.loads((tmp_path / "again" / "results.json").read_text())
+    assert again["calibration_cache_hits"] == 2
+    for run_dependent in ("calibration_cache_hits", "elapsed_s_before_writing"):
+        del again[run_dependent], data[run_dependent]
+    assert again == data
 
 
 def _fake_run() -> ExperimentRun:
@@ -211,3 +229,70 @@ def test_calibrated_threshold_raises_no_false_alarm_on_the_rigs() -> None:
         delay = c.row()["detection_delay"]
         assert np.isfinite(delay) and delay >= r.analysis.numbers["adaptive_detection_delay"]
         assert "calibrated h1" in c.summary() and len(c.to_frame()) == 1
+
+
+def test_calibration_cache_reads_what_it_stored_and_misses_on_any_change(tmp_path) -> None:
+    from nhms_env.experiments import _experiment_cache as cache
+
+    stretch = np.arange(5.0).tobytes()
+    key = cache.cache_key("calibrate_threshold", stretch, 3600.0, (1, 2))
+    assert cache.load(tmp_path, key) is None
+    cache.store(tmp_path, key, {"threshold": 361.5})
+    assert cache.load(tmp_path, key) == {"threshold": 361.5}
+    assert cache.load(None, key) is None
+    # every part of the key matters, and bytes are not confused with their repr
+    for other in (
+        cache.cache_key("calibrate_threshold", np.arange(1.0, 6.0).tobytes(), 3600.0, (1, 2)),
+        cache.cache_key("calibrate_threshold", stretch, 3600.5, (1, 2)),
+        cache.cache_key("calibrate_threshold", stretch, 3600.0, (1, 3)),
+        cache.cache_key("calibrate_threshold", repr(stretch), 3600.0, (1, 2)),
+    ):
+        assert other != key and cache.load(tmp_path, other) is None
+    # an entry cut short is a miss, and is written again
+    entry = next((tmp_path / "calibrations").glob("calibration-*.pkl"))
+    entry.write_bytes(entry.read_bytes()[:5])
+    assert cache.load(tmp_path, key) is None
+    cache.store(tmp_path, key, {"threshold": 361.5})
+    assert cache.load(tmp_path, key) == {"threshold": 361.5}
+    # only its own entries are there (no temporary file left behind)
+    assert [p.name for p in (tmp_path / "calibrations").iterdir()] == [entry.name]
+
+
+def test_calibration_cache_directory_that_cannot_be_written_costs_only_the_cache(
+    tmp_path,
+) -> None:
+    from nhms_env.experiments import _experiment_cache as cache
+
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    cache.store(blocker, "k", 1.0)  # no error: the result is kept, the cache is not
+    assert cache.load(blocker, "k") is None and blocker.read_text() == "not a directory"
+
+
+def test_calibrated_experiment_refuses_a_budget_too_small_for_the_tail_fit() -> None:
+    with pytest.raises(ValueError, match=r"max_samples must hold 20 to 2000 runs of 50048"):
+        calibrated_experiment([_fake_run()], mode="growing", max_samples=5e5)
+    with pytest.raises(ValueError, match="max_samples"):
+        calibrated_experiment([_fake_run()], mode="growing", max_samples=float("nan"))
+
+
+@pytest.mark.slow
+def test_calibration_interval_covers_a_five_times_longer_measurement() -> None:
+    """The 1.2e6-sample design's stated ARL0 interval (240 tail-fit blocks) holds the ARL0
+    that 6e6 fresh samples (1200 blocks, an independent seed) measure at the calibrated h1
+    under the same fitted model (docs/reproduction.md: 6 of 6 rigs)."""
+    from detectors import measure_arl0
+
+    runs = experiment_case([holding_pressure(CHOSEN_VALVE)], [0], mode="growing")
+    c = calibrated_experiment(runs, mode="growing", seed=0, workers=1)[0]
+    cal = c.calibration
+    assert cal.calibration.n_runs == 24 and cal.calibration.run_length == 50_048
+    det = cal.apply(AdaptiveGLRT(PAPER.delta, 1e12, PAPER.gamma0, 10.0, window=PAPER.window,
+                                 n0_min=2, mode="growing"))  # fmt: skip
+    ref = measure_arl0(
+        det, seed=12345, noise=cal.noise, n_runs=120, run_length=50_048, max_samples=6.1e6,
+        method="tail-fit",
+    )  # fmt: skip
+    assert cal.calibration.arl0_low <= ref.arl <= cal.calibration.arl0_high
+    # the reference is itself tighter than the interval it checks
+    assert ref.ci_high / ref.ci_low < cal.calibration.arl0_high / cal.calibration.arl0_low
