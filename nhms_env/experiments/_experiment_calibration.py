@@ -11,10 +11,10 @@ hour on this residual. Until its first crossing of h1 the statistic does not dep
 long as h >= h1, so h1 is calibrated with g unbounded and then h is set to keep the paper's
 margin ``h - h1 = 80`` above the calibrated h1; h2 = h1 / 2 as in the paper.
 
-The simulation is 24 runs of 50 048 samples per rig (1.2e6): the detector cannot move for
+The simulation is 24 runs of 54 016 samples per rig (1.3e6): the detector cannot move for
 its first 1201 samples, and the tail fit's blocks are four such warm-ups long, so long runs
 spend the budget on blocks rather than on warm-ups (200 runs of 15 000 samples, the former
-3e6-sample design, gave 400 blocks at 2.5 times the cost; the stated interval is wider in
+3e6-sample design, gave 400 blocks at 2.3 times the cost; the stated interval is wider in
 proportion, docs/reproduction.md). Calibrations are cached on disk by everything they
 depend on (:mod:`._experiment_cache`), so a second run of the same seed reads them.
 """
@@ -43,12 +43,13 @@ __all__ = ["CalibratedRun", "calibrated_experiment"]
 
 #: The calibration's own bound on g: large enough never to be reached, finite as h must be.
 _UNBOUNDED = 1e12
-#: Samples per simulated run: 782 base blocks of 64, i.e. the 1.2 s warm-up (window fill)
-#: and memory, then ten tail-fit blocks of four warm-ups (4864-5184 samples) each.
-CALIBRATION_RUN_LENGTH = 50_048
+#: Samples per simulated run: 844 base blocks of 64, i.e. the 1.2-1.3 s warm-up (window
+#: fill) and memory, then ten tail-fit blocks of four warm-ups (4864-5248 samples) each.
+#: (50 048 samples gave nine blocks per run when the warm-up passed 1247 samples.)
+CALIBRATION_RUN_LENGTH = 54_016
 #: Runs per rig: 24 give 240 block maxima, 20 % above the tail fit's minimum of 200.
 CALIBRATION_RUNS = 24
-#: Simulated samples per rig (1.2e6).
+#: Simulated samples per rig (1.3e6).
 CALIBRATION_SAMPLES = float(CALIBRATION_RUNS * CALIBRATION_RUN_LENGTH)
 MIN_CALIBRATION_RUNS, MAX_CALIBRATION_RUNS = 20, 2000
 

@@ -208,7 +208,7 @@ def reproduce(
     calibration_stretch : float
         Its calibration stretch, the first seconds of each rig's analysed record, s.
     calibration_samples, calibration_refits : float, int
-        Simulated samples per rig (default 1.2e6, in runs of 50 048 samples; at least 20
+        Simulated samples per rig (default 1.3e6, in runs of 54 016 samples; at least 20
         runs) and bootstrap refits of :func:`detectors.calibrate_threshold` (each refit
         simulates at least about 1e6 samples at this window; 0 reports the simulation
         interval only).

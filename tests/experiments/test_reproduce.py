@@ -270,7 +270,7 @@ def test_calibration_cache_directory_that_cannot_be_written_costs_only_the_cache
 
 
 def test_calibrated_experiment_refuses_a_budget_too_small_for_the_tail_fit() -> None:
-    with pytest.raises(ValueError, match=r"max_samples must hold 20 to 2000 runs of 50048"):
+    with pytest.raises(ValueError, match=r"max_samples must hold 20 to 2000 runs of 54016"):
         calibrated_experiment([_fake_run()], mode="growing", max_samples=5e5)
     with pytest.raises(ValueError, match="max_samples"):
         calibrated_experiment([_fake_run()], mode="growing", max_samples=float("nan"))
@@ -278,19 +278,19 @@ def test_calibrated_experiment_refuses_a_budget_too_small_for_the_tail_fit() -> 
 
 @pytest.mark.slow
 def test_calibration_interval_covers_a_five_times_longer_measurement() -> None:
-    """The 1.2e6-sample design's stated ARL0 interval (240 tail-fit blocks) holds the ARL0
-    that 6e6 fresh samples (1200 blocks, an independent seed) measure at the calibrated h1
+    """The 1.3e6-sample design's stated ARL0 interval (240 tail-fit blocks) holds the ARL0
+    that 6.5e6 fresh samples (1200 blocks, an independent seed) measure at the calibrated h1
     under the same fitted model (docs/reproduction.md: 6 of 6 rigs)."""
     from detectors import measure_arl0
 
     runs = experiment_case([holding_pressure(CHOSEN_VALVE)], [0], mode="growing")
     c = calibrated_experiment(runs, mode="growing", seed=0, workers=1)[0]
     cal = c.calibration
-    assert cal.calibration.n_runs == 24 and cal.calibration.run_length == 50_048
+    assert cal.calibration.n_runs == 24 and cal.calibration.run_length == 54_016
     det = cal.apply(AdaptiveGLRT(PAPER.delta, 1e12, PAPER.gamma0, 10.0, window=PAPER.window,
                                  n0_min=2, mode="growing"))  # fmt: skip
     ref = measure_arl0(
-        det, seed=12345, noise=cal.noise, n_runs=120, run_length=50_048, max_samples=6.1e6,
+        det, seed=12345, noise=cal.noise, n_runs=120, run_length=54_016, max_samples=6.5e6,
         method="tail-fit",
     )  # fmt: skip
     assert cal.calibration.arl0_low <= ref.arl <= cal.calibration.arl0_high
