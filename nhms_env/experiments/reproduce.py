@@ -227,6 +227,7 @@ def reproduce(
     search_seeds = _check_int(search_seeds, "search_seeds", 2)
     experiment_seeds = _check_int(experiment_seeds, "experiment_seeds", 2)
     vals, sps = _check_grid(valves, set_points)
+    cache_dir = _cache_dir(calibration_cache)
     seeds = list(range(seed, seed + search_seeds))
     bar = tqdm(total=len(vals) + 4, desc="reproduce", unit="step", disable=not progress)
     sr = search_operating_point(vals, seeds, bar)
@@ -248,7 +249,7 @@ def reproduce(
     cal = calibrated_experiment(
         headline, mode=sr.best_mode, arl0=calibration_arl0, stretch=calibration_stretch,
         seed=seed, max_samples=calibration_samples, n_boot=calibration_refits,
-        cache=_cache_dir(calibration_cache),
+        cache=cache_dir,
     )  # fmt: skip
     calibrated = calibrated_results(cal, calibration_stretch, calibration_arl0)
     bar.update(1)

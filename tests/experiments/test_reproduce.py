@@ -296,3 +296,9 @@ def test_calibration_interval_covers_a_five_times_longer_measurement() -> None:
     assert cal.calibration.arl0_low <= ref.arl <= cal.calibration.arl0_high
     # the reference is itself tighter than the interval it checks
     assert ref.ci_high / ref.ci_low < cal.calibration.arl0_high / cal.calibration.arl0_low
+
+
+def test_reproduce_refuses_a_cache_that_is_not_a_directory_before_running(tmp_path) -> None:
+    with pytest.raises(ValueError, match="calibration_cache must be True, False or a directory"):
+        reproduce(tmp_path / "out", calibration_cache=3, progress=False)
+    assert not (tmp_path / "out").exists()
