@@ -300,5 +300,5 @@ def test_calibration_interval_covers_a_five_times_longer_measurement() -> None:
 
 def test_reproduce_refuses_a_cache_that_is_not_a_directory_before_running(tmp_path) -> None:
     with pytest.raises(ValueError, match="calibration_cache must be True, False or a directory"):
-        reproduce(tmp_path / "out", calibration_cache=3, progress=False)
+        reproduce(tmp_path / "out", calibration_cache=3, progress=False)  # type: ignore[arg-type]
     assert not (tmp_path / "out").exists()
