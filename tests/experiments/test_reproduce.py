@@ -302,3 +302,13 @@ def test_reproduce_refuses_a_cache_that_is_not_a_directory_before_running(tmp_pa
     with pytest.raises(ValueError, match="calibration_cache must be True, False or a directory"):
         reproduce(tmp_path / "out", calibration_cache=3, progress=False)  # type: ignore[arg-type]
     assert not (tmp_path / "out").exists()
+
+
+def test_cli_no_cache_is_accepted_and_an_occupied_out_still_refused(nhms, tmp_path) -> None:
+    out = tmp_path / "res"
+    out.mkdir()
+    (out / "mine.txt").write_text("not nhms's")
+    r = nhms("reproduce", "--out", str(out), "--no-cache", "--quiet")
+    assert r.returncode == 2, r.stderr
+    assert len(r.stderr.strip().splitlines()) == 1 and "--force" in r.stderr
+    assert (out / "mine.txt").read_text() == "not nhms's"
