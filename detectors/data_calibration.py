@@ -260,7 +260,7 @@ def calibrate_threshold(
         Budget of the main calibration; each bootstrap measurement gets a twentieth of it
         (so the whole costs about ``(1 + n_boot / 20) max_samples`` simulated samples), or,
         when its ARL0 is read from a tail fit, at least the 20 runs of the warm-up plus 12
-        of the main fit's blocks that a fit needs (about 1e6 samples for a windowed GLRT of
+        of the main fit's blocks that a fit needs (about 1.3e6 samples for a windowed GLRT of
         1201 samples, whose blocks are four warm-ups long).
     client : dask.distributed.Client, optional
     n_runs, run_length : int, optional

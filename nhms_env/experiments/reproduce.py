@@ -210,7 +210,7 @@ def reproduce(
     calibration_samples, calibration_refits : float, int
         Simulated samples per rig (default 1.3e6, in runs of 54 016 samples; at least 20
         runs) and bootstrap refits of :func:`detectors.calibrate_threshold` (each refit
-        simulates at least about 1e6 samples at this window; 0 reports the simulation
+        simulates at least about 1.3e6 samples at this window; 0 reports the simulation
         interval only).
     calibration_cache : bool or path
         Directory of the calibration cache, or True for the default
