@@ -23,20 +23,16 @@ import pandas as pd
 
 from ..residuals import leakage_residual
 from ..simulator import simulate
-from ._experiment_calibration import calibrated_experiment
+from ._experiment_calibration import CALIBRATION_SAMPLES, calibrated_experiment
 from ._output import check_output_dir, output_dir
 from ._report import ReportInputs
 from ._report_files import write_outputs
 from ._results import calibrated_results, experiment_row, results_json
+from ._search import search_operating_point
 from .paper import (
-    MODES,
-    CaseResult,
     ExperimentRig,
     experiment_case,
     holding_pressure,
-    score,
-    simulated_case,
-    validity_ratio,
 )
 from .scenarios import PAPER, REFERENCE_VALVE, plant_parameters
 
@@ -119,6 +115,18 @@ def _check_int(value: Any, name: str, minimum: int) -> int:
     return int(value)
 
 
+def _cache_dir(cache: Any) -> Path | None:
+    from ._experiment_cache import default_cache_dir
+
+    if cache is True:
+        return default_cache_dir()
+    if cache is False or cache is None:
+        return None
+    if isinstance(cache, str | os.PathLike):
+        return Path(cache)
+    raise ValueError(f"calibration_cache must be True, False or a directory, got {cache!r}")
+
+
 def _check_grid(valves: Sequence[float], set_points: Sequence[float]) -> tuple[list, list]:
     vals = [float(v) for v in valves]
     if not vals or any(not (0.0 < v <= 1e-2) for v in vals):
@@ -127,46 +135,6 @@ def _check_grid(valves: Sequence[float], set_points: Sequence[float]) -> tuple[l
     if any(not (0.0 < p < PAPER.supply) for p in sps):
         raise ValueError(f"set_points must be load pressures in (0, {PAPER.supply}) bar, got {sps}")
     return vals, sps
-
-
-@dataclass(frozen=True)
-class _Search:
-    """The operating-point search: its table, the chosen pair and the headline runs."""
-
-    table: pd.DataFrame
-    best_xv: float
-    best_mode: str
-    other_mode: str
-    best_other_xv: float
-    head: CaseResult
-    other: CaseResult
-    spread: pd.DataFrame
-
-
-def _search(vals: list[float], seeds: list[int], bar: Any) -> _Search:
-    rows = []
-    cases: dict[tuple[float, str, int], CaseResult] = {}
-    for xv in vals:
-        bar.set_postfix_str(f"x_v = {xv * 1e3:g} mm")
-        for (mode, s), r in simulated_case(xv, seeds, MODES).items():
-            cases[(xv, mode, s)] = r
-            rows.append(
-                {"x_v": xv, "mode": mode, "seed": s, **r.numbers, "score": score(r.numbers)}
-            )
-        bar.update(1)
-    search = pd.DataFrame(rows)
-    search["validity_ratio"] = search["x_v"].map(lambda v: validity_ratio(v))
-    agg = search.groupby(["x_v", "mode"])["score"].mean()
-    best_key: Any = agg.idxmin()
-    best_xv, best_mode = float(best_key[0]), str(best_key[1])
-    other_mode = next(m for m in MODES if m != best_mode)
-    best_other_xv: Any = agg.xs(other_mode, level="mode").idxmin()
-    sel = search[(search["x_v"] == best_xv) & (search["mode"] == best_mode)]
-    return _Search(
-        search, best_xv, best_mode, other_mode, float(best_other_xv),
-        cases[(best_xv, best_mode, seeds[0])], cases[(best_xv, other_mode, seeds[0])],
-        sel.drop(columns=["x_v", "mode", "seed"]).agg(["mean", "std"]),
-    )  # fmt: skip
 
 
 def _validation_reports(best_xv: float, seed: int, duration: float) -> dict[str, Any]:
@@ -204,8 +172,9 @@ def reproduce(
     progress: bool = True,
     calibration_arl0: float = CALIBRATION_ARL0,
     calibration_stretch: float = 10.0,
-    calibration_samples: float = 3e6,
+    calibration_samples: float = CALIBRATION_SAMPLES,
     calibration_refits: int = 0,
+    calibration_cache: bool | str | os.PathLike[str] = True,
 ) -> Reproduction:
     """Reproduce the paper's simulated and experiment-like cases and write the report.
 
@@ -239,9 +208,15 @@ def reproduce(
     calibration_stretch : float
         Its calibration stretch, the first seconds of each rig's analysed record, s.
     calibration_samples, calibration_refits : float, int
-        Simulation budget per rig and bootstrap refits of :func:`detectors.calibrate_threshold`
-        (refits need a budget of about 2e7 samples per rig at this window; 0 reports the
-        simulation interval only).
+        Simulated samples per rig (default 1.3e6, in runs of 54 016 samples; at least 20
+        runs) and bootstrap refits of :func:`detectors.calibrate_threshold` (each refit
+        simulates at least about 1.3e6 samples at this window; 0 reports the simulation
+        interval only).
+    calibration_cache : bool or path
+        Directory of the calibration cache, or True for the default
+        (:func:`~nhms_env.experiments._experiment_cache.default_cache_dir`: ``$NHMS_CACHE_DIR``,
+        else the user's cache directory), or False to simulate every calibration.
+        ``results.json["calibration_cache_hits"]`` says how many were read.
     """
     from tqdm.auto import tqdm
 
@@ -252,9 +227,10 @@ def reproduce(
     search_seeds = _check_int(search_seeds, "search_seeds", 2)
     experiment_seeds = _check_int(experiment_seeds, "experiment_seeds", 2)
     vals, sps = _check_grid(valves, set_points)
+    cache_dir = _cache_dir(calibration_cache)
     seeds = list(range(seed, seed + search_seeds))
     bar = tqdm(total=len(vals) + 4, desc="reproduce", unit="step", disable=not progress)
-    sr = _search(vals, seeds, bar)
+    sr = search_operating_point(vals, seeds, bar)
 
     bar.set_postfix_str("experiment-like case (PI position hold)")
     # The experiment shares the simulated case's operating point (docs/MODEL.md#base-leakage:
@@ -273,6 +249,7 @@ def reproduce(
     cal = calibrated_experiment(
         headline, mode=sr.best_mode, arl0=calibration_arl0, stretch=calibration_stretch,
         seed=seed, max_samples=calibration_samples, n_boot=calibration_refits,
+        cache=cache_dir,
     )  # fmt: skip
     calibrated = calibrated_results(cal, calibration_stretch, calibration_arl0)
     bar.update(1)
@@ -289,6 +266,7 @@ def reproduce(
     )
 
     bar.set_postfix_str("figures and report")
+    results["calibration_cache_hits"] = int(sum(c.cached for c in cal))
     results["elapsed_s_before_writing"] = time.perf_counter() - start
     if out is not None:
         inputs = ReportInputs(
