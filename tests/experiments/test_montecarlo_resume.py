@@ -8,7 +8,7 @@ import sys
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 import pytest
@@ -176,3 +176,172 @@ def test_killed_scheduler_keeps_finished_chunks_and_resumes(
     )  # fmt: skip
     assert ref.returncode == 0, ref.stderr
     _same_tables(out, tmp_path / "ref")
+
+
+# --- the checkpoint outlives every failure before the results are in place ----------------
+
+_INJECT = """
+import os, signal, sys
+sys.path.insert(0, {here!r})
+from nhms_env.experiments.montecarlo import _result
+
+step, out = {step!r}, {out!r}
+calls = []
+
+def hit():
+    os.kill(os.getpid(), signal.SIGINT)
+    for _ in range(100000):
+        pass
+
+if step in ("staging", "occupied"):
+    original_write = _result.BenchmarkResult.write
+    def write(self, d):
+        if step == "occupied":  # --out appears while the results are staged
+            os.mkdir(out)
+            open(os.path.join(out, "mine.txt"), "w").write("keep")
+        else:
+            hit()
+        original_write(self, d)
+    _result.BenchmarkResult.write = write
+elif step == "commit":
+    original_rename = os.rename
+    def rename(a, b, **kw):
+        if os.fspath(b) == out:
+            hit()
+        return original_rename(a, b, **kw)
+    os.rename = rename
+elif step == "removal":
+    original_unlink = os.unlink
+    def unlink(p, **kw):
+        if str(p).endswith(".npz"):
+            calls.append(p)
+            if len(calls) == 2:
+                hit()
+        return original_unlink(p, **kw)
+    os.unlink = unlink
+sys.argv = ["nhms", *sys.argv[1:]]
+from _nhms_launcher import run
+run()
+"""
+
+_ARGS = ["--runs", "3", "--chunk-size", "1", "--scenarios", "fault_free"]
+_ARGS += ["--detectors", "mc_plugins:Gate@2.2", "--workers", "1", "--quiet"]
+
+
+def _tree(root: Path) -> dict[str, bytes | None]:
+    return {
+        p.relative_to(root).as_posix(): (p.read_bytes() if p.is_file() else None)
+        for p in sorted(root.rglob("*"))
+    }
+
+
+def _resume(out: Path, step: str | None = None) -> subprocess.CompletedProcess[str]:
+    script = _INJECT.format(here=str(HERE), step=step or "", out=str(out))
+    return subprocess.run(
+        [sys.executable, "-c", script, "benchmark", "--out", str(out), *_ARGS, "--resume"],
+        capture_output=True, text=True, timeout=300,
+        env=dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=os.pathsep.join(
+            [str(HERE), os.environ.get("PYTHONPATH", "")])),
+        check=False,
+    )  # fmt: skip
+
+
+@pytest.fixture
+def half_done(plugins, tmp_path: Path) -> tuple[Path, Path, dict[str, bytes | None]]:
+    """A checkpoint holding 2 of the 3 chunks of ``_ARGS``, and a reference run."""
+    cfg = _cfg(3)
+    save(checkpoint_path(tmp_path / "b"), cfg, [run_chunk(t) for t in tasks(cfg)[:2]])
+    run_benchmark(cfg, out=tmp_path / "ref", workers=1, progress=False)
+    return tmp_path / "b", tmp_path / "ref", _tree(checkpoint_path(tmp_path / "b"))
+
+
+@pytest.mark.parametrize("step", ["staging", "commit", "removal", "occupied"])
+def test_resume_keeps_the_checkpoint_until_the_results_are_in_place(
+    half_done: tuple[Path, Path, dict[str, bytes | None]], step: str
+) -> None:
+    out, ref, ckpt_before = half_done
+    ckpt = checkpoint_path(out)
+    r = _resume(out, step)
+    lines = r.stderr.strip().splitlines()
+    assert "Traceback" not in r.stderr and len(lines) == (r.returncode != 0), r.stderr
+    if step == "occupied":
+        assert r.returncode == 2 and "already holds results" in r.stderr, r.stderr
+        assert _tree(out) == {"mine.txt": b"keep"}
+        (out / "mine.txt").unlink()
+        out.rmdir()
+    else:
+        assert r.returncode in (0, 130), r.stderr
+    leftovers = [p.name for p in out.parent.iterdir() if ".nhms-" in p.name]
+    assert leftovers == []
+    if out.exists():  # complete results, and the checkpoint gone
+        assert not ckpt.exists()
+    else:  # an intact checkpoint that a second --resume completes
+        assert _tree(ckpt) == ckpt_before
+        again = _resume(out)
+        assert again.returncode == 0, again.stderr
+        assert not ckpt.exists()
+    _same_tables(out, ref)
+
+
+def test_library_resume_keeps_the_checkpoint_until_commit(
+    half_done: tuple[Path, Path, dict[str, bytes | None]],
+) -> None:
+    from nhms_env.experiments._output import staged_outputs
+
+    out, ref, before = half_done
+    with staged_outputs() as staged:
+        run_benchmark(_cfg(3), out=out, workers=1, progress=False, resume=True)
+        assert _tree(checkpoint_path(out)) == before and not out.exists()
+        staged.commit()
+    assert not checkpoint_path(out).exists()
+    _same_tables(out, ref)
+
+
+def _rewrite_index(ckpt: Path, **changes: Any) -> None:
+    """Edit checkpoint.json and its manifest entry, as a careless tool (or nhms) might."""
+    import hashlib
+    import json
+
+    from nhms_env.experiments._output import MARKER
+
+    index = json.loads((ckpt / "checkpoint.json").read_text())
+    index.update(changes)
+    data = (json.dumps(index) + "\n").encode()
+    (ckpt / "checkpoint.json").write_bytes(data)
+    manifest = json.loads((ckpt / MARKER).read_text())
+    manifest["files"]["checkpoint.json"] = {
+        "size": len(data), "sha256": hashlib.sha256(data).hexdigest()
+    }  # fmt: skip
+    (ckpt / MARKER).write_text(json.dumps(manifest))
+
+
+@pytest.mark.parametrize("damage", ["duplicate", "count", "missing", "foreign", "truncated"])
+def test_a_damaged_checkpoint_is_refused_before_any_work(
+    plugins, tmp_path: Path, damage: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from nhms_env.experiments.montecarlo import _run
+
+    cfg = _cfg(4)
+    ckpt = checkpoint_path(tmp_path / "b")
+    save(ckpt, cfg, [run_chunk(t) for t in tasks(cfg)[:2]])
+    names = sorted(p.name for p in ckpt.glob("*.npz"))
+    if damage == "duplicate":
+        _rewrite_index(ckpt, chunks=[names[0], names[0], names[1]], finished_chunks=3)
+    elif damage == "count":
+        _rewrite_index(ckpt, finished_chunks=3)
+    elif damage == "missing":
+        (ckpt / names[1]).unlink()
+    elif damage == "foreign":
+        (ckpt / "notes.txt").write_text("mine")
+    else:
+        data = (ckpt / names[1]).read_bytes()
+        (ckpt / names[1]).write_bytes(data[: len(data) // 2])
+
+    def no_work(*a: Any, **k: Any) -> Any:
+        raise AssertionError("a chunk was computed before the checkpoint was checked")
+
+    monkeypatch.setattr(_run, "_execute", no_work)
+    with pytest.raises(ValueError, match="checkpoint") as info:
+        run_benchmark(cfg, out=tmp_path / "b", workers=1, progress=False, resume=True)
+    assert str(ckpt) in str(info.value) and "--out" not in str(info.value), info.value
+    assert ckpt.exists() and not (tmp_path / "b").exists()
