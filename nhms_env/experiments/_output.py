@@ -1,41 +1,25 @@
-"""Output directories that never lose a user's data and are never left half-written.
+"""Results directories that never lose a user's data and are never left half-written.
 
-Results are written into a hidden temporary sibling of the requested directory. Only when
-everything has been written does nhms add its marker file, a manifest of every file it wrote
-(name, size and SHA-256), and move the directory into place:
-
-* an absent or empty ``--out`` is simply replaced by the finished directory;
-* an existing non-empty ``--out`` is replaced only with ``force=True``, and only if it is
-  exactly what nhms wrote there: its marker is present and every entry is a file the manifest
-  lists, unchanged, or a directory holding them. Anything else (a file a user added or edited,
-  a symbolic link, a directory nhms did not write) makes the call fail before any work starts;
-* the swap is atomic on Linux (``renameat2(RENAME_EXCHANGE)``), so the new results are complete
-  before the old ones go; the old ones are then deleted file by file from their manifest,
-  never with a recursive delete of whatever is there;
-* the current directory, the home directory, ``/``, any of their ancestors, an empty path, a
-  symbolic link, and any directory that holds one of the command's input files are refused
-  whatever ``force`` says.
-
-An exception or an interrupt inside the block removes the temporary directory and leaves
-``--out`` as it was. Creating the temporary directory, moving the results into place and
-removing a temporary directory are short sections an interrupt cannot cut in half
-(:func:`nhms_env._interrupts.deferred`): a signal that arrives during one of them takes effect
-when it ends. The command line also wraps each command in :func:`staged_outputs`, so that the
-results are placed only after the command has finished and only if no interrupt arrived.
-
-Non-finite numbers have no JSON literal: :func:`write_json` writes NaN as ``null`` and an
-infinity as the string ``"inf"`` or ``"-inf"``.
+One mechanism (docs/safety.md): a command writes into a hidden sibling of ``--out``, adds a
+manifest of what it wrote (:data:`MARKER`: size and SHA-256 of every file) and renames the
+sibling into place. An existing ``--out`` is replaced (``force``) only if :func:`verify` finds
+exactly the files its manifest lists, unchanged, in directories nhms may delete from; the
+swap is atomic and the old results are then deleted file by file from their manifest. Inside
+:func:`staged_outputs` every finished directory waits until ``commit()``, which places them
+and then removes what they supersede (``consumes``: a benchmark's checkpoint), all in one
+section an interrupt cannot cut. Anything else (an error, an interrupt) removes only the
+hidden sibling: ``--out`` and the superseded directories stay as they were.
 """
 
 from __future__ import annotations
 
 import contextlib
 import ctypes
-import errno
 import hashlib
 import json
 import math
 import os
+import re
 import shutil
 import stat
 import tempfile
@@ -44,146 +28,161 @@ from collections.abc import Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from datetime import UTC, datetime
-from pathlib import Path
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 from .._interrupts import Interrupted, deferred, received
 
-__all__ = [
-    "MARKER",
-    "OutputExistsError",
-    "StagedOutputs",
-    "check_output_dir",
-    "output_dir",
-    "staged_outputs",
-    "write_json",
-]
+__all__ = ["MARKER", "OutputExistsError", "StagedOutputs", "check_name", "check_output_dir"]
+__all__ += ["output_dir", "read_json", "remove", "staged_outputs", "verify", "write_json"]
 
 #: Name of the manifest nhms writes into every results directory.
 MARKER = ".nhms-output.json"
 _FORMAT = "nhms-output"
 _PARTIAL = ".nhms-partial-"
+_JSON_LIMIT = 16 << 20  # bytes; nhms's manifests and indexes are a few KiB
+_SHA256 = re.compile(r"[0-9a-f]{64}")
 
 
 class OutputExistsError(ValueError):
     """The output directory already holds results and ``force`` was not given."""
 
 
-def _fail(out: Any, what: str) -> ValueError:
-    return ValueError(f"--out {str(out)!r} {what}")
+def read_json(path: Path, label: str) -> Any:
+    """A JSON file nhms wrote; anything else (too large, a key twice, NaN, nested beyond
+    Python's recursion limit, not UTF-8) is a ValueError naming ``label``."""
+
+    def pairs(items: list[tuple[str, Any]]) -> dict[str, Any]:
+        if len({k for k, _ in items}) < len(items):
+            raise ValueError("a key appears twice")
+        return dict(items)
+
+    def constant(name: str) -> Any:
+        raise ValueError(f"{name} is not JSON")
+
+    try:
+        with open(path, "rb") as f:
+            text = f.read(_JSON_LIMIT + 1)
+        if len(text) > _JSON_LIMIT:
+            raise ValueError(f"larger than {_JSON_LIMIT >> 20} MiB")
+        return json.loads(text, object_pairs_hook=pairs, parse_constant=constant)
+    except (OSError, ValueError, RecursionError) as exc:
+        why = " ".join(str(exc).split())[:120]
+        raise ValueError(f"{label} has an unreadable or foreign {path.name} ({why})") from None
 
 
-def _is_within(child: Path, parent: Path) -> bool:
-    return child == parent or child.is_relative_to(parent)
+def _entry(rel: Any, meta: Any) -> bool:
+    parts = PurePosixPath(rel).parts if isinstance(rel, str) else ("..",)
+    return (
+        bool(parts)
+        and rel != MARKER
+        and not rel.startswith("/")
+        and ".." not in parts
+        and isinstance(meta, dict)
+        and type(meta.get("size")) is int
+        and meta["size"] >= 0
+        and isinstance(meta.get("sha256"), str)
+        and _SHA256.fullmatch(meta["sha256"]) is not None
+    )
 
 
-def _hash_stream(f: Any) -> str:
-    h = hashlib.sha256()
-    for block in iter(lambda: f.read(1 << 20), b""):
-        h.update(block)
-    return h.hexdigest()
-
-
-def _sha256(path: Path) -> str:
-    with path.open("rb") as f:
-        return _hash_stream(f)
-
-
-def _manifest_of(root: Path) -> dict[str, dict[str, Any]]:
-    """Every regular file under ``root`` (the marker excepted): relative path -> size, hash."""
-    files: dict[str, dict[str, Any]] = {}
-    for dirpath, dirnames, filenames in os.walk(root, followlinks=False):
-        base = Path(dirpath)
-        for name in sorted(filenames):
-            p = base / name
-            rel = p.relative_to(root).as_posix()
-            if rel == MARKER:
-                continue
-            if p.is_symlink() or not p.is_file():
-                raise RuntimeError(f"nhms wrote a non-regular file {rel!r}")  # pragma: no cover
-            files[rel] = {"size": p.stat().st_size, "sha256": _sha256(p)}
-        for name in dirnames:
-            if (base / name).is_symlink():  # pragma: no cover - nhms writes no links
-                raise RuntimeError(f"nhms wrote a symbolic link {name!r}")
-    return files
-
-
-def _read_manifest(path: Path, out: Any) -> dict[str, dict[str, Any]]:
+def _manifest(path: Path, label: str) -> dict[str, dict[str, Any]]:
     marker = path / MARKER
     if marker.is_symlink() or not marker.is_file():
-        raise _fail(
-            out,
-            f"holds files that nhms did not write (it has no {MARKER}); --force only replaces "
-            "results nhms wrote itself: move them away or choose another --out",
+        raise ValueError(
+            f"{label} holds files that nhms did not write (it has no {MARKER}); nhms only "
+            "replaces results it wrote itself: move them away or choose another directory"
         )
-    try:
-        data = json.loads(marker.read_text())
-        files = data["files"]
-        if data.get("format") != _FORMAT or not isinstance(files, dict):
-            raise ValueError
-        for rel, meta in files.items():
-            if not isinstance(rel, str) or not isinstance(meta, dict):
-                raise ValueError
-            if Path(rel).is_absolute() or ".." in Path(rel).parts:
-                raise ValueError
-            int(meta["size"]), str(meta["sha256"])
-    except (OSError, ValueError, KeyError, TypeError):
-        raise _fail(
-            out, f"has an unreadable or foreign {MARKER}; --force will not replace it"
-        ) from None
+    data = read_json(marker, label)
+    files = data.get("files") if isinstance(data, dict) else None
+    if not (
+        isinstance(files, dict)
+        and data.get("format") == _FORMAT
+        and all(_entry(k, v) for k, v in files.items())
+    ):
+        raise ValueError(f"{label} has an unreadable or foreign {MARKER}; nhms will not replace it")
     return files
 
 
-def _foreign_entries(path: Path, files: dict[str, dict[str, Any]]) -> list[str]:
-    """Entries under ``path`` that are not exactly what the manifest lists."""
-    wanted_dirs = {Path(rel).parent.as_posix() for rel in files}
-    # every ancestor directory of a listed file is expected too
-    for d in list(wanted_dirs):
-        q = Path(d)
-        while q.as_posix() not in (".", ""):
-            wanted_dirs.add(q.as_posix())
-            q = q.parent
+def _digest(name: str | Path, dir_fd: int | None = None) -> tuple[int, str] | None:
+    """(size, SHA-256) of a regular file, without following a link; None for anything else."""
+    try:
+        fd = os.open(name, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK, dir_fd=dir_fd)
+    except OSError:
+        return None
+    with os.fdopen(fd, "rb") as f:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            return None
+        h = hashlib.sha256()
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+        return f.tell(), h.hexdigest()
+
+
+def verify(path: Path, label: str, deletable: bool = True) -> dict[str, dict[str, Any]]:
+    """``path``'s manifest, if every entry under it is exactly what nhms wrote there.
+
+    With ``deletable``, every directory must also let this user delete its files (checked
+    before any work, so that a replacement is all or nothing). Else a ValueError naming
+    ``label`` and the first offending entries.
+    """
+    files = _manifest(path, label)
+    dirs = {p.as_posix() for rel in files for p in PurePosixPath(rel).parents}
     foreign: list[str] = []
-    for dirpath, dirnames, filenames in os.walk(path, followlinks=False):
+    for dirpath, dirnames, filenames in os.walk(path):
         base = Path(dirpath)
-        for name in [*dirnames, *filenames]:
+        if deletable and not os.access(base, os.W_OK | os.X_OK):
+            rel = base.relative_to(path).as_posix()
+            raise ValueError(
+                f"{label} cannot be replaced: its directory {rel!r} is not writable, so the old "
+                "results could not be deleted; make it writable or choose another directory"
+            )
+        for name in dirnames + filenames:
             p = base / name
             rel = p.relative_to(path).as_posix()
-            if rel == MARKER:
-                continue
             if p.is_symlink():
                 foreign.append(f"{rel} (a symbolic link)")
             elif p.is_dir():
-                if rel not in wanted_dirs:
-                    foreign.append(f"{rel}/")
-            elif rel not in files:
+                foreign += [] if rel in dirs else [f"{rel}/"]
+            elif rel != MARKER and rel not in files:
                 foreign.append(rel)
-            else:
-                meta = files[rel]
-                if not p.is_file() or p.stat().st_size != int(meta["size"]):
-                    foreign.append(f"{rel} (changed since nhms wrote it)")
-                elif _sha256(p) != meta["sha256"]:
-                    foreign.append(f"{rel} (changed since nhms wrote it)")
-        # do not descend into links (os.walk does not follow them anyway)
-    return foreign
+            elif rel != MARKER and _digest(p) != (files[rel]["size"], files[rel]["sha256"]):
+                foreign.append(f"{rel} (changed since nhms wrote it)")
+    if foreign:
+        shown = ", ".join(foreign[:5]) + (" ..." if len(foreign) > 5 else "")
+        raise ValueError(
+            f"{label} holds entries that nhms did not write: {shown}; nhms only replaces "
+            "results it wrote itself: move them away or choose another directory"
+        )
+    return files
 
 
-def _refuse_special(out: Any, path: Path, inputs: Iterable[Any]) -> None:
-    """Refuse directories that must never be replaced, whatever ``force`` says."""
-    cwd = Path.cwd().resolve()
-    home = Path.home().resolve()
+def _name_max(directory: Path) -> int:
+    try:
+        return int(os.pathconf(directory, "PC_NAME_MAX"))
+    except (OSError, ValueError):
+        return 255
+
+
+def check_name(path: Path, label: str) -> None:
+    """Refuse a name longer than its file system allows (before any work, not after)."""
+    size, limit = len(os.fsencode(path.name)), _name_max(path.parent)
+    if size > limit:
+        raise ValueError(f"{label} has a {size}-byte name; its file system allows {limit}")
+
+
+def _refuse_special(label: str, path: Path, inputs: Iterable[Any]) -> None:
+    """Directories that are never replaced, whatever ``force`` says."""
     if path == Path(path.anchor):
-        raise _fail(out, "is the file-system root; choose a new directory for the results")
-    if _is_within(cwd, path):
-        what = "the current directory" if path == cwd else "an ancestor of the current directory"
-        raise _fail(out, f"is {what}; choose a new directory for the results")
-    if _is_within(home, path):
-        what = "the home directory" if path == home else "an ancestor of the home directory"
-        raise _fail(out, f"is {what}; choose a new directory for the results")
+        raise ValueError(f"{label} is the file-system root; choose a new directory")
+    for what, d in (("current", Path.cwd()), ("home", Path.home())):
+        d = d.resolve()
+        if d.is_relative_to(path):
+            rel = f"the {what} directory" if d == path else f"an ancestor of the {what} directory"
+            raise ValueError(f"{label} is {rel}; choose a new directory for the results")
     for item in inputs:
-        src = Path(item).expanduser().resolve()
-        if _is_within(src, path):
-            raise _fail(out, f"holds the input {str(item)!r}; choose another directory")
+        if Path(item).expanduser().resolve().is_relative_to(path):
+            raise ValueError(f"{label} holds the input {str(item)!r}; choose another directory")
 
 
 def check_output_dir(
@@ -192,160 +191,161 @@ def check_output_dir(
     *,
     inputs: Iterable[str | os.PathLike[str]] = (),
 ) -> Path:
-    """Validate an output directory before any work is done.
+    """Check an output directory before any work; returns its absolute path.
 
-    Parameters
-    ----------
-    out : path
-        Directory to create (or, with ``force``, to replace).
-    force : bool
-        Allow replacing an existing non-empty directory, if it holds exactly the results nhms
-        wrote there (see the module docstring).
-    inputs : iterable of paths
-        Files the command reads; ``out`` must not be one of them or hold one.
-
-    Returns
-    -------
-    pathlib.Path
-        The absolute directory path (symbolic links in its parents resolved).
-
-    Raises
-    ------
-    OutputExistsError
-        If ``out`` exists, is not empty and ``force`` is False.
-    ValueError
-        If ``out`` is empty, a symbolic link, a protected directory (current, home, root or
-        an ancestor of them), holds an input, is not a directory, holds anything nhms did
-        not write (with ``force``), or its parent is missing or not writable.
+    ``out`` must be absent or empty, or (with ``force``) hold exactly the results nhms wrote
+    there (:func:`verify`). Refused whatever ``force`` says: an empty path, a symbolic link,
+    the file-system root, the current or home directory or an ancestor of them, a directory
+    holding one of ``inputs``, a name too long for the file system, a missing or read-only
+    parent. Raises :class:`OutputExistsError` (existing results without ``force``) or
+    ValueError, each naming ``--out``.
     """
     if not isinstance(out, str | os.PathLike):
         raise ValueError(f"--out must be a directory path, got {type(out).__name__}")
     text = os.fspath(out)
     if not isinstance(text, str) or not text.strip():
         raise ValueError("--out must name a directory, got an empty path")
+    label = f"--out {text!r}"
     given = Path(os.path.abspath(Path(text).expanduser()))
     if given.is_symlink():
-        raise _fail(
-            out,
-            f"is a symbolic link (to {os.readlink(given)!r}); nhms writes only into a real "
-            "directory: give the link's target or a new directory",
+        raise ValueError(
+            f"{label} is a symbolic link (to {os.readlink(given)!r}); nhms writes only into a "
+            "real directory: give the link's target or a new directory"
         )
     path = given.parent.resolve() / given.name if given.name else given.resolve()
-    _refuse_special(out, path, inputs)
-    if path.exists():
-        if not path.is_dir():
-            raise _fail(out, "exists and is not a directory")
-        if any(path.iterdir()):
-            if not force:
-                raise OutputExistsError(
-                    f"--out {str(out)!r} already holds results; pass --force to replace them"
-                )
-            files = _read_manifest(path, out)
-            foreign = _foreign_entries(path, files)
-            if foreign:
-                shown = ", ".join(foreign[:5]) + (" ..." if len(foreign) > 5 else "")
-                raise _fail(
-                    out,
-                    f"holds entries that nhms did not write: {shown}; --force only replaces "
-                    "results nhms wrote itself: move them away or choose another --out",
-                )
+    _refuse_special(label, path, inputs)
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{label} exists and is not a directory")
+    if path.exists() and any(path.iterdir()):
+        if not force:
+            raise OutputExistsError(f"{label} already holds results; pass --force to replace them")
+        verify(path, label)
     parent = path.parent
     if not parent.is_dir():
-        raise _fail(out, f"cannot be created: the parent directory {str(parent)!r} does not exist")
+        raise ValueError(f"{label} cannot be created: the parent {str(parent)!r} does not exist")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise _fail(out, f"cannot be created: the parent directory {str(parent)!r} is not writable")
+        raise ValueError(f"{label} cannot be created: the parent {str(parent)!r} is not writable")
+    check_name(path, label)
     return path
 
 
-def _current_umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
+def _sibling(path: Path) -> Path:
+    """A new hidden directory beside ``path``, its name cut to fit the file system."""
+    name, room = path.name, _name_max(path.parent) - len(_PARTIAL) - 9  # 8 random + "."
+    while len(os.fsencode(name)) > room:
+        name = name[:-1]
+    return Path(tempfile.mkdtemp(prefix=f".{name}{_PARTIAL}", dir=path.parent))
 
 
 def _exchange(a: Path, b: Path) -> bool:
     """Atomically swap two directory entries (Linux renameat2); False if unsupported."""
     try:
-        libc = ctypes.CDLL(None, use_errno=True)
-        fn = libc.renameat2
+        fn = ctypes.CDLL(None, use_errno=True).renameat2
     except (OSError, AttributeError):
         return False
-    at_fdcwd, rename_exchange = -100, 2
     fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
-    rc = fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange)
-    if rc == 0:
+    if fn(-100, os.fsencode(a), -100, os.fsencode(b), 2) == 0:  # AT_FDCWD, RENAME_EXCHANGE
         return True
     err = ctypes.get_errno()
-    if err in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP):
+    if err in (38, 22, 95):  # ENOSYS, EINVAL, ENOTSUP: not on this kernel or file system
         return False
     raise OSError(err, os.strerror(err), str(b))
 
 
-def _unlink_if_listed(name: str, dir_fd: int, meta: dict[str, Any]) -> None:
-    """Unlink ``name`` in the open directory ``dir_fd`` if it is still the file nhms wrote."""
-    try:
-        st = os.stat(name, dir_fd=dir_fd, follow_symlinks=False)
-    except FileNotFoundError:
-        return
-    if not stat.S_ISREG(st.st_mode) or st.st_size != int(meta["size"]):
-        return
-    fd = os.open(name, os.O_RDONLY | os.O_NOFOLLOW, dir_fd=dir_fd)
-    with os.fdopen(fd, "rb") as f:
-        digest = _hash_stream(f)
-    if digest == meta["sha256"]:
-        os.unlink(name, dir_fd=dir_fd)
-
-
 def _delete_by_manifest(root: Path) -> None:
-    """Delete the files nhms listed in ``root``'s manifest, then the emptied directories.
-
-    The tree is walked through open directory descriptors without following links, and each
-    file is checked against its size and hash just before it is unlinked, so a directory
-    swapped for a link, or a file edited since the check, is never deleted: anything that is
-    not exactly what nhms wrote stays where it is (and the directory with it).
-    """
+    """Delete the files ``root``'s manifest lists, each only if it is still what nhms wrote
+    (checked through directory descriptors that follow no link), then the emptied
+    directories; anything else stays, with a warning."""
     try:
-        files = json.loads((root / MARKER).read_text())["files"]
-        if not isinstance(files, dict):
-            files = {}
-    except (OSError, ValueError, KeyError, TypeError):
+        files = _manifest(root, "")
+    except ValueError:
         files = {}
-    by_dir: dict[str, dict[str, dict[str, Any]]] = {}
-    for rel, meta in files.items():
-        parent, _, name = str(rel).rpartition("/")
-        by_dir.setdefault(parent or ".", {})[name] = meta
-    # fwalk yields every directory (top-down) with an fd opened without following links
-    for dirpath, _dirnames, _filenames, dir_fd in os.fwalk(root, follow_symlinks=False):
-        rel_dir = Path(dirpath).relative_to(root).as_posix()
-        for name, meta in by_dir.get(rel_dir, {}).items():
-            with contextlib.suppress(OSError, KeyError, ValueError, TypeError):
-                _unlink_if_listed(name, dir_fd, meta)
-    with contextlib.suppress(FileNotFoundError):
+    for dirpath, _, filenames, fd in os.fwalk(root, follow_symlinks=False):
+        rel_dir = PurePosixPath(Path(dirpath).relative_to(root).as_posix())
+        for name in filenames:
+            meta = files.get((rel_dir / name).as_posix())
+            if meta is not None and _digest(name, fd) == (meta["size"], meta["sha256"]):
+                with contextlib.suppress(OSError):
+                    os.unlink(name, dir_fd=fd)
+    with contextlib.suppress(OSError):
         (root / MARKER).unlink()
-    for dirpath, _, _, _ in sorted(os.fwalk(root, follow_symlinks=False), key=lambda w: -len(w[0])):
+    for dirpath, *_ in sorted(os.fwalk(root, follow_symlinks=False), key=lambda w: -len(w[0])):
         with contextlib.suppress(OSError):
             os.rmdir(dirpath)
     if root.exists():
-        warnings.warn(
-            f"{str(root)!r} was left in place: it holds entries nhms did not write",
-            RuntimeWarning,
-            stacklevel=3,
-        )
+        warnings.warn(f"{str(root)!r} was left in place: it holds entries nhms did not write",
+                      RuntimeWarning, stacklevel=3)  # fmt: skip
+
+
+def remove(path: Path) -> None:
+    """Remove a results directory nhms wrote: first renamed aside in one step (so it is
+    whole or gone at every moment), then deleted by its manifest. Interrupts wait."""
+    with deferred():
+        if path.is_dir() and not path.is_symlink():
+            aside = _sibling(path)
+            os.rename(path, aside)  # replaces the empty directory just made
+            _delete_by_manifest(aside)
+
+
+@dataclass(frozen=True)
+class _Staged:
+    tmp: Path
+    path: Path
+    force: bool
+    inputs: tuple[Any, ...]
+    consumes: tuple[Path, ...]
+
+    def place(self) -> None:
+        """Move ``tmp`` to ``path`` atomically (raising only before that), then delete the
+        results it replaced and remove the directories it supersedes."""
+        check_output_dir(self.path, self.force, inputs=self.inputs)
+        old = None
+        if not (self.path.exists() and any(self.path.iterdir())):
+            os.rename(self.tmp, self.path)  # absent or empty: one step
+        elif _exchange(self.tmp, self.path):
+            old = self.tmp  # it holds the old results now
+        else:  # no atomic exchange here: two renames, the first undone if the second fails
+            old = _sibling(self.path)
+            os.rmdir(old)
+            self.path.rename(old)
+            try:
+                self.tmp.rename(self.path)
+            except BaseException:
+                old.rename(self.path)
+                raise
+        try:
+            if old is not None:
+                _delete_by_manifest(old)
+            for p in self.consumes:
+                remove(p)
+        except OSError as exc:  # the results are in place: report what is left, not fail
+            warnings.warn(f"the results are in place, but {exc}", RuntimeWarning, stacklevel=2)
+
+
+_staging: list[_Staged] | None = None
+
+
+def _raise_if_interrupted() -> None:
+    if received() is not None:
+        raise Interrupted(received() or 2)
 
 
 def _write_marker(tmp: Path) -> None:
     from importlib import metadata
 
+    files = {}
+    for p in sorted(tmp.rglob("*")):
+        if p.is_symlink() or (not p.is_file() and not p.is_dir()):
+            raise RuntimeError(f"nhms wrote {str(p)!r}, which is not a regular file")
+        if p.is_file():
+            size, digest = _digest(p) or (0, "")
+            files[p.relative_to(tmp).as_posix()] = {"size": size, "sha256": digest}
     try:
         version = metadata.version("nhms")
     except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
         version = "unknown"
-    data = {
-        "format": _FORMAT,
-        "nhms": version,
-        "written_utc": datetime.now(UTC).isoformat(timespec="seconds"),
-        "files": _manifest_of(tmp),
-    }
+    now = datetime.now(UTC).isoformat(timespec="seconds")
+    data = {"format": _FORMAT, "nhms": version, "written_utc": now, "files": files}
     (tmp / MARKER).write_text(json.dumps(data, indent=1) + "\n")
 
 
@@ -356,86 +356,41 @@ def output_dir(
     *,
     inputs: Iterable[str | os.PathLike[str]] = (),
     immediate: bool = False,
+    consumes: Iterable[Path] = (),
 ) -> Iterator[Path]:
-    """Yield a temporary directory that becomes ``out`` when the block succeeds.
+    """Yield a hidden temporary directory that becomes ``out`` when the block succeeds.
 
-    Parameters are those of :func:`check_output_dir`, which runs before the block and again
-    just before the swap. On an exception (``KeyboardInterrupt`` and ``SystemExit``
-    included) the temporary directory is removed and ``out`` is left untouched. Inside
-    :func:`staged_outputs` the finished directory waits there until ``commit()`` instead of
-    being moved into place when the block ends, unless ``immediate`` is True (recovery data
-    such as a benchmark's checkpoint, which must survive the error that ends the command).
+    ``out``, ``force`` and ``inputs`` are checked by :func:`check_output_dir` before the block
+    and again just before the swap. Inside :func:`staged_outputs` the finished directory waits
+    for ``commit()`` unless ``immediate`` (recovery data that must outlive the error ending
+    the command). Once it is in place, the nhms directories ``consumes`` are removed
+    (:func:`remove`). An exception or interrupt removes the temporary directory only.
     """
     inputs = tuple(inputs)
     path = check_output_dir(out, force, inputs=inputs)
     tmp: Path | None = None
-    handed_over = False
     try:
         with deferred():
-            tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}{_PARTIAL}", dir=path.parent))
-            # mkdtemp creates 0700; results are ordinary files that follow the user's umask
-            os.chmod(tmp, 0o777 & ~_current_umask())
+            tmp = _sibling(path)
+            mask = os.umask(0)  # mkdtemp creates 0700; results follow the user's umask
+            os.umask(mask)
+            os.chmod(tmp, 0o777 & ~mask)
         _raise_if_interrupted()
         yield tmp
         _write_marker(tmp)
         _raise_if_interrupted()
+        item = _Staged(tmp, path, force, inputs, tuple(consumes))
         if _staging is not None and not immediate:
-            _staging.append(_Staged(tmp, path, force, inputs))
-            handed_over = True
+            _staging.append(item)
+            tmp = None
             return
         with deferred():
-            _place(tmp, path, force, inputs)
-            handed_over = True
+            item.place()
+            tmp = None
     finally:
-        # Until it is handed over, tmp holds only what this block wrote.
-        if not handed_over and tmp is not None:
-            _remove_partial(tmp)
-
-
-def _raise_if_interrupted() -> None:
-    sig = received()
-    if sig is not None:
-        raise Interrupted(sig)
-
-
-def _remove_partial(tmp: Path) -> None:
-    with deferred():
-        shutil.rmtree(tmp, ignore_errors=True)
-
-
-def _place(tmp: Path, path: Path, force: bool, inputs: tuple[Any, ...]) -> None:
-    """Move the finished ``tmp`` to ``path`` (atomically), then delete the results it replaced."""
-    check_output_dir(path, force, inputs=inputs)
-    if not (path.exists() and any(path.iterdir())):
-        # absent, or an empty directory: rename replaces it in one step
-        tmp.rename(path)
-        return
-    if _exchange(tmp, path):
-        # tmp now holds the old results: delete them by their manifest, never recursively
-        _delete_by_manifest(tmp)
-        return
-    # no atomic exchange here (e.g. not Linux, or a file system without it): two renames,
-    # undoing the first if the second fails so that --out is never left missing
-    old = Path(tempfile.mkdtemp(prefix=f".{path.name}.nhms-old-", dir=path.parent))
-    os.rmdir(old)
-    path.rename(old)
-    try:
-        tmp.rename(path)
-    except BaseException:
-        old.rename(path)
-        raise
-    _delete_by_manifest(old)
-
-
-@dataclass(frozen=True)
-class _Staged:
-    tmp: Path
-    path: Path
-    force: bool
-    inputs: tuple[Any, ...]
-
-
-_staging: list[_Staged] | None = None
+        if tmp is not None:  # not handed over: it holds only what this block wrote
+            with deferred():
+                shutil.rmtree(tmp, ignore_errors=True)
 
 
 class StagedOutputs:
@@ -448,41 +403,29 @@ class StagedOutputs:
         return len(self._items)
 
     def commit(self) -> list[Path]:
-        """Move every staged result into place; returns their paths.
-
-        Raises :class:`~nhms_env._interrupts.Interrupted` instead, and removes them all, if the
-        command line's interrupt guard has recorded a signal (even one a library swallowed).
-        """
-        placed: list[Path] = []
+        """Place every staged result (the guard's recorded signal raises instead)."""
         with deferred():
             try:
                 _raise_if_interrupted()
+                placed = []
                 while self._items:
-                    item = self._items[0]
-                    _place(item.tmp, item.path, item.force, item.inputs)
-                    self._items.pop(0)
-                    placed.append(item.path)
+                    self._items[0].place()
+                    placed.append(self._items.pop(0).path)
+                return placed
             finally:
                 self.discard()
-        return placed
 
     def discard(self) -> None:
-        """Remove every staged result that has not been placed; ``--out`` stays as it was."""
+        """Remove every staged result not yet placed; ``--out`` stays as it was."""
         with deferred():
             while self._items:
-                _remove_partial(self._items.pop().tmp)
+                shutil.rmtree(self._items.pop().tmp, ignore_errors=True)
 
 
 @contextmanager
 def staged_outputs() -> Iterator[StagedOutputs]:
-    """Hold the results of every :func:`output_dir` block finished inside until ``commit()``.
-
-    The command line runs each command inside this block so that nothing reaches ``--out``
-    before the command has printed its last line and no interrupt has been received: the
-    results are then placed as the very last step. If the block ends with an exception (an
-    interrupt or an error), every staged result is removed, so a command that fails leaves
-    ``--out`` as it was.
-    """
+    """Hold the results of every :func:`output_dir` block inside until ``commit()``; an
+    exception out of the block discards them (``--out`` as it was)."""
     global _staging
     if _staging is not None:
         raise RuntimeError("staged_outputs() blocks do not nest")
@@ -501,8 +444,7 @@ def _json_safe(v: Any) -> Any:
         return {str(k): _json_safe(x) for k, x in v.items()}
     if isinstance(v, list | tuple):
         return [_json_safe(x) for x in v]
-    if hasattr(v, "tolist") and not isinstance(v, str | bytes):
-        # numpy scalars and arrays (an array's .item() fails for more than one element)
+    if hasattr(v, "tolist") and not isinstance(v, str | bytes):  # numpy scalars and arrays
         return _json_safe(v.tolist())
     if isinstance(v, float) and not math.isfinite(v):
         return None if math.isnan(v) else ("inf" if v > 0 else "-inf")
@@ -510,9 +452,5 @@ def _json_safe(v: Any) -> Any:
 
 
 def write_json(path: Path, data: Any) -> None:
-    """Write ``data`` as indented, standard JSON.
-
-    Non-finite numbers have no JSON literal: NaN is written as ``null`` and an infinity as
-    the string ``"inf"`` or ``"-inf"``; every other value is written as is.
-    """
+    """Write ``data`` as indented JSON: NaN as ``null``, infinities as ``"inf"``/``"-inf"``."""
     path.write_text(json.dumps(_json_safe(data), indent=2, allow_nan=False) + "\n")

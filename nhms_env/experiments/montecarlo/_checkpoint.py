@@ -22,7 +22,7 @@ import numpy as np
 
 from ._config import BenchmarkConfig, tasks
 
-__all__ = ["checkpoint_path", "delete", "fingerprint", "load", "save"]
+__all__ = ["check", "checkpoint_path", "fingerprint", "load", "save"]
 
 FORMAT = "nhms-benchmark-checkpoint"
 INDEX = "checkpoint.json"
@@ -126,41 +126,54 @@ def save(path: Path, cfg: BenchmarkConfig, chunks: list[dict[str, Any]]) -> None
 
 
 def _bad(path: Path, what: str) -> ValueError:
-    return ValueError(f"checkpoint {str(path)!r} {what}")
+    return ValueError(f"checkpoint {str(path)!r} {what}; resume with the original arguments, "
+                      "or delete the checkpoint to start afresh")  # fmt: skip
 
 
-def _read_index(path: Path, cfg: BenchmarkConfig) -> list[str]:
-    index = path / INDEX
-    if not path.is_dir() or not index.is_file():
-        raise _bad(path, "does not exist: there is nothing to resume (run without --resume)")
-    try:
-        data = json.loads(index.read_text())
-        files = data["chunks"]
-        ok = data.get("format") == FORMAT and isinstance(files, list)
-    except (OSError, ValueError, KeyError, TypeError):
-        ok = False
-    if not ok or not all(isinstance(f, str) and Path(f).name == f for f in files):
-        raise _bad(path, f"has an unreadable {INDEX}; delete the checkpoint to start afresh")
-    if data.get("fingerprint") != fingerprint(cfg):
-        raise _bad(
-            path,
-            "was written for another benchmark configuration (runs, seed, scenarios, "
-            "detectors, plant uncertainty, chunk size or nhms version differ): resume with "
-            "the original arguments, or delete the checkpoint to start afresh",
+def check(path: Path) -> tuple[dict[str, Any], list[str]]:
+    """The index and chunk files of the checkpoint at ``path``, if it is whole: every entry
+    exactly what nhms wrote (manifest), each chunk listed once and present. Else ValueError."""
+    from .._output import read_json, verify
+
+    label = f"checkpoint {str(path)!r}"
+    if not (path / INDEX).is_file():
+        raise ValueError(
+            f"{label} does not exist: there is nothing to resume (run without --resume)"
         )
-    return files
+    written = verify(path, label)
+    data = read_json(path / INDEX, label)
+    files = data.get("chunks") if isinstance(data, dict) else None
+    if not (
+        isinstance(files, list)
+        and data.get("format") == FORMAT
+        and all(isinstance(f, str) and f in written and f != INDEX for f in files)
+    ):
+        raise _bad(path, f"has an unreadable {INDEX}, or one naming files it does not hold")
+    if len(set(files)) < len(files) or data.get("finished_chunks") != len(files):
+        raise _bad(
+            path, f"lists a chunk twice, or {len(files)} chunks as {data.get('finished_chunks')!r}"
+        )
+    return data, files
 
 
 def load(path: Path, cfg: BenchmarkConfig) -> list[dict[str, Any]]:
-    """The finished chunks saved at ``path`` for ``cfg``.
+    """The finished chunks saved at ``path`` for ``cfg`` (see :func:`check`).
 
     Raises
     ------
     ValueError
-        If there is no checkpoint, it is not one nhms wrote, it belongs to another
-        configuration, or a chunk file does not match the configuration.
+        If there is no checkpoint, it is not whole or not what nhms wrote, it belongs to
+        another configuration, or a chunk does not fit the configuration; each names it.
     """
-    files = _read_index(path, cfg)
+    import zipfile
+
+    data, files = check(path)
+    if data.get("fingerprint") != fingerprint(cfg):
+        raise _bad(
+            path,
+            "was written for another benchmark configuration (runs, seed, "
+            "scenarios, detectors, plant uncertainty, chunk size or nhms version differ)",
+        )
     expected = {(j, lo, hi) for _, j, lo, hi in tasks(cfg)}
     out = []
     for name in files:
@@ -172,36 +185,15 @@ def load(path: Path, cfg: BenchmarkConfig) -> list[dict[str, Any]]:
                     spec.name: {k: np.array(z[f"d{i}_{k}"]) for k in _KEYS}
                     for i, spec in enumerate(cfg.specs)
                 }
-        except (OSError, ValueError, KeyError) as exc:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             raise _bad(path, f"has an unreadable chunk {name!r} ({exc})") from None
         j, lo, hi = meta[:3]
-        good = (j, lo, hi) in expected and all(
-            det[s.name]["before"].shape == (hi - lo, len(s.grid))
-            and det[s.name]["after"].shape == (hi - lo, len(s.grid))
-            and det[s.name]["nominal"].shape == (hi - lo, 3)
-            for s in cfg.specs
-        )
-        good = good and plants.shape == (hi - lo, len(cfg.plant_columns))
-        if not good:
+        good = len(meta) == 5 and (j, lo, hi) in expected and plants.shape == (
+            hi - lo, len(cfg.plant_columns)) and all(
+            det[s.name][k].shape == (hi - lo, len(s.grid) if k != "nominal" else 3)
+            for s in cfg.specs for k in _KEYS)  # fmt: skip
+        if not good or name != _chunk_file({"scenario": j, "lo": lo, "hi": hi}):
             raise _bad(path, f"has a chunk {name!r} that does not fit this configuration")
-        out.append(
-            {
-                "scenario": j,
-                "lo": lo,
-                "hi": hi,
-                "det": det,
-                "plants": plants,
-                "monitored_samples_pre": meta[3],
-                "fault_samples": meta[4],
-            }
-        )
+        out.append({"scenario": j, "lo": lo, "hi": hi, "det": det, "plants": plants,
+                    "monitored_samples_pre": meta[3], "fault_samples": meta[4]})  # fmt: skip
     return out
-
-
-def delete(path: Path) -> None:
-    """Remove a checkpoint nhms wrote (file by file, from its manifest)."""
-    from .._output import _delete_by_manifest, check_output_dir
-
-    if path.exists():
-        check_output_dir(path, force=True)
-        _delete_by_manifest(path)

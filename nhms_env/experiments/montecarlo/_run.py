@@ -90,10 +90,16 @@ def _checkpoint_dir(out: Any, checkpoint: Any) -> Path | None:
     return Path(os.path.abspath(Path(os.fspath(checkpoint)).expanduser()))
 
 
-def _prior(cfg: BenchmarkConfig, ckpt: Path | None, resume: bool) -> list[dict[str, Any]]:
+def _prior(
+    cfg: BenchmarkConfig, ckpt: Path | None, resume: bool, whole_only: bool = False
+) -> list[dict[str, Any]]:
+    """The chunks to resume from (every refusal before any work, naming the checkpoint)."""
     if resume:
         if ckpt is None:
             raise ValueError("resume needs a checkpoint: give out (or checkpoint)")
+        if whole_only:  # before calibrating: the fingerprint needs the calibrated grids
+            _checkpoint.check(ckpt)
+            return []
         return _checkpoint.load(ckpt, cfg)
     if ckpt is not None and ckpt.exists():
         raise ValueError(
@@ -154,7 +160,7 @@ def run_benchmark(
     KeyboardInterrupt
         At once on Ctrl-C (workers stopped, nothing written).
     """
-    from .._output import check_output_dir, output_dir
+    from .._output import check_name, check_output_dir, output_dir, remove
 
     if not isinstance(config, BenchmarkConfig):
         raise ValueError(f"config must be a BenchmarkConfig, got {config!r}")
@@ -163,13 +169,14 @@ def run_benchmark(
     nw = (os.cpu_count() or 1) if workers is None else _positive_int(workers, "workers")
     timeout = _timeout(scheduler_timeout)
     ckpt = _checkpoint_dir(out, checkpoint)
+    if ckpt is not None:
+        check_name(ckpt, f"checkpoint {str(ckpt)!r} (kept if the workers are lost)")
     resolve_all(config.specs)
     parallel = scheduler is not None or nw > 1
     t0 = time.perf_counter()
     calibrations = None
     if config.arl0_s is not None:
-        if not resume:
-            _prior(config, ckpt, False)  # a stale checkpoint is refused before calibrating
+        _prior(config, ckpt, bool(resume), whole_only=True)  # refused before calibrating
         try:
             calibrations = calibrate_detectors(
                 _with_factories(config, parallel),
@@ -203,10 +210,12 @@ def run_benchmark(
         runs, roc, summary, arl, config, elapsed, plants_frame(config, chunks), equal
     )
     if out is not None:
-        with output_dir(out, force) as tmp:
+        # the checkpoint goes only once out is in place (at the command line's commit)
+        consumed = (ckpt,) if resume and ckpt is not None else ()
+        with output_dir(out, force, consumes=consumed) as tmp:
             res.write(tmp)
-    if resume and ckpt is not None:
-        _checkpoint.delete(ckpt)
+    elif resume and ckpt is not None:
+        remove(ckpt)
     return res
 
 
