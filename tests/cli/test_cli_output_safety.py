@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import pytest
+
+from tests.conftest import CLIRun, _nhms_command
 
 if TYPE_CHECKING:
     from tests.conftest import NhmsRunner, Snapshot
@@ -96,3 +101,56 @@ def test_a_command_that_fails_after_computing_leaves_out_as_it_was(tmp_path: Pat
     assert r.returncode == 2, r.stderr
     assert "Traceback" not in r.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def _without_root_override() -> None:
+    """preexec_fn: empty the capability bounding set, so that the exec'd nhms (uid 0 in CI)
+    gets no capability, CAP_DAC_OVERRIDE included: file permissions apply to it as to any
+    user. Needs nothing beyond libc's prctl (PR_CAPBSET_DROP); a no-op for a plain user."""
+    import ctypes
+
+    if os.geteuid() != 0:
+        return
+    prctl = ctypes.CDLL(None, use_errno=True).prctl
+    for cap in range(64):
+        if prctl(24, cap, 0, 0, 0) != 0:  # EINVAL past the last capability
+            break
+
+
+def _everything(root: Path) -> dict[str, bytes | None]:
+    return {
+        p.relative_to(root).as_posix(): (p.read_bytes() if p.is_file() else None)
+        for p in sorted(root.rglob("*"))
+    }
+
+
+def _unprivileged(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [*_nhms_command(), *args], capture_output=True, text=True, timeout=300,
+        env=dict(os.environ, MPLBACKEND="Agg"), preexec_fn=_without_root_override, check=False,
+    )  # fmt: skip
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="capabilities and prctl are Linux's")
+def test_force_is_all_or_nothing_without_roots_permission_override(tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    r = _unprivileged("simulate", "--out", str(out), "--duration", "1", "--quiet")
+    assert r.returncode == 0, r.stderr
+    out.chmod(0o555)  # the user's own results, made read-only
+    try:
+        probe = subprocess.run(
+            [sys.executable, "-c", f"open({str(out / 'probe')!r}, 'w')"],
+            capture_output=True, preexec_fn=_without_root_override, check=False,
+        )  # fmt: skip
+        assert probe.returncode != 0, "the capabilities were not dropped"
+        before = _everything(tmp_path)
+        args = ("simulate", "--out", str(out), "--duration", "1", "--seed", "3", "--force")
+        r = _unprivileged(*args, "--quiet")
+        CLIRun(r.returncode, r.stdout, r.stderr).assert_user_error("--out", "not writable")
+        assert _everything(tmp_path) == before  # nothing placed, nothing hidden left over
+    finally:
+        out.chmod(0o755)
+    r = _unprivileged(*args, "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s"]
+    assert _everything(tmp_path) != before
