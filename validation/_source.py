@@ -10,6 +10,7 @@ import contextlib
 import csv
 import gzip
 import importlib.util
+import io
 import lzma
 import os
 import stat
@@ -23,7 +24,8 @@ import pandas as pd
 
 from ._cells import MISSING
 
-__all__ = ["CSV_SUFFIXES", "DELIMITERS", "PARQUET_SUFFIXES", "Source", "open_source", "read_frame"]
+__all__ = ["CSV_SUFFIXES", "DELIMITERS", "LINE_LIMIT", "MEMORY_BUDGET", "PARQUET_SUFFIXES"]
+__all__ += ["Source", "open_source", "read_frame"]
 
 CSV_SUFFIXES = (
     ".csv",
@@ -45,8 +47,12 @@ _COMPRESSIONS = {".gz": "gzip", ".bz2": "bz2", ".xz": "xz", ".zst": "zstd"}
 _NA_TOKENS = sorted(
     {v for t in MISSING for v in (t, t.upper(), t.capitalize())} | {"NaN", "NaT", "<NA>", "#N/A"}
 )
-#: Longest header line read (bytes): a "CSV" without a newline in its first MiB is not one.
-_HEADER_LIMIT = 1 << 20
+#: Longest line of a CSV recording (bytes, after decompression), the header included.
+LINE_LIMIT = 1 << 20
+#: Largest estimated memory a recording may need while it is read (bytes): a CSV's text plus
+#: :data:`_CELL_BYTES` per cell of every column; a Parquet file's uncompressed columns read.
+MEMORY_BUDGET = 4 << 30
+_CELL_BYTES = 48  # per cell: tokens, offsets, float64 or text values (measured 25-60)
 
 
 @dataclass(frozen=True)
@@ -158,10 +164,47 @@ def _read_errors() -> tuple[type[BaseException], ...]:
     return tuple(errors)
 
 
+def _limit(size: int) -> str:
+    return f"{size >> 30} GiB" if size >= 1 << 30 else f"{size >> 20} MiB"
+
+
+class _Bounded(io.RawIOBase):
+    """A CSV's decompressed bytes, read at most a line limit at a time; a line longer than
+    :data:`LINE_LIMIT`, or more text and cells than :data:`MEMORY_BUDGET` allows, raises a
+    ValueError as soon as it is read (the whole file is never needed to know)."""
+
+    def __init__(self, stream: Any, path: Path, columns: int) -> None:
+        self.stream, self.path, self.columns = stream, path, max(columns, 1)
+        self.line = self.size = self.lines = 0
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer: Any) -> int:
+        data = self.stream.read(min(len(buffer), LINE_LIMIT))
+        first, last = data.find(b"\n"), data.rfind(b"\n")
+        # a line inside one read is shorter than the read: check the ones crossing reads
+        if self.line + (len(data) if first < 0 else first) > LINE_LIMIT:
+            raise ValueError(
+                f"line {self.lines + 1} is longer than {_limit(LINE_LIMIT)}, the limit for a "
+                "line of a recording"
+            )
+        self.line = self.line + len(data) if last < 0 else len(data) - last - 1
+        self.size += len(data)
+        self.lines += data.count(b"\n")
+        if self.size + self.lines * self.columns * _CELL_BYTES > MEMORY_BUDGET:
+            raise ValueError(
+                f"reading it would need more than {_limit(MEMORY_BUDGET)} of memory (the limit; "
+                f"{self.lines} lines of {self.columns} column(s) read so far): split the recording"
+            )
+        buffer[: len(data)] = data
+        return len(data)
+
+
 def _header_line(handle: IO[bytes], compression: str | None, path: Path) -> str:
-    stream = _decompressed(handle, compression)
+    stream = _Bounded(_decompressed(handle, compression), path, 1)
     head = b""
-    while b"\n" not in head and len(head) < _HEADER_LIMIT:
+    while b"\n" not in head:
         chunk = stream.read(65536)
         if not chunk:
             break
@@ -188,7 +231,10 @@ def _csv_header(handle: IO[bytes], path: Path, compression: str | None) -> tuple
     if not line.strip():
         raise ValueError(f"{str(path)!r} is empty or its first line is blank; a header is needed")
     sep = _delimiter(path, line)
-    return sep, next(csv.reader([line], delimiter=sep))
+    try:
+        return sep, next(csv.reader([line], delimiter=sep))
+    except csv.Error as exc:  # e.g. a name beyond the csv module's field limit (131072)
+        raise ValueError(f"{str(path)!r}: the header cannot be read as CSV ({exc})") from None
 
 
 def _renamed(raw: Sequence[str], rename: Mapping[str, str] | None) -> tuple[str, ...]:
@@ -238,15 +284,31 @@ def _read(handle: IO[bytes], source: Source, positions: list[int]) -> pd.DataFra
     if source.kind == "parquet":
         import pyarrow.parquet as pq
 
-        table = pq.ParquetFile(handle).read(columns=[source.raw_names[i] for i in positions])
-        return table.to_pandas()
+        file = pq.ParquetFile(handle)
+        names = [source.raw_names[i] for i in positions]
+        meta = file.metadata
+        need = (
+            sum(
+                meta.row_group(g).column(c).total_uncompressed_size
+                for g in range(meta.num_row_groups)
+                for c in range(meta.num_columns)
+                if meta.row_group(g).column(c).path_in_schema in names
+            )
+            + 2 * meta.num_rows * len(names) * _CELL_BYTES
+        )
+        if need > MEMORY_BUDGET:
+            raise ValueError(
+                f"reading it would need more than {_limit(MEMORY_BUDGET)} of memory (the limit; "
+                f"{meta.num_rows} rows of {len(names)} column(s)): split the recording"
+            )
+        return file.read(columns=names).to_pandas()
     # pandas' C parser turns all-number columns into floats (7x faster than reading text);
     # a column with any other cell stays text, and _cells applies the same rules to it cell
     # by cell, quoting a bad cell as written. The missing-value spellings are given in the
     # usual cases; another casing leaves the column as text, where _cells reads it as missing.
-    options: dict[str, Any] = {"compression": source.compression}
+    stream = _Bounded(_decompressed(handle, source.compression), source.path, len(source.names))
     return pd.read_csv(
-        handle,
+        io.BufferedReader(stream, LINE_LIMIT),
         sep=source.delimiter,
         usecols=positions,
         keep_default_na=False,
@@ -254,5 +316,4 @@ def _read(handle: IO[bytes], source: Source, positions: list[int]) -> pd.DataFra
         decimal="," if source.delimiter == ";" else ".",
         low_memory=False,
         encoding="utf-8",
-        **options,
     )

@@ -14,8 +14,13 @@ through subprocesses in test_cli_interrupts.py and test_cli_edges.py.
 from __future__ import annotations
 
 import contextlib
+import gzip
 import io
+import os
+import resource
 import signal
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -232,3 +237,98 @@ def test_fuzz_arguments_and_recordings(base: pd.DataFrame, data: st.DataObject) 
         after = _files_outside(root, out)
         assert after == before, "a file outside --out changed"
         assert not [p for p in root.iterdir() if ".nhms-partial-" in p.name]
+
+
+# -- hostile files: refused in one line, in bounded memory -------------------------------------
+
+#: Address-space cap of the subprocess (bytes): nhms's imports reserve ~2 GiB of virtual
+#: memory; a reader that held a hostile file would need far more, and fail instead of refuse.
+ADDRESS_SPACE = 3 << 30
+#: Largest peak resident memory allowed while a hostile file is refused (bytes).
+PEAK_RSS = 1 << 30
+HEADER = b"time,position,pressure,valve,supply\n"
+
+
+def _gzip(*blocks: tuple[bytes, int]) -> bytes:
+    """A gzip file of ``count`` copies of each block: one member compressed once, repeated
+    (a 3 GiB expansion costs a few MB and milliseconds)."""
+    return b"".join(gzip.compress(block, 1) * count for block, count in blocks)
+
+
+def hostile_file(kind: str, directory: Path) -> Path:
+    """A recording a hostile but realistic user could hand to nhms."""
+    if kind == "sparse NULs":  # a header, then 2 GiB of NUL bytes in a 4 KiB sparse file
+        path = directory / "rec.csv"
+        path.write_bytes(HEADER)
+        os.truncate(path, 2 << 30)
+    elif kind == "gzip of one 3 GiB line":
+        path = directory / "rec.csv.gz"
+        path.write_bytes(_gzip((HEADER, 1), (b"7" * (1 << 20), 3 << 10)))
+    elif kind == "gzip of a 3 GiB header":
+        path = directory / "rec.csv.gz"
+        path.write_bytes(_gzip((b"t" * (1 << 20), 3 << 10)))
+    elif kind == "header field beyond the csv limit":
+        path = directory / "rec.csv"
+        path.write_bytes(b"time," + b"p" * 200_000 + b"\n0,1\n0.001,2\n")
+    else:  # many short rows (for a lowered memory budget)
+        path = directory / "rec.csv.gz"
+        path.write_bytes(_gzip((HEADER, 1), (b"0.001,1,2,3,4\n" * 75_000, 400)))
+    return path
+
+
+def _capped() -> None:
+    resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE, ADDRESS_SPACE))
+
+
+_LOWER_BUDGET = """
+import sys
+import validation._source
+validation._source.MEMORY_BUDGET = 64 << 20
+sys.argv = ["nhms", *sys.argv[1:]]
+from _nhms_launcher import run
+run()
+"""
+
+
+def _run_capped(args: list[str], tmp: Path, script: str | None) -> tuple[int, str, int]:
+    """Exit status, stderr and peak resident bytes of nhms ARGS under :data:`ADDRESS_SPACE`."""
+    exe = Path(sys.executable).with_name("nhms")
+    command = [sys.executable, "-c", script] if script else [str(exe)]
+    if not script and not exe.exists():
+        command = [sys.executable, "-m", "nhms_env.cli"]
+    with open(tmp / "stderr", "w+") as err:
+        p = subprocess.Popen(
+            [*command, *args], stdout=subprocess.DEVNULL, stderr=err, preexec_fn=_capped,
+            env=dict(os.environ, MPLBACKEND="Agg"),
+        )  # fmt: skip
+        _, status, usage = os.wait4(p.pid, 0)
+        p.returncode = os.waitstatus_to_exitcode(status)
+        err.seek(0)
+        return p.returncode, err.read(), usage.ru_maxrss * 1024
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and wait4 as on Linux")
+@pytest.mark.parametrize("command", ["validate", "detect"])
+@pytest.mark.parametrize(
+    ("kind", "limit"),
+    [
+        ("sparse NULs", "1 MiB"),
+        ("gzip of one 3 GiB line", "1 MiB"),
+        ("gzip of a 3 GiB header", "1 MiB"),
+        ("header field beyond the csv limit", "field limit"),
+        ("many rows", "64 MiB"),
+    ],
+)
+def test_hostile_files_are_refused_in_one_line_and_bounded_memory(
+    tmp_path: Path, command: str, kind: str, limit: str
+) -> None:
+    src = hostile_file(kind, tmp_path)
+    args = [command, str(src), "--out", str(tmp_path / "out"), "--quiet"]
+    status, stderr, peak = _run_capped(
+        args, tmp_path, _LOWER_BUDGET if kind == "many rows" else None
+    )
+    lines = stderr.strip().splitlines()
+    assert status == 2 and len(lines) == 1 and "Traceback" not in stderr, (status, stderr)
+    assert lines[0].startswith(f"nhms {command}: error: ") and limit in lines[0], lines
+    assert peak < PEAK_RSS, f"peak RSS {peak / 2**20:.0f} MiB"
+    assert not (tmp_path / "out").exists()

@@ -10,8 +10,6 @@ from typing import TYPE_CHECKING
 
 import pytest
 
-from tests.conftest import CLIRun, _nhms_command
-
 if TYPE_CHECKING:
     from tests.conftest import NhmsRunner, Snapshot
 
@@ -125,8 +123,10 @@ def _everything(root: Path) -> dict[str, bytes | None]:
 
 
 def _unprivileged(*args: str) -> subprocess.CompletedProcess[str]:
+    exe = Path(sys.executable).with_name("nhms")  # as the conftest's nhms fixture runs it
+    command = [str(exe)] if exe.exists() else [sys.executable, "-m", "nhms_env.cli"]
     return subprocess.run(
-        [*_nhms_command(), *args], capture_output=True, text=True, timeout=300,
+        [*command, *args], capture_output=True, text=True, timeout=300,
         env=dict(os.environ, MPLBACKEND="Agg"), preexec_fn=_without_root_override, check=False,
     )  # fmt: skip
 
@@ -146,7 +146,9 @@ def test_force_is_all_or_nothing_without_roots_permission_override(tmp_path: Pat
         before = _everything(tmp_path)
         args = ("simulate", "--out", str(out), "--duration", "1", "--seed", "3", "--force")
         r = _unprivileged(*args, "--quiet")
-        CLIRun(r.returncode, r.stdout, r.stderr).assert_user_error("--out", "not writable")
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1, r.stderr
+        assert "--out" in lines[0] and "not writable" in lines[0], r.stderr
         assert _everything(tmp_path) == before  # nothing placed, nothing hidden left over
     finally:
         out.chmod(0o755)
