@@ -762,3 +762,114 @@ def test_batch_size_errors_name_n_runs_and_seeds() -> None:
         E.simulate_batch(0.01, valve=2e-4, n_runs=2**31)
     with pytest.raises(ValueError, match="seeds"):
         E.simulate_batch(0.01, valve=2e-4, seeds=[])
+
+
+# -- malformed files nhms reads back: manifests and checkpoints --------------------------------
+
+_SHA = "0" * 64
+
+
+def _manifest(files: str) -> str:
+    return '{"format": "nhms-output", "files": ' + files + "}"
+
+
+def _entry(name: str, size: str) -> str:
+    return f'"{name}": {{"size": {size}, "sha256": "{_SHA}"}}'
+
+
+manifest_texts = st.one_of(
+    st.integers(1, 200_000).map(lambda d: _manifest("[" * d + "]" * d)),  # nested 2e5 deep
+    st.sampled_from(["1e400", "-1", "1.5", "true", "NaN", "Infinity", '"1"', "1" * 5000]).map(
+        lambda v: _manifest("{" + _entry("a", v) + "}")  # sizes overflowing or not integers
+    ),
+    st.just(_manifest("{" + _entry("a", "1") + ", " + _entry("a", "1") + "}")),  # duplicate
+    st.binary(max_size=300).map(lambda b: b.decode("latin-1")),
+    st.sampled_from(["../a", "/etc/passwd", "", ".", "a/../../b"]).map(
+        lambda rel: _manifest("{" + _entry(rel, "1") + "}")
+    ),
+)
+
+
+@settings(
+    max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(text=manifest_texts)
+def test_a_malformed_manifest_is_a_value_error_naming_out(tmp_path: Any, text: str) -> None:
+    from nhms_env.experiments import check_output_dir
+    from nhms_env.experiments._output import MARKER
+
+    out = tmp_path / "out"
+    out.mkdir(exist_ok=True)
+    (out / "a").write_text("a")
+    (out / MARKER).write_text(text, encoding="latin-1")
+    with pytest.raises(ValueError, match="--out"):
+        check_output_dir(out, force=True)
+
+
+@pytest.fixture(scope="module")
+def checkpoint_dir(tmp_path_factory: pytest.TempPathFactory) -> Any:
+    from nhms_env.experiments.montecarlo import BenchmarkConfig, run_chunk
+    from nhms_env.experiments.montecarlo._checkpoint import save
+    from nhms_env.experiments.montecarlo._config import tasks
+
+    cfg = BenchmarkConfig.from_names(
+        runs=2, chunk_size=1, scenarios="fault_free", detectors="cusum"
+    )
+    path = tmp_path_factory.mktemp("ckpt") / "b.checkpoint"
+    save(path, cfg, [run_chunk(tasks(cfg)[0])])
+    return cfg, path
+
+
+@settings(
+    max_examples=30, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
+@given(data=st.data())
+def test_a_damaged_checkpoint_is_a_value_error_naming_it(
+    checkpoint_dir: Any, data: st.DataObject
+) -> None:
+    """Chunks cut short or overwritten (even with a manifest that agrees), indexes with a
+    chunk twice, deep or overflowing JSON: a ValueError naming the checkpoint, never more."""
+    import shutil
+    import tempfile
+    from pathlib import Path
+
+    from nhms_env.experiments.montecarlo._checkpoint import load
+
+    cfg, source = checkpoint_dir
+    with tempfile.TemporaryDirectory() as d:
+        path = Path(d) / "b.checkpoint"
+        shutil.copytree(source, path)
+        _damage(path, data)
+        try:
+            load(path, cfg)
+        except ValueError as exc:
+            assert str(path) in str(exc), exc
+
+
+def _damage(path: Any, data: st.DataObject) -> None:
+    import hashlib
+    import json
+
+    from nhms_env.experiments._output import MARKER
+
+    name = data.draw(st.sampled_from(sorted(p.name for p in path.iterdir() if p.name != MARKER)))
+    raw = (path / name).read_bytes()
+    how = data.draw(st.sampled_from(["truncate", "overwrite", "twice", "json"]))
+    if how == "truncate":
+        raw = raw[: data.draw(st.integers(0, len(raw) - 1))]
+    elif how == "overwrite":
+        at = data.draw(st.integers(0, len(raw) - 1))
+        raw = raw[:at] + data.draw(st.binary(min_size=1, max_size=64)) + raw[at + 64 :]
+    elif how == "twice":
+        index = json.loads((path / "checkpoint.json").read_text())
+        name, index["chunks"] = "checkpoint.json", index["chunks"] * 2
+        raw = json.dumps(index).encode()
+    else:
+        name = "checkpoint.json"
+        deep = "[" * 100_000 + "]" * 100_000
+        raw = data.draw(st.sampled_from([deep, '{"finished_chunks": 1e400}'])).encode()
+    (path / name).write_bytes(raw)
+    if data.draw(st.booleans()):  # a manifest that agrees: the reader itself must refuse
+        manifest = json.loads((path / MARKER).read_text())
+        manifest["files"][name] = {"size": len(raw), "sha256": hashlib.sha256(raw).hexdigest()}
+        (path / MARKER).write_text(json.dumps(manifest))

@@ -132,6 +132,9 @@ MUTATIONS = [
     "delimiter",
     "truncate",
     "bool",
+    "long_line",
+    "long_field",
+    "nuls",
 ]
 
 
@@ -166,8 +169,15 @@ def recordings(draw: st.DrawFn, base: pd.DataFrame) -> tuple[str, pd.DataFrame |
     if kind == "delimiter":
         return kind, f.to_csv(index=False, sep=";").encode()
     text = f.to_csv(index=False).encode()
+    cut = text[: draw(st.integers(0, len(text)))]
     if kind == "truncate":
-        return kind, text[: draw(st.integers(0, len(text)))]
+        return kind, cut
+    if kind == "long_line":  # a line around the 1 MiB limit, in the header or a data row
+        return kind, cut + b"9" * draw(st.integers((1 << 20) - 64, (1 << 20) + 64)) + b"\n"
+    if kind == "long_field":  # a header name beyond the csv module's field limit
+        return kind, b"time," + b"p" * draw(st.integers(131_000, 140_000)) + b"\n" + text
+    if kind == "nuls":
+        return kind, cut + b"\0" * draw(st.integers(0, 3 << 20))
     return kind, f
 
 

@@ -392,3 +392,64 @@ def test_reading_does_not_load_the_statistics_stack() -> None:
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
+
+
+# -- bounded memory: a line limit and a memory budget, stated and named ------------------------
+
+
+def _gzip(*blocks: tuple[bytes, int]) -> bytes:
+    return b"".join(gzip.compress(block, 1) * count for block, count in blocks)
+
+
+@pytest.mark.parametrize(
+    ("name", "make"),
+    [
+        ("rec.csv", lambda p: (p.write_bytes(b"time,pressure\n"), os.truncate(p, 2 << 30))),
+        (
+            "rec.csv.gz",
+            lambda p: p.write_bytes(_gzip((b"time,pressure\n", 1), (b"7" * 2**20, 3072))),
+        ),
+        ("rec.csv.gz", lambda p: p.write_bytes(_gzip((b"t" * 2**20, 3072)))),
+        ("rec.csv", lambda p: p.write_bytes(b"time,pressure\n0,1\n" + b"1" * (2**20 + 1) + b"\n")),
+    ],
+    ids=["sparse-NULs", "gzip-3GiB-line", "gzip-3GiB-header", "long-last-line"],
+)
+def test_a_line_over_the_limit_is_refused_naming_it(tmp_path: Path, name: str, make) -> None:
+    from validation._source import LINE_LIMIT
+
+    path = tmp_path / name
+    make(path)
+    with pytest.raises(ValueError, match=f"longer than {LINE_LIMIT >> 20} MiB, the limit"):
+        read_columns(path, ["pressure"])
+
+
+def test_a_line_just_within_the_limit_is_read(tmp_path: Path) -> None:
+    from validation._source import LINE_LIMIT
+
+    pad = LINE_LIMIT - len("0.001,2,") - 1  # the newline is not counted
+    path = tmp_path / "rec.csv"
+    path.write_text("time,pressure,note\n0,1,x\n0.001,2," + "y" * pad + "\n0.002,3,z\n")
+    assert read_columns(path, ["pressure"]).data["pressure"].tolist() == [1.0, 2.0, 3.0]
+
+
+def test_a_header_field_beyond_the_csv_field_limit_is_a_value_error(tmp_path: Path) -> None:
+    path = tmp_path / "rec.csv"
+    path.write_bytes(b"time," + b"p" * 200_000 + b"\n0,1\n0.001,2\n")
+    with pytest.raises(ValueError, match="field limit"):
+        read_columns(path, ["time"])
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".csv.gz", ".parquet"])
+def test_a_recording_beyond_the_memory_budget_is_refused(
+    tmp_path: Path, frame: pd.DataFrame, suffix: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from validation import _source
+
+    path = tmp_path / f"rec{suffix}"
+    big = pd.concat([frame] * 50, ignore_index=True)  # 20 000 rows of 5 columns
+    big["time"] = np.arange(len(big)) / FS
+    big.to_parquet(path) if suffix == ".parquet" else big.to_csv(path, index=False)
+    assert read_columns(path, ["pressure"]).n == len(big)
+    monkeypatch.setattr(_source, "MEMORY_BUDGET", 1 << 20)
+    with pytest.raises(ValueError, match="more than 1 MiB of memory"):
+        read_columns(path, ["pressure"])
