@@ -207,6 +207,7 @@ def check_output_dir(
         raise ValueError("--out must name a directory, got an empty path")
     label = f"--out {text!r}"
     given = Path(os.path.abspath(Path(text).expanduser()))
+    check_name(given, label)
     if given.is_symlink():
         raise ValueError(
             f"{label} is a symbolic link (to {os.readlink(given)!r}); nhms writes only into a "
@@ -225,7 +226,6 @@ def check_output_dir(
         raise ValueError(f"{label} cannot be created: the parent {str(parent)!r} does not exist")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise ValueError(f"{label} cannot be created: the parent {str(parent)!r} is not writable")
-    check_name(path, label)
     return path
 
 

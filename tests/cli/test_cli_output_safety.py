@@ -156,3 +156,20 @@ def test_force_is_all_or_nothing_without_roots_permission_override(tmp_path: Pat
     assert r.returncode == 0, r.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s"]
     assert _everything(tmp_path) != before
+
+
+@pytest.mark.parametrize("size", [240, 255, 256])
+def test_long_out_names_work_or_are_refused_before_any_work(
+    tmp_path: Path, nhms: NhmsRunner, size: int
+) -> None:
+    out = tmp_path / ("r" * size)
+    r = nhms("simulate", "--out", str(out), "--duration", "0.2", "--quiet")
+    if size <= 255:  # the file system's NAME_MAX: the temporary name is cut to fit
+        assert r.returncode == 0, r.stderr
+        assert (out / "recording.csv").is_file()
+        r = nhms("simulate", "--out", str(out), "--duration", "0.2", "--force", "--quiet")
+        assert r.returncode == 0, r.stderr
+        assert [p.name for p in tmp_path.iterdir()] == [out.name]
+    else:
+        r.assert_user_error("--out", "256-byte name", "allows 255")
+        assert list(tmp_path.iterdir()) == []

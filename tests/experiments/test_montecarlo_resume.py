@@ -345,3 +345,15 @@ def test_a_damaged_checkpoint_is_refused_before_any_work(
         run_benchmark(cfg, out=tmp_path / "b", workers=1, progress=False, resume=True)
     assert str(ckpt) in str(info.value) and "--out" not in str(info.value), info.value
     assert ckpt.exists() and not (tmp_path / "b").exists()
+
+
+def test_a_long_out_name_keeps_its_checkpoint_beside_it(plugins, tmp_path: Path) -> None:
+    cfg = _cfg(2)
+    out = tmp_path / ("b" * 250)
+    ckpt = checkpoint_path(out)
+    assert ckpt.parent == tmp_path and len(ckpt.name) <= 255 and ckpt != checkpoint_path(
+        tmp_path / ("b" * 249)
+    )  # fmt: skip
+    save(ckpt, cfg, [run_chunk(tasks(cfg)[0])])
+    run_benchmark(cfg, out=out, workers=1, progress=False, resume=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]

@@ -30,9 +30,16 @@ _KEYS = ("before", "after", "nominal")
 
 
 def checkpoint_path(out: str | os.PathLike[str]) -> Path:
-    """``OUT.checkpoint`` beside the output directory ``out``."""
+    """``OUT.checkpoint`` beside the output directory ``out``; for a name too long for that
+    (NAME_MAX, 255 bytes), its start and a hash of the whole: ``OUT-1234abcd.checkpoint``."""
     p = Path(os.path.abspath(Path(os.fspath(out)).expanduser()))
-    return p.with_name(p.name + ".checkpoint")
+    name = p.name
+    if len(os.fsencode(name + ".checkpoint")) > 255:
+        digest = hashlib.sha256(os.fsencode(name)).hexdigest()[:8]
+        while len(os.fsencode(name)) > 255 - 20:
+            name = name[:-1]
+        name += f"-{digest}"
+    return p.with_name(name + ".checkpoint")
 
 
 def _version() -> str:
