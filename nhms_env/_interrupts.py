@@ -1,17 +1,9 @@
-"""Interrupts (SIGINT, SIGTERM) of the ``nhms`` command line, and short sections they must not cut.
+"""SIGINT and SIGTERM of the ``nhms`` command line, and short sections they must not cut.
 
-The command line installs an :class:`InterruptGuard` for the whole run. Its handler records the
-first signal and raises :class:`Interrupted` (a ``KeyboardInterrupt``, so code that cleans up
-after Ctrl-C cleans up after SIGTERM too). Because the signal is recorded as well as raised, an
-interrupt that some library swallows (an ``except BaseException``, or an exception raised
-inside a ``__del__`` method, which Python prints and ignores) is still seen when the results
-would be moved into place, and the run ends with status 130 / 143 instead of 0.
-
-:func:`deferred` marks a short section that an interrupt must not cut in half (moving results
-into place, removing a temporary directory): inside it the handler only records the signal,
-and the caller checks :func:`received` when the section ends. Without a guard (nhms used as a
-library) it holds Ctrl-C back the same way while the section runs, if Python's default SIGINT
-handler is installed, and raises ``KeyboardInterrupt`` when the section ends.
+:class:`InterruptGuard` records the first signal and raises :class:`Interrupted` (a
+``KeyboardInterrupt``); because it is recorded, an interrupt a library swallows is still
+seen when the results would be placed. Inside :func:`deferred` sections (placing results,
+removing a directory) the signal is only recorded; the caller checks :func:`received`.
 """
 
 from __future__ import annotations
@@ -30,36 +22,25 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class Interrupted(KeyboardInterrupt):
-    """The run was interrupted by a signal (SIGINT or SIGTERM)."""
+    """The run was interrupted by ``signum``; ``name`` e.g. "SIGINT", ``exit_status`` 128+n."""
 
     def __init__(self, signum: int) -> None:
         super().__init__(signum)
         self.signum = int(signum)
-
-    @property
-    def name(self) -> str:
-        """The signal's name, e.g. ``"SIGINT"``."""
-        try:
-            return signal.Signals(self.signum).name
-        except ValueError:  # pragma: no cover - only SIGINT and SIGTERM are handled
-            return f"signal {self.signum}"
-
-    @property
-    def exit_status(self) -> int:
-        """The shell's convention: 128 + the signal number (130 for SIGINT, 143 for SIGTERM)."""
-        return 128 + self.signum
+        self.name = signal.Signals(self.signum).name
+        self.exit_status = 128 + self.signum
 
 
 _active: InterruptGuard | None = None
 
 
 class InterruptGuard:
-    """Record SIGINT and SIGTERM and raise :class:`Interrupted` outside deferred sections.
+    """Record SIGINT/SIGTERM and raise :class:`Interrupted` outside deferred sections.
 
-    Use as a context manager in the main thread: it installs the handler on entry and restores
-    the previous handlers on exit. A signal received by a handler installed earlier that exposes
-    a ``received`` attribute (the console script's import-time handler) is taken over, so an
-    interrupt during the imports is not lost.
+    A context manager for the main thread. A signal recorded by an earlier handler with a
+    ``received`` attribute (the console script's import guard) is taken over. Once a signal
+    has arrived, unraisable exceptions (an interrupt in a ``__del__``, or the failure of an
+    object whose constructor it cut, as llvmlite's while numba compiles) print nothing.
     """
 
     def __init__(self) -> None:
@@ -69,8 +50,7 @@ class InterruptGuard:
         self._unraisable: Any = None
 
     def __call__(self, signum: int, frame: FrameType | None) -> None:
-        if self.received is None:
-            self.received = int(signum)
+        self.received = self.received or int(signum)
         if self._depth == 0:
             raise Interrupted(signum)
 
@@ -79,45 +59,35 @@ class InterruptGuard:
         if threading.current_thread() is not threading.main_thread():
             raise RuntimeError("InterruptGuard must be entered in the main thread")
         for s in SIGNALS:
-            old = signal.getsignal(s)
+            self._previous[s] = old = signal.getsignal(s)
             earlier = getattr(old, "received", None)
-            if self.received is None and isinstance(earlier, int):
-                self.received = earlier
-            self._previous[s] = old
+            self.received = self.received or (earlier if isinstance(earlier, int) else None)
             signal.signal(s, self)
-        self._unraisable = sys.unraisablehook
-        sys.unraisablehook = self._unraisablehook
+        self._unraisable, sys.unraisablehook = sys.unraisablehook, self._hook
         _active = self
         return self
 
     def __exit__(self, *exc: object) -> None:
         global _active
         _active = None
-        # After a signal the process only reports and exits: a half-built object's __del__
-        # may still fail on the way out, and that must not print either
-        sys.unraisablehook = self._unraisable if self.received is None else _quiet_unraisable
+        if self.received is None:  # after a signal, a __del__ may still fail on the way out
+            sys.unraisablehook = self._unraisable
         for s, old in self._previous.items():
             signal.signal(s, old if old is not None else signal.SIG_DFL)
         self._previous.clear()
 
-    def _unraisablehook(self, unraisable: Any) -> None:
-        # An interrupt raised inside a __del__ method or a weakref callback cannot propagate;
-        # Python would print it with a traceback. It is recorded already: say nothing here.
-        # Once a signal has arrived, an object whose constructor it cut (llvmlite's
-        # OutputString while numba compiles) fails in its __del__ with an AttributeError
-        # instead: a consequence of the interrupt, said nothing of either.
-        if isinstance(unraisable.exc_value, KeyboardInterrupt) or self.received is not None:
-            return
-        self._unraisable(unraisable)
+    def _hook(self, unraisable: Any) -> None:
+        if not isinstance(unraisable.exc_value, KeyboardInterrupt) and self.received is None:
+            self._unraisable(unraisable)
 
     def check(self) -> None:
-        """Raise :class:`Interrupted` if a signal has been received (even if swallowed since)."""
+        """Raise :class:`Interrupted` if a signal has been received (even if swallowed)."""
         if self.received is not None:
             raise Interrupted(self.received)
 
     @contextmanager
     def deferred(self) -> Iterator[None]:
-        """Record signals without raising while the block runs (nestable)."""
+        """Only record signals while the block runs (nestable)."""
         self._depth += 1
         try:
             yield
@@ -125,12 +95,8 @@ class InterruptGuard:
             self._depth -= 1
 
     def finish(self) -> None:
-        """From now on only record signals: the run has committed its results."""
+        """From now on only record signals: the run has decided its outcome."""
         self._depth += 1
-
-
-def _quiet_unraisable(unraisable: Any) -> None:
-    """The unraisable hook once an interrupt has decided the exit: report nothing."""
 
 
 def active_guard() -> InterruptGuard | None:
@@ -145,7 +111,8 @@ def received() -> int | None:
 
 @contextmanager
 def deferred() -> Iterator[None]:
-    """Hold interrupts back while a short section runs (see the module docstring)."""
+    """Hold interrupts back while a short section runs. Without a guard (nhms as a library,
+    Python's own SIGINT handler installed) Ctrl-C is held too, and raised when it ends."""
     if _active is not None:
         with _active.deferred():
             yield
@@ -154,15 +121,10 @@ def deferred() -> Iterator[None]:
         threading.current_thread() is not threading.main_thread()
         or signal.getsignal(signal.SIGINT) is not signal.default_int_handler
     ):
-        # Someone else handles SIGINT (or we cannot install handlers here): leave it to them.
-        yield
+        yield  # someone else handles SIGINT (or no handler can be installed here)
         return
     got: list[int] = []
-
-    def record(signum: int, frame: FrameType | None) -> None:
-        got.append(signum)
-
-    signal.signal(signal.SIGINT, record)
+    signal.signal(signal.SIGINT, lambda signum, frame: got.append(signum))
     try:
         yield
     finally:

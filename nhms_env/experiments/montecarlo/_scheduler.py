@@ -1,11 +1,9 @@
 """Connect to a Dask scheduler, or say in one line why not, within a bounded time.
 
-``distributed.Client`` waits without a time limit for the handshake of whatever listens at
-the address: a silent TCP server keeps it waiting for minutes, and an HTTP server's reply is
-read as a message length of exabytes (a ``MemoryError``). A Dask scheduler writes its
-handshake as soon as it accepts a connection, so for ``tcp://`` addresses the benchmark
-first opens a plain socket, with a timeout, and checks that the first eight bytes are a
-plausible Dask frame length before handing the address to the client.
+``distributed.Client`` waits without limit for whatever listens at the address (a silent
+server keeps it for minutes; an HTTP reply reads as an exabyte message length). A Dask
+scheduler writes its handshake at once, so a ``tcp://`` address is first probed with a plain
+socket: the first eight bytes must be a plausible frame length.
 """
 
 from __future__ import annotations
@@ -18,10 +16,11 @@ __all__ = ["CONNECT_TIMEOUT", "connect_client", "probe_scheduler"]
 
 #: Seconds to wait for a scheduler to accept a connection and answer.
 CONNECT_TIMEOUT = 10.0
-_MAX_HANDSHAKE = 1 << 20  # a Dask handshake is a few hundred bytes
 
 
-def _parse(address: Any) -> tuple[str, str, int | None]:
+def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
+    """Check that a Dask scheduler answers at a ``tcp://`` address (others are left to
+    ``distributed``); ValueError for a malformed address, else ConnectionError saying why."""
     from distributed.comm.addressing import parse_address, parse_host_port
 
     if not isinstance(address, str) or not address.strip():
@@ -30,69 +29,34 @@ def _parse(address: Any) -> tuple[str, str, int | None]:
     try:
         scheme, loc = parse_address(text)
         if scheme != "tcp":
-            return text, scheme, None
+            return
         host, port = parse_host_port(loc)
     except (ValueError, TypeError) as exc:
         raise ValueError(
             f"scheduler {text!r} is not an address such as tcp://host:8786 ({exc})"
         ) from None
-    return text, host, int(port)
-
-
-def _recv(sock: socket.socket, n: int) -> bytes:
-    data = b""
-    while len(data) < n:
-        part = sock.recv(n - len(data))
-        if not part:
-            break
-        data += part
-    return data
-
-
-def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
-    """Check that a Dask scheduler answers at a ``tcp://`` address within ``timeout`` s.
-
-    Other protocols (``tls://``, ``ucx://`` ...) are left to ``distributed``.
-
-    Raises
-    ------
-    ValueError
-        If the address is malformed.
-    ConnectionError
-        If nothing accepts the connection, nothing answers in time, or what answers is not a
-        Dask scheduler.
-    """
-    text, host, port = _parse(address)
-    if port is None:
-        return
+    head, why = b"", "the connection was closed without a Dask handshake"
     try:
-        sock = socket.create_connection((host, port), timeout=timeout)
+        sock = socket.create_connection((host, int(port)), timeout=timeout)
     except TimeoutError:
-        raise ConnectionError(f"scheduler {text!r}: no connection within {timeout:g} s") from None
+        why = f"no connection within {timeout:g} s"
     except OSError as exc:
-        raise ConnectionError(
-            f"scheduler {text!r}: cannot connect ({exc.strerror or exc})"
-        ) from None
-    with sock:
-        sock.settimeout(timeout)
+        why = f"cannot connect ({exc.strerror or exc})"
+    else:
         try:
-            head = _recv(sock, 8)
+            with sock:
+                while len(head) < 8 and (part := sock.recv(8 - len(head))):
+                    head += part
         except TimeoutError:
-            raise ConnectionError(
-                f"scheduler {text!r}: something listens there but sent nothing within "
-                f"{timeout:g} s; a Dask scheduler answers at once: is it one?"
-            ) from None
+            why = f"something listens there but sent nothing within {timeout:g} s; a Dask "
+            why += "scheduler answers at once: is it one?"
         except OSError as exc:
-            raise ConnectionError(f"scheduler {text!r}: connection failed ({exc})") from None
-    if len(head) < 8:
-        raise ConnectionError(
-            f"scheduler {text!r}: the connection was closed without a Dask handshake"
-        )
-    (size,) = struct.unpack("Q", head)
-    if not 0 < size <= _MAX_HANDSHAKE:
-        raise ConnectionError(
-            f"scheduler {text!r} answered, but not as a Dask scheduler (it sent {head!r})"
-        )
+            why = f"connection failed ({exc})"
+    if len(head) == 8 and 0 < struct.unpack("Q", head)[0] <= 1 << 20:  # a few hundred bytes
+        return
+    if len(head) == 8:
+        why = f"it answered, but not as a Dask scheduler (it sent {head!r})"
+    raise ConnectionError(f"scheduler {text!r}: {why}")
 
 
 def connect_client(address: str, timeout: float = CONNECT_TIMEOUT) -> Any:
