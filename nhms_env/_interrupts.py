@@ -16,7 +16,7 @@ from contextlib import contextmanager
 from types import FrameType
 from typing import Any
 
-__all__ = ["InterruptGuard", "Interrupted", "active_guard", "deferred", "received"]
+__all__ = ["InterruptGuard", "Interrupted", "deferred", "received"]
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
@@ -97,11 +97,6 @@ class InterruptGuard:
     def finish(self) -> None:
         """From now on only record signals: the run has decided its outcome."""
         self._depth += 1
-
-
-def active_guard() -> InterruptGuard | None:
-    """The guard installed by the command line, if any."""
-    return _active
 
 
 def received() -> int | None:

@@ -368,9 +368,6 @@ class StagedOutputs:
     def __init__(self, items: list[_Staged]) -> None:
         self._items = items
 
-    def __len__(self) -> int:
-        return len(self._items)
-
     def commit(self) -> list[Path]:
         """Place every staged result; a signal the guard recorded raises instead."""
         with deferred():

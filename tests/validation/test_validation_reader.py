@@ -401,26 +401,27 @@ def _gzip(*blocks: tuple[bytes, int]) -> bytes:
     return b"".join(gzip.compress(block, 1) * count for block, count in blocks)
 
 
-@pytest.mark.parametrize(
-    ("name", "make"),
-    [
-        ("rec.csv", lambda p: (p.write_bytes(b"time,pressure\n"), os.truncate(p, 2 << 30))),
-        (
-            "rec.csv.gz",
-            lambda p: p.write_bytes(_gzip((b"time,pressure\n", 1), (b"7" * 2**20, 3072))),
-        ),
-        ("rec.csv.gz", lambda p: p.write_bytes(_gzip((b"t" * 2**20, 3072)))),
-        ("rec.csv", lambda p: p.write_bytes(b"time,pressure\n0,1\n" + b"1" * (2**20 + 1) + b"\n")),
-    ],
-    ids=["sparse-NULs", "gzip-3GiB-line", "gzip-3GiB-header", "long-last-line"],
-)
-def test_a_line_over_the_limit_is_refused_naming_it(tmp_path: Path, name: str, make) -> None:
+def _overlong(kind: str, directory: Path) -> Path:
+    """A recording with a line over the limit: sparse NULs, gzip bombs, a long last line."""
+    path = directory / ("rec.csv.gz" if kind.startswith("gzip") else "rec.csv")
+    if kind == "sparse-NULs":  # 2 GiB of NUL bytes after the header, in a 4 KiB file
+        path.write_bytes(b"time,pressure\n")
+        os.truncate(path, 2 << 30)
+    elif kind == "gzip-3GiB-line":
+        path.write_bytes(_gzip((b"time,pressure\n", 1), (b"7" * 2**20, 3072)))
+    elif kind == "gzip-3GiB-header":
+        path.write_bytes(_gzip((b"t" * 2**20, 3072)))
+    else:
+        path.write_bytes(b"time,pressure\n0,1\n" + b"1" * (2**20 + 1) + b"\n")
+    return path
+
+
+@pytest.mark.parametrize("kind", ["sparse-NULs", "gzip-3GiB-line", "gzip-3GiB-header", "last-line"])
+def test_a_line_over_the_limit_is_refused_naming_it(tmp_path: Path, kind: str) -> None:
     from validation._source import LINE_LIMIT
 
-    path = tmp_path / name
-    make(path)
     with pytest.raises(ValueError, match=f"longer than {LINE_LIMIT >> 20} MiB, the limit"):
-        read_columns(path, ["pressure"])
+        read_columns(_overlong(kind, tmp_path), ["pressure"])
 
 
 def test_a_line_just_within_the_limit_is_read(tmp_path: Path) -> None:
