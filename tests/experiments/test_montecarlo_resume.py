@@ -357,3 +357,23 @@ def test_a_long_out_name_keeps_its_checkpoint_beside_it(plugins, tmp_path: Path)
     save(ckpt, cfg, [run_chunk(tasks(cfg)[0])])
     run_benchmark(cfg, out=out, workers=1, progress=False, resume=True)
     assert sorted(p.name for p in tmp_path.iterdir()) == [out.name]
+
+
+def test_an_arl0_checkpoint_for_another_configuration_is_refused_before_calibrating(
+    plugins, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from nhms_env.experiments.montecarlo import _run
+
+    given = replace(_cfg(2), arl0_s=60.0)
+    ckpt = checkpoint_path(tmp_path / "b")
+    save(ckpt, given, [], given)
+
+    def calibrating(*a: Any, **k: Any) -> Any:
+        raise AssertionError("calibrating")
+
+    monkeypatch.setattr(_run, "calibrate_detectors", calibrating)
+    with pytest.raises(ValueError, match="another benchmark configuration"):
+        run_benchmark(replace(given, seed=1), out=tmp_path / "b", workers=1, progress=False,
+                      resume=True)  # fmt: skip
+    with pytest.raises(AssertionError, match="calibrating"):  # the same one passes the check
+        run_benchmark(given, out=tmp_path / "b", workers=1, progress=False, resume=True)

@@ -74,8 +74,9 @@ def _chunk_file(scenario: int, lo: int, hi: int) -> str:
     return f"chunk-s{scenario}-r{lo}-{hi}.npz"
 
 
-def save(path: Path, cfg: BenchmarkConfig, chunks: list[dict[str, Any]]) -> None:
-    """Write the finished ``chunks`` to ``path`` (replacing an earlier checkpoint nhms wrote)."""
+def save(path: Path, cfg: BenchmarkConfig, chunks: list[dict[str, Any]], given: Any = None) -> None:
+    """Write the finished ``chunks`` of ``cfg`` to ``path`` (replacing an earlier checkpoint
+    nhms wrote); ``given``: the configuration before calibration, checked before it."""
     from .._output import output_dir, write_json
 
     with output_dir(path, force=True, immediate=True) as tmp:
@@ -90,6 +91,7 @@ def save(path: Path, cfg: BenchmarkConfig, chunks: list[dict[str, Any]]) -> None
             np.savez(tmp / files[-1], **arrays)  # type: ignore[arg-type]
         index = {"format": FORMAT, "fingerprint": fingerprint(cfg), "finished_chunks": len(files)}
         index |= {"total_chunks": len(tasks(cfg)), "chunks": files, "config": _description(cfg)}
+        index["given"] = fingerprint(cfg if given is None else given)
         write_json(tmp / INDEX, index)
 
 

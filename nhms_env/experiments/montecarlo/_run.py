@@ -97,8 +97,10 @@ def _prior(
     if resume:
         if ckpt is None:
             raise ValueError("resume needs a checkpoint: give out (or checkpoint)")
-        if whole_only:  # before calibrating: the fingerprint needs the calibrated grids
-            _checkpoint.check(ckpt)
+        if whole_only:  # before calibrating: the configuration as given must match too
+            data, _ = _checkpoint.check(ckpt)
+            if data.get("given") != _checkpoint.fingerprint(cfg):
+                _checkpoint.load(ckpt, cfg)  # raises, naming what differs
             return []
         return _checkpoint.load(ckpt, cfg)
     if ckpt is not None and ckpt.exists():
@@ -174,7 +176,7 @@ def run_benchmark(
     resolve_all(config.specs)
     parallel = scheduler is not None or nw > 1
     t0 = time.perf_counter()
-    calibrations = None
+    calibrations, given = None, config
     if config.arl0_s is not None:
         _prior(config, ckpt, bool(resume), whole_only=True)  # refused before calibrating
         try:
@@ -199,7 +201,7 @@ def run_benchmark(
     have = {(c["scenario"], c["lo"]) for c in done}
     run_cfg = _with_factories(config, parallel)
     todo = [(run_cfg, j, lo, hi) for _, j, lo, hi in tasks(config) if (j, lo) not in have]
-    new = _execute(config, todo, done, nw, scheduler, timeout, progress, ckpt)
+    new = _execute(config, todo, done, nw, scheduler, timeout, progress, ckpt, given)
     elapsed = time.perf_counter() - t0
     chunks = done + new
     runs, roc, summary, arl = build_tables(config, chunks)
@@ -228,6 +230,7 @@ def _execute(
     timeout: float,
     progress: bool,
     ckpt: Path | None,
+    given: BenchmarkConfig,
 ) -> list[dict[str, Any]]:
     from tqdm.auto import tqdm
 
@@ -259,7 +262,7 @@ def _execute(
         finished = done + lost.results
         kept = ""
         if ckpt is not None and lost.results:
-            _checkpoint.save(ckpt, config, finished)
+            _checkpoint.save(ckpt, config, finished, given)
             kept = (
                 f"; the finished runs are kept in {str(ckpt)!r}: run the same command "
                 "with --resume to compute only the missing ones"
