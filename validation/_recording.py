@@ -289,7 +289,8 @@ def read_columns(
     FileNotFoundError
         If ``path`` does not exist.
     ValueError
-        An unknown suffix; a directory, FIFO or device; a file that cannot be read; a
+        An unknown suffix; a directory, FIFO or device; a file that cannot be read, has a
+        line over 1 MiB or would need more than 4 GiB of memory (docs/validation.md); a
         missing or duplicated column; text, booleans or missing values in a number column;
         a bad flag; a time column that is missing values, not increasing or not uniform;
         ``fs`` disagreeing with it. Each message names the file, and the column and the

@@ -33,7 +33,8 @@ from .._interrupts import Interrupted, deferred, received
 from ._json import write_json
 
 __all__ = ["MARKER", "OutputExistsError", "StagedOutputs", "check_name", "check_output_dir"]
-__all__ += ["output_dir", "read_json", "remove", "staged_outputs", "verify", "write_json"]
+__all__ += ["nhms_version", "output_dir", "read_json", "remove", "staged_outputs", "verify"]
+__all__ += ["write_json"]
 
 #: Name of the manifest nhms writes into every results directory.
 MARKER = ".nhms-output.json"
@@ -301,9 +302,17 @@ def _raise_if_interrupted() -> None:
         raise Interrupted(sig)
 
 
-def _write_marker(tmp: Path) -> None:
+def nhms_version() -> str:
+    """The installed nhms version, recorded in every manifest and checkpoint."""
     from importlib import metadata
 
+    try:
+        return metadata.version("nhms")
+    except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return "unknown"
+
+
+def _write_marker(tmp: Path) -> None:
     files = {}
     for p in sorted(tmp.rglob("*")):
         if p.is_symlink() or not (p.is_file() or p.is_dir()):  # pragma: no cover
@@ -311,12 +320,8 @@ def _write_marker(tmp: Path) -> None:
         if p.is_file():
             size, digest = _digest(p) or (0, "")
             files[p.relative_to(tmp).as_posix()] = {"size": size, "sha256": digest}
-    try:
-        version = metadata.version("nhms")
-    except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
-        version = "unknown"
     now = datetime.now(UTC).isoformat(timespec="seconds")
-    data = {"format": _FORMAT, "nhms": version, "written_utc": now, "files": files}
+    data = {"format": _FORMAT, "nhms": nhms_version(), "written_utc": now, "files": files}
     (tmp / MARKER).write_text(json.dumps(data, indent=1) + "\n")
 
 

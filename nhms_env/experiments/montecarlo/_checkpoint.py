@@ -41,16 +41,12 @@ def checkpoint_path(out: str | os.PathLike[str]) -> Path:
 
 
 def _description(cfg: BenchmarkConfig) -> dict[str, Any]:
-    from importlib import metadata
+    from .._output import nhms_version
 
-    try:
-        version = metadata.version("nhms")
-    except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
-        version = "unknown"
     unc = cfg.uncertainty
     spread = None if unc is None else {"std": unc.std, "offset": unc.offset}
     return {
-        "nhms": version,
+        "nhms": nhms_version(),
         **{k: getattr(cfg, k) for k in ("runs", "seed", "chunk_size", "window")},
         **{k: repr(getattr(cfg, k)) for k in ("valve", "duration", "train", "monitor_start")},
         "scenarios": [repr(s) for s in cfg.scenarios],
