@@ -234,7 +234,7 @@ def _csv_header(handle: IO[bytes], path: Path, compression: str | None) -> tuple
     try:
         return sep, next(csv.reader([line], delimiter=sep))
     except csv.Error as exc:  # e.g. a name beyond the csv module's field limit (131072)
-        raise ValueError(f"{str(path)!r}: the header cannot be read as CSV ({exc})") from None
+        raise ValueError(f"its header cannot be read as CSV ({exc})") from None  # file named above
 
 
 def _renamed(raw: Sequence[str], rename: Mapping[str, str] | None) -> tuple[str, ...]:
