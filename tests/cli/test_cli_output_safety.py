@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -96,3 +99,77 @@ def test_a_command_that_fails_after_computing_leaves_out_as_it_was(tmp_path: Pat
     assert r.returncode == 2, r.stderr
     assert "Traceback" not in r.stderr
     assert list(tmp_path.iterdir()) == []
+
+
+def _without_root_override() -> None:
+    """preexec_fn: empty the capability bounding set, so that the exec'd nhms (uid 0 in CI)
+    gets no capability, CAP_DAC_OVERRIDE included: file permissions apply to it as to any
+    user. Needs nothing beyond libc's prctl (PR_CAPBSET_DROP); a no-op for a plain user."""
+    import ctypes
+
+    if os.geteuid() != 0:
+        return
+    prctl = ctypes.CDLL(None, use_errno=True).prctl
+    for cap in range(64):
+        if prctl(24, cap, 0, 0, 0) != 0:  # EINVAL past the last capability
+            break
+
+
+def _everything(root: Path) -> dict[str, bytes | None]:
+    return {
+        p.relative_to(root).as_posix(): (p.read_bytes() if p.is_file() else None)
+        for p in sorted(root.rglob("*"))
+    }
+
+
+def _unprivileged(*args: str) -> subprocess.CompletedProcess[str]:
+    exe = Path(sys.executable).with_name("nhms")  # as the conftest's nhms fixture runs it
+    command = [str(exe)] if exe.exists() else [sys.executable, "-m", "nhms_env.cli"]
+    return subprocess.run(
+        [*command, *args], capture_output=True, text=True, timeout=300,
+        env=dict(os.environ, MPLBACKEND="Agg"), preexec_fn=_without_root_override, check=False,
+    )  # fmt: skip
+
+
+@pytest.mark.skipif(sys.platform != "linux", reason="capabilities and prctl are Linux's")
+def test_force_is_all_or_nothing_without_roots_permission_override(tmp_path: Path) -> None:
+    out = tmp_path / "s"
+    r = _unprivileged("simulate", "--out", str(out), "--duration", "1", "--quiet")
+    assert r.returncode == 0, r.stderr
+    out.chmod(0o555)  # the user's own results, made read-only
+    try:
+        probe = subprocess.run(
+            [sys.executable, "-c", f"open({str(out / 'probe')!r}, 'w')"],
+            capture_output=True, preexec_fn=_without_root_override, check=False,
+        )  # fmt: skip
+        assert probe.returncode != 0, "the capabilities were not dropped"
+        before = _everything(tmp_path)
+        args = ("simulate", "--out", str(out), "--duration", "1", "--seed", "3", "--force")
+        r = _unprivileged(*args, "--quiet")
+        lines = r.stderr.strip().splitlines()
+        assert r.returncode == 2 and len(lines) == 1, r.stderr
+        assert "--out" in lines[0] and "not writable" in lines[0], r.stderr
+        assert _everything(tmp_path) == before  # nothing placed, nothing hidden left over
+    finally:
+        out.chmod(0o755)
+    r = _unprivileged(*args, "--quiet")
+    assert r.returncode == 0, r.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s"]
+    assert _everything(tmp_path) != before
+
+
+@pytest.mark.parametrize("size", [240, 255, 256])
+def test_long_out_names_work_or_are_refused_before_any_work(
+    tmp_path: Path, nhms: NhmsRunner, size: int
+) -> None:
+    out = tmp_path / ("r" * size)
+    r = nhms("simulate", "--out", str(out), "--duration", "0.2", "--quiet")
+    if size <= 255:  # the file system's NAME_MAX: the temporary name is cut to fit
+        assert r.returncode == 0, r.stderr
+        assert (out / "recording.csv").is_file()
+        r = nhms("simulate", "--out", str(out), "--duration", "0.2", "--force", "--quiet")
+        assert r.returncode == 0, r.stderr
+        assert [p.name for p in tmp_path.iterdir()] == [out.name]
+    else:
+        r.assert_user_error("--out", "256-byte name", "allows 255")
+        assert list(tmp_path.iterdir()) == []
