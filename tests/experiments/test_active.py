@@ -223,6 +223,25 @@ def test_resume_from_a_checkpoint_by_the_benchmark_rules(local, plugins, tmp_pat
     with pytest.raises(ValueError, match="another comparison"):
         run_active(other, out=out, workers=1, progress=False, resume=True)
     assert not out.exists()
+    # the final write fails (a directory nhms did not write took --out while the missing
+    # chunks ran): the finished chunks are kept whole for a second --resume
+    from nhms_env.experiments.active import _result
+
+    write = _result.ActiveResult.write
+
+    def write_then_lose_out(self, tmp):
+        write(self, tmp)
+        out.mkdir()
+        (out / "mine.txt").write_text("a user's file")
+
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(_result.ActiveResult, "write", write_then_lose_out)
+        with pytest.raises(ValueError, match="nhms did not write|already holds|not empty"):
+            run_active(cfg, out=out, workers=1, progress=False, resume=True)
+    assert (out / "mine.txt").read_text() == "a user's file"
+    assert len(_checkpoint.load(ckpt, cfg, set(all_tasks))) == 2
+    (out / "mine.txt").unlink()
+    out.rmdir()
     res = run_active(cfg, out=out, workers=1, progress=False, resume=True)
     pd.testing.assert_frame_equal(res.episodes, local.episodes)
     assert not ckpt.exists() and (out / "policies.csv").is_file()

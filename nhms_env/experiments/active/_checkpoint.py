@@ -1,40 +1,38 @@
 """Finished chunks of a policy comparison kept for ``resume``, by the detector benchmark's rules.
 
-As :mod:`nhms_env.experiments.montecarlo._checkpoint` (whose path and delete functions this
-module uses): when the workers or the cluster are lost the finished chunks go to
+As :mod:`nhms_env.experiments.montecarlo._checkpoint` (whose path and whole-checkpoint check
+this module uses): when the workers or the cluster are lost the finished chunks go to
 ``OUT.checkpoint/`` beside the output directory (an nhms results directory with a manifest:
 one ``.npz`` of plain arrays per chunk, no pickles, and ``checkpoint.json`` with the
-configuration's fingerprint); ``resume`` loads them, runs the missing chunks, writes ``OUT``
-and deletes the checkpoint; a checkpoint is never read for another configuration.
+configuration's fingerprint); ``resume`` checks it whole before any work, runs the missing
+chunks and writes ``OUT``; the checkpoint is removed only once ``OUT`` is in place
+(``output_dir(consumes=...)``), and is never read for another configuration.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import zipfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from ..montecarlo._checkpoint import checkpoint_path, delete
+from ..montecarlo._checkpoint import check, checkpoint_path
 from ._chunk import EPISODE_ARRAYS
 from ._config import ActiveConfig
 
-__all__ = ["checkpoint_path", "delete", "fingerprint", "load", "save"]
+__all__ = ["checkpoint_path", "fingerprint", "load", "save"]
 
 FORMAT = "nhms-active-checkpoint"
 INDEX = "checkpoint.json"
 
 
 def _description(cfg: ActiveConfig) -> dict[str, Any]:
-    from importlib import metadata
+    from .._output import nhms_version
 
-    try:
-        version = metadata.version("nhms")
-    except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
-        version = "unknown"
-    return {"nhms": version, **cfg.describe()}
+    return {"nhms": nhms_version(), **cfg.describe()}
 
 
 def fingerprint(cfg: ActiveConfig) -> str:
@@ -82,17 +80,7 @@ def load(path: Path, cfg: ActiveConfig, expected: set[tuple[int, int, int]]) -> 
         If there is no checkpoint, it is not one nhms wrote for this configuration, or a
         chunk does not fit it.
     """
-    index = path / INDEX
-    if not path.is_dir() or not index.is_file():
-        raise _bad(path, "does not exist: there is nothing to resume (run without --resume)")
-    try:
-        data = json.loads(index.read_text())
-        files = data["chunks"]
-        ok = data.get("format") == FORMAT and isinstance(files, list)
-    except (OSError, ValueError, KeyError, TypeError):
-        ok = False
-    if not ok or not all(isinstance(f, str) and Path(f).name == f for f in files):
-        raise _bad(path, f"has an unreadable {INDEX}; delete the checkpoint to start afresh")
+    data, files = check(path, FORMAT)
     if data.get("fingerprint") != fingerprint(cfg):
         raise _bad(
             path,
@@ -107,9 +95,10 @@ def load(path: Path, cfg: ActiveConfig, expected: set[tuple[int, int, int]]) -> 
                 j, lo, hi = (int(v) for v in z["meta"])
                 c: dict[str, Any] = {"policy": j, "lo": lo, "hi": hi}
                 c.update({k: np.array(z[k]) for k in EPISODE_ARRAYS})
-        except (OSError, ValueError, KeyError) as exc:
+        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
             raise _bad(path, f"has an unreadable chunk {name!r} ({exc})") from None
-        if (j, lo, hi) not in expected or any(len(c[k]) != hi - lo for k in EPISODE_ARRAYS):
+        sizes_fit = all(len(c[k]) == hi - lo for k in EPISODE_ARRAYS)
+        if (j, lo, hi) not in expected or name != _name(c) or not sizes_fit:
             raise _bad(path, f"has a chunk {name!r} that does not fit this configuration")
         out.append(c)
     return out

@@ -139,11 +139,10 @@ def run_active(
         reliability_frame(episodes),
         time.perf_counter() - t0,
     )
-    if out is not None:
-        with output_dir(out, force) as tmp:
+    if out is not None:  # the checkpoint goes only once the results are in place
+        consumes = (ckpt,) if resume and ckpt is not None else ()
+        with output_dir(out, force, consumes=consumes) as tmp:
             res.write(tmp)
-    if resume and ckpt is not None:
-        _checkpoint.delete(ckpt)
     return res
 
 

@@ -98,9 +98,10 @@ def _bad(path: Path, what: str) -> ValueError:
     )
 
 
-def check(path: Path) -> tuple[dict[str, Any], list[str]]:
+def check(path: Path, fmt: str = FORMAT) -> tuple[dict[str, Any], list[str]]:
     """The index and chunk files of the checkpoint at ``path`` if it is whole: every entry
-    what nhms wrote (its manifest), each chunk listed once and present; else ValueError."""
+    what nhms wrote (its manifest), its index of format ``fmt``, each chunk listed once and
+    present; else ValueError naming the checkpoint. Every job's checkpoint is checked here."""
     from .._output import read_json, verify
 
     label = f"checkpoint {str(path)!r}"
@@ -111,7 +112,7 @@ def check(path: Path) -> tuple[dict[str, Any], list[str]]:
     written = verify(path, label)
     data = read_json(path / INDEX, label)
     files = data.get("chunks") if isinstance(data, dict) else None
-    if not (isinstance(files, list) and data.get("format") == FORMAT):
+    if not (isinstance(files, list) and data.get("format") == fmt):
         raise _bad(path, f"has an unreadable {INDEX}")
     if not all(isinstance(f, str) and f in written and f.endswith(".npz") for f in files):
         raise _bad(path, f"has an {INDEX} naming files it does not hold")
