@@ -43,6 +43,7 @@ if TYPE_CHECKING:
     from .data_calibration import ARNoise, DataCalibration, calibrate_threshold
     from .glrt import GLRTScanResult, glrt_scan, glrt_statistic
     from .metrics import DetectionMetrics, arl_estimate, detection_metrics, run_lengths
+    from .proportion import clopper_pearson
     from .registry import (
         detector_names,
         make_detector,
@@ -87,6 +88,7 @@ _WHERE = {
     "calibrate_threshold": "data_calibration",
     "check_calibration": "calibration_check",
     "check_detector": "_check",
+    "clopper_pearson": "proportion",
     "cusum_arl": "arl",
     "detection_metrics": "metrics",
     "detector_checks": "_check",
@@ -140,6 +142,7 @@ __all__ = [
     "calibrate_threshold",
     "check_calibration",
     "check_detector",
+    "clopper_pearson",
     "cusum_arl",
     "detection_metrics",
     "detector_checks",
