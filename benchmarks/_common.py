@@ -95,16 +95,10 @@ def machine_header() -> str:
     return "\n".join(f"{k}: {v}" for k, v in machine().items())
 
 
-def clopper_pearson(k: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
-    """Exact (Clopper-Pearson) interval of a binomial proportion ``k / n``."""
-    from scipy import stats
-
-    ci = stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=confidence, method="exact")
-    return float(ci.low), float(ci.high)
-
-
 def rate(k: int, n: int, digits: int = 4, confidence: float = 0.95) -> str:
     """``k / n [low, high]`` with the Clopper-Pearson interval."""
+    from detectors import clopper_pearson
+
     lo, hi = clopper_pearson(k, n, confidence)
     return f"{k / n:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
 

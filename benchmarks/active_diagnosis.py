@@ -40,9 +40,9 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-from scipy.stats import binomtest
 from statsmodels.stats.contingency_tables import mcnemar
 
+from detectors import clopper_pearson
 from nhms_env import FaultSampler, PlantUncertainty
 from nhms_env.envs import HYPOTHESES, make_policy, stratified_seeds
 from nhms_env.envs.belief_calibration import _binned
@@ -97,11 +97,6 @@ def _job(args: tuple) -> pd.DataFrame:
     return df
 
 
-def ci(k: int, n: int) -> tuple[float, float]:
-    r = binomtest(k, n).proportion_ci(0.95, method="exact")
-    return float(r.low), float(r.high)
-
-
 def reliability(df: pd.DataFrame, bins: int = 10) -> tuple[pd.DataFrame, float]:
     """Reliability table (confidence bins: count, mean confidence, accuracy) and the ECE, as
     :func:`nhms_env.envs.reliability` computes them from the episodes' decisions."""
@@ -113,7 +108,7 @@ def summarise(df: pd.DataFrame) -> pd.DataFrame:
     keys = ["mismatch", "onset", "scale", "budget", "policy"]
     for key, g in df.groupby(keys, sort=False):
         n, k = len(g), int(g["correct"].sum())
-        lo, hi = ci(k, n)
+        lo, hi = clopper_pearson(k, n)
         iso = g[(g["isolated"] == g["truth"]) & (g["truth"] != "no_fault")]
         delay = (iso["isolation_step"] - iso["onset_step"]).astype(float)
         made = int((g["isolated"] != "").sum())
@@ -376,7 +371,7 @@ def _grid_pairs(df: pd.DataFrame, e_main: float, ref: str = "pulsed") -> list[st
         if a.empty:
             continue
         n, k = len(a), int(a["correct"].sum())
-        lo, hi = ci(k, n)
+        lo, hi = clopper_pearson(k, n)
         row: dict[str, Any] = dict(zip(["mismatch", "onset", "scale"], key, strict=True))
         row |= {"episodes": n, f"{ref}": k / n, "ci_low": lo, "ci_high": hi}
         for t in mcnemar_table(g, ref).itertuples(index=False):

@@ -29,12 +29,13 @@ from typing import Any
 import numpy as np
 from scipy import optimize, special, stats
 
-from benchmarks._common import best_of, clopper_pearson, load, machine_header
+from benchmarks._common import best_of, load, machine_header
 from detectors import (
     CUSUM,
     EWMA,
     WindowedGLRT,
     calibrate_arl,
+    clopper_pearson,
     cusum_arl,
     glrt_scan,
     measure_arl0,

@@ -31,8 +31,9 @@ from typing import Any
 
 import pandas as pd
 
-from benchmarks._common import clopper_pearson, load, machine_header
+from benchmarks._common import load, machine_header
 from benchmarks.active_diagnosis import HEAD, env_kwargs, md, policy_for
+from detectors import clopper_pearson
 from nhms_env import FaultSampler
 from nhms_env.envs import (
     DecisionTrace,

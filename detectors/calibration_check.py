@@ -36,6 +36,7 @@ from . import _arl_sim as sim
 from ._checks import _real, integer, positive
 from ._random import seed_sequence
 from .calibration import _threshold_name, calibrate_arl, measure_arl0
+from .proportion import clopper_pearson
 
 __all__ = ["CalibrationCheck", "check_calibration"]
 
@@ -176,10 +177,7 @@ def _pfa_row(
     tuned = sim.with_threshold(detector, name, thr)
     rl = sim.simulate(tuned, sim.child(root, 3), n_runs, length, sim.WhiteNoise(), free=False)
     hits = int(sum(0 < v <= n for v in rl))
-    r_lo = float(stats.beta.ppf(0.5 * (1 - conf), hits, n_runs - hits + 1)) if hits else 0.0
-    r_hi = (
-        float(stats.beta.ppf(0.5 * (1 + conf), hits + 1, n_runs - hits)) if hits < n_runs else 1.0
-    )
+    r_lo, r_hi = clopper_pearson(hits, n_runs, conf)
     # realised count against Binomial(n_runs, p) for p anywhere in the calibration's interval
     ok = (
         stats.binom.ppf(0.5 * (1 - conf), n_runs, c_lo)

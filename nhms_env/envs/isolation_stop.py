@@ -62,11 +62,9 @@ _STOP_COLUMNS = (
 
 def _upper_bound(wrong: int, made: int, level: float) -> float:
     """One-sided Clopper-Pearson upper bound of a binomial proportion (1 when nothing made)."""
-    from scipy.stats import beta
+    from detectors import clopper_pearson
 
-    if made == 0 or wrong >= made:
-        return 1.0
-    return float(beta.ppf(level, wrong + 1, made - wrong))
+    return 1.0 if made == 0 else clopper_pearson(wrong, made, level, side="upper")[1]
 
 
 @dataclass(frozen=True, eq=False)

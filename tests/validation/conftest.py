@@ -5,17 +5,15 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import pytest
-import scipy.stats
+
+from detectors import clopper_pearson
 
 RateCI = Callable[..., tuple[float, float]]
 
 
 def _clopper_pearson(k: int, n: int, confidence: float = 0.999) -> tuple[float, float]:
     """Clopper-Pearson interval of a binomial proportion k/n."""
-    ci = scipy.stats.binomtest(int(k), int(n)).proportion_ci(
-        confidence_level=confidence, method="exact"
-    )
-    return float(ci.low), float(ci.high)
+    return clopper_pearson(int(k), int(n), confidence)
 
 
 @pytest.fixture(scope="session")

@@ -8,6 +8,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from detectors import clopper_pearson
+
 from ._config import ActiveConfig
 
 __all__ = [
@@ -70,13 +72,6 @@ def episodes_frame(cfg: ActiveConfig, chunks: list[dict[str, Any]]) -> pd.DataFr
     return out
 
 
-def _interval(k: int, n: int) -> tuple[float, float]:
-    from scipy.stats import binomtest
-
-    ci = binomtest(k, n).proportion_ci(0.95, method="exact")
-    return float(ci.low), float(ci.high)
-
-
 def _beliefs(g: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
     from ...envs import HYPOTHESES
 
@@ -93,7 +88,7 @@ def policies_frame(episodes: pd.DataFrame, dt: float = 1e-3) -> pd.DataFrame:
     rows = []
     for name, g in episodes.groupby("policy", sort=False):
         n, k = len(g), int(g["correct"].sum())
-        lo, hi = _interval(k, n)
+        lo, hi = clopper_pearson(k, n)
         right = g[(g["isolated"] == g["truth"]) & (g["truth"] != "no_fault")]
         delay = (right["isolation_step"] - right["onset_step"]).to_numpy(dtype=float) * dt
         made = g["isolated"] != ""
