@@ -13,7 +13,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["REAL_TYPES", "is_real", "real_array", "real_number"]
+__all__ = [
+    "REAL_TYPES",
+    "integer",
+    "is_real",
+    "positive_number",
+    "real_array",
+    "real_number",
+]
 
 #: Scalar types accepted as real numbers (bool is a subclass of int and is refused apart).
 REAL_TYPES = (int, float, np.integer, np.floating)
@@ -44,6 +51,28 @@ def real_number(name: str, value: object, unit: str = "", *, finite: bool = True
     if finite and not math.isfinite(v):
         raise ValueError(f"{name} must be finite{what}, got {v}")
     return v
+
+
+def positive_number(name: str, value: object, unit: str = "", *, zero: bool = False) -> float:
+    """``value`` as a finite float ``> 0`` (``>= 0`` with ``zero=True``), or a ValueError
+    naming ``name`` and the bound (``unit`` goes in the message)."""
+    v = real_number(name, value, unit)
+    if v < 0 or (v == 0 and not zero):
+        bound = ">= 0" if zero else "> 0"
+        raise ValueError(f"{name} must be finite and {bound}{f' {unit}' if unit else ''}, got {v}")
+    return v
+
+
+def integer(name: str, value: object, minimum: int) -> int:
+    """``value`` as an int ``>= minimum`` (Python or numpy integer, not bool), or a ValueError
+    naming ``name`` and the bound."""
+    if (
+        isinstance(value, bool | np.bool_)
+        or not isinstance(value, int | np.integer)
+        or value < minimum
+    ):
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r:.40}")
+    return int(value)
 
 
 def positive_integer(name: str, value: object, what: str = "a positive integer") -> int:

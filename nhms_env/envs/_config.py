@@ -11,6 +11,7 @@ import numba
 import numpy as np
 
 from .._schedule import check_faults, compile_schedule
+from .._validate import positive_integer, positive_number, real_number
 from ..faults import Fault
 from ..model import steady_pressure
 from ..params import NHMSParameters
@@ -23,15 +24,6 @@ from .fault_sampler import FaultSampler
 __all__ = ["EnvConfig"]
 
 _MAX_THREADS: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
-
-
-def _pos(name: str, v: object, unit: str, *, zero: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer):
-        raise ValueError(f"{name} must be a real number ({unit}), got {v!r}")
-    x = float(v)
-    if not math.isfinite(x) or x < 0 or (x == 0 and not zero):
-        raise ValueError(f"{name} must be finite and {'>= 0' if zero else '> 0'} {unit}, got {x}")
-    return x
 
 
 @dataclass(frozen=True)
@@ -81,15 +73,13 @@ class EnvConfig:
                 f"params.k must be > 0 N/m: the env needs a spring to have a rest position, "
                 f"got {prm.k}"
             )
-        h = _pos("dt", dt, "s")
+        h = positive_number("dt", dt, "s")
         if h > 0.1:
             raise ValueError(f"dt must be at most 0.1 s (one step is one sensor sample), got {h}")
-        if isinstance(valve, bool) or not isinstance(valve, int | float | np.floating):
-            raise ValueError(f"valve must be a real number (m), got {valve!r}")
-        x0 = float(valve)
-        dx = _pos("valve_range", valve_range, "m", zero=True)
-        p0 = _pos("supply", supply, "bar")
-        dp = _pos("supply_range", supply_range, "bar", zero=True)
+        x0 = real_number("valve", valve, "m")
+        dx = positive_number("valve_range", valve_range, "m", zero=True)
+        p0 = positive_number("supply", supply, "bar")
+        dp = positive_number("supply_range", supply_range, "bar", zero=True)
         if pid is True:
             pid = PIDConfig()
         elif pid is False:
@@ -120,15 +110,12 @@ class EnvConfig:
         nz = SensorNoise() if noise is None else noise
         if not isinstance(nz, SensorNoise):
             raise ValueError(f"noise must be a SensorNoise or None, got {noise!r}")
-        ew = _pos("energy_weight", energy_weight, "per unit action^2", zero=True)
-        if num_threads is not None and (
-            isinstance(num_threads, bool)
-            or not isinstance(num_threads, int)
-            or not 1 <= num_threads <= _MAX_THREADS
-        ):
-            raise ValueError(
-                f"num_threads must be None or an int in [1, {_MAX_THREADS}], got {num_threads!r}"
-            )
+        ew = positive_number("energy_weight", energy_weight, "per unit action^2", zero=True)
+        if num_threads is not None:
+            allowed = f"None or an int in [1, {_MAX_THREADS}]"
+            num_threads = positive_integer("num_threads", num_threads, allowed)
+            if num_threads > _MAX_THREADS:
+                raise ValueError(f"num_threads must be {allowed}, got {num_threads!r}")
         pu = None if plant_uncertainty is None else PlantUncertainty.parse(plant_uncertainty)
         pL0 = steady_pressure(x0, p0, prm.cL, prm.flow_gain)
         y_rest = prm.A * pL0 / (10.0 * prm.k)

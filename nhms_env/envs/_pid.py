@@ -2,23 +2,11 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-import numpy as np
+from .._validate import is_real, positive_number, real_number
 
 __all__ = ["PIDConfig"]
-
-
-def _real(name: str, v: object, *, positive: bool = False) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer):
-        raise ValueError(f"PIDConfig.{name} must be a real number, got {v!r}")
-    x = float(v)
-    if not math.isfinite(x) or x < 0 or (positive and x == 0):
-        raise ValueError(
-            f"PIDConfig.{name} must be finite and {'> 0' if positive else '>= 0'}, got {x}"
-        )
-    return x
 
 
 @dataclass(frozen=True)
@@ -60,14 +48,12 @@ class PIDConfig:
     setpoint: float | None = None
 
     def __post_init__(self) -> None:
-        for name in ("kp", "ki", "kd"):
-            object.__setattr__(self, name, _real(name, getattr(self, name)))
-        object.__setattr__(self, "limit", _real("limit", self.limit, positive=True))
-        object.__setattr__(self, "tau_d", _real("tau_d", self.tau_d, positive=True))
+        for name in ("kp", "ki", "kd", "limit", "tau_d"):
+            zero = name in ("kp", "ki", "kd")  # a gain may be off; the limit and filter may not
+            v = positive_number(f"PIDConfig.{name}", getattr(self, name), zero=zero)
+            object.__setattr__(self, name, v)
         if self.setpoint is not None:
             sp = self.setpoint
-            if isinstance(sp, bool) or not isinstance(sp, int | float | np.floating):
+            if not is_real(sp):
                 raise ValueError(f"PIDConfig.setpoint must be a real number or None, got {sp!r}")
-            if not math.isfinite(float(sp)):
-                raise ValueError(f"PIDConfig.setpoint must be finite, got {sp}")
-            object.__setattr__(self, "setpoint", float(sp))
+            object.__setattr__(self, "setpoint", real_number("PIDConfig.setpoint", sp, "m"))

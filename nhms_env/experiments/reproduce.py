@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .._validate import integer
 from ..residuals import leakage_residual
 from ..simulator import simulate
 from ._experiment_calibration import CALIBRATION_SAMPLES, calibrated_experiment
@@ -107,12 +108,6 @@ class Reproduction:
                 shown = f"{v:.4g}" if isinstance(v, float) else str(v)
                 lines.append(f"  {k:37s} {shown:>10}   (paper {res['paper'][paper_key]})")
         return "\n".join(lines)
-
-
-def _check_int(value: Any, name: str, minimum: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
 
 
 def _cache_dir(cache: Any) -> Path | None:
@@ -223,9 +218,9 @@ def reproduce(
     start = time.perf_counter()
     if out is not None:
         check_output_dir(out, force)
-    seed = _check_int(seed, "seed", 0)
-    search_seeds = _check_int(search_seeds, "search_seeds", 2)
-    experiment_seeds = _check_int(experiment_seeds, "experiment_seeds", 2)
+    seed = integer("seed", seed, 0)
+    search_seeds = integer("search_seeds", search_seeds, 2)
+    experiment_seeds = integer("experiment_seeds", experiment_seeds, 2)
     vals, sps = _check_grid(valves, set_points)
     cache_dir = _cache_dir(calibration_cache)
     seeds = list(range(seed, seed + search_seeds))
