@@ -62,7 +62,7 @@ def test_edges(n: int) -> None:
 
 
 def test_numpy_integers_and_one_sided_shapes() -> None:
-    assert clopper_pearson(np.int64(3), np.int32(10)) == clopper_pearson(3, 10)
+    assert clopper_pearson(np.int64(3), np.int32(10)) == clopper_pearson(3, 10)  # type: ignore[arg-type]
     lo, hi = clopper_pearson(3, 10, 0.9, side="upper")
     assert lo == 0.0 and hi == clopper_pearson(3, 10, 0.8)[1]  # one 10 % tail either way
     lo, hi = clopper_pearson(3, 10, 0.9, side="lower")

@@ -64,7 +64,8 @@ def test_pid_config_names_the_gain(kwargs: dict, match: str) -> None:
 
 
 def test_pid_config_keeps_valid_values_as_floats() -> None:
-    c = PIDConfig(kp=0, ki=np.float64(0.02), kd=0, limit=np.int64(1), setpoint=np.int32(0))
+    limit, setpoint = np.int64(1), np.int32(0)  # numpy scalars, as arrays hand them out
+    c = PIDConfig(kp=0, ki=np.float64(0.02), kd=0, limit=limit, setpoint=setpoint)  # type: ignore[arg-type]
     assert (c.kp, c.ki, c.limit, c.setpoint) == (0.0, 0.02, 1.0, 0.0)
     assert all(type(v) is float for v in (c.kp, c.ki, c.kd, c.limit, c.tau_d, c.setpoint))
 
