@@ -12,7 +12,7 @@ How (``method="auto"``):
 ``"markov-chain"``
     :class:`CUSUM` (the class itself): Brook & Evans' chain, exact to about 1e-5 relative
     per side, two sides combined as in :func:`detectors.cusum_arl` (within 0.2% of
-    simulation). Two-sided ``k = 0.5``, ARL0 465 gives ``h = 4.9992``.
+    simulation). Two-sided ``k = 0.5``, ARL0 465 gives ``h = 4.9991``.
 ``"direct"``
     Other ``threshold_crossing`` detectors when ``4 arl0`` samples per run fit at least 200
     runs into ``max_samples``: one pass per run with the threshold at ``inf`` gives every
@@ -44,45 +44,27 @@ from scipy import optimize
 
 from . import _arl_sim as sim
 from . import _arl_tail as tail
+from ._arl_measure import (
+    DEFAULT_MAX_SAMPLES,
+    current_threshold,
+    cusum_arl_of,
+    is_plain_cusum,
+    measure_arl0,
+    round_length,
+    threshold_name,
+)
 from ._checks import _real, integer, positive
 from ._random import seed_sequence
-from .arl import ARLEstimate, arl_interval, cusum_arl
+from .arl import ARLEstimate, arl_interval
 
 __all__ = ["ARLCalibration", "calibrate_arl", "measure_arl0", "threshold_for_arl"]
 
 #: default simulation budget (samples) of the simulated methods
-DEFAULT_MAX_SAMPLES = 15_000_000
 _METHODS = ("auto", "markov-chain", "direct", "tail-fit", "search")
-_MEASURE_METHODS = ("auto", "markov-chain", "direct", "tail-fit", "alarms")
 _DIRECT_RUNS = 1000
 _MIN_DIRECT_RUNS = 200
 _TAIL_RUNS = 200
 _SEARCH_RUNS = 300
-
-
-def _threshold_name(detector: Any) -> str:
-    if isinstance(detector, type):
-        raise ValueError(
-            f"detector must be a configured detector instance, got the class {detector.__name__}"
-        )
-    name = getattr(detector, "threshold_param", None)
-    if not isinstance(name, str) or not name:
-        raise ValueError(
-            f"detector {type(detector).__name__} declares no threshold_param (the name of its "
-            "threshold parameter), so it cannot be calibrated"
-        )
-    for hook in ("run", "reset"):
-        if not callable(getattr(detector, hook, None)):
-            raise ValueError(f"detector {type(detector).__name__} has no {hook}() method")
-    return name
-
-
-def _current_threshold(detector: Any, name: str) -> float:
-    value = getattr(detector, name, None)
-    if value is None:
-        return math.inf
-    v = _real(value, f"{type(detector).__name__}.{name}", "a number")
-    return v
 
 
 def _check_arl0(arl0: Any) -> float:
@@ -90,10 +72,6 @@ def _check_arl0(arl0: Any) -> float:
     if not (a > 1.0 and math.isfinite(a)):
         raise ValueError(f"arl0 must be a finite number of samples > 1, got {arl0!r}")
     return a
-
-
-def _round_length(n: float) -> int:
-    return int(math.ceil(n / sim.BASE) * sim.BASE)
 
 
 @dataclass(frozen=True)
@@ -195,23 +173,9 @@ class ARLCalibration:
         return fig
 
 
-def _is_plain_cusum(detector: Any) -> bool:
-    from .cusum import CUSUM
-
-    return type(detector) is CUSUM
-
-
-def _cusum_arl_of(detector: Any, h: float) -> float:
-    p = detector.get_params()
-    sigma = positive(p["sigma"], "sigma")
-    return cusum_arl(
-        p["k"], h, -float(p["mu0"]) / sigma, two_sided=bool(p["two_sided"]), scale=1.0 / sigma
-    )
-
-
 def _calibrate_cusum(detector: Any, arl0: float, confidence: float) -> ARLCalibration:
     def f(h: float) -> float:
-        return math.log(_cusum_arl_of(detector, h)) - math.log(arl0)
+        return math.log(cusum_arl_of(detector, h)) - math.log(arl0)
 
     lo, hi = 1e-6, 1.0
     if f(lo) > 0:
@@ -221,11 +185,11 @@ def _calibrate_cusum(detector: Any, arl0: float, confidence: float) -> ARLCalibr
     while f(hi) < 0:
         hi *= 2.0
     h = float(optimize.brentq(f, lo, hi, xtol=1e-7, rtol=1e-10))
-    a = _cusum_arl_of(detector, h)
+    a = cusum_arl_of(detector, h)
     grid = np.linspace(0.8 * h, 1.2 * h, 9)
     return ARLCalibration(
         repr(detector), "h", h, arl0, a, a, a, h, h, confidence, "markov-chain",
-        curve_threshold=grid, curve_arl=np.array([_cusum_arl_of(detector, g) for g in grid]),
+        curve_threshold=grid, curve_arl=np.array([cusum_arl_of(detector, g) for g in grid]),
     )  # fmt: skip
 
 
@@ -233,11 +197,11 @@ def _design(
     arl0: float, method: str, n_runs: Any, run_length: Any, budget: float
 ) -> tuple[str, int, int]:
     if run_length is not None:
-        length = _round_length(integer(run_length, "run_length", minimum=sim.BASE))
+        length = round_length(integer(run_length, "run_length", minimum=sim.BASE))
     else:
         length = 0
     runs = None if n_runs is None else integer(n_runs, "n_runs", minimum=10)
-    direct_length = length or _round_length(4.0 * arl0)
+    direct_length = length or round_length(4.0 * arl0)
     if method in ("auto", "direct"):
         r = runs if runs is not None else min(_DIRECT_RUNS, int(budget // direct_length))
         if method == "direct" or r >= _MIN_DIRECT_RUNS:
@@ -361,7 +325,7 @@ def _search(
         cens = rl < 0
         return arl_interval(np.where(cens, length, rl), confidence, censored=cens)
 
-    h0 = _current_threshold(detector, name)
+    h0 = current_threshold(detector, name)
     lo = hi = h0 if math.isfinite(h0) and h0 > 0 else 1.0
     if arl_at(lo).arl < arl0:
         for _ in range(60):
@@ -435,7 +399,7 @@ def calibrate_arl(
     -------
     ARLCalibration
     """
-    name = _threshold_name(detector)
+    name = threshold_name(detector)
     target = _check_arl0(arl0)
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
@@ -445,16 +409,16 @@ def calibrate_arl(
     budget = positive(max_samples, "max_samples")
     root = seed_sequence(seed)
     if method == "markov-chain" or (
-        method == "auto" and noise is None and _is_plain_cusum(detector)
+        method == "auto" and noise is None and is_plain_cusum(detector)
     ):
-        if not (_is_plain_cusum(detector) and noise is None):
+        if not (is_plain_cusum(detector) and noise is None):
             raise ValueError("method='markov-chain' applies to CUSUM under white noise only")
         return _calibrate_cusum(detector, target, conf)
     white = sim.WhiteNoise() if noise is None else noise
     crossing = bool(getattr(detector, "threshold_crossing", False))
     if method == "search" or (method == "auto" and not crossing):
         runs = _SEARCH_RUNS if n_runs is None else integer(n_runs, "n_runs", minimum=10)
-        length = _round_length(4.0 * target if run_length is None else run_length)
+        length = round_length(4.0 * target if run_length is None else run_length)
         cost = 40.0 * runs * target
         if cost > budget:
             raise ValueError(
@@ -484,73 +448,3 @@ def threshold_for_arl(detector: Any, arl0: float, *, seed: Any = None, **kwargs:
     :func:`calibrate_arl` for the options (``method``, ``max_samples``, ``client``, ...).
     """
     return calibrate_arl(detector, arl0, seed=seed, **kwargs).threshold
-
-
-def measure_arl0(
-    detector: Any,
-    *,
-    seed: Any = None,
-    method: str = "auto",
-    n_runs: int | None = None,
-    run_length: int | None = None,
-    max_samples: float = DEFAULT_MAX_SAMPLES,
-    confidence: float = 0.95,
-    client: Any = None,
-    noise: Any = None,
-) -> ARLEstimate:
-    """The in-control ARL [samples] a configured detector actually has, with an interval.
-
-    Run lengths as in :func:`threshold_for_arl`. The plain CUSUM is computed by its Markov
-    chain; other detectors are simulated (``n_runs`` runs, default 400, sharing
-    ``max_samples``): a ``threshold_crossing`` detector is read from its threshold-free
-    statistic directly when at least 30 runs alarm (``method="direct"`` forces it), else
-    from the tail fit (``"tail-fit"``); other detectors, or any with ``method="alarms"``,
-    are run as configured and their own first alarms read (a censored exponential
-    interval), which checks the ``threshold_crossing`` promise itself. Use a seed
-    independent of the calibration's to check a calibrated threshold.
-
-    Returns
-    -------
-    ARLEstimate
-        ``.seconds(fs)`` converts to seconds for a sampling rate ``fs``.
-    """
-    name = _threshold_name(detector)
-    if method not in _MEASURE_METHODS:
-        raise ValueError(f"method must be one of {_MEASURE_METHODS}, got {method!r}")
-    conf = _real(confidence, "confidence", "a number in (0, 1)")
-    if not 0.0 < conf < 1.0:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
-    budget = positive(max_samples, "max_samples")
-    h = _current_threshold(detector, name)
-    if method in ("auto", "markov-chain") and noise is None and _is_plain_cusum(detector):
-        a = _cusum_arl_of(detector, h)
-        return ARLEstimate(a, a, a, conf, 0, 0, "markov-chain")
-    if method == "markov-chain":
-        raise ValueError("method='markov-chain' applies to CUSUM under white noise only")
-    if math.isinf(h):
-        return ARLEstimate(math.inf, math.inf, math.inf, conf, 0, 0, "never-alarms")
-    runs_n = 400 if n_runs is None else integer(n_runs, "n_runs", minimum=2)
-    if run_length is None:
-        length = int(budget // runs_n) // sim.BASE * sim.BASE
-    else:
-        length = _round_length(integer(run_length, "run_length", minimum=sim.BASE))
-    if runs_n * length > budget:
-        raise ValueError(f"{runs_n} runs of {length} samples exceed max_samples = {budget:.3g}")
-    white = sim.WhiteNoise() if noise is None else noise
-    root = seed_sequence(seed)
-    if method == "alarms" or not getattr(detector, "threshold_crossing", False):
-        rl = np.array(
-            sim.simulate(detector, root, runs_n, length, white, free=False, client=client)
-        )
-        cens = rl < 0
-        return arl_interval(np.where(cens, length, rl), conf, censored=cens)
-    runs = sim.simulate(
-        sim.never_alarming(detector, name), root, runs_n, length, white, client=client
-    )
-    direct = tail.direct_estimate(runs, h, conf)
-    if method == "direct" or (method == "auto" and direct.n_alarms >= 30):
-        return direct
-    fit = tail.fit_tail(runs)
-    if h <= fit.u:  # below the fitted tail: the runs answer directly
-        return direct
-    return fit.estimate(h, conf)

@@ -33,9 +33,10 @@ import pandas as pd
 from scipy import stats
 
 from . import _arl_sim as sim
+from ._arl_measure import measure_arl0, threshold_name
 from ._checks import _real, integer, positive
 from ._random import seed_sequence
-from .calibration import _threshold_name, calibrate_arl, measure_arl0
+from .calibration import calibrate_arl
 from .proportion import clopper_pearson
 
 __all__ = ["CalibrationCheck", "check_calibration"]
@@ -240,7 +241,7 @@ def check_calibration(
     CalibrationCheck
         ``summary()`` (str), ``to_frame()``, ``passed``.
     """
-    name = _threshold_name(detector)
+    name = threshold_name(detector)
     conf = _real(confidence, "confidence", "a number in (0, 1)")
     if not 0.0 < conf < 1.0:
         raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")

@@ -240,3 +240,21 @@ def test_dask_equals_local():
 def test_bad_arguments(call, match):
     with pytest.raises(ValueError, match=match):
         call()
+
+
+def test_the_documented_cusum_threshold_is_the_computed_one() -> None:
+    """The module docstring and docs/calibration.md quote the chain's h for k = 0.5, ARL0 465;
+    both must say what the code computes (they once disagreed in the fourth decimal)."""
+    import re
+    from pathlib import Path
+
+    import detectors.calibration as cal
+    from detectors import CUSUM, calibrate_arl
+
+    h = calibrate_arl(CUSUM(k=0.5), 465).threshold
+    doc = Path(__file__).parents[2] / "docs" / "calibration.md"
+    quoted = re.findall(r"ARL0 465 gives h = (\d\.\d+)", doc.read_text())
+    quoted += re.findall(r"ARL0 465 gives ``h = (\d\.\d+)``", cal.__doc__ or "")
+    assert len(quoted) == 2
+    for q in quoted:
+        assert float(q) == round(h, len(q) - 2), (q, h)
