@@ -101,15 +101,15 @@ class Reliability:
     log_score: float
     accuracy: float
 
-    def plot(self, title: str | None = None) -> Any:
+    def plot(self, title: str | None = None, *, ax: Any = None) -> Any:
         """The reliability diagram (accuracy against confidence per bin, point size ~ count).
 
-        Returns a matplotlib Figure.
+        Draws on ``ax`` when given, else on a new figure; returns the matplotlib Figure.
         """
         from matplotlib.figure import Figure
 
-        fig = Figure(figsize=(4.5, 4.5))
-        ax = fig.add_subplot()
+        fig = Figure(figsize=(4.5, 4.5)) if ax is None else ax.figure
+        ax = fig.add_subplot() if ax is None else ax
         t = self.table
         ax.plot([0, 1], [0, 1], color="k", lw=0.8, label="calibrated")
         size = 20 + 200 * t["n"] / max(1, int(t["n"].max()))

@@ -235,15 +235,15 @@ class IsolationCalibration:
             f"(target {self.alpha:g}: {verdict})"
         )
 
-    def plot(self) -> Any:
+    def plot(self, *, ax: Any = None) -> Any:
         """Wrong-isolation rate (with its upper bound) against the confidence, per dwell.
 
-        Returns a matplotlib Figure.
+        Draws on ``ax`` when given, else on a new figure; returns the matplotlib Figure.
         """
         from matplotlib.figure import Figure
 
-        fig = Figure(figsize=(6.4, 4.0))
-        ax = fig.add_subplot()
+        fig = Figure(figsize=(6.4, 4.0)) if ax is None else ax.figure
+        ax = fig.add_subplot() if ax is None else ax
         t = self.table
         for d, g in t.groupby("min_dwell"):
             x = 1.0 - g["confidence"].to_numpy()
