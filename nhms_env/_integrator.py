@@ -20,7 +20,8 @@ the step shrinks, so a step whose pivot degenerates is rejected by the error tes
 smaller, never left singular. The stages live in scalars (registers), not arrays.
 
 Inputs are held over each sample interval (zero-order hold) and every fault event is a segment
-boundary, so the integrator never steps across a discontinuity.
+boundary, so the integrator never steps across a discontinuity. Faults act through
+:mod:`nhms_env._schedule`'s effective parameters and inputs, whatever their target.
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import numba
 import numpy as np
 from numba import prange
 
-from ._schedule import SEG_BS, SEG_BV, SEG_CL, SEG_CL_SLOPE, SEG_FC, SEG_FS, SEG_GS, SEG_GV, SEG_S2
+from ._schedule import effective_inputs, effective_params, effective_value, ramps_besides_leakage
 from .model import I_A, I_CL, I_FC, I_FS, I_S2, jacobian_scalar, model_constants, rhs_scalar
 
 # Rodas3 (Sandu et al. 1997): order 3, embedded order 2, L-stable and stiffly accurate, in the
@@ -97,11 +98,10 @@ def advance(
     ``j`` is the current fault segment and ``h`` the step-size proposal; both are returned
     updated with the status and the time reached (``t1`` on success, the failure time otherwise).
     """
-    C = model_constants(P)
-    cp = C[1]
-    A = P[I_A]
     a0, a1, a2, a3 = atol[0], atol[1], atol[2], atol[3]
     y, v, pL, z = x[0], x[1], x[2], x[3]
+    Pe = np.empty(P.shape[0])  # effective parameters at t (and at t + h for general ramps)
+    Pe1 = np.empty(P.shape[0])
     t = t0
     status = OK
     while t < t1 and status == OK:
@@ -111,14 +111,17 @@ def advance(
         if j + 1 < nseg and seg_t[j + 1] < t1:
             b = seg_t[j + 1]
         sv = seg_v[j]
-        xv = sv[SEG_GV] * u1 + sv[SEG_BV]
-        p = sv[SEG_GS] * u2 + sv[SEG_BS]
-        fc = P[I_FC] * sv[SEG_FC]
-        fs = P[I_FS] * sv[SEG_FS]
-        s2 = P[I_S2] * sv[SEG_S2]
-        cl_a = P[I_CL] + sv[SEG_CL]
-        slope = sv[SEG_CL_SLOPE]
         ts = seg_t[j]
+        # within a segment only c_L may change (its slope enters f_t analytically) unless a
+        # fault ramps another target: then every stage takes the targets at its own time
+        general = ramps_besides_leakage(sv)
+        effective_params(P, sv, 0.0, Pe)
+        C = model_constants(Pe)
+        cp = C[1]
+        A, fc, fs, s2 = Pe[I_A], Pe[I_FC], Pe[I_FS], Pe[I_S2]
+        xv, p = effective_inputs(u1, u2, sv, 0.0)
+        C1, A1, fc1, fs1, s21, xv1, p1 = C, A, fc, fs, s2, xv, p
+        slope = P[I_CL] * sv[4 * I_CL + 1] + sv[4 * I_CL + 3]
         while t < b:
             hh = h
             last = False
@@ -129,8 +132,17 @@ def advance(
                 # below the resolution of t itself (huge times): the step cannot advance
                 status = STEP_TOO_SMALL
                 break
-            cl0 = cl_a + slope * (t - ts)
-            cl1 = cl_a + slope * (t + hh - ts)
+            cl0 = effective_value(P[I_CL], sv, I_CL, t - ts)
+            cl1 = effective_value(P[I_CL], sv, I_CL, t + hh - ts)
+            if general:
+                effective_params(P, sv, t - ts, Pe)
+                C = model_constants(Pe)
+                A, fc, fs, s2 = Pe[I_A], Pe[I_FC], Pe[I_FS], Pe[I_S2]
+                xv, p = effective_inputs(u1, u2, sv, t - ts)
+                effective_params(P, sv, t + hh - ts, Pe1)
+                C1 = model_constants(Pe1)
+                A1, fc1, fs1, s21 = Pe1[I_A], Pe1[I_FC], Pe1[I_FS], Pe1[I_S2]
+                xv1, p1 = effective_inputs(u1, u2, sv, t + hh - ts)
             f0 = rhs_scalar(y, v, pL, z, xv, p, C, A, cl0, fc, fs, s2)
             jac = jacobian_scalar(v, pL, z, xv, p, C, A, cl0, fc, fs, s2, hh * abs(f0[2]))
             gh = _GAMMA * hh
@@ -140,30 +152,51 @@ def advance(
             i33 = 1.0 / (1.0 - gh * jac[7])
             is_ = 1.0 / (w11 + gh * w10 - w12 * w21 * i22 - w13 * w31 * i33)
             W = (gh, w10, w11, w12, w13, w21, i22, w31, i33, is_)
-            # the leakage ramp is the only explicit time dependence: d(pLdot)/dt = -cp slope pL
-            ft = -cp * slope * pL * gh * hh
+            # the explicit time dependence, gamma h^2 f_t: analytic for the c_L ramp alone
+            # (d(pLdot)/dt = -cp slope pL), a difference over the step for a general ramp
+            ft0, ft1, ft2, ft3 = 0.0, 0.0, -cp * slope * pL * gh * hh, 0.0
+            if general:
+                fx = rhs_scalar(y, v, pL, z, xv1, p1, C1, A1, cl1, fc1, fs1, s21)
+                ft0, ft1 = gh * (fx[0] - f0[0]), gh * (fx[1] - f0[1])
+                ft2, ft3 = gh * (fx[2] - f0[2]), gh * (fx[3] - f0[3])
             # stages 1 and 2 share the argument (t, x); stages 3 and 4 are at t + h
-            k1 = _w_solve(W, gh * f0[0], gh * f0[1], gh * f0[2] + _G1 * ft, gh * f0[3])
-            k2 = _w_solve(
-                W,
-                gh * f0[0] + _GAMMA * _C21 * k1[0],
-                gh * f0[1] + _GAMMA * _C21 * k1[1],
-                gh * f0[2] + _GAMMA * _C21 * k1[2] + _G2 * ft,
-                gh * f0[3] + _GAMMA * _C21 * k1[3],
-            )
+            if general:
+                k1 = _w_solve(
+                    W,
+                    gh * f0[0] + _G1 * ft0,
+                    gh * f0[1] + _G1 * ft1,
+                    gh * f0[2] + _G1 * ft2,
+                    gh * f0[3] + _G1 * ft3,
+                )
+                k2 = _w_solve(
+                    W,
+                    gh * f0[0] + _GAMMA * _C21 * k1[0] + _G2 * ft0,
+                    gh * f0[1] + _GAMMA * _C21 * k1[1] + _G2 * ft1,
+                    gh * f0[2] + _GAMMA * _C21 * k1[2] + _G2 * ft2,
+                    gh * f0[3] + _GAMMA * _C21 * k1[3] + _G2 * ft3,
+                )
+            else:
+                k1 = _w_solve(W, gh * f0[0], gh * f0[1], gh * f0[2] + _G1 * ft2, gh * f0[3])
+                k2 = _w_solve(
+                    W,
+                    gh * f0[0] + _GAMMA * _C21 * k1[0],
+                    gh * f0[1] + _GAMMA * _C21 * k1[1],
+                    gh * f0[2] + _GAMMA * _C21 * k1[2] + _G2 * ft2,
+                    gh * f0[3] + _GAMMA * _C21 * k1[3],
+                )
             f1 = rhs_scalar(
                 y + _A31 * k1[0],
                 v + _A31 * k1[1],
                 pL + _A31 * k1[2],
                 z + _A31 * k1[3],
-                xv,
-                p,
-                C,
-                A,
+                xv1,
+                p1,
+                C1,
+                A1,
                 cl1,
-                fc,
-                fs,
-                s2,
+                fc1,
+                fs1,
+                s21,
             )
             k3 = _w_solve(
                 W,
@@ -176,7 +209,7 @@ def advance(
             vn = v + _A41 * k1[1] + _A43 * k3[1]
             pn = pL + _A41 * k1[2] + _A43 * k3[2]
             zn = z + _A41 * k1[3] + _A43 * k3[3]
-            f2 = rhs_scalar(yn, vn, pn, zn, xv, p, C, A, cl1, fc, fs, s2)
+            f2 = rhs_scalar(yn, vn, pn, zn, xv1, p1, C1, A1, cl1, fc1, fs1, s21)
             k4 = _w_solve(
                 W,
                 gh * f2[0] + _GAMMA * (_C41 * k1[0] + _C42 * k2[0] + _C43 * k3[0]),

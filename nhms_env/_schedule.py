@@ -1,22 +1,110 @@
-"""Compile a list of faults into piecewise-constant segments for the integrator.
+"""Compile a list of faults into segments, and the one function that applies a segment.
 
-Within one segment every fault effect is constant except the leakage offset, which is linear
-in time (ramps). Every fault event is a segment boundary, so the integrator steps exactly onto
-it. Event times within 1e-9 sample of a sample instant are snapped onto ``k * dt`` so that
-``14.0`` and ``14000 * 1e-3`` are the same instant (no sliver sub-steps).
+The effect of faults on the dynamics is a table: one row per segment (the time between two
+fault events), four columns per dynamic target (every parameter of ``NHMSParameters``, then
+the valve and supply inputs; :data:`DYN_TARGETS`): a scale ``S0 + S1 tau`` and an addition
+``A0 + A1 tau``, linear in the time ``tau`` since the segment's start. The effective value of
+a target with nominal value ``x`` is ``x (S0 + S1 tau) + A0 + A1 tau``
+(:func:`effective_value`); every loop that integrates or reports the plant goes through
+:func:`effective_params` and :func:`effective_inputs`, so a fault on any target needs no code
+of its own. Measurement targets (``y1``, ``y2``) act on the sensors, not on the dynamics
+(:mod:`nhms_env.measurement`).
+
+Every fault event is a segment boundary, so the integrator steps exactly onto it. Event times
+within 1e-9 sample of a sample instant are snapped onto ``k * dt`` so that ``14.0`` and
+``14000 * 1e-3`` are the same instant (no sliver sub-steps).
 """
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
 
+import numba
 import numpy as np
 
-from .faults import ActuatorFault, Fault, FrictionFault, LeakageFault, SensorFault
+from .faults import INPUTS, MEASUREMENTS, Effect, Fault
+from .params import PARAMETER_NAMES, NHMSParameters
 
-# Columns of the segment table.
-SEG_CL, SEG_CL_SLOPE, SEG_FC, SEG_FS, SEG_S2, SEG_GV, SEG_BV, SEG_GS, SEG_BS = range(9)
-N_SEG_COLS = 9
+#: The targets of the segment table, in column order: the parameters, then the inputs.
+DYN_TARGETS: tuple[str, ...] = (*PARAMETER_NAMES, *INPUTS)
+N_PARAMS = len(PARAMETER_NAMES)
+I_VALVE, I_SUPPLY = N_PARAMS, N_PARAMS + 1
+N_SEG_COLS = 4 * len(DYN_TARGETS)
+# Named columns of the built-in kinds' targets (scale S0 or addition A0, and the c_L slope).
+_I = {name: i for i, name in enumerate(DYN_TARGETS)}
+SEG_CL, SEG_CL_SLOPE = 4 * _I["cL"] + 2, 4 * _I["cL"] + 3
+SEG_FC, SEG_FS, SEG_S2 = 4 * _I["Fc"], 4 * _I["Fs"], 4 * _I["sigma2"]
+SEG_GV, SEG_BV = 4 * I_VALVE, 4 * I_VALVE + 2
+SEG_GS, SEG_BS = 4 * I_SUPPLY, 4 * I_SUPPLY + 2
+# Parameters that may be zero (NHMSParameters' rule); all others must stay > 0.
+_MAY_BE_ZERO = ("k", "d", "cL", "sigma1", "sigma2")
+
+
+def identity_row() -> np.ndarray:
+    """A segment row without faults: every scale 1, every slope and addition 0."""
+    row = np.zeros(N_SEG_COLS)
+    row[0::4] = 1.0
+    return row
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def effective_value(x: float, sv: np.ndarray, k: int, tau: float) -> float:
+    """Target ``k`` of nominal value ``x`` under segment row ``sv``, ``tau`` s into it."""
+    c = 4 * k
+    return x * (sv[c] + sv[c + 1] * tau) + sv[c + 2] + sv[c + 3] * tau
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def effective_params(P: np.ndarray, sv: np.ndarray, tau: float, out: np.ndarray) -> None:
+    """Effective parameter vector of nominal ``P`` under row ``sv``, ``tau`` s in, into ``out``."""
+    for k in range(P.shape[0]):
+        out[k] = effective_value(P[k], sv, k, tau)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def effective_inputs(u1: float, u2: float, sv: np.ndarray, tau: float) -> tuple[float, float]:
+    """Applied valve opening [m] and supply pressure [bar] of commands ``u1``, ``u2``."""
+    return effective_value(u1, sv, I_VALVE, tau), effective_value(u2, sv, I_SUPPLY, tau)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def gain_and_bias(sv: np.ndarray, k: int, tau: float) -> tuple[float, float]:
+    """Target ``k``'s total scale and addition under row ``sv``, ``tau`` s in."""
+    c = 4 * k
+    return sv[c] + sv[c + 1] * tau, sv[c + 2] + sv[c + 3] * tau
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def ramps_besides_leakage(sv: np.ndarray) -> bool:
+    """Whether a target other than c_L changes within the segment (a general ramp)."""
+    for c in range(1, sv.shape[0], 2):
+        if sv[c] != 0.0 and c != SEG_CL_SLOPE:
+            return True
+    return False
+
+
+@numba.njit(cache=True, error_model="numpy")
+def sample_values(
+    P: np.ndarray,
+    seg_t: np.ndarray,
+    seg_v: np.ndarray,
+    t: np.ndarray,
+    u1: np.ndarray,
+    u2: np.ndarray,
+    out: np.ndarray,
+) -> None:
+    """Effective parameters and inputs at sample times ``t`` [s] into ``out`` (n, P + 2)."""
+    j = 0
+    npar = P.shape[0]
+    for i in range(t.shape[0]):
+        while j + 1 < seg_t.shape[0] and seg_t[j + 1] <= t[i]:
+            j += 1
+        tau = t[i] - seg_t[j]
+        sv = seg_v[j]
+        for k in range(npar):
+            out[i, k] = effective_value(P[k], sv, k, tau)
+        out[i, npar] = effective_value(u1[i], sv, I_VALVE, tau)
+        out[i, npar + 1] = effective_value(u2[i], sv, I_SUPPLY, tau)
 
 
 def check_faults(faults: object) -> tuple[Fault, ...]:
@@ -31,8 +119,8 @@ def check_faults(faults: object) -> tuple[Fault, ...]:
     for f in out:
         if not isinstance(f, Fault):
             raise ValueError(
-                "faults must contain LeakageFault, FrictionFault, SensorFault or ActuatorFault "
-                f"objects, got {f!r}"
+                "faults must contain LeakageFault, FrictionFault, SensorFault, ActuatorFault "
+                f"or other Fault objects, got {f!r}"
             )
     return out
 
@@ -46,45 +134,88 @@ def snap(t: float, dt: float) -> float:
     return k * dt if abs(t - k * dt) <= 1e-9 * dt else t
 
 
+def _dynamic(f: Fault) -> list[Effect]:
+    return [e for e in f.effects() if e.target not in MEASUREMENTS]
+
+
+def _fill_row(row: np.ndarray, faults: Sequence[Fault], t0: float, mid: float) -> None:
+    """Accumulate the active faults' effects on the segment starting at ``t0``."""
+    ramping: dict[int, tuple[Fault, Effect]] = {}
+    for f in faults:
+        if not bool(f.active(mid)):
+            continue
+        for e in _dynamic(f):
+            c = 4 * _I[e.target]
+            on_ramp = e.ramp > 0.0 and mid < f.start + e.ramp
+            frac = min(max((t0 - f.start) / e.ramp, 0.0), 1.0) if on_ramp else 1.0
+            if e.mode == "add":
+                if on_ramp:
+                    row[c + 2] += e.magnitude * frac if f.start <= t0 else 0.0
+                    row[c + 3] += e.magnitude / e.ramp
+                else:
+                    row[c + 2] += e.magnitude
+                if e.rate != 0.0:
+                    row[c + 2] += e.rate * (t0 - f.start)
+                    row[c + 3] += e.rate
+            elif on_ramp:
+                if c in ramping:
+                    raise ValueError(
+                        f"{ramping[c][0]!r} and {f!r} both ramp a scale of {e.target} at "
+                        f"t = {t0:.6g} s; let one ramp finish before the other starts"
+                    )
+                ramping[c] = (f, e)
+            else:
+                row[c] *= e.magnitude
+    for c, (f, e) in ramping.items():  # the one ramping factor of a target, after the steps
+        frac = min(max((t0 - f.start) / e.ramp, 0.0), 1.0)
+        row[c + 1] = row[c] * (e.magnitude - 1.0) / e.ramp
+        row[c] *= 1.0 + (e.magnitude - 1.0) * frac
+
+
+def _check_row(row: np.ndarray, base: NHMSParameters, t0: float, t1: float) -> None:
+    touched = [k for k in range(N_PARAMS) if (row[4 * k : 4 * k + 4] != (1, 0, 0, 0)).any()]
+    for k in touched:
+        name = PARAMETER_NAMES[k]
+        for tt in (t0, t1):
+            v = float(effective_value(getattr(base, name), row, k, tt - t0))
+            if name == "cL":
+                c = base.cL + row[SEG_CL] + row[SEG_CL_SLOPE] * (tt - t0)
+                if c < -1e-12:
+                    raise ValueError(
+                        f"faults make the total leakage coefficient negative ({c:.4g} cm^3/s/bar "
+                        f"at t = {tt:.6g} s); c_L must stay >= 0"
+                    )
+                continue
+            rule = ">= 0" if name in _MAY_BE_ZERO else "> 0"
+            if not (v >= 0.0 if name in _MAY_BE_ZERO else v > 0.0) or not np.isfinite(v):
+                raise ValueError(
+                    f"faults make the plant's {name} {v:.4g} at t = {tt:.6g} s; "
+                    f"NHMSParameters.{name} must stay finite and {rule}"
+                )
+
+
 def compile_schedule(
-    faults: Sequence[Fault], dt: float, duration: float, base_cL: float
+    faults: Sequence[Fault], dt: float, duration: float, base: NHMSParameters | float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Segment start times (S,) and effect table (S, N_SEG_COLS) for one run."""
+    """Segment start times (S,) and effect table (S, N_SEG_COLS) for one run.
+
+    ``base`` is the nominal plant (a float: its c_L, the rest nominal) against which the
+    effective parameters are checked.
+    """
+    prm = base if isinstance(base, NHMSParameters) else NHMSParameters(cL=float(base))
     events = {0.0}
     for f in faults:
-        if isinstance(f, SensorFault):
+        if not _dynamic(f):
             continue  # measurement only: no effect on the dynamics
         for te in f.event_times():
             te = snap(te, dt)
             if 0.0 < te < duration:
                 events.add(te)
     seg_t = np.array(sorted(events), dtype=np.float64)
-    seg_v = np.zeros((seg_t.size, N_SEG_COLS))
+    seg_v = np.tile(identity_row(), (seg_t.size, 1))
     ends = np.append(seg_t[1:], duration)
     for j, (t0, t1) in enumerate(zip(seg_t, ends, strict=True)):
         mid = 0.5 * (t0 + t1) if t1 > t0 else t0
-        row = seg_v[j]
-        row[[SEG_FC, SEG_FS, SEG_S2, SEG_GV, SEG_GS]] = 1.0
-        for f in faults:
-            if not bool(f.active(mid)):
-                continue
-            if isinstance(f, LeakageFault):
-                row[SEG_CL] += float(f.offset(t0)) if f.start <= t0 else 0.0
-                if f.ramp > 0.0 and mid < f.start + f.ramp:
-                    row[SEG_CL_SLOPE] += f.magnitude / f.ramp
-            elif isinstance(f, FrictionFault):
-                row[SEG_FC] *= f.coulomb
-                row[SEG_FS] *= f.stiction
-                row[SEG_S2] *= f.viscous
-            elif isinstance(f, ActuatorFault):
-                g, b = (SEG_GV, SEG_BV) if f.actuator == "valve" else (SEG_GS, SEG_BS)
-                row[g] *= f.gain
-                row[b] += f.bias
-        for tt in (t0, t1):
-            c = base_cL + row[SEG_CL] + row[SEG_CL_SLOPE] * (tt - t0)
-            if c < -1e-12:
-                raise ValueError(
-                    f"faults make the total leakage coefficient negative ({c:.4g} cm^3/s/bar "
-                    f"at t = {tt:.6g} s); c_L must stay >= 0"
-                )
+        _fill_row(seg_v[j], faults, float(t0), float(mid))
+        _check_row(seg_v[j], prm, float(t0), float(t1))
     return seg_t, seg_v

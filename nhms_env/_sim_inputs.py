@@ -12,19 +12,20 @@ from typing import Any
 import numpy as np
 
 from ._schedule import (
-    SEG_BS,
-    SEG_BV,
-    SEG_CL,
-    SEG_CL_SLOPE,
-    SEG_GS,
-    SEG_GV,
+    I_SUPPLY,
+    I_VALVE,
+    N_PARAMS,
     check_faults,
     compile_schedule,
+    effective_inputs,
+    effective_params,
+    identity_row,
+    sample_values,
 )
 from ._validate import is_real, real_array, real_number, to_float
 from .faults import Fault
 from .measurement import SensorNoise
-from .model import steady_pressure
+from .model import I_A, I_CL, I_K, flow_gain, steady_pressure
 from .params import NHMSParameters
 
 #: Valve openings beyond this are rejected, m: a servo-valve stroke is ~1e-3 m
@@ -173,33 +174,49 @@ def rest_state(
     """``x0`` or, for None, the rest equilibrium of the commands and faults at t = 0."""
     if x0 is not None:
         return x0
-    xv = seg_v0[SEG_GV] * u1 + seg_v0[SEG_BV]
-    p = seg_v0[SEG_GS] * u2 + seg_v0[SEG_BS]
-    cl = prm.cL + seg_v0[SEG_CL]
-    pL = steady_pressure(xv, p, cl, prm.flow_gain)
-    return np.array([prm.A * pL / (10.0 * prm.k) if prm.k > 0 else 0.0, 0.0, pL, 0.0])
+    Pe = np.empty(N_PARAMS)
+    effective_params(prm.as_array(), seg_v0, 0.0, Pe)
+    xv, p = effective_inputs(float(u1), float(u2), seg_v0, 0.0)
+    pL = steady_pressure(xv, p, Pe[I_CL], flow_gain(Pe))
+    return np.array([Pe[I_A] * pL / (10.0 * Pe[I_K]) if Pe[I_K] > 0 else 0.0, 0.0, pL, 0.0])
 
 
-def segment_values(seg_t: np.ndarray, seg_v: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Per-sample segment rows (n, cols), with the leakage ramp evaluated at each sample."""
-    idx = np.searchsorted(seg_t, t, side="right") - 1
-    rows = seg_v[idx]  # fancy indexing copies
-    rows[:, SEG_CL] += rows[:, SEG_CL_SLOPE] * (t - seg_t[idx])
-    return rows
+def segment_values(
+    P: np.ndarray,
+    seg_t: np.ndarray,
+    seg_v: np.ndarray,
+    t: np.ndarray,
+    u1: np.ndarray | float = 0.0,
+    u2: np.ndarray | float = 0.0,
+) -> np.ndarray:
+    """Effective parameters (``PARAMETER_NAMES`` order) and applied inputs (valve [m], supply
+    [bar]) at the sample times ``t`` [s], (n, parameters + 2)."""
+    t = np.ascontiguousarray(t, dtype=np.float64)
+    out = np.empty((t.size, N_PARAMS + 2))
+    c1 = np.ascontiguousarray(np.broadcast_to(np.asarray(u1, dtype=np.float64), t.shape))
+    c2 = np.ascontiguousarray(np.broadcast_to(np.asarray(u2, dtype=np.float64), t.shape))
+    sample_values(np.ascontiguousarray(P, dtype=np.float64), seg_t, seg_v, t, c1, c2, out)
+    return out
 
 
 def check_applied_inputs(
-    seg_t: np.ndarray, seg_v: np.ndarray, t: np.ndarray, u1: np.ndarray, u2: np.ndarray
+    P: np.ndarray,
+    seg_t: np.ndarray,
+    seg_v: np.ndarray,
+    t: np.ndarray,
+    u1: np.ndarray,
+    u2: np.ndarray,
 ) -> None:
-    """Actuator faults must leave the applied inputs inside the ranges the commands obey."""
-    if not np.any(seg_v[:, [SEG_GV, SEG_BV, SEG_GS, SEG_BS]] != [1.0, 0.0, 1.0, 0.0]):
+    """Faults must leave the applied inputs inside the ranges the commands obey."""
+    ident = identity_row()[4 * I_VALVE :]
+    if not np.any(seg_v[:, 4 * I_VALVE :] != ident):
         return
-    rows = segment_values(seg_t, seg_v, t)
+    vals = segment_values(P, seg_t, seg_v, t, u1, u2)
     for name, applied, lo, hi, unit in (
-        ("valve", rows[:, SEG_GV] * u1 + rows[:, SEG_BV], -VALVE_LIMIT, VALVE_LIMIT, "m"),
-        ("supply", rows[:, SEG_GS] * u2 + rows[:, SEG_BS], 0.0, SUPPLY_LIMIT, "bar"),
+        ("valve", vals[:, I_VALVE], -VALVE_LIMIT, VALVE_LIMIT, "m"),
+        ("supply", vals[:, I_SUPPLY], 0.0, SUPPLY_LIMIT, "bar"),
     ):
-        out = np.flatnonzero((applied < lo) | (applied > hi))
+        out = np.flatnonzero(~((applied >= lo) & (applied <= hi)))
         if out.size:
             k = int(out[0])
             raise ValueError(
@@ -233,8 +250,8 @@ def prepare_checked(
     x0: np.ndarray | None,
 ) -> Prepared:
     """A :class:`Prepared` run from inputs already checked one by one."""
-    seg_t, seg_v = compile_schedule(faults, dt, t.size * dt, params.cL)
-    check_applied_inputs(seg_t, seg_v, t, u1, u2)
+    seg_t, seg_v = compile_schedule(faults, dt, t.size * dt, params)
+    check_applied_inputs(params.as_array(), seg_t, seg_v, t, u1, u2)
     return Prepared(
         t, u1, u2, faults, params, seg_t, seg_v, rest_state(x0, u1[0], u2[0], params, seg_v[0])
     )

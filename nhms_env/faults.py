@@ -1,23 +1,47 @@
-"""Fault objects for the NHMS simulator.
+"""Fault kinds of the NHMS simulator, declared as data.
 
-A simulation takes a list of faults. Overlapping faults compose (leakage magnitudes add,
-friction and actuator gains multiply, biases add); an intermittent fault is several entries.
-Each fault is active on ``[start, end)`` (``end=None``: until the end of the run).
+A fault kind is a subclass of :class:`Fault` that declares what it changes and how::
+
+    class BulkModulusFault(Fault):
+        target = "beta"  # a field of NHMSParameters, "valve", "supply", "y1" or "y2"
+        mode = "scale"  # "add" adds the magnitude, "scale" multiplies by it
+
+It then takes ``(start, magnitude, end=None, ramp=0.0)`` and simulates everywhere a fault does
+(``simulate``, ``simulate_batch``, the envs' fault schedules, benchmark scenarios); see
+docs/faults.md. Each fault is active on ``[start, end)`` (``end=None``: until the end of the
+run) and reaches its full size linearly over ``ramp`` seconds. Overlapping faults compose:
+on one target, the scales multiply the nominal value and the additions are added to that.
+
+The built-in kinds are declared the same way; those with more than one effect (friction's
+three multipliers, a sensor's bias, drift and noise, an actuator's gain and bias) list them
+in :meth:`Fault.effects`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+import re
+from collections.abc import Callable
+from dataclasses import FrozenInstanceError, dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
 from ._validate import real_number
+from .params import PARAMETER_NAMES
 
 __all__ = [
     "ACTUATORS",
+    "BUILTIN_FAULTS",
+    "INPUTS",
+    "MEASUREMENTS",
+    "MODES",
     "SENSORS",
+    "TARGETS",
     "ActuatorFault",
+    "Effect",
     "Fault",
+    "FaultKind",
     "FrictionFault",
     "LeakageFault",
     "SensorFault",
@@ -25,6 +49,18 @@ __all__ = [
 
 SENSORS = ("position", "pressure")
 ACTUATORS = ("valve", "supply")
+#: Input targets: the applied valve opening [m] and supply pressure [bar].
+INPUTS = ("valve", "supply")
+#: Measurement targets: the position [m] and pressure [bar] measurements.
+MEASUREMENTS = ("y1", "y2")
+#: Everything a fault can change: the plant's parameters, its inputs, its measurements.
+TARGETS: tuple[str, ...] = (*PARAMETER_NAMES, *INPUTS, *MEASUREMENTS)
+#: How a fault changes its target: ``add`` its magnitude, ``scale`` by it; ``noise`` (on
+#: ``y1``/``y2`` only) multiplies that sensor's noise standard deviation.
+MODES = ("add", "scale", "noise")
+#: Largest leakage magnitude, cm^3/s/bar: at 1 bar a flow of 1000 L/s, far beyond any
+#: cylinder; it keeps the model's products finite (1e308 overflowed the integrator).
+MAX_LEAKAGE = 1e6
 
 
 def _finite(owner: str, name: str, value: object, unit: str) -> float:
@@ -43,15 +79,151 @@ def _check_interval(owner: str, start: object, end: object) -> tuple[float, floa
     return s, e
 
 
+def _check_ramp(owner: str, ramp: object) -> float:
+    r = _finite(owner, "ramp", ramp, "s")
+    if r < 0.0:
+        raise ValueError(f"{owner}.ramp must be >= 0 s, got {r}")
+    return r
+
+
+def _check_target(owner: str, target: object, mode: object) -> None:
+    if mode not in MODES:
+        raise ValueError(f"{owner}.mode must be one of {MODES}, got {mode!r}")
+    if target not in TARGETS:
+        raise ValueError(f"{owner}.target must be one of {TARGETS}, got {target!r}")
+    if mode == "noise" and target not in MEASUREMENTS:
+        raise ValueError(f"{owner}: mode 'noise' needs a target in {MEASUREMENTS}, got {target!r}")
+
+
+@dataclass(frozen=True)
+class Effect:
+    """One change a fault makes while active (from its ``start``).
+
+    Parameters
+    ----------
+    target : str
+        One of :data:`TARGETS`.
+    mode : {"add", "scale", "noise"}
+        ``add``: the target gains ``magnitude * r(t) + rate * (t - start)``; ``scale``: it is
+        multiplied by ``1 + (magnitude - 1) r(t)``; ``noise``: the sensor noise sd is
+        multiplied by ``magnitude``. ``r`` rises linearly from 0 to 1 over ``ramp`` s.
+    magnitude : float
+        Full size, in the target's unit (add) or dimensionless (scale, noise).
+    ramp : float
+        Rise time, s (0: a step).
+    rate : float
+        Growth rate of an added value (a drift), target unit per s; add mode only.
+    """
+
+    target: str
+    mode: str
+    magnitude: float
+    ramp: float = 0.0
+    rate: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_target("Effect", self.target, self.mode)
+        if self.rate != 0.0 and self.mode != "add":
+            raise ValueError(f"Effect.rate needs mode 'add', got mode {self.mode!r}")
+
+
 class Fault:
-    """Base of all faults: an activity interval ``[start, end)`` and a label."""
+    """Base of all fault kinds: an activity interval ``[start, end)`` and declared effects.
+
+    A subclass declares the class attributes ``target`` (one of :data:`TARGETS`, or a tuple of
+    them that the magnitude changes alike) and ``mode`` (one of :data:`MODES`), and then takes
+    ``(start, magnitude, end=None, ramp=0.0)``. Optional declarations: ``name`` (the label;
+    default the class name without ``Fault``, in snake case), ``unit`` (of the magnitude, for
+    messages), ``magnitudes`` (the ``(low, high)`` range a ``FaultSampler`` draws from),
+    ``signed`` (the sampler gives the magnitude a random sign) and ``limits`` (the allowed
+    magnitudes; default any finite value to add, >= 0 to scale).
+    """
+
+    target: ClassVar[str | tuple[str, ...]]
+    mode: ClassVar[str]
+    name: ClassVar[str] = ""
+    unit: ClassVar[str] = ""
+    magnitudes: ClassVar[tuple[float, float] | None] = None
+    signed: ClassVar[bool] = False
+    limits: ClassVar[tuple[float, float] | None] = None
 
     start: float
     end: float | None
+    magnitude: float
+    ramp: float
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        if "name" not in cls.__dict__:
+            base = re.sub(r"Fault$", "", cls.__name__) or cls.__name__
+            cls.name = re.sub(r"(?<!^)(?=[A-Z])", "_", base).lower()
+        if "target" in cls.__dict__ or "mode" in cls.__dict__:
+            mode = getattr(cls, "mode", None)
+            targets = _as_targets(getattr(cls, "target", None))
+            for t in targets or (None,):
+                _check_target(cls.__name__, t, mode)
+            if cls.magnitudes is not None:
+                lo, hi = (float(v) for v in cls.magnitudes)
+                if not (math.isfinite(lo) and math.isfinite(hi) and lo <= hi):
+                    raise ValueError(f"{cls.__name__}.magnitudes must be a finite (low, high)")
+
+    def __init__(
+        self, start: float, magnitude: float, end: float | None = None, ramp: float = 0.0
+    ) -> None:
+        owner = type(self).__name__
+        if not hasattr(type(self), "target"):
+            raise TypeError(f"{owner} declares no target: set the class attributes target, mode")
+        s, e = _check_interval(owner, start, end)
+        object.__setattr__(self, "start", s)
+        object.__setattr__(self, "end", e)
+        object.__setattr__(self, "magnitude", _check_magnitude(type(self), magnitude))
+        object.__setattr__(self, "ramp", _check_ramp(owner, ramp))
+
+    # frozen, compared and shown like the dataclasses of the built-in kinds
+    def _key(self) -> tuple[Any, ...]:
+        return (self.start, self.magnitude, self.end, self.ramp)
+
+    def __setattr__(self, name: str, value: object) -> None:
+        raise FrozenInstanceError(f"cannot assign to field {name!r}")
+
+    def __delattr__(self, name: str) -> None:
+        raise FrozenInstanceError(f"cannot delete field {name!r}")
+
+    def __eq__(self, other: object) -> bool:
+        if other.__class__ is not self.__class__:
+            return NotImplemented
+        return self._key() == other._key()  # type: ignore[attr-defined]
+
+    def __hash__(self) -> int:
+        return hash((type(self), self._key()))
+
+    def __repr__(self) -> str:
+        return (
+            f"{type(self).__qualname__}(start={self.start!r}, magnitude={self.magnitude!r}, "
+            f"end={self.end!r}, ramp={self.ramp!r})"
+        )
 
     @property
-    def label(self) -> str:  # pragma: no cover - overridden
-        raise NotImplementedError
+    def label(self) -> str:
+        """The fault's name in trajectories and reports."""
+        return type(self).name
+
+    def effects(self) -> tuple[Effect, ...]:
+        """What the fault changes while active: its declared target(s) and mode."""
+        cls = type(self)
+        return tuple(
+            Effect(t, cls.mode, self.magnitude, self.ramp) for t in _as_targets(cls.target)
+        )
+
+    @classmethod
+    def from_magnitude(cls, start: float, magnitude: float) -> Fault:
+        """A permanent fault of this kind with ``magnitude`` from ``start`` [s]."""
+        return cls(start, magnitude)
+
+    @classmethod
+    def kinds(cls) -> tuple[FaultKind, ...]:
+        """The sampler's and the reports' kinds this class declares (one, by default)."""
+        return (FaultKind(cls.name, cls.mode, cls.magnitudes, cls.signed, cls.from_magnitude),)
 
     def active(self, t: np.ndarray | float) -> np.ndarray:
         """Boolean activity at time(s) ``t`` [s]: ``start <= t < end``."""
@@ -63,7 +235,56 @@ class Fault:
 
     def event_times(self) -> tuple[float, ...]:
         """Times at which the fault changes the model non-smoothly, s."""
-        return (self.start,) if self.end is None else (self.start, self.end)
+        times = [self.start] if self.end is None else [self.start, self.end]
+        for r in sorted({e.ramp for e in self.effects() if e.ramp > 0.0}):
+            if self.end is None or self.start + r < self.end:
+                times.append(self.start + r)
+        return tuple(times)
+
+
+def _as_targets(target: object) -> tuple[str, ...]:
+    if isinstance(target, tuple):
+        return target
+    return () if target is None else (target,)  # type: ignore[return-value]
+
+
+def _check_magnitude(cls: type[Fault], magnitude: object) -> float:
+    owner = cls.__name__
+    unit = cls.unit if cls.mode == "add" else ""
+    m = _finite(owner, "magnitude", magnitude, unit)
+    lo, hi = cls.limits or ((-math.inf, math.inf) if cls.mode == "add" else (0.0, math.inf))
+    if not lo <= m <= hi:
+        what = f"multiplies {cls.target}" if cls.mode != "add" else f"adds to {cls.target}"
+        raise ValueError(
+            f"{owner}.magnitude must be in [{lo:g}, {hi:g}] {unit}".rstrip()
+            + f" (it {what}), got {m}"
+        )
+    return m
+
+
+@dataclass(frozen=True)
+class FaultKind:
+    """One kind a :class:`~nhms_env.envs.FaultSampler` draws and a report names.
+
+    Parameters
+    ----------
+    name : str
+        The label of its faults.
+    mode : str
+        ``add`` or ``scale``: what "no fault" is (0 or 1), for scaling magnitudes.
+    magnitudes : (float, float) or None
+        The default range of its magnitude.
+    signed : bool
+        Whether a drawn magnitude gets a random sign.
+    make : callable
+        ``make(start, magnitude) -> Fault``.
+    """
+
+    name: str
+    mode: str
+    magnitudes: tuple[float, float] | None
+    signed: bool
+    make: Callable[[float, float], Fault]
 
 
 @dataclass(frozen=True, eq=True)
@@ -75,13 +296,19 @@ class LeakageFault(Fault):
     start : float
         Onset, s.
     magnitude : float
-        Added leakage coefficient, cm^3/s/bar (negative values model a sealing improvement,
-        as long as the total c_L stays >= 0).
+        Added leakage coefficient, cm^3/s/bar, in [-1e6, 1e6] (negative values model a
+        sealing improvement, as long as the total c_L stays >= 0).
     end : float, optional
         Disappearance, s; None for a permanent fault.
     ramp : float
         Time over which the full magnitude is reached linearly, s (0: a step).
     """
+
+    target = "cL"
+    mode = "add"
+    unit = "cm^3/s/bar"
+    magnitudes = (0.02, 0.08)
+    limits = (-MAX_LEAKAGE, MAX_LEAKAGE)
 
     start: float
     magnitude: float
@@ -89,19 +316,7 @@ class LeakageFault(Fault):
     ramp: float = 0.0
 
     def __post_init__(self) -> None:
-        s, e = _check_interval("LeakageFault", self.start, self.end)
-        object.__setattr__(self, "start", s)
-        object.__setattr__(self, "end", e)
-        m = _finite("LeakageFault", "magnitude", self.magnitude, "cm^3/s/bar")
-        object.__setattr__(self, "magnitude", m)
-        r = _finite("LeakageFault", "ramp", self.ramp, "s")
-        if r < 0.0:
-            raise ValueError(f"LeakageFault.ramp must be >= 0 s, got {r}")
-        object.__setattr__(self, "ramp", r)
-
-    @property
-    def label(self) -> str:
-        return "leakage"
+        Fault.__init__(self, self.start, self.magnitude, self.end, self.ramp)
 
     def offset(self, t: np.ndarray | float) -> np.ndarray:
         """Added c_L at time(s) ``t``, cm^3/s/bar."""
@@ -112,16 +327,13 @@ class LeakageFault(Fault):
             frac = np.ones_like(tt)
         return np.asarray(np.where(self.active(tt), self.magnitude * frac, 0.0))
 
-    def event_times(self) -> tuple[float, ...]:
-        times = list(super().event_times())
-        if self.ramp > 0.0 and (self.end is None or self.start + self.ramp < self.end):
-            times.append(self.start + self.ramp)
-        return tuple(times)
-
 
 @dataclass(frozen=True, eq=True)
 class FrictionFault(Fault):
     """Friction change: multiplies the Coulomb force Fc, stiction Fs and viscous sigma2.
+
+    Declared as one magnitude on three targets (``FrictionFault.from_magnitude(start, m)``
+    multiplies all three by ``m``); the constructor takes one multiplier each.
 
     Parameters
     ----------
@@ -132,6 +344,10 @@ class FrictionFault(Fault):
         faulty Coulomb force (an inverted Stribeck curve) is allowed: the LuGre model stays
         well defined because ``g(v) > 0`` for any positive Fc and Fs.
     """
+
+    target = ("Fc", "Fs", "sigma2")
+    mode = "scale"
+    magnitudes = (2.0, 4.0)
 
     start: float
     end: float | None = None
@@ -151,9 +367,16 @@ class FrictionFault(Fault):
                 raise ValueError(f"FrictionFault.{name} must be >= 0, got {v}")
             object.__setattr__(self, name, v)
 
-    @property
-    def label(self) -> str:
-        return "friction"
+    def effects(self) -> tuple[Effect, ...]:
+        return (
+            Effect("Fc", "scale", self.coulomb),
+            Effect("Fs", "scale", self.stiction),
+            Effect("sigma2", "scale", self.viscous),
+        )
+
+    @classmethod
+    def from_magnitude(cls, start: float, magnitude: float) -> Fault:
+        return cls(start, coulomb=magnitude, stiction=magnitude, viscous=magnitude)
 
 
 @dataclass(frozen=True, eq=True)
@@ -175,6 +398,9 @@ class SensorFault(Fault):
     noise_scale : float
         Multiplier (>= 0) of the sensor's noise standard deviation.
     """
+
+    target = MEASUREMENTS
+    mode = "add"
 
     sensor: str
     start: float
@@ -201,6 +427,21 @@ class SensorFault(Fault):
     def label(self) -> str:
         return f"{self.sensor}_sensor"
 
+    def effects(self) -> tuple[Effect, ...]:
+        y = "y1" if self.sensor == "position" else "y2"
+        return (Effect(y, "add", self.bias, rate=self.drift), Effect(y, "noise", self.noise_scale))
+
+    @classmethod
+    def kinds(cls) -> tuple[FaultKind, ...]:
+        return (
+            FaultKind("position_sensor", "add", (1e-3, 3e-3), True, _sensor_bias("position")),
+            FaultKind("pressure_sensor", "add", (0.5, 1.5), True, _sensor_bias("pressure")),
+        )
+
+
+def _sensor_bias(sensor: str) -> Callable[[float, float], Fault]:
+    return lambda start, m: SensorFault(sensor, start, bias=m)
+
 
 @dataclass(frozen=True, eq=True)
 class ActuatorFault(Fault):
@@ -217,6 +458,9 @@ class ActuatorFault(Fault):
     gain : float
         Multiplier of the command (>= 0).
     """
+
+    target = INPUTS
+    mode = "scale"
 
     actuator: str
     start: float
@@ -242,3 +486,37 @@ class ActuatorFault(Fault):
     @property
     def label(self) -> str:
         return f"{self.actuator}_actuator"
+
+    def effects(self) -> tuple[Effect, ...]:
+        return (
+            Effect(self.actuator, "scale", self.gain),
+            Effect(self.actuator, "add", self.bias),
+        )
+
+    @classmethod
+    def kinds(cls) -> tuple[FaultKind, ...]:
+        return (
+            FaultKind(
+                "valve_actuator",
+                "scale",
+                (0.7, 0.9),
+                False,
+                lambda start, m: ActuatorFault("valve", start, gain=m),
+            ),
+            FaultKind(
+                "supply_actuator",
+                "add",
+                (-7.0, -2.0),
+                False,
+                lambda start, m: ActuatorFault("supply", start, bias=m),
+            ),
+        )
+
+
+#: The built-in kinds in report order; ``FAULT_KINDS`` and ``structural.FAULTS`` are their
+#: names. The leakage, valve and supply ranges move the operating point's load pressure by
+#: about the same 1.5-5.5 bar, so that the size of the static shift alone cannot tell them
+#: apart (as passively it cannot in practice).
+BUILTIN_FAULTS: tuple[FaultKind, ...] = tuple(
+    k for cls in (LeakageFault, FrictionFault, SensorFault, ActuatorFault) for k in cls.kinds()
+)

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._validate import real_number
-from .faults import Fault, SensorFault
+from .faults import MEASUREMENTS, Effect, Fault
 
 __all__ = ["MAX_POSITION_STD", "MAX_PRESSURE_STD", "SensorNoise"]
 
@@ -67,13 +67,14 @@ def measure(
     fills its rows).
 
     ``stds`` are the (position [m], pressure [bar]) noise sds, None for noise-free sensors.
-    White noise is drawn position first, then pressure, scaled by the active sensor faults'
-    noise scale, added to the states ``y``, ``pL`` with the faults' bias and drift.
+    White noise is drawn position first, then pressure, scaled by the active faults' noise
+    effects, added to the states ``y``, ``pL`` (times any sensor gain) with the faults'
+    additions (a sensor fault's bias and drift) on ``y1`` and ``y2``.
 
     Raises
     ------
     ValueError
-        If a sensor fault's bias or drift makes a measurement overflow (not finite).
+        If a fault's addition (a sensor bias or drift) makes a measurement overflow (not finite).
     """
     for out, std in (
         (y1, None if stds is None else stds[0]),
@@ -85,22 +86,44 @@ def measure(
             rng.standard_normal(out=out)
             out *= std
     sensor = [
-        (f, f.active(t), y1 if f.sensor == "position" else y2)
+        (f, e, f.active(t), y1 if e.target == "y1" else y2)
         for f in faults
-        if isinstance(f, SensorFault)
+        for e in f.effects()
+        if e.target in MEASUREMENTS
     ]
-    for f, on, row in sensor:
-        row *= np.where(on, f.noise_scale, 1.0)
-    y1 += y
-    y2 += pL
+    for f, e, on, row in sensor:
+        if e.mode == "noise":
+            row *= np.where(on, _profile(e, f.start, t), 1.0)
+    for y_true, row, target in ((y, y1, "y1"), (pL, y2, "y2")):
+        gains = [(f, e, on) for f, e, on, _ in sensor if e.mode == "scale" and e.target == target]
+        if gains:  # a sensor gain fault: the sensor reads gain * state
+            g = np.ones_like(t)
+            for f, e, on in gains:
+                g *= np.where(on, _profile(e, f.start, t), 1.0)
+            row += g * y_true
+        else:
+            row += y_true
     with np.errstate(over="ignore", invalid="ignore"):  # an overflow is reported below
-        for f, on, row in sensor:
-            row += np.where(on, f.bias + f.drift * (t - f.start), 0.0)
+        for f, e, on, row in sensor:
+            if e.mode == "add":
+                row += np.where(on, _profile(e, f.start, t), 0.0)
     if sensor:
-        # the noise and the states are bounded; only a fault's bias or drift can overflow
-        for f, _, row in sensor:
+        # the noise and the states are bounded; only a fault's additions can overflow
+        for f, e, _, row in sensor:
             if not np.isfinite(row).all():
                 raise ValueError(
-                    f"the {f.label} fault (bias {f.bias:g}, drift {f.drift:g}) makes the "
-                    "measurement overflow; use a bias and drift of physical size"
+                    f"the {f.label} fault ({e.mode} {e.magnitude:g} to {e.target}, rate "
+                    f"{e.rate:g}/s) makes the measurement overflow; use values of physical size"
                 )
+
+
+def _profile(e: Effect, start: float, t: np.ndarray) -> np.ndarray:
+    """An effect's added value (add) or factor (scale, noise) at the times ``t`` [s]."""
+    if e.ramp > 0.0:
+        frac = np.clip((t - start) / e.ramp, 0.0, 1.0)
+        size = e.magnitude * frac if e.mode == "add" else 1.0 + (e.magnitude - 1.0) * frac
+    else:
+        size = np.full_like(t, e.magnitude)
+    if e.rate != 0.0 or e.mode == "add":
+        return np.asarray(size + e.rate * (t - start))
+    return np.asarray(size)

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from ._runner import SimulationError
-from ._schedule import SEG_BS, SEG_BV, SEG_CL, SEG_CL_SLOPE, SEG_FC, SEG_FS, SEG_GS, SEG_GV, SEG_S2
+from ._schedule import effective_inputs, effective_params
 from ._sim_inputs import InputLike, prepare
 from .faults import Fault
 from .params import NHMSParameters
@@ -38,7 +38,7 @@ def simulate_reference(
     """
     from scipy.integrate import solve_ivp
 
-    from .model import rhs_kernel
+    from .model import I_CL, I_FC, I_FS, I_S2, rhs_kernel
 
     prep = prepare(
         duration, dt, valve, supply, faults, params, initial_state, what="simulate_reference"
@@ -51,6 +51,7 @@ def simulate_reference(
     out[:, 0] = x
     seg_t, seg_v = prep.seg_t, prep.seg_v
     buf = np.empty(4)
+    Pe = np.empty_like(P)
     t = prep.t
     # Pieces with constant inputs and one fault segment: input changes and events cut them.
     change = np.flatnonzero((np.diff(prep.u1) != 0) | (np.diff(prep.u2) != 0)) + 1
@@ -60,26 +61,19 @@ def simulate_reference(
     for a, b in itertools.pairwise(cuts):
         k = round(a / h) if abs(a / h - round(a / h)) < 1e-9 else int(a // h)
         j = int(np.searchsorted(seg_t, a, side="right") - 1)
-        sv = seg_v[j]
-        xv = sv[SEG_GV] * prep.u1[k] + sv[SEG_BV]
-        p = sv[SEG_GS] * prep.u2[k] + sv[SEG_BS]
-        fc, fs = prep.params.Fc * sv[SEG_FC], prep.params.Fs * sv[SEG_FS]
-        s2 = prep.params.sigma2 * sv[SEG_S2]
-        cl_a, slope, ts = prep.params.cL + sv[SEG_CL], sv[SEG_CL_SLOPE], seg_t[j]
+        sv, ts, u1k, u2k = seg_v[j], seg_t[j], float(prep.u1[k]), float(prep.u2[k])
 
         def f(
             tt: float,
             xx: np.ndarray,
-            xv: float = xv,
-            p: float = p,
-            fc: float = fc,
-            fs: float = fs,
-            s2: float = s2,
-            cl_a: float = cl_a,
-            slope: float = slope,
+            sv: np.ndarray = sv,
             ts: float = ts,
+            u1k: float = u1k,
+            u2k: float = u2k,
         ) -> np.ndarray:
-            rhs_kernel(xx, xv, p, P, cl_a + slope * (tt - ts), fc, fs, s2, buf)
+            effective_params(P, sv, tt - ts, Pe)
+            xv, p = effective_inputs(u1k, u2k, sv, tt - ts)
+            rhs_kernel(xx, xv, p, Pe, Pe[I_CL], Pe[I_FC], Pe[I_FS], Pe[I_S2], buf)
             return buf.copy()
 
         sel = np.flatnonzero((t > a) & (t <= b))

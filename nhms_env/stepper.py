@@ -13,24 +13,13 @@ import numpy as np
 from . import _integrator as _ig
 from . import _threads
 from ._runner import ATOL, RTOL, SimulationError, raise_failure
-from ._schedule import (
-    N_SEG_COLS,
-    SEG_BS,
-    SEG_BV,
-    SEG_CL,
-    SEG_CL_SLOPE,
-    SEG_FC,
-    SEG_FS,
-    SEG_GS,
-    SEG_GV,
-    SEG_S2,
-    check_faults,
-    compile_schedule,
-)
+from ._schedule import check_faults, compile_schedule, effective_value, gain_and_bias, identity_row
+from ._schedule import I_SUPPLY as _IS
+from ._schedule import I_VALVE as _IV
 from ._sim_inputs import SUPPLY_LIMIT, VALVE_LIMIT, check_initial_state, check_params, rest_state
 from ._validate import positive_integer, real_array
 from .faults import Fault
-from .params import NHMSParameters
+from .params import PARAMETER_NAMES, NHMSParameters
 
 __all__ = ["NHMSStepper"]
 
@@ -68,8 +57,7 @@ class NHMSStepper:
         self.faults: list[tuple[Fault, ...]] = [()] * self.n
         self._seg_t = np.full((self.n, 1), np.inf)
         self._seg_t[:, 0] = 0.0
-        self._seg_v = np.zeros((self.n, 1, N_SEG_COLS))
-        self._seg_v[:, 0, [SEG_FC, SEG_FS, SEG_S2, SEG_GV, SEG_GS]] = 1.0
+        self._seg_v = np.tile(identity_row(), (self.n, 1, 1))
         self._nseg = np.ones(self.n, dtype=np.int64)
         self._jseg = np.zeros(self.n, dtype=np.int64)
         self._h = np.full(self.n, self.dt)
@@ -94,7 +82,7 @@ class NHMSStepper:
         prm = check_params(params)
         x0 = check_initial_state(initial_state)
         fl = check_faults(faults)
-        seg_t, seg_v = compile_schedule(fl, self.dt, HORIZON, prm.cL)
+        seg_t, seg_v = compile_schedule(fl, self.dt, HORIZON, prm)
         m = seg_t.size
         if m > self._seg_t.shape[1]:
             grow = m - self._seg_t.shape[1]
@@ -188,26 +176,25 @@ class NHMSStepper:
     def effective(self) -> dict[str, np.ndarray]:
         """Fault-modified quantities at the current sample of each plant.
 
-        Keys: ``cL`` (cm^3/s/bar), ``Fc``, ``Fs`` (N), ``sigma2`` (N s/m), ``valve_gain``,
+        Keys: every parameter name of :class:`NHMSParameters` (its effective value, e.g.
+        ``cL`` in cm^3/s/bar, ``Fc``, ``Fs`` in N, ``sigma2`` in N s/m), ``valve_gain``,
         ``valve_bias`` (m), ``supply_gain``, ``supply_bias`` (bar).
         """
         t = self.t
-        rows = np.empty((self.n, N_SEG_COLS))
+        out: dict[str, np.ndarray] = {n: np.empty(self.n) for n in PARAMETER_NAMES}
+        gains = {name: (np.empty(self.n), np.empty(self.n)) for name in ("valve", "supply")}
         for i in range(self.n):
             m = self._nseg[i]
             j = int(np.searchsorted(self._seg_t[i, :m], t[i], side="right") - 1)
-            rows[i] = self._seg_v[i, j]
-            rows[i, SEG_CL] += rows[i, SEG_CL_SLOPE] * (t[i] - self._seg_t[i, j])
-        return {
-            "cL": self.P[:, 9] + rows[:, SEG_CL],
-            "Fc": self.P[:, 13] * rows[:, SEG_FC],
-            "Fs": self.P[:, 14] * rows[:, SEG_FS],
-            "sigma2": self.P[:, 12] * rows[:, SEG_S2],
-            "valve_gain": rows[:, SEG_GV],
-            "valve_bias": rows[:, SEG_BV],
-            "supply_gain": rows[:, SEG_GS],
-            "supply_bias": rows[:, SEG_BS],
-        }
+            sv, tau = self._seg_v[i, j], float(t[i] - self._seg_t[i, j])
+            for c, name in enumerate(PARAMETER_NAMES):
+                out[name][i] = effective_value(self.P[i, c], sv, c, tau)
+            for name, c in (("valve", _IV), ("supply", _IS)):
+                # the applied input is gain * command + bias
+                gains[name][0][i], gains[name][1][i] = gain_and_bias(sv, c, tau)
+        for name, (g, b) in gains.items():
+            out[f"{name}_gain"], out[f"{name}_bias"] = g, b
+        return out
 
 
 # Re-exported so that env code can catch integration failures without importing simulator.

@@ -16,10 +16,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from . import _integrator as _ig
-from ._schedule import SEG_BS, SEG_BV, SEG_CL, SEG_FC, SEG_FS, SEG_GS, SEG_GV, SEG_S2
+from ._schedule import I_SUPPLY, I_VALVE
 from ._sim_inputs import Prepared, fault_mask, segment_values
 from ._trajectory_plot import plot_runs, plot_signals
 from .faults import Fault
+from .model import I_CL, I_FC, I_FS, I_S2
 from .params import NHMSParameters
 from .uncertainty import PlantDraw
 
@@ -39,16 +40,9 @@ DERIVED = ("x_v", "p", "cL", "Fc", "Fs", "sigma2")
 
 def derived(prep: Prepared) -> dict[str, np.ndarray]:
     """Applied inputs and active parameters of a prepared run, one value per sample."""
-    rows = segment_values(prep.seg_t, prep.seg_v, prep.t)
-    prm = prep.params
-    return {
-        "x_v": rows[:, SEG_GV] * prep.u1 + rows[:, SEG_BV],
-        "p": rows[:, SEG_GS] * prep.u2 + rows[:, SEG_BS],
-        "cL": prm.cL + rows[:, SEG_CL],
-        "Fc": prm.Fc * rows[:, SEG_FC],
-        "Fs": prm.Fs * rows[:, SEG_FS],
-        "sigma2": prm.sigma2 * rows[:, SEG_S2],
-    }
+    v = segment_values(prep.params.as_array(), prep.seg_t, prep.seg_v, prep.t, prep.u1, prep.u2)
+    cols = {"x_v": I_VALVE, "p": I_SUPPLY, "cL": I_CL, "Fc": I_FC, "Fs": I_FS, "sigma2": I_S2}
+    return {name: v[:, c].copy() for name, c in cols.items()}
 
 
 def stack_rows(rows: Sequence[np.ndarray], shared: bool) -> np.ndarray:

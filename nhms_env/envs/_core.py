@@ -14,10 +14,10 @@ from typing import Any
 
 import numpy as np
 
-from .._schedule import SEG_BS, SEG_BV, SEG_CL, SEG_CL_SLOPE, SEG_FC, SEG_FS, SEG_GS, SEG_GV, SEG_S2
+from .._schedule import I_SUPPLY, I_VALVE, effective_value, gain_and_bias, identity_row
 from .._threads import NumbaThreads, launch
-from ..faults import Fault, SensorFault
-from ..params import NHMSParameters
+from ..faults import MEASUREMENTS, Fault
+from ..params import PARAMETER_NAMES, NHMSParameters
 from ..simulator import ATOL, RTOL, _raise_failure
 from ..stepper import NHMSStepper
 from ..uncertainty import PlantDraw
@@ -30,6 +30,8 @@ __all__ = ["EnvConfig", "PlantBatch"]
 #: Noise samples drawn per Generator call (per plant); amortises the Python call.
 NOISE_BLOCK = 1024
 _KIND_INDEX = {k: i for i, k in enumerate(FAULT_KINDS)}
+# The parameters the infos report, as indices into the parameter vector.
+_EFF_PARAMS = tuple(PARAMETER_NAMES.index(n) for n in ("cL", "Fc", "Fs", "sigma2"))
 
 
 # one save/restore of numba's thread count for the envs and the isolator
@@ -78,15 +80,15 @@ class PlantBatch:
         self.u[:, 0] = cfg.valve
         self.u[:, 1] = cfg.supply
         self.obs = np.zeros((n, 4))
-        # Sensor faults, padded to the widest plant: sample indices [k0, k1), bias, drift,
-        # noise scale, sensor (0 position, 1 pressure).
-        self._sf = np.zeros((n, 0, 6))
+        # Measurement effects, padded to the widest plant: sample indices [k0, k1),
+        # magnitude, rate, ramp [s], sensor (0 position, 1 pressure), mode (_k.SF_ADD...).
+        self._sf = np.zeros((n, 0, _k.N_SF))
         self._any_sensor = False
         # Per plant: fault schedule, events (sample indices), ground truth caches.
         self.kind: list[str] = ["no_fault"] * n
         self.scenarios = np.array(self.kind, dtype=object)  # kind as an array, for infos
         self.faults: list[tuple[Fault, ...]] = [()] * n
-        self._seg: list[tuple[np.ndarray, np.ndarray]] = [(np.zeros(1), np.zeros((1, 9)))] * n
+        self._seg: list[tuple[np.ndarray, np.ndarray]] = [(np.zeros(1), identity_row()[None])] * n
         self._events: list[np.ndarray] = [np.zeros(0, dtype=np.int64)] * n
         self._next_event = np.full(n, np.iinfo(np.int64).max)
         self._ramp = np.zeros(n, dtype=bool)
@@ -165,16 +167,21 @@ class PlantBatch:
 
     def _set_sensor_faults(self, i: int, fl: tuple[Fault, ...]) -> None:
         dt = self.cfg.dt
-        sens = [f for f in fl if isinstance(f, SensorFault)]
-        if len(sens) > self._sf.shape[1]:
-            self._sf = np.pad(self._sf, ((0, 0), (0, len(sens) - self._sf.shape[1]), (0, 0)))
-        self._sf[i] = 0.0
-        self._sf[i, :, 0] = np.inf  # inactive padding
-        for j, f in enumerate(sens):
+        rows = []
+        for f in fl:
             k0 = math.ceil(f.start / dt - 1e-9)
             k1 = np.inf if f.end is None else math.ceil(f.end / dt - 1e-9)
-            sensor = 0.0 if f.sensor == "position" else 1.0
-            self._sf[i, j] = (k0, k1, f.bias, f.drift, f.noise_scale, sensor)
+            for e in f.effects():
+                if e.target in MEASUREMENTS:
+                    sensor = 0.0 if e.target == "y1" else 1.0
+                    mode = _k.SF_MODES.index(e.mode)
+                    rows.append((k0, k1, e.magnitude, e.rate, e.ramp, sensor, mode))
+        if len(rows) > self._sf.shape[1]:
+            self._sf = np.pad(self._sf, ((0, 0), (0, len(rows) - self._sf.shape[1]), (0, 0)))
+        self._sf[i] = 0.0
+        self._sf[i, :, 0] = np.inf  # inactive padding
+        for j, r in enumerate(rows):
+            self._sf[i, j] = r
         self._any_sensor = bool(np.isfinite(self._sf[:, :, 0]).any())
 
     # --------------------------------------------------------------- per step
@@ -189,18 +196,17 @@ class PlantBatch:
             seg_t, seg_v = self._seg[i]
             j = int(np.searchsorted(seg_t, t, side="right") - 1)
             row = seg_v[j]
-            cl = P[i, 9] + row[SEG_CL] + row[SEG_CL_SLOPE] * (t - seg_t[j])
+            tau = t - seg_t[j]
+            gv, bv = gain_and_bias(row, I_VALVE, tau)
+            gs, bs = gain_and_bias(row, I_SUPPLY, tau)
             self.eff[i] = (
-                cl,
-                P[i, 13] * row[SEG_FC],
-                P[i, 14] * row[SEG_FS],
-                P[i, 12] * row[SEG_S2],
-                row[SEG_GV],
-                row[SEG_BV],
-                row[SEG_GS],
-                row[SEG_BS],
+                *(effective_value(P[i, c], row, c, tau) for c in _EFF_PARAMS),
+                gv,
+                bv,
+                gs,
+                bs,
             )
-            self._ramp[i] = row[SEG_CL_SLOPE] != 0.0
+            self._ramp[i] = bool((row[1::2] != 0.0).any())
             self._any_ramp = bool(self._ramp.any())
             dt = self.cfg.dt
             act = tuple(
@@ -212,7 +218,8 @@ class PlantBatch:
             self.active_faults[i] = act
             self.active_kinds[i] = False
             for f in act:
-                self.active_kinds[i, _KIND_INDEX[f.label]] = True
+                if f.label in _KIND_INDEX:  # a kind of the user's has no column
+                    self.active_kinds[i, _KIND_INDEX[f.label]] = True
             self.labels[i] = tuple(f.label for f in act)
             ev = self._events[i]
             later = ev[ev > k]

@@ -14,7 +14,8 @@ Layout of ``cfg`` (float64): valve [m], valve_range [m], supply [bar], supply_ra
 energy_weight, dt [s], has_pid (0/1), kp [m/m], ki [m/(m s)], kd [m s/m], limit [m], alpha
 (derivative filter pole), setpoint [m]. ``pid`` rows: integral [m s], filtered derivative
 [m/s], previous measured position [m], last correction [m]. Sensor-fault rows ``sf``: first
-and end sample, bias, drift [unit/s], noise scale, sensor (0 position, 1 pressure).
+and end sample, magnitude, rate [unit/s], ramp [s], sensor (0 position, 1 pressure) and mode
+(:data:`SF_MODES`): one row per measurement effect of a fault (``Fault.effects``).
 """
 
 from __future__ import annotations
@@ -41,6 +42,10 @@ N_CFG = 13
     C_ALPHA,
     C_SETPOINT,
 ) = range(N_CFG)
+
+#: Columns of a measurement-effect row, and its modes (add, scale, noise) by code.
+N_SF = 7
+SF_MODES = ("add", "scale", "noise")
 
 # scratch columns: new state (4), PID row (4), observation (4), h, segment, commands (2),
 # clipped actions (2), reward
@@ -145,18 +150,33 @@ def _observe(
     off1 = 0.0
     s0 = 1.0
     s1 = 1.0
+    g0 = 1.0
+    g1 = 1.0
     for f in range(sf.shape[1]):
         r = sf[i, f]
         if kn >= r[0] and kn < r[1]:
-            off = r[2] + r[3] * (kn * dt - r[0] * dt)
-            if r[5] == 1.0:
-                off1 += off
-                s1 *= r[4]
+            el = kn * dt - r[0] * dt  # time since the fault's first sample, s
+            size = r[2]
+            if r[4] > 0.0:
+                frac = min(max(el / r[4], 0.0), 1.0)
+                size = r[2] * frac if r[6] == 0.0 else 1.0 + (r[2] - 1.0) * frac
+            if r[6] == 0.0:
+                off = size + r[3] * el
+                if r[5] == 1.0:
+                    off1 += off
+                else:
+                    off0 += off
+            elif r[6] == 1.0:
+                if r[5] == 1.0:
+                    g1 *= size
+                else:
+                    g0 *= size
+            elif r[5] == 1.0:
+                s1 *= size
             else:
-                off0 += off
-                s0 *= r[4]
+                s0 *= size
     w = noise[i, npos[i]]
-    vals = ((y + off0) + s0 * (w[0] * std[0]), (pL + off1) + s1 * (w[1] * std[1]), u0, u1)
+    vals = ((y * g0 + off0) + s0 * (w[0] * std[0]), (pL * g1 + off1) + s1 * (w[1] * std[1]), u0, u1)
     for c in range(4):
         row[_OBS + c] = min(max(vals[c], obs_low[c]), obs_high[c])
 

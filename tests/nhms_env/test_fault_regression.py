@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+_EFFECTIVE = ("cL", "Fc", "Fs", "sigma2", "valve_gain", "valve_bias", "supply_gain", "supply_bias")
 FIXTURE = Path(__file__).parent / "data" / "builtin_faults.npz"
 
 
@@ -72,7 +73,8 @@ def compute() -> dict[str, np.ndarray]:
     for k in range(800):
         rows.append(st.step(np.full(3, 2e-4 + 1e-4 * np.sin(0.01 * k)), np.full(3, 80.0)).copy())
         if k % 50 == 0:
-            eff.append(np.stack(list(st.effective().values())))
+            e = st.effective()
+            eff.append(np.stack([e[key] for key in _EFFECTIVE]))
     out["stepper/state"] = np.stack(rows)
     out["stepper/effective"] = np.stack(eff)
     from nhms_env.envs import NHMSEnv
@@ -102,10 +104,19 @@ def test_fixture_covers_every_loop(now: dict[str, np.ndarray]) -> None:
     assert prefixes == {"simulate", "batch", "stepper", "env"}
 
 
+# The reported c_L during a leakage ramp was ``cL + (A0 + A1 tau)`` while the integrator used
+# ``(cL + A0) + A1 tau``; both now come from the one effective-value function, so the report is
+# what the integrator used, within 1 ulp of the old report. Everything else is bit for bit.
+_REPORTED_CL = ("simulate/leak/cL", "simulate/all/cL", "stepper/effective")
+
+
 def test_builtin_trajectories_unchanged(now: dict[str, np.ndarray]) -> None:
     with np.load(FIXTURE) as saved:
         for key in saved.files:
-            np.testing.assert_array_equal(now[key], saved[key], err_msg=key, strict=True)
+            if key in _REPORTED_CL:
+                np.testing.assert_array_max_ulp(now[key], saved[key], maxulp=1)
+            else:
+                np.testing.assert_array_equal(now[key], saved[key], err_msg=key, strict=True)
 
 
 if __name__ == "__main__":

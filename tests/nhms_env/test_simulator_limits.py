@@ -82,12 +82,12 @@ def test_event_times_far_beyond_the_run_do_not_overflow() -> None:
 
 def test_integrator_reports_a_step_that_cannot_advance_time() -> None:
     from nhms_env import _integrator as _ig
+    from nhms_env._schedule import identity_row
 
     x = np.array([0.0, 0.0, 10.0, 0.0])
     P = BASE.as_array()
     seg_t = np.array([0.0])
-    seg_v = np.zeros((1, 9))
-    seg_v[0, [2, 3, 4, 5, 7]] = 1.0
+    seg_v = identity_row()[None]
     atol = sim.ATOL
     # at t = 1e300 a step of 1e-3 s does not change t: the kernel must return, not spin
     st_, _, _, _ = _ig.advance(
