@@ -78,16 +78,8 @@ HEAD = ("all (random)", "random U(0, 0.5) s")
 
 
 def env_kwargs(mismatch: str, onset: str, scale: float = 1.0) -> dict[str, Any]:
-    from nhms_env.envs import DEFAULT_MAGNITUDES
-
-    mags = {}
-    for k, (lo, hi) in DEFAULT_MAGNITUDES.items():
-        if k == "friction" or k == "valve_actuator":  # multipliers: scale the deviation
-            mags[k] = (1 + scale * (lo - 1), 1 + scale * (hi - 1))
-        else:
-            mags[k] = (scale * lo, scale * hi)
     return {
-        "fault_sampler": FaultSampler(onset=ONSETS[onset], magnitudes=mags),
+        "fault_sampler": FaultSampler(onset=ONSETS[onset], magnitude_scale=scale),
         "plant_uncertainty": MISMATCH[mismatch],
         "isolator_nuisance": NUISANCE,
     }

@@ -223,7 +223,16 @@ class Fault:
     @classmethod
     def kinds(cls) -> tuple[FaultKind, ...]:
         """The sampler's and the reports' kinds this class declares (one, by default)."""
-        return (FaultKind(cls.name, cls.mode, cls.magnitudes, cls.signed, cls.from_magnitude),)
+        return (
+            FaultKind(
+                cls.name,
+                cls.mode,
+                cls.magnitudes,
+                cls.signed,
+                cls.from_magnitude,
+                _as_targets(cls.target),
+            ),
+        )
 
     def active(self, t: np.ndarray | float) -> np.ndarray:
         """Boolean activity at time(s) ``t`` [s]: ``start <= t < end``."""
@@ -278,6 +287,8 @@ class FaultKind:
         Whether a drawn magnitude gets a random sign.
     make : callable
         ``make(start, magnitude) -> Fault``.
+    targets : tuple of str
+        What its magnitude changes (for the structural model).
     """
 
     name: str
@@ -285,6 +296,7 @@ class FaultKind:
     magnitudes: tuple[float, float] | None
     signed: bool
     make: Callable[[float, float], Fault]
+    targets: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, eq=True)
@@ -434,8 +446,12 @@ class SensorFault(Fault):
     @classmethod
     def kinds(cls) -> tuple[FaultKind, ...]:
         return (
-            FaultKind("position_sensor", "add", (1e-3, 3e-3), True, _sensor_bias("position")),
-            FaultKind("pressure_sensor", "add", (0.5, 1.5), True, _sensor_bias("pressure")),
+            FaultKind(
+                "position_sensor", "add", (1e-3, 3e-3), True, _sensor_bias("position"), ("y1",)
+            ),
+            FaultKind(
+                "pressure_sensor", "add", (0.5, 1.5), True, _sensor_bias("pressure"), ("y2",)
+            ),
         )
 
 
@@ -502,6 +518,7 @@ class ActuatorFault(Fault):
                 (0.7, 0.9),
                 False,
                 lambda start, m: ActuatorFault("valve", start, gain=m),
+                ("valve",),
             ),
             FaultKind(
                 "supply_actuator",
@@ -509,6 +526,7 @@ class ActuatorFault(Fault):
                 (-7.0, -2.0),
                 False,
                 lambda start, m: ActuatorFault("supply", start, bias=m),
+                ("supply",),
             ),
         )
 

@@ -36,6 +36,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .faults import BUILTIN_FAULTS
+
 if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
@@ -53,27 +55,15 @@ __all__ = [
 KINDS: tuple[str, ...] = ("dynamic", "steady_state", "dynamic_eq16")
 """Allowed ``kind`` arguments of :func:`structural_model` and :func:`structural_analysis`."""
 
-FAULTS: tuple[str, ...] = (
-    "leakage",
-    "friction",
-    "position_sensor",
-    "pressure_sensor",
-    "valve_actuator",
-    "supply_actuator",
-)
-"""Fault names, in column order; equal to the simulator's fault labels."""
+FAULTS: tuple[str, ...] = tuple(k.name for k in BUILTIN_FAULTS)
+"""Fault names, in column order: the built-in kinds' declared names (the simulator's labels)."""
 
 CAUSALITIES: tuple[str, ...] = ("mixed", "int", "der")
 """Causality assumptions of the toolbox's isolability analysis (mixed, integral, derivative)."""
 
-_DYNAMIC_LOCATIONS = {
-    "leakage": "c3",
-    "friction": "c4",
-    "position_sensor": "m1",
-    "pressure_sensor": "m2",
-    "valve_actuator": "a1",
-    "supply_actuator": "a2",
-}
+# The constraint of the dynamic model in which each fault target enters.
+_TARGET_CONSTRAINT = {"cL": "c3", "Fc": "c4", "y1": "m1", "y2": "m2", "valve": "a1", "supply": "a2"}
+_DYNAMIC_LOCATIONS = {k.name: _TARGET_CONSTRAINT[k.targets[0]] for k in BUILTIN_FAULTS}
 FAULT_LOCATIONS: dict[str, dict[str, str]] = {
     "dynamic": _DYNAMIC_LOCATIONS,
     "steady_state": {**_DYNAMIC_LOCATIONS, "leakage": "s4", "friction": "s1"},

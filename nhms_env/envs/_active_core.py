@@ -32,7 +32,7 @@ def _isolator_ranges(
     if given is not None:
         return dict(given)
     out = {}
-    for k, (lo, hi) in sampler.magnitudes.items():
+    for k, (lo, hi) in sampler.ranges.items():
         out[k] = (lo, hi) if hi > lo else DEFAULT_MAGNITUDES[k]
     return out
 
