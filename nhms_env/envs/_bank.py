@@ -24,24 +24,32 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from ..faults import Fault
+from ..faults import BUILTIN_FAULTS, MEASUREMENTS, Fault
 from ..params import NHMSParameters
 from ..stepper import NHMSStepper
 from .fault_sampler import FAULT_KINDS, make_fault
 
 __all__ = ["NUISANCE_NAMES", "SIMULATED", "ModelBank"]
 
-#: Fault kinds whose signature needs simulated copies (sensor biases are exact).
-SIMULATED: tuple[str, ...] = ("leakage", "friction", "valve_actuator", "supply_actuator")
-#: Nominal value of each kind's magnitude (theta = magnitude - nominal).
-NOMINAL: dict[str, float] = {"friction": 1.0, "valve_actuator": 1.0}
+#: Fault kinds whose signature needs simulated copies: those acting on the dynamics (the
+#: sensor biases, on a measurement, are exact).
+SIMULATED: tuple[str, ...] = tuple(
+    k.name for k in BUILTIN_FAULTS if not set(k.targets) <= set(MEASUREMENTS)
+)
+#: Nominal value of each kind's magnitude (theta = magnitude - nominal): 1 for a kind that
+#: scales, 0 (left out) for one that adds.
+NOMINAL: dict[str, float] = {k.name: 1.0 for k in BUILTIN_FAULTS if k.mode == "scale"}
 #: Plant parameters the isolator can treat as nuisance ("flow_gain" scales Cd).
 NUISANCE_NAMES: tuple[str, ...] = ("cL", "flow_gain", "beta")
 #: Far-future onset of the onset-model rows before a detection, s.
 _NEVER = 1e6
 # Index of each FAULT_KINDS entry among the simulated kinds (-1: sensor bias).
 _SIM_INDEX = [SIMULATED.index(k) if k in SIMULATED else -1 for k in FAULT_KINDS]
-_SENSOR_CHANNEL = {"position_sensor": 0, "pressure_sensor": 1}
+_SENSOR_CHANNEL = {
+    k.name: MEASUREMENTS.index(k.targets[0])
+    for k in BUILTIN_FAULTS
+    if set(k.targets) <= set(MEASUREMENTS)
+}
 
 
 def _field(name: str) -> str:

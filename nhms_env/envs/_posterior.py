@@ -11,6 +11,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from ..faults import BUILTIN_FAULTS
 from . import _evidence as ev
 from ._bank import NOMINAL, NUISANCE_NAMES
 from .fault_sampler import HYPOTHESES
@@ -29,6 +30,8 @@ __all__ = [
     "temper",
 ]
 
+_DECLARED = {k.name: k for k in BUILTIN_FAULTS}
+
 #: Default nuisance prior: relative sd of c_L, the flow gain and beta (issue 12's mismatch).
 DEFAULT_NUISANCE: dict[str, float] = {"cL": 0.1, "flow_gain": 0.05, "beta": 0.1}
 
@@ -39,12 +42,13 @@ def magnitude_grid(kind: str, lo: float, hi: float, size: int) -> np.ndarray:
     w = hi - lo
     a, b = lo - 0.25 * w, hi + 0.25 * w
     nom = NOMINAL.get(kind, 0.0)
-    if kind == "leakage":
-        a = max(a, 1e-6)
-    elif kind in ("friction", "valve_actuator"):
+    fk = _DECLARED[kind]
+    if fk.mode == "scale":  # a multiplier stays positive
         a = max(a, 1e-3)
+    elif lo > 0.0 and not fk.signed:  # so does an addition whose whole range is positive
+        a = max(a, 1e-6)
     g = np.linspace(a, b, size) - nom
-    if kind in ("position_sensor", "pressure_sensor"):
+    if fk.signed:
         g = np.concatenate([-g[::-1], g])
     return g
 
