@@ -38,6 +38,10 @@ SEG_GV, SEG_BV = 4 * I_VALVE, 4 * I_VALVE + 2
 SEG_GS, SEG_BS = 4 * I_SUPPLY, 4 * I_SUPPLY + 2
 # Parameters that may be zero (NHMSParameters' rule); all others must stay > 0.
 _MAY_BE_ZERO = ("k", "d", "cL", "sigma1", "sigma2")
+#: A fault may take a parameter to at most this many times its nominal value (or 1, if the
+#: nominal is smaller): far beyond any physical fault, and it keeps the model's products
+#: finite (c_L = 1e308 overflowed the integrator).
+MAX_FACTOR = 1e6
 
 
 def identity_row() -> np.ndarray:
@@ -177,7 +181,14 @@ def _check_row(row: np.ndarray, base: NHMSParameters, t0: float, t1: float) -> N
     for k in touched:
         name = PARAMETER_NAMES[k]
         for tt in (t0, t1):
-            v = float(effective_value(getattr(base, name), row, k, tt - t0))
+            nominal = getattr(base, name)
+            v = float(effective_value(nominal, row, k, tt - t0))
+            bound = MAX_FACTOR * max(abs(nominal), 1.0)
+            if abs(v) > bound:
+                raise ValueError(
+                    f"faults make the plant's {name} {v:.4g} at t = {tt:.6g} s, more than "
+                    f"{MAX_FACTOR:g} times its nominal {nominal:g} (bound {bound:g})"
+                )
             if name == "cL":
                 c = base.cL + row[SEG_CL] + row[SEG_CL_SLOPE] * (tt - t0)
                 if c < -1e-12:

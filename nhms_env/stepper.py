@@ -13,9 +13,15 @@ import numpy as np
 from . import _integrator as _ig
 from . import _threads
 from ._runner import ATOL, RTOL, SimulationError, raise_failure
-from ._schedule import check_faults, compile_schedule, effective_value, gain_and_bias, identity_row
-from ._schedule import I_SUPPLY as _IS
-from ._schedule import I_VALVE as _IV
+from ._schedule import (
+    I_SUPPLY,
+    I_VALVE,
+    check_faults,
+    compile_schedule,
+    effective_value,
+    gain_and_bias,
+    identity_row,
+)
 from ._sim_inputs import SUPPLY_LIMIT, VALVE_LIMIT, check_initial_state, check_params, rest_state
 from ._validate import positive_integer, real_array
 from .faults import Fault
@@ -189,7 +195,7 @@ class NHMSStepper:
             sv, tau = self._seg_v[i, j], float(t[i] - self._seg_t[i, j])
             for c, name in enumerate(PARAMETER_NAMES):
                 out[name][i] = effective_value(self.P[i, c], sv, c, tau)
-            for name, c in (("valve", _IV), ("supply", _IS)):
+            for name, c in (("valve", I_VALVE), ("supply", I_SUPPLY)):
                 # the applied input is gain * command + bias
                 gains[name][0][i], gains[name][1][i] = gain_and_bias(sv, c, tau)
         for name, (g, b) in gains.items():
