@@ -132,7 +132,7 @@ class FaultSampler:
     ``np_random``): the draw order is kind, magnitude, sign (signed kinds only), onset.
     """
 
-    kinds: Sequence[str] = HYPOTHESES
+    kinds: Sequence[str | type[Fault]] = HYPOTHESES
     probabilities: Sequence[float] | None = None
     magnitudes: Mapping[str, tuple[float, float]] = field(default_factory=dict)
     onset: Any = (0.0, 0.0)
@@ -214,7 +214,7 @@ class FaultSampler:
             Sample interval of the env, s (onsets fall on ``k dt``).
         """
         i = int(rng.choice(len(self.kinds), p=self.probabilities))
-        kind = self.kinds[i]
+        kind = str(self.kinds[i])  # names after __post_init__
         if kind == "no_fault":
             return kind, ()
         lo, hi = self.ranges[kind]

@@ -193,7 +193,7 @@ def test_user_kinds_are_frozen_values() -> None:
     assert repr(f) == "BulkModulusFault(start=0.5, magnitude=0.7, end=2.0, ramp=0.0)"
     assert pickle.loads(pickle.dumps(f)) == f
     with pytest.raises(FrozenInstanceError):
-        f.magnitude = 1.0  # type: ignore[misc]
+        f.magnitude = 1.0
     assert f.label == "bulk_modulus" and ValveBiasFault.name == "valve_bias"
     assert f.event_times() == (0.5, 2.0)
     assert BulkModulusFault(0.5, 0.7, ramp=0.3).event_times() == (0.5, 0.8)

@@ -8,6 +8,7 @@ regression test recomputes them and requires them bit for bit.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -121,5 +122,6 @@ def test_builtin_trajectories_unchanged(now: dict[str, np.ndarray]) -> None:
 
 if __name__ == "__main__":
     FIXTURE.parent.mkdir(exist_ok=True)
-    np.savez_compressed(FIXTURE, **compute())
+    arrays: dict[str, Any] = compute()
+    np.savez_compressed(FIXTURE, **arrays)
     print(f"wrote {FIXTURE}")
