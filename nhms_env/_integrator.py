@@ -27,12 +27,19 @@ boundary, so the integrator never steps across a discontinuity. Faults act throu
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
 from numba import prange
 
-from ._schedule import effective_inputs, effective_params, effective_value, ramps_besides_leakage
+from ._schedule import (
+    SEG_CONSTANTS,
+    SEG_GENERAL,
+    effective_inputs,
+    effective_tuple,
+    effective_value,
+)
 from .model import I_A, I_CL, I_FC, I_FS, I_S2, jacobian_scalar, model_constants, rhs_scalar
 
 # Rodas3 (Sandu et al. 1997): order 3, embedded order 2, L-stable and stiffly accurate, in the
@@ -77,6 +84,212 @@ def _w_solve(
     return b0 + gh * k1, k1, (b2 - w21 * k1) * i22, (b3 - w31 * k1) * i33
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _targets(
+    P: np.ndarray, sv: np.ndarray, tau: float, u1: float, u2: float
+) -> tuple[Any, float, float, float, float, float, float, float]:
+    """The model's constants, A, c_L, Fc, Fs, sigma2 and the applied inputs, ``tau`` s into
+    the segment of row ``sv``."""
+    Pe = effective_tuple(P, sv, tau)
+    xv, p = effective_inputs(u1, u2, sv, tau)
+    return model_constants(Pe), Pe[I_A], Pe[I_CL], Pe[I_FC], Pe[I_FS], Pe[I_S2], xv, p
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _segment(
+    P: np.ndarray, sv: np.ndarray, u1: float, u2: float, C0: Any
+) -> tuple[bool, Any, float, float, float, float, float, float, float, float]:
+    """What the stages of segment row ``sv`` share: whether a target other than c_L ramps,
+    the model's constants (``C0``, those of ``P``, unless a fault changes them), A, Fc, Fs,
+    sigma2, the applied inputs, and c_L at the segment's start with its slope (effective_value's
+    terms in its order of operations, valid without a general ramp)."""
+    C, A = C0, P[I_A]
+    if sv[SEG_CONSTANTS] != 0.0:
+        C, A, _, _, _, _, _, _ = _targets(P, sv, 0.0, u1, u2)
+    xv, p = effective_inputs(u1, u2, sv, 0.0)
+    return (
+        sv[SEG_GENERAL] != 0.0,
+        C,
+        A,
+        effective_value(P[I_FC], sv, I_FC, 0.0),
+        effective_value(P[I_FS], sv, I_FS, 0.0),
+        effective_value(P[I_S2], sv, I_S2, 0.0),
+        xv,
+        p,
+        effective_value(P[I_CL], sv, I_CL, 0.0),
+        P[I_CL] * sv[4 * I_CL + 1] + sv[4 * I_CL + 3],
+    )
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _steps(
+    general: bool,
+    y: float,
+    v: float,
+    pL: float,
+    z: float,
+    t: float,
+    b: float,
+    h: float,
+    ts: float,
+    P: np.ndarray,
+    sv: np.ndarray,
+    u1: float,
+    u2: float,
+    seg: Any,
+    rtol: float,
+    atol: np.ndarray,
+) -> tuple[float, float, float, float, float, float, int]:
+    """Rodas3 steps from ``t`` to the segment's end ``b`` (see :func:`advance`); returns the
+    state, the time reached, the step-size proposal and the status."""
+    a0, a1, a2, a3 = atol[0], atol[1], atol[2], atol[3]
+    _, C, A, fc, fs, s2, xv, p, cl_a, slope = seg
+    cp = C[1]
+    C1, A1, fc1, fs1, s21, xv1, p1 = C, A, fc, fs, s2, xv, p
+    status = OK
+    while t < b:
+        hh = h
+        last = False
+        if t + hh >= b or t + 1.01 * hh >= b:
+            hh = b - t
+            last = True
+        if not (t + hh > t):
+            # below the resolution of t itself (huge times): the step cannot advance
+            status = STEP_TOO_SMALL
+            break
+        cl0 = cl_a + slope * (t - ts)
+        cl1 = cl_a + slope * (t + hh - ts)
+        if general:  # every target at the stage's own time
+            C, A, cl0, fc, fs, s2, xv, p = _targets(P, sv, t - ts, u1, u2)
+            C1, A1, cl1, fc1, fs1, s21, xv1, p1 = _targets(P, sv, t + hh - ts, u1, u2)
+        f0 = rhs_scalar(y, v, pL, z, xv, p, C, A, cl0, fc, fs, s2)
+        jac = jacobian_scalar(v, pL, z, xv, p, C, A, cl0, fc, fs, s2, hh * abs(f0[2]))
+        gh = _GAMMA * hh
+        w10, w11, w12, w13 = -gh * jac[0], 1.0 - gh * jac[1], -gh * jac[2], -gh * jac[3]
+        w21, w31 = -gh * jac[4], -gh * jac[6]
+        i22 = 1.0 / (1.0 - gh * jac[5])
+        i33 = 1.0 / (1.0 - gh * jac[7])
+        is_ = 1.0 / (w11 + gh * w10 - w12 * w21 * i22 - w13 * w31 * i33)
+        W = (gh, w10, w11, w12, w13, w21, i22, w31, i33, is_)
+        # the explicit time dependence, gamma h^2 f_t: analytic for the c_L ramp alone
+        # (d(pLdot)/dt = -cp slope pL), a difference over the step for a general ramp
+        ft0, ft1, ft2, ft3 = 0.0, 0.0, -cp * slope * pL * gh * hh, 0.0
+        if general:
+            fx = rhs_scalar(y, v, pL, z, xv1, p1, C1, A1, cl1, fc1, fs1, s21)
+            ft0, ft1 = gh * (fx[0] - f0[0]), gh * (fx[1] - f0[1])
+            ft2, ft3 = gh * (fx[2] - f0[2]), gh * (fx[3] - f0[3])
+        # stages 1 and 2 share the argument (t, x); stages 3 and 4 are at t + h
+        if general:
+            k1 = _w_solve(
+                W,
+                gh * f0[0] + _G1 * ft0,
+                gh * f0[1] + _G1 * ft1,
+                gh * f0[2] + _G1 * ft2,
+                gh * f0[3] + _G1 * ft3,
+            )
+            k2 = _w_solve(
+                W,
+                gh * f0[0] + _GAMMA * _C21 * k1[0] + _G2 * ft0,
+                gh * f0[1] + _GAMMA * _C21 * k1[1] + _G2 * ft1,
+                gh * f0[2] + _GAMMA * _C21 * k1[2] + _G2 * ft2,
+                gh * f0[3] + _GAMMA * _C21 * k1[3] + _G2 * ft3,
+            )
+        else:
+            k1 = _w_solve(W, gh * f0[0], gh * f0[1], gh * f0[2] + _G1 * ft2, gh * f0[3])
+            k2 = _w_solve(
+                W,
+                gh * f0[0] + _GAMMA * _C21 * k1[0],
+                gh * f0[1] + _GAMMA * _C21 * k1[1],
+                gh * f0[2] + _GAMMA * _C21 * k1[2] + _G2 * ft2,
+                gh * f0[3] + _GAMMA * _C21 * k1[3],
+            )
+        f1 = rhs_scalar(
+            y + _A31 * k1[0],
+            v + _A31 * k1[1],
+            pL + _A31 * k1[2],
+            z + _A31 * k1[3],
+            xv1,
+            p1,
+            C1,
+            A1,
+            cl1,
+            fc1,
+            fs1,
+            s21,
+        )
+        k3 = _w_solve(
+            W,
+            gh * f1[0] + _GAMMA * (_C31 * k1[0] + _C32 * k2[0]),
+            gh * f1[1] + _GAMMA * (_C31 * k1[1] + _C32 * k2[1]),
+            gh * f1[2] + _GAMMA * (_C31 * k1[2] + _C32 * k2[2]),
+            gh * f1[3] + _GAMMA * (_C31 * k1[3] + _C32 * k2[3]),
+        )
+        yn = y + _A41 * k1[0] + _A43 * k3[0]
+        vn = v + _A41 * k1[1] + _A43 * k3[1]
+        pn = pL + _A41 * k1[2] + _A43 * k3[2]
+        zn = z + _A41 * k1[3] + _A43 * k3[3]
+        f2 = rhs_scalar(yn, vn, pn, zn, xv1, p1, C1, A1, cl1, fc1, fs1, s21)
+        k4 = _w_solve(
+            W,
+            gh * f2[0] + _GAMMA * (_C41 * k1[0] + _C42 * k2[0] + _C43 * k3[0]),
+            gh * f2[1] + _GAMMA * (_C41 * k1[1] + _C42 * k2[1] + _C43 * k3[1]),
+            gh * f2[2] + _GAMMA * (_C41 * k1[2] + _C42 * k2[2] + _C43 * k3[2]),
+            gh * f2[3] + _GAMMA * (_C41 * k1[3] + _C42 * k2[3] + _C43 * k3[3]),
+        )
+        # stiffly accurate: the solution is the last stage's argument plus k4, and k4 is
+        # its difference to the embedded second-order solution
+        yn += k4[0]
+        vn += k4[1]
+        pn += k4[2]
+        zn += k4[3]
+        err = max(
+            abs(k4[0]) / (a0 + rtol * max(abs(y), abs(yn))),
+            abs(k4[1]) / (a1 + rtol * max(abs(v), abs(vn))),
+            abs(k4[2]) / (a2 + rtol * max(abs(pL), abs(pn))),
+            abs(k4[3]) / (a3 + rtol * max(abs(z), abs(zn))),
+        )
+        if not (err <= 1.0):
+            # rejected, or not finite (max() drops NaN operands, so test the stages too)
+            if err != err or not (abs(pn) + abs(vn) + abs(yn) + abs(zn) < math.inf):
+                h = 0.1 * hh
+                if h < _H_MIN:
+                    status = NOT_FINITE
+                    break
+                continue
+            h = hh * max(0.1, 0.8 * (1.0 / err) ** (1.0 / 3.0))
+            if h < _H_MIN:
+                status = STEP_TOO_SMALL
+                break
+            continue
+        t = b if last else t + hh
+        y, v, pL, z = yn, vn, pn, zn
+        if not (abs(pL) < _P_LIMIT):
+            status = NOT_FINITE
+            break
+        hnew = hh * min(5.0, 0.8 * (1.0 / max(err, 1e-12)) ** (1.0 / 3.0))
+        # a step clipped to land on b says nothing about the natural step size
+        h = max(h, hnew) if last else hnew
+    return y, v, pL, z, t, h, status
+
+
+# Two specialisations of one body: the plain one (only c_L may ramp) compiles without the
+# general ramp's code, which would otherwise slow every step by about 10 %.
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _plain_steps(
+    y: float, v: float, pL: float, z: float, t: float, b: float, h: float, ts: float,
+    P: np.ndarray, sv: np.ndarray, u1: float, u2: float, seg: Any, rtol: float, atol: np.ndarray,
+) -> tuple[float, float, float, float, float, float, int]:  # fmt: skip
+    return _steps(False, y, v, pL, z, t, b, h, ts, P, sv, u1, u2, seg, rtol, atol)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _general_steps(
+    y: float, v: float, pL: float, z: float, t: float, b: float, h: float, ts: float,
+    P: np.ndarray, sv: np.ndarray, u1: float, u2: float, seg: Any, rtol: float, atol: np.ndarray,
+) -> tuple[float, float, float, float, float, float, int]:  # fmt: skip
+    return _steps(True, y, v, pL, z, t, b, h, ts, P, sv, u1, u2, seg, rtol, atol)
+
+
 @numba.njit(cache=True, error_model="numpy")
 def advance(
     x: np.ndarray,
@@ -98,10 +311,8 @@ def advance(
     ``j`` is the current fault segment and ``h`` the step-size proposal; both are returned
     updated with the status and the time reached (``t1`` on success, the failure time otherwise).
     """
-    a0, a1, a2, a3 = atol[0], atol[1], atol[2], atol[3]
+    C0 = model_constants(P)
     y, v, pL, z = x[0], x[1], x[2], x[3]
-    Pe = np.empty(P.shape[0])  # effective parameters at t (and at t + h for general ramps)
-    Pe1 = np.empty(P.shape[0])
     t = t0
     status = OK
     while t < t1 and status == OK:
@@ -114,142 +325,15 @@ def advance(
         ts = seg_t[j]
         # within a segment only c_L may change (its slope enters f_t analytically) unless a
         # fault ramps another target: then every stage takes the targets at its own time
-        general = ramps_besides_leakage(sv)
-        effective_params(P, sv, 0.0, Pe)
-        C = model_constants(Pe)
-        cp = C[1]
-        A, fc, fs, s2 = Pe[I_A], Pe[I_FC], Pe[I_FS], Pe[I_S2]
-        xv, p = effective_inputs(u1, u2, sv, 0.0)
-        C1, A1, fc1, fs1, s21, xv1, p1 = C, A, fc, fs, s2, xv, p
-        slope = P[I_CL] * sv[4 * I_CL + 1] + sv[4 * I_CL + 3]
-        while t < b:
-            hh = h
-            last = False
-            if t + hh >= b or t + 1.01 * hh >= b:
-                hh = b - t
-                last = True
-            if not (t + hh > t):
-                # below the resolution of t itself (huge times): the step cannot advance
-                status = STEP_TOO_SMALL
-                break
-            cl0 = effective_value(P[I_CL], sv, I_CL, t - ts)
-            cl1 = effective_value(P[I_CL], sv, I_CL, t + hh - ts)
-            if general:
-                effective_params(P, sv, t - ts, Pe)
-                C = model_constants(Pe)
-                A, fc, fs, s2 = Pe[I_A], Pe[I_FC], Pe[I_FS], Pe[I_S2]
-                xv, p = effective_inputs(u1, u2, sv, t - ts)
-                effective_params(P, sv, t + hh - ts, Pe1)
-                C1 = model_constants(Pe1)
-                A1, fc1, fs1, s21 = Pe1[I_A], Pe1[I_FC], Pe1[I_FS], Pe1[I_S2]
-                xv1, p1 = effective_inputs(u1, u2, sv, t + hh - ts)
-            f0 = rhs_scalar(y, v, pL, z, xv, p, C, A, cl0, fc, fs, s2)
-            jac = jacobian_scalar(v, pL, z, xv, p, C, A, cl0, fc, fs, s2, hh * abs(f0[2]))
-            gh = _GAMMA * hh
-            w10, w11, w12, w13 = -gh * jac[0], 1.0 - gh * jac[1], -gh * jac[2], -gh * jac[3]
-            w21, w31 = -gh * jac[4], -gh * jac[6]
-            i22 = 1.0 / (1.0 - gh * jac[5])
-            i33 = 1.0 / (1.0 - gh * jac[7])
-            is_ = 1.0 / (w11 + gh * w10 - w12 * w21 * i22 - w13 * w31 * i33)
-            W = (gh, w10, w11, w12, w13, w21, i22, w31, i33, is_)
-            # the explicit time dependence, gamma h^2 f_t: analytic for the c_L ramp alone
-            # (d(pLdot)/dt = -cp slope pL), a difference over the step for a general ramp
-            ft0, ft1, ft2, ft3 = 0.0, 0.0, -cp * slope * pL * gh * hh, 0.0
-            if general:
-                fx = rhs_scalar(y, v, pL, z, xv1, p1, C1, A1, cl1, fc1, fs1, s21)
-                ft0, ft1 = gh * (fx[0] - f0[0]), gh * (fx[1] - f0[1])
-                ft2, ft3 = gh * (fx[2] - f0[2]), gh * (fx[3] - f0[3])
-            # stages 1 and 2 share the argument (t, x); stages 3 and 4 are at t + h
-            if general:
-                k1 = _w_solve(
-                    W,
-                    gh * f0[0] + _G1 * ft0,
-                    gh * f0[1] + _G1 * ft1,
-                    gh * f0[2] + _G1 * ft2,
-                    gh * f0[3] + _G1 * ft3,
-                )
-                k2 = _w_solve(
-                    W,
-                    gh * f0[0] + _GAMMA * _C21 * k1[0] + _G2 * ft0,
-                    gh * f0[1] + _GAMMA * _C21 * k1[1] + _G2 * ft1,
-                    gh * f0[2] + _GAMMA * _C21 * k1[2] + _G2 * ft2,
-                    gh * f0[3] + _GAMMA * _C21 * k1[3] + _G2 * ft3,
-                )
-            else:
-                k1 = _w_solve(W, gh * f0[0], gh * f0[1], gh * f0[2] + _G1 * ft2, gh * f0[3])
-                k2 = _w_solve(
-                    W,
-                    gh * f0[0] + _GAMMA * _C21 * k1[0],
-                    gh * f0[1] + _GAMMA * _C21 * k1[1],
-                    gh * f0[2] + _GAMMA * _C21 * k1[2] + _G2 * ft2,
-                    gh * f0[3] + _GAMMA * _C21 * k1[3],
-                )
-            f1 = rhs_scalar(
-                y + _A31 * k1[0],
-                v + _A31 * k1[1],
-                pL + _A31 * k1[2],
-                z + _A31 * k1[3],
-                xv1,
-                p1,
-                C1,
-                A1,
-                cl1,
-                fc1,
-                fs1,
-                s21,
+        seg = _segment(P, sv, u1, u2, C0)
+        if seg[0]:
+            y, v, pL, z, t, h, status = _general_steps(
+                y, v, pL, z, t, b, h, ts, P, sv, u1, u2, seg, rtol, atol
             )
-            k3 = _w_solve(
-                W,
-                gh * f1[0] + _GAMMA * (_C31 * k1[0] + _C32 * k2[0]),
-                gh * f1[1] + _GAMMA * (_C31 * k1[1] + _C32 * k2[1]),
-                gh * f1[2] + _GAMMA * (_C31 * k1[2] + _C32 * k2[2]),
-                gh * f1[3] + _GAMMA * (_C31 * k1[3] + _C32 * k2[3]),
+        else:
+            y, v, pL, z, t, h, status = _plain_steps(
+                y, v, pL, z, t, b, h, ts, P, sv, u1, u2, seg, rtol, atol
             )
-            yn = y + _A41 * k1[0] + _A43 * k3[0]
-            vn = v + _A41 * k1[1] + _A43 * k3[1]
-            pn = pL + _A41 * k1[2] + _A43 * k3[2]
-            zn = z + _A41 * k1[3] + _A43 * k3[3]
-            f2 = rhs_scalar(yn, vn, pn, zn, xv1, p1, C1, A1, cl1, fc1, fs1, s21)
-            k4 = _w_solve(
-                W,
-                gh * f2[0] + _GAMMA * (_C41 * k1[0] + _C42 * k2[0] + _C43 * k3[0]),
-                gh * f2[1] + _GAMMA * (_C41 * k1[1] + _C42 * k2[1] + _C43 * k3[1]),
-                gh * f2[2] + _GAMMA * (_C41 * k1[2] + _C42 * k2[2] + _C43 * k3[2]),
-                gh * f2[3] + _GAMMA * (_C41 * k1[3] + _C42 * k2[3] + _C43 * k3[3]),
-            )
-            # stiffly accurate: the solution is the last stage's argument plus k4, and k4 is
-            # its difference to the embedded second-order solution
-            yn += k4[0]
-            vn += k4[1]
-            pn += k4[2]
-            zn += k4[3]
-            err = max(
-                abs(k4[0]) / (a0 + rtol * max(abs(y), abs(yn))),
-                abs(k4[1]) / (a1 + rtol * max(abs(v), abs(vn))),
-                abs(k4[2]) / (a2 + rtol * max(abs(pL), abs(pn))),
-                abs(k4[3]) / (a3 + rtol * max(abs(z), abs(zn))),
-            )
-            if not (err <= 1.0):
-                # rejected, or not finite (max() drops NaN operands, so test the stages too)
-                if err != err or not (abs(pn) + abs(vn) + abs(yn) + abs(zn) < math.inf):
-                    h = 0.1 * hh
-                    if h < _H_MIN:
-                        status = NOT_FINITE
-                        break
-                    continue
-                h = hh * max(0.1, 0.8 * (1.0 / err) ** (1.0 / 3.0))
-                if h < _H_MIN:
-                    status = STEP_TOO_SMALL
-                    break
-                continue
-            t = b if last else t + hh
-            y, v, pL, z = yn, vn, pn, zn
-            if not (abs(pL) < _P_LIMIT):
-                status = NOT_FINITE
-                break
-            hnew = hh * min(5.0, 0.8 * (1.0 / max(err, 1e-12)) ** (1.0 / 3.0))
-            # a step clipped to land on b says nothing about the natural step size
-            h = max(h, hnew) if last else hnew
     x[0], x[1], x[2], x[3] = y, v, pL, z
     return status, j, h, t
 

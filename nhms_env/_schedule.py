@@ -29,7 +29,13 @@ from .params import PARAMETER_NAMES, NHMSParameters
 DYN_TARGETS: tuple[str, ...] = (*PARAMETER_NAMES, *INPUTS)
 N_PARAMS = len(PARAMETER_NAMES)
 I_VALVE, I_SUPPLY = N_PARAMS, N_PARAMS + 1
-N_SEG_COLS = 4 * len(DYN_TARGETS)
+#: Flag columns: 1.0 if a target other than c_L changes within the segment (a general ramp);
+#: 1.0 if a parameter of the model's constants (all but cL, Fc, Fs, sigma2) is changed.
+SEG_GENERAL = 4 * len(DYN_TARGETS)
+SEG_CONSTANTS = SEG_GENERAL + 1
+N_SEG_COLS = SEG_GENERAL + 2
+# Parameters the integrator takes apart from the model's constants.
+_NOT_CONSTANTS = ("cL", "Fc", "Fs", "sigma2")
 # Named columns of the built-in kinds' targets (scale S0 or addition A0, and the c_L slope).
 _I = {name: i for i, name in enumerate(DYN_TARGETS)}
 SEG_CL, SEG_CL_SLOPE = 4 * _I["cL"] + 2, 4 * _I["cL"] + 3
@@ -47,7 +53,7 @@ MAX_FACTOR = 1e6
 def identity_row() -> np.ndarray:
     """A segment row without faults: every scale 1, every slope and addition 0."""
     row = np.zeros(N_SEG_COLS)
-    row[0::4] = 1.0
+    row[0:SEG_GENERAL:4] = 1.0
     return row
 
 
@@ -79,12 +85,29 @@ def gain_and_bias(sv: np.ndarray, k: int, tau: float) -> tuple[float, float]:
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def ramps_besides_leakage(sv: np.ndarray) -> bool:
-    """Whether a target other than c_L changes within the segment (a general ramp)."""
-    for c in range(1, sv.shape[0], 2):
-        if sv[c] != 0.0 and c != SEG_CL_SLOPE:
-            return True
-    return False
+def effective_tuple(P: np.ndarray, sv: np.ndarray, tau: float) -> tuple[float, ...]:
+    """:func:`effective_params` as a tuple (no allocation; the model's functions take it)."""
+    return (
+        effective_value(P[0], sv, 0, tau),
+        effective_value(P[1], sv, 1, tau),
+        effective_value(P[2], sv, 2, tau),
+        effective_value(P[3], sv, 3, tau),
+        effective_value(P[4], sv, 4, tau),
+        effective_value(P[5], sv, 5, tau),
+        effective_value(P[6], sv, 6, tau),
+        effective_value(P[7], sv, 7, tau),
+        effective_value(P[8], sv, 8, tau),
+        effective_value(P[9], sv, 9, tau),
+        effective_value(P[10], sv, 10, tau),
+        effective_value(P[11], sv, 11, tau),
+        effective_value(P[12], sv, 12, tau),
+        effective_value(P[13], sv, 13, tau),
+        effective_value(P[14], sv, 14, tau),
+        effective_value(P[15], sv, 15, tau),
+    )
+
+
+assert N_PARAMS == 16, "effective_tuple lists every parameter"
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -174,6 +197,14 @@ def _fill_row(row: np.ndarray, faults: Sequence[Fault], t0: float, mid: float) -
         frac = min(max((t0 - f.start) / e.ramp, 0.0), 1.0)
         row[c + 1] = row[c] * (e.magnitude - 1.0) / e.ramp
         row[c] *= 1.0 + (e.magnitude - 1.0) * frac
+    slopes = row[1:SEG_GENERAL:2].copy()
+    slopes[(SEG_CL_SLOPE - 1) // 2] = 0.0
+    row[SEG_GENERAL] = 1.0 if slopes.any() else 0.0
+    row[SEG_CONSTANTS] = 0.0
+    for name in PARAMETER_NAMES:
+        c = 4 * _I[name]
+        if name not in _NOT_CONSTANTS and (row[c : c + 4] != (1.0, 0.0, 0.0, 0.0)).any():
+            row[SEG_CONSTANTS] = 1.0
 
 
 def _check_row(row: np.ndarray, base: NHMSParameters, t0: float, t1: float) -> None:

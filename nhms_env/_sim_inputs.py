@@ -15,6 +15,7 @@ from ._schedule import (
     I_SUPPLY,
     I_VALVE,
     N_PARAMS,
+    SEG_GENERAL,
     check_faults,
     compile_schedule,
     effective_inputs,
@@ -208,8 +209,8 @@ def check_applied_inputs(
     u2: np.ndarray,
 ) -> None:
     """Faults must leave the applied inputs inside the ranges the commands obey."""
-    ident = identity_row()[4 * I_VALVE :]
-    if not np.any(seg_v[:, 4 * I_VALVE :] != ident):
+    ident = identity_row()[4 * I_VALVE : SEG_GENERAL]
+    if not np.any(seg_v[:, 4 * I_VALVE : SEG_GENERAL] != ident):
         return
     vals = segment_values(P, seg_t, seg_v, t, u1, u2)
     for name, applied, lo, hi, unit in (

@@ -150,7 +150,8 @@ def simulate(
         Supply pressure command u2, bar, in [0, 1000].
     faults : sequence of Fault
         :class:`LeakageFault`, :class:`FrictionFault`, :class:`SensorFault`,
-        :class:`ActuatorFault`; overlapping faults compose.
+        :class:`ActuatorFault` or a kind of your own (a :class:`Fault` subclass declaring
+        ``target`` and ``mode``, docs/faults.md); overlapping faults compose.
     params : NHMSParameters, optional
         Plant parameters (default Table I; note ``cL = 0``, see
         :meth:`NHMSParameters.with_base_leakage`). With ``plant_uncertainty`` the nominal

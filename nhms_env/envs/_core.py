@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .._schedule import I_SUPPLY, I_VALVE, effective_value, gain_and_bias, identity_row
+from .._schedule import I_SUPPLY, I_VALVE, SEG_GENERAL, effective_value, gain_and_bias, identity_row
 from .._threads import NumbaThreads, launch
 from ..faults import MEASUREMENTS, Fault
 from ..params import PARAMETER_NAMES, NHMSParameters
@@ -206,7 +206,7 @@ class PlantBatch:
                 gs,
                 bs,
             )
-            self._ramp[i] = bool((row[1::2] != 0.0).any())
+            self._ramp[i] = bool((row[1:SEG_GENERAL:2] != 0.0).any())
             self._any_ramp = bool(self._ramp.any())
             dt = self.cfg.dt
             act = tuple(
