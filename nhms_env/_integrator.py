@@ -33,14 +33,8 @@ import numba
 import numpy as np
 from numba import prange
 
-from ._schedule import (
-    SEG_CONSTANTS,
-    SEG_GENERAL,
-    effective_inputs,
-    effective_tuple,
-    effective_value,
-)
-from .model import I_A, I_CL, I_FC, I_FS, I_S2, jacobian_scalar, model_constants, rhs_scalar
+from ._schedule import segment_constants, segment_targets
+from .model import jacobian_scalar, model_constants, rhs_scalar
 
 # Rodas3 (Sandu et al. 1997): order 3, embedded order 2, L-stable and stiffly accurate, in the
 # transformed form (I/(gamma h) - J) k_i = f(x + sum a_ij k_j) + sum c_ij k_j / h + g_i h f_t.
@@ -85,61 +79,11 @@ def _w_solve(
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
-def _targets(
-    P: np.ndarray, sv: np.ndarray, tau: float, u1: float, u2: float
-) -> tuple[Any, float, float, float, float, float, float, float]:
-    """The model's constants, A, c_L, Fc, Fs, sigma2 and the applied inputs, ``tau`` s into
-    the segment of row ``sv``."""
-    Pe = effective_tuple(P, sv, tau)
-    xv, p = effective_inputs(u1, u2, sv, tau)
-    return model_constants(Pe), Pe[I_A], Pe[I_CL], Pe[I_FC], Pe[I_FS], Pe[I_S2], xv, p
-
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
-def _segment(
-    P: np.ndarray, sv: np.ndarray, u1: float, u2: float, C0: Any
-) -> tuple[bool, Any, float, float, float, float, float, float, float, float]:
-    """What the stages of segment row ``sv`` share: whether a target other than c_L ramps,
-    the model's constants (``C0``, those of ``P``, unless a fault changes them), A, Fc, Fs,
-    sigma2, the applied inputs, and c_L at the segment's start with its slope (effective_value's
-    terms in its order of operations, valid without a general ramp)."""
-    C, A = C0, P[I_A]
-    if sv[SEG_CONSTANTS] != 0.0:
-        C, A, _, _, _, _, _, _ = _targets(P, sv, 0.0, u1, u2)
-    xv, p = effective_inputs(u1, u2, sv, 0.0)
-    return (
-        sv[SEG_GENERAL] != 0.0,
-        C,
-        A,
-        effective_value(P[I_FC], sv, I_FC, 0.0),
-        effective_value(P[I_FS], sv, I_FS, 0.0),
-        effective_value(P[I_S2], sv, I_S2, 0.0),
-        xv,
-        p,
-        effective_value(P[I_CL], sv, I_CL, 0.0),
-        P[I_CL] * sv[4 * I_CL + 1] + sv[4 * I_CL + 3],
-    )
-
-
-@numba.njit(cache=True, error_model="numpy", inline="always")
 def _steps(
-    general: bool,
-    y: float,
-    v: float,
-    pL: float,
-    z: float,
-    t: float,
-    b: float,
-    h: float,
-    ts: float,
-    P: np.ndarray,
-    sv: np.ndarray,
-    u1: float,
-    u2: float,
-    seg: Any,
-    rtol: float,
+    general: bool, y: float, v: float, pL: float, z: float, t: float, b: float, h: float,
+    ts: float, P: np.ndarray, sv: np.ndarray, u1: float, u2: float, seg: Any, rtol: float,
     atol: np.ndarray,
-) -> tuple[float, float, float, float, float, float, int]:
+) -> tuple[float, float, float, float, float, float, int]:  # fmt: skip
     """Rodas3 steps from ``t`` to the segment's end ``b`` (see :func:`advance`); returns the
     state, the time reached, the step-size proposal and the status."""
     a0, a1, a2, a3 = atol[0], atol[1], atol[2], atol[3]
@@ -160,8 +104,8 @@ def _steps(
         cl0 = cl_a + slope * (t - ts)
         cl1 = cl_a + slope * (t + hh - ts)
         if general:  # every target at the stage's own time
-            C, A, cl0, fc, fs, s2, xv, p = _targets(P, sv, t - ts, u1, u2)
-            C1, A1, cl1, fc1, fs1, s21, xv1, p1 = _targets(P, sv, t + hh - ts, u1, u2)
+            C, A, cl0, fc, fs, s2, xv, p = segment_targets(P, sv, t - ts, u1, u2)
+            C1, A1, cl1, fc1, fs1, s21, xv1, p1 = segment_targets(P, sv, t + hh - ts, u1, u2)
         f0 = rhs_scalar(y, v, pL, z, xv, p, C, A, cl0, fc, fs, s2)
         jac = jacobian_scalar(v, pL, z, xv, p, C, A, cl0, fc, fs, s2, hh * abs(f0[2]))
         gh = _GAMMA * hh
@@ -179,30 +123,20 @@ def _steps(
             ft0, ft1 = gh * (fx[0] - f0[0]), gh * (fx[1] - f0[1])
             ft2, ft3 = gh * (fx[2] - f0[2]), gh * (fx[3] - f0[3])
         # stages 1 and 2 share the argument (t, x); stages 3 and 4 are at t + h
-        if general:
-            k1 = _w_solve(
-                W,
-                gh * f0[0] + _G1 * ft0,
-                gh * f0[1] + _G1 * ft1,
-                gh * f0[2] + _G1 * ft2,
-                gh * f0[3] + _G1 * ft3,
-            )
-            k2 = _w_solve(
-                W,
-                gh * f0[0] + _GAMMA * _C21 * k1[0] + _G2 * ft0,
-                gh * f0[1] + _GAMMA * _C21 * k1[1] + _G2 * ft1,
-                gh * f0[2] + _GAMMA * _C21 * k1[2] + _G2 * ft2,
-                gh * f0[3] + _GAMMA * _C21 * k1[3] + _G2 * ft3,
-            )
-        else:
-            k1 = _w_solve(W, gh * f0[0], gh * f0[1], gh * f0[2] + _G1 * ft2, gh * f0[3])
-            k2 = _w_solve(
-                W,
-                gh * f0[0] + _GAMMA * _C21 * k1[0],
-                gh * f0[1] + _GAMMA * _C21 * k1[1],
-                gh * f0[2] + _GAMMA * _C21 * k1[2] + _G2 * ft2,
-                gh * f0[3] + _GAMMA * _C21 * k1[3],
-            )
+        k1 = _w_solve(
+            W,
+            gh * f0[0] + _G1 * ft0,
+            gh * f0[1] + _G1 * ft1,
+            gh * f0[2] + _G1 * ft2,
+            gh * f0[3] + _G1 * ft3,
+        )
+        k2 = _w_solve(
+            W,
+            gh * f0[0] + _GAMMA * _C21 * k1[0] + _G2 * ft0,
+            gh * f0[1] + _GAMMA * _C21 * k1[1] + _G2 * ft1,
+            gh * f0[2] + _GAMMA * _C21 * k1[2] + _G2 * ft2,
+            gh * f0[3] + _GAMMA * _C21 * k1[3] + _G2 * ft3,
+        )
         f1 = rhs_scalar(
             y + _A31 * k1[0],
             v + _A31 * k1[1],
@@ -325,7 +259,7 @@ def advance(
         ts = seg_t[j]
         # within a segment only c_L may change (its slope enters f_t analytically) unless a
         # fault ramps another target: then every stage takes the targets at its own time
-        seg = _segment(P, sv, u1, u2, C0)
+        seg = segment_constants(P, sv, u1, u2, C0)
         if seg[0]:
             y, v, pL, z, t, h, status = _general_steps(
                 y, v, pL, z, t, b, h, ts, P, sv, u1, u2, seg, rtol, atol
@@ -340,22 +274,10 @@ def advance(
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _simulate_run(
-    r: int,
-    x0: np.ndarray,
-    u1: np.ndarray,
-    u2: np.ndarray,
-    P: np.ndarray,
-    seg_t: np.ndarray,
-    seg_v: np.ndarray,
-    nseg: np.ndarray,
-    dt: float,
-    h_max: float,
-    rtol: float,
-    atol: np.ndarray,
-    out: np.ndarray,
-    status: np.ndarray,
-    fail_t: np.ndarray,
-) -> None:
+    r: int, x0: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray, seg_t: np.ndarray,
+    seg_v: np.ndarray, nseg: np.ndarray, dt: float, h_max: float, rtol: float, atol: np.ndarray,
+    out: np.ndarray, status: np.ndarray, fail_t: np.ndarray,
+) -> None:  # fmt: skip
     """Run ``r`` of :func:`simulate_kernel`: all its samples, stopping at a failure."""
     n = u1.shape[1]
     x = x0[r].copy()
@@ -379,21 +301,10 @@ def _simulate_run(
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def simulate_kernel(
-    x0: np.ndarray,
-    u1: np.ndarray,
-    u2: np.ndarray,
-    P: np.ndarray,
-    seg_t: np.ndarray,
-    seg_v: np.ndarray,
-    nseg: np.ndarray,
-    dt: float,
-    h_max: float,
-    rtol: float,
-    atol: np.ndarray,
-    out: np.ndarray,
-    status: np.ndarray,
-    fail_t: np.ndarray,
-) -> None:
+    x0: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray, seg_t: np.ndarray,
+    seg_v: np.ndarray, nseg: np.ndarray, dt: float, h_max: float, rtol: float, atol: np.ndarray,
+    out: np.ndarray, status: np.ndarray, fail_t: np.ndarray,
+) -> None:  # fmt: skip
     """Simulate R runs of n samples: ``out[state, run, sample]`` (state at t_k = k dt).
 
     Runs are spread over numba's threads; :func:`simulate_kernel_serial` is the same loop on
@@ -407,21 +318,10 @@ def simulate_kernel(
 
 @numba.njit(cache=True, error_model="numpy")
 def simulate_kernel_serial(
-    x0: np.ndarray,
-    u1: np.ndarray,
-    u2: np.ndarray,
-    P: np.ndarray,
-    seg_t: np.ndarray,
-    seg_v: np.ndarray,
-    nseg: np.ndarray,
-    dt: float,
-    h_max: float,
-    rtol: float,
-    atol: np.ndarray,
-    out: np.ndarray,
-    status: np.ndarray,
-    fail_t: np.ndarray,
-) -> None:
+    x0: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray, seg_t: np.ndarray,
+    seg_v: np.ndarray, nseg: np.ndarray, dt: float, h_max: float, rtol: float, atol: np.ndarray,
+    out: np.ndarray, status: np.ndarray, fail_t: np.ndarray,
+) -> None:  # fmt: skip
     """:func:`simulate_kernel` on the calling thread (starts no threading layer)."""
     for r in range(u1.shape[0]):
         _simulate_run(
@@ -431,24 +331,11 @@ def simulate_kernel_serial(
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _step_plant(
-    r: int,
-    x: np.ndarray,
-    k: np.ndarray,
-    u1: np.ndarray,
-    u2: np.ndarray,
-    P: np.ndarray,
-    seg_t: np.ndarray,
-    seg_v: np.ndarray,
-    nseg: np.ndarray,
-    jseg: np.ndarray,
-    h: np.ndarray,
-    dt: float,
-    h_max: float,
-    rtol: float,
-    atol: np.ndarray,
-    status: np.ndarray,
+    r: int, x: np.ndarray, k: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray,
+    seg_t: np.ndarray, seg_v: np.ndarray, nseg: np.ndarray, jseg: np.ndarray, h: np.ndarray,
+    dt: float, h_max: float, rtol: float, atol: np.ndarray, status: np.ndarray,
     fail_t: np.ndarray,
-) -> None:
+) -> None:  # fmt: skip
     kk = k[r]
     st, jj, hh, tr = advance(
         x[r], kk * dt, (kk + 1) * dt, u1[r], u2[r], P[r], seg_t[r], seg_v[r], nseg[r], jseg[r],
@@ -462,23 +349,11 @@ def _step_plant(
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def step_kernel(
-    x: np.ndarray,
-    k: np.ndarray,
-    u1: np.ndarray,
-    u2: np.ndarray,
-    P: np.ndarray,
-    seg_t: np.ndarray,
-    seg_v: np.ndarray,
-    nseg: np.ndarray,
-    jseg: np.ndarray,
-    h: np.ndarray,
-    dt: float,
-    h_max: float,
-    rtol: float,
-    atol: np.ndarray,
-    status: np.ndarray,
+    x: np.ndarray, k: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray,
+    seg_t: np.ndarray, seg_v: np.ndarray, nseg: np.ndarray, jseg: np.ndarray, h: np.ndarray,
+    dt: float, h_max: float, rtol: float, atol: np.ndarray, status: np.ndarray,
     fail_t: np.ndarray,
-) -> None:
+) -> None:  # fmt: skip
     """Advance R independent plants by one sample each, in place (for the environments).
 
     ``x`` (R, 4) states at sample ``k`` (R,) are moved to sample ``k + 1``; ``jseg`` and ``h``
@@ -492,23 +367,11 @@ def step_kernel(
 
 @numba.njit(cache=True, error_model="numpy")
 def step_kernel_serial(
-    x: np.ndarray,
-    k: np.ndarray,
-    u1: np.ndarray,
-    u2: np.ndarray,
-    P: np.ndarray,
-    seg_t: np.ndarray,
-    seg_v: np.ndarray,
-    nseg: np.ndarray,
-    jseg: np.ndarray,
-    h: np.ndarray,
-    dt: float,
-    h_max: float,
-    rtol: float,
-    atol: np.ndarray,
-    status: np.ndarray,
+    x: np.ndarray, k: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray,
+    seg_t: np.ndarray, seg_v: np.ndarray, nseg: np.ndarray, jseg: np.ndarray, h: np.ndarray,
+    dt: float, h_max: float, rtol: float, atol: np.ndarray, status: np.ndarray,
     fail_t: np.ndarray,
-) -> None:
+) -> None:  # fmt: skip
     """:func:`step_kernel` on the calling thread (starts no threading layer)."""
     for r in range(x.shape[0]):
         _step_plant(

@@ -18,11 +18,13 @@ within 1e-9 sample of a sample instant are snapped onto ``k * dt`` so that ``14.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numba
 import numpy as np
 
 from .faults import INPUTS, MEASUREMENTS, Effect, Fault
+from .model import I_A, I_CL, I_FC, I_FS, I_S2, model_constants
 from .params import PARAMETER_NAMES, NHMSParameters
 
 #: The targets of the segment table, in column order: the parameters, then the inputs.
@@ -108,6 +110,44 @@ def effective_tuple(P: np.ndarray, sv: np.ndarray, tau: float) -> tuple[float, .
 
 
 assert N_PARAMS == 16, "effective_tuple lists every parameter"
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def segment_targets(
+    P: np.ndarray, sv: np.ndarray, tau: float, u1: float, u2: float
+) -> tuple[Any, float, float, float, float, float, float, float]:
+    """The model's constants, A, c_L, Fc, Fs, sigma2 and the applied inputs, ``tau`` s into
+    the segment of row ``sv``."""
+    Pe = effective_tuple(P, sv, tau)
+    xv, p = effective_inputs(u1, u2, sv, tau)
+    C = model_constants(Pe)  # type: ignore[arg-type]  # numba compiles it for a tuple too
+    return C, Pe[I_A], Pe[I_CL], Pe[I_FC], Pe[I_FS], Pe[I_S2], xv, p
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def segment_constants(
+    P: np.ndarray, sv: np.ndarray, u1: float, u2: float, C0: Any
+) -> tuple[bool, Any, float, float, float, float, float, float, float, float]:
+    """What the stages of segment row ``sv`` share: whether a target other than c_L ramps,
+    the model's constants (``C0``, those of ``P``, unless a fault changes them), A, Fc, Fs,
+    sigma2, the applied inputs, and c_L at the segment's start with its slope (effective_value's
+    terms in its order of operations, valid without a general ramp)."""
+    C, A = C0, P[I_A]
+    if sv[SEG_CONSTANTS] != 0.0:
+        C, A, _, _, _, _, _, _ = segment_targets(P, sv, 0.0, u1, u2)
+    xv, p = effective_inputs(u1, u2, sv, 0.0)
+    return (
+        sv[SEG_GENERAL] != 0.0,
+        C,
+        A,
+        effective_value(P[I_FC], sv, I_FC, 0.0),
+        effective_value(P[I_FS], sv, I_FS, 0.0),
+        effective_value(P[I_S2], sv, I_S2, 0.0),
+        xv,
+        p,
+        effective_value(P[I_CL], sv, I_CL, 0.0),
+        P[I_CL] * sv[4 * I_CL + 1] + sv[4 * I_CL + 3],
+    )
 
 
 @numba.njit(cache=True, error_model="numpy")

@@ -265,3 +265,19 @@ def test_any_kind_is_bounded_before_the_model_overflows() -> None:
         simulate(0.2, valve=2e-4, faults=[_kind("cL", "add")(0.0, 1e308)], noise=None)
     with pytest.raises(ValueError, match=r"plant's beta .* more than 1e\+06 times"):
         simulate(0.2, valve=2e-4, faults=[BulkModulusFault(0.1, 1e300)], noise=None)
+
+
+def test_faults_on_one_target_compose() -> None:
+    """Scales multiply the nominal value, then the additions add, whichever kind they are."""
+    from nhms_env import ActuatorFault
+
+    faults = [
+        ActuatorFault("valve", 0.1, gain=0.8, bias=1e-5),
+        ValveBiasFault(0.2, 2e-5, end=0.3),
+        _kind("valve", "scale")(0.15, 0.5),
+    ]
+    tr = simulate(0.4, valve=2e-4, params=PRM, faults=faults, noise=None)
+    t = tr.t
+    gain = np.where(t >= 0.1, 0.8, 1.0) * np.where(t >= 0.15, 0.5, 1.0)
+    bias = np.where(t >= 0.1, 1e-5, 0.0) + np.where((t >= 0.2) & (t < 0.3), 2e-5, 0.0)
+    np.testing.assert_allclose(tr.x_v, 2e-4 * gain + bias, rtol=1e-14)
