@@ -34,7 +34,6 @@ import argparse
 import math
 import multiprocessing as mp
 import time
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -48,7 +47,6 @@ from nhms_env.envs import HYPOTHESES, make_policy, stratified_seeds
 from nhms_env.envs.belief_calibration import _binned
 from nhms_env.envs.design import optimise_cem_energy
 from nhms_env.envs.evaluation import EpisodeBatch, run_episodes
-from nhms_env.experiments.active import ActiveConfig
 
 FULL = {"cL": 0.1, "flow_gain": 0.05, "beta": 0.1, "pressure_std": 0.2}
 NUISANCE = {"cL": 0.1, "flow_gain": 0.05, "beta": 0.1}
@@ -69,10 +67,8 @@ HEAD = ("all (random)", "random U(0, 0.5) s")
 
 
 def env_kwargs(mismatch: str, onset: str, scale: float = 1.0) -> dict[str, Any]:
-    on = ONSETS[onset]
-    cell = ActiveConfig(["passive"], 0.0, onset=on if isinstance(on, tuple) else (on, on))
     return {
-        "fault_sampler": replace(cell, magnitude_scale=scale).fault_sampler(),
+        "fault_sampler": FaultSampler(onset=ONSETS[onset], magnitude_scale=scale),
         "plant_uncertainty": MISMATCH[mismatch],
         "isolator_nuisance": NUISANCE,
     }

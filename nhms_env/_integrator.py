@@ -20,19 +20,21 @@ the step shrinks, so a step whose pivot degenerates is rejected by the error tes
 smaller, never left singular. The stages live in scalars (registers), not arrays.
 
 Inputs are held over each sample interval (zero-order hold) and every fault event is a segment
-boundary, so the integrator never steps across a discontinuity.
+boundary, so the integrator never steps across a discontinuity. Faults act through
+:mod:`nhms_env._schedule`'s effective parameters and inputs, whatever their target.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
 from numba import prange
 
-from ._schedule import SEG_BS, SEG_BV, SEG_CL, SEG_CL_SLOPE, SEG_FC, SEG_FS, SEG_GS, SEG_GV, SEG_S2
-from .model import I_A, I_CL, I_FC, I_FS, I_S2, jacobian_scalar, model_constants, rhs_scalar
+from ._schedule import segment_constants, segment_targets
+from .model import jacobian_scalar, model_constants, rhs_scalar
 
 # Rodas3 (Sandu et al. 1997): order 3, embedded order 2, L-stable and stiffly accurate, in the
 # transformed form (I/(gamma h) - J) k_i = f(x + sum a_ij k_j) + sum c_ij k_j / h + g_i h f_t.
@@ -76,6 +78,152 @@ def _w_solve(
     return b0 + gh * k1, k1, (b2 - w21 * k1) * i22, (b3 - w31 * k1) * i33
 
 
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _steps(
+    general: bool, y: float, v: float, pL: float, z: float, t: float, b: float, h: float,
+    ts: float, P: np.ndarray, sv: np.ndarray, u1: float, u2: float, seg: Any, rtol: float,
+    atol: np.ndarray,
+) -> tuple[float, float, float, float, float, float, int]:  # fmt: skip
+    """Rodas3 steps from ``t`` to the segment's end ``b`` (see :func:`advance`); returns the
+    state, the time reached, the step-size proposal and the status."""
+    a0, a1, a2, a3 = atol[0], atol[1], atol[2], atol[3]
+    _, C, A, fc, fs, s2, xv, p, cl_a, slope = seg
+    cp = C[1]
+    C1, A1, fc1, fs1, s21, xv1, p1 = C, A, fc, fs, s2, xv, p
+    status = OK
+    while t < b:
+        hh = h
+        last = False
+        if t + hh >= b or t + 1.01 * hh >= b:
+            hh = b - t
+            last = True
+        if not (t + hh > t):
+            # below the resolution of t itself (huge times): the step cannot advance
+            status = STEP_TOO_SMALL
+            break
+        cl0 = cl_a + slope * (t - ts)
+        cl1 = cl_a + slope * (t + hh - ts)
+        if general:  # every target at the stage's own time
+            C, A, cl0, fc, fs, s2, xv, p = segment_targets(P, sv, t - ts, u1, u2)
+            C1, A1, cl1, fc1, fs1, s21, xv1, p1 = segment_targets(P, sv, t + hh - ts, u1, u2)
+        f0 = rhs_scalar(y, v, pL, z, xv, p, C, A, cl0, fc, fs, s2)
+        jac = jacobian_scalar(v, pL, z, xv, p, C, A, cl0, fc, fs, s2, hh * abs(f0[2]))
+        gh = _GAMMA * hh
+        w10, w11, w12, w13 = -gh * jac[0], 1.0 - gh * jac[1], -gh * jac[2], -gh * jac[3]
+        w21, w31 = -gh * jac[4], -gh * jac[6]
+        i22 = 1.0 / (1.0 - gh * jac[5])
+        i33 = 1.0 / (1.0 - gh * jac[7])
+        is_ = 1.0 / (w11 + gh * w10 - w12 * w21 * i22 - w13 * w31 * i33)
+        W = (gh, w10, w11, w12, w13, w21, i22, w31, i33, is_)
+        # the explicit time dependence, gamma h^2 f_t: analytic for the c_L ramp alone
+        # (d(pLdot)/dt = -cp slope pL), a difference over the step for a general ramp
+        ft0, ft1, ft2, ft3 = 0.0, 0.0, -cp * slope * pL * gh * hh, 0.0
+        if general:
+            fx = rhs_scalar(y, v, pL, z, xv1, p1, C1, A1, cl1, fc1, fs1, s21)
+            ft0, ft1 = gh * (fx[0] - f0[0]), gh * (fx[1] - f0[1])
+            ft2, ft3 = gh * (fx[2] - f0[2]), gh * (fx[3] - f0[3])
+        # stages 1 and 2 share the argument (t, x); stages 3 and 4 are at t + h
+        k1 = _w_solve(
+            W,
+            gh * f0[0] + _G1 * ft0,
+            gh * f0[1] + _G1 * ft1,
+            gh * f0[2] + _G1 * ft2,
+            gh * f0[3] + _G1 * ft3,
+        )
+        k2 = _w_solve(
+            W,
+            gh * f0[0] + _GAMMA * _C21 * k1[0] + _G2 * ft0,
+            gh * f0[1] + _GAMMA * _C21 * k1[1] + _G2 * ft1,
+            gh * f0[2] + _GAMMA * _C21 * k1[2] + _G2 * ft2,
+            gh * f0[3] + _GAMMA * _C21 * k1[3] + _G2 * ft3,
+        )
+        f1 = rhs_scalar(
+            y + _A31 * k1[0],
+            v + _A31 * k1[1],
+            pL + _A31 * k1[2],
+            z + _A31 * k1[3],
+            xv1,
+            p1,
+            C1,
+            A1,
+            cl1,
+            fc1,
+            fs1,
+            s21,
+        )
+        k3 = _w_solve(
+            W,
+            gh * f1[0] + _GAMMA * (_C31 * k1[0] + _C32 * k2[0]),
+            gh * f1[1] + _GAMMA * (_C31 * k1[1] + _C32 * k2[1]),
+            gh * f1[2] + _GAMMA * (_C31 * k1[2] + _C32 * k2[2]),
+            gh * f1[3] + _GAMMA * (_C31 * k1[3] + _C32 * k2[3]),
+        )
+        yn = y + _A41 * k1[0] + _A43 * k3[0]
+        vn = v + _A41 * k1[1] + _A43 * k3[1]
+        pn = pL + _A41 * k1[2] + _A43 * k3[2]
+        zn = z + _A41 * k1[3] + _A43 * k3[3]
+        f2 = rhs_scalar(yn, vn, pn, zn, xv1, p1, C1, A1, cl1, fc1, fs1, s21)
+        k4 = _w_solve(
+            W,
+            gh * f2[0] + _GAMMA * (_C41 * k1[0] + _C42 * k2[0] + _C43 * k3[0]),
+            gh * f2[1] + _GAMMA * (_C41 * k1[1] + _C42 * k2[1] + _C43 * k3[1]),
+            gh * f2[2] + _GAMMA * (_C41 * k1[2] + _C42 * k2[2] + _C43 * k3[2]),
+            gh * f2[3] + _GAMMA * (_C41 * k1[3] + _C42 * k2[3] + _C43 * k3[3]),
+        )
+        # stiffly accurate: the solution is the last stage's argument plus k4, and k4 is
+        # its difference to the embedded second-order solution
+        yn += k4[0]
+        vn += k4[1]
+        pn += k4[2]
+        zn += k4[3]
+        err = max(
+            abs(k4[0]) / (a0 + rtol * max(abs(y), abs(yn))),
+            abs(k4[1]) / (a1 + rtol * max(abs(v), abs(vn))),
+            abs(k4[2]) / (a2 + rtol * max(abs(pL), abs(pn))),
+            abs(k4[3]) / (a3 + rtol * max(abs(z), abs(zn))),
+        )
+        if not (err <= 1.0):
+            # rejected, or not finite (max() drops NaN operands, so test the stages too)
+            if err != err or not (abs(pn) + abs(vn) + abs(yn) + abs(zn) < math.inf):
+                h = 0.1 * hh
+                if h < _H_MIN:
+                    status = NOT_FINITE
+                    break
+                continue
+            h = hh * max(0.1, 0.8 * (1.0 / err) ** (1.0 / 3.0))
+            if h < _H_MIN:
+                status = STEP_TOO_SMALL
+                break
+            continue
+        t = b if last else t + hh
+        y, v, pL, z = yn, vn, pn, zn
+        if not (abs(pL) < _P_LIMIT):
+            status = NOT_FINITE
+            break
+        hnew = hh * min(5.0, 0.8 * (1.0 / max(err, 1e-12)) ** (1.0 / 3.0))
+        # a step clipped to land on b says nothing about the natural step size
+        h = max(h, hnew) if last else hnew
+    return y, v, pL, z, t, h, status
+
+
+# Two specialisations of one body: the plain one (only c_L may ramp) compiles without the
+# general ramp's code, which would otherwise slow every step by about 10 %.
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _plain_steps(
+    y: float, v: float, pL: float, z: float, t: float, b: float, h: float, ts: float,
+    P: np.ndarray, sv: np.ndarray, u1: float, u2: float, seg: Any, rtol: float, atol: np.ndarray,
+) -> tuple[float, float, float, float, float, float, int]:  # fmt: skip
+    return _steps(False, y, v, pL, z, t, b, h, ts, P, sv, u1, u2, seg, rtol, atol)
+
+
+@numba.njit(cache=True, error_model="numpy", inline="always")
+def _general_steps(
+    y: float, v: float, pL: float, z: float, t: float, b: float, h: float, ts: float,
+    P: np.ndarray, sv: np.ndarray, u1: float, u2: float, seg: Any, rtol: float, atol: np.ndarray,
+) -> tuple[float, float, float, float, float, float, int]:  # fmt: skip
+    return _steps(True, y, v, pL, z, t, b, h, ts, P, sv, u1, u2, seg, rtol, atol)
+
+
 @numba.njit(cache=True, error_model="numpy")
 def advance(
     x: np.ndarray,
@@ -97,10 +245,7 @@ def advance(
     ``j`` is the current fault segment and ``h`` the step-size proposal; both are returned
     updated with the status and the time reached (``t1`` on success, the failure time otherwise).
     """
-    C = model_constants(P)
-    cp = C[1]
-    A = P[I_A]
-    a0, a1, a2, a3 = atol[0], atol[1], atol[2], atol[3]
+    C0 = model_constants(P)
     y, v, pL, z = x[0], x[1], x[2], x[3]
     t = t0
     status = OK
@@ -111,134 +256,28 @@ def advance(
         if j + 1 < nseg and seg_t[j + 1] < t1:
             b = seg_t[j + 1]
         sv = seg_v[j]
-        xv = sv[SEG_GV] * u1 + sv[SEG_BV]
-        p = sv[SEG_GS] * u2 + sv[SEG_BS]
-        fc = P[I_FC] * sv[SEG_FC]
-        fs = P[I_FS] * sv[SEG_FS]
-        s2 = P[I_S2] * sv[SEG_S2]
-        cl_a = P[I_CL] + sv[SEG_CL]
-        slope = sv[SEG_CL_SLOPE]
         ts = seg_t[j]
-        while t < b:
-            hh = h
-            last = False
-            if t + hh >= b or t + 1.01 * hh >= b:
-                hh = b - t
-                last = True
-            if not (t + hh > t):
-                # below the resolution of t itself (huge times): the step cannot advance
-                status = STEP_TOO_SMALL
-                break
-            cl0 = cl_a + slope * (t - ts)
-            cl1 = cl_a + slope * (t + hh - ts)
-            f0 = rhs_scalar(y, v, pL, z, xv, p, C, A, cl0, fc, fs, s2)
-            jac = jacobian_scalar(v, pL, z, xv, p, C, A, cl0, fc, fs, s2, hh * abs(f0[2]))
-            gh = _GAMMA * hh
-            w10, w11, w12, w13 = -gh * jac[0], 1.0 - gh * jac[1], -gh * jac[2], -gh * jac[3]
-            w21, w31 = -gh * jac[4], -gh * jac[6]
-            i22 = 1.0 / (1.0 - gh * jac[5])
-            i33 = 1.0 / (1.0 - gh * jac[7])
-            is_ = 1.0 / (w11 + gh * w10 - w12 * w21 * i22 - w13 * w31 * i33)
-            W = (gh, w10, w11, w12, w13, w21, i22, w31, i33, is_)
-            # the leakage ramp is the only explicit time dependence: d(pLdot)/dt = -cp slope pL
-            ft = -cp * slope * pL * gh * hh
-            # stages 1 and 2 share the argument (t, x); stages 3 and 4 are at t + h
-            k1 = _w_solve(W, gh * f0[0], gh * f0[1], gh * f0[2] + _G1 * ft, gh * f0[3])
-            k2 = _w_solve(
-                W,
-                gh * f0[0] + _GAMMA * _C21 * k1[0],
-                gh * f0[1] + _GAMMA * _C21 * k1[1],
-                gh * f0[2] + _GAMMA * _C21 * k1[2] + _G2 * ft,
-                gh * f0[3] + _GAMMA * _C21 * k1[3],
+        # within a segment only c_L may change (its slope enters f_t analytically) unless a
+        # fault ramps another target: then every stage takes the targets at its own time
+        seg = segment_constants(P, sv, u1, u2, C0)
+        if seg[0]:
+            y, v, pL, z, t, h, status = _general_steps(
+                y, v, pL, z, t, b, h, ts, P, sv, u1, u2, seg, rtol, atol
             )
-            f1 = rhs_scalar(
-                y + _A31 * k1[0],
-                v + _A31 * k1[1],
-                pL + _A31 * k1[2],
-                z + _A31 * k1[3],
-                xv,
-                p,
-                C,
-                A,
-                cl1,
-                fc,
-                fs,
-                s2,
+        else:
+            y, v, pL, z, t, h, status = _plain_steps(
+                y, v, pL, z, t, b, h, ts, P, sv, u1, u2, seg, rtol, atol
             )
-            k3 = _w_solve(
-                W,
-                gh * f1[0] + _GAMMA * (_C31 * k1[0] + _C32 * k2[0]),
-                gh * f1[1] + _GAMMA * (_C31 * k1[1] + _C32 * k2[1]),
-                gh * f1[2] + _GAMMA * (_C31 * k1[2] + _C32 * k2[2]),
-                gh * f1[3] + _GAMMA * (_C31 * k1[3] + _C32 * k2[3]),
-            )
-            yn = y + _A41 * k1[0] + _A43 * k3[0]
-            vn = v + _A41 * k1[1] + _A43 * k3[1]
-            pn = pL + _A41 * k1[2] + _A43 * k3[2]
-            zn = z + _A41 * k1[3] + _A43 * k3[3]
-            f2 = rhs_scalar(yn, vn, pn, zn, xv, p, C, A, cl1, fc, fs, s2)
-            k4 = _w_solve(
-                W,
-                gh * f2[0] + _GAMMA * (_C41 * k1[0] + _C42 * k2[0] + _C43 * k3[0]),
-                gh * f2[1] + _GAMMA * (_C41 * k1[1] + _C42 * k2[1] + _C43 * k3[1]),
-                gh * f2[2] + _GAMMA * (_C41 * k1[2] + _C42 * k2[2] + _C43 * k3[2]),
-                gh * f2[3] + _GAMMA * (_C41 * k1[3] + _C42 * k2[3] + _C43 * k3[3]),
-            )
-            # stiffly accurate: the solution is the last stage's argument plus k4, and k4 is
-            # its difference to the embedded second-order solution
-            yn += k4[0]
-            vn += k4[1]
-            pn += k4[2]
-            zn += k4[3]
-            err = max(
-                abs(k4[0]) / (a0 + rtol * max(abs(y), abs(yn))),
-                abs(k4[1]) / (a1 + rtol * max(abs(v), abs(vn))),
-                abs(k4[2]) / (a2 + rtol * max(abs(pL), abs(pn))),
-                abs(k4[3]) / (a3 + rtol * max(abs(z), abs(zn))),
-            )
-            if not (err <= 1.0):
-                # rejected, or not finite (max() drops NaN operands, so test the stages too)
-                if err != err or not (abs(pn) + abs(vn) + abs(yn) + abs(zn) < math.inf):
-                    h = 0.1 * hh
-                    if h < _H_MIN:
-                        status = NOT_FINITE
-                        break
-                    continue
-                h = hh * max(0.1, 0.8 * (1.0 / err) ** (1.0 / 3.0))
-                if h < _H_MIN:
-                    status = STEP_TOO_SMALL
-                    break
-                continue
-            t = b if last else t + hh
-            y, v, pL, z = yn, vn, pn, zn
-            if not (abs(pL) < _P_LIMIT):
-                status = NOT_FINITE
-                break
-            hnew = hh * min(5.0, 0.8 * (1.0 / max(err, 1e-12)) ** (1.0 / 3.0))
-            # a step clipped to land on b says nothing about the natural step size
-            h = max(h, hnew) if last else hnew
     x[0], x[1], x[2], x[3] = y, v, pL, z
     return status, j, h, t
 
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _simulate_run(
-    r: int,
-    x0: np.ndarray,
-    u1: np.ndarray,
-    u2: np.ndarray,
-    P: np.ndarray,
-    seg_t: np.ndarray,
-    seg_v: np.ndarray,
-    nseg: np.ndarray,
-    dt: float,
-    h_max: float,
-    rtol: float,
-    atol: np.ndarray,
-    out: np.ndarray,
-    status: np.ndarray,
-    fail_t: np.ndarray,
-) -> None:
+    r: int, x0: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray, seg_t: np.ndarray,
+    seg_v: np.ndarray, nseg: np.ndarray, dt: float, h_max: float, rtol: float, atol: np.ndarray,
+    out: np.ndarray, status: np.ndarray, fail_t: np.ndarray,
+) -> None:  # fmt: skip
     """Run ``r`` of :func:`simulate_kernel`: all its samples, stopping at a failure."""
     n = u1.shape[1]
     x = x0[r].copy()
@@ -262,21 +301,10 @@ def _simulate_run(
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def simulate_kernel(
-    x0: np.ndarray,
-    u1: np.ndarray,
-    u2: np.ndarray,
-    P: np.ndarray,
-    seg_t: np.ndarray,
-    seg_v: np.ndarray,
-    nseg: np.ndarray,
-    dt: float,
-    h_max: float,
-    rtol: float,
-    atol: np.ndarray,
-    out: np.ndarray,
-    status: np.ndarray,
-    fail_t: np.ndarray,
-) -> None:
+    x0: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray, seg_t: np.ndarray,
+    seg_v: np.ndarray, nseg: np.ndarray, dt: float, h_max: float, rtol: float, atol: np.ndarray,
+    out: np.ndarray, status: np.ndarray, fail_t: np.ndarray,
+) -> None:  # fmt: skip
     """Simulate R runs of n samples: ``out[state, run, sample]`` (state at t_k = k dt).
 
     Runs are spread over numba's threads; :func:`simulate_kernel_serial` is the same loop on
@@ -290,21 +318,10 @@ def simulate_kernel(
 
 @numba.njit(cache=True, error_model="numpy")
 def simulate_kernel_serial(
-    x0: np.ndarray,
-    u1: np.ndarray,
-    u2: np.ndarray,
-    P: np.ndarray,
-    seg_t: np.ndarray,
-    seg_v: np.ndarray,
-    nseg: np.ndarray,
-    dt: float,
-    h_max: float,
-    rtol: float,
-    atol: np.ndarray,
-    out: np.ndarray,
-    status: np.ndarray,
-    fail_t: np.ndarray,
-) -> None:
+    x0: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray, seg_t: np.ndarray,
+    seg_v: np.ndarray, nseg: np.ndarray, dt: float, h_max: float, rtol: float, atol: np.ndarray,
+    out: np.ndarray, status: np.ndarray, fail_t: np.ndarray,
+) -> None:  # fmt: skip
     """:func:`simulate_kernel` on the calling thread (starts no threading layer)."""
     for r in range(u1.shape[0]):
         _simulate_run(
@@ -314,24 +331,11 @@ def simulate_kernel_serial(
 
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def _step_plant(
-    r: int,
-    x: np.ndarray,
-    k: np.ndarray,
-    u1: np.ndarray,
-    u2: np.ndarray,
-    P: np.ndarray,
-    seg_t: np.ndarray,
-    seg_v: np.ndarray,
-    nseg: np.ndarray,
-    jseg: np.ndarray,
-    h: np.ndarray,
-    dt: float,
-    h_max: float,
-    rtol: float,
-    atol: np.ndarray,
-    status: np.ndarray,
+    r: int, x: np.ndarray, k: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray,
+    seg_t: np.ndarray, seg_v: np.ndarray, nseg: np.ndarray, jseg: np.ndarray, h: np.ndarray,
+    dt: float, h_max: float, rtol: float, atol: np.ndarray, status: np.ndarray,
     fail_t: np.ndarray,
-) -> None:
+) -> None:  # fmt: skip
     kk = k[r]
     st, jj, hh, tr = advance(
         x[r], kk * dt, (kk + 1) * dt, u1[r], u2[r], P[r], seg_t[r], seg_v[r], nseg[r], jseg[r],
@@ -345,23 +349,11 @@ def _step_plant(
 
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def step_kernel(
-    x: np.ndarray,
-    k: np.ndarray,
-    u1: np.ndarray,
-    u2: np.ndarray,
-    P: np.ndarray,
-    seg_t: np.ndarray,
-    seg_v: np.ndarray,
-    nseg: np.ndarray,
-    jseg: np.ndarray,
-    h: np.ndarray,
-    dt: float,
-    h_max: float,
-    rtol: float,
-    atol: np.ndarray,
-    status: np.ndarray,
+    x: np.ndarray, k: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray,
+    seg_t: np.ndarray, seg_v: np.ndarray, nseg: np.ndarray, jseg: np.ndarray, h: np.ndarray,
+    dt: float, h_max: float, rtol: float, atol: np.ndarray, status: np.ndarray,
     fail_t: np.ndarray,
-) -> None:
+) -> None:  # fmt: skip
     """Advance R independent plants by one sample each, in place (for the environments).
 
     ``x`` (R, 4) states at sample ``k`` (R,) are moved to sample ``k + 1``; ``jseg`` and ``h``
@@ -375,23 +367,11 @@ def step_kernel(
 
 @numba.njit(cache=True, error_model="numpy")
 def step_kernel_serial(
-    x: np.ndarray,
-    k: np.ndarray,
-    u1: np.ndarray,
-    u2: np.ndarray,
-    P: np.ndarray,
-    seg_t: np.ndarray,
-    seg_v: np.ndarray,
-    nseg: np.ndarray,
-    jseg: np.ndarray,
-    h: np.ndarray,
-    dt: float,
-    h_max: float,
-    rtol: float,
-    atol: np.ndarray,
-    status: np.ndarray,
+    x: np.ndarray, k: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray,
+    seg_t: np.ndarray, seg_v: np.ndarray, nseg: np.ndarray, jseg: np.ndarray, h: np.ndarray,
+    dt: float, h_max: float, rtol: float, atol: np.ndarray, status: np.ndarray,
     fail_t: np.ndarray,
-) -> None:
+) -> None:  # fmt: skip
     """:func:`step_kernel` on the calling thread (starts no threading layer)."""
     for r in range(x.shape[0]):
         _step_plant(

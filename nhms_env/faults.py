@@ -1,23 +1,54 @@
-"""Fault objects for the NHMS simulator.
+"""Fault kinds of the NHMS simulator, declared as data.
 
-A simulation takes a list of faults. Overlapping faults compose (leakage magnitudes add,
-friction and actuator gains multiply, biases add); an intermittent fault is several entries.
-Each fault is active on ``[start, end)`` (``end=None``: until the end of the run).
+A fault kind is a subclass of :class:`Fault` that declares what it changes and how::
+
+    class BulkModulusFault(Fault):
+        target = "beta"  # a field of NHMSParameters, "valve", "supply", "y1" or "y2"
+        mode = "scale"  # "add" adds the magnitude, "scale" multiplies by it
+
+It then takes ``(start, magnitude, end=None, ramp=0.0)`` and simulates everywhere a fault does
+(``simulate``, ``simulate_batch``, the envs' fault schedules, benchmark scenarios); see
+docs/faults.md. Each fault is active on ``[start, end)`` (``end=None``: until the end of the
+run) and reaches its full size linearly over ``ramp`` seconds. Overlapping faults compose:
+on one target, the scales multiply the nominal value and the additions are added to that.
+
+The built-in kinds are declared the same way; those with more than one effect (friction's
+three multipliers, a sensor's bias, drift and noise, an actuator's gain and bias) list them
+in :meth:`Fault.effects`.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from ._validate import real_number
+from ._fault_base import (
+    INPUTS,
+    MEASUREMENTS,
+    MODES,
+    TARGETS,
+    Effect,
+    Fault,
+    FaultKind,
+    check_interval,
+    finite,
+)
 
 __all__ = [
     "ACTUATORS",
+    "BUILTIN_FAULTS",
+    "INPUTS",
+    "MAX_LEAKAGE",
+    "MEASUREMENTS",
+    "MODES",
     "SENSORS",
+    "TARGETS",
     "ActuatorFault",
+    "Effect",
     "Fault",
+    "FaultKind",
     "FrictionFault",
     "LeakageFault",
     "SensorFault",
@@ -25,45 +56,9 @@ __all__ = [
 
 SENSORS = ("position", "pressure")
 ACTUATORS = ("valve", "supply")
-
-
-def _finite(owner: str, name: str, value: object, unit: str) -> float:
-    return real_number(f"{owner}.{name}", value, unit)
-
-
-def _check_interval(owner: str, start: object, end: object) -> tuple[float, float | None]:
-    s = _finite(owner, "start", start, "s")
-    if s < 0.0:
-        raise ValueError(f"{owner}.start must be >= 0 s, got {s}")
-    if end is None:
-        return s, None
-    e = _finite(owner, "end", end, "s")
-    if e <= s:
-        raise ValueError(f"{owner}.end ({e} s) must be later than start ({s} s)")
-    return s, e
-
-
-class Fault:
-    """Base of all faults: an activity interval ``[start, end)`` and a label."""
-
-    start: float
-    end: float | None
-
-    @property
-    def label(self) -> str:  # pragma: no cover - overridden
-        raise NotImplementedError
-
-    def active(self, t: np.ndarray | float) -> np.ndarray:
-        """Boolean activity at time(s) ``t`` [s]: ``start <= t < end``."""
-        tt = np.asarray(t, dtype=np.float64)
-        on = tt >= self.start
-        if self.end is not None:
-            on &= tt < self.end
-        return np.asarray(on)
-
-    def event_times(self) -> tuple[float, ...]:
-        """Times at which the fault changes the model non-smoothly, s."""
-        return (self.start,) if self.end is None else (self.start, self.end)
+#: Largest leakage magnitude, cm^3/s/bar: at 1 bar a flow of 1000 L/s, far beyond any
+#: cylinder; it keeps the model's products finite (1e308 overflowed the integrator).
+MAX_LEAKAGE = 1e6
 
 
 @dataclass(frozen=True, eq=True)
@@ -75,13 +70,19 @@ class LeakageFault(Fault):
     start : float
         Onset, s.
     magnitude : float
-        Added leakage coefficient, cm^3/s/bar (negative values model a sealing improvement,
-        as long as the total c_L stays >= 0).
+        Added leakage coefficient, cm^3/s/bar, in [-1e6, 1e6] (negative values model a
+        sealing improvement, as long as the total c_L stays >= 0).
     end : float, optional
         Disappearance, s; None for a permanent fault.
     ramp : float
         Time over which the full magnitude is reached linearly, s (0: a step).
     """
+
+    target = "cL"
+    mode = "add"
+    unit = "cm^3/s/bar"
+    magnitudes = (0.02, 0.08)
+    limits = (-MAX_LEAKAGE, MAX_LEAKAGE)
 
     start: float
     magnitude: float
@@ -89,19 +90,7 @@ class LeakageFault(Fault):
     ramp: float = 0.0
 
     def __post_init__(self) -> None:
-        s, e = _check_interval("LeakageFault", self.start, self.end)
-        object.__setattr__(self, "start", s)
-        object.__setattr__(self, "end", e)
-        m = _finite("LeakageFault", "magnitude", self.magnitude, "cm^3/s/bar")
-        object.__setattr__(self, "magnitude", m)
-        r = _finite("LeakageFault", "ramp", self.ramp, "s")
-        if r < 0.0:
-            raise ValueError(f"LeakageFault.ramp must be >= 0 s, got {r}")
-        object.__setattr__(self, "ramp", r)
-
-    @property
-    def label(self) -> str:
-        return "leakage"
+        Fault.__init__(self, self.start, self.magnitude, self.end, self.ramp)
 
     def offset(self, t: np.ndarray | float) -> np.ndarray:
         """Added c_L at time(s) ``t``, cm^3/s/bar."""
@@ -112,16 +101,13 @@ class LeakageFault(Fault):
             frac = np.ones_like(tt)
         return np.asarray(np.where(self.active(tt), self.magnitude * frac, 0.0))
 
-    def event_times(self) -> tuple[float, ...]:
-        times = list(super().event_times())
-        if self.ramp > 0.0 and (self.end is None or self.start + self.ramp < self.end):
-            times.append(self.start + self.ramp)
-        return tuple(times)
-
 
 @dataclass(frozen=True, eq=True)
 class FrictionFault(Fault):
     """Friction change: multiplies the Coulomb force Fc, stiction Fs and viscous sigma2.
+
+    Declared as one magnitude on three targets (``FrictionFault.from_magnitude(start, m)``
+    multiplies all three by ``m``); the constructor takes one multiplier each.
 
     Parameters
     ----------
@@ -133,6 +119,10 @@ class FrictionFault(Fault):
         well defined because ``g(v) > 0`` for any positive Fc and Fs.
     """
 
+    target = ("Fc", "Fs", "sigma2")
+    mode = "scale"
+    magnitudes = (2.0, 4.0)
+
     start: float
     end: float | None = None
     coulomb: float = 1.0
@@ -140,20 +130,27 @@ class FrictionFault(Fault):
     viscous: float = 1.0
 
     def __post_init__(self) -> None:
-        s, e = _check_interval("FrictionFault", self.start, self.end)
+        s, e = check_interval("FrictionFault", self.start, self.end)
         object.__setattr__(self, "start", s)
         object.__setattr__(self, "end", e)
         for name in ("coulomb", "stiction", "viscous"):
-            v = _finite("FrictionFault", name, getattr(self, name), "")
+            v = finite("FrictionFault", name, getattr(self, name), "")
             if v <= 0.0 and name != "viscous":
                 raise ValueError(f"FrictionFault.{name} must be > 0, got {v}")
             if v < 0.0:
                 raise ValueError(f"FrictionFault.{name} must be >= 0, got {v}")
             object.__setattr__(self, name, v)
 
-    @property
-    def label(self) -> str:
-        return "friction"
+    def effects(self) -> tuple[Effect, ...]:
+        return (
+            Effect("Fc", "scale", self.coulomb),
+            Effect("Fs", "scale", self.stiction),
+            Effect("sigma2", "scale", self.viscous),
+        )
+
+    @classmethod
+    def from_magnitude(cls, start: float, magnitude: float) -> Fault:
+        return cls(start, coulomb=magnitude, stiction=magnitude, viscous=magnitude)
 
 
 @dataclass(frozen=True, eq=True)
@@ -176,6 +173,9 @@ class SensorFault(Fault):
         Multiplier (>= 0) of the sensor's noise standard deviation.
     """
 
+    target = MEASUREMENTS
+    mode = "add"
+
     sensor: str
     start: float
     end: float | None = None
@@ -186,13 +186,13 @@ class SensorFault(Fault):
     def __post_init__(self) -> None:
         if self.sensor not in SENSORS:
             raise ValueError(f"SensorFault.sensor must be one of {SENSORS}, got {self.sensor!r}")
-        s, e = _check_interval("SensorFault", self.start, self.end)
+        s, e = check_interval("SensorFault", self.start, self.end)
         object.__setattr__(self, "start", s)
         object.__setattr__(self, "end", e)
         unit = "m" if self.sensor == "position" else "bar"
-        object.__setattr__(self, "bias", _finite("SensorFault", "bias", self.bias, unit))
-        object.__setattr__(self, "drift", _finite("SensorFault", "drift", self.drift, unit + "/s"))
-        ns = _finite("SensorFault", "noise_scale", self.noise_scale, "")
+        object.__setattr__(self, "bias", finite("SensorFault", "bias", self.bias, unit))
+        object.__setattr__(self, "drift", finite("SensorFault", "drift", self.drift, unit + "/s"))
+        ns = finite("SensorFault", "noise_scale", self.noise_scale, "")
         if ns < 0.0:
             raise ValueError(f"SensorFault.noise_scale must be >= 0, got {ns}")
         object.__setattr__(self, "noise_scale", ns)
@@ -200,6 +200,25 @@ class SensorFault(Fault):
     @property
     def label(self) -> str:
         return f"{self.sensor}_sensor"
+
+    def effects(self) -> tuple[Effect, ...]:
+        y = "y1" if self.sensor == "position" else "y2"
+        return (Effect(y, "add", self.bias, rate=self.drift), Effect(y, "noise", self.noise_scale))
+
+    @classmethod
+    def kinds(cls) -> tuple[FaultKind, ...]:
+        return (
+            FaultKind(
+                "position_sensor", "add", (1e-3, 3e-3), True, _sensor_bias("position"), ("y1",)
+            ),
+            FaultKind(
+                "pressure_sensor", "add", (0.5, 1.5), True, _sensor_bias("pressure"), ("y2",)
+            ),
+        )
+
+
+def _sensor_bias(sensor: str) -> Callable[[float, float], Fault]:
+    return lambda start, m: SensorFault(sensor, start, bias=m)
 
 
 @dataclass(frozen=True, eq=True)
@@ -218,6 +237,9 @@ class ActuatorFault(Fault):
         Multiplier of the command (>= 0).
     """
 
+    target = INPUTS
+    mode = "scale"
+
     actuator: str
     start: float
     end: float | None = None
@@ -229,12 +251,12 @@ class ActuatorFault(Fault):
             raise ValueError(
                 f"ActuatorFault.actuator must be one of {ACTUATORS}, got {self.actuator!r}"
             )
-        s, e = _check_interval("ActuatorFault", self.start, self.end)
+        s, e = check_interval("ActuatorFault", self.start, self.end)
         object.__setattr__(self, "start", s)
         object.__setattr__(self, "end", e)
         unit = "m" if self.actuator == "valve" else "bar"
-        object.__setattr__(self, "bias", _finite("ActuatorFault", "bias", self.bias, unit))
-        g = _finite("ActuatorFault", "gain", self.gain, "")
+        object.__setattr__(self, "bias", finite("ActuatorFault", "bias", self.bias, unit))
+        g = finite("ActuatorFault", "gain", self.gain, "")
         if g < 0.0:
             raise ValueError(f"ActuatorFault.gain must be >= 0, got {g}")
         object.__setattr__(self, "gain", g)
@@ -242,3 +264,39 @@ class ActuatorFault(Fault):
     @property
     def label(self) -> str:
         return f"{self.actuator}_actuator"
+
+    def effects(self) -> tuple[Effect, ...]:
+        return (
+            Effect(self.actuator, "scale", self.gain),
+            Effect(self.actuator, "add", self.bias),
+        )
+
+    @classmethod
+    def kinds(cls) -> tuple[FaultKind, ...]:
+        return (
+            FaultKind(
+                "valve_actuator",
+                "scale",
+                (0.7, 0.9),
+                False,
+                lambda start, m: ActuatorFault("valve", start, gain=m),
+                ("valve",),
+            ),
+            FaultKind(
+                "supply_actuator",
+                "add",
+                (-7.0, -2.0),
+                False,
+                lambda start, m: ActuatorFault("supply", start, bias=m),
+                ("supply",),
+            ),
+        )
+
+
+#: The built-in kinds in report order; ``FAULT_KINDS`` and ``structural.FAULTS`` are their
+#: names. The leakage, valve and supply ranges move the operating point's load pressure by
+#: about the same 1.5-5.5 bar, so that the size of the static shift alone cannot tell them
+#: apart (as passively it cannot in practice).
+BUILTIN_FAULTS: tuple[FaultKind, ...] = tuple(
+    k for cls in (LeakageFault, FrictionFault, SensorFault, ActuatorFault) for k in cls.kinds()
+)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import inspect
 import math
 from collections.abc import Mapping, Sequence
@@ -120,21 +119,12 @@ class ActiveConfig:
 
     def fault_sampler(self) -> Any:
         """The episodes' :class:`~nhms_env.FaultSampler` (onset range, scaled magnitudes)."""
-        from ...envs import DEFAULT_MAGNITUDES, FaultSampler
+        from ...envs import FaultSampler
 
-        s = self.magnitude_scale
         try:
-            if "magnitude_scale" in {f.name for f in dataclasses.fields(FaultSampler)}:
-                return FaultSampler(onset=self.onset, magnitude_scale=s)  # type: ignore[call-arg]
-            mags = {}
-            for k, (lo, hi) in DEFAULT_MAGNITUDES.items():
-                if k in ("friction", "valve_actuator"):  # multipliers: scale the deviation
-                    mags[k] = (1 + s * (lo - 1), 1 + s * (hi - 1))
-                else:
-                    mags[k] = (s * lo, s * hi)
-            return FaultSampler(onset=self.onset, magnitudes=mags)
+            return FaultSampler(onset=self.onset, magnitude_scale=self.magnitude_scale)
         except ValueError as exc:
-            raise ValueError(f"magnitude_scale {s:g}: {exc}") from None
+            raise ValueError(f"magnitude_scale {self.magnitude_scale:g}: {exc}") from None
 
     def env_kwargs(self, *, normalize_obs: bool = False) -> dict[str, Any]:
         """Arguments of the active env for every episode of this comparison."""
