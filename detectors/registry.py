@@ -24,6 +24,8 @@ from typing import Any
 from .adaptive import AdaptiveGLRT, HysteresisAlarm
 from .base import DetectorProtocol
 from .cusum import CUSUM, EWMA, GLRCUSUM, VarianceCUSUM
+from .peers import FOCuS, RiverADWIN, RiverPageHinkley
+from .peers import require as _require_peer
 from .windowed import FixedThresholdGLRT, WindowedGLRT
 
 __all__ = [
@@ -48,7 +50,12 @@ _BUILTINS: dict[str, Callable[..., Any]] = {
     "fixed_threshold_glrt": FixedThresholdGLRT,
     "adaptive_glrt": AdaptiveGLRT,
     "hysteresis": HysteresisAlarm,
+    # the field's detectors (optional extra nhms[peers]; detectors.peers)
+    "river_page_hinkley": RiverPageHinkley,
+    "river_adwin": RiverADWIN,
+    "focus": FOCuS,
 }
+_PEERS = ("river_page_hinkley", "river_adwin", "focus")
 _REGISTRY: dict[str, Callable[..., Any]] = dict(_BUILTINS)
 
 
@@ -136,6 +143,8 @@ def resolve_detector(spec: str) -> Callable[..., Any]:
         raise ValueError(f"a detector spec must be a non-empty string, got {spec!r}")
     spec = spec.strip()
     if spec in _REGISTRY:
+        if spec in _PEERS and _REGISTRY[spec] is _BUILTINS[spec]:
+            _require_peer(spec)  # one line naming the extra when its package is absent
         return _REGISTRY[spec]
     if ":" in spec:
         return _from_module(spec)
