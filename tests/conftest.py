@@ -1,17 +1,19 @@
 """Test-suite configuration.
 
-Hypothesis explores new examples on every local run (and keeps failures in .hypothesis/). In CI
-(``CI`` set; .ci/run sets it) the examples are derandomised, so a submission's
-CI result depends on the code, not on which examples a fresh clone happens to draw.
+Hypothesis is derandomised by default (profile ``deterministic``): every run, local or CI,
+draws the same examples, so the result depends on the code, not on which examples a fresh
+clone happens to draw. Exploring new examples is opt-in: ``HYPOTHESIS_PROFILE=explore`` or
+``pytest --hypothesis-profile=explore`` (failures are kept in .hypothesis/ and replayed).
 """
 
 import os
 
 from hypothesis import settings
 
-settings.register_profile("ci", derandomize=True, print_blob=True)
-if os.environ.get("CI"):
-    settings.load_profile("ci")
+settings.register_profile("deterministic", derandomize=True, print_blob=True)
+settings.register_profile("ci", parent=settings.get_profile("deterministic"))
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 
 import subprocess  # noqa: E402
