@@ -222,7 +222,9 @@ def _monte_carlo(
         )
     rng = generator(seed)
     vf = positive(var_floor, "var_floor")
-    k = max(1, round(p * (m + 1)))
+    # the k-th largest of m, k = p (m + 1) rounded and kept within 1..m (a pfa near 1 rounds
+    # to m + 1: the smallest maximum is then the estimate)
+    k = min(m, max(1, round(p * (m + 1))))
     # only the largest values matter: keep a bounded top set (memory O(k), not O(n_sim))
     keep = min(m, k + 10 * math.isqrt(k) + 100)
     rows = max(1, min(m, 2_000_000 // n))

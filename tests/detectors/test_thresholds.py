@@ -247,3 +247,16 @@ def test_bad_arguments(kwargs, match):
 def test_pfa_for_threshold_bad_threshold():
     with pytest.raises(ValueError, match="threshold"):
         pfa_for_threshold(-1.0, n_samples=100)
+
+
+@pytest.mark.parametrize(("pfa", "n_sim"), [(0.99999, None), (0.9999, 500), (1.0 - 1e-12, 100)])
+def test_monte_carlo_pfa_near_one(pfa: float, n_sim: int | None) -> None:
+    # a pfa that rounds to rank n_sim + 1 (a hypothesis draw once raised IndexError here)
+    res = glrt_threshold(pfa, n_samples=50, method="monte_carlo", seed=0, n_sim=n_sim)
+    assert math.isfinite(res.threshold)
+    assert res.threshold == float(res.null_tail.min())  # the smallest of the maxima
+    # the realised pfa's interval holds the target where n_sim resolves it (1e4 for 0.99999)
+    assert res.pfa_low <= pfa and (pfa <= res.pfa_high or 1.0 - pfa < 1.0 / res.n_sim)
+    assert threshold_for_pfa(pfa, n_samples=50, method="monte_carlo", seed=0, n_sim=n_sim) == (
+        res.threshold
+    )
