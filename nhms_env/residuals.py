@@ -13,6 +13,8 @@ Which faults each residual responds to (structural analysis, docs/structural.md)
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -138,6 +140,11 @@ def _time_axis(n: int, t: object, dt: object) -> tuple[np.ndarray | None, str]:
         h = real_number("dt", dt, "s")
         if h <= 0:
             raise ValueError(f"dt must be a positive finite number of seconds, got {h}")
+        if not math.isfinite(h * max(n - 1, 0)):
+            raise ValueError(
+                f"dt must give the {n}-sample time axis (n - 1) dt a finite end, got dt = {h} s "
+                "(beyond the float range)"
+            )
         return np.arange(n) * h, "s"
     return None, "sample"
 

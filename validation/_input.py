@@ -30,6 +30,17 @@ def _real_number(value: object) -> float | None:
         return math.inf if isinstance(value, numbers.Integral) and int(value) > 0 else -math.inf
 
 
+def check_duration(n: int, fs: float) -> None:
+    """Refuse an ``fs`` at which the time axis of ``n`` samples (``n / fs`` s) overflows."""
+    with np.errstate(over="ignore"):
+        duration = np.float64(n) / np.float64(fs)
+    if not math.isfinite(float(duration)):
+        raise ValueError(
+            f"fs must give the {n}-sample record a finite duration n / fs, got fs = {fs!r} Hz "
+            f"(n / fs is beyond the float range, {float(duration)} s); give fs in Hz"
+        )
+
+
 def check_alpha(alpha: float) -> float:
     """Return ``alpha`` as a float after checking 0 < alpha < 1."""
     value = _real_number(alpha)

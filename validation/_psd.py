@@ -112,16 +112,20 @@ def welch_psd(std: Standardised, fs: float) -> WelchPSD:
     # detrend=False on the globally demeaned record: scipy's default per-segment "constant"
     # detrending would also remove every segment's own mean, i.e. hide slow wander below
     # fs/nperseg; the DC level itself is reported separately (dc_level, and the mean's CI).
-    freqs, power_z = scipy.signal.welch(
-        z, fs=fs, window="hann", nperseg=nperseg, detrend=False, scaling="density"
+    # Welch at fs = 1 (frequency in cycles per sample), then scaled to Hz: scipy's density
+    # scaling 1 / (fs sum(w^2)) overflows to 0 near fs = 1e308, and the relative power (the
+    # PSD over the white level 2 / fs of z) does not depend on fs at all.
+    cycles, power_1 = scipy.signal.welch(
+        z, fs=1.0, window="hann", nperseg=nperseg, detrend=False, scaling="density"
     )
-    interior = power_z[1:-1] if nperseg % 2 == 0 else power_z[1:]
+    freqs = cycles * fs
+    interior = power_1[1:-1] if nperseg % 2 == 0 else power_1[1:]
     with np.errstate(divide="ignore"):
         log_mean = float(np.mean(np.log(interior)))
     arith = float(np.mean(interior))
     flatness = float(np.exp(log_mean) / arith) if arith > 0.0 else 0.0
     with np.errstate(over="ignore", under="ignore"):
-        power = np.ldexp(power_z * std.sd_u**2, 2 * std.exponent)
+        power = np.ldexp(power_1 / fs * std.sd_u**2, 2 * std.exponent)
     return WelchPSD(
         frequencies=freqs,
         power=power,
@@ -130,6 +134,6 @@ def welch_psd(std: Standardised, fs: float) -> WelchPSD:
         dc_level=std.mean,
         variance=std.to_units(std.sd_u**2, 2),
         fs=fs,
-        # z has unit (1/N) variance, so its white level is 2 / fs.
-        relative_power=power_z * (fs / 2.0),
+        # z's white level at fs = 1 is 2 (its PSD in units^2/Hz over 2 / fs at any fs)
+        relative_power=power_1 / 2.0,
     )

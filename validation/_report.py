@@ -12,7 +12,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from ._arrays import as_columns
 from ._combine import bonferroni_pvalue
-from ._input import check_alpha, check_fs
+from ._input import check_alpha, check_duration, check_fs
 from ._normality import Estimate, NormalityResult, _normality_1d
 from ._scale import standardise
 from ._whiteness import WhitenessResult, _whiteness_1d
@@ -290,7 +290,8 @@ def validate_residual(
     ValueError
         As :func:`validation.whiteness` and :func:`validation.normality`: text, booleans,
         complex numbers or datetimes in ``x``, non-finite samples (``nan_policy="raise"``),
-        fewer than 20 samples, a constant series, invalid ``fs``, ``alpha`` or ``lags``.
+        fewer than 20 samples, a constant series, invalid ``fs`` (not positive and finite,
+        or so small that the record's duration ``N / fs`` overflows), ``alpha`` or ``lags``.
 
     Notes
     -----
@@ -304,6 +305,8 @@ def validate_residual(
     columns, omitted, names, is_2d = as_columns(x, nan_policy)
     if name is not None and not is_2d:
         names = [str(name)]
+    for col in columns:
+        check_duration(col.size, fs)
     reports = tuple(
         _report_1d(col, n_bad, label, fs, alpha, lags)
         for col, n_bad, label in zip(columns, omitted, names, strict=True)

@@ -15,7 +15,7 @@ from statsmodels.tsa.stattools import q_stat
 
 from ._arrays import as_columns
 from ._combine import simes_pvalue
-from ._input import check_alpha, check_fs, resolve_lags
+from ._input import check_alpha, check_duration, check_fs, resolve_lags
 from ._periodogram import CumulativePeriodogramResult, periodogram_test
 from ._psd import WelchPSD, welch_psd
 from ._scale import Standardised, standardise
@@ -256,6 +256,8 @@ def whiteness(
     alpha = check_alpha(alpha)
     fs = check_fs(fs)
     columns, _, names, is_2d = as_columns(x, nan_policy)
+    for col in columns:
+        check_duration(col.size, fs)
     results = tuple(
         _whiteness_1d(col, fs, lags, alpha, label)
         for col, label in zip(columns, names, strict=True)

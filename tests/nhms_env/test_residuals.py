@@ -258,3 +258,10 @@ def test_leakage_residual_rejects_a_valve_in_millimetres_and_text() -> None:
         leakage_residual(np.full(3, 79.0), "1e-3", 80.0)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="supply pressure"):
         leakage_residual(np.full(3, 79.0), 1e-3, -1.0)
+
+
+@pytest.mark.parametrize("dt", [1e308, 1e306])
+def test_friction_residual_refuses_a_time_axis_beyond_the_float_range(dt: float) -> None:
+    n = 200
+    with pytest.raises(ValueError, match="dt must give the 200-sample time axis"):
+        friction_residual(np.linspace(0.0, 1.0, n), np.ones(n), dt=dt)

@@ -106,3 +106,22 @@ def test_invalid_alpha(alpha: object, x: np.ndarray) -> None:
 def test_invalid_fs(fs: object, x: np.ndarray) -> None:
     with pytest.raises(ValueError, match="fs must be a positive finite sampling frequency in Hz"):
         whiteness(x, fs=fs)  # type: ignore[arg-type]
+
+
+@pytest.mark.parametrize("func", [validate_residual, whiteness])
+def test_fs_whose_time_axis_overflows_is_refused(func: object, x: np.ndarray) -> None:
+    # 500 samples at 1e-308 Hz last n / fs = inf s
+    with pytest.raises(ValueError, match=r"fs must give the 500-sample record a finite duration"):
+        func(x, fs=1e-308)  # type: ignore[operator]
+
+
+def test_extreme_fs_scales_only_the_frequency_axis(x: np.ndarray) -> None:
+    # scipy's density scaling overflowed at fs = 1e308 and gave a PSD of zeros
+    ref = whiteness(x, fs=1.0).psd
+    for fs in (1e308, 1e-300):
+        psd = whiteness(x, fs=fs).psd
+        np.testing.assert_allclose(psd.relative_power, ref.relative_power, rtol=1e-12)
+        np.testing.assert_allclose(psd.frequencies, ref.frequencies * fs, rtol=1e-12)
+        np.testing.assert_allclose(psd.power, ref.power / fs, rtol=1e-12)
+        assert psd.flatness == pytest.approx(ref.flatness, rel=1e-12)
+        assert np.isfinite(psd.relative_power).all()
