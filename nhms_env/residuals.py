@@ -14,7 +14,6 @@ Which faults each residual responds to (structural analysis, docs/structural.md)
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
