@@ -5,7 +5,13 @@ unmodelled dynamics and its level and spread differ from the model's. The calibr
 learns the in-control behaviour from the recording itself:
 
 1. an autoregressive model ``x_t - m = sum_i phi_i (x_{t-i} - m) + e_t`` is fitted to the
-   stretch (Yule-Walker equations, Levinson-Durbin recursion), its order chosen by AIC;
+   stretch (Yule-Walker equations, Levinson-Durbin recursion), its order ``p`` the one of
+   ``0 .. max_order`` with the smallest Schwarz criterion (BIC) ``n ln s2_p + p ln n``
+   (``s2_p`` the order-``p`` innovation variance, ``n`` the stretch's length). BIC is
+   consistent: on a true AR(p) it picks ``p`` with probability tending to one, where AIC
+   keeps a fixed chance of overfitting (on 4000-sample AR(1) stretches AIC picked orders up
+   to 16, each spurious order a noisier model and threshold); the tests check the choice
+   and the interval's coverage across true orders 0 to 3;
 2. in-control streams are simulated from it with innovations resampled from the fitted
    ones (the AR sieve bootstrap: Kreiss 1992, Buhlmann 1997), so a non-Gaussian innovation
    law is kept;
@@ -105,15 +111,15 @@ def _levinson(acov: NDArray, max_order: int) -> tuple[list[NDArray], NDArray]:
 
 
 def _fit_ar(x: NDArray, max_order: int) -> tuple[ARNoise, int]:
-    """AR model of ``x``: Yule-Walker, order by AIC, innovations = the fitted residuals."""
+    """AR model of ``x``: Yule-Walker, order by BIC, innovations = the fitted residuals."""
     n = x.size
     mean = float(x.mean())
     d = x - mean
     spec = np.fft.rfft(d, 2 * n)
     acov = np.fft.irfft(spec * np.conj(spec))[: max_order + 1] / n
     phis, var = _levinson(acov, max_order)
-    aic = n * np.log(np.maximum(var, 1e-300)) + 2.0 * np.arange(max_order + 1)
-    order = int(np.argmin(aic))
+    bic = n * np.log(np.maximum(var, 1e-300)) + math.log(n) * np.arange(max_order + 1)
+    order = int(np.argmin(bic))
     phi = phis[order]
     if order:
         # Yule-Walker is always stationary; a root near the unit circle means the stretch
@@ -249,7 +255,7 @@ def calibrate_threshold(
         Sampling rate [Hz] of the residual; then ``arl0`` is in seconds.
     seed : None, int, SeedSequence or numpy.random.Generator
     max_order : int
-        Largest AR order considered by AIC.
+        Largest AR order considered by BIC (and at most a tenth of the stretch).
     n_boot : int
         Bootstrap refits for the interval (0: no interval).
     confidence : float

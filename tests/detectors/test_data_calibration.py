@@ -84,3 +84,61 @@ def test_bad_arguments(kwargs, match):
     args.update(kwargs)
     with pytest.raises(ValueError, match=match):
         calibrate_threshold(CUSUM(), **args)
+
+
+#: true AR models of orders 0..3, each coefficient well away from zero
+TRUE_PHIS = {0: [], 1: [0.5], 2: [0.5, -0.3], 3: [0.4, -0.3, 0.3]}
+
+
+def _ar(phi, n, seed):
+    e = np.random.default_rng(seed).standard_normal(n + 500)
+    return signal.lfilter([1.0], np.r_[1.0, -np.asarray(phi, float)], e)[500:]
+
+
+@pytest.mark.parametrize("order", sorted(TRUE_PHIS))
+def test_order_is_chosen_by_bic(order):
+    # AIC picked orders up to 16 on AR(1) stretches (26-32 of 40 right); BIC picks the truth
+    # with probability -> 1, and at 4000 samples an extra order costs chi2_1 > ln 4000 (0.4 %)
+    from detectors.data_calibration import _fit_ar
+
+    chosen = [_fit_ar(_ar(TRUE_PHIS[order], 4000, 1000 * order + r), 30)[1] for r in range(40)]
+    assert sum(c == order for c in chosen) >= 38, chosen
+    assert max(chosen) <= order + 2, chosen
+
+
+@pytest.mark.slow
+def test_interval_covers_the_true_arl0_across_true_orders():
+    # per replicate: a fresh 4000-sample stretch of a true AR(p), p = 0..3, calibrated with
+    # its 90 % interval; the threshold's ARL0 measured on the true process (2000 direct runs)
+    reps, covered, total = 6, 0, 0
+    for order, phi in TRUE_PHIS.items():
+        a = np.r_[1.0, -np.asarray(phi, float)]
+        impulse = signal.lfilter([1.0], a, np.r_[1.0, np.zeros(2000)])
+        truth = ARNoise(
+            0.0, np.asarray(phi, float), np.random.default_rng(99 + order).standard_normal(200_000)
+        )
+        det = EWMA(lam=0.2, mu0=0.0, sigma=float(np.sqrt(np.sum(impulse**2))))
+        for r in range(reps):
+            x = _ar(phi, 4000, 1000 * order + r)
+            res = calibrate_threshold(det, x, arl0=200, seed=r, n_boot=20, max_samples=5e5)
+            assert res.ar_order == order
+            got = measure_arl0(
+                res.apply(det), seed=1000 + r, noise=truth, method="direct", n_runs=2000,
+                run_length=1600, max_samples=2000 * 1700,
+            )  # fmt: skip
+            covered += res.arl0_low <= got.arl <= res.arl0_high
+            total += 1
+    # stated rate 0.9: fail only below the 1 % quantile of Binomial(total, 0.9)
+    assert covered >= stats.binom.ppf(0.01, total, 0.9), (covered, total)
+
+
+def test_documented_cusum_threshold_is_the_computed_one():
+    # two-sided CUSUM k = 0.5 at ARL0 465: h = 4.99906, i.e. 4.9991 (not 4.9992)
+    from pathlib import Path
+
+    from detectors import threshold_for_arl
+
+    h = threshold_for_arl(CUSUM(k=0.5), 465.0)
+    assert f"{h:.4f}" == "4.9991"
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "calibration.md").read_text()
+    assert "ARL0 465 gives h = 4.9991" in doc and "4.9992" not in doc
