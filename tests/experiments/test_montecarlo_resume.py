@@ -176,3 +176,33 @@ def test_killed_scheduler_keeps_finished_chunks_and_resumes(
     )  # fmt: skip
     assert ref.returncode == 0, ref.stderr
     _same_tables(out, tmp_path / "ref")
+
+
+@pytest.mark.slow
+def test_cluster_lost_during_the_calibration_is_one_line(tmp_path: Path) -> None:
+    """A scheduler killed while --arl0 calibrated on it ended in a traceback (exit 1)."""
+    env = dict(os.environ, PYTHONPATH=str(HERE), NHMS_MC_GATE=f"block:{tmp_path}:3")
+    out = tmp_path / "b"
+    args = ["benchmark", "--out", str(out), "--runs", "2", "--quiet", "--arl0", "0.05"]
+    args += ["--arl0-samples", "2e5", "--scenarios", "fault_free"]
+    args += ["--detectors", "mc_plugins:Gate@2.2"]
+    cluster, address = _start_cluster(env)
+    try:
+        run = subprocess.Popen(
+            [sys.executable, "-m", "nhms_env.cli", *args, "--scheduler", address],
+            stderr=subprocess.PIPE, text=True, env=dict(env, MPLBACKEND="Agg"),
+        )  # fmt: skip
+        deadline = time.monotonic() + 120
+        while not (tmp_path / "reached").exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert (tmp_path / "reached").exists(), "the gate was never reached"
+        cluster.kill()
+        cluster.wait()
+        _, err = run.communicate(timeout=120)
+    finally:
+        cluster.kill()
+        cluster.wait()
+    lines = err.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1 and "Traceback" not in err, err
+    assert "the Dask cluster was lost" in lines[0] and "calibrating" in lines[0], lines[0]
+    assert not out.exists()

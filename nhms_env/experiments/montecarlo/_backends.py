@@ -218,6 +218,21 @@ def _result(f: Any, out: list[Any]) -> Any:
         raise ExecutionLost(_lost_reason(exc), out) from None
 
 
+def lost_cluster(client: Any, exc: BaseException, out: list[Any]) -> ExecutionLost | None:
+    """``ExecutionLost`` if ``exc``, raised by work on ``client``'s cluster, came from losing
+    the cluster (the client is closed, the scheduler does not answer or has no worker, or
+    ``exc`` is a lost-worker error); None if the cluster is up (``exc`` is the work's own)."""
+    from distributed import KilledWorker
+
+    if isinstance(exc, KilledWorker):
+        return ExecutionLost(f"the Dask cluster was lost (workers died: {exc})", out)
+    try:
+        up = client.status == "running" and len(client.nthreads()) > 0
+    except Exception:  # any failure to reach the scheduler means it is gone
+        up = False
+    return None if up else ExecutionLost(_lost_reason(exc), out)
+
+
 def _lost_reason(exc: BaseException) -> str:
     text = " ".join(str(exc).split())
     return f"the Dask cluster was lost ({type(exc).__name__}: {text[:200]})"

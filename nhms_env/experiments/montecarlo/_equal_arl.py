@@ -26,6 +26,7 @@ of the detector order, of chunking and of the back-end.
 
 from __future__ import annotations
 
+import asyncio
 import copy
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -245,13 +246,22 @@ def calibrate_detectors(
 
 
 def _on_cluster(cfg: BenchmarkConfig, scheduler: str, timeout: float, bar: Any) -> list[Any]:
+    from ._backends import lost_cluster
     from ._scheduler import connect_client
 
     client = connect_client(scheduler, timeout)
     try:
-        out = []
+        out: list[Any] = []
         for i in range(len(cfg.specs)):
-            out.append(_calibrate(cfg, i, client))
+            try:
+                out.append(_calibrate(cfg, i, client))
+            except (Exception, asyncio.CancelledError) as exc:
+                # the scheduler or its workers gone mid-calibration: ExecutionLost, which the
+                # benchmark reports in one line (a lost future is a CancelledError)
+                lost = None if isinstance(exc, ValueError) else lost_cluster(client, exc, out)
+                if lost is None:
+                    raise
+                raise lost from None
             bar.update(1)
         return out
     finally:
