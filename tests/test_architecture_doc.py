@@ -12,6 +12,7 @@ DOC = Path(__file__).resolve().parents[1] / "docs" / "ARCHITECTURE.md"
 PACKAGES = (
     "detectors",
     "detectors.testing",
+    "detectors.peers",
     "validation",
     "nhms_env",
     "nhms_env.envs",

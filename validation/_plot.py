@@ -12,11 +12,7 @@ if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure, SubFigure
 
-    from ._normality import NormalityResult
-    from ._periodogram import CumulativePeriodogramResult
-    from ._psd import WelchPSD
-    from ._report import ResidualReport
-    from ._whiteness import WhitenessResult
+    from ._views import CumulativeView, NormalityView, PSDView, ReportView, WhitenessView
 
 #: Above this many samples the time record is drawn as a min/max envelope per pixel-sized
 #: block: a million-point line is slow to render and shows nothing more.
@@ -137,7 +133,7 @@ def _draw_qq(ax: Axes, samples: NDArray[np.float64], mean: float, sigma: float) 
     ax.set_title("Normal Q-Q plot")
 
 
-def draw_psd(ax: Axes, psd: WelchPSD) -> None:
+def draw_psd(ax: Axes, psd: PSDView) -> None:
     """The Welch PSD with the white-noise level (relative to it if units² overflow)."""
     if np.all(np.isfinite(psd.power)) and _TINY < psd.white_level < 1.0 / _TINY:
         power, level, unit = psd.power, psd.white_level, "PSD [units²/Hz]"
@@ -153,7 +149,7 @@ def draw_psd(ax: Axes, psd: WelchPSD) -> None:
     ax.legend(loc="upper right", fontsize="small")
 
 
-def _draw_acf(ax: Axes, w: WhitenessResult) -> None:
+def _draw_acf(ax: Axes, w: WhitenessView) -> None:
     lags = w.acf_lags
     ax.vlines(lags, 0.0, w.acf, color="C0", linewidth=1.0)
     ax.plot(lags, w.acf, "o", color="C0", markersize=2)
@@ -167,7 +163,7 @@ def _draw_acf(ax: Axes, w: WhitenessResult) -> None:
     )
 
 
-def draw_cumulative(ax: Axes, cp: CumulativePeriodogramResult) -> None:
+def draw_cumulative(ax: Axes, cp: CumulativeView) -> None:
     """The cumulative periodogram with the white-noise line and its KS band."""
     m = cp.n_frequencies
     step = max(1, m // _MAX_CURVE_POINTS)
@@ -191,18 +187,18 @@ def draw_cumulative(ax: Axes, cp: CumulativePeriodogramResult) -> None:
     ax.legend(loc="lower right", fontsize="small")
 
 
-def _draw_normality(axes: list[Axes], z: NormalityResult) -> None:
+def _draw_normality(axes: list[Axes], z: NormalityView) -> None:
     _draw_histogram(axes[0], z.samples, z.mean.value, z.sigma.value)
     _draw_qq(axes[1], z.samples, z.mean.value, z.sigma.value)
 
 
-def _draw_whiteness(axes: list[Axes], w: WhitenessResult) -> None:
+def _draw_whiteness(axes: list[Axes], w: WhitenessView) -> None:
     draw_psd(axes[0], w.psd)
     _draw_acf(axes[1], w)
     draw_cumulative(axes[2], w.cumulative_periodogram)
 
 
-def report_figure(report: ResidualReport, ax: object = None) -> Figure:
+def report_figure(report: ReportView, ax: object = None) -> Figure:
     """Build the six-panel figure of a :class:`ResidualReport`."""
     fig, axes, container = panel_axes(ax, 2, 3, 15.0, 8.5)
     _draw_time(axes[0], report.samples, report.fs, report.mean.value)
@@ -218,7 +214,7 @@ def report_figure(report: ResidualReport, ax: object = None) -> Figure:
     return fig
 
 
-def whiteness_figure(w: WhitenessResult, ax: object = None) -> Figure:
+def whiteness_figure(w: WhitenessView, ax: object = None) -> Figure:
     """Build the three-panel figure of a :class:`WhitenessResult`."""
     fig, axes, container = panel_axes(ax, 1, 3, 15.0, 4.5)
     _draw_whiteness(axes, w)
@@ -227,7 +223,7 @@ def whiteness_figure(w: WhitenessResult, ax: object = None) -> Figure:
     return fig
 
 
-def normality_figure(z: NormalityResult, ax: object = None) -> Figure:
+def normality_figure(z: NormalityView, ax: object = None) -> Figure:
     """Build the two-panel figure of a :class:`NormalityResult`."""
     fig, axes, container = panel_axes(ax, 1, 2, 10.0, 4.5)
     _draw_normality(axes, z)

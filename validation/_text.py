@@ -5,16 +5,14 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    from ._normality import NormalityResult
-    from ._report import ResidualReport
-    from ._whiteness import WhitenessResult
+    from ._views import NormalityView, ReportView, WhitenessView
 
 
 def _verdict(ok: bool, yes: str, no: str) -> str:
     return yes if ok else no
 
 
-def whiteness_lines(w: WhitenessResult) -> list[str]:
+def whiteness_lines(w: WhitenessView) -> list[str]:
     """Verdict, Ljung-Box, cumulative periodogram, ACF and PSD lines of a whiteness result."""
     lb = w.ljung_box.loc[w.ljung_box_lag]
     cp = w.cumulative_periodogram
@@ -30,7 +28,7 @@ def whiteness_lines(w: WhitenessResult) -> list[str]:
     ]
 
 
-def normality_lines(z: NormalityResult, *, estimates: bool = True) -> list[str]:
+def normality_lines(z: NormalityView, *, estimates: bool = True) -> list[str]:
     """Verdict, one line per test, moments (and mean and sigma) of a normality result."""
     lines = [
         f"Normality: {_verdict(z.is_normal, 'NORMAL', 'NOT NORMAL')} "
@@ -47,7 +45,7 @@ def normality_lines(z: NormalityResult, *, estimates: bool = True) -> list[str]:
     return lines
 
 
-def report_summary(r: ResidualReport) -> str:
+def report_summary(r: ReportView) -> str:
     """The text summary of :meth:`validation.ResidualReport.summary`."""
     z = r.normality
     lines = [

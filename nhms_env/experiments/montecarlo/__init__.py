@@ -33,8 +33,9 @@ is a valid operating point (valid everywhere, kurtosis about 0).
 
 The modules, one job each:
 
-``_specs``
-    :class:`DetectorSpec`, the benchmark's own detectors, ``NAME[@THRESHOLD]`` parsing;
+``_specs`` / ``_spec_parse``
+    :class:`DetectorSpec` and the benchmark's own detectors / specs of any registry detector
+    and ``NAME[@THRESHOLD]`` parsing;
 ``_resolve``
     spec -> factory and contract attributes, through the detector registry;
 ``_config``
@@ -71,7 +72,8 @@ from ._equal_table import EQUAL_ARL_COLUMNS, EqualARL
 from ._result import BenchmarkResult
 from ._run import BenchmarkIncompleteError, run_benchmark
 from ._scheduler import CONNECT_TIMEOUT
-from ._specs import DETECTORS, DetectorSpec, benchmark_detectors, detector_spec, parse_detectors
+from ._spec_parse import detector_spec, parse_detectors
+from ._specs import DETECTORS, DetectorSpec, benchmark_detectors
 
 __all__ = [
     "ARL0_SAMPLES",

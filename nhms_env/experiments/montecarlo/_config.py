@@ -13,7 +13,8 @@ import numpy as np
 
 from ...uncertainty import UNCERTAIN_NAMES, PlantUncertainty
 from ..scenarios import BENCHMARK_SCENARIOS, PAPER, Scenario
-from ._specs import DetectorSpec, benchmark_detectors, parse_detectors, parse_names
+from ._spec_parse import parse_detectors, parse_names
+from ._specs import DetectorSpec, benchmark_detectors
 
 __all__ = [
     "ARL0_SAMPLES",

@@ -3,6 +3,7 @@ residual, and what each file holds."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -11,7 +12,9 @@ from ..scenarios import PAPER, plant_parameters
 from ._plants import describe_in_control, describe_uncertainty, residual_statement
 
 if TYPE_CHECKING:
-    from ._result import BenchmarkResult
+    import pandas as pd
+
+    from ._config import BenchmarkConfig
 
 __all__ = ["readme"]
 
@@ -42,8 +45,7 @@ def _nominal(name: str) -> float:
     return float(getattr(prm, name))
 
 
-def _plant_section(res: BenchmarkResult) -> list[str]:
-    cfg = res.config
+def _plant_section(cfg: BenchmarkConfig, plants: pd.DataFrame) -> list[str]:
     lines = ["## Plant", "", describe_uncertainty(cfg.uncertainty) + "."]
     names = [*cfg.drawn_names]
     unc = cfg.uncertainty
@@ -51,7 +53,7 @@ def _plant_section(res: BenchmarkResult) -> list[str]:
         names += [
             n for n in ("pressure_std", "position_std") if unc.std.get(n) or unc.offset.get(n)
         ]
-    if names and not res.plants.empty:
+    if names and not plants.empty:
         lines += [
             "",
             "| quantity | nominal | drawn mean | drawn sd | min | max |",
@@ -62,7 +64,7 @@ def _plant_section(res: BenchmarkResult) -> list[str]:
             "position_std": PAPER.noise.position_std,
         }
         for n in names:
-            v = res.plants[n].to_numpy(dtype=float)
+            v = plants[n].to_numpy(dtype=float)
             nom = nominal_noise[n] if n in nominal_noise else _nominal(n)
             sd = float(v.std(ddof=1)) if v.size > 1 else np.nan
             lines.append(
@@ -77,11 +79,10 @@ def _plant_section(res: BenchmarkResult) -> list[str]:
     return lines
 
 
-def _residual_section(res: BenchmarkResult) -> list[str]:
-    cfg = res.config
+def _residual_section(cfg: BenchmarkConfig, plants: pd.DataFrame) -> list[str]:
     lines = ["## What the detectors are compared on", ""]
-    if not res.plants.empty:
-        lines.append(residual_statement(cfg, res.plants) + ".")
+    if not plants.empty:
+        lines.append(residual_statement(cfg, plants) + ".")
     lines += [
         "",
         describe_in_control(cfg) + ".",
@@ -95,30 +96,46 @@ def _residual_section(res: BenchmarkResult) -> list[str]:
     return lines
 
 
-def readme(res: BenchmarkResult) -> str:
-    """Markdown text for ``README.md`` in the output directory of ``res``."""
-    cfg = res.config
+def readme(
+    cfg: BenchmarkConfig,
+    plants: pd.DataFrame,
+    elapsed: float,
+    equal_arl_lines: Sequence[str] | None = None,
+) -> str:
+    """Markdown text for ``README.md`` in a benchmark's output directory.
+
+    Parameters
+    ----------
+    cfg : BenchmarkConfig
+        The benchmark's configuration.
+    plants : pandas.DataFrame
+        Its ``plants`` table.
+    elapsed : float
+        Wall time of the run [s].
+    equal_arl_lines : sequence of str, optional
+        The equal-ARL section (``EqualARL.readme_lines()``), when ``--arl0`` was given.
+    """
     dets = ", ".join(f"{s.name} (nominal {s.nominal:g})" for s in cfg.specs)
     lines = [
         "# nhms benchmark",
         "",
         f"{cfg.runs} runs per scenario, seed {cfg.seed}, valve opening {cfg.valve:g} m, supply "
         f"{PAPER.supply:g} bar, {cfg.duration:g} s at {1 / PAPER.dt:g} Hz, pressure noise sd "
-        f"{PAPER.pressure_std:g} bar; {res.elapsed:.1f} s of wall time.",
+        f"{PAPER.pressure_std:g} bar; {elapsed:.1f} s of wall time.",
         "",
         f"Scenarios: {', '.join(s.name for s in cfg.scenarios)}.",
         "",
         f"Detectors: {dets}.",
         "",
-        *_plant_section(res),
+        *_plant_section(cfg, plants),
         "",
-        *_residual_section(res),
+        *_residual_section(cfg, plants),
         "",
-        *([] if res.equal_arl is None else [*res.equal_arl.readme_lines(), ""]),
+        *([] if equal_arl_lines is None else [*equal_arl_lines, ""]),
         "## Files",
         "",
         *(f"- `{name}.csv`, `{name}.parquet`: {what}" for name, what in _FILES),
-        *([] if res.equal_arl is None else [_EQUAL_FILES]),
+        *([] if equal_arl_lines is None else [_EQUAL_FILES]),
         "- `roc.png`, `delay_vs_far.png`, `arl.png`: the figures; `summary.txt`: the summary.",
         "",
     ]

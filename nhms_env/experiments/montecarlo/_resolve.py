@@ -14,7 +14,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from ._specs import DetectorSpec, _describe
+from ._specs import DetectorSpec, describe
 
 __all__ = ["Resolved", "probe", "resolve", "resolve_all"]
 
@@ -95,7 +95,7 @@ def probe(
     from detectors import DetectorProtocol
 
     factory = _factory(detector)
-    what = _describe(detector)
+    what = describe(detector)
     declared = getattr(factory, "threshold_param", None)
     if threshold is not None and isinstance(declared, str) and declared:
         params = {**params, declared: threshold}

@@ -209,7 +209,8 @@ class BenchmarkResult:
         """The output directory's ``README.md``."""
         from ._readme import readme
 
-        return readme(self)
+        equal = None if self.equal_arl is None else self.equal_arl.readme_lines()
+        return readme(self.config, self.plants, self.elapsed, equal)
 
 
 def _axes(ax: Any, size: tuple[float, float]) -> tuple[Any, Any]:

@@ -24,6 +24,8 @@ A spec may run on the statistic stream of another spec (``input``, optionally th
 ``transform``) instead of the residual: the paper's adaptive GLRT is the hysteresis alarm on
 Eq. (41) of the fixed-threshold GLRT's Eq. (40) statistic, so both share one windowed-GLRT
 pass per run.
+
+Specs of other registry detectors and of ``--detectors`` text are built in ``_spec_parse``.
 """
 
 from __future__ import annotations
@@ -38,7 +40,14 @@ import numpy as np
 
 from ..scenarios import PAPER
 
-__all__ = ["DETECTORS", "DetectorSpec", "benchmark_detectors", "detector_spec", "parse_detectors"]
+__all__ = [
+    "DETECTORS",
+    "GRID_FACTORS",
+    "DetectorSpec",
+    "benchmark_detectors",
+    "describe",
+    "real_value",
+]
 
 IN_CONTROL = ("auto", "params", "standardise", "raw")
 
@@ -46,7 +55,7 @@ IN_CONTROL = ("auto", "params", "standardise", "raw")
 GRID_FACTORS = (0.1, 10.0, 41)
 
 
-def _real(v: Any, what: str) -> float:
+def real_value(v: Any, what: str) -> float:
     if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
         raise ValueError(f"{what} must be a finite real number, got {v!r}")
     f = float(v)
@@ -107,10 +116,10 @@ class DetectorSpec:
         det = self.detector
         if not (isinstance(det, str) and det.strip()) and not callable(det):
             raise ValueError(f"detector must be a registry spec or a detector factory, got {det!r}")
-        nominal = _real(self.nominal, f"detector {self.name!r}: nominal")
+        nominal = real_value(self.nominal, f"detector {self.name!r}: nominal")
         if isinstance(self.grid, str) or not isinstance(self.grid, Sequence | np.ndarray):
             raise ValueError(f"detector {self.name!r}: grid must be a sequence of thresholds")
-        grid = {_real(v, f"detector {self.name!r}: grid value") for v in self.grid}
+        grid = {real_value(v, f"detector {self.name!r}: grid value") for v in self.grid}
         grid.add(nominal)
         object.__setattr__(self, "nominal", nominal)
         object.__setattr__(self, "grid", tuple(sorted(grid)))
@@ -161,20 +170,20 @@ class DetectorSpec:
     def describe(self) -> str:
         """A text that names everything that determines this detector's results."""
         inp = "" if self.input is None else f", input={self.input.describe()}"
-        tr = "" if self.transform is None else f", transform={_describe(self.transform)}"
+        tr = "" if self.transform is None else f", transform={describe(self.transform)}"
         return (
-            f"{self.name}={_describe(self.detector)}({self.params}, nominal={self.nominal!r}, "
+            f"{self.name}={describe(self.detector)}({self.params}, nominal={self.nominal!r}, "
             f"grid={self.grid}, reverts={self.reverts}, in_control={self.in_control}, "
             f"threshold_free={self.threshold_free}{inp}{tr})"
         )
 
 
-def _describe(obj: Any) -> str:
+def describe(obj: Any) -> str:
     """A process-independent text for a factory or transform (no memory addresses)."""
     if isinstance(obj, str):
         return obj
     if isinstance(obj, functools.partial):
-        return f"partial({_describe(obj.func)}, {obj.args!r}, {sorted(obj.keywords.items())!r})"
+        return f"partial({describe(obj.func)}, {obj.args!r}, {sorted(obj.keywords.items())!r})"
     mod = getattr(obj, "__module__", None)
     qual = getattr(obj, "__qualname__", None)
     return f"{mod}:{qual}" if mod and qual else repr(obj)
@@ -230,141 +239,3 @@ def benchmark_detectors(window: int = PAPER.window) -> tuple[DetectorSpec, ...]:
 
 
 DETECTORS: tuple[DetectorSpec, ...] = benchmark_detectors()
-
-
-def default_threshold(spec: str | Callable[..., Any], params: Mapping[str, Any]) -> float:
-    """The default value of a detector's threshold parameter (for its nominal threshold)."""
-    from ._resolve import probe
-
-    p = probe(spec, params)
-    value = getattr(p.example, p.threshold_param, None)
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
-        value = None
-    if value is None or not math.isfinite(value) or value <= 0:
-        raise ValueError(
-            f"detector {_describe(spec)!r} has no positive finite default threshold "
-            f"({p.threshold_param}={value!r}); give one as '{_describe(spec)}@VALUE'"
-        )
-    return float(value)
-
-
-def detector_spec(
-    detector: str | Callable[..., Any],
-    *,
-    nominal: float | None = None,
-    grid: Sequence[float] | None = None,
-    params: Mapping[str, Any] | None = None,
-    name: str | None = None,
-    **options: Any,
-) -> DetectorSpec:
-    """A benchmark spec for any detector the registry can build (a third-party one too).
-
-    Parameters
-    ----------
-    detector : str or callable
-        Registry spec (``"package.module:Name"``, a registered or entry-point name) or factory.
-    nominal : float, optional
-        Nominal threshold; default: the detector's default threshold.
-    grid : sequence of float, optional
-        Thresholds of the sweep; default: 41 values from ``nominal / 10`` to ``10 * nominal``,
-        geometrically spaced (the nominal one in the middle).
-    params : mapping, optional
-        Other constructor parameters.
-    name : str, optional
-        Name in the tables (default: the spec).
-    **options
-        ``reverts``, ``in_control``, ``input``, ``transform``, ``threshold_free`` of
-        :class:`DetectorSpec`.
-    """
-    params = dict(params or {})
-    if nominal is None:
-        nominal = default_threshold(detector, params)
-    else:
-        from ._resolve import probe
-
-        probe(detector, params, _real(nominal, "nominal"))
-    nominal = _real(nominal, "nominal")
-    if grid is None:
-        if nominal <= 0:
-            raise ValueError(
-                f"nominal threshold {nominal} is not positive: give the grid explicitly"
-            )
-        lo, hi, n = GRID_FACTORS
-        grid = tuple(nominal * np.geomspace(lo, hi, n))
-    spec = DetectorSpec(
-        name if name is not None else _describe(detector),
-        detector,
-        nominal,
-        tuple(grid),
-        params,
-        **options,
-    )
-    from ._resolve import resolve
-
-    resolve(spec)
-    return spec
-
-
-def _split(text: str | Sequence[str], what: str) -> list[str]:
-    names = text.split(",") if isinstance(text, str) else list(text)
-    out = []
-    for n in names:
-        if not isinstance(n, str) or not n.strip():
-            raise ValueError(f"--{what}: empty name in {text!r}")
-        out.append(n.strip())
-    seen = set()
-    for n in out:
-        if n in seen:
-            raise ValueError(f"--{what}: {n!r} is listed twice; list each one once")
-        seen.add(n)
-    return out
-
-
-def parse_detectors(
-    text: str | Sequence[str], *, window: int = PAPER.window
-) -> tuple[DetectorSpec, ...]:
-    """Specs from ``"NAME[@THRESHOLD],..."``.
-
-    ``NAME`` is one of the benchmark's own detectors (:func:`benchmark_detectors`: tuned grids)
-    or any detector spec of the registry (``package.module:Class``, a registered name, an
-    entry point), whose grid is derived from its nominal threshold (:func:`detector_spec`).
-    ``@THRESHOLD`` sets the nominal threshold (default: the built-in's, or the detector's
-    default). Each name may appear once.
-    """
-    own = {d.name: d for d in benchmark_detectors(window)}
-    specs = []
-    for token in _split(text, "detectors"):
-        base, at, thr = token.rpartition("@") if "@" in token else (token, "", "")
-        base = base.strip()
-        nominal = None
-        if at:
-            try:
-                nominal = float(thr)
-            except ValueError:
-                raise ValueError(
-                    f"--detectors: {token!r}: the threshold after '@' must be a number"
-                ) from None
-            if not math.isfinite(nominal):
-                raise ValueError(f"--detectors: {token!r}: the threshold must be finite")
-        try:
-            if base in own:
-                spec = own[base] if nominal is None else own[base].with_nominal(nominal)
-                specs.append(replace(spec, name=token))
-            else:
-                specs.append(detector_spec(base, nominal=nominal, name=token))
-        except ValueError as exc:
-            raise ValueError(f"--detectors: {_hint(str(exc), own)}") from None
-    return tuple(specs)
-
-
-def _hint(msg: str, own: Mapping[str, DetectorSpec]) -> str:
-    if msg.startswith("unknown detector"):
-        return f"{msg}; the benchmark's own: {', '.join(own)}"
-    if "cannot import module" in msg:
-        return f"{msg}; is its directory on PYTHONPATH?"
-    return msg
-
-
-def parse_names(text: str | Sequence[str], what: str) -> list[str]:
-    """Comma-separated (or listed) names, each once."""
-    return _split(text, what)
