@@ -1,9 +1,8 @@
 """Structural analysis and passive isolability of the NHMS (paper Sec. III).
 
 The models are built with the Fault Diagnosis Toolbox (``faultdiagnosistoolbox``), the field's
-own tool for structural analysis; this is the only module of the project that imports it, and
-it imports it (and pandas) only when a model is built, so that importing the constants
-below stays fast.
+own tool for structural analysis (:mod:`nhms_env._structural_models` writes them; the toolbox
+and pandas are imported only when a model is built, so importing the constants stays fast).
 
 Kinds of model (``KINDS``):
 
@@ -27,16 +26,20 @@ faults in a1 and a2. Measurement noise is not structural and is left out.
 
 from __future__ import annotations
 
-import contextlib
-import io
-import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from .faults import BUILTIN_FAULTS
+from ._structural_models import (
+    FAULT_LOCATIONS,
+    FAULTS,
+    KINDS,
+    check_kind,
+    quiet_toolbox,
+    structural_model,
+)
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -51,35 +54,8 @@ __all__ = [
     "structural_analysis",
     "structural_model",
 ]
-
-KINDS: tuple[str, ...] = ("dynamic", "steady_state", "dynamic_eq16")
-"""Allowed ``kind`` arguments of :func:`structural_model` and :func:`structural_analysis`."""
-
-FAULTS: tuple[str, ...] = tuple(k.name for k in BUILTIN_FAULTS)
-"""Fault names, in column order: the built-in kinds' declared names (the simulator's labels)."""
-
 CAUSALITIES: tuple[str, ...] = ("mixed", "int", "der")
 """Causality assumptions of the toolbox's isolability analysis (mixed, integral, derivative)."""
-
-# The constraint of the dynamic model in which each fault target enters.
-_TARGET_CONSTRAINT = {"cL": "c3", "Fc": "c4", "y1": "m1", "y2": "m2", "valve": "a1", "supply": "a2"}
-_DYNAMIC_LOCATIONS = {k.name: _TARGET_CONSTRAINT[k.targets[0]] for k in BUILTIN_FAULTS}
-FAULT_LOCATIONS: dict[str, dict[str, str]] = {
-    "dynamic": _DYNAMIC_LOCATIONS,
-    "steady_state": {**_DYNAMIC_LOCATIONS, "leakage": "s4", "friction": "s1"},
-    # the same constraints as "dynamic"; only the unknown set differs
-    "dynamic_eq16": dict(_DYNAMIC_LOCATIONS),
-}
-"""Constraint in which each fault enters, per kind of model."""
-
-# The toolbox prints this (and only this) when a variable is both a derivative and a
-# differentiated state, as ẏ is in d1/d2. The analyses used here are unaffected (the tests check
-# that a first-order rewrite gives the same redundancy, MSO sets and isolability), so it is
-# swallowed; anything else the toolbox prints is re-raised as a warning.
-_KNOWN_TOOLBOX_OUTPUT = (
-    "The model has higher order derivatives, please rewrite as a set of first order "
-    "differential equations"
-)
 
 # Balance equations that a residual is "built from" (the paper's unmatched constraints) and
 # the name of the residual, per kind.
@@ -88,211 +64,6 @@ _BALANCES: dict[str, dict[str, str]] = {
     "dynamic": {"c2": "Eq. (2) force balance", "c3": "Eq. (3) pressure dynamics"},
     "dynamic_eq16": {"c2": "Eq. (2) force balance", "c3": "Eq. (3) pressure dynamics"},
 }
-
-_KNOWN = ["y1", "y2", "u1", "u2"]
-
-
-def _toolbox() -> Any:
-    import faultdiagnosistoolbox as fdt
-
-    return fdt
-
-
-@contextlib.contextmanager
-def _quiet_toolbox() -> Iterator[None]:
-    buffer = io.StringIO()
-    with contextlib.redirect_stdout(buffer):
-        yield
-    rest = "\n".join(
-        line
-        for line in buffer.getvalue().splitlines()
-        if line.strip() and line.strip() != _KNOWN_TOOLBOX_OUTPUT
-    )
-    if rest:
-        warnings.warn(f"faultdiagnosistoolbox: {rest}", RuntimeWarning, stacklevel=3)
-
-
-def _diagnosis_model(
-    fdt: Any, unknowns: list[str], params: list[str], rels: list[Any], name: str
-) -> Any:
-    """The toolbox's symbolic model of ``rels`` with the NHMS faults and known signals."""
-    model_def = {
-        "type": "Symbolic",
-        "x": unknowns,
-        "f": [f"f_{n}" for n in FAULTS],
-        "z": list(_KNOWN),
-        "parameters": params,
-        "rels": rels,
-    }
-    with _quiet_toolbox():
-        return fdt.DiagnosisModel(model_def, name=name)
-
-
-def _check_kind(kind: object) -> str:
-    if not isinstance(kind, str) or kind not in KINDS:
-        raise ValueError(f"kind must be one of {', '.join(map(repr, KINDS))}, got {kind!r}")
-    return kind
-
-
-def _fault_symbols(sym: Any) -> dict[str, Any]:
-    return {name: sym.Symbol(f"f_{name}") for name in FAULTS}
-
-
-def _orifice(s: dict[str, Any], sym: Any) -> Any:
-    # Eq. (1) / (19) as printed, in hydraulic units.
-    return (
-        6000
-        * sym.sqrt(10)
-        * s["Cd"]
-        * s["w"]
-        * s["x_v"]
-        * sym.sqrt((s["p"] - sym.sign(s["x_v"]) * s["p_L"]) / s["rho"])
-    )
-
-
-def _measurements(s: dict[str, Any], f: dict[str, Any]) -> list[Any]:
-    return [
-        -s["y1"] + s["y"] + f["position_sensor"],  # m1
-        -s["y2"] + s["p_L"] + f["pressure_sensor"],  # m2
-        -s["u1"] + s["x_v"] + f["valve_actuator"],  # a1
-        -s["u2"] + s["p"] + f["supply_actuator"],  # a2
-    ]
-
-
-def _dynamic_model(
-    *,
-    g_unknown: bool = True,
-    merge_c5_c6: bool = False,
-    first_order: bool = False,
-    friction_in: str = "c4",
-) -> Any:
-    """Build the dynamic DiagnosisModel; the keyword variants exist to check the analysis."""
-    fdt = _toolbox()
-    import sympy as sym
-
-    unknowns = ["Q_L", "x_v", "F_fric", "z", "zdot", "y", "ydot", "yddot", "p_L", "pLdot", "p"]
-    if g_unknown and not merge_c5_c6:
-        unknowns.append("g")
-    if first_order:
-        unknowns.append("dy")
-    params = ["Cd", "w", "rho", "M", "A", "k", "d", "beta", "Vt", "cL"]
-    params += ["sigma0", "sigma1", "sigma2", "Fc", "Fs", "vs"]
-    if not g_unknown:
-        params.append("g")
-    s = {n: sym.Symbol(n) for n in unknowns + _KNOWN + params}
-    f = _fault_symbols(sym)
-    f_c4 = f["friction"] if friction_in == "c4" else 0
-    f_c6 = f["friction"] if friction_in == "c6" else 0
-
-    g_expr = (s["Fc"] + f_c6) / s["sigma0"] + (s["Fs"] - s["Fc"]) / s["sigma0"] * sym.exp(
-        -sym.Abs(s["ydot"]) / s["vs"]
-    )
-    c5_g = g_expr if merge_c5_c6 else s["g"]
-    rels: list[Any] = [
-        -s["Q_L"] + _orifice(s, sym),  # c1
-        -s["yddot"]
-        + (s["A"] * s["p_L"] / 10 - s["k"] * s["y"] - s["d"] * s["ydot"] - s["F_fric"])
-        / s["M"],  # c2
-        -s["pLdot"]
-        + 4
-        * s["beta"]
-        / s["Vt"]
-        * (
-            s["Q_L"] * sym.Rational(50, 3)
-            - s["A"] * s["ydot"]
-            - (s["cL"] + f["leakage"]) * s["p_L"]
-        ),  # c3
-        -s["F_fric"]
-        + s["sigma0"] * s["z"]
-        + s["sigma1"] * s["zdot"]
-        + s["sigma2"] * s["ydot"]
-        + f_c4,  # c4
-        -s["zdot"] + s["ydot"] - sym.Abs(s["ydot"]) / c5_g * s["z"],  # c5
-    ]
-    names = ["c1", "c2", "c3", "c4", "c5" if not merge_c5_c6 else "c5c6"]
-    if not merge_c5_c6:
-        rels.append(-s["g"] + g_expr)  # c6
-        names.append("c6")
-    rels += _measurements(s, f)
-    names += ["m1", "m2", "a1", "a2"]
-    if first_order:
-        # d1 split into dy = d(y)/dt and the identity ẏ = dy, as the toolbox prefers.
-        rels += [fdt.DiffConstraint("dy", "y"), -s["dy"] + s["ydot"]]
-        names += ["d1", "d1_identity"]
-    else:
-        rels.append(fdt.DiffConstraint("ydot", "y"))
-        names.append("d1")
-    rels += [
-        fdt.DiffConstraint("yddot", "ydot"),
-        fdt.DiffConstraint("pLdot", "p_L"),
-        fdt.DiffConstraint("zdot", "z"),
-    ]
-    names += ["d2", "d3", "d4"]
-    model = _diagnosis_model(fdt, unknowns, params, rels, "NHMS dynamic (Eqs. 1-14)")
-    model.e = names
-    return model
-
-
-def _steady_state_model() -> Any:
-    fdt = _toolbox()
-    import sympy as sym
-
-    unknowns = ["Q_L", "x_v", "F_fric", "y", "ydot", "p_L", "p"]
-    params = ["Cd", "w", "rho", "A", "k", "d", "cL", "sigma2", "Fc", "Fs", "vs"]
-    s = {n: sym.Symbol(n) for n in unknowns + _KNOWN + params}
-    f = _fault_symbols(sym)
-    # σ0·g(ẏ): Eq. (18) as printed drops σ0 (docs/MODEL.md#eq18-sigma0).
-    sigma0_g = s["Fc"] + (s["Fs"] - s["Fc"]) * sym.exp(-sym.Abs(s["ydot"]) / s["vs"])
-    rels: list[Any] = [
-        -s["F_fric"] + sigma0_g * sym.sign(s["ydot"]) + s["sigma2"] * s["ydot"] + f["friction"],
-        -s["Q_L"] + _orifice(s, sym),  # s2
-        s["A"] * s["p_L"] / 10 - s["k"] * s["y"] - s["d"] * s["ydot"] - s["F_fric"],  # s3
-        s["Q_L"] * sym.Rational(50, 3)
-        - s["A"] * s["ydot"]
-        - (s["cL"] + f["leakage"]) * s["p_L"],  # s4
-        *_measurements(s, f),
-        fdt.DiffConstraint("ydot", "y"),  # d1
-    ]
-    model = _diagnosis_model(fdt, unknowns, params, rels, "NHMS steady state (Eqs. 18-26)")
-    model.e = ["s1", "s2", "s3", "s4", "m1", "m2", "a1", "a2", "d1"]
-    return model
-
-
-def structural_model(kind: str) -> Any:
-    """Return the toolbox's diagnosis model of the NHMS.
-
-    Parameters
-    ----------
-    kind : str
-        ``"dynamic"`` (paper Eqs. 1-14, g an unknown), ``"steady_state"`` (Eqs. 18-26) or
-        ``"dynamic_eq16"`` (Eqs. 1-14 with Eq. 16's unknowns taken literally, g not an
-        unknown).
-
-    Returns
-    -------
-    faultdiagnosistoolbox.DiagnosisModel
-        A new symbolic model on every call (the toolbox's models are mutable). Its ``e``
-        attribute holds the paper's constraint names, ``x`` the unknowns, ``z`` the known
-        variables ``y1, y2, u1, u2`` and ``f`` the fault variables ``f_<fault>`` in the
-        order of :data:`FAULTS`.
-
-    Raises
-    ------
-    ValueError
-        If ``kind`` is not one of :data:`KINDS`.
-
-    Notes
-    -----
-    In the dynamic models ẏ is both the derivative of y (d1) and the state of d2; the toolbox
-    prints a request to rewrite such models in first-order form. Redundancy, MSO sets, the
-    fault signature and isolability are unchanged by that rewrite (checked in the tests), so
-    the message is suppressed; the toolbox's ``LumpDynamics`` and code generation, however,
-    assume first-order form and should not be used on these models.
-    """
-    kind = _check_kind(kind)
-    if kind == "steady_state":
-        return _steady_state_model()
-    return _dynamic_model(g_unknown=kind == "dynamic")
 
 
 def _residual_label(kind: str, mso: Sequence[str], constraints: Sequence[str]) -> str:
@@ -429,7 +200,7 @@ class StructuralReport:
             )
         fsm = self.fault_signature.loc[names].to_numpy(dtype=np.int64)
         model = structural_model(self.kind)
-        with _quiet_toolbox():
+        with quiet_toolbox():
             im = model.IsolabilityAnalysisFSM(fsm, permute=False)
         return _fault_matrix(im)
 
@@ -465,8 +236,13 @@ class StructuralReport:
             lines.append("  every fault can be isolated from every other fault")
         return "\n".join(lines)
 
-    def plot(self) -> Figure:
+    def plot(self, *, ax: Any = None) -> Figure:
         """Fault signature matrix and isolability matrix as images.
+
+        Parameters
+        ----------
+        ax : pair of matplotlib Axes, optional
+            Where to draw the two matrices; by default a new figure with two panels.
 
         Returns
         -------
@@ -477,8 +253,17 @@ class StructuralReport:
 
         fsm = self.fault_signature.to_numpy()
         im = self.isolability.to_numpy()
-        fig = Figure(figsize=(12.0, 0.45 * len(self.msos) + 4.0), layout="constrained")
-        ax_fsm, ax_im = fig.subplots(1, 2, width_ratios=[1.4, 1.0])
+        if ax is None:
+            fig = Figure(figsize=(12.0, 0.45 * len(self.msos) + 4.0), layout="constrained")
+            ax_fsm, ax_im = fig.subplots(1, 2, width_ratios=[1.4, 1.0])
+        else:
+            try:
+                ax_fsm, ax_im = ax
+            except (TypeError, ValueError):
+                raise ValueError(
+                    f"ax must be a pair of matplotlib Axes (signature, isolability), got {ax!r}"
+                ) from None
+            fig = ax_fsm.figure
         ylabels = [
             f"{n}: {lab}" for n, lab in zip(self.mso_names, self.residual_labels, strict=True)
         ]
@@ -532,14 +317,14 @@ def structural_analysis(kind: str, *, causality: str = "mixed") -> StructuralRep
     diagonal of ones) give 1 when fault i *cannot* be isolated from fault j; this module uses
     the code's meaning.
     """
-    kind = _check_kind(kind)
+    kind = check_kind(kind)
     if not isinstance(causality, str) or causality not in CAUSALITIES:
         raise ValueError(
             f"causality must be one of {', '.join(map(repr, CAUSALITIES))}, got {causality!r}"
         )
     model = structural_model(kind)
     constraints = tuple(model.e)
-    with _quiet_toolbox():
+    with quiet_toolbox():
         redundancy = int(model.Redundancy())
         raw = [sorted(int(i) for i in m) for m in model.MSO()]
         raw.sort(key=lambda m: (len(m), m))

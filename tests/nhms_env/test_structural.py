@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 import pytest
 
-from nhms_env import structural
+from nhms_env import _structural_models
 from nhms_env.structural import (
     CAUSALITIES,
     FAULT_LOCATIONS,
@@ -60,7 +60,7 @@ def test_paper_count_of_three_comes_from_c6_on_ydot_alone(reports):
 
 
 def test_merging_c5_and_c6_also_gives_redundancy_two():
-    model = structural._dynamic_model(merge_c5_c6=True)
+    model = _structural_models._dynamic_model(merge_c5_c6=True)
     assert (model.ne(), model.nx()) == (13, 11)
     assert model.Redundancy() == 2
     assert len(model.MSO()) == len(structural_analysis("dynamic").msos)
@@ -164,7 +164,7 @@ def test_paper_two_residuals_do_not_isolate(reports):
 
 def test_first_order_rewrite_gives_the_same_analysis(capsys):
     paper = structural_model("dynamic")
-    first = structural._dynamic_model(first_order=True)
+    first = _structural_models._dynamic_model(first_order=True)
     assert capsys.readouterr().out == ""
     assert first.Redundancy() == paper.Redundancy() == 2
 
@@ -186,7 +186,7 @@ def test_first_order_rewrite_gives_the_same_analysis(capsys):
 
 
 def test_friction_fault_in_c6_gives_the_same_signature(reports):
-    model = structural._dynamic_model(friction_in="c6")
+    model = _structural_models._dynamic_model(friction_in="c6")
     msos = sorted(sorted(int(i) for i in m) for m in model.MSO())
     msos.sort(key=lambda m: (len(m), m))
     np.testing.assert_array_equal(model.FSM(msos), reports["dynamic"].fault_signature.to_numpy())
@@ -202,8 +202,8 @@ def test_quiet_and_no_warnings(capsys):
 
 def test_unexpected_toolbox_output_becomes_a_warning():
     with pytest.warns(RuntimeWarning, match="something else"):
-        with structural._quiet_toolbox():
-            print(structural._KNOWN_TOOLBOX_OUTPUT)
+        with _structural_models.quiet_toolbox():
+            print(_structural_models._KNOWN_TOOLBOX_OUTPUT)
             print("something else")
 
 
@@ -255,3 +255,14 @@ def test_plot_headless(reports):
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png")
     assert buffer.getvalue()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_plot_draws_on_the_callers_axes(reports):
+    from matplotlib.figure import Figure
+
+    fig = Figure()
+    axes = fig.subplots(1, 2)
+    assert reports["dynamic"].plot(ax=axes) is fig
+    assert all(a.images for a in axes)
+    with pytest.raises(ValueError, match="ax must be a pair of matplotlib Axes"):
+        reports["dynamic"].plot(ax=axes[0])
