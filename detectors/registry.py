@@ -30,6 +30,7 @@ from .windowed import FixedThresholdGLRT, WindowedGLRT
 
 __all__ = [
     "ENTRY_POINT_GROUP",
+    "Registry",
     "detector_names",
     "make_detector",
     "register_detector",
@@ -39,8 +40,6 @@ __all__ = [
 
 #: Entry-point group in which installed packages publish detector factories.
 ENTRY_POINT_GROUP = "nhms.detectors"
-
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]*$")
 
 
 def _glr_cusum_exact(**params: Any) -> GLRCUSUM:
@@ -65,7 +64,122 @@ _BUILTINS: dict[str, Callable[..., Any]] = {
     "focus": FOCuS,
 }
 _PEERS = ("river_page_hinkley", "river_adwin", "focus")
-_REGISTRY: dict[str, Callable[..., Any]] = dict(_BUILTINS)
+
+
+class Registry:
+    """Names of factories for one kind of plug-in, resolved from a *spec* string.
+
+    The one mechanism behind :func:`resolve_detector` and nhms_env's policy registry:
+    registered names first, then ``prefix:REST`` for each of ``prefixes`` (a function of the
+    whole spec returning the factory), then ``"package.module:Name"``, then the entry points
+    of ``group``. ``kind`` ("detector", "policy") names the plug-in in every message.
+    """
+
+    _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]*$")
+
+    def __init__(
+        self,
+        kind: str,
+        group: str,
+        builtins: dict[str, Callable[..., Any]],
+        *,
+        prefixes: dict[str, Callable[[str], Callable[..., Any]]] | None = None,
+        forms: str = "'package.module:Name'",
+    ) -> None:
+        self.kind, self.group, self.forms = kind, group, forms
+        self.builtins = dict(builtins)
+        self.prefixes = dict(prefixes or {})
+        self._factories = dict(builtins)
+
+    def register(self, name: str, factory: Callable[..., Any], *, replace: bool = False) -> None:
+        """Register ``factory`` as ``name``; ValueError for a bad or taken name (unless
+        ``replace``) or a factory that is not callable."""
+        if not isinstance(name, str) or not self._NAME.match(name) or ":" in name:
+            raise ValueError(
+                "name must be a non-empty identifier-like string (letters, digits, _ . -), "
+                f"got {name!r}"
+            )
+        if not callable(factory):
+            raise ValueError(
+                f"factory must be callable (a {self.kind} class or function), got {factory!r}"
+            )
+        if name in self._factories and not replace:
+            raise ValueError(
+                f"a {self.kind} named {name!r} is registered already; pass replace=True"
+            )
+        self._factories[name] = factory
+
+    def unregister(self, name: str) -> None:
+        """Remove a registered name (built-ins included); unknown names raise ValueError."""
+        if name not in self._factories:
+            raise ValueError(f"no {self.kind} named {name!r} is registered")
+        del self._factories[name]
+
+    def is_builtin(self, name: str) -> bool:
+        """Whether ``name`` still names its built-in factory."""
+        return name in self.builtins and self._factories.get(name) is self.builtins[name]
+
+    def _entry_points(self) -> dict[str, metadata.EntryPoint]:
+        return {ep.name: ep for ep in metadata.entry_points(group=self.group)}
+
+    def names(self) -> tuple[str, ...]:
+        """Registered names and installed entry-point names, sorted."""
+        return tuple(sorted(set(self._factories) | set(self._entry_points())))
+
+    def _from_module(self, spec: str) -> Callable[..., Any]:
+        module, _, attr = spec.partition(":")
+        if not module or not attr:
+            raise ValueError(f"{self.kind} spec {spec!r} must be 'package.module:Name'")
+        try:
+            obj: Any = importlib.import_module(module)
+        except Exception as exc:  # an import can fail in any way; report it in one line
+            raise ValueError(
+                f"{self.kind} spec {spec!r}: cannot import module {module!r} "
+                f"({type(exc).__name__}: {exc})"
+            ) from None
+        for part in attr.split("."):
+            if not hasattr(obj, part):
+                raise ValueError(f"{self.kind} spec {spec!r}: module {module!r} has no {attr!r}")
+            obj = getattr(obj, part)
+        if not callable(obj):
+            raise ValueError(
+                f"{self.kind} spec {spec!r} names a {type(obj).__name__}, not a factory"
+            )
+        return obj
+
+    def _from_entry_point(self, spec: str, ep: metadata.EntryPoint) -> Callable[..., Any]:
+        try:
+            obj = ep.load()
+        except Exception as exc:
+            raise ValueError(
+                f"{self.kind} {spec!r} (entry point {ep.value!r}) cannot be loaded "
+                f"({type(exc).__name__}: {exc})"
+            ) from None
+        if not callable(obj):
+            raise ValueError(f"entry point {spec!r} does not name a {self.kind} factory")
+        return obj
+
+    def resolve(self, spec: str) -> Callable[..., Any]:
+        """The factory ``spec`` names; ValueError naming the spec and what is allowed."""
+        if not isinstance(spec, str) or not spec.strip():
+            raise ValueError(f"a {self.kind} spec must be a non-empty string, got {spec!r}")
+        spec = spec.strip()
+        if spec in self._factories:
+            return self._factories[spec]
+        for prefix, load in self.prefixes.items():
+            if spec.startswith(prefix):
+                return load(spec)
+        if ":" in spec:
+            return self._from_module(spec)
+        eps = self._entry_points()
+        if spec in eps:
+            return self._from_entry_point(spec, eps[spec])
+        raise ValueError(
+            f"unknown {self.kind} {spec!r}; known: {', '.join(self.names())}, or {self.forms}"
+        )
+
+
+_DETECTORS = Registry("detector", ENTRY_POINT_GROUP, _BUILTINS)
 
 
 def register_detector(name: str, factory: Callable[..., Any], *, replace: bool = False) -> None:
@@ -77,66 +191,17 @@ def register_detector(name: str, factory: Callable[..., Any], *, replace: bool =
         If ``name`` is not an identifier-like string, ``factory`` is not callable, or the
         name is taken and ``replace`` is False.
     """
-    if not isinstance(name, str) or not _NAME.match(name) or ":" in name:
-        raise ValueError(
-            "name must be a non-empty identifier-like string (letters, digits, _ . -), "
-            f"got {name!r}"
-        )
-    if not callable(factory):
-        raise ValueError(
-            f"factory must be callable (a detector class or function), got {factory!r}"
-        )
-    if name in _REGISTRY and not replace:
-        raise ValueError(f"a detector named {name!r} is registered already; pass replace=True")
-    _REGISTRY[name] = factory
+    _DETECTORS.register(name, factory, replace=replace)
 
 
 def unregister_detector(name: str) -> None:
     """Remove a registered name (built-ins included); unknown names raise ValueError."""
-    if name not in _REGISTRY:
-        raise ValueError(f"no detector named {name!r} is registered")
-    del _REGISTRY[name]
-
-
-def _entry_points() -> dict[str, metadata.EntryPoint]:
-    return {ep.name: ep for ep in metadata.entry_points(group=ENTRY_POINT_GROUP)}
+    _DETECTORS.unregister(name)
 
 
 def detector_names() -> tuple[str, ...]:
     """Registered names and installed entry-point names, sorted."""
-    return tuple(sorted(set(_REGISTRY) | set(_entry_points())))
-
-
-def _from_module(spec: str) -> Callable[..., Any]:
-    module, _, attr = spec.partition(":")
-    if not module or not attr:
-        raise ValueError(f"detector spec {spec!r} must be 'package.module:Name'")
-    try:
-        obj: Any = importlib.import_module(module)
-    except Exception as exc:  # an import can fail in any way; report it in one line
-        raise ValueError(
-            f"detector spec {spec!r}: cannot import module {module!r} ({type(exc).__name__}: {exc})"
-        ) from None
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise ValueError(f"detector spec {spec!r}: module {module!r} has no {attr!r}")
-        obj = getattr(obj, part)
-    if not callable(obj):
-        raise ValueError(f"detector spec {spec!r} names {type(obj).__name__}, not a factory")
-    return obj
-
-
-def _from_entry_point(spec: str, ep: metadata.EntryPoint) -> Callable[..., Any]:
-    try:
-        obj = ep.load()
-    except Exception as exc:
-        raise ValueError(
-            f"detector {spec!r} (entry point {ep.value!r}) cannot be loaded "
-            f"({type(exc).__name__}: {exc})"
-        ) from None
-    if not callable(obj):
-        raise ValueError(f"entry point {spec!r} does not name a detector factory")
-    return obj
+    return _DETECTORS.names()
 
 
 def resolve_detector(spec: str) -> Callable[..., Any]:
@@ -148,21 +213,9 @@ def resolve_detector(spec: str) -> Callable[..., Any]:
         If the spec is not a string, names nothing known, or cannot be imported; the message
         names the spec and what is allowed.
     """
-    if not isinstance(spec, str) or not spec.strip():
-        raise ValueError(f"a detector spec must be a non-empty string, got {spec!r}")
-    spec = spec.strip()
-    if spec in _REGISTRY:
-        if spec in _PEERS and _REGISTRY[spec] is _BUILTINS[spec]:
-            _require_peer(spec)  # one line naming the extra when its package is absent
-        return _REGISTRY[spec]
-    if ":" in spec:
-        return _from_module(spec)
-    eps = _entry_points()
-    if spec in eps:
-        return _from_entry_point(spec, eps[spec])
-    raise ValueError(
-        f"unknown detector {spec!r}; known: {', '.join(detector_names())}, or 'package.module:Name'"
-    )
+    if isinstance(spec, str) and spec.strip() in _PEERS and _DETECTORS.is_builtin(spec.strip()):
+        _require_peer(spec.strip())  # one line naming the extra when its package is absent
+    return _DETECTORS.resolve(spec)
 
 
 def make_detector(spec: str, **params: Any) -> Any:

@@ -21,11 +21,8 @@ typically a subclass of :class:`~nhms_env.envs.Policy`. Names match exactly.
 from __future__ import annotations
 
 import functools
-import importlib
 import math
-import re
 from collections.abc import Callable
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
@@ -41,7 +38,6 @@ __all__ = [
 #: Entry-point group in which installed packages publish policy factories.
 POLICY_ENTRY_POINT_GROUP = "nhms.policies"
 
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_.-]*$")
 _SB3_ALGORITHMS = ("PPO", "A2C", "SAC", "TD3", "DDPG")
 
 
@@ -96,76 +92,6 @@ _BUILTINS: dict[str, Callable[..., Any]] = {
     "pulsed": _pulsed,
     "designed": _designed,
 }
-_REGISTRY: dict[str, Callable[..., Any]] = dict(_BUILTINS)
-
-
-def register_policy(name: str, factory: Callable[..., Any], *, replace: bool = False) -> None:
-    """Register ``factory`` (called as ``factory(energy=E, **params)``) as ``name``.
-
-    Raises
-    ------
-    ValueError
-        If ``name`` is not an identifier-like string, ``factory`` is not callable, or the
-        name is taken and ``replace`` is False.
-    """
-    if not isinstance(name, str) or not _NAME.match(name) or ":" in name:
-        raise ValueError(
-            "name must be a non-empty identifier-like string (letters, digits, _ . -), "
-            f"got {name!r}"
-        )
-    if not callable(factory):
-        raise ValueError(f"factory must be callable (a policy class or function), got {factory!r}")
-    if name in _REGISTRY and not replace:
-        raise ValueError(f"a policy named {name!r} is registered already; pass replace=True")
-    _REGISTRY[name] = factory
-
-
-def unregister_policy(name: str) -> None:
-    """Remove a registered name (built-ins included); unknown names raise ValueError."""
-    if name not in _REGISTRY:
-        raise ValueError(f"no policy named {name!r} is registered")
-    del _REGISTRY[name]
-
-
-def _entry_points() -> dict[str, metadata.EntryPoint]:
-    return {ep.name: ep for ep in metadata.entry_points(group=POLICY_ENTRY_POINT_GROUP)}
-
-
-def policy_names() -> tuple[str, ...]:
-    """Registered names and installed entry-point names, sorted."""
-    return tuple(sorted(set(_REGISTRY) | set(_entry_points())))
-
-
-def _from_module(spec: str) -> Callable[..., Any]:
-    module, _, attr = spec.partition(":")
-    if not module or not attr:
-        raise ValueError(f"policy spec {spec!r} must be 'package.module:Name'")
-    try:
-        obj: Any = importlib.import_module(module)
-    except Exception as exc:  # an import can fail in any way; report it in one line
-        raise ValueError(
-            f"policy spec {spec!r}: cannot import module {module!r} ({type(exc).__name__}: {exc})"
-        ) from None
-    for part in attr.split("."):
-        if not hasattr(obj, part):
-            raise ValueError(f"policy spec {spec!r}: module {module!r} has no {attr!r}")
-        obj = getattr(obj, part)
-    if not callable(obj):
-        raise ValueError(f"policy spec {spec!r} names a {type(obj).__name__}, not a factory")
-    return obj
-
-
-def _from_entry_point(spec: str, ep: metadata.EntryPoint) -> Callable[..., Any]:
-    try:
-        obj = ep.load()
-    except Exception as exc:
-        raise ValueError(
-            f"policy {spec!r} (entry point {ep.value!r}) cannot be loaded "
-            f"({type(exc).__name__}: {exc})"
-        ) from None
-    if not callable(obj):
-        raise ValueError(f"entry point {spec!r} does not name a policy factory")
-    return obj
 
 
 class _SB3Factory:
@@ -205,6 +131,46 @@ def _sb3(spec: str) -> Callable[..., Any]:
     return _SB3Factory(str(Path(path).expanduser()))
 
 
+def _registry() -> Any:
+    global _POLICIES
+    if _POLICIES is None:
+        from detectors.registry import Registry
+
+        _POLICIES = Registry(
+            "policy",
+            POLICY_ENTRY_POINT_GROUP,
+            _BUILTINS,
+            prefixes={"sb3:": _sb3},
+            forms="'package.module:Name' or 'sb3:PATH.zip'",
+        )
+    return _POLICIES
+
+
+_POLICIES: Any = None  # detectors.registry.Registry, built on first use (detectors loads lazily)
+
+
+def register_policy(name: str, factory: Callable[..., Any], *, replace: bool = False) -> None:
+    """Register ``factory`` (called as ``factory(energy=E, **params)``) as ``name``.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not an identifier-like string, ``factory`` is not callable, or the
+        name is taken and ``replace`` is False.
+    """
+    _registry().register(name, factory, replace=replace)
+
+
+def unregister_policy(name: str) -> None:
+    """Remove a registered name (built-ins included); unknown names raise ValueError."""
+    _registry().unregister(name)
+
+
+def policy_names() -> tuple[str, ...]:
+    """Registered names and installed entry-point names, sorted."""
+    return tuple(_registry().names())
+
+
 def resolve_policy(spec: str) -> Callable[..., Any]:
     """The factory a spec names (see the module docstring).
 
@@ -214,22 +180,7 @@ def resolve_policy(spec: str) -> Callable[..., Any]:
         If the spec is not a string, names nothing known, or cannot be imported; the message
         names the spec and what is allowed.
     """
-    if not isinstance(spec, str) or not spec.strip():
-        raise ValueError(f"a policy spec must be a non-empty string, got {spec!r}")
-    spec = spec.strip()
-    if spec in _REGISTRY:
-        return _REGISTRY[spec]
-    if spec.startswith("sb3:"):
-        return _sb3(spec)
-    if ":" in spec:
-        return _from_module(spec)
-    eps = _entry_points()
-    if spec in eps:
-        return _from_entry_point(spec, eps[spec])
-    raise ValueError(
-        f"unknown policy {spec!r}; known: {', '.join(policy_names())}, 'package.module:Name' "
-        "or 'sb3:PATH.zip'"
-    )
+    return _registry().resolve(spec)
 
 
 def build_policy(spec: str, factory: Callable[..., Any], energy: float, **params: Any) -> Any:
