@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from .._registration import ENV_IDS, register_envs  # noqa: F401  (ENV_IDS: importable here)
 from ._pid import PIDConfig
+from .adaptive import AdaptiveDesignPolicy
 from .active_diagnosis import NHMSActiveDiagnosisEnv
 from .active_vector import NHMSActiveDiagnosisVectorEnv
 from .batch_isolator import DEFAULT_NUISANCE, BatchFaultIsolator
@@ -54,6 +55,7 @@ __all__ = [
     "DEFAULT_NUISANCE",
     "FAULT_KINDS",
     "HYPOTHESES",
+    "AdaptiveDesignPolicy",
     "BatchFaultIsolator",
     "BeliefCalibration",
     "CEMEnergyResult",

@@ -1,0 +1,204 @@
+"""A closed-loop perturbation: the pulsed PRBS design, with the energy moved by the belief.
+
+:class:`AdaptiveDesignPolicy` reads the isolator's belief from the observation (entries 4-10,
+:data:`HYPOTHESES` order, present with and without ``normalize_obs``) and decides, at each
+of a few decision times, where the rest of its budget goes:
+
+* the friction pulse (a short strong force that reaches breakaway, :mod:`.pulsed`) fires only
+  while the belief still gives friction a chance (friction at rest is invisible, so the
+  belief then sits on no_fault / friction); once the belief has settled on a flow or sensor
+  fault, the pulse's energy goes to the carrier, which excites the pressure dynamics that
+  separate leakage, valve gain and supply bias;
+* a second, reserve pulse after ``late_pulse`` s probes a fault that may have started after
+  the first pulse (an onset later than ``pulse_start``): it fires only when the belief still
+  says no_fault or friction is in play, else its energy also goes to the carrier;
+* the carrier (two-channel PRBS, bits of ``period`` steps) is re-planned at every bit so that
+  the budget still planned for it is spread evenly over the steps left.
+
+The spend is tracked by the policy itself (mean 0.5 ||a||^2 over ``horizon``, the env's unit)
+and every action is scaled so that the running spend never passes ``energy``: the policy
+plans within its budget and does not rely on the env's ``energy_budget`` clamp.
+
+Approximations (stated, not proven):
+
+* the belief is read as the posterior it claims to be (it is quasi-Bayesian:
+  docs/envs.md, "The isolator"); "friction in play" is the crude test
+  ``b_no_fault + b_friction >= in_play``, not an expected-information computation;
+* the value of the pulse and the carrier is taken from the open-loop design (pulse for
+  friction, carrier for the flow trio) rather than recomputed per episode from the
+  hypotheses' predicted outputs;
+* the decision times are fixed (``pulse_start``, ``late_pulse``): the policy does not estimate
+  the onset itself, it only knows the latest onset it should cover.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .fault_sampler import HYPOTHESES
+from .policies import Policy
+
+__all__ = ["AdaptiveDesignPolicy"]
+
+_NO_FAULT = 4 + HYPOTHESES.index("no_fault")
+_FRICTION = 4 + HYPOTHESES.index("friction")
+
+
+@dataclass
+class AdaptiveDesignPolicy(Policy):
+    """Belief-driven PRBS carrier plus friction pulses within a hard energy budget.
+
+    Parameters
+    ----------
+    energy : float
+        Energy budget, mean 0.5 ||a||^2 of the normalised action over ``horizon`` steps, > 0.
+    pulse_share : float
+        Share of the budget planned for the first pulse, in [0, 1].
+    late_share : float
+        Share planned for the reserve (late) pulse, in [0, 1 - pulse_share].
+    pulse_width : int
+        Steps per pulse (>= 1); the pulses must fit within amplitude 1.
+    pulse_start : float
+        Time of the first pulse, s.
+    late_pulse : float
+        Time of the reserve pulse, s (> ``pulse_start``; the pulse must end within the horizon).
+    in_play : float
+        The pulses fire only while ``b_no_fault + b_friction >= in_play``, in [0, 1].
+    split : float
+        Share of the pulse energy on the valve channel, in [0, 1].
+    period : int
+        Steps per carrier bit (>= 1).
+    horizon : int
+        Episode length in steps (the env's ``horizon``).
+    seed : int, optional
+        Seed of the carrier bits; ``reset(seed)`` overrides it.
+    dt : float
+        Env sample interval, s.
+
+    Raises
+    ------
+    ValueError
+        For an argument out of range (named), or pulses that need an amplitude above 1.
+    """
+
+    energy: float
+    pulse_share: float = 0.4
+    late_share: float = 0.2
+    pulse_width: int = 5
+    pulse_start: float = 0.6
+    late_pulse: float = 0.85
+    in_play: float = 0.5
+    split: float = 0.5
+    period: int = 50
+    horizon: int = 1000
+    seed: int | None = 0
+    dt: float = 1e-3
+
+    def __post_init__(self) -> None:
+        e = self.energy
+        if isinstance(e, bool) or not isinstance(e, int | float) or not math.isfinite(e) or e <= 0:
+            raise ValueError(f"energy must be a positive finite number, got {e!r}")
+        for name in ("pulse_share", "late_share", "in_play", "split"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not 0.0 <= v <= 1.0:
+                raise ValueError(f"{name} must be a number in [0, 1], got {v!r}")
+        if self.pulse_share + self.late_share > 1.0:
+            raise ValueError(
+                f"pulse_share + late_share must be <= 1, got {self.pulse_share + self.late_share!r}"
+            )
+        for name in ("pulse_width", "period", "horizon"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        if not (isinstance(self.dt, int | float) and math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"dt must be a positive time step in s, got {self.dt!r}")
+        self._k1 = round(self.pulse_start / self.dt)
+        self._k2 = round(self.late_pulse / self.dt)
+        if not 0 <= self._k1 < self._k2 or self._k1 + self.pulse_width > self._k2:
+            raise ValueError(
+                "need 0 <= pulse_start < late_pulse (s) with the first pulse ending before the "
+                f"late one, got {self.pulse_start!r}, {self.late_pulse!r}"
+            )
+        if self._k2 + self.pulse_width > self.horizon:
+            raise ValueError(
+                f"the late pulse ends after the horizon ({self.horizon} steps): move late_pulse"
+            )
+        self._total = float(e) * self.horizon  # the budget as a sum of 0.5 ||a||^2
+        for name in ("pulse_share", "late_share"):
+            per_step = getattr(self, name) * self._total / self.pulse_width
+            amp = math.sqrt(2.0 * per_step * max(self.split, 1.0 - self.split))
+            if amp > 1.0:
+                raise ValueError(
+                    f"{name}: the pulse needs amplitude {amp:.3g} > 1; widen it (pulse_width) "
+                    f"or lower {name}"
+                )
+        self.reset(self.seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(self.seed if seed is None else seed)
+        self._spent = 0.0
+        self._reserved = (self.pulse_share + self.late_share) * self._total
+        self._pulse_amp = np.zeros(2)
+        self._pulse_end = -1
+        self._bits = np.ones(2)
+        self._level = 0.0
+        self._carrier_steps = 0
+
+    @property
+    def spent(self) -> float:
+        """Energy spent so far in this episode (mean 0.5 ||a||^2 over ``horizon``)."""
+        return self._spent / self.horizon
+
+    def _steps_left(self, k: int) -> int:
+        """Carrier steps from k to the end (the pulse steps still planned excluded)."""
+        left = self.horizon - k
+        for kp, share in ((self._k1, self.pulse_share), (self._k2, self.late_share)):
+            if kp >= k and share > 0:
+                left -= self.pulse_width
+        return max(left, 1)
+
+    def _decide_pulse(self, obs: np.ndarray, share: float) -> None:
+        """At a pulse time: fire (friction still in play) or hand the share to the carrier."""
+        planned = share * self._total
+        self._reserved = max(self._reserved - planned, 0.0)
+        b = np.asarray(obs, dtype=np.float64)
+        if share > 0 and b[_NO_FAULT] + b[_FRICTION] >= self.in_play:
+            per_step = planned / self.pulse_width
+            self._pulse_amp = np.array(
+                [math.sqrt(2 * per_step * self.split), math.sqrt(2 * per_step * (1 - self.split))]
+            )
+            self._pulse_end = self._k + self.pulse_width
+            self._sign = -1.0 if self._k == self._k2 else 1.0
+        self._carrier_steps = 0  # re-plan the carrier now
+
+    def act(self, obs: np.ndarray, k: int) -> np.ndarray:
+        self._k = k
+        if k == self._k1:
+            self._decide_pulse(obs, self.pulse_share)
+        elif k == self._k2:
+            self._decide_pulse(obs, self.late_share)
+        if k < self._pulse_end:
+            a = self._sign * self._pulse_amp
+        else:
+            if self._carrier_steps % self.period == 0:
+                self._bits = np.where(self._rng.random(2) < 0.5, -1.0, 1.0)
+                free = max(self._total - self._spent - self._reserved, 0.0)
+                # per-step 0.5 ||a||^2 = level^2 with +-level on both channels
+                self._level = min(1.0, math.sqrt(free / self._steps_left(k)))
+            self._carrier_steps += 1
+            a = self._level * self._bits
+        return self._within_budget(np.asarray(a, dtype=np.float64))
+
+    def _within_budget(self, a: np.ndarray) -> np.ndarray:
+        """Scale ``a`` so the spend stays within the budget; book what it costs."""
+        a = np.clip(a, -1.0, 1.0)
+        cost = 0.5 * float(a @ a)
+        left = max(self._total - self._spent, 0.0)
+        if cost > left:
+            a = a * math.sqrt(left / cost) * (1.0 - 1e-12) if cost > 0 else a
+            cost = 0.5 * float(a @ a)
+        self._spent += cost
+        return a
