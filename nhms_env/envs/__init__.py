@@ -14,9 +14,9 @@ from __future__ import annotations
 
 from .._registration import ENV_IDS, register_envs  # noqa: F401  (ENV_IDS: importable here)
 from ._pid import PIDConfig
-from .adaptive import AdaptiveDesignPolicy
 from .active_diagnosis import NHMSActiveDiagnosisEnv
 from .active_vector import NHMSActiveDiagnosisVectorEnv
+from .adaptive import AdaptiveDesignPolicy
 from .batch_isolator import DEFAULT_NUISANCE, BatchFaultIsolator
 from .belief_calibration import BeliefCalibration, Reliability, calibrate_belief, reliability
 from .design import (

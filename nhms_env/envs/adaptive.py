@@ -9,9 +9,12 @@ of a few decision times, where the rest of its budget goes:
   belief then sits on no_fault / friction); once the belief has settled on a flow or sensor
   fault, the pulse's energy goes to the carrier, which excites the pressure dynamics that
   separate leakage, valve gain and supply bias;
-* a second, reserve pulse after ``late_pulse`` s probes a fault that may have started after
-  the first pulse (an onset later than ``pulse_start``): it fires only when the belief still
-  says no_fault or friction is in play, else its energy also goes to the carrier;
+* a second, reserve pulse at ``late_pulse`` s probes a fault that may have started after
+  the first pulse: it is planned only when ``latest_onset`` (the latest onset the policy must
+  cover) is after ``pulse_start``, and fires only when the belief still says no_fault or
+  friction is in play, else its energy also goes to the carrier (with ``latest_onset <=
+  pulse_start`` its share is the carrier's from the start: a pulse on a no-fault plant is
+  sometimes read as friction, so a pulse that cannot find a fault is not fired);
 * the carrier (two-channel PRBS, bits of ``period`` steps) is re-planned at every bit so that
   the budget still planned for it is spread evenly over the steps left.
 
@@ -65,6 +68,9 @@ class AdaptiveDesignPolicy(Policy):
         Time of the first pulse, s.
     late_pulse : float
         Time of the reserve pulse, s (> ``pulse_start``; the pulse must end within the horizon).
+    latest_onset : float
+        Latest fault onset the policy should cover, s (>= 0): 0.5 for the benchmark's
+        onsets U(0, 0.5) s. The reserve pulse is planned only when it is > ``pulse_start``.
     in_play : float
         The pulses fire only while ``b_no_fault + b_friction >= in_play``, in [0, 1].
     split : float
@@ -85,11 +91,12 @@ class AdaptiveDesignPolicy(Policy):
     """
 
     energy: float
-    pulse_share: float = 0.4
-    late_share: float = 0.2
+    pulse_share: float = 0.45
+    late_share: float = 0.15
     pulse_width: int = 5
     pulse_start: float = 0.6
     late_pulse: float = 0.85
+    latest_onset: float = 0.5
     in_play: float = 0.5
     split: float = 0.5
     period: int = 50
@@ -126,6 +133,13 @@ class AdaptiveDesignPolicy(Policy):
             raise ValueError(
                 f"the late pulse ends after the horizon ({self.horizon} steps): move late_pulse"
             )
+        lo = self.latest_onset
+        if isinstance(lo, bool) or not isinstance(lo, int | float) or not math.isfinite(lo):
+            raise ValueError(f"latest_onset must be a time >= 0 in s, got {lo!r}")
+        if lo < 0:
+            raise ValueError(f"latest_onset must be a time >= 0 in s, got {lo!r}")
+        # the reserve pulse only where a fault can start after the first one
+        self._late = float(self.late_share) if lo > self.pulse_start else 0.0
         self._total = float(e) * self.horizon  # the budget as a sum of 0.5 ||a||^2
         for name in ("pulse_share", "late_share"):
             per_step = getattr(self, name) * self._total / self.pulse_width
@@ -140,9 +154,11 @@ class AdaptiveDesignPolicy(Policy):
     def reset(self, seed: int | None = None) -> None:
         self._rng = np.random.default_rng(self.seed if seed is None else seed)
         self._spent = 0.0
-        self._reserved = (self.pulse_share + self.late_share) * self._total
+        self._reserved = (self.pulse_share + self._late) * self._total
         self._pulse_amp = np.zeros(2)
         self._pulse_end = -1
+        self._sign = 1.0
+        self._k = 0
         self._bits = np.ones(2)
         self._level = 0.0
         self._carrier_steps = 0
@@ -155,7 +171,7 @@ class AdaptiveDesignPolicy(Policy):
     def _steps_left(self, k: int) -> int:
         """Carrier steps from k to the end (the pulse steps still planned excluded)."""
         left = self.horizon - k
-        for kp, share in ((self._k1, self.pulse_share), (self._k2, self.late_share)):
+        for kp, share in ((self._k1, self.pulse_share), (self._k2, self._late)):
             if kp >= k and share > 0:
                 left -= self.pulse_width
         return max(left, 1)
@@ -179,7 +195,7 @@ class AdaptiveDesignPolicy(Policy):
         if k == self._k1:
             self._decide_pulse(obs, self.pulse_share)
         elif k == self._k2:
-            self._decide_pulse(obs, self.late_share)
+            self._decide_pulse(obs, self._late)
         if k < self._pulse_end:
             a = self._sign * self._pulse_amp
         else:

@@ -36,7 +36,9 @@ def _energy(a: np.ndarray, horizon: int) -> float:
     switches=st.lists(st.integers(0, 999), max_size=6),
 )
 def test_never_over_budget_whatever_the_belief(energy, seed, switches):
-    pol = AdaptiveDesignPolicy(energy, pulse_width=max(5, int(np.ceil(0.5 * energy * 1000))))
+    pol = AdaptiveDesignPolicy(
+        energy, pulse_width=max(5, int(np.ceil(0.5 * energy * 1000))), latest_onset=0.8
+    )
     flips = sorted(switches)
     a = _roll(pol, lambda k: LEAK if sum(k >= s for s in flips) % 2 else NF, seed)
     assert np.all(np.abs(a) <= 1.0)
@@ -56,7 +58,7 @@ def test_spends_its_budget_and_is_deterministic():
 
 
 def test_pulses_fire_only_while_friction_is_in_play():
-    pol = AdaptiveDesignPolicy(0.006)
+    pol = AdaptiveDesignPolicy(0.006, latest_onset=0.8)
     quiet = _roll(pol, lambda k: NF)  # belief on no_fault: both pulses fire
     found = _roll(pol, lambda k: LEAK)  # settled on leakage: no pulse, the carrier gets it
     k1, k2, w = 600, 850, pol.pulse_width
@@ -72,10 +74,20 @@ def test_pulses_fire_only_while_friction_is_in_play():
 
 def test_late_pulse_waits_for_the_belief_after_the_first():
     # no_fault until 0.7 s, then leakage: the first pulse fires, the reserve does not
-    pol = AdaptiveDesignPolicy(0.006)
+    pol = AdaptiveDesignPolicy(0.006, latest_onset=0.8)
     a = _roll(pol, lambda k: NF if k < 700 else LEAK)
     assert np.abs(a[600:605]).min() > 0.5
     assert np.abs(a[850:855]).max() < 0.3
+
+
+def test_no_reserve_pulse_when_no_fault_can_start_after_the_first():
+    # onsets end at 0.5 s, before the first pulse: a no_fault belief at 0.85 s is no_fault,
+    # so the reserve is not fired (it could only misread a healthy plant as friction)
+    early = _roll(AdaptiveDesignPolicy(0.006, latest_onset=0.5), lambda k: NF)
+    late = _roll(AdaptiveDesignPolicy(0.006, latest_onset=0.8), lambda k: NF)
+    assert np.abs(early[850:855]).max() < 0.3 < np.abs(late[850:855]).min()
+    assert np.abs(early[600:605]).min() > 0.5
+    assert 0.95 * 0.006 <= _energy(early, 1000) <= 0.006
 
 
 @pytest.mark.parametrize(
@@ -92,6 +104,8 @@ def test_late_pulse_waits_for_the_belief_after_the_first():
         ({"energy": 0.006, "late_pulse": 0.5}, "late_pulse"),
         ({"energy": 0.006, "late_pulse": 0.999}, "late_pulse"),
         ({"energy": 0.006, "dt": 0.0}, "dt"),
+        ({"energy": 0.006, "latest_onset": -0.1}, "latest_onset"),
+        ({"energy": 0.006, "latest_onset": float("inf")}, "latest_onset"),
     ],
 )
 def test_bad_arguments_are_named(kwargs, name):
@@ -101,6 +115,6 @@ def test_bad_arguments_are_named(kwargs, name):
 
 def test_within_budget_in_env_episodes():
     kw = {"fault_sampler": FaultSampler(onset=(0.0, 0.8)), "energy_budget": 0.006}
-    r = run_episodes(kw, AdaptiveDesignPolicy(0.006), list(range(7)))
+    r = run_episodes(kw, AdaptiveDesignPolicy(0.006, latest_onset=0.8), list(range(7)))
     assert np.all(r.energy <= 0.006 * (1 + 1e-12))
     assert np.all(r.energy > 0.9 * 0.006)
