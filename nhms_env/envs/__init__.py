@@ -16,6 +16,7 @@ from .._registration import ENV_IDS, register_envs  # noqa: F401  (ENV_IDS: impo
 from ._pid import PIDConfig
 from .active_diagnosis import NHMSActiveDiagnosisEnv
 from .active_vector import NHMSActiveDiagnosisVectorEnv
+from .adaptive import AdaptiveDesignPolicy
 from .batch_isolator import DEFAULT_NUISANCE, BatchFaultIsolator
 from .belief_calibration import BeliefCalibration, Reliability, calibrate_belief, reliability
 from .design import (
@@ -64,6 +65,7 @@ __all__ = [
     "FAULT_KINDS",
     "HYPOTHESES",
     "POLICY_ENTRY_POINT_GROUP",
+    "AdaptiveDesignPolicy",
     "BatchFaultIsolator",
     "BeliefCalibration",
     "CEMEnergyResult",

@@ -4,7 +4,7 @@
 *spec* string, resolved in this order (as :mod:`detectors.registry` resolves detectors):
 
 1. a name registered with :func:`register_policy` (built-ins: ``passive``, ``random``,
-   ``sinusoid``, ``prbs``, ``pulsed``, ``designed``);
+   ``sinusoid``, ``prbs``, ``pulsed``, ``designed``, ``adaptive``);
 2. ``"sb3:PATH.zip"``: a saved Stable-Baselines3 model (PPO, A2C, SAC, TD3 or DDPG, tried in
    that order; optional extra ``nhms[rl]``), wrapped in :class:`~nhms_env.envs.sb3.SB3Policy`
    (deterministic, capped at the budget);
@@ -84,6 +84,14 @@ def _designed(energy: float) -> Any:
     return copy.deepcopy(_designed_at(float(energy)))
 
 
+def _adaptive(energy: float) -> Any:
+    from .adaptive import AdaptiveDesignPolicy
+
+    # the narrowest pulse of at least 5 steps within amplitude 1, as pulsed_at chooses
+    width = max(5, math.ceil(0.45 * energy * 1000 - 1e-9))
+    return AdaptiveDesignPolicy(energy, pulse_width=width)
+
+
 _BUILTINS: dict[str, Callable[..., Any]] = {
     "passive": _passive,
     "random": _random,
@@ -91,6 +99,7 @@ _BUILTINS: dict[str, Callable[..., Any]] = {
     "prbs": _prbs,
     "pulsed": _pulsed,
     "designed": _designed,
+    "adaptive": _adaptive,
 }
 
 

@@ -63,7 +63,9 @@ def local():
 
 
 def test_registry_resolves_every_kind_of_spec(plugins, tmp_path: Path, monkeypatch) -> None:
-    assert {"passive", "random", "sinusoid", "prbs", "pulsed", "designed"} <= set(policy_names())
+    assert {"passive", "random", "sinusoid", "prbs", "pulsed", "designed", "adaptive"} <= set(
+        policy_names()
+    )
     assert isinstance(make_policy("passive", energy=E), PassivePolicy)
     assert isinstance(make_policy("active_plugins:Constant", energy=E), plugins.Constant)
     register_policy("mine", plugins.Constant)
@@ -236,7 +238,7 @@ def test_resume_from_a_checkpoint_by_the_benchmark_rules(local, plugins, tmp_pat
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(_result.ActiveResult, "write", write_then_lose_out)
-        with pytest.raises(ValueError, match="nhms did not write|already holds|not empty"):
+        with pytest.raises(ValueError, match=r"nhms did not write|already holds|not empty"):
             run_active(cfg, out=out, workers=1, progress=False, resume=True)
     assert (out / "mine.txt").read_text() == "a user's file"
     assert len(_checkpoint.load(ckpt, cfg, set(all_tasks))) == 2

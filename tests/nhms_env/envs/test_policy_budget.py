@@ -108,7 +108,9 @@ def test_prbs_and_pulsed_within_budget(e: float, seed: int, period: int) -> None
     assert _energy(pulsed_at(e, period=period), seed) <= e * (1 + TOL)
 
 
-@pytest.mark.parametrize("name", ["passive", "random", "sinusoid", "prbs", "pulsed", "designed"])
+@pytest.mark.parametrize(
+    "name", ["passive", "random", "sinusoid", "prbs", "pulsed", "designed", "adaptive"]
+)
 @pytest.mark.parametrize("e", [0.0025, 0.006, 0.04])
 def test_every_built_in_policy_within_budget_over_seeds(name: str, e: float) -> None:
     # only random's energy varies with the seed (420 seeds above); the others' bits do not
