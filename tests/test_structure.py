@@ -89,9 +89,7 @@ def _same_package_graph() -> dict[str, set[str]]:
     graph = {}
     for name, path in modules.items():
         parent = name.rpartition(".")[0]
-        graph[name] = {
-            t for t in _imports(name, path, modules) if t.rpartition(".")[0] == parent
-        }
+        graph[name] = {t for t in _imports(name, path, modules) if t.rpartition(".")[0] == parent}
     return graph
 
 
