@@ -124,6 +124,7 @@ def _signals(
     min_segment: int,
     level: float,
     min_jump: float,
+    max_jump: float,
 ) -> ChangeSignal:
     kinds = (changes,) if isinstance(changes, str) else tuple(changes)
     kind = draw(st.sampled_from(kinds))
@@ -147,7 +148,7 @@ def _signals(
     for _ in cps:
         m, s = means[-1], stds[-1]
         if kind in ("mean", "both"):
-            jump = draw(st.floats(min_jump, 10.0)) * draw(st.sampled_from((-1.0, 1.0)))
+            jump = draw(st.floats(min_jump, max_jump)) * draw(st.sampled_from((-1.0, 1.0)))
             m = m + jump * s
         if kind in ("variance", "both"):
             s = s * draw(st.sampled_from((0.25, 0.5, 2.0, 4.0)))
@@ -171,6 +172,7 @@ def signals(
     min_segment: int = 10,
     level: float = 1e3,
     min_jump: float = 0.5,
+    max_jump: float = 10.0,
 ) -> Any:
     """Hypothesis strategy for :class:`ChangeSignal` values.
 
@@ -186,8 +188,9 @@ def signals(
         Minimum samples per segment.
     level : float
         Base DC level drawn from [-level, level].
-    min_jump : float
-        Minimum size of a mean jump in units of the segment's standard deviation.
+    min_jump, max_jump : float
+        Range of the size of a mean jump, in units of the segment's standard deviation
+        (0 <= min_jump <= max_jump, finite).
     """
     kinds = (changes,) if isinstance(changes, str) else tuple(changes)
     for k in kinds:
@@ -197,4 +200,9 @@ def signals(
         raise ValueError(f"need 1 <= min_size <= max_size, got {min_size}, {max_size}")
     if min_segment < 1:
         raise ValueError(f"min_segment must be >= 1, got {min_segment}")
-    return _signals(min_size, max_size, kinds, max_changes, min_segment, level, min_jump)
+    if not (0.0 <= min_jump <= max_jump < float("inf")):
+        raise ValueError(
+            f"need finite 0 <= min_jump <= max_jump, got min_jump={min_jump!r}, "
+            f"max_jump={max_jump!r}"
+        )
+    return _signals(min_size, max_size, kinds, max_changes, min_segment, level, min_jump, max_jump)
