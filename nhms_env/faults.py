@@ -19,6 +19,7 @@ in :meth:`Fault.effects`.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -218,7 +219,12 @@ class SensorFault(Fault):
 
 
 def _sensor_bias(sensor: str) -> Callable[[float, float], Fault]:
-    return lambda start, m: SensorFault(sensor, start, bias=m)
+    # a partial of a module-level function, not a lambda: envs holding a sampler must pickle
+    return functools.partial(_sensor_bias_fault, sensor)
+
+
+def _sensor_bias_fault(sensor: str, start: float, magnitude: float) -> Fault:
+    return SensorFault(sensor, start, bias=magnitude)
 
 
 @dataclass(frozen=True, eq=True)
@@ -279,7 +285,7 @@ class ActuatorFault(Fault):
                 "scale",
                 (0.7, 0.9),
                 False,
-                lambda start, m: ActuatorFault("valve", start, gain=m),
+                functools.partial(_actuator_fault, "valve", "gain"),
                 ("valve",),
             ),
             FaultKind(
@@ -287,10 +293,14 @@ class ActuatorFault(Fault):
                 "add",
                 (-7.0, -2.0),
                 False,
-                lambda start, m: ActuatorFault("supply", start, bias=m),
+                functools.partial(_actuator_fault, "supply", "bias"),
                 ("supply",),
             ),
         )
+
+
+def _actuator_fault(actuator: str, field: str, start: float, magnitude: float) -> Fault:
+    return ActuatorFault(actuator, start, **{field: magnitude})
 
 
 #: The built-in kinds in report order; ``FAULT_KINDS`` and ``structural.FAULTS`` are their

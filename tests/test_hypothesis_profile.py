@@ -18,8 +18,10 @@ def test_active_profile() -> None:
     explore = os.environ.get("HYPOTHESIS_PROFILE") == "explore" or any(
         a.endswith("explore") for a in sys.argv if "hypothesis-profile" in a
     )
-    print(f"derandomize={settings.default.derandomize}")
-    assert settings.default.derandomize is not explore
+    current = settings.default
+    assert current is not None
+    print(f"derandomize={current.derandomize}")
+    assert current.derandomize is not explore
 
 
 @pytest.mark.parametrize(

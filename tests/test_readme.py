@@ -32,15 +32,15 @@ def _run(args: list[str], cwd: Path) -> subprocess.CompletedProcess[str]:
 
 @pytest.mark.slow
 def test_the_compare_detectors_script_runs(tmp_path: Path) -> None:
-    """README's script, with 3 runs instead of 10 and ARL0 0.5 s instead of 5 s (cheaper; the
-    same code path)."""
+    """README's script, with 3 runs instead of 10 (the equal-ARL0 calibration, most of its
+    cost, is the same)."""
     code = _block("## 1. Compare detectors")
     assert "runs=10" in code and "arl0_s=5.0" in code
-    code = code.replace("runs=10", "runs=3").replace("arl0_s=5.0", "arl0_s=0.5")
+    code = code.replace("runs=10", "runs=3")
     (tmp_path / "compare.py").write_text(code)
     run = _run(["compare.py"], tmp_path)
     assert run.returncode == 0, run.stderr
-    assert "every detector calibrated to ARL0 = 0.5 s" in run.stdout, run.stdout
+    assert "every detector calibrated to ARL0 = 5 s" in run.stdout, run.stdout
     for name in ("cusum", "glr_cusum_exact", "adaptive_glrt"):
         assert re.search(rf"{name}: h1? = [\d.]+ .*measured ARL0", run.stdout), (name, run.stdout)
 

@@ -87,7 +87,7 @@ def test_registry_resolves_every_kind_of_spec(plugins, tmp_path: Path, monkeypat
 @pytest.mark.parametrize(
     ("spec", "match"),
     [
-        ("nope", "unknown policy 'nope'; known: designed, passive"),
+        ("nope", "unknown policy 'nope'; known: adaptive, designed, passive"),
         ("Passive", "unknown policy 'Passive'"),  # names match exactly
         ("no_such_module:X", "cannot import module 'no_such_module'"),
         ("active_plugins:Missing", "has no 'Missing'"),
