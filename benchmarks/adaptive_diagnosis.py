@@ -18,7 +18,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from benchmarks.active_diagnosis import ONSETS, ci, env_kwargs, mcnemar_table
+from benchmarks.active_diagnosis import ONSETS, env_kwargs, mcnemar_table
+from detectors import clopper_pearson
 from nhms_env import PlantUncertainty
 from nhms_env.envs import AdaptiveDesignPolicy, pulsed_at, run_episodes
 from nhms_env.envs.design import _stratified_seeds
@@ -66,7 +67,7 @@ def main() -> None:
             df["policy"], df["cell"] = name, cell
             parts.append(df)
             n, k = len(df), int(df["correct"].sum())
-            lo, hi = ci(k, n)
+            lo, hi = clopper_pearson(k, n)
             print(
                 f"{cell} {name}: {k}/{n} = {k / n:.3f} [{lo:.3f}, {hi:.3f}], "
                 f"max energy {df['energy'].max():.17g}",

@@ -254,6 +254,7 @@ def test_monte_carlo_pfa_near_one(pfa: float, n_sim: int | None) -> None:
     # a pfa that rounds to rank n_sim + 1 (a hypothesis draw once raised IndexError here)
     res = glrt_threshold(pfa, n_samples=50, method="monte_carlo", seed=0, n_sim=n_sim)
     assert math.isfinite(res.threshold)
+    assert res.null_tail is not None
     assert res.threshold == float(res.null_tail.min())  # the smallest of the maxima
     # the realised pfa's interval holds the target where n_sim resolves it (1e4 for 0.99999)
     assert res.pfa_low <= pfa and (pfa <= res.pfa_high or 1.0 - pfa < 1.0 / res.n_sim)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from validation import normality, validate_residual, whiteness
+from validation import WhitenessResult, normality, validate_residual, whiteness
 
 
 @pytest.fixture
@@ -117,9 +117,13 @@ def test_fs_whose_time_axis_overflows_is_refused(func: object, x: np.ndarray) ->
 
 def test_extreme_fs_scales_only_the_frequency_axis(x: np.ndarray) -> None:
     # scipy's density scaling overflowed at fs = 1e308 and gave a PSD of zeros
-    ref = whiteness(x, fs=1.0).psd
+    one = whiteness(x, fs=1.0)
+    assert isinstance(one, WhitenessResult)
+    ref = one.psd
     for fs in (1e308, 1e-300):
-        psd = whiteness(x, fs=fs).psd
+        res = whiteness(x, fs=fs)
+        assert isinstance(res, WhitenessResult)
+        psd = res.psd
         np.testing.assert_allclose(psd.relative_power, ref.relative_power, rtol=1e-12)
         np.testing.assert_allclose(psd.frequencies, ref.frequencies * fs, rtol=1e-12)
         np.testing.assert_allclose(psd.power, ref.power / fs, rtol=1e-12)
