@@ -23,11 +23,11 @@ from detectors import (
     GLRCUSUM,
     AdaptiveGLRT,
     FixedThresholdGLRT,
-    HysteresisAlarm,
     VarianceCUSUM,
     WindowedGLRT,
     glrt_scan,
 )
+from detectors.adaptive import HysteresisAlarm
 
 
 def rss_mib() -> float:

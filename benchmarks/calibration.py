@@ -34,14 +34,14 @@ from detectors import (
     CUSUM,
     EWMA,
     WindowedGLRT,
-    calibrate_arl,
     clopper_pearson,
-    cusum_arl,
     glrt_scan,
     measure_arl0,
     threshold_for_pfa,
 )
 from detectors import _arl_sim as sim
+from detectors.arl import cusum_arl
+from detectors.calibration import calibrate_arl
 
 
 def timed(fn: Callable[[], Any]) -> tuple[float, Any]:

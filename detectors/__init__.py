@@ -9,6 +9,22 @@ Never imports ``nhms_env``.
 The public names are imported on first use (PEP 562), so ``import detectors`` loads neither
 numba, pandas nor scipy; the kernel modules' users import ``_kernels`` (numba cache
 coherence) before any kernel runs.
+
+``__all__`` holds the names most work needs (about 35). The specialist ones live in their
+documented submodules, where new code should import them from:
+
+* ``detectors.adaptive``: ``HysteresisAlarm``, ``adaptive_cusum``;
+* ``detectors.arl``: ``cusum_arl``, ``arl0_for_false_alarms_per_hour``,
+  ``false_alarms_per_hour``;
+* ``detectors.thresholds``: ``glrt_threshold``, ``GLRTThreshold``, ``pfa_for_threshold``;
+* ``detectors.calibration``: ``calibrate_arl``; ``detectors.data_calibration``: ``ARNoise``;
+* ``detectors.glrt``: ``GLRTScanResult``; ``detectors.metrics``: ``arl_estimate``;
+* ``detectors.registry``: ``unregister_detector``;
+* ``detectors.testing``: ``CheckResult``, ``DetectorCheck``, ``DetectorCheckReport``,
+  ``detector_checks``.
+
+``detectors.<name>`` still resolves each of them (earlier code keeps working); they are just
+not part of ``from detectors import *``.
 """
 
 from __future__ import annotations
@@ -18,40 +34,32 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from ._check import (
-        CheckResult,
-        DetectorCheck,
         DetectorCheckError,
-        DetectorCheckReport,
         check_detector,
-        detector_checks,
     )
     from ._result import DetectionResult
-    from .adaptive import AdaptiveGLRT, HysteresisAlarm, adaptive_cusum
+    from .adaptive import AdaptiveGLRT
     from .arl import (
         ARLEstimate,
-        arl0_for_false_alarms_per_hour,
         arl0_samples,
         arl0_seconds,
         arl_interval,
-        cusum_arl,
-        false_alarms_per_hour,
     )
     from .base import Detector, DetectorProtocol
-    from .calibration import ARLCalibration, calibrate_arl, measure_arl0, threshold_for_arl
+    from .calibration import ARLCalibration, measure_arl0, threshold_for_arl
     from .calibration_check import CalibrationCheck, check_calibration
     from .cusum import CUSUM, EWMA, GLRCUSUM, VarianceCUSUM
-    from .data_calibration import ARNoise, DataCalibration, calibrate_threshold
-    from .glrt import GLRTScanResult, glrt_scan, glrt_statistic
-    from .metrics import DetectionMetrics, arl_estimate, detection_metrics, run_lengths
+    from .data_calibration import DataCalibration, calibrate_threshold
+    from .glrt import glrt_scan, glrt_statistic
+    from .metrics import DetectionMetrics, detection_metrics, run_lengths
     from .proportion import clopper_pearson
     from .registry import (
         detector_names,
         make_detector,
         register_detector,
         resolve_detector,
-        unregister_detector,
     )
-    from .thresholds import GLRTThreshold, glrt_threshold, pfa_for_threshold, threshold_for_pfa
+    from .thresholds import threshold_for_pfa
     from .windowed import FixedThresholdGLRT, WindowedGLRT
 
 _WHERE = {
@@ -114,52 +122,35 @@ __all__ = [
     "GLRCUSUM",
     "ARLCalibration",
     "ARLEstimate",
-    "ARNoise",
     "AdaptiveGLRT",
     "CalibrationCheck",
-    "CheckResult",
     "DataCalibration",
     "DetectionMetrics",
     "DetectionResult",
     "Detector",
-    "DetectorCheck",
     "DetectorCheckError",
-    "DetectorCheckReport",
     "DetectorProtocol",
     "FixedThresholdGLRT",
-    "GLRTScanResult",
-    "GLRTThreshold",
-    "HysteresisAlarm",
     "VarianceCUSUM",
     "WindowedGLRT",
-    "adaptive_cusum",
-    "arl0_for_false_alarms_per_hour",
     "arl0_samples",
     "arl0_seconds",
-    "arl_estimate",
     "arl_interval",
-    "calibrate_arl",
     "calibrate_threshold",
     "check_calibration",
     "check_detector",
     "clopper_pearson",
-    "cusum_arl",
     "detection_metrics",
-    "detector_checks",
     "detector_names",
-    "false_alarms_per_hour",
     "glrt_scan",
     "glrt_statistic",
-    "glrt_threshold",
     "make_detector",
     "measure_arl0",
-    "pfa_for_threshold",
     "register_detector",
     "resolve_detector",
     "run_lengths",
     "threshold_for_arl",
     "threshold_for_pfa",
-    "unregister_detector",
 ]
 
 

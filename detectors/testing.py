@@ -35,6 +35,7 @@ from hypothesis import strategies as st
 from numpy.typing import NDArray
 
 from ._check import (
+    CheckResult,
     DetectorCheck,
     DetectorCheckError,
     DetectorCheckReport,
@@ -45,6 +46,7 @@ from ._check import (
 
 __all__ = [
     "ChangeSignal",
+    "CheckResult",
     "DetectorCheck",
     "DetectorCheckError",
     "DetectorCheckReport",

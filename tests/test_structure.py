@@ -121,6 +121,8 @@ def _public_classes_with_plot() -> list[tuple[str, type]]:
         "nhms_env.experiments.montecarlo",
         "nhms_env.experiments.active",
         "detectors",
+        "detectors.thresholds",
+        "detectors.glrt",
         "validation",
     ):
         mod = importlib.import_module(pkg)
@@ -140,3 +142,34 @@ def test_every_result_plot_takes_ax_by_keyword(name: str, cls: type) -> None:
     assert ax and ax[0].kind is inspect.Parameter.KEYWORD_ONLY and ax[0].default is None, name
     for p in params:
         assert p.kind is p.VAR_KEYWORD or p.default is not inspect.Parameter.empty, (name, p)
+
+
+def test_detectors_top_level_is_small_and_specialist_names_still_resolve() -> None:
+    """``detectors.__all__`` stays at about 35 names; every specialist name that left it is
+    public in its documented submodule and ``detectors.<name>`` still gives the same object."""
+    import detectors
+
+    assert len(detectors.__all__) <= 35, len(detectors.__all__)
+    specialist = {
+        "detectors.adaptive": ("HysteresisAlarm", "adaptive_cusum"),
+        "detectors.arl": ("cusum_arl", "arl0_for_false_alarms_per_hour", "false_alarms_per_hour"),
+        "detectors.thresholds": ("glrt_threshold", "GLRTThreshold", "pfa_for_threshold"),
+        "detectors.calibration": ("calibrate_arl",),
+        "detectors.data_calibration": ("ARNoise",),
+        "detectors.glrt": ("GLRTScanResult",),
+        "detectors.metrics": ("arl_estimate",),
+        "detectors.registry": ("unregister_detector",),
+        "detectors.testing": (
+            "CheckResult",
+            "DetectorCheck",
+            "DetectorCheckReport",
+            "detector_checks",
+        ),
+    }
+    for module_name, names in specialist.items():
+        module = importlib.import_module(module_name)
+        for n in names:
+            assert n not in detectors.__all__, n
+            assert n in module.__all__, (module_name, n)
+            assert getattr(detectors, n) is getattr(module, n), n
+    assert (detectors.__doc__ or "").count("detectors.") >= len(specialist)

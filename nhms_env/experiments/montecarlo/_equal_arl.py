@@ -167,7 +167,8 @@ _Task = tuple[BenchmarkConfig, int]
 def _calibrate(
     cfg: BenchmarkConfig, index: int, client: Any = None
 ) -> tuple[int, DetectorCalibration]:
-    from detectors import calibrate_arl, measure_arl0
+    from detectors import measure_arl0
+    from detectors.calibration import calibrate_arl
 
     assert cfg.arl0_s is not None
     spec = cfg.specs[index]

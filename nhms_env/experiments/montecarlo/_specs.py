@@ -201,7 +201,7 @@ def benchmark_detectors(window: int = PAPER.window) -> tuple[DetectorSpec, ...]:
     window : int
         Eq. (40) window of the two GLRTs, samples.
     """
-    from detectors import adaptive_cusum
+    from detectors.adaptive import adaptive_cusum
 
     glrt = DetectorSpec(
         "glrt_fixed",

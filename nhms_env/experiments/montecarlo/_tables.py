@@ -49,7 +49,7 @@ def _false_alarm_rates(f0: np.ndarray, n0: int) -> dict[str, np.ndarray]:
 
 
 def _arl_row(spec: DetectorSpec, f0: np.ndarray, nominal: np.ndarray, n0: int) -> dict[str, Any]:
-    from detectors import arl_estimate
+    from detectors.metrics import arl_estimate
 
     dt = PAPER.dt
     k = spec.nominal_index
