@@ -33,6 +33,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from ._calibration_result import ThresholdCalibration
     from ._check import (
         DetectorCheckError,
         check_detector,
@@ -63,6 +64,7 @@ if TYPE_CHECKING:
     from .windowed import FixedThresholdGLRT, WindowedGLRT
 
 _WHERE = {
+    "ThresholdCalibration": "_calibration_result",
     "ARLCalibration": "calibration",
     "ARLEstimate": "arl",
     "ARNoise": "data_calibration",
@@ -131,6 +133,7 @@ __all__ = [
     "DetectorCheckError",
     "DetectorProtocol",
     "FixedThresholdGLRT",
+    "ThresholdCalibration",
     "VarianceCUSUM",
     "WindowedGLRT",
     "arl0_samples",

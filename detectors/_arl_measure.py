@@ -133,3 +133,35 @@ def measure_arl0(
     if h <= fit.u:  # below the fitted tail: the runs answer directly
         return direct
     return fit.estimate(h, conf)
+
+
+#: runs of a direct calibration, the fewest that still make one, and runs of a tail fit
+_DIRECT_RUNS = 1000
+_MIN_DIRECT_RUNS = 200
+_TAIL_RUNS = 200
+
+
+def check_arl0(arl0: Any) -> float:
+    """``arl0`` as a float, or a ValueError naming it."""
+    a = _real(arl0, "arl0", "a number of samples > 1")
+    if not (a > 1.0 and math.isfinite(a)):
+        raise ValueError(f"arl0 must be a finite number of samples > 1, got {arl0!r}")
+    return a
+
+
+def simulation_design(
+    arl0: float, method: str, n_runs: Any, run_length: Any, budget: float
+) -> tuple[str, int, int]:
+    """(method, runs, run length) of a simulated calibration within ``budget`` samples."""
+    if run_length is not None:
+        length = round_length(integer(run_length, "run_length", minimum=sim.BASE))
+    else:
+        length = 0
+    runs = None if n_runs is None else integer(n_runs, "n_runs", minimum=10)
+    direct_length = length or round_length(4.0 * arl0)
+    if method in ("auto", "direct"):
+        r = runs if runs is not None else min(_DIRECT_RUNS, int(budget // direct_length))
+        if method == "direct" or r >= _MIN_DIRECT_RUNS:
+            return "direct", max(r, 1), direct_length
+    r = runs if runs is not None else _TAIL_RUNS
+    return "tail-fit", r, length or int(budget // r) // sim.BASE * sim.BASE

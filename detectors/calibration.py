@@ -34,7 +34,7 @@ uses the ``i``-th child of the seed, so the result equals the local one.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -46,13 +46,16 @@ from . import _arl_sim as sim
 from . import _arl_tail as tail
 from ._arl_measure import (
     DEFAULT_MAX_SAMPLES,
+    check_arl0,
     current_threshold,
     cusum_arl_of,
     is_plain_cusum,
     measure_arl0,
     round_length,
+    simulation_design,
     threshold_name,
 )
+from ._calibration_result import ThresholdCalibration
 from ._checks import _real, integer, positive
 from ._random import seed_sequence
 from .arl import ARLEstimate, arl_interval
@@ -61,21 +64,11 @@ __all__ = ["ARLCalibration", "calibrate_arl", "measure_arl0", "threshold_for_arl
 
 #: default simulation budget (samples) of the simulated methods
 _METHODS = ("auto", "markov-chain", "direct", "tail-fit", "search")
-_DIRECT_RUNS = 1000
-_MIN_DIRECT_RUNS = 200
-_TAIL_RUNS = 200
 _SEARCH_RUNS = 300
 
 
-def _check_arl0(arl0: Any) -> float:
-    a = _real(arl0, "arl0", "a number of samples > 1")
-    if not (a > 1.0 and math.isfinite(a)):
-        raise ValueError(f"arl0 must be a finite number of samples > 1, got {arl0!r}")
-    return a
-
-
 @dataclass(frozen=True)
-class ARLCalibration:
+class ARLCalibration(ThresholdCalibration):
     """A detector threshold calibrated to an in-control ARL, with its uncertainty.
 
     Attributes
@@ -104,6 +97,8 @@ class ARLCalibration:
         Block length of the tail fit [samples] (0 otherwise).
     curve_threshold, curve_arl : ndarray
         ARL0 [samples] against threshold around the result, for :meth:`plot`.
+    noise : noise model or None
+        The ``noise=`` it was calibrated under (None: white); ``check()`` measures under it.
     """
 
     detector: str
@@ -125,13 +120,20 @@ class ARLCalibration:
     curve_threshold: NDArray = field(default_factory=lambda: np.zeros(0))
     curve_arl: NDArray = field(default_factory=lambda: np.zeros(0))
 
-    def apply(self, detector: Any) -> Any:
-        """A copy of ``detector`` with the calibrated threshold."""
-        return sim.with_threshold(detector, self.threshold_param, self.threshold)
+    noise: Any = None
+
+    @property
+    def nominal(self) -> float:
+        return self.arl0_target
+
+    @property
+    def nominal_interval(self) -> tuple[float, float]:
+        return self.arl0_low, self.arl0_high
 
     def to_frame(self) -> pd.DataFrame:
         """One-row table of the scalar fields."""
         row = {k: v for k, v in self.__dict__.items() if not k.startswith("curve_")}
+        row.pop("noise")
         return pd.DataFrame([row])
 
     def summary(self) -> str:
@@ -191,23 +193,6 @@ def _calibrate_cusum(detector: Any, arl0: float, confidence: float) -> ARLCalibr
         repr(detector), "h", h, arl0, a, a, a, h, h, confidence, "markov-chain",
         curve_threshold=grid, curve_arl=np.array([cusum_arl_of(detector, g) for g in grid]),
     )  # fmt: skip
-
-
-def _design(
-    arl0: float, method: str, n_runs: Any, run_length: Any, budget: float
-) -> tuple[str, int, int]:
-    if run_length is not None:
-        length = round_length(integer(run_length, "run_length", minimum=sim.BASE))
-    else:
-        length = 0
-    runs = None if n_runs is None else integer(n_runs, "n_runs", minimum=10)
-    direct_length = length or round_length(4.0 * arl0)
-    if method in ("auto", "direct"):
-        r = runs if runs is not None else min(_DIRECT_RUNS, int(budget // direct_length))
-        if method == "direct" or r >= _MIN_DIRECT_RUNS:
-            return "direct", max(r, 1), direct_length
-    r = runs if runs is not None else _TAIL_RUNS
-    return "tail-fit", r, length or int(budget // r) // sim.BASE * sim.BASE
 
 
 def _validated_clone(detector: Any, name: str, value: float, arl0: float) -> Any:
@@ -400,7 +385,7 @@ def calibrate_arl(
     ARLCalibration
     """
     name = threshold_name(detector)
-    target = _check_arl0(arl0)
+    target = check_arl0(arl0)
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
     conf = _real(confidence, "confidence", "a number in (0, 1)")
@@ -427,18 +412,20 @@ def calibrate_arl(
                 f"max_samples = {budget:.3g}; raise max_samples, lower n_runs, or declare "
                 "threshold_crossing = True if its statistic allows it"
             )
-        return _search(detector, name, target, (runs, length), root, conf, client, white)
+        cal = _search(detector, name, target, (runs, length), root, conf, client, white)
+        return replace(cal, noise=noise)
     if not crossing:
         raise ValueError(f"method={method!r} needs a threshold_crossing detector")
-    design = _design(target, method, n_runs, run_length, budget)
+    design = simulation_design(target, method, n_runs, run_length, budget)
     if design[1] * design[2] > budget:
         raise ValueError(
             f"{design[1]} runs of {design[2]} samples ({float(design[1]) * design[2]:.3g} "
             f"samples) exceed max_samples = {budget:.3g}"
         )
-    return _simulated(
+    cal = _simulated(
         detector, name, target, design, root, conf, client, white, forced=method != "auto"
     )
+    return replace(cal, noise=noise)
 
 
 def threshold_for_arl(detector: Any, arl0: float, *, seed: Any = None, **kwargs: Any) -> float:

@@ -25,7 +25,6 @@ calibration's stated uncertainty and the measurement's (a two-sided test at
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -33,7 +32,8 @@ import pandas as pd
 from scipy import stats
 
 from . import _arl_sim as sim
-from ._arl_measure import measure_arl0, threshold_name
+from ._arl_measure import threshold_name
+from ._calibration_result import COLUMNS, CalibrationCheck
 from ._checks import _real, integer, positive
 from ._random import seed_sequence
 from .calibration import calibrate_arl
@@ -41,123 +41,15 @@ from .proportion import clopper_pearson
 
 __all__ = ["CalibrationCheck", "check_calibration"]
 
-_COLUMNS = [
-    "figure",
-    "nominal",
-    "threshold",
-    "calibration_low",
-    "calibration_high",
-    "realised",
-    "realised_low",
-    "realised_high",
-    "method",
-    "passed",
-]
-
-
-@dataclass(frozen=True)
-class CalibrationCheck:
-    """Nominal against realised false-alarm figures of one detector.
-
-    Attributes
-    ----------
-    detector : str
-        ``repr`` of the checked detector.
-    threshold_param : str
-    rows : pandas.DataFrame
-        One row per figure: ``figure`` (``"arl0"`` [samples] or ``"pfa"``), ``nominal``,
-        ``threshold`` (calibrated value), ``calibration_low/high`` (the calibration's own
-        interval of the figure at that threshold), ``realised`` with
-        ``realised_low/high`` (independent measurement), ``method``, ``passed``.
-    confidence : float
-    """
-
-    detector: str
-    threshold_param: str
-    rows: pd.DataFrame
-    confidence: float
-
-    @property
-    def passed(self) -> bool:
-        """True if every row passed."""
-        return bool(self.rows["passed"].all())
-
-    def to_frame(self) -> pd.DataFrame:
-        """The table."""
-        return self.rows
-
-    def summary(self) -> str:
-        """The table as text, with the verdict."""
-        with pd.option_context("display.width", 160, "display.max_columns", 20):
-            table = self.rows.to_string(index=False, float_format=lambda v: f"{v:.4g}")
-        verdict = "PASSED" if self.passed else "FAILED"
-        return f"calibration check of {self.detector} ({self.threshold_param}): {verdict}\n{table}"
-
-    def plot(self, *, ax: Any = None) -> Any:
-        """Realised against nominal (log-log), with intervals and the identity line."""
-        from ._plot import figure_and_axes
-
-        fig, ax = figure_and_axes(ax, (4.5, 4))
-        r = self.rows
-        ax.errorbar(
-            r["nominal"],
-            r["realised"],
-            yerr=[r["realised"] - r["realised_low"], r["realised_high"] - r["realised"]],
-            fmt="o",
-            capsize=3,
-        )
-        lo = float(min(r["nominal"].min(), r["realised_low"].min()))
-        hi = float(max(r["nominal"].max(), r["realised_high"].max()))
-        ax.plot([lo, hi], [lo, hi], "k:", lw=0.8)
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("nominal")
-        ax.set_ylabel("realised")
-        return fig
-
-
-def _log_se(low: float, high: float, conf: float) -> float:
-    z = float(stats.norm.isf(0.5 * (1.0 - conf)))
-    if not (low > 0 and math.isfinite(high)):
-        return math.inf
-    return (math.log(high) - math.log(low)) / (2.0 * z)
-
 
 def _arl_row(detector: Any, arl0: float, root: Any, conf: float, budget: float) -> dict[str, Any]:
     cal = calibrate_arl(
         detector, arl0, seed=sim.child(root, 0), confidence=conf, max_samples=budget
     )
-    runs = 1000
-    length = max(sim.BASE, int(8 * arl0) // sim.BASE * sim.BASE)
-    if runs * length > budget:
-        runs = max(100, int(budget // length))
-    got = measure_arl0(
-        cal.apply(detector),
-        seed=sim.child(root, 1),
-        method="alarms",
-        n_runs=runs,
-        run_length=length,
-        max_samples=max(budget, runs * length),
-        confidence=conf,
+    check = cal.check(
+        detector, seed=sim.child(root, 1), n_runs=1000, confidence=conf, max_samples=budget
     )
-    se = math.hypot(
-        _log_se(cal.arl0_low, cal.arl0_high, conf) if cal.method != "markov-chain" else 0.0,
-        _log_se(got.ci_low, got.ci_high, conf),
-    )
-    z = float(stats.norm.isf(0.5 * (1.0 - conf)))
-    ok = math.isfinite(got.arl) and abs(math.log(got.arl) - math.log(arl0)) <= z * se
-    return {
-        "figure": "arl0",
-        "nominal": arl0,
-        "threshold": cal.threshold,
-        "calibration_low": cal.arl0_low,
-        "calibration_high": cal.arl0_high,
-        "realised": got.arl,
-        "realised_low": got.ci_low,
-        "realised_high": got.ci_high,
-        "method": cal.method,
-        "passed": ok,
-    }
+    return dict(check.rows.iloc[0])
 
 
 def _pfa_row(
@@ -264,4 +156,4 @@ def check_calibration(
             n_samples if n_samples is not None else (default_n or 1000), "n_samples", minimum=1
         )
         rows.append(_pfa_row(detector, name, p, n, root, conf, runs))
-    return CalibrationCheck(repr(detector), name, pd.DataFrame(rows, columns=_COLUMNS), conf)
+    return CalibrationCheck(repr(detector), name, pd.DataFrame(rows, columns=COLUMNS), conf)

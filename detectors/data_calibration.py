@@ -41,6 +41,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import signal, stats
 
 from . import _arl_sim as sim
+from ._calibration_result import ThresholdCalibration
 from ._checks import _real, as_signal, integer, positive
 from ._random import seed_sequence
 from .arl import arl0_samples
@@ -137,7 +138,7 @@ def _fit_ar(x: NDArray, max_order: int) -> tuple[ARNoise, int]:
 
 
 @dataclass(frozen=True)
-class DataCalibration:
+class DataCalibration(ThresholdCalibration):
     """A threshold calibrated on a recorded fault-free stretch.
 
     Attributes
@@ -179,9 +180,18 @@ class DataCalibration:
     n_samples: int
     fs: float | None = None
 
-    def apply(self, detector: Any) -> Any:
-        """A copy of ``detector`` with the calibrated threshold."""
-        return sim.with_threshold(detector, self.threshold_param, self.threshold)
+    @property
+    def method(self) -> str:  # type: ignore[override]
+        """How the threshold was found: the fitted AR model and the simulation's method."""
+        return f"AR({self.ar_order}) model, {self.calibration.method}"
+
+    @property
+    def nominal(self) -> float:
+        return self.arl0_target
+
+    @property
+    def nominal_interval(self) -> tuple[float, float]:
+        return self.arl0_low, self.arl0_high
 
     def to_frame(self) -> pd.DataFrame:
         """One-row table (seconds as well when ``fs`` was given)."""

@@ -45,6 +45,7 @@ from scipy import stats
 from . import _glrt_kernels as _k
 from . import _glrt_null as _null
 from . import _kernels  # noqa: F401  (_kernels salts numba's cache stamps before any kernel runs)
+from ._calibration_result import ThresholdCalibration
 from ._checks import _real, integer, positive, threshold
 from ._random import generator
 from .glrt import DEFAULT_VAR_FLOOR, _candidate_range
@@ -120,7 +121,7 @@ def _default_n_sim(p: float) -> int:
 
 
 @dataclass(frozen=True)
-class GLRTThreshold:
+class GLRTThreshold(ThresholdCalibration):
     """A GLRT threshold for a false-alarm probability, with its accuracy.
 
     Attributes
@@ -147,7 +148,13 @@ class GLRTThreshold:
         Distribution-free 95% interval of the exact (1 - pfa) quantile (Monte Carlo only).
     null_tail : ndarray or None
         The largest simulated maxima, descending (Monte Carlo only), for :meth:`plot`.
+
+    A :class:`~detectors._calibration_result.ThresholdCalibration` of figure ``"pfa"``:
+    ``check()`` counts exceedances on independent white records of ``n_samples``, and
+    ``apply(detector)`` sets a windowed GLRT's ``threshold``.
     """
+
+    figure = "pfa"
 
     threshold: float
     pfa: float
@@ -163,6 +170,37 @@ class GLRTThreshold:
     threshold_low: float = float("nan")
     threshold_high: float = float("nan")
     null_tail: NDArray | None = None
+
+    @property
+    def threshold_param(self) -> str:  # type: ignore[override]
+        """``"threshold"``, the windowed GLRTs' parameter."""
+        return "threshold"
+
+    @property
+    def confidence(self) -> float:  # type: ignore[override]
+        """Level of ``pfa_low``/``pfa_high`` (0.95)."""
+        return 0.95
+
+    @property
+    def nominal(self) -> float:
+        return self.pfa
+
+    @property
+    def nominal_interval(self) -> tuple[float, float]:
+        return self.pfa_low, self.pfa_high
+
+    def _null_maxima(self, rng: np.random.Generator, runs: int) -> NDArray:
+        rows = max(1, min(runs, 2_000_000 // self.n_samples))
+        out = [
+            _k.scan_max_rows(
+                rng.standard_normal((min(rows, runs - i), self.n_samples)),
+                self.n0_min,
+                self.n0_max,
+                DEFAULT_VAR_FLOOR,
+            )
+            for i in range(0, runs, rows)
+        ]
+        return np.concatenate(out)
 
     def to_frame(self) -> pd.DataFrame:
         """One-row table of the fields (without ``null_tail``)."""
