@@ -8,12 +8,12 @@ Scenario: the headline cell of ``benchmarks.active_diagnosis`` (full plant misma
 episode, onset uniform on [0, 0.5] s, the isolator's nominal model with its nuisance prior).
 For each policy, :func:`nhms_env.envs.record_decisions` records training episodes (seeds
 disjoint from the benchmark's) and the benchmark's own held-out seeds;
-:func:`nhms_env.envs.calibrate_isolation` chooses ``(confidence, min_dwell)`` on the training
+:func:`nhms_env.envs.choose_stop_rule` chooses ``(confidence, min_dwell)`` on the training
 episodes so that the one-sided 95 % upper bound of wrong / first isolations is <= alpha; the
 held-out episodes then give the realised rate under the default rule (0.95, 20 samples) and
 under the calibrated one, with Clopper-Pearson intervals. The final decision and belief do
 not depend on the stop rule (it does not feed back), so the accuracy is the same under both.
-The final beliefs of the same training episodes fit :func:`nhms_env.envs.calibrate_belief`
+The final beliefs of the same training episodes fit :func:`nhms_env.envs.fit_belief_map`
 (a temperature and a lapse, and the isotonic map of the top belief); the held-out episodes
 give the ECE and the log score before and after (:func:`nhms_env.envs.reliability`).
 
@@ -37,8 +37,8 @@ from detectors import clopper_pearson
 from nhms_env import FaultSampler
 from nhms_env.envs import (
     DecisionTrace,
-    calibrate_belief,
-    calibrate_isolation,
+    choose_stop_rule,
+    fit_belief_map,
     record_decisions,
     reliability,
 )
@@ -84,8 +84,8 @@ def _belief_section(policies: list[str], traces: list[DecisionTrace], out: Path)
     for i, name in enumerate(policies):
         train, test = traces[2 * i].episodes, traces[2 * i + 1].episodes
         assert train is not None and test is not None
-        cal = calibrate_belief(train.belief, train.truth)
-        iso = calibrate_belief(train.belief, train.truth, method="isotonic")
+        cal = fit_belief_map(train.belief, train.truth)
+        iso = fit_belief_map(train.belief, train.truth, method="isotonic")
         before = reliability(test.belief, test.truth)
         after = reliability(cal.apply(test.belief), test.truth)
         after_iso = reliability(iso.apply(test.belief), test.truth)
@@ -159,7 +159,7 @@ def main() -> None:
     ]
     for i, name in enumerate(policies):
         train, test = traces[2 * i], traces[2 * i + 1]
-        cal = calibrate_isolation(train, alpha=args.alpha)
+        cal = choose_stop_rule(train, alpha=args.alpha)
         lines += [f"- {name}: {cal.summary()}"]
         rows.append(_held_out_row(name, "default", 0.95, 20, test))
         rows.append(_held_out_row(name, "calibrated", cal.confidence, cal.min_dwell, test))

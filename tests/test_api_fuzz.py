@@ -25,7 +25,7 @@ from hypothesis import strategies as st
 import detectors as D
 import nhms_env as E
 import validation as V
-from nhms_env.envs import DecisionTrace, calibrate_belief, calibrate_isolation, reliability
+from nhms_env.envs import DecisionTrace, choose_stop_rule, fit_belief_map, reliability
 
 Call = Callable[[Any], object]
 Check = Callable[[object], None]
@@ -543,15 +543,15 @@ TARGETS: list[Target] = [
         frame_no_nan,
     ),
     Target(
-        "calibrate_isolation(alpha)",
+        "choose_stop_rule(alpha)",
         "alpha",
-        lambda v: calibrate_isolation(_TRACE, alpha=v),
+        lambda v: choose_stop_rule(_TRACE, alpha=v),
         nothing,
     ),
     Target(
-        "calibrate_isolation(level)",
+        "choose_stop_rule(level)",
         "level",
-        lambda v: calibrate_isolation(_TRACE, level=v),
+        lambda v: choose_stop_rule(_TRACE, level=v),
         nothing,
     ),
     Target(
@@ -568,9 +568,9 @@ TARGETS: list[Target] = [
         sizes,
     ),
     Target(
-        "calibrate_belief(belief)",
+        "fit_belief_map(belief)",
         "belief",
-        lambda v: calibrate_belief(v, np.zeros(np.shape(v)[0] if np.ndim(v) else 1, dtype=int)),
+        lambda v: fit_belief_map(v, np.zeros(np.shape(v)[0] if np.ndim(v) else 1, dtype=int)),
         nothing,
         arrays,
     ),

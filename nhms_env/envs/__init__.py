@@ -5,7 +5,7 @@ registers ``nhms_env/NHMS-v0`` and ``nhms_env/NHMSActiveDiagnosis-v0``, each wit
 vector entry point, with string entry points, so nothing heavy is imported until an env is
 made. The diagnoser (:class:`FaultIsolator`, batched :class:`BatchFaultIsolator`), the
 batched evaluation (:func:`run_episodes`), the stop-rule and belief calibration
-(:func:`calibrate_isolation`, :func:`calibrate_belief`, :func:`reliability`), the policies,
+(:func:`choose_stop_rule`, :func:`fit_belief_map`, :func:`reliability`), the policies,
 their registry (:func:`make_policy`) and the input design are re-exported here; the SB3
 adapter lives in :mod:`nhms_env.envs.sb3` (optional extra ``nhms[rl]``).
 """
@@ -18,7 +18,9 @@ from .active_diagnosis import NHMSActiveDiagnosisEnv
 from .active_vector import NHMSActiveDiagnosisVectorEnv
 from .adaptive import AdaptiveDesignPolicy
 from .batch_isolator import DEFAULT_NUISANCE, BatchFaultIsolator
-from .belief_calibration import BeliefCalibration, Reliability, calibrate_belief, reliability
+from .belief_calibration import BeliefCalibration as BeliefCalibration  # earlier name
+from .belief_calibration import BeliefMap, Reliability, fit_belief_map, reliability
+from .belief_calibration import calibrate_belief as calibrate_belief  # earlier name
 from .design import (
     CEMEnergyResult,
     DesignResult,
@@ -28,12 +30,9 @@ from .design import (
 )
 from .evaluation import EpisodeBatch, PolicyError, run_episodes
 from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, HYPOTHESES, FaultSampler, make_fault
-from .isolation_stop import (
-    DecisionTrace,
-    IsolationCalibration,
-    calibrate_isolation,
-    record_decisions,
-)
+from .isolation_stop import DecisionTrace, StopRule, choose_stop_rule, record_decisions
+from .isolation_stop import IsolationCalibration as IsolationCalibration  # earlier name
+from .isolation_stop import calibrate_isolation as calibrate_isolation  # earlier name
 from .isolator import FaultIsolator
 from .nhms import NHMSEnv
 from .policies import (
@@ -67,7 +66,7 @@ __all__ = [
     "POLICY_ENTRY_POINT_GROUP",
     "AdaptiveDesignPolicy",
     "BatchFaultIsolator",
-    "BeliefCalibration",
+    "BeliefMap",
     "CEMEnergyResult",
     "CEMResult",
     "DecisionTrace",
@@ -76,7 +75,6 @@ __all__ = [
     "FaultIsolator",
     "FaultSampler",
     "GaussianPolicy",
-    "IsolationCalibration",
     "NHMSActiveDiagnosisEnv",
     "NHMSActiveDiagnosisVectorEnv",
     "NHMSEnv",
@@ -89,9 +87,10 @@ __all__ = [
     "PulsedPRBSPolicy",
     "Reliability",
     "SinusoidPolicy",
-    "calibrate_belief",
-    "calibrate_isolation",
+    "StopRule",
+    "choose_stop_rule",
     "design_input",
+    "fit_belief_map",
     "make_fault",
     "make_policy",
     "optimise_cem",

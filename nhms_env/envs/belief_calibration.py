@@ -9,7 +9,7 @@ The isolator's belief is quasi-Bayesian (docs/envs.md, "The isolator"). Under th
 benchmark's mismatch it is calibrated for the perturbations that excite the faults well
 (ECE 0.02-0.05), but under white-noise perturbation the no-fault plant's mismatch is read as
 a flow fault with confidence, and the ECE is 0.16 (benchmarks/results/active_diagnosis.md).
-:func:`calibrate_belief` fits a map from the belief to a calibrated one on training episodes
+:func:`fit_belief_map` fits a map from the belief to a calibrated one on training episodes
 of the scenario it will serve. By default (``method="temperature"``) it is the posterior mode
 (the log score, with a weak N(0, 1) prior on log T) over two parameters:
 
@@ -39,7 +39,7 @@ import numpy as np
 
 from .._validate import positive_integer
 
-__all__ = ["BeliefCalibration", "Reliability", "calibrate_belief", "reliability"]
+__all__ = ["BeliefMap", "Reliability", "fit_belief_map", "reliability"]
 
 _LOG_T = (math.log(0.01), math.log(100.0))  #: bounds of log T in the fit
 #: sd of the N(0, sd^2) prior on log T: keeps T finite when every training decision is right
@@ -179,8 +179,8 @@ def _recalibrate(b: np.ndarray, temperature: float, lapse: float) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class BeliefCalibration:
-    """The fitted map of :func:`calibrate_belief`.
+class BeliefMap:
+    """The fitted map of :func:`fit_belief_map`.
 
     Attributes
     ----------
@@ -258,9 +258,9 @@ def _remap_top(b: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.asarray(out)
 
 
-def calibrate_belief(
+def fit_belief_map(
     belief: object, truth: object, *, lapse: bool = True, method: str = "temperature"
-) -> BeliefCalibration:
+) -> BeliefMap:
     """Fit a temperature and a lapse (or an isotonic map) to training beliefs.
 
     The estimate is the posterior mode under a N(0, 1) prior on log T (and a flat one on
@@ -296,7 +296,7 @@ def calibrate_belief(
     rows = np.arange(n)
     if method == "isotonic":
         knots = _isotonic_knots(b, t)
-        return BeliefCalibration(
+        return BeliefMap(
             temperature=1.0,
             lapse=0.0,
             episodes=n,
@@ -326,7 +326,7 @@ def calibrate_belief(
     temperature = math.exp(float(fit.x[0]))
     eps = 1.0 / (1.0 + math.exp(-float(fit.x[1]))) if lapse else 0.0
     after = _recalibrate(b, temperature, eps)
-    return BeliefCalibration(
+    return BeliefMap(
         temperature=temperature,
         lapse=eps,
         episodes=n,
@@ -357,3 +357,8 @@ def _isotonic_knots(b: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarra
     k_b = np.bincount(block, weights=hits)
     y = np.maximum.accumulate(((k_b + 1.0) / (n_b + 2.0))[block])
     return x, y
+
+
+#: Earlier names, kept as aliases: the result is a map applied to beliefs.
+calibrate_belief = fit_belief_map
+BeliefCalibration = BeliefMap

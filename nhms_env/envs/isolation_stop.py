@@ -13,7 +13,7 @@ The stop rule does not feed back into the episode (the belief, the observation a
 reward do not depend on it), so one recorded run gives the first isolation of every
 ``(confidence, min_dwell)`` exactly: :func:`record_decisions` records, per sample, the most
 probable hypothesis, its belief and the detection flag (:class:`DecisionTrace`), and
-:func:`calibrate_isolation` picks, on training episodes, the rule that isolates the most
+:func:`choose_stop_rule` picks, on training episodes, the rule that isolates the most
 episodes correctly among those whose wrong-isolation rate has a one-sided Clopper-Pearson
 upper bound <= ``alpha``. Check it on held-out episodes (:meth:`DecisionTrace.stop_table`):
 the choice is made on the training data, so its own bound is optimistic by the selection.
@@ -36,8 +36,8 @@ __all__ = [
     "DEFAULT_CONFIDENCES",
     "DEFAULT_DWELLS",
     "DecisionTrace",
-    "IsolationCalibration",
-    "calibrate_isolation",
+    "StopRule",
+    "choose_stop_rule",
     "record_decisions",
 ]
 
@@ -69,7 +69,7 @@ def _upper_bound(wrong: int, made: int, level: float) -> float:
 
 @dataclass(frozen=True, eq=False)
 class DecisionTrace:
-    """Per-sample decisions of a batch of episodes (the input of :func:`calibrate_isolation`).
+    """Per-sample decisions of a batch of episodes (the input of :func:`choose_stop_rule`).
 
     Attributes
     ----------
@@ -192,8 +192,8 @@ class DecisionTrace:
 
 
 @dataclass(frozen=True)
-class IsolationCalibration:
-    """The stop rule chosen by :func:`calibrate_isolation`.
+class StopRule:
+    """The stop rule chosen by :func:`choose_stop_rule`.
 
     Attributes
     ----------
@@ -257,14 +257,14 @@ class IsolationCalibration:
         return fig
 
 
-def calibrate_isolation(
+def choose_stop_rule(
     trace: DecisionTrace,
     *,
     alpha: float = 0.05,
     level: float = 0.95,
     confidences: Sequence[float] = DEFAULT_CONFIDENCES,
     dwells: Sequence[int] = DEFAULT_DWELLS,
-) -> IsolationCalibration:
+) -> StopRule:
     """Choose the stop rule that isolates the most episodes correctly at a bounded error.
 
     Among the candidate ``(confidence, min_dwell)`` rules whose wrong-isolation rate (wrong
@@ -303,7 +303,7 @@ def calibrate_isolation(
     else:
         pick = table.sort_values(["wrong_upper", "confidence", "min_dwell"], kind="stable")
     best = pick.iloc[0]
-    return IsolationCalibration(
+    return StopRule(
         confidence=float(best["confidence"]),
         min_dwell=int(best["min_dwell"]),
         alpha=a,
@@ -402,3 +402,9 @@ def _check_dwell(d: object) -> int:
     if n > 2**31:
         raise ValueError(f"min_dwell must be {what}, got {d!r}")
     return n
+
+
+#: Earlier names (issue 18's diagnoser calibration), kept as aliases of the ones that say
+#: what they are: the isolation stop rule is chosen, not a calibration of a detector.
+calibrate_isolation = choose_stop_rule
+IsolationCalibration = StopRule

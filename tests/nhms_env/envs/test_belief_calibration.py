@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from nhms_env.envs import BeliefCalibration, calibrate_belief, reliability
+from nhms_env.envs import BeliefMap, fit_belief_map, reliability
 from nhms_env.envs.belief_calibration import _recalibrate
 
 K = 7
@@ -64,7 +64,7 @@ def test_temperature_is_recovered_within_its_standard_error() -> None:
     z = rng.normal(0.0, 1.5, (n, K))
     truth = _draw(rng, _softmax(z))
     sharp = _softmax(3.0 * z)
-    cal = calibrate_belief(sharp, truth, lapse=False)
+    cal = fit_belief_map(sharp, truth, lapse=False)
     rows = np.arange(n)
 
     def total_nll(x: np.ndarray) -> float:
@@ -82,7 +82,7 @@ def test_lapse_is_recovered_within_its_standard_error() -> None:
     n, eps0 = 4000, 0.1
     p = _softmax(rng.normal(0.0, 3.0, (n, K)))
     truth = _draw(rng, (1 - eps0) * p + eps0 / K)
-    cal = calibrate_belief(p, truth)
+    cal = fit_belief_map(p, truth)
     rows = np.arange(n)
 
     def total_nll(x: np.ndarray) -> float:
@@ -102,7 +102,7 @@ def test_held_out_log_score_matches_the_true_model() -> None:
     rng = np.random.default_rng(3)
     n = 3000
     z_tr, z_te = rng.normal(0.0, 1.5, (n, K)), rng.normal(0.0, 1.5, (n, K))
-    cal = calibrate_belief(_softmax(3 * z_tr), _draw(rng, _softmax(z_tr)))
+    cal = fit_belief_map(_softmax(3 * z_tr), _draw(rng, _softmax(z_tr)))
     t_te = _draw(rng, _softmax(z_te))
     rows = np.arange(n)
     true = np.log(_softmax(z_te)[rows, t_te])
@@ -129,7 +129,7 @@ def test_recalibration_keeps_every_decision(raw: np.ndarray, t: float, eps: floa
     b = raw / raw.sum(axis=1, keepdims=True)
     top = np.sort(b, axis=1)
     distinct = top[:, -1] > top[:, -2] * (1 + 1e-6)
-    out = BeliefCalibration(t, eps, 1, 0.0, 0.0).apply(b)
+    out = BeliefMap(t, eps, 1, 0.0, 0.0).apply(b)
     np.testing.assert_allclose(out.sum(axis=1), 1.0, rtol=1e-12)
     assert np.all(out >= 0)
     np.testing.assert_array_equal(out.argmax(axis=1)[distinct], b.argmax(axis=1)[distinct])
@@ -139,18 +139,18 @@ def test_identity_map_and_plot() -> None:
     from matplotlib.figure import Figure
 
     b = _softmax(np.random.default_rng(0).normal(size=(20, K)))
-    np.testing.assert_allclose(BeliefCalibration(1.0, 0.0, 20, 0.0, 0.0).apply(b), b)
+    np.testing.assert_allclose(BeliefMap(1.0, 0.0, 20, 0.0, 0.0).apply(b), b)
     fig = reliability(b, np.zeros(20, dtype=int)).plot()
     assert isinstance(fig, Figure)
-    assert "temperature" in calibrate_belief(b, np.zeros(20, dtype=int)).summary()
+    assert "temperature" in fit_belief_map(b, np.zeros(20, dtype=int)).summary()
 
 
 def test_a_truth_at_belief_zero_needs_the_lapse() -> None:
     b = np.array([[1.0, 0.0], [0.5, 0.5]])
     t = np.array([1, 0])
     with pytest.raises(ValueError, match="lapse=True"):
-        calibrate_belief(b, t, lapse=False)
-    cal = calibrate_belief(b, t)
+        fit_belief_map(b, t, lapse=False)
+    cal = fit_belief_map(b, t)
     assert 0 < cal.lapse <= 0.5 and math.isfinite(cal.log_score_after)
 
 
@@ -169,7 +169,7 @@ def test_a_truth_at_belief_zero_needs_the_lapse() -> None:
 )
 def test_bad_input_names_the_argument(belief: object, truth: object, match: str) -> None:
     with pytest.raises(ValueError, match=match):
-        calibrate_belief(belief, truth)
+        fit_belief_map(belief, truth)
     with pytest.raises(ValueError, match=match):
         reliability(belief, truth)
 
@@ -179,7 +179,7 @@ def test_bad_bins_and_lapse() -> None:
     with pytest.raises(ValueError, match="bins"):
         reliability(b, np.zeros(2, dtype=int), bins=0)
     with pytest.raises(ValueError, match="lapse"):
-        calibrate_belief(b, np.zeros(2, dtype=int), lapse=1)  # type: ignore[arg-type]
+        fit_belief_map(b, np.zeros(2, dtype=int), lapse=1)  # type: ignore[arg-type]
 
 
 def _capped(rng: np.random.Generator, n: int) -> tuple[np.ndarray, ...]:
@@ -207,7 +207,7 @@ def test_isotonic_map_reaches_the_ideal_maps_calibration() -> None:
     rng = np.random.default_rng(5)
     n = 3000
     b_tr, top_tr, a_tr, _ = _capped(rng, n)
-    cal = calibrate_belief(b_tr, _truths(rng, top_tr, a_tr), method="isotonic")
+    cal = fit_belief_map(b_tr, _truths(rng, top_tr, a_tr), method="isotonic")
     assert cal.method == "isotonic" and "isotonic" in cal.summary()
     b, top, a, ideal = _capped(rng, n)
     t = _truths(rng, top, a)
@@ -228,7 +228,7 @@ def test_isotonic_remap_keeps_every_decision(raw: np.ndarray, ys: list[float]) -
     top = np.sort(b, axis=1)
     distinct = top[:, -1] > top[:, -2] * (1 + 1e-6)
     x = np.linspace(1 / K, 1.0, len(ys))
-    cal = BeliefCalibration(1.0, 0.0, 1, 0.0, 0.0, method="isotonic", knots=(x, np.sort(ys)))
+    cal = BeliefMap(1.0, 0.0, 1, 0.0, 0.0, method="isotonic", knots=(x, np.sort(ys)))
     out = cal.apply(b)
     np.testing.assert_allclose(out.sum(axis=1), 1.0, rtol=1e-12)
     assert np.all(out >= 0)
@@ -238,9 +238,9 @@ def test_isotonic_remap_keeps_every_decision(raw: np.ndarray, ys: list[float]) -
 def test_isotonic_handles_certain_beliefs_and_bad_method() -> None:
     b = np.array([[1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.2, 0.8, 0.0]])
     t = np.array([0, 1, 1])
-    cal = calibrate_belief(b, t, method="isotonic")
+    cal = fit_belief_map(b, t, method="isotonic")
     out = cal.apply(b)
     assert np.all(np.isfinite(out)) and np.all(out[:, 0][:2] < 1.0)
     np.testing.assert_allclose(out[0, 1:], out[0, 1])  # the rest spread evenly
     with pytest.raises(ValueError, match="method"):
-        calibrate_belief(b, t, method="platt")
+        fit_belief_map(b, t, method="platt")

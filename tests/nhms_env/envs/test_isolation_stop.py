@@ -13,9 +13,9 @@ from scipy.stats import beta
 from nhms_env import FaultSampler
 from nhms_env.envs import (
     DecisionTrace,
-    IsolationCalibration,
     SinusoidPolicy,
-    calibrate_isolation,
+    StopRule,
+    choose_stop_rule,
     record_decisions,
     run_episodes,
 )
@@ -141,15 +141,15 @@ def test_stop_table_counts_and_bounds() -> None:
 
 def test_calibration_picks_the_most_powerful_admissible_rule() -> None:
     t = _hand_trace()
-    cal = calibrate_isolation(t, alpha=0.5, confidences=[0.95, 0.99], dwells=[5, 20])
-    assert isinstance(cal, IsolationCalibration)
+    cal = choose_stop_rule(t, alpha=0.5, confidences=[0.95, 0.99], dwells=[5, 20])
+    assert isinstance(cal, StopRule)
     # (0.99, 5) and (0.95, 20) are error-free; (0.99, 5) isolates as many, sooner
     assert (cal.confidence, cal.min_dwell, cal.met) == (0.99, 5, True)
     assert cal.wrong_upper <= 0.5
     assert cal.env_kwargs() == {"confidence": 0.99, "min_dwell": 5}
     assert "met" in cal.summary()
     # nothing can be bounded below 0.05 with five isolations: the smallest bound, flagged
-    strict = calibrate_isolation(t, alpha=0.05, confidences=[0.95, 0.99], dwells=[5, 20])
+    strict = choose_stop_rule(t, alpha=0.05, confidences=[0.95, 0.99], dwells=[5, 20])
     assert not strict.met and strict.wrong_upper > 0.05
     assert "NOT met" in strict.summary()
 
@@ -157,7 +157,7 @@ def test_calibration_picks_the_most_powerful_admissible_rule() -> None:
 def test_calibration_plot_returns_a_figure() -> None:
     from matplotlib.figure import Figure
 
-    fig = calibrate_isolation(_hand_trace(), alpha=0.5).plot()
+    fig = choose_stop_rule(_hand_trace(), alpha=0.5).plot()
     assert isinstance(fig, Figure)
     assert len(fig.axes) == 1
 
@@ -179,13 +179,13 @@ def test_calibration_plot_returns_a_figure() -> None:
 )
 def test_bad_arguments_name_themselves(kwargs: dict[str, Any], match: str) -> None:
     with pytest.raises(ValueError, match=match):
-        calibrate_isolation(_hand_trace(), **kwargs)
+        choose_stop_rule(_hand_trace(), **kwargs)
 
 
 def test_bad_traces_are_refused() -> None:
     good = _hand_trace()
     with pytest.raises(TypeError, match="trace"):
-        calibrate_isolation(good.top_belief)  # type: ignore[arg-type]
+        choose_stop_rule(good.top_belief)  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="decision"):
         DecisionTrace(
             good.truth, good.onset_step, good.decision[:3], good.top_belief, good.detected
@@ -227,4 +227,14 @@ def test_lists_are_accepted_and_traces_have_no_array_equality() -> None:
 
 def test_confidence_above_the_envs_bound_is_refused() -> None:
     with pytest.raises(ValueError, match="confidence"):
-        calibrate_isolation(_hand_trace(), confidences=[1 - 1e-13])
+        choose_stop_rule(_hand_trace(), confidences=[1 - 1e-13])
+
+
+def test_earlier_names_are_aliases_of_the_stop_rule_and_the_belief_map():
+    import nhms_env.envs as envs
+
+    assert envs.calibrate_isolation is envs.choose_stop_rule
+    assert envs.IsolationCalibration is envs.StopRule
+    assert envs.calibrate_belief is envs.fit_belief_map
+    assert envs.BeliefCalibration is envs.BeliefMap
+    assert {"calibrate_isolation", "calibrate_belief"}.isdisjoint(envs.__all__)
