@@ -125,7 +125,8 @@ class ThresholdCalibration:
 
     Subclasses are frozen dataclasses with the fields ``threshold_param`` (str),
     ``threshold`` (float), ``confidence`` and ``method`` (str), and define :attr:`figure`,
-    :attr:`nominal` and :attr:`nominal_interval`; a ``noise`` field, where they have one, is
+    :attr:`nominal` and :attr:`nominal_interval` (by default the ARL0 results' ``arl0_target``,
+    ``arl0_low`` and ``arl0_high``); a ``noise`` field, where they have one, is
     the in-control model the calibration assumed (:meth:`noise_model`; white otherwise).
     """
 
@@ -137,15 +138,20 @@ class ThresholdCalibration:
     #: ``"arl0"`` (in-control ARL [samples]) or ``"pfa"`` (alarm probability per record)
     figure: str = "arl0"
 
+    # the ARL0 results' fields, read by the defaults below (a pfa result overrides them)
+    arl0_target: float
+    arl0_low: float
+    arl0_high: float
+
     @property
     def nominal(self) -> float:
         """The figure the threshold was calibrated for (ARL0 [samples] or a probability)."""
-        raise NotImplementedError
+        return self.arl0_target
 
     @property
     def nominal_interval(self) -> tuple[float, float]:
         """The calibration's interval of the figure at ``threshold`` (NaN where unstated)."""
-        raise NotImplementedError
+        return self.arl0_low, self.arl0_high
 
     def noise_model(self) -> Any:
         """The in-control noise the calibration assumed (its ``noise``, else white)."""

@@ -122,14 +122,6 @@ class ARLCalibration(ThresholdCalibration):
 
     noise: Any = None
 
-    @property
-    def nominal(self) -> float:
-        return self.arl0_target
-
-    @property
-    def nominal_interval(self) -> tuple[float, float]:
-        return self.arl0_low, self.arl0_high
-
     def to_frame(self) -> pd.DataFrame:
         """One-row table of the scalar fields."""
         row = {k: v for k, v in self.__dict__.items() if not k.startswith("curve_")}

@@ -185,14 +185,6 @@ class DataCalibration(ThresholdCalibration):
         """How the threshold was found: the fitted AR model and the simulation's method."""
         return f"AR({self.ar_order}) model, {self.calibration.method}"
 
-    @property
-    def nominal(self) -> float:
-        return self.arl0_target
-
-    @property
-    def nominal_interval(self) -> tuple[float, float]:
-        return self.arl0_low, self.arl0_high
-
     def to_frame(self) -> pd.DataFrame:
         """One-row table (seconds as well when ``fs`` was given)."""
         row: dict[str, Any] = {
