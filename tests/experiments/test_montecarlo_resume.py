@@ -370,7 +370,7 @@ def test_a_damaged_checkpoint_is_refused_before_any_work(
     def no_work(*a: Any, **k: Any) -> Any:
         raise AssertionError("a chunk was computed before the checkpoint was checked")
 
-    monkeypatch.setattr(_run, "_execute", no_work)
+    monkeypatch.setattr(_run, "execute_kept", no_work)
     with pytest.raises(ValueError, match="checkpoint") as info:
         run_benchmark(cfg, out=tmp_path / "b", workers=1, progress=False, resume=True)
     assert str(ckpt) in str(info.value) and "--out" not in str(info.value), info.value

@@ -9,8 +9,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..montecarlo import CONNECT_TIMEOUT, BenchmarkIncompleteError
-from ..montecarlo._backends import ExecutionLost, execute
+from ..montecarlo import CONNECT_TIMEOUT
+from ..montecarlo._backends import execute_kept
 from . import _checkpoint
 from ._chunk import build, run_chunk
 from ._config import ActiveConfig, tasks
@@ -128,7 +128,21 @@ def run_active(
         for j, lo, hi in all_tasks
         if (j, lo) not in have
     ]
-    new = _execute(todo, done, len(all_tasks), config, nw, scheduler, float(t), progress, ckpt)
+    total = len(all_tasks)
+    new = execute_kept(
+        run_chunk,
+        todo,
+        done,
+        units=sum(len(task[5]) for task in todo) + sum(c["hi"] - c["lo"] for c in done),
+        desc="active",
+        unit="episode",
+        workers=nw,
+        scheduler=scheduler,
+        timeout=float(t),
+        progress=progress,
+        ckpt=ckpt,
+        save=lambda path, finished: _checkpoint.save(path, config, finished, total),
+    )
     episodes = episodes_frame(config, done + new)
     res = ActiveResult(
         config,
@@ -144,62 +158,3 @@ def run_active(
         with output_dir(out, force, consumes=consumes) as tmp:
             res.write(tmp)
     return res
-
-
-def _execute(
-    todo: list[Any],
-    done: list[dict[str, Any]],
-    total: int,
-    config: ActiveConfig,
-    workers: int,
-    scheduler: str | None,
-    timeout: float,
-    progress: bool,
-    ckpt: Path | None,
-) -> list[dict[str, Any]]:
-    from tqdm.auto import tqdm
-
-    bars: list[Any] = []
-
-    def start() -> None:
-        episodes = sum(len(t[5]) for t in todo) + sum(c["hi"] - c["lo"] for c in done)
-        bars.append(
-            tqdm(
-                total=episodes,
-                initial=sum(c["hi"] - c["lo"] for c in done),
-                desc="active",
-                unit="episode",
-                disable=not progress,
-            )
-        )
-
-    try:
-        return execute(
-            run_chunk,
-            todo,
-            workers=workers,
-            scheduler=scheduler,
-            scheduler_timeout=timeout,
-            progress=lambda r: bars[0].update(r["hi"] - r["lo"]),
-            started=start,
-        )
-    except ExecutionLost as lost:
-        finished = done + lost.results
-        kept = ""
-        if ckpt is not None and lost.results:
-            _checkpoint.save(ckpt, config, finished, total)
-            kept = (
-                f"; the finished episodes are kept in {str(ckpt)!r}: run the same command "
-                "with --resume to compute only the missing ones"
-            )
-        elif ckpt is not None and done:
-            kept = f"; {str(ckpt)!r} still holds the earlier finished episodes (use --resume)"
-        raise BenchmarkIncompleteError(
-            f"{lost.reason} after {len(finished)} of {total} chunks{kept}",
-            len(finished),
-            total,
-            ckpt if (ckpt is not None and finished) else None,
-        ) from None
-    finally:
-        for bar in bars:
-            bar.close()

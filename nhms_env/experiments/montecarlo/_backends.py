@@ -10,6 +10,9 @@ All three return the results of every task, or raise:
 * the task's own exception when a task fails.
 
 The task function must be picklable by reference (a module-level function).
+:func:`execute_kept` wraps :func:`execute` for the benchmark and the policy comparison: a
+progress bar, and on a lost cluster the finished chunks saved for ``resume`` and
+:class:`BenchmarkIncompleteError` raised.
 """
 
 from __future__ import annotations
@@ -19,9 +22,16 @@ import gc
 import signal
 import time
 from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
 from typing import Any
 
-__all__ = ["NO_WORKER_TIMEOUT", "ExecutionLost", "execute"]
+__all__ = [
+    "NO_WORKER_TIMEOUT",
+    "BenchmarkIncompleteError",
+    "ExecutionLost",
+    "execute",
+    "execute_kept",
+]
 
 #: Seconds a Dask run may go without a single worker before it counts as lost.
 NO_WORKER_TIMEOUT = 60.0
@@ -36,6 +46,90 @@ class ExecutionLost(Exception):
         super().__init__(reason)
         self.reason = reason
         self.results = results
+
+
+class BenchmarkIncompleteError(OSError):
+    """The workers or the cluster were lost before every chunk had finished.
+
+    Attributes
+    ----------
+    finished, total : int
+        Chunks finished (checkpoint included) and chunks in all.
+    checkpoint : pathlib.Path or None
+        Where the finished chunks were saved (None if nowhere: no ``out`` or checkpoint).
+    """
+
+    def __init__(self, message: str, finished: int, total: int, checkpoint: Path | None) -> None:
+        super().__init__(message)
+        self.finished = finished
+        self.total = total
+        self.checkpoint = checkpoint
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
+def execute_kept(
+    fn: Callable[[Any], dict[str, Any]],
+    todo: Sequence[Any],
+    done: list[dict[str, Any]],
+    *,
+    units: int,
+    desc: str,
+    unit: str,
+    workers: int,
+    scheduler: str | None,
+    timeout: float,
+    progress: bool,
+    ckpt: Path | None,
+    save: Callable[[Path, list[dict[str, Any]]], None],
+) -> list[dict[str, Any]]:
+    """The results of ``todo`` (chunks ``{"lo", "hi", ...}``) with a progress bar over
+    ``units`` (``unit`` each; those of ``done`` already counted).
+
+    If the workers are lost, ``save(ckpt, finished)`` keeps the finished chunks (``done``
+    and the new ones; only when there is a checkpoint ``ckpt`` and anything new finished), and
+    :class:`BenchmarkIncompleteError` says where they are and how to resume.
+    """
+    from tqdm.auto import tqdm
+
+    total = len(todo) + len(done)
+    bars: list[Any] = []
+
+    def start() -> None:
+        initial = sum(c["hi"] - c["lo"] for c in done)
+        bars.append(tqdm(total=units, initial=initial, desc=desc, unit=unit, disable=not progress))
+
+    try:
+        return execute(
+            fn,
+            todo,
+            workers=workers,
+            scheduler=scheduler,
+            scheduler_timeout=timeout,
+            progress=lambda r: bars[0].update(r["hi"] - r["lo"]),
+            started=start,
+        )
+    except ExecutionLost as lost:
+        finished = done + lost.results
+        kept = ""
+        if ckpt is not None and lost.results:
+            save(ckpt, finished)
+            kept = (
+                f"; the finished {unit}s are kept in {str(ckpt)!r}: run the same command "
+                "with --resume to compute only the missing ones"
+            )
+        elif ckpt is not None and done:
+            kept = f"; {str(ckpt)!r} still holds the earlier finished {unit}s (use --resume)"
+        raise BenchmarkIncompleteError(
+            f"{lost.reason} after {len(finished)} of {total} chunks{kept}",
+            len(finished),
+            total,
+            ckpt if (ckpt is not None and finished) else None,
+        ) from None
+    finally:
+        for bar in bars:
+            bar.close()
 
 
 def _ignore_sigint() -> None:

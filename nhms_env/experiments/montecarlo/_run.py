@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import Any
 
 from . import _checkpoint
-from ._backends import ExecutionLost, execute
+from ._backends import BenchmarkIncompleteError, ExecutionLost, execute_kept
 from ._chunk import run_chunk
 from ._config import BenchmarkConfig, tasks
 from ._equal_arl import calibrate_detectors, with_calibrated_grids
@@ -24,27 +24,6 @@ from ._specs import DetectorSpec
 from ._tables import build_tables
 
 __all__ = ["BenchmarkIncompleteError", "run_benchmark"]
-
-
-class BenchmarkIncompleteError(OSError):
-    """The workers or the cluster were lost before every chunk had finished.
-
-    Attributes
-    ----------
-    finished, total : int
-        Chunks finished (checkpoint included) and chunks in all.
-    checkpoint : pathlib.Path or None
-        Where the finished chunks were saved (None if nowhere: no ``out`` or checkpoint).
-    """
-
-    def __init__(self, message: str, finished: int, total: int, checkpoint: Path | None) -> None:
-        super().__init__(message)
-        self.finished = finished
-        self.total = total
-        self.checkpoint = checkpoint
-
-    def __str__(self) -> str:
-        return str(self.args[0])
 
 
 def _positive_int(v: Any, name: str) -> int:
@@ -201,7 +180,20 @@ def run_benchmark(
     have = {(c["scenario"], c["lo"]) for c in done}
     run_cfg = _with_factories(config, parallel)
     todo = [(run_cfg, j, lo, hi) for _, j, lo, hi in tasks(config) if (j, lo) not in have]
-    new = _execute(config, todo, done, nw, scheduler, timeout, progress, ckpt, given)
+    new = execute_kept(
+        run_chunk,
+        todo,
+        done,
+        units=config.runs * len(config.scenarios),
+        desc="benchmark",
+        unit="run",
+        workers=nw,
+        scheduler=scheduler,
+        timeout=timeout,
+        progress=progress,
+        ckpt=ckpt,
+        save=lambda path, finished: _checkpoint.save(path, config, finished, given),
+    )
     elapsed = time.perf_counter() - t0
     chunks = done + new
     runs, roc, summary, arl = build_tables(config, chunks)
@@ -219,62 +211,3 @@ def run_benchmark(
     elif resume and ckpt is not None:
         remove(ckpt)
     return res
-
-
-def _execute(
-    config: BenchmarkConfig,
-    todo: list[Any],
-    done: list[dict[str, Any]],
-    workers: int,
-    scheduler: str | None,
-    timeout: float,
-    progress: bool,
-    ckpt: Path | None,
-    given: BenchmarkConfig,
-) -> list[dict[str, Any]]:
-    from tqdm.auto import tqdm
-
-    total = len(todo) + len(done)
-    bars: list[Any] = []
-
-    def start() -> None:
-        bars.append(
-            tqdm(
-                total=config.runs * len(config.scenarios),
-                initial=sum(c["hi"] - c["lo"] for c in done),
-                desc="benchmark",
-                unit="run",
-                disable=not progress,
-            )
-        )
-
-    try:
-        return execute(
-            run_chunk,
-            todo,
-            workers=workers,
-            scheduler=scheduler,
-            scheduler_timeout=timeout,
-            progress=lambda r: bars[0].update(r["hi"] - r["lo"]),
-            started=start,
-        )
-    except ExecutionLost as lost:
-        finished = done + lost.results
-        kept = ""
-        if ckpt is not None and lost.results:
-            _checkpoint.save(ckpt, config, finished, given)
-            kept = (
-                f"; the finished runs are kept in {str(ckpt)!r}: run the same command "
-                "with --resume to compute only the missing ones"
-            )
-        elif ckpt is not None and done:
-            kept = f"; {str(ckpt)!r} still holds the earlier finished runs (use --resume)"
-        raise BenchmarkIncompleteError(
-            f"{lost.reason} after {len(finished)} of {total} chunks{kept}",
-            len(finished),
-            total,
-            ckpt if (ckpt is not None and finished) else None,
-        ) from None
-    finally:
-        for bar in bars:
-            bar.close()
