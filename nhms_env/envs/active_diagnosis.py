@@ -13,6 +13,7 @@ from ..params import NHMSParameters
 from ..simulator import SensorNoise
 from ._active_core import ActiveBatch, ActiveSettings, _isolator_ranges, isolator_nuisance
 from ._config import EnvConfig
+from ._defaults import ACTIVE_DEFAULTS
 from ._pid import PIDConfig
 from ._render import History, render_frame
 from .fault_sampler import HYPOTHESES, FaultSampler
@@ -25,34 +26,38 @@ __all__ = ["NHMSActiveDiagnosisEnv", "build_active"]
 def build_active(
     n: int, kw: dict[str, Any]
 ) -> tuple[EnvConfig, ActiveSettings, ActiveBatch, spaces.Box]:
-    """Validate the active env's arguments ``kw`` and build its engine for ``n`` episodes."""
-    kw = dict(kw)
-    sampler = kw.pop("fault_sampler", None) or FaultSampler()
+    """Validate the active env's arguments ``kw`` and build its engine for ``n`` episodes
+    (an argument not given takes its default from :data:`ACTIVE_DEFAULTS`)."""
+    defaults = ACTIVE_DEFAULTS.as_dict()
+    unknown = sorted(set(kw) - set(defaults))
+    if unknown:
+        raise ValueError(
+            f"unknown argument(s) {unknown} for NHMSActiveDiagnosis-v0; it takes "
+            f"{', '.join(sorted(defaults))} (and render_mode)"
+        )
+    a = {**defaults, **kw}
+    sampler = a["fault_sampler"] or FaultSampler()
     cfg = EnvConfig.build(
-        params=kw.pop("params", None), dt=kw.pop("dt", 1e-3), valve=kw.pop("valve", 1e-4),
-        supply=kw.pop("supply", 80.0), valve_range=kw.pop("valve_range", 5e-5),
-        supply_range=kw.pop("supply_range", 10.0), faults=None, fault_sampler=sampler,
-        noise=kw.pop("noise", None), pid=kw.pop("pid", None),
-        energy_weight=kw.pop("energy_weight", 0.005), num_threads=kw.pop("num_threads", 1),
-        plant_uncertainty=kw.pop("plant_uncertainty", None),
+        params=a["params"], dt=a["dt"], valve=a["valve"], supply=a["supply"],
+        valve_range=a["valve_range"], supply_range=a["supply_range"], faults=None,
+        fault_sampler=sampler, noise=a["noise"], pid=a["pid"],
+        energy_weight=a["energy_weight"], num_threads=a["num_threads"],
+        plant_uncertainty=a["plant_uncertainty"],
     )  # fmt: skip
     st = ActiveSettings.build(
-        kw.pop("horizon", 1000), kw.pop("info_weight", 1.0), kw.pop("correct_reward", 10.0),
-        kw.pop("shaping_gamma", None), kw.pop("normalize_obs", False),
-        kw.pop("energy_budget", None),
+        a["horizon"], a["info_weight"], a["correct_reward"], a["shaping_gamma"],
+        a["normalize_obs"], a["energy_budget"],
     )  # fmt: skip
     iso = {
-        "magnitudes": _isolator_ranges(sampler, kw.pop("isolator_magnitudes", None)),
-        "prior": kw.pop("prior", None),
-        "nuisance": isolator_nuisance(cfg, kw.pop("isolator_nuisance", None)),
-        "onset_prior": kw.pop("onset_prior", None),
-        "temperature": kw.pop("temperature", 1.0),
-        "confidence": kw.pop("confidence", 0.95),
-        "min_dwell": kw.pop("min_dwell", 20),
+        "magnitudes": _isolator_ranges(sampler, a["isolator_magnitudes"]),
+        "prior": a["prior"],
+        "nuisance": isolator_nuisance(cfg, a["isolator_nuisance"]),
+        "onset_prior": a["onset_prior"],
+        "temperature": a["temperature"],
+        "confidence": a["confidence"],
+        "min_dwell": a["min_dwell"],
         "num_threads": cfg.num_threads,
     }
-    if kw:
-        raise ValueError(f"unknown argument(s) {sorted(kw)} for NHMSActiveDiagnosis-v0")
     if iso["onset_prior"] is None:
         iso["onset_prior"] = sampler.predates_probability(cfg.dt)
     engine = ActiveBatch(n, cfg, st, iso)
@@ -178,31 +183,32 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
     def __init__(
         self,
         *,
-        params: NHMSParameters | None = None,
-        dt: float = 1e-3,
-        valve: float = 1e-4,
-        supply: float = 80.0,
-        valve_range: float = 5e-5,
-        supply_range: float = 10.0,
-        fault_sampler: FaultSampler | None = None,
-        noise: SensorNoise | None = None,
-        pid: PIDConfig | bool | None = None,
-        horizon: int = 1000,
-        info_weight: float = 1.0,
-        energy_weight: float = 0.005,
-        energy_budget: float | None = None,
-        correct_reward: float = 10.0,
-        temperature: float = 1.0,
-        confidence: float = 0.95,
-        min_dwell: int = 20,
-        prior: Mapping[str, float] | None = None,
-        isolator_magnitudes: Mapping[str, tuple[float, float]] | None = None,
-        plant_uncertainty: Any = None,
-        isolator_nuisance: Mapping[str, float] | None = None,
-        onset_prior: float | None = None,
-        shaping_gamma: float | None = None,
-        normalize_obs: bool = False,
-        num_threads: int | None = 1,
+        params: NHMSParameters | None = ACTIVE_DEFAULTS.params,
+        dt: float = ACTIVE_DEFAULTS.dt,
+        valve: float = ACTIVE_DEFAULTS.valve,
+        supply: float = ACTIVE_DEFAULTS.supply,
+        valve_range: float = ACTIVE_DEFAULTS.valve_range,
+        supply_range: float = ACTIVE_DEFAULTS.supply_range,
+        fault_sampler: FaultSampler | None = ACTIVE_DEFAULTS.fault_sampler,
+        noise: SensorNoise | None = ACTIVE_DEFAULTS.noise,
+        pid: PIDConfig | bool | None = ACTIVE_DEFAULTS.pid,
+        horizon: int = ACTIVE_DEFAULTS.horizon,
+        info_weight: float = ACTIVE_DEFAULTS.info_weight,
+        energy_weight: float = ACTIVE_DEFAULTS.energy_weight,
+        energy_budget: float | None = ACTIVE_DEFAULTS.energy_budget,
+        correct_reward: float = ACTIVE_DEFAULTS.correct_reward,
+        temperature: float = ACTIVE_DEFAULTS.temperature,
+        confidence: float = ACTIVE_DEFAULTS.confidence,
+        min_dwell: int = ACTIVE_DEFAULTS.min_dwell,
+        prior: Mapping[str, float] | None = ACTIVE_DEFAULTS.prior,
+        isolator_magnitudes: Mapping[str, tuple[float, float]]
+        | None = ACTIVE_DEFAULTS.isolator_magnitudes,
+        plant_uncertainty: Any = ACTIVE_DEFAULTS.plant_uncertainty,
+        isolator_nuisance: Mapping[str, float] | None = ACTIVE_DEFAULTS.isolator_nuisance,
+        onset_prior: float | None = ACTIVE_DEFAULTS.onset_prior,
+        shaping_gamma: float | None = ACTIVE_DEFAULTS.shaping_gamma,
+        normalize_obs: bool = ACTIVE_DEFAULTS.normalize_obs,
+        num_threads: int | None = ACTIVE_DEFAULTS.num_threads,
         render_mode: str | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:

@@ -29,6 +29,7 @@ from ..params import NHMSParameters
 from ..simulator import SensorNoise
 from ..stepper import NHMSStepper
 from ._bank import NUISANCE_NAMES, SIMULATED, _field
+from ._defaults import PLANT_DEFAULTS
 from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, FaultSampler, make_fault
 from .policies import SinusoidPolicy, stratified_seeds
 
@@ -109,13 +110,13 @@ def _params_at(p: NHMSParameters, name: str, logf: float) -> NHMSParameters:
 def design_input(
     energy: float,
     *,
-    params: NHMSParameters | None = None,
-    dt: float = 1e-3,
-    valve: float = 1e-4,
-    supply: float = 80.0,
-    valve_range: float = 5e-5,
-    supply_range: float = 10.0,
-    noise: SensorNoise | None = None,
+    params: NHMSParameters | None = PLANT_DEFAULTS.params,
+    dt: float = PLANT_DEFAULTS.dt,
+    valve: float = PLANT_DEFAULTS.valve,
+    supply: float = PLANT_DEFAULTS.supply,
+    valve_range: float = PLANT_DEFAULTS.valve_range,
+    supply_range: float = PLANT_DEFAULTS.supply_range,
+    noise: SensorNoise | None = PLANT_DEFAULTS.noise,
     magnitudes: Mapping[str, tuple[float, float]] | None = None,
     nuisance: Mapping[str, float] | None = None,
     duration: float = 0.5,

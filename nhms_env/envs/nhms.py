@@ -15,6 +15,7 @@ from ..params import NHMSParameters
 from ..simulator import SensorNoise
 from ._config import EnvConfig
 from ._core import PlantBatch
+from ._defaults import NHMS_DEFAULTS
 from ._pid import PIDConfig
 from ._render import History, render_frame
 from .fault_sampler import FaultSampler
@@ -224,23 +225,23 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
     def __init__(
         self,
         *,
-        params: NHMSParameters | None = None,
-        dt: float = 1e-3,
-        valve: float = 1e-4,
-        supply: float = 80.0,
-        valve_range: float = 5e-5,
-        supply_range: float = 10.0,
+        params: NHMSParameters | None = NHMS_DEFAULTS.params,
+        dt: float = NHMS_DEFAULTS.dt,
+        valve: float = NHMS_DEFAULTS.valve,
+        supply: float = NHMS_DEFAULTS.supply,
+        valve_range: float = NHMS_DEFAULTS.valve_range,
+        supply_range: float = NHMS_DEFAULTS.supply_range,
         faults: Sequence[Fault] | None = None,
         fault_sampler: FaultSampler | None = _UNSET,
-        noise: SensorNoise | None = None,
-        pid: PIDConfig | bool | None = None,
-        energy_weight: float = 1.0,
-        reward: str = "regulation",
-        regulation_weight: float = 1.0,
-        plant_uncertainty: Any = None,
-        normalize_obs: bool = False,
-        horizon: int | None = 2000,
-        num_threads: int | None = 1,
+        noise: SensorNoise | None = NHMS_DEFAULTS.noise,
+        pid: PIDConfig | bool | None = NHMS_DEFAULTS.pid,
+        energy_weight: float = NHMS_DEFAULTS.energy_weight,
+        reward: str = NHMS_DEFAULTS.reward,
+        regulation_weight: float = NHMS_DEFAULTS.regulation_weight,
+        plant_uncertainty: Any = NHMS_DEFAULTS.plant_uncertainty,
+        normalize_obs: bool = NHMS_DEFAULTS.normalize_obs,
+        horizon: int | None = NHMS_DEFAULTS.horizon,
+        num_threads: int | None = NHMS_DEFAULTS.num_threads,
         render_mode: str | None = None,
     ) -> None:
         if horizon is not None and (

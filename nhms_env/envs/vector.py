@@ -18,6 +18,7 @@ from ..faults import Fault
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
 from ._core import PlantBatch
+from ._defaults import VECTOR_DEFAULTS
 from ._pid import PIDConfig
 from ._render import History, render_frame
 from .fault_sampler import FaultSampler
@@ -69,23 +70,23 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self,
         num_envs: int = 1,
         *,
-        max_episode_steps: int | None = 2000,
-        params: NHMSParameters | None = None,
-        dt: float = 1e-3,
-        valve: float = 1e-4,
-        supply: float = 80.0,
-        valve_range: float = 5e-5,
-        supply_range: float = 10.0,
+        max_episode_steps: int | None = VECTOR_DEFAULTS.horizon,
+        params: NHMSParameters | None = VECTOR_DEFAULTS.params,
+        dt: float = VECTOR_DEFAULTS.dt,
+        valve: float = VECTOR_DEFAULTS.valve,
+        supply: float = VECTOR_DEFAULTS.supply,
+        valve_range: float = VECTOR_DEFAULTS.valve_range,
+        supply_range: float = VECTOR_DEFAULTS.supply_range,
         faults: Sequence[Fault] | None = None,
         fault_sampler: FaultSampler | None = _UNSET,
-        noise: SensorNoise | None = None,
-        pid: PIDConfig | bool | None = None,
-        energy_weight: float = 1.0,
-        reward: str = "regulation",
-        regulation_weight: float = 1.0,
-        plant_uncertainty: Any = None,
-        normalize_obs: bool = False,
-        num_threads: int | None = None,
+        noise: SensorNoise | None = VECTOR_DEFAULTS.noise,
+        pid: PIDConfig | bool | None = VECTOR_DEFAULTS.pid,
+        energy_weight: float = VECTOR_DEFAULTS.energy_weight,
+        reward: str = VECTOR_DEFAULTS.reward,
+        regulation_weight: float = VECTOR_DEFAULTS.regulation_weight,
+        plant_uncertainty: Any = VECTOR_DEFAULTS.plant_uncertainty,
+        normalize_obs: bool = VECTOR_DEFAULTS.normalize_obs,
+        num_threads: int | None = VECTOR_DEFAULTS.num_threads,
         render_mode: str | None = None,
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
