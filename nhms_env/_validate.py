@@ -8,18 +8,25 @@ turn ``True`` into 1, ``"1"`` into 1.0 and drop an imaginary part with only a wa
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Set
-from typing import Any
+from collections.abc import Callable, Mapping, Set
+from typing import Any, TypeGuard
 
 import numpy as np
 
 __all__ = [
     "REAL_TYPES",
+    "finite_non_negative",
+    "finite_positive",
+    "in_unit_interval",
     "integer",
+    "is_integer",
     "is_real",
+    "number",
+    "positive_integer",
     "positive_number",
     "real_array",
     "real_number",
+    "whole_number",
 ]
 
 #: Scalar types accepted as real numbers (bool is a subclass of int and is refused apart).
@@ -66,21 +73,62 @@ def positive_number(name: str, value: object, unit: str = "", *, zero: bool = Fa
 def integer(name: str, value: object, minimum: int) -> int:
     """``value`` as an int ``>= minimum`` (Python or numpy integer, not bool), or a ValueError
     naming ``name`` and the bound."""
-    if (
-        isinstance(value, bool | np.bool_)
-        or not isinstance(value, int | np.integer)
-        or value < minimum
-    ):
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r:.40}")
-    return int(value)
+    return whole_number(name, value, f"an integer >= {minimum}", lambda v: v >= minimum)
 
 
 def positive_integer(name: str, value: object, what: str = "a positive integer") -> int:
     """``value`` as an int >= 1 (Python or numpy integer, not bool), or a ValueError saying
     ``name`` must be ``what``."""
-    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer) or value < 1:
+    return whole_number(name, value, what)
+
+
+def is_integer(value: object) -> TypeGuard[int | np.integer[Any]]:
+    """True for a Python or numpy integer, False for bool (and everything else)."""
+    return isinstance(value, int | np.integer) and not isinstance(value, bool | np.bool_)
+
+
+def whole_number(
+    name: str,
+    value: object,
+    what: str = "a positive integer",
+    ok: Callable[[int], bool] = lambda v: v >= 1,
+) -> int:
+    """``value`` as an int (Python or numpy integer, not bool) for which ``ok`` holds (default
+    ``>= 1``), or the ValueError ``"{name} must be {what}, got {value!r}"``: ``what`` says
+    what is allowed, in the words of the caller's docs."""
+    if not (is_integer(value) and ok(int(value))):
         raise ValueError(f"{name} must be {what}, got {value!r:.40}")
     return int(value)
+
+
+def number(
+    name: str, value: object, what: str, ok: Callable[[float], bool] = math.isfinite
+) -> float:
+    """``value`` as a float when it is a real number (Python or numpy int or float; not bool,
+    text or complex) for which ``ok`` holds (default: finite), or the ValueError
+    ``"{name} must be {what}, got {value!r}"``; ``what`` says what is allowed (its unit too).
+
+    ``ok`` sees ``float(value)`` (an integer beyond the float range as +-inf), so a bound
+    written ``0 < v < math.inf`` or ``0 <= v <= 1`` also refuses NaN.
+    """
+    if not (is_real(value) and ok(to_float(value))):
+        raise ValueError(f"{name} must be {what}, got {value!r:.40}")
+    return to_float(value)
+
+
+def finite_positive(v: float) -> bool:
+    """``0 < v < inf`` (False for NaN): a predicate for :func:`number`."""
+    return 0.0 < v < math.inf
+
+
+def finite_non_negative(v: float) -> bool:
+    """``0 <= v < inf`` (False for NaN): a predicate for :func:`number`."""
+    return 0.0 <= v < math.inf
+
+
+def in_unit_interval(v: float) -> bool:
+    """``0 <= v <= 1`` (False for NaN): a predicate for :func:`number`."""
+    return 0.0 <= v <= 1.0
 
 
 def real_array(name: str, value: object, unit: str = "") -> np.ndarray:

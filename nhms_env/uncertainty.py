@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validate import to_float
+from ._validate import number
 from .params import PARAMETER_NAMES, NHMSParameters
 
 __all__ = ["UNCERTAIN_NAMES", "PlantDraw", "PlantUncertainty", "plant_seed"]
@@ -68,9 +68,7 @@ def _mapping(value: Any, what: str) -> dict[str, float]:
     for k, v in value.items():
         if not isinstance(k, str):
             raise ValueError(f"{what}: names must be strings, got {k!r}")
-        if isinstance(v, bool | str | bytes) or not isinstance(v, int | float | np.number):
-            raise ValueError(f"{what}[{k!r}] must be a real number, got {v!r}")
-        out[k] = to_float(v)
+        out[k] = number(f"{what}[{k!r}]", v, "a real number", lambda x: True)
     return out
 
 

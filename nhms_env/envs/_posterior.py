@@ -11,6 +11,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from .._validate import number
 from ..faults import BUILTIN_FAULTS
 from . import _evidence as ev
 from ._bank import NOMINAL, NUISANCE_NAMES
@@ -146,13 +147,11 @@ def log_bayes_factors(
 
 
 def check_number(name: str, v: object, lo: float, hi: float, *, open_lo: bool = True) -> float:
-    ok = isinstance(v, int | float | np.floating) and not isinstance(v, bool)
-    x = float(v) if ok else math.nan  # type: ignore[arg-type]
-    if not (ok and math.isfinite(x) and (x > lo if open_lo else x >= lo) and x <= hi):
-        raise ValueError(
-            f"{name} must be a number in {'(' if open_lo else '['}{lo}, {hi}], got {v!r}"
-        )
-    return x
+    """``v`` as a finite float in ``(lo, hi]`` (``[lo, hi]`` with ``open_lo=False``)."""
+    what = f"a number in {'(' if open_lo else '['}{lo}, {hi}]"
+    return number(
+        name, v, what, lambda x: math.isfinite(x) and (x > lo if open_lo else x >= lo) and x <= hi
+    )
 
 
 def moderated_softmax(logits: np.ndarray, sd: np.ndarray) -> np.ndarray:

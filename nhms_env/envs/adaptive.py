@@ -41,6 +41,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._validate import (
+    finite_non_negative,
+    finite_positive,
+    in_unit_interval,
+    number,
+    positive_integer,
+)
 from .fault_sampler import HYPOTHESES
 from .policies import Policy
 
@@ -106,22 +113,16 @@ class AdaptiveDesignPolicy(Policy):
 
     def __post_init__(self) -> None:
         e = self.energy
-        if isinstance(e, bool) or not isinstance(e, int | float) or not math.isfinite(e) or e <= 0:
-            raise ValueError(f"energy must be a positive finite number, got {e!r}")
+        number("energy", e, "a positive finite number", finite_positive)
         for name in ("pulse_share", "late_share", "in_play", "split"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not 0.0 <= v <= 1.0:
-                raise ValueError(f"{name} must be a number in [0, 1], got {v!r}")
+            number(name, getattr(self, name), "a number in [0, 1]", in_unit_interval)
         if self.pulse_share + self.late_share > 1.0:
             raise ValueError(
                 f"pulse_share + late_share must be <= 1, got {self.pulse_share + self.late_share!r}"
             )
         for name in ("pulse_width", "period", "horizon"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name} must be a positive integer, got {v!r}")
-        if not (isinstance(self.dt, int | float) and math.isfinite(self.dt) and self.dt > 0):
-            raise ValueError(f"dt must be a positive time step in s, got {self.dt!r}")
+            positive_integer(name, getattr(self, name))
+        number("dt", self.dt, "a positive time step in s", finite_positive)
         self._k1 = round(self.pulse_start / self.dt)
         self._k2 = round(self.late_pulse / self.dt)
         if not 0 <= self._k1 < self._k2 or self._k1 + self.pulse_width > self._k2:
@@ -134,10 +135,7 @@ class AdaptiveDesignPolicy(Policy):
                 f"the late pulse ends after the horizon ({self.horizon} steps): move late_pulse"
             )
         lo = self.latest_onset
-        if isinstance(lo, bool) or not isinstance(lo, int | float) or not math.isfinite(lo):
-            raise ValueError(f"latest_onset must be a time >= 0 in s, got {lo!r}")
-        if lo < 0:
-            raise ValueError(f"latest_onset must be a time >= 0 in s, got {lo!r}")
+        number("latest_onset", lo, "a time >= 0 in s", finite_non_negative)
         # the reserve pulse only where a fault can start after the first one
         self._late = float(self.late_share) if lo > self.pulse_start else 0.0
         self._total = float(e) * self.horizon  # the budget as a sum of 0.5 ||a||^2

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import finite_positive, number, positive_integer
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
 from ..stepper import NHMSStepper
@@ -142,8 +143,7 @@ def design_input(
         The candidate grid: tone frequencies (Hz) of each channel and the valve's share of
         the energy.
     """
-    if not (isinstance(energy, int | float) and math.isfinite(energy) and energy > 0):
-        raise ValueError(f"energy must be a positive finite number, got {energy!r}")
+    number("energy", energy, "a positive finite number", finite_positive)
     prm = NHMSParameters.with_base_leakage() if params is None else params
     nz = SensorNoise() if noise is None else noise
     mags = dict(DEFAULT_MAGNITUDES)
@@ -258,8 +258,7 @@ def optimise_cem_energy(
     from .evaluation import run_episodes
 
     for name, v in (("iterations", iterations), ("population", population)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        positive_integer(name, v)
     if not 1 <= elite <= population:
         raise ValueError(f"elite must be in [1, population], got {elite!r}")
     dt = float(env_kwargs.get("dt", 1e-3))

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from gymnasium.utils import seeding
 
-from .._validate import real_number
+from .._validate import positive_integer, real_number
 from ._budget import EnergyBudget
 from .active_diagnosis import build_active
 from .fault_sampler import HYPOTHESES
@@ -154,8 +154,7 @@ def _check_run_args(seeds: Sequence[int], batch: int) -> list[int]:
     out = [int(s) for s in seeds]
     if not out:
         raise ValueError("seeds must hold at least one episode seed")
-    if isinstance(batch, bool) or not isinstance(batch, int) or batch < 1:
-        raise ValueError(f"batch must be a positive integer, got {batch!r}")
+    positive_integer("batch", batch)
     return out
 
 

@@ -9,7 +9,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import real_number
+from .._validate import is_real, real_number
 from ..faults import BUILTIN_FAULTS, Fault, FaultKind
 
 __all__ = ["FAULT_KINDS", "HYPOTHESES", "FaultSampler", "make_fault"]
@@ -33,7 +33,7 @@ _BUILTIN = {k.name: k for k in BUILTIN_FAULTS}
 def _check_onset(onset: Any) -> Any:
     if hasattr(onset, "rvs"):
         return onset
-    if isinstance(onset, int | float | np.floating | np.integer) and not isinstance(onset, bool):
+    if is_real(onset):
         onset = (onset, onset)
     try:
         a, b = (float(v) for v in onset)

@@ -9,6 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .._validate import finite_non_negative, number, whole_number
 from ..faults import Fault
 from ..model import steady_pressure
 from ..params import NHMSParameters
@@ -36,12 +37,10 @@ def build_config(
         kw["fault_sampler"] = FaultSampler() if kw["faults"] is None else None
     if reward not in REWARDS:
         raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
-    rw = regulation_weight
-    if isinstance(rw, bool) or not isinstance(rw, int | float) or not (rw >= 0 and rw < np.inf):
-        raise ValueError(f"regulation_weight must be a finite number >= 0, got {rw!r}")
+    rw = number("regulation_weight", regulation_weight, "a finite number >= 0", finite_non_negative)
     if not isinstance(normalize_obs, bool):
         raise ValueError(f"normalize_obs must be True or False, got {normalize_obs!r}")
-    return EnvConfig.build(**kw), reward, float(rw)
+    return EnvConfig.build(**kw), reward, rw
 
 
 def plant_rewards(plant: PlantBatch, kind: str, weight: float) -> np.ndarray:
@@ -244,11 +243,9 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
         num_threads: int | None = NHMS_DEFAULTS.num_threads,
         render_mode: str | None = None,
     ) -> None:
-        if horizon is not None and (
-            isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1
-        ):
-            raise ValueError(f"horizon must be None or a positive number of steps, got {horizon!r}")
-        self.horizon = None if horizon is None else int(horizon)
+        if horizon is not None:
+            horizon = whole_number("horizon", horizon, "None or a positive number of steps")
+        self.horizon = horizon
         self._k = 0
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")

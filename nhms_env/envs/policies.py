@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from .._validate import positive_integer
+from .._validate import finite_non_negative, number, positive_integer, whole_number
 from ._budget import EnergyBudget
 
 __all__ = [
@@ -49,9 +49,8 @@ class PassivePolicy(Policy):
 
 
 def _energy(v: float) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not (math.isfinite(v) and v >= 0):
-        raise ValueError(f"energy must be a finite number >= 0 (mean 0.5 ||a||^2), got {v!r}")
-    return float(v)
+    what = "a finite number >= 0 (mean 0.5 ||a||^2)"
+    return number("energy", v, what, finite_non_negative)
 
 
 #: Longest horizon a policy takes (GaussianPolicy holds an episode's draws: 160 MB at 1e7).
@@ -59,9 +58,8 @@ MAX_HORIZON = 10**7
 
 
 def _horizon(v: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or not 1 <= v <= MAX_HORIZON:
-        raise ValueError(f"horizon must be an integer number of steps in [1, 1e7], got {v!r}")
-    return v
+    what = "an integer number of steps in [1, 1e7]"
+    return whole_number("horizon", v, what, lambda x: 1 <= x <= MAX_HORIZON)
 
 
 def _pair(name: str, v: float | Sequence[float], lo: float, hi: float) -> np.ndarray:
@@ -140,10 +138,7 @@ class PRBSPolicy(Policy):
 
     def __post_init__(self) -> None:
         self._a = _pair("amplitude", self.amplitude, 0.0, 1.0)
-        if isinstance(self.period, bool) or not isinstance(self.period, int) or self.period < 1:
-            raise ValueError(
-                f"period must be a positive integer number of steps, got {self.period!r}"
-            )
+        positive_integer("period", self.period, "a positive integer number of steps")
         self.reset(self.seed)
 
     def reset(self, seed: int | None = None) -> None:
@@ -328,8 +323,7 @@ def optimise_cem(
         ("population", population),
         ("per_hypothesis", per_hypothesis),
     ):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        positive_integer(name, v)
     if not 1 <= elite <= population:
         raise ValueError(f"elite must be in [1, population], got {elite!r}")
     rng = np.random.default_rng(seed)

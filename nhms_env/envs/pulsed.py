@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .._validate import finite_positive, in_unit_interval, number, positive_integer
 from .policies import Policy
 
 __all__ = ["PulsedPRBSPolicy", "pulsed_at"]
@@ -87,20 +88,12 @@ class PulsedPRBSPolicy(Policy):
     dt: float = 1e-3
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.energy, int | float) and math.isfinite(self.energy)):
-            raise ValueError(f"energy must be a positive finite number, got {self.energy!r}")
-        if self.energy <= 0:
-            raise ValueError(f"energy must be a positive finite number, got {self.energy!r}")
+        number("energy", self.energy, "a positive finite number", finite_positive)
         for name in ("pulse_share", "split"):
-            v = getattr(self, name)
-            if not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
-                raise ValueError(f"{name} must be a number in [0, 1], got {v!r}")
+            number(name, getattr(self, name), "a number in [0, 1]", in_unit_interval)
         for name in ("pulses", "pulse_width", "period", "horizon"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise ValueError(f"{name} must be a positive integer, got {v!r}")
-        if not (isinstance(self.dt, int | float) and self.dt > 0 and math.isfinite(self.dt)):
-            raise ValueError(f"dt must be a positive time step in s, got {self.dt!r}")
+            positive_integer(name, getattr(self, name))
+        number("dt", self.dt, "a positive time step in s", finite_positive)
         if not 0.0 <= self.pulse_start <= self.pulse_end:
             raise ValueError(
                 f"need 0 <= pulse_start <= pulse_end (s), got {self.pulse_start!r}, "
@@ -176,12 +169,9 @@ def pulsed_at(
     at least ``min_width`` steps that stay within amplitude 1 (a full-amplitude step on both
     channels carries 1 unit of 0.5 ||a||^2). ``pulse_end`` defaults to ``pulse_start``;
     the other arguments are the policy's."""
-    if not (isinstance(energy, int | float) and math.isfinite(energy) and energy > 0):
-        raise ValueError(f"energy must be a positive finite number, got {energy!r}")
-    if isinstance(min_width, bool) or not isinstance(min_width, int) or min_width < 1:
-        raise ValueError(f"min_width must be a positive integer, got {min_width!r}")
-    if isinstance(pulses, bool) or not isinstance(pulses, int) or pulses < 1:
-        raise ValueError(f"pulses must be a positive integer, got {pulses!r}")
+    number("energy", energy, "a positive finite number", finite_positive)
+    positive_integer("min_width", min_width)
+    positive_integer("pulses", pulses)
     need = pulse_share * float(energy) * horizon / pulses  # pulse steps at amplitude 1
     return PulsedPRBSPolicy(
         float(energy),

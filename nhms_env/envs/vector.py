@@ -14,6 +14,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from .._validate import is_integer, positive_integer, whole_number
 from ..faults import Fault
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
@@ -89,16 +90,9 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         num_threads: int | None = VECTOR_DEFAULTS.num_threads,
         render_mode: str | None = None,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, int | np.integer)
-            or max_episode_steps < 1
-        ):
-            raise ValueError(
-                f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}"
-            )
+        positive_integer("num_envs", num_envs)
+        if max_episode_steps is not None:
+            whole_number("max_episode_steps", max_episode_steps, "a positive integer or None")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.config, self.reward_kind, self.regulation_weight = build_config(
@@ -161,7 +155,7 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * n
-        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        elif is_integer(seed):
             seeds = [int(seed) + i for i in range(n)]
         else:
             seeds = list(seed)  # type: ignore[arg-type]

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 import numba
 import numpy as np
 
+from .._validate import finite_non_negative, number
 from ..faults import LeakageFault
 from ..model import steady_state
 from ..params import NHMSParameters
@@ -126,9 +127,9 @@ class ExperimentRig:
             "valve_std",
             "settle",
         ):
-            v = getattr(self, f)
-            if not (isinstance(v, int | float) and math.isfinite(v) and v >= 0.0):
-                raise ValueError(f"ExperimentRig.{f} must be a finite number >= 0, got {v!r}")
+            number(
+                f"ExperimentRig.{f}", getattr(self, f), "a finite number >= 0", finite_non_negative
+            )
         if not (math.isfinite(self.bandwidth) and self.bandwidth > 0.0):
             raise ValueError(f"ExperimentRig.bandwidth must be > 0 rad/s, got {self.bandwidth!r}")
 

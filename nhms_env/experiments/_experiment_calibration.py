@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .._validate import number, positive_integer
 from .scenarios import PAPER, PaperCase
 
 if TYPE_CHECKING:
@@ -192,9 +193,7 @@ def calibrated_experiment(
                 f"starts at {t0:g} s, so at most {case.exp_fault_start - t0:g} s, got {stretch}"
             )
     n_runs = _design_runs(max_samples)
-    n_workers = (os.cpu_count() or 1) if workers is None else workers
-    if isinstance(n_workers, bool) or not isinstance(n_workers, int) or n_workers < 1:
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    n_workers = (os.cpu_count() or 1) if workers is None else positive_integer("workers", workers)
     directory = None if cache is None else Path(cache)
     children = np.random.SeedSequence(seed).spawn(len(runs))
     tasks = [
@@ -218,8 +217,7 @@ def calibrated_experiment(
 
 
 def _design_runs(max_samples: float) -> int:
-    if isinstance(max_samples, bool) or not isinstance(max_samples, int | float):
-        raise ValueError(f"max_samples must be a number of samples, got {max_samples!r}")
+    max_samples = number("max_samples", max_samples, "a number of samples", lambda v: True)
     n_runs = int(max_samples // CALIBRATION_RUN_LENGTH) if math.isfinite(max_samples) else -1
     if not MIN_CALIBRATION_RUNS <= n_runs <= MAX_CALIBRATION_RUNS:
         raise ValueError(

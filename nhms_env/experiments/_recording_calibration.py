@@ -17,6 +17,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from .._validate import finite_positive, number
+
 if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.figure import Figure
@@ -78,11 +80,7 @@ def parse_stretch(text: Any) -> tuple[float, float]:
 
 def check_arl0(arl0: Any, dt: float) -> float:
     """``arl0`` [s] checked: finite, > 0 and at most :data:`MAX_ARL0_SAMPLES` samples."""
-    if isinstance(arl0, bool) or not isinstance(arl0, int | float | np.integer | np.floating):
-        raise ValueError(f"--arl0 must be a number of seconds, got {arl0!r}")
-    a = float(arl0)
-    if not (math.isfinite(a) and a > 0.0):
-        raise ValueError(f"--arl0 must be a positive finite number of seconds, got {arl0!r}")
+    a = number("--arl0", arl0, "a positive finite number of seconds", finite_positive)
     if a / dt > MAX_ARL0_SAMPLES:
         raise ValueError(
             f"--arl0 {a:g} s is {a / dt:.3g} samples at {1.0 / dt:g} Hz; at most "

@@ -22,7 +22,6 @@ detection metrics.
 
 from __future__ import annotations
 
-import math
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -31,6 +30,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from .._validate import finite_positive, number
 from ..params import NHMSParameters
 from ._output import output_dir, write_json
 from ._recording_calibration import (
@@ -168,10 +168,7 @@ def _check_calibration_request(
 
 
 def _window_samples(window: Any, dt: float, n: int) -> int:
-    if isinstance(window, bool) or not isinstance(window, int | float | np.floating):
-        raise ValueError(f"--window must be a number of seconds, got {window!r}")
-    if not (math.isfinite(window) and window > 0):
-        raise ValueError(f"--window must be a positive finite number of seconds, got {window!r}")
+    window = number("--window", window, "a positive finite number of seconds", finite_positive)
     samples = float(window) / dt  # may overflow to inf: compared, never rounded, first
     if not 3.0 <= samples <= n:
         raise ValueError(

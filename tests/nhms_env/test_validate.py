@@ -1,12 +1,14 @@
-"""nhms_env._validate.positive_number and integer, and the callers that used to copy them."""
+"""nhms_env._validate (the one number checker) and the callers that used to copy it."""
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 import pytest
 
+from nhms_env import envs
 from nhms_env._validate import integer, positive_number
 from nhms_env.envs import PIDConfig
 from nhms_env.experiments import reproduce
@@ -81,3 +83,59 @@ def test_pid_config_keeps_valid_values_as_floats() -> None:
 def test_reproduce_names_bad_seed_counts(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         reproduce(None, **kwargs)
+
+
+_BAD_NUMBERS = (True, np.bool_(False), "1", b"1", 1 + 0j, np.complex128(1), None, [1.0])
+
+
+def test_number_accepts_real_scalars_and_applies_the_predicate() -> None:
+    from nhms_env._validate import finite_positive, in_unit_interval, number
+
+    assert number("x", np.int64(3), "a number") == 3.0 and type(number("x", 3, "n")) is float
+    assert number("x", 10**400, "any", lambda v: True) == math.inf  # int beyond float range
+    assert number("p", np.float32(0.25), "in [0, 1]", in_unit_interval) == 0.25
+    for bad in (*_BAD_NUMBERS, math.nan, math.inf, 0.0, -1):
+        with pytest.raises(ValueError, match=r"^timeout must be a positive number of s, got "):
+            number("timeout", bad, "a positive number of s", finite_positive)
+
+
+def test_whole_number_refuses_bool_float_and_what_the_predicate_refuses() -> None:
+    from nhms_env._validate import is_integer, whole_number
+
+    assert type(whole_number("n", np.int32(4))) is int and whole_number("n", 4) == 4
+    for bad in (*_BAD_NUMBERS, 2.0, np.float64(2), 0, -3):
+        with pytest.raises(ValueError, match=r"^n must be a positive integer, got "):
+            whole_number("n", bad)
+    with pytest.raises(ValueError, match=r"seed must be in \[0, 4\), got 4"):
+        whole_number("seed", 4, "in [0, 4)", lambda v: 0 <= v < 4)
+    assert is_integer(np.uint8(1)) and not is_integer(True) and not is_integer(1.0)
+
+
+@pytest.mark.parametrize(
+    ("call", "match"),
+    [
+        (
+            lambda: envs.NHMSEnv(regulation_weight=True),
+            "regulation_weight must be a finite number >= 0",
+        ),
+        (
+            lambda: envs.NHMSEnv(horizon=2.0),
+            "horizon must be None or a positive number of steps, got 2.0",
+        ),
+        (lambda: envs.NHMSVectorEnv(True), "num_envs must be a positive integer, got True"),
+        (
+            lambda: envs.NHMSVectorEnv(1, max_episode_steps=0),
+            "max_episode_steps must be a positive integer",
+        ),
+        (lambda: envs.PulsedPRBSPolicy(True), "energy must be a positive finite number, got True"),
+        (
+            lambda: envs.PulsedPRBSPolicy(0.1, split=True),
+            r"split must be a number in \[0, 1\], got True",
+        ),
+        (lambda: envs.SinusoidPolicy(energy=-1.0), r"energy must be a finite number >= 0 \(mean"),
+        (lambda: envs.PRBSPolicy(period=True), "period must be a positive integer number of steps"),
+    ],
+)
+def test_env_and_policy_checks_name_the_argument(call: Callable[[], object], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        call()

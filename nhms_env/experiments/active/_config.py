@@ -8,7 +8,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..._validate import positive_integer, real_number
+from ..._validate import positive_integer, real_number, whole_number
 
 __all__ = ["DEFAULT_NUISANCE", "MAX_EPISODES_PER_CLASS", "ActiveConfig"]
 
@@ -93,9 +93,8 @@ class ActiveConfig:
             raise ValueError(f"episodes_per_class must be <= {MAX_EPISODES_PER_CLASS}, got {n}")
         object.__setattr__(self, "episodes_per_class", n)
         object.__setattr__(self, "chunk_size", positive_integer("chunk_size", self.chunk_size))
-        s = self.seed
-        if isinstance(s, bool) or not isinstance(s, int) or not 0 <= s < 2**32:
-            raise ValueError(f"seed must be an integer in [0, 2**32), got {s!r}")
+        s = whole_number("seed", self.seed, "an integer in [0, 2**32)", lambda v: 0 <= v < 2**32)
+        object.__setattr__(self, "seed", s)
         scale = real_number("magnitude_scale", self.magnitude_scale)
         if not (scale > 0 and math.isfinite(scale)):
             raise ValueError(f"magnitude_scale must be a positive finite number, got {scale!r}")

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import math
 import os
 import pickle
 import time
 from pathlib import Path
 from typing import Any
 
+from ..._validate import finite_positive, number, positive_integer
 from ..montecarlo import CONNECT_TIMEOUT
 from ..montecarlo._backends import execute_kept
 from . import _checkpoint
@@ -108,14 +108,10 @@ def run_active(
         raise ValueError(f"config must be an ActiveConfig, got {config!r}")
     if out is not None:
         check_output_dir(out, force)
-    if workers is not None and (
-        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
-    ):
-        raise ValueError(f"workers must be a positive integer, got {workers!r}")
-    nw = (os.cpu_count() or 1) if workers is None else workers
-    t = scheduler_timeout
-    if isinstance(t, bool) or not isinstance(t, int | float) or not 0 < t < math.inf:
-        raise ValueError(f"scheduler_timeout must be a positive number of seconds, got {t!r}")
+    nw = (os.cpu_count() or 1) if workers is None else positive_integer("workers", workers)
+    t = number(
+        "scheduler_timeout", scheduler_timeout, "a positive number of seconds", finite_positive
+    )
     t0 = time.perf_counter()
     factories = _factories(config, scheduler is not None or nw > 1)
     seeds = config.episode_seeds()
@@ -138,7 +134,7 @@ def run_active(
         unit="episode",
         workers=nw,
         scheduler=scheduler,
-        timeout=float(t),
+        timeout=t,
         progress=progress,
         ckpt=ckpt,
         save=lambda path, finished: _checkpoint.save(path, config, finished, total),

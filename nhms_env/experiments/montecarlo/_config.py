@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from ..._validate import number, whole_number
 from ...uncertainty import UNCERTAIN_NAMES, PlantUncertainty
 from ..scenarios import BENCHMARK_SCENARIOS, PAPER, Scenario
 from ._spec_parse import parse_detectors, parse_names
@@ -49,10 +50,8 @@ ARL0_SAMPLES = 1e7
 
 
 def _count(v: Any, name: str, minimum: int) -> int:
-    if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < minimum:
-        what = "a positive" if minimum == 1 else "a non-negative"
-        raise ValueError(f"{name} must be {what} integer, got {v!r}")
-    return int(v)
+    what = "a positive integer" if minimum == 1 else "a non-negative integer"
+    return whole_number(name, v, what, lambda x: x >= minimum)
 
 
 def run_seed(seed: int, scenario: int, run: int) -> np.random.SeedSequence:
@@ -168,12 +167,7 @@ class BenchmarkConfig:
         if self.detectors is None:
             object.__setattr__(self, "detectors", benchmark_detectors(self.window))
         self._check_detectors()
-        if isinstance(self.valve, bool) or not isinstance(
-            self.valve, int | float | np.integer | np.floating
-        ):
-            raise ValueError(f"valve must be an opening in (0, 1e-2] m, got {self.valve!r}")
-        if not 0.0 < self.valve <= 1e-2:
-            raise ValueError(f"valve must be an opening in (0, 1e-2] m, got {self.valve}")
+        number("valve", self.valve, "an opening in (0, 1e-2] m", lambda v: 0.0 < v <= 1e-2)
         self._check_timing()
         need = self.result_bytes
         if need > MAX_RESULT_BYTES:
@@ -187,21 +181,19 @@ class BenchmarkConfig:
     def _check_arl0(self) -> None:
         a = self.arl0_s
         if a is not None:
-            ok = not isinstance(a, bool) and isinstance(a, int | float | np.integer | np.floating)
-            if not (ok and 2 * PAPER.dt <= a <= MAX_ARL0_S):
-                raise ValueError(
-                    f"arl0_s (--arl0) must be an in-control ARL in seconds from "
-                    f"{2 * PAPER.dt:g} (two samples) to {MAX_ARL0_S:g} (11.6 days), got {a!r}"
-                )
-            object.__setattr__(self, "arl0_s", float(a))
-        b = self.arl0_max_samples
-        ok = not isinstance(b, bool) and isinstance(b, int | float | np.integer | np.floating)
-        if not (ok and 1e5 <= b < math.inf):
-            raise ValueError(
-                f"arl0_max_samples (--arl0-samples) must be a finite number of samples >= 1e5, "
-                f"got {b!r}"
+            what = (
+                f"an in-control ARL in seconds from {2 * PAPER.dt:g} (two samples) to "
+                f"{MAX_ARL0_S:g} (11.6 days)"
             )
-        object.__setattr__(self, "arl0_max_samples", float(b))
+            a = number("arl0_s (--arl0)", a, what, lambda v: 2 * PAPER.dt <= v <= MAX_ARL0_S)
+            object.__setattr__(self, "arl0_s", a)
+        b = number(
+            "arl0_max_samples (--arl0-samples)",
+            self.arl0_max_samples,
+            "a finite number of samples >= 1e5",
+            lambda v: 1e5 <= v < math.inf,
+        )
+        object.__setattr__(self, "arl0_max_samples", b)
 
     def _check_scenarios(self) -> None:
         if not isinstance(self.scenarios, tuple) or not self.scenarios:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import math
 import os
 import pickle
 import time
@@ -10,6 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from ..._validate import finite_positive, number, positive_integer
 from . import _checkpoint
 from ._backends import BenchmarkIncompleteError, ExecutionLost, execute_kept
 from ._chunk import run_chunk
@@ -24,18 +24,6 @@ from ._specs import DetectorSpec
 from ._tables import build_tables
 
 __all__ = ["BenchmarkIncompleteError", "run_benchmark"]
-
-
-def _positive_int(v: Any, name: str) -> int:
-    if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-        raise ValueError(f"{name} must be a positive integer, got {v!r}")
-    return v
-
-
-def _timeout(v: Any) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float) or not 0 < v < math.inf:
-        raise ValueError(f"scheduler_timeout must be a positive number of seconds, got {v!r}")
-    return float(v)
 
 
 def _with_factories(cfg: BenchmarkConfig, parallel: bool) -> BenchmarkConfig:
@@ -147,8 +135,10 @@ def run_benchmark(
         raise ValueError(f"config must be a BenchmarkConfig, got {config!r}")
     if out is not None:
         check_output_dir(out, force)
-    nw = (os.cpu_count() or 1) if workers is None else _positive_int(workers, "workers")
-    timeout = _timeout(scheduler_timeout)
+    nw = (os.cpu_count() or 1) if workers is None else positive_integer("workers", workers)
+    timeout = number(
+        "scheduler_timeout", scheduler_timeout, "a positive number of seconds", finite_positive
+    )
     ckpt = _checkpoint_dir(out, checkpoint)
     if ckpt is not None:
         check_name(ckpt, f"checkpoint {str(ckpt)!r} (kept if the workers are lost)")

@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from ..._validate import is_real
 from ..scenarios import PAPER
 from ._resolve import probe, resolve
 from ._specs import GRID_FACTORS, DetectorSpec, benchmark_detectors, describe, real_value
@@ -26,7 +27,7 @@ def default_threshold(spec: str | Callable[..., Any], params: Mapping[str, Any])
     """The default value of a detector's threshold parameter (for its nominal threshold)."""
     p = probe(spec, params)
     value = getattr(p.example, p.threshold_param, None)
-    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+    if not is_real(value):
         value = None
     if value is None or not math.isfinite(value) or value <= 0:
         raise ValueError(

@@ -31,13 +31,13 @@ Specs of other registry detectors and of ``--detectors`` text are built in ``_sp
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
+from ..._validate import number
 from ..scenarios import PAPER
 
 __all__ = [
@@ -56,12 +56,8 @@ GRID_FACTORS = (0.1, 10.0, 41)
 
 
 def real_value(v: Any, what: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
-        raise ValueError(f"{what} must be a finite real number, got {v!r}")
-    f = float(v)
-    if not math.isfinite(f):
-        raise ValueError(f"{what} must be a finite real number, got {v!r}")
-    return f
+    """``v`` as a finite float, or a ValueError naming ``what``."""
+    return number(what, v, "a finite real number")
 
 
 @dataclass(frozen=True)
