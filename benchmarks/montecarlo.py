@@ -40,7 +40,7 @@ from nhms_env.experiments.montecarlo import BenchmarkConfig, run_benchmark
 from nhms_env.experiments.scenarios import Scenario, paper_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
-DETECTORS = "glrt_fixed,glrt_adaptive,cusum,glr_cusum"
+DETECTORS = "fixed_threshold_glrt,adaptive_glrt,cusum,glr_cusum"
 
 # Runs in a fresh interpreter with one version's code first on sys.path; the API it uses
 # (from_names, BenchmarkConfig(runs, scenarios, detectors, chunk_size), summary_text) is

@@ -307,7 +307,8 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         metavar="NAME[@THRESHOLD],...",
         help="comma-separated detectors, each once (default: the benchmark's own): "
-        "glrt_fixed, glrt_adaptive, cusum, glr_cusum, ewma, variance_cusum, or any registry "
+        "fixed_threshold_glrt, adaptive_glrt (aliases glrt_fixed, glrt_adaptive), cusum, "
+        "glr_cusum, ewma, variance_cusum, or any registry "
         "spec (package.module:Class, a registered name, an nhms.detectors entry point), whose "
         "grid spans 1/10 to 10 times its nominal threshold; @THRESHOLD sets the nominal "
         "threshold (default: the built-in's, or the detector's default)",

@@ -126,11 +126,11 @@ def test_arl0_samples_alone_and_bad_budget(nhms, tmp_path: Path, snapshot) -> No
 
 def test_arl0_within_warm_up_is_a_user_error(nhms, tmp_path: Path, snapshot) -> None:
     """The windowed GLRT cannot alarm in its first 1200 samples: ARL0 = 0.5 s is refused
-    before any run, naming the detector."""
+    before any run, naming the detector (given by its former name, named by the registry's)."""
     before = snapshot(tmp_path)
     args = ["benchmark", "--out", str(tmp_path / "b"), "--runs", "2", "--quiet", "--workers"]
     args += ["1", "--detectors", "glrt_fixed", "--arl0", "0.5", "--arl0-samples", "2e5"]
-    nhms(*args).assert_user_error("glrt_fixed", "warm-up")
+    nhms(*args).assert_user_error("fixed_threshold_glrt", "warm-up")
     assert snapshot(tmp_path) == before
 
 
@@ -171,7 +171,7 @@ def test_statistic_noise_equals_the_benchmark_chain(cuts: list[int], seed: int) 
     the windowed GLRT statistic of the whole stream, as the benchmark computes it per run;
     and the hysteresis on it is the paper's AdaptiveGLRT."""
     specs = benchmark_detectors(window=50)
-    spec = next(s for s in specs if s.name == "glrt_adaptive")
+    spec = next(s for s in specs if s.name == "adaptive_glrt")
     det, noise = calibration_target(spec, resolve_all(specs))
     assert isinstance(noise, StatisticNoise)
     rng = np.random.default_rng(seed)

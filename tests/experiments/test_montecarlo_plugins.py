@@ -165,7 +165,8 @@ def test_registered_name_and_class_object(plugins) -> None:
 
 
 def test_benchmark_glrts_are_the_paper_detectors() -> None:
-    """glrt_adaptive (hysteresis on Eq. 41 of glrt_fixed's statistic) equals AdaptiveGLRT."""
+    """adaptive_glrt (hysteresis on Eq. 41 of fixed_threshold_glrt's statistic) equals
+    AdaptiveGLRT."""
     cfg = BenchmarkConfig.from_names(runs=1, scenarios="leak_step_0.2")
     x = simulate_residuals(cfg, 1, 0, 1)[0][10000:]
     fixed, adaptive = benchmark_detectors()[:2]
@@ -199,6 +200,28 @@ def test_benchmark_glrts_are_the_paper_detectors() -> None:
 def test_bad_detector_lists(plugins, text: str, msg: str) -> None:
     with pytest.raises(ValueError, match=re.escape(msg)):
         parse_detectors(text)
+
+
+def test_the_benchmark_names_its_detectors_as_the_registry_does() -> None:
+    """One vocabulary: every built-in spec's name is a registry name, and the former names
+    are aliases that give the same spec under the registry's name (a threshold kept)."""
+    from nhms_env.experiments.montecarlo import DETECTOR_ALIASES
+
+    names = [s.name for s in benchmark_detectors()]
+    assert names[:2] == ["fixed_threshold_glrt", "adaptive_glrt"]
+    assert set(names) <= set(detectors.detector_names())
+    assert set(DETECTOR_ALIASES.values()) <= set(names)
+    old = parse_detectors("glrt_fixed,glrt_adaptive@20")
+    new = parse_detectors("fixed_threshold_glrt,adaptive_glrt@20")
+
+    def key(specs: tuple[DetectorSpec, ...]) -> list[tuple[Any, ...]]:
+        return [(s.name, s.detector, s.nominal, s.grid, s.params, s.in_control) for s in specs]
+
+    assert key(old) == key(new)
+    assert [s.name for s in old] == ["fixed_threshold_glrt", "adaptive_glrt@20"]
+    assert old[1].input is not None and old[1].input.name == "fixed_threshold_glrt"
+    with pytest.raises(ValueError, match="listed twice"):
+        BenchmarkConfig.from_names(detectors="glrt_fixed,fixed_threshold_glrt")
 
 
 def test_parse_sets_nominal_and_keeps_builtin_grid() -> None:

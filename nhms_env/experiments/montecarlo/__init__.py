@@ -73,12 +73,13 @@ from ._result import BenchmarkResult
 from ._run import BenchmarkIncompleteError, run_benchmark
 from ._scheduler import CONNECT_TIMEOUT
 from ._spec_parse import detector_spec, parse_detectors
-from ._specs import DETECTORS, DetectorSpec, benchmark_detectors
+from ._specs import DETECTOR_ALIASES, DETECTORS, DetectorSpec, benchmark_detectors
 
 __all__ = [
     "ARL0_SAMPLES",
     "CONNECT_TIMEOUT",
     "DETECTORS",
+    "DETECTOR_ALIASES",
     "EQUAL_ARL_COLUMNS",
     "MAX_ARL0_S",
     "MAX_RESULT_BYTES",

@@ -18,7 +18,14 @@ import numpy as np
 from ..._validate import is_real
 from ..scenarios import PAPER
 from ._resolve import probe, resolve
-from ._specs import GRID_FACTORS, DetectorSpec, benchmark_detectors, describe, real_value
+from ._specs import (
+    DETECTOR_ALIASES,
+    GRID_FACTORS,
+    DetectorSpec,
+    benchmark_detectors,
+    describe,
+    real_value,
+)
 
 __all__ = ["default_threshold", "detector_spec", "parse_detectors", "parse_names"]
 
@@ -110,17 +117,21 @@ def parse_detectors(
 ) -> tuple[DetectorSpec, ...]:
     """Specs from ``"NAME[@THRESHOLD],..."``.
 
-    ``NAME`` is one of the benchmark's own detectors (:func:`benchmark_detectors`: tuned grids)
-    or any detector spec of the registry (``package.module:Class``, a registered name, an
-    entry point), whose grid is derived from its nominal threshold (:func:`detector_spec`).
-    ``@THRESHOLD`` sets the nominal threshold (default: the built-in's, or the detector's
-    default). Each name may appear once.
+    ``NAME`` is one of the benchmark's own detectors (:func:`benchmark_detectors`: tuned grids;
+    the former names of :data:`DETECTOR_ALIASES` are accepted and become the registry's in
+    the tables) or any detector spec of the registry (``package.module:Class``, a registered
+    name, an entry point), whose grid is derived from its nominal threshold
+    (:func:`detector_spec`). ``@THRESHOLD`` sets the nominal threshold (default: the
+    built-in's, or the detector's default). Each detector may appear once.
     """
     own = {d.name: d for d in benchmark_detectors(window)}
     specs = []
     for token in _split(text, "detectors"):
         base, at, thr = token.rpartition("@") if "@" in token else (token, "", "")
         base = base.strip()
+        if base in DETECTOR_ALIASES:
+            base = DETECTOR_ALIASES[base]
+            token = base + at + thr
         nominal = None
         if at:
             try:

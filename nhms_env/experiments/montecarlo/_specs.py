@@ -42,6 +42,7 @@ from ..scenarios import PAPER
 
 __all__ = [
     "DETECTORS",
+    "DETECTOR_ALIASES",
     "GRID_FACTORS",
     "DetectorSpec",
     "benchmark_detectors",
@@ -189,8 +190,16 @@ def _geom(a: float, b: float, n: int = 40) -> tuple[float, ...]:
     return tuple(float(v) for v in np.geomspace(a, b, n))
 
 
+#: The benchmark's former names of its two GLRTs, still accepted (``--detectors`` and
+#: :func:`parse_detectors`); the tables name them by the registry's names.
+DETECTOR_ALIASES = {"glrt_fixed": "fixed_threshold_glrt", "glrt_adaptive": "adaptive_glrt"}
+
+
 def benchmark_detectors(window: int = PAPER.window) -> tuple[DetectorSpec, ...]:
     """The benchmark's own detectors, with grids tuned to the NHMS leakage residual.
+
+    Each is named as the detector registry names the detector it computes
+    (:data:`DETECTOR_ALIASES` lists the benchmark's former names).
 
     Parameters
     ----------
@@ -200,7 +209,7 @@ def benchmark_detectors(window: int = PAPER.window) -> tuple[DetectorSpec, ...]:
     from detectors import adaptive_cusum
 
     glrt = DetectorSpec(
-        "glrt_fixed",
+        "fixed_threshold_glrt",
         "windowed_glrt",
         PAPER.fixed_threshold,
         _geom(5.0, 2000.0),
@@ -212,7 +221,7 @@ def benchmark_detectors(window: int = PAPER.window) -> tuple[DetectorSpec, ...]:
     return (
         glrt,
         DetectorSpec(
-            "glrt_adaptive",
+            "adaptive_glrt",
             "hysteresis",
             PAPER.h1,
             tuple(float(v) for v in np.linspace(1.0, 89.0, 45)),
