@@ -25,10 +25,12 @@ from typing import Any
 
 import numpy as np
 
+from .._validate import finite_positive, number, positive_integer
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
 from ..stepper import NHMSStepper
 from ._bank import NUISANCE_NAMES, SIMULATED, _field
+from ._defaults import PLANT_DEFAULTS
 from .fault_sampler import DEFAULT_MAGNITUDES, FAULT_KINDS, FaultSampler, make_fault
 from .policies import SinusoidPolicy, stratified_seeds
 
@@ -109,13 +111,13 @@ def _params_at(p: NHMSParameters, name: str, logf: float) -> NHMSParameters:
 def design_input(
     energy: float,
     *,
-    params: NHMSParameters | None = None,
-    dt: float = 1e-3,
-    valve: float = 1e-4,
-    supply: float = 80.0,
-    valve_range: float = 5e-5,
-    supply_range: float = 10.0,
-    noise: SensorNoise | None = None,
+    params: NHMSParameters | None = PLANT_DEFAULTS.params,
+    dt: float = PLANT_DEFAULTS.dt,
+    valve: float = PLANT_DEFAULTS.valve,
+    supply: float = PLANT_DEFAULTS.supply,
+    valve_range: float = PLANT_DEFAULTS.valve_range,
+    supply_range: float = PLANT_DEFAULTS.supply_range,
+    noise: SensorNoise | None = PLANT_DEFAULTS.noise,
     magnitudes: Mapping[str, tuple[float, float]] | None = None,
     nuisance: Mapping[str, float] | None = None,
     duration: float = 0.5,
@@ -141,8 +143,7 @@ def design_input(
         The candidate grid: tone frequencies (Hz) of each channel and the valve's share of
         the energy.
     """
-    if not (isinstance(energy, int | float) and math.isfinite(energy) and energy > 0):
-        raise ValueError(f"energy must be a positive finite number, got {energy!r}")
+    number("energy", energy, "a positive finite number", finite_positive)
     prm = NHMSParameters.with_base_leakage() if params is None else params
     nz = SensorNoise() if noise is None else noise
     mags = dict(DEFAULT_MAGNITUDES)
@@ -257,8 +258,7 @@ def optimise_cem_energy(
     from .evaluation import run_episodes
 
     for name, v in (("iterations", iterations), ("population", population)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise ValueError(f"{name} must be a positive integer, got {v!r}")
+        positive_integer(name, v)
     if not 1 <= elite <= population:
         raise ValueError(f"elite must be in [1, population], got {elite!r}")
     dt = float(env_kwargs.get("dt", 1e-3))

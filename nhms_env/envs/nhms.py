@@ -9,12 +9,14 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .._validate import finite_non_negative, number, whole_number
 from ..faults import Fault
 from ..model import steady_pressure
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
 from ._config import EnvConfig
 from ._core import PlantBatch
+from ._defaults import NHMS_DEFAULTS
 from ._pid import PIDConfig
 from ._render import History, render_frame
 from .fault_sampler import FaultSampler
@@ -35,12 +37,10 @@ def build_config(
         kw["fault_sampler"] = FaultSampler() if kw["faults"] is None else None
     if reward not in REWARDS:
         raise ValueError(f"reward must be one of {REWARDS}, got {reward!r}")
-    rw = regulation_weight
-    if isinstance(rw, bool) or not isinstance(rw, int | float) or not (rw >= 0 and rw < np.inf):
-        raise ValueError(f"regulation_weight must be a finite number >= 0, got {rw!r}")
+    rw = number("regulation_weight", regulation_weight, "a finite number >= 0", finite_non_negative)
     if not isinstance(normalize_obs, bool):
         raise ValueError(f"normalize_obs must be True or False, got {normalize_obs!r}")
-    return EnvConfig.build(**kw), reward, float(rw)
+    return EnvConfig.build(**kw), reward, rw
 
 
 def plant_rewards(plant: PlantBatch, kind: str, weight: float) -> np.ndarray:
@@ -224,30 +224,28 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
     def __init__(
         self,
         *,
-        params: NHMSParameters | None = None,
-        dt: float = 1e-3,
-        valve: float = 1e-4,
-        supply: float = 80.0,
-        valve_range: float = 5e-5,
-        supply_range: float = 10.0,
+        params: NHMSParameters | None = NHMS_DEFAULTS.params,
+        dt: float = NHMS_DEFAULTS.dt,
+        valve: float = NHMS_DEFAULTS.valve,
+        supply: float = NHMS_DEFAULTS.supply,
+        valve_range: float = NHMS_DEFAULTS.valve_range,
+        supply_range: float = NHMS_DEFAULTS.supply_range,
         faults: Sequence[Fault] | None = None,
         fault_sampler: FaultSampler | None = _UNSET,
-        noise: SensorNoise | None = None,
-        pid: PIDConfig | bool | None = None,
-        energy_weight: float = 1.0,
-        reward: str = "regulation",
-        regulation_weight: float = 1.0,
-        plant_uncertainty: Any = None,
-        normalize_obs: bool = False,
-        horizon: int | None = 2000,
-        num_threads: int | None = 1,
+        noise: SensorNoise | None = NHMS_DEFAULTS.noise,
+        pid: PIDConfig | bool | None = NHMS_DEFAULTS.pid,
+        energy_weight: float = NHMS_DEFAULTS.energy_weight,
+        reward: str = NHMS_DEFAULTS.reward,
+        regulation_weight: float = NHMS_DEFAULTS.regulation_weight,
+        plant_uncertainty: Any = NHMS_DEFAULTS.plant_uncertainty,
+        normalize_obs: bool = NHMS_DEFAULTS.normalize_obs,
+        horizon: int | None = NHMS_DEFAULTS.horizon,
+        num_threads: int | None = NHMS_DEFAULTS.num_threads,
         render_mode: str | None = None,
     ) -> None:
-        if horizon is not None and (
-            isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1
-        ):
-            raise ValueError(f"horizon must be None or a positive number of steps, got {horizon!r}")
-        self.horizon = None if horizon is None else int(horizon)
+        if horizon is not None:
+            horizon = whole_number("horizon", horizon, "None or a positive number of steps")
+        self.horizon = horizon
         self._k = 0
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")

@@ -14,10 +14,12 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from .._validate import is_integer, positive_integer, whole_number
 from ..faults import Fault
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
 from ._core import PlantBatch
+from ._defaults import VECTOR_DEFAULTS
 from ._pid import PIDConfig
 from ._render import History, render_frame
 from .fault_sampler import FaultSampler
@@ -69,35 +71,28 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self,
         num_envs: int = 1,
         *,
-        max_episode_steps: int | None = 2000,
-        params: NHMSParameters | None = None,
-        dt: float = 1e-3,
-        valve: float = 1e-4,
-        supply: float = 80.0,
-        valve_range: float = 5e-5,
-        supply_range: float = 10.0,
+        max_episode_steps: int | None = VECTOR_DEFAULTS.horizon,
+        params: NHMSParameters | None = VECTOR_DEFAULTS.params,
+        dt: float = VECTOR_DEFAULTS.dt,
+        valve: float = VECTOR_DEFAULTS.valve,
+        supply: float = VECTOR_DEFAULTS.supply,
+        valve_range: float = VECTOR_DEFAULTS.valve_range,
+        supply_range: float = VECTOR_DEFAULTS.supply_range,
         faults: Sequence[Fault] | None = None,
         fault_sampler: FaultSampler | None = _UNSET,
-        noise: SensorNoise | None = None,
-        pid: PIDConfig | bool | None = None,
-        energy_weight: float = 1.0,
-        reward: str = "regulation",
-        regulation_weight: float = 1.0,
-        plant_uncertainty: Any = None,
-        normalize_obs: bool = False,
-        num_threads: int | None = None,
+        noise: SensorNoise | None = VECTOR_DEFAULTS.noise,
+        pid: PIDConfig | bool | None = VECTOR_DEFAULTS.pid,
+        energy_weight: float = VECTOR_DEFAULTS.energy_weight,
+        reward: str = VECTOR_DEFAULTS.reward,
+        regulation_weight: float = VECTOR_DEFAULTS.regulation_weight,
+        plant_uncertainty: Any = VECTOR_DEFAULTS.plant_uncertainty,
+        normalize_obs: bool = VECTOR_DEFAULTS.normalize_obs,
+        num_threads: int | None = VECTOR_DEFAULTS.num_threads,
         render_mode: str | None = None,
     ) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        if max_episode_steps is not None and (
-            isinstance(max_episode_steps, bool)
-            or not isinstance(max_episode_steps, int | np.integer)
-            or max_episode_steps < 1
-        ):
-            raise ValueError(
-                f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}"
-            )
+        positive_integer("num_envs", num_envs)
+        if max_episode_steps is not None:
+            whole_number("max_episode_steps", max_episode_steps, "a positive integer or None")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.config, self.reward_kind, self.regulation_weight = build_config(
@@ -160,7 +155,7 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * n
-        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        elif is_integer(seed):
             seeds = [int(seed) + i for i in range(n)]
         else:
             seeds = list(seed)  # type: ignore[arg-type]

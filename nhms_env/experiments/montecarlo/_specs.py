@@ -31,17 +31,18 @@ Specs of other registry detectors and of ``--detectors`` text are built in ``_sp
 from __future__ import annotations
 
 import functools
-import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
+from ..._validate import number
 from ..scenarios import PAPER
 
 __all__ = [
     "DETECTORS",
+    "DETECTOR_ALIASES",
     "GRID_FACTORS",
     "DetectorSpec",
     "benchmark_detectors",
@@ -56,12 +57,8 @@ GRID_FACTORS = (0.1, 10.0, 41)
 
 
 def real_value(v: Any, what: str) -> float:
-    if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
-        raise ValueError(f"{what} must be a finite real number, got {v!r}")
-    f = float(v)
-    if not math.isfinite(f):
-        raise ValueError(f"{what} must be a finite real number, got {v!r}")
-    return f
+    """``v`` as a finite float, or a ValueError naming ``what``."""
+    return number(what, v, "a finite real number")
 
 
 @dataclass(frozen=True)
@@ -193,8 +190,16 @@ def _geom(a: float, b: float, n: int = 40) -> tuple[float, ...]:
     return tuple(float(v) for v in np.geomspace(a, b, n))
 
 
+#: The benchmark's former names of its two GLRTs, still accepted (``--detectors`` and
+#: :func:`parse_detectors`); the tables name them by the registry's names.
+DETECTOR_ALIASES = {"glrt_fixed": "fixed_threshold_glrt", "glrt_adaptive": "adaptive_glrt"}
+
+
 def benchmark_detectors(window: int = PAPER.window) -> tuple[DetectorSpec, ...]:
     """The benchmark's own detectors, with grids tuned to the NHMS leakage residual.
+
+    Each is named as the detector registry names the detector it computes
+    (:data:`DETECTOR_ALIASES` lists the benchmark's former names).
 
     Parameters
     ----------
@@ -204,7 +209,7 @@ def benchmark_detectors(window: int = PAPER.window) -> tuple[DetectorSpec, ...]:
     from detectors.adaptive import adaptive_cusum
 
     glrt = DetectorSpec(
-        "glrt_fixed",
+        "fixed_threshold_glrt",
         "windowed_glrt",
         PAPER.fixed_threshold,
         _geom(5.0, 2000.0),
@@ -216,7 +221,7 @@ def benchmark_detectors(window: int = PAPER.window) -> tuple[DetectorSpec, ...]:
     return (
         glrt,
         DetectorSpec(
-            "glrt_adaptive",
+            "adaptive_glrt",
             "hysteresis",
             PAPER.h1,
             tuple(float(v) for v in np.linspace(1.0, 89.0, 45)),
