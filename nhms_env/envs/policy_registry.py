@@ -7,7 +7,9 @@
    ``sinusoid``, ``prbs``, ``pulsed``, ``designed``, ``adaptive``);
 2. ``"sb3:PATH.zip"``: a saved Stable-Baselines3 model (PPO, A2C, SAC, TD3 or DDPG, tried in
    that order; optional extra ``nhms[rl]``), wrapped in :class:`~nhms_env.envs.sb3.SB3Policy`
-   (deterministic, capped at the budget);
+   (deterministic, capped at the budget), or, for a model saved from
+   :func:`~nhms_env.envs.sb3.train_recipe`, in its
+   :class:`~nhms_env.envs.sb3.PulseSchedulePolicy` at the run's budget;
 3. ``"package.module:Name"``: ``Name`` is imported from the module;
 4. a name published by an installed distribution in the entry-point group ``nhms.policies``
    (``[project.entry-points."nhms.policies"] mine = "mypkg.policies:MyPolicy"``).
@@ -126,6 +128,12 @@ class _SB3Factory:
             except Exception as exc:  # the wrong algorithm fails in many ways; try the next
                 errors.append(f"{name}: {type(exc).__name__}")
                 continue
+            recipe = getattr(model, "nhms_recipe", None)  # saved by sb3.train_recipe
+            if isinstance(recipe, dict):
+                from .sb3 import PulseSchedulePolicy
+
+                kw = recipe | {"energy": energy, "horizon": horizon}
+                return PulseSchedulePolicy(model, deterministic=deterministic, **kw)
             return SB3Policy(model, deterministic=deterministic, energy=energy, horizon=horizon)
         raise ValueError(
             f"policy spec 'sb3:{self.path}': not a saved model of {', '.join(_SB3_ALGORITHMS)} "

@@ -17,9 +17,18 @@ from stable_baselines3.common.vec_env import VecEnv
 
 from .._validate import positive_integer, real_number
 from ._budget import EnergyBudget
+from ._sb3_recipe import PulseSchedulePolicy, PulseScheduleVecEnv
 from .policies import Policy
 
-__all__ = ["SB3Policy", "SB3VecEnv", "evaluate_sb3_policy", "train_ppo"]
+__all__ = [
+    "PulseSchedulePolicy",
+    "PulseScheduleVecEnv",
+    "SB3Policy",
+    "SB3VecEnv",
+    "evaluate_sb3_policy",
+    "train_ppo",
+    "train_recipe",
+]
 
 
 class SB3VecEnv(VecEnv):
@@ -186,3 +195,152 @@ def evaluate_sb3_policy(
     kw = dict(env_kwargs) | {"normalize_obs": True}
     pol = SB3Policy(model, deterministic=deterministic, energy=energy)
     return run_episodes(kw, pol, seeds, name="sb3")
+
+
+def train_recipe(
+    env_kwargs: Mapping[str, Any],
+    *,
+    energy: float,
+    total_timesteps: int,
+    seed: int = 0,
+    num_envs: int = 32,
+    interval: int = 50,
+    algorithm: str = "ppo",
+    correct_reward: float = 1.0,
+    belief_weight: float = 0.5,
+    pulse_share: float = 0.5,
+    hold_bias: float = -1.0,
+    residual_at: float | None = None,
+    algorithm_kwargs: Mapping[str, Any] | None = None,
+    deterministic: bool = True,
+    callback: Any = None,
+) -> PulseSchedulePolicy:
+    """Train the RL recipe on the active env within the energy budget ``energy``.
+
+    The learner decides every ``interval`` steps (``horizon / interval`` decisions per
+    episode) when to fire the pulse reserve (``pulse_share`` of the budget, one strong pulse
+    on both channels) and how strong the PRBS carrier is until the next decision
+    (``2**a1`` times the level that spends the rest evenly); every episode ends within
+    ``energy`` (the env's ``energy_budget`` rule; the env enforces it too). Scales, fixed:
+    observations are the belief, log10 of the belief (floored at 1e-6) / 6, the elapsed
+    fraction and the remaining fractions of budget and reserve (all in [-1, 1], no running
+    normalisation); rewards are ``correct_reward`` (1) for a correct final decision plus
+    ``belief_weight`` (0.5) times the increase of the belief in the true hypothesis per
+    decision (telescoping: potential-based shaping, undiscounted, so the return is
+    ``correct_reward 1[correct] + belief_weight (b_T(truth) - b_0(truth))``). Training
+    episodes have seeds >= 2**30, drawn from a Generator seeded by ``seed``; the model is
+    seeded by ``seed`` too, so the same seed gives the same model (single-threaded torch).
+
+    Parameters
+    ----------
+    env_kwargs : mapping
+        Arguments of the active env (the cell: sampler, mismatch, isolator); ``energy_budget``
+        is set to ``energy``.
+    energy : float
+        Energy budget E > 0, mean 0.5 ||a||^2 per step over the horizon.
+    total_timesteps : int
+        Decisions to train on (``interval`` env steps each).
+    seed : int
+        Seed of the training episodes and of the model.
+    num_envs : int
+        Episodes stepped together (one native vector env).
+    interval : int
+        Env steps per decision; a divisor of the horizon.
+    algorithm : {"ppo", "sac"}
+        PPO (default: ``n_steps`` one episode, batch 128, 10 epochs, lr 3e-4, gamma 1,
+        GAE 0.95, a 64x64 MLP, initial log-std -0.5) or SAC (gamma 1, 64x64).
+    correct_reward, belief_weight : float
+        The reward's scales (above).
+    pulse_share : float
+        Share of the budget in the pulse reserve, in [0, 1].
+    hold_bias : float
+        Added to the PPO policy's initial mean of ``a0`` (fire if > 0): -1 starts by
+        holding the pulse (fired with probability ~5 % per decision), so that its timing is
+        explored rather than fired at the first decision. Not used with ``residual_at``.
+    residual_at : float, optional
+        Residual policy learning: the learner's decision is a correction added to the
+        pulsed policy's (one pulse at ``residual_at`` s, the carrier at its level), starting
+        at zero correction and an initial log-std of -1.5. None: the plain recipe.
+    algorithm_kwargs : mapping, optional
+        Overrides of the algorithm's arguments.
+    deterministic : bool
+        The returned policy's mode (the model's mode action or seeded draws).
+    callback : optional
+        SB3 callback passed to ``learn``.
+
+    Returns
+    -------
+    PulseSchedulePolicy
+        The trained model (``.model``) as a :class:`Policy` for :func:`run_episodes` and
+        ``nhms active`` (a saved ``.model`` keeps the schedule's settings:
+        ``sb3:PATH.zip``).
+
+    Raises
+    ------
+    ValueError
+        For an argument out of range (energy, interval not dividing the horizon,
+        ``residual_at`` outside the episode, an unknown algorithm).
+    """
+    e = real_number("energy", energy)
+    if not e > 0:
+        raise ValueError(f"energy must be > 0 (mean 0.5 ||a||^2 per step), got {energy!r}")
+    positive_integer("total_timesteps", total_timesteps)
+    positive_integer("num_envs", num_envs)
+    positive_integer("interval", interval)
+    if algorithm not in ("ppo", "sac"):
+        raise ValueError(f"algorithm must be 'ppo' or 'sac', got {algorithm!r}")
+    if not 0.0 <= real_number("pulse_share", pulse_share) <= 1.0:
+        raise ValueError(f"pulse_share must be in [0, 1], got {pulse_share!r}")
+    kw = dict(env_kwargs) | {"energy_budget": e}
+    dt = float(kw.get("dt", 1e-3))
+    horizon = int(kw.get("horizon", 1000))
+    if horizon % interval:
+        raise ValueError(f"interval must divide the horizon ({horizon} steps), got {interval}")
+    prior = None
+    if residual_at is not None:
+        prior = round(real_number("residual_at", residual_at) / dt)
+        if not 0 <= prior < horizon:
+            raise ValueError(
+                f"residual_at must be a time within the episode (s), got {residual_at!r}"
+            )
+    sched = {"energy": e, "interval": interval, "pulse_share": pulse_share, "prior_pulse": prior}
+    venv = PulseScheduleVecEnv(
+        num_envs, kw, sched, seed=seed, correct_reward=correct_reward, belief_weight=belief_weight
+    )
+    steps = venv.horizon // interval
+    residual = prior is not None
+    over = dict(algorithm_kwargs or {})
+    common = {"gamma": 1.0, "seed": seed, "device": "cpu", "verbose": 0}
+    if algorithm == "ppo":
+        from stable_baselines3 import PPO
+
+        std0 = -1.5 if residual else -0.5
+        opts = common | {
+            "n_steps": steps,
+            "batch_size": min(128, steps * num_envs),
+            "gae_lambda": 0.95,
+            "learning_rate": 3e-4,
+            "n_epochs": 10,
+            "policy_kwargs": {"net_arch": [64, 64], "log_std_init": std0},
+        }
+        model: Any = PPO("MlpPolicy", venv, **(opts | over))
+    else:
+        from stable_baselines3 import SAC
+
+        opts = common | {
+            "learning_starts": steps * num_envs,
+            "train_freq": 1,
+            "gradient_steps": 1,
+            "policy_kwargs": {"net_arch": [64, 64]},
+        }
+        model = SAC("MlpPolicy", venv, **(opts | over))
+    if algorithm == "ppo" and not residual:
+        import torch
+
+        with torch.no_grad():  # start by holding the pulse: its timing is then explored
+            model.policy.action_net.bias[0] += hold_bias
+    model.learn(total_timesteps=total_timesteps, callback=callback)
+    model.nhms_recipe = {k: v for k, v in sched.items() if k != "energy"}  # saved with it
+    return PulseSchedulePolicy(
+        model, energy=e, horizon=horizon, deterministic=deterministic, **model.nhms_recipe
+    )

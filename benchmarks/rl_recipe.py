@@ -1,0 +1,141 @@
+"""The RL recipe (issue 18, part 3): PPO within the energy budget, paired against random and pulsed.
+
+Run from the repository root (needs the optional extra ``nhms[rl]``):
+      python -m benchmarks.rl_recipe --out out_rl                       (the recorded run)
+      python -m benchmarks.rl_recipe --timesteps 2000 --per-class 2 --plain-timesteps 0 \
+          --out out_rl_quick                                             (a smoke run)
+
+Headline cell of benchmarks/active_diagnosis.py: full plant-model mismatch, onset U(0, 0.5) s,
+E = 0.006 (mean 0.5 ||a||^2 per step), the env's ``energy_budget`` enforced in every episode.
+Trains ``nhms_env.envs.sb3.train_recipe`` (PPO on the pulse schedule: a decision every
+``--interval`` steps; training episodes from seeds >= 2**30), optionally the plain PPO of
+``train_ppo`` (raw valve/supply commands every step, same budget) for comparison, then runs
+the recipe (deterministic and stochastic), random and pulsed on the same held-out stratified
+seeds (``--per-class`` of each of the 7 classes from ``--seed``): accuracies with 95 %
+Clopper-Pearson intervals, exact McNemar counts on the paired episodes, the energy of every
+episode. Writes episodes.csv and results.md to --out and prints the tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+import torch
+from statsmodels.stats.contingency_tables import mcnemar
+
+from benchmarks._common import uptime
+from benchmarks.active_diagnosis import HEAD, env_kwargs
+from detectors import clopper_pearson
+from nhms_env.envs import make_policy, stratified_seeds
+from nhms_env.envs.evaluation import run_episodes
+
+
+def parse_args() -> argparse.Namespace:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--timesteps", type=int, default=60_000, help="recipe decisions to train")
+    ap.add_argument("--plain-timesteps", type=int, default=0, help="plain PPO steps (0: skip)")
+    ap.add_argument("--energy", type=float, default=0.006)
+    ap.add_argument("--num-envs", type=int, default=32)
+    ap.add_argument("--interval", type=int, default=50)
+    ap.add_argument("--algorithm", choices=("ppo", "sac"), default="ppo")
+    ap.add_argument("--train-seed", type=int, default=0)
+    ap.add_argument("--per-class", type=int, default=30)
+    ap.add_argument("--seed", type=int, default=0, help="first held-out seed tried")
+    ap.add_argument("--out", type=Path, default=Path("out_rl_recipe"))
+    args = ap.parse_args()
+    if args.timesteps < 1 or args.per_class < 1 or args.plain_timesteps < 0:
+        ap.error("--timesteps and --per-class must be >= 1, --plain-timesteps >= 0")
+    if not args.energy > 0:
+        ap.error("--energy must be > 0")
+    return args
+
+
+def table(df: pd.DataFrame) -> str:
+    rows = [
+        "| policy | accuracy | 95 % CI | energy mean | energy max | episodes |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, g in df.groupby("policy", sort=False):
+        n, k = len(g), int(g["correct"].sum())
+        lo, hi = clopper_pearson(k, n)
+        rows.append(
+            f"| {name} | {k / n:.3f} | [{lo:.3f}, {hi:.3f}] | {g['energy'].mean():.5f} | "
+            f"{g['energy'].max():.6f} | {n} |"
+        )
+    return "\n".join(rows)
+
+
+def pairs(df: pd.DataFrame, refs: tuple[str, ...] = ("random", "pulsed")) -> str:
+    rows = [
+        "| policy | vs | policy only right | other only right | exact McNemar p |",
+        "|---|---|---|---|---|",
+    ]
+    for name, g in df.groupby("policy", sort=False):
+        a = g.set_index("seed")["correct"]
+        for ref in refs:
+            if name == ref:
+                continue
+            b = df[df["policy"] == ref].set_index("seed")["correct"].reindex(a.index)
+            only_a, only_b = int((a & ~b).sum()), int((~a & b).sum())
+            t = [[int((a & b).sum()), only_a], [only_b, int((~a & ~b).sum())]]
+            p = mcnemar(t, exact=True).pvalue
+            rows.append(f"| {name} | {ref} | {only_a} | {only_b} | {p:.3g} |")
+    return "\n".join(rows)
+
+
+def main() -> None:
+    args = parse_args()
+    torch.set_num_threads(1)
+    from nhms_env.envs.sb3 import SB3Policy, train_ppo, train_recipe
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    kw = env_kwargs(*HEAD)
+    e = args.energy
+    notes = [f"start: {uptime()}"]
+    t0 = time.perf_counter()
+    rl = train_recipe(
+        kw,
+        energy=e,
+        total_timesteps=args.timesteps,
+        seed=args.train_seed,
+        num_envs=args.num_envs,
+        interval=args.interval,
+        algorithm=args.algorithm,
+    )
+    wall = time.perf_counter() - t0
+    notes.append(
+        f"recipe ({args.algorithm}, {args.timesteps} decisions = "
+        f"{args.timesteps * args.interval} env steps, {args.num_envs} envs): {wall:.0f} s wall; "
+        f"after training: {uptime()}"
+    )
+    rl.model.save(args.out / "recipe_model.zip")
+    policies: list[tuple[str, Any]] = [("rl-recipe", rl)]
+    stoch = type(rl)(rl.model, horizon=rl.horizon, deterministic=False, **rl.config)
+    policies.append(("rl-recipe (stochastic)", stoch))
+    if args.plain_timesteps:
+        t1 = time.perf_counter()
+        plain = train_ppo(kw | {"energy_budget": e}, total_timesteps=args.plain_timesteps)
+        notes.append(f"plain PPO ({args.plain_timesteps} steps): {time.perf_counter() - t1:.0f} s")
+        policies.append(("plain-ppo", SB3Policy(plain, energy=e)))
+    policies += [(n, make_policy(n, energy=e)) for n in ("random", "pulsed")]
+    seeds = stratified_seeds(kw["fault_sampler"], args.per_class, args.seed)
+    frames = []
+    for name, pol in policies:
+        ekw = kw | {"energy_budget": e, "normalize_obs": name == "plain-ppo"}
+        d = run_episodes(ekw, pol, seeds, name=name).to_frame()
+        d["policy"] = name
+        frames.append(d)
+    df = pd.concat(frames, ignore_index=True)
+    df.to_csv(args.out / "episodes.csv", index=False)
+    notes.append(f"end: {uptime()}; total {time.perf_counter() - t0:.0f} s")
+    text = "\n\n".join(["\n".join(notes), table(df), pairs(df)]) + "\n"
+    (args.out / "results.md").write_text(text)
+    print(text)
+
+
+if __name__ == "__main__":
+    main()
