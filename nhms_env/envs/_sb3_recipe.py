@@ -153,7 +153,7 @@ class PulseSchedulePolicy(Policy):
         *,
         energy: float,
         horizon: int = 1000,
-        interval: int = 50,
+        interval: int = 100,
         pulse_share: float = 0.5,
         pulse_width: int = 5,
         period: int = 50,

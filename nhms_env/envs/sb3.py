@@ -204,7 +204,7 @@ def train_recipe(
     total_timesteps: int,
     seed: int = 0,
     num_envs: int = 32,
-    interval: int = 50,
+    interval: int = 100,
     algorithm: str = "ppo",
     correct_reward: float = 1.0,
     belief_weight: float = 0.5,
@@ -247,7 +247,7 @@ def train_recipe(
     interval : int
         Env steps per decision; a divisor of the horizon.
     algorithm : {"ppo", "sac"}
-        PPO (default: ``n_steps`` one episode, batch 128, 10 epochs, lr 3e-4, gamma 1,
+        PPO (default: ``n_steps`` one episode, batch 128, 10 epochs, lr 1e-3, gamma 1,
         GAE 0.95, a 64x64 MLP, initial log-std -0.5) or SAC (gamma 1, 64x64).
     correct_reward, belief_weight : float
         The reward's scales (above).
@@ -319,7 +319,7 @@ def train_recipe(
             "n_steps": steps,
             "batch_size": min(128, steps * num_envs),
             "gae_lambda": 0.95,
-            "learning_rate": 3e-4,
+            "learning_rate": 1e-3,
             "n_epochs": 10,
             "policy_kwargs": {"net_arch": [64, 64], "log_std_init": std0},
         }
