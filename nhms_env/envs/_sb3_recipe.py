@@ -64,7 +64,7 @@ class PulseScheduleVecEnv(VecEnv):
         self.render_mode = None
         super().__init__(num_envs, obs_space, act_space)
         self._actions: np.ndarray | None = None
-        self._raw = np.zeros((num_envs, self.venv.single_observation_space.shape[0]))
+        self._raw = np.zeros((num_envs, self.venv.settings.obs_size))
         self._k = 0
         self._truth = np.zeros(num_envs, np.int64)
 
@@ -161,7 +161,7 @@ class PulseSchedulePolicy(Policy):
         deterministic: bool = True,
     ) -> None:
         self.model, self.deterministic = model, deterministic
-        self.config = {
+        self.config: dict[str, Any] = {
             "energy": float(energy),
             "interval": interval,
             "pulse_share": pulse_share,
@@ -170,7 +170,7 @@ class PulseSchedulePolicy(Policy):
             "prior_pulse": prior_pulse,
         }
         self.horizon = horizon
-        self._sched = PulseSchedule(1, horizon=horizon, **self.config)  # type: ignore[arg-type]
+        self._sched = PulseSchedule(1, horizon=horizon, **self.config)
         self._draws = np.random.default_rng(0)
 
     def __deepcopy__(self, memo: dict) -> PulseSchedulePolicy:

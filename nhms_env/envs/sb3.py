@@ -310,7 +310,7 @@ def train_recipe(
     steps = venv.horizon // interval
     residual = prior is not None
     over = dict(algorithm_kwargs or {})
-    common = {"gamma": 1.0, "seed": seed, "device": "cpu", "verbose": 0}
+    common: dict[str, Any] = {"gamma": 1.0, "seed": seed, "device": "cpu", "verbose": 0}
     if algorithm == "ppo":
         from stable_baselines3 import PPO
 

@@ -14,8 +14,8 @@ from nhms_env import FaultSampler
 
 pytest.importorskip("stable_baselines3", reason="optional extra nhms[rl] not installed")
 
-from nhms_env.envs import make_policy, run_episodes  # noqa: E402
-from nhms_env.envs.sb3 import PulseSchedulePolicy, PulseScheduleVecEnv, train_recipe  # noqa: E402
+from nhms_env.envs import make_policy, run_episodes
+from nhms_env.envs.sb3 import PulseSchedulePolicy, PulseScheduleVecEnv, train_recipe
 
 KW = {"horizon": 100, "fault_sampler": FaultSampler(onset=(0.0, 0.03))}
 E = 0.01
@@ -37,8 +37,10 @@ def test_recipe_trains_within_budget_and_is_seed_reproducible(tmp_path: Path) ->
     assert any(not np.array_equal(x, y) for x, y in zip(_params(a), _params(c), strict=True))
     seeds = list(range(8))
     # the env without its own budget: the policy keeps it by itself, in every episode
-    for pol in (a, copy.deepcopy(a), PulseSchedulePolicy(a.model, energy=E, horizon=100,
-                                                          deterministic=False, **a.model.nhms_recipe)):  # fmt: skip
+    drawn = PulseSchedulePolicy(
+        a.model, energy=E, horizon=100, deterministic=False, **a.model.nhms_recipe
+    )
+    for pol in (a, copy.deepcopy(a), drawn):
         r = run_episodes(KW, pol, seeds)
         assert (r.energy <= E * (1 + 1e-9)).all()
         again = run_episodes(KW, pol, seeds[3:])  # seeded per episode, whatever the batch
