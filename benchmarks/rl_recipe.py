@@ -11,7 +11,8 @@ Trains ``nhms_env.envs.sb3.train_recipe`` (PPO on the pulse schedule: a decision
 ``--interval`` steps; training episodes from seeds >= 2**30), optionally the residual recipe
 (``residual_at=0.6``: corrections to the pulsed schedule, starting at zero) and the PPO of
 ``train_ppo`` (raw valve/supply commands every step, same budget), then runs the recipe
-(deterministic and stochastic), the others, random and pulsed on the same held-out stratified
+(deterministic and stochastic), the others (``--control``: the schedule at PPO's
+initialisation, learning rate 0), random and pulsed on the same held-out stratified
 seeds (``--per-class`` of each of the 7 classes from ``--seed``): accuracies with 95 %
 Clopper-Pearson intervals, exact McNemar counts on the paired episodes, the energy of every
 episode. Writes episodes.csv and results.md to --out and prints the tables.
@@ -43,6 +44,11 @@ def parse_args() -> argparse.Namespace:
     )
     ap.add_argument(
         "--raw-timesteps", type=int, default=0, help="PPO on raw commands, env steps (0: skip)"
+    )
+    ap.add_argument(
+        "--control",
+        action="store_true",
+        help="also the schedule at PPO's initialisation (lr 0): what the structure gives alone",
     )
     ap.add_argument("--energy", type=float, default=0.006)
     ap.add_argument("--num-envs", type=int, default=32)
@@ -153,6 +159,17 @@ def main() -> None:
             ),
         )
         policies.append(("ppo-raw-actions", SB3Policy(raw, energy=e)))
+    if args.control:
+        init = train_recipe(
+            kw, total_timesteps=1, algorithm_kwargs={"learning_rate": 0.0}, **common
+        )
+        init_stoch = type(init)(
+            init.model, horizon=init.horizon, deterministic=False, **init.config
+        )
+        policies += [
+            ("schedule at init (lr 0)", init),
+            ("schedule at init (lr 0, stochastic)", init_stoch),
+        ]
     policies += [(n, make_policy(n, energy=e)) for n in ("random", "pulsed")]
     seeds = stratified_seeds(kw["fault_sampler"], args.per_class, args.seed)
     frames = []
