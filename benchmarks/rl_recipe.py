@@ -160,15 +160,12 @@ def main() -> None:
         )
         policies.append(("ppo-raw-actions", SB3Policy(raw, energy=e)))
     if args.control:
-        init = train_recipe(
-            kw, total_timesteps=1, algorithm_kwargs={"learning_rate": 0.0}, **common
-        )
-        init_stoch = type(init)(
-            init.model, horizon=init.horizon, deterministic=False, **init.config
-        )
+        lr0 = {"learning_rate": 0.0}
+        init = train_recipe(kw, total_timesteps=1, algorithm_kwargs=lr0, **common)
+        drawn = type(init)(init.model, horizon=init.horizon, deterministic=False, **init.config)
         policies += [
             ("schedule at init (lr 0)", init),
-            ("schedule at init (lr 0, stochastic)", init_stoch),
+            ("schedule at init (lr 0, stochastic)", drawn),
         ]
     policies += [(n, make_policy(n, energy=e)) for n in ("random", "pulsed")]
     seeds = stratified_seeds(kw["fault_sampler"], args.per_class, args.seed)
