@@ -5,6 +5,12 @@ as an SB3 ``VecEnv``: SB3 resets a finished sub-env within the same step and kee
 observation in ``infos[i]["terminal_observation"]``, where the native envs reset on the next
 step (Gymnasium's NEXT_STEP); the adapter resets finished sub-envs at once through
 ``reset(options={"reset_mask": done})``. Importing this module needs stable-baselines3.
+
+:func:`train_recipe` is the RL recipe that learns within the energy budget (docs/envs.md,
+"Learning a policy"): PPO decides every 100 steps when to fire a pulse reserve and how
+strong the PRBS carrier is (:class:`PulseScheduleVecEnv`), and the trained model runs as a
+:class:`PulseSchedulePolicy`. :func:`train_ppo` (raw commands every step) is kept as the
+baseline it improves on.
 """
 
 from __future__ import annotations
