@@ -59,6 +59,10 @@ def identity_row() -> np.ndarray:
     return row
 
 
+#: One parameter's four cells (scale, scale slope, addition, addition slope) without faults.
+_IDENTITY_CELLS = np.array([1.0, 0.0, 0.0, 0.0])
+
+
 @numba.njit(cache=True, error_model="numpy", inline="always")
 def effective_value(x: float, sv: np.ndarray, k: int, tau: float) -> float:
     """Target ``k`` of nominal value ``x`` under segment row ``sv``, ``tau`` s into it."""
@@ -247,8 +251,11 @@ def _fill_row(row: np.ndarray, faults: Sequence[Fault], t0: float, mid: float) -
             row[SEG_CONSTANTS] = 1.0
 
 
-def _check_row(row: np.ndarray, base: NHMSParameters, t0: float, t1: float) -> None:
-    touched = [k for k in range(N_PARAMS) if (row[4 * k : 4 * k + 4] != (1, 0, 0, 0)).any()]
+def check_row(row: np.ndarray, base: NHMSParameters, t0: float, t1: float) -> None:
+    """Raise ValueError if segment ``row`` (from ``t0`` to ``t1``, s) takes a parameter of
+    ``base`` out of its allowed range (bounded factor, positive, c_L >= 0)."""
+    cells = row[: 4 * N_PARAMS].reshape(N_PARAMS, 4)
+    touched = np.flatnonzero((cells != _IDENTITY_CELLS).any(axis=1)).tolist()
     for k in touched:
         name = PARAMETER_NAMES[k]
         for tt in (t0, t1):
@@ -299,5 +306,5 @@ def compile_schedule(
     for j, (t0, t1) in enumerate(zip(seg_t, ends, strict=True)):
         mid = 0.5 * (t0 + t1) if t1 > t0 else t0
         _fill_row(seg_v[j], faults, float(t0), float(mid))
-        _check_row(seg_v[j], prm, float(t0), float(t1))
+        check_row(seg_v[j], prm, float(t0), float(t1))
     return seg_t, seg_v

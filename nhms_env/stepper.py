@@ -106,6 +106,51 @@ class NHMSStepper:
         self.faults[i] = fl
         self.state[i] = rest_state(x0, float(valve), float(supply), prm, seg_v[0])
 
+    def load(
+        self,
+        rows: np.ndarray,
+        P: np.ndarray,
+        seg_t: np.ndarray,
+        seg_v: np.ndarray,
+        nseg: np.ndarray,
+        state: np.ndarray,
+        params: Sequence[NHMSParameters],
+        faults: Sequence[tuple[Fault, ...]],
+        *,
+        k: np.ndarray | None = None,
+        h: np.ndarray | None = None,
+        jseg: np.ndarray | None = None,
+    ) -> None:
+        """Set plants ``rows`` from tables their caller compiled and validated itself (the
+        bulk form of :meth:`configure`, for many similar plants: a model bank).
+
+        ``P`` (m, parameters) is each plant's ``params.as_array()``, ``seg_t`` (m, S) and
+        ``seg_v`` (m, S, columns) its schedule as ``compile_schedule`` gives it (``inf`` /
+        any row beyond ``nseg`` (m,) segments), ``state`` (m, 4) its state at sample ``k``
+        (default 0), ``h`` the integrator's step guess (default ``dt``) and ``jseg`` the
+        current segment (default 0); ``params`` and ``faults`` are kept for reference. No
+        check is made: a row set from tables that :meth:`configure` would not produce
+        integrates whatever they say.
+        """
+        rows = np.asarray(rows, dtype=np.int64)
+        width = seg_t.shape[1]
+        if width > self._seg_t.shape[1]:
+            grow = width - self._seg_t.shape[1]
+            self._seg_t = np.pad(self._seg_t, ((0, 0), (0, grow)), constant_values=np.inf)
+            self._seg_v = np.pad(self._seg_v, ((0, 0), (0, grow), (0, 0)))
+        self._seg_t[rows] = np.inf
+        self._seg_t[rows, :width] = seg_t
+        self._seg_v[rows, :width] = seg_v
+        self._nseg[rows] = nseg
+        self.P[rows] = P
+        self.state[rows] = state
+        self.k[rows] = 0 if k is None else k
+        self._h[rows] = self.dt if h is None else h
+        self._jseg[rows] = 0 if jseg is None else jseg
+        for j, r in enumerate(rows.tolist()):
+            self.params[r] = params[j]
+            self.faults[r] = faults[j]
+
     def schedule(self, i: int) -> tuple[np.ndarray, np.ndarray]:
         """Plant ``i``'s compiled fault schedule: segment start times [s] and segment rows."""
         m = int(self._nseg[i])

@@ -21,13 +21,16 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from .._runner import ATOL, RTOL, raise_failure
+from .._schedule import check_row, compile_schedule, identity_row, snap
+from .._sim_inputs import rest_state
 from ..faults import BUILTIN_FAULTS, MEASUREMENTS, Fault
 from ..params import NHMSParameters
-from ..stepper import NHMSStepper
+from ..stepper import HORIZON, NHMSStepper
 from ._iso_step_kernels import replay as _replay
 from .fault_sampler import FAULT_KINDS, make_fault
 
@@ -109,6 +112,35 @@ class ModelBank:
         self.centre = np.zeros((n, self.D))
         self.onset = np.full(n, -1, dtype=np.int64)  # sample index of the onset model, -1 none
         self._cache: dict[tuple[float, ...], NHMSParameters] = {}
+        self._identity = identity_row()
+        self._n_params = params.as_array().size
+        self._seg_t1 = np.zeros(1)
+        self._rest_cache: dict[tuple[bytes, bytes], np.ndarray] = {}
+        self._templates, self._cells = [], []
+        for j, kind in enumerate(SIMULATED):
+            t, cells = self._template(kind, self.theta0[j] + NOMINAL.get(kind, 0.0))
+            self._templates.append(t)
+            self._cells.append(cells)
+
+    def _template(self, kind: str, mags: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """Kind's one-segment schedule row and the cells that hold its magnitude (None: the
+        kind's schedule is not one segment whose changed cells equal the magnitude, e.g. a
+        ramp; such a kind is compiled per copy)."""
+        rows = []
+        for mag in mags:
+            st, sv = compile_schedule(
+                (make_fault(kind, float(mag), 0.0),), self.dt, HORIZON, self.params
+            )
+            if st.size != 1:
+                return self._identity, None
+            rows.append(sv[0])
+        cells = np.flatnonzero(rows[0] != self._identity)
+        for mag, row in zip(mags, rows, strict=True):
+            test = rows[0].copy()
+            test[cells] = mag
+            if cells.size == 0 or not np.array_equal(test, row):
+                return self._identity, None
+        return rows[0], cells
 
     # ---------------------------------------------------------------- layout
     def _params_at(self, logf: np.ndarray) -> NHMSParameters:
@@ -151,11 +183,97 @@ class ModelBank:
         self.centre[b] = centre
         self.onset[b] = onset
         self.theta[b] = self.theta0
-        base = b * self.R
-        for r, (p, fl) in enumerate(self.row_specs(centre, onset, self.theta[b])):
-            self.stepper.configure(
-                base + r, params=p, faults=fl, valve=self.valve, supply=self.supply
-            )
+        t = self.tables([centre], [onset], self.theta0[None].repeat(2, axis=0)[None])
+        R = self.R
+        self.stepper.load(np.arange(b * R, (b + 1) * R), *t)
+
+    def tables(
+        self,
+        centres: Sequence[np.ndarray] | np.ndarray,
+        onsets: Sequence[int] | np.ndarray,
+        thetas: np.ndarray,
+    ) -> tuple[Any, ...]:
+        """The stepper's tables of the rows of episodes with these centres, onsets and copy
+        parameters (len, 2, K, 2), for :meth:`NHMSStepper.load`: ``P``, ``seg_t``, ``seg_v``,
+        ``nseg``, ``state``, ``params``, ``faults``.
+
+        The same tables as ``NHMSStepper.configure`` with :meth:`row_specs` (tested equal),
+        without compiling a schedule per row: a fault row is its kind's template row
+        (compiled once) with the magnitude cells set to the copy's magnitude, checked by the
+        schedule's own validation; rest states are cached by (parameters, first segment).
+        """
+        m, R = len(centres), self.R
+        P = np.empty((m * R, self._n_params))
+        seg_t = np.full((m * R, 2), np.inf)
+        seg_t[:, 0] = 0.0
+        seg_v = np.tile(self._identity, (m * R, 2, 1))
+        nseg = np.ones(m * R, dtype=np.int64)
+        state = np.empty((m * R, 4))
+        params: list[NHMSParameters] = []
+        faults: list[tuple[Fault, ...]] = []
+        for i in range(m):
+            centre = np.asarray(centres[i], dtype=np.float64)
+            onset = int(onsets[i])
+            pc = self._params_at(centre)
+            plain = [pc]
+            for j in range(self.D):
+                c = centre.copy()
+                c[j] += self.steps[j]
+                plain.append(self._params_at(c))
+            base = i * R
+            for r, p in enumerate(plain):
+                P[base + r] = p.as_array()
+                state[base + r] = self._rest(P[base + r], p, self._identity)
+                params.append(p)
+                faults.append(())
+            pcv = P[base]
+            x_c = state[base]
+            t_on = _NEVER if onset < 0 else onset * self.dt
+            r = base + len(plain)
+            for model, start in enumerate((0.0, t_on)):
+                for j, kind in enumerate(SIMULATED):
+                    for end in (0, 1):
+                        mag = float(thetas[i][model, j, end]) + NOMINAL.get(kind, 0.0)
+                        fl = (make_fault(kind, mag, start),)
+                        st, sv = self._schedule(j, kind, mag, start, fl, pc)
+                        seg_t[r, : st.size] = st
+                        seg_v[r, : st.size] = sv
+                        nseg[r] = st.size
+                        P[r] = pcv
+                        onset_row = start > 0.0 and st.size == 2
+                        state[r] = x_c if onset_row else self._rest(pcv, pc, sv[0])
+                        params.append(pc)
+                        faults.append(fl)
+                        r += 1
+        return P, seg_t, seg_v, nseg, state, params, faults
+
+    def _schedule(
+        self, j: int, kind: str, mag: float, start: float, fl: tuple[Fault, ...],
+        p: NHMSParameters,
+    ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+        """``compile_schedule(fl, dt, HORIZON, p)`` of one copy's single fault of ``kind``
+        with magnitude ``mag`` from ``start``: from the kind's template when it has one."""
+        cells = self._cells[j]
+        t1 = snap(start, self.dt)
+        if cells is None or mag == NOMINAL.get(kind, 0.0) or not (t1 == 0.0 or 0.0 < t1 < HORIZON):
+            return compile_schedule(fl, self.dt, HORIZON, p)
+        row = self._templates[j].copy()
+        row[cells] = mag
+        check_row(row, p, t1, HORIZON)
+        if t1 == 0.0:
+            return self._seg_t1, row[None]
+        return np.array([0.0, t1]), np.stack([self._identity, row])
+
+    def _rest(self, pv: np.ndarray, p: NHMSParameters, row0: np.ndarray) -> np.ndarray:
+        """``rest_state`` at the operating point, cached by (parameter values, first segment)."""
+        key = (pv.tobytes(), row0.tobytes())
+        x = self._rest_cache.get(key)
+        if x is None:
+            x = rest_state(None, self.valve, self.supply, p, row0)
+            if len(self._rest_cache) > 4096:
+                self._rest_cache.clear()
+            self._rest_cache[key] = x
+        return x
 
     def step(self, valve: np.ndarray, supply: np.ndarray) -> None:
         """Advance every copy by one sample; ``valve``, ``supply`` (n,) per episode."""
@@ -225,43 +343,24 @@ class ModelBank:
         """
         m = len(episodes)
         R = self.R
-        tmp = NHMSStepper(m * R, self.dt)
         for i, b in enumerate(episodes):
             self.centre[b] = centres[i]
             self.onset[b] = onsets[i]
             self.theta[b] = thetas[i]
-            sp = self.row_specs(centres[i], int(onsets[i]), thetas[i])
-            for r, (p, fl) in enumerate(sp):
-                tmp.configure(i * R + r, params=p, faults=fl, valve=self.valve, supply=self.supply)
+        P, seg_t, seg_v, nseg, x, params, faults = self.tables(centres, onsets, thetas)
+        k = np.zeros(m * R, dtype=np.int64)
+        jseg = np.zeros(m * R, dtype=np.int64)
+        h = np.full(m * R, self.dt)
+        status = np.zeros(m * R, dtype=np.int64)
+        fail_t = np.zeros(m * R)
         out = np.empty((n_samples, m, R, 2))
         # one compiled loop over the samples (the stepper's kernel; _iso_step_kernels.replay)
         bad = _replay(
-            tmp.state, tmp.k, np.ascontiguousarray(commands, dtype=np.float64), R, tmp.P,
-            tmp._seg_t, tmp._seg_v, tmp._nseg, tmp._jseg, tmp._h, self.dt, RTOL, ATOL,
-            tmp._status, tmp._fail_t, out,
+            x, k, np.ascontiguousarray(commands, dtype=np.float64), R, P, seg_t, seg_v, nseg,
+            jseg, h, self.dt, RTOL, ATOL, status, fail_t, out,
         )  # fmt: skip
         if bad >= 0:
-            raise_failure(int(tmp._status[bad]), float(tmp._fail_t[bad]), tmp.state[bad], bad)
-        st = self.stepper
+            raise_failure(int(status[bad]), float(fail_t[bad]), x[bad], bad)
         rows = (np.asarray(episodes)[:, None] * R + np.arange(R)).ravel()
-        # the replayed rows' configuration, copied from the replay stepper (configuring them
-        # again would compile every row's fault schedule a second time)
-        width = tmp._seg_t.shape[1]
-        if width > st._seg_t.shape[1]:
-            grow = width - st._seg_t.shape[1]
-            st._seg_t = np.pad(st._seg_t, ((0, 0), (0, grow)), constant_values=np.inf)
-            st._seg_v = np.pad(st._seg_v, ((0, 0), (0, grow), (0, 0)))
-        st._seg_t[rows] = np.inf
-        st._seg_t[rows, :width] = tmp._seg_t
-        st._seg_v[rows, :width] = tmp._seg_v
-        st._nseg[rows] = tmp._nseg
-        st.P[rows] = tmp.P
-        for j, row in enumerate(rows):
-            st.params[row] = tmp.params[j]
-            st.faults[row] = tmp.faults[j]
-        st.state[rows] = tmp.state
-        st.k[rows] = tmp.k
-        # integrator bookkeeping (step-size guess, current segment) of the replayed rows
-        st._h[rows] = tmp._h
-        st._jseg[rows] = tmp._jseg
+        self.stepper.load(rows, P, seg_t, seg_v, nseg, x, params, faults, k=k, h=h, jseg=jseg)
         return out
