@@ -161,7 +161,7 @@ class NHMSStepper:
         """Current time of each plant, s."""
         return np.asarray(self.k * self.dt)
 
-    def step(self, valve: np.ndarray, supply: np.ndarray) -> np.ndarray:
+    def step(self, valve: np.ndarray, supply: np.ndarray, *, check: bool = True) -> np.ndarray:
         """Advance every plant by one sample under held commands; returns the new states.
 
         Parameters
@@ -171,13 +171,21 @@ class NHMSStepper:
         supply : array_like, shape (n,)
             Supply pressure commands, bar.
 
+        check : bool
+            Validate the commands (default). ``False`` is for a caller that already holds
+            them as contiguous float64 arrays (n,) of valid commands (a model bank driven by
+            a plant's applied, already checked commands); invalid ones are then not caught.
+
         Raises
         ------
         SimulationError
             If a plant's state diverges (names the plant, the time and the state).
         """
-        u1 = self._command("valve", valve, VALVE_LIMIT, -VALVE_LIMIT, "m")
-        u2 = self._command("supply", supply, SUPPLY_LIMIT, 0.0, "bar")
+        if check:
+            u1 = self._command("valve", valve, VALVE_LIMIT, -VALVE_LIMIT, "m")
+            u2 = self._command("supply", supply, SUPPLY_LIMIT, 0.0, "bar")
+        else:
+            u1, u2 = valve, supply
         # A failing plant must not leave the others advanced with k unchanged: keep a copy.
         saved = (self.state.copy(), self._jseg.copy(), self._h.copy())
         _threads.launch(

@@ -275,9 +275,10 @@ class ModelBank:
             self._rest_cache[key] = x
         return x
 
-    def step(self, valve: np.ndarray, supply: np.ndarray) -> None:
-        """Advance every copy by one sample; ``valve``, ``supply`` (n,) per episode."""
-        self.stepper.step(np.repeat(valve, self.R), np.repeat(supply, self.R))
+    def step(self, valve: np.ndarray, supply: np.ndarray, *, check: bool = True) -> None:
+        """Advance every copy by one sample; ``valve``, ``supply`` (n,) per episode
+        (``check=False``: float64 commands the caller validated, see ``NHMSStepper.step``)."""
+        self.stepper.step(np.repeat(valve, self.R), np.repeat(supply, self.R), check=check)
 
     def outputs(self) -> np.ndarray:
         """Current (y [m], pL [bar]) of every copy, shape (n, R, 2)."""

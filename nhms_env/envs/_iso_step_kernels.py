@@ -71,6 +71,102 @@ def detect(
 
 
 @numba.njit(cache=True)
+def prepare(
+    mask, y, c, N, k, yh, Nh, ch, w0, dsum, dn, fresh, pe, detected, rebuilds, max_rebuilds,
+    dec, e, nv, watch,
+):  # fmt: skip
+    """Per masked episode: the innovation ``e = y - c``, the history at sample ``k`` (``yh``,
+    ``Nh``, ``ch``), the noise-variance update (``dsum``, ``dn``: ``(e - pe)^2 / 2``
+    winsorised at 16 x the current estimate, from the second sample on), the estimate after
+    it in ``nv`` (the nominal ``1 / w0`` until 20 differences are in) and which episodes
+    the detection CUSUMs ``watch`` (undetected, or a detection the data did not confirm while
+    rebuilds are left): the isolator's numpy bookkeeping before :func:`detect`, in its
+    arithmetic."""
+    D = N.shape[1]
+    for b in range(y.shape[0]):
+        watch[b] = False
+        if not mask[b]:
+            continue
+        kb = k[b]
+        for ch_ in range(2):
+            e[b, ch_] = y[b, ch_] - c[b, ch_]
+            yh[b, kb, ch_] = y[b, ch_]
+            ch[b, kb, ch_] = c[b, ch_]
+            for i in range(D):
+                Nh[b, kb, i, ch_] = N[b, i, ch_]
+        if not fresh[b]:
+            for ch_ in range(2):
+                cur = dsum[b, ch_] / dn[b] if dn[b] >= 20 else 1.0 / w0[ch_]
+                x = e[b, ch_] - pe[b, ch_]
+                d = 0.5 * (x * x)
+                lim = 16.0 * cur
+                dsum[b, ch_] += d if d < lim else lim
+            dn[b] += 1.0
+        for ch_ in range(2):
+            nv[b, ch_] = dsum[b, ch_] / dn[b] if dn[b] >= 20 else 1.0 / w0[ch_]
+        watch[b] = (not detected[b]) or (rebuilds[b] < max_rebuilds and dec[b] == 0)
+
+
+@numba.njit(cache=True)
+def due(mask, n_samples, detection_step, detected, alarmed, recentre_at, relin_after, out):
+    """Count the masked episodes' new sample and list (ascending, in ``out``) those to
+    rebuild now: an alarm, a re-centring sample while undetected, a re-linearisation sample
+    after a detection; returns how many."""
+    m = 0
+    for b in range(n_samples.shape[0]):
+        if not mask[b]:
+            if alarmed[b]:
+                out[m] = b
+                m += 1
+            continue
+        n_samples[b] += 1
+        ns = n_samples[b]
+        todo = alarmed[b]
+        if not detected[b]:
+            for r in recentre_at:
+                todo |= ns == r
+        else:
+            since = ns - detection_step[b] - 1
+            for r in relin_after:
+                todo |= since == r
+        if todo:
+            out[m] = b
+            m += 1
+    return m
+
+
+@numba.njit(cache=True)
+def decide(mask, belief, k, detected, confidence, min_dwell, tie_rtol, dec, dwell, dwell_h,
+           isolation_step, isolated):  # fmt: skip
+    """Every episode's most probable hypothesis ``dec`` (ties to the first within
+    ``tie_rtol``), and for the masked ones the sequential decision: isolate once a fault's
+    belief held >= ``confidence`` for ``min_dwell`` samples after detection."""
+    for b in range(belief.shape[0]):
+        top = belief[b, 0]
+        for h in range(1, belief.shape[1]):
+            if belief[b, h] > top:
+                top = belief[b, h]
+        top = top * (1.0 - tie_rtol)
+        j = 0
+        for h in range(belief.shape[1]):
+            if belief[b, h] >= top:
+                j = h
+                break
+        dec[b] = j
+        if not mask[b]:
+            continue
+        conf = detected[b] and j > 0 and belief[b, j] >= confidence
+        if conf and j == dwell_h[b]:
+            dwell[b] += 1
+        else:
+            dwell[b] = 1 if conf else 0
+        dwell_h[b] = j if conf else -1
+        if isolation_step[b] < 0 and dwell[b] >= min_dwell:
+            isolation_step[b] = k[b]
+            isolated[b] = j
+
+
+@numba.njit(cache=True)
 def accumulate(
     mask, w, e, N, S1, S2, pe, pN, p1, p2, fresh, blk,
     E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS, LS1, LS2,

@@ -53,6 +53,7 @@ import numpy as np
 
 from detectors import CUSUM
 
+from .._sim_inputs import SUPPLY_LIMIT, VALVE_LIMIT
 from .._threads import launch
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
@@ -75,14 +76,8 @@ RELINEARISE_AFTER = (20, 60, 150, 400)  #: samples after a detection: signatures
 _TIE_RTOL = 1e-6  #: beliefs within this relative distance of the largest are a tie
 _NK = len(FAULT_KINDS)
 _HIST = ("y", "u", "N", "c")
-
-
-def _among(x: np.ndarray, values: tuple[int, ...]) -> np.ndarray:
-    """``np.isin(x, values)`` for a few values, without its sorting."""
-    out = x == values[0]
-    for v in values[1:]:
-        out |= x == v
-    return out
+_RECENTRE = np.array(RECENTRE_AT, dtype=np.int64)
+_RELIN = np.array(RELINEARISE_AFTER, dtype=np.int64)
 
 
 def _most_probable(belief: np.ndarray) -> int:
@@ -205,6 +200,12 @@ class BatchFaultIsolator:
         self._dhat = np.zeros((n, self.D))
         self._pred = np.zeros((n, 2))
         self._fresh = np.ones(n, dtype=bool)
+        # scratch of observe_rows (the compiled bookkeeping's outputs)
+        self._e, self._nv = np.zeros((n, 2)), np.zeros((n, 2))
+        self._watch = np.zeros(n, dtype=bool)
+        self._todo = np.zeros(n, dtype=i64)
+        self._rows = np.arange(n)
+        self._dec = np.zeros(n, dtype=i64)
         self.reset()
 
     def _alloc(self, cap: int) -> None:
@@ -255,10 +256,14 @@ class BatchFaultIsolator:
         k = self.n_samples
         if int(k.max()) >= self._cap:
             self._alloc(2 * self._cap)
-        rows = np.arange(self.n)
-        self._h["u"][rows, k - 1] = np.stack([v, s], axis=1)
+        # one cheap test of every command (NaN fails it); the bank's stepper then skips its
+        # own validation, which only runs (for its message) when this test fails
+        ok = bool((np.abs(v) <= VALVE_LIMIT).all() and ((s >= 0.0) & (s <= SUPPLY_LIMIT)).all())
+        u = self._h["u"]
+        u[:, :, 0][self._rows, k - 1] = v
+        u[:, :, 1][self._rows, k - 1] = s
         with self._threads:
-            self.bank.step(v, s)
+            self.bank.step(v, s, check=not ok)
 
     def observe(self, y: np.ndarray) -> np.ndarray:
         """Score the measurements (n, 2) of the current sample; returns the beliefs (n, 7)."""
@@ -267,7 +272,6 @@ class BatchFaultIsolator:
     def observe_rows(self, y: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """As :meth:`observe` for the episodes in ``mask`` only (the others are unchanged)."""
         y = np.asarray(y, dtype=np.float64).reshape(self.n, 2)
-        rows = np.flatnonzero(mask)
         k = self.n_samples.copy()
         bank = self.bank
         c, N, S1, S2 = self._sig
@@ -275,14 +279,20 @@ class BatchFaultIsolator:
             bank.stepper.state.reshape(self.n, bank.R, 4), 0, 2, bank.steps, bank.theta, k,
             bank.onset, SIM_INDEX, SENSOR_CHANNEL, c, N, S1, S2,
         )  # fmt: skip
-        e = y - c
         if int(k.max()) >= self._cap:
             self._alloc(2 * self._cap)
-        kr = k[rows]
-        for key, val in (("y", y), ("N", N), ("c", c)):
-            self._h[key][rows, kr] = val[rows]
-        self._noise_update(e, mask)
-        alarms = self._detect(e, N, k, mask)
+        e, nv, watch = self._e, self._nv, self._watch
+        h = self._h
+        sk.prepare(
+            mask, y, c, N, k, h["y"], h["N"], h["c"], self._w0, self._dsum, self._dn,
+            self._fresh, self._prev[0], self.detected, self.rebuilds, self.max_rebuilds,
+            self._dec, e, nv, watch,
+        )  # fmt: skip
+        sk.detect(
+            watch, e, N, self._dhat, self._M, nv, k, self._cus, self._last_zero,
+            self.onset_step, self.detection_step, self.detected, self.rebuilds, self.cusum[0],
+            self.cusum[1], self._alarmed,
+        )  # fmt: skip
         s = self.sums
         bl = self._blocks
         pe, pN, p1, p2 = self._prev
@@ -292,33 +302,20 @@ class BatchFaultIsolator:
             s.L11, s.L12, s.L22, s.LeS, s.LSS, s.LS1, s.LS2, bl["be"], bl["A"], bl["b1"],
             bl["b2"], bl["a11"], bl["a12"], bl["a22"], bl["c1"], bl["c2"],
         )  # fmt: skip
-        self.n_samples[rows] += 1
-        ns = self.n_samples
-        since = ns - self.detection_step - 1
-        recentre = mask & ~self.detected & _among(ns, RECENTRE_AT)
-        relin = mask & self.detected & _among(since, RELINEARISE_AFTER)
-        todo = np.union1d(alarms, np.flatnonzero(recentre | relin)).astype(np.int64)
-        if todo.size:
-            self._rebuild(todo)
-        self._posterior()
-        self._decide(k, mask)
+        m = sk.due(
+            mask, self.n_samples, self.detection_step, self.detected, self._alarmed,
+            _RECENTRE, _RELIN, self._todo,
+        )  # fmt: skip
+        if m:
+            self._rebuild(self._todo[:m].copy())
+        self._posterior(update=False)
+        sk.decide(
+            mask, self.belief, k, self.detected, self.confidence, self.min_dwell, _TIE_RTOL,
+            self._dec, self._dwell, self._dwell_h, self.isolation_step, self.isolated,
+        )  # fmt: skip
         return self.belief.copy()
 
     # ------------------------------------------------------------- detection
-    def _detect(self, e: np.ndarray, N: np.ndarray, k: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """CUSUMs on the standardised innovations of the no-fault model, for the episodes
-        whose most probable hypothesis is no fault (before a detection, or after one the data
-        did not confirm); returns the episodes that alarmed now (compiled:
-        :func:`._iso_step_kernels.detect`)."""
-        again = self.rebuilds < self.max_rebuilds
-        watch = mask & (~self.detected | (again & (self._dec == 0)))
-        n_al = sk.detect(
-            watch, e, N, self._dhat, self._M, self.noise_variance, k, self._cus,
-            self._last_zero, self.onset_step, self.detection_step, self.detected,
-            self.rebuilds, self.cusum[0], self.cusum[1], self._alarmed,
-        )  # fmt: skip
-        return np.flatnonzero(self._alarmed) if n_al else np.zeros(0, dtype=np.int64)
-
     @property
     def noise_variance(self) -> np.ndarray:
         """Per episode, the sensor noise variances (m^2, bar^2) estimated from first
@@ -327,15 +324,6 @@ class BatchFaultIsolator:
         with np.errstate(invalid="ignore", divide="ignore"):
             est = self._dsum / self._dn[:, None]
         return np.where(self._dn[:, None] >= 20, est, 1.0 / self._w0)
-
-    def _noise_update(self, e: np.ndarray, mask: np.ndarray) -> None:
-        """Add each masked episode's (e_k - e_k-1)^2 / 2, winsorised at 16 x the current
-        estimate (a sensor-bias step is one large difference, not noise)."""
-        use = mask & ~self._fresh
-        d = 0.5 * (e - self._prev[0]) ** 2
-        d = np.minimum(d, 16.0 * self.noise_variance)
-        self._dsum[use] += d[use]
-        self._dn[use] += 1.0
 
     def _rebuild(self, idx: np.ndarray) -> None:
         """Re-centre and replay the banks of episodes ``idx`` (see :func:`_rebuild.rebuild`)."""
@@ -355,7 +343,7 @@ class BatchFaultIsolator:
         u[:, _NK:] = self.onset_prior < 1.0
         return u
 
-    def _posterior(self) -> None:
+    def _posterior(self, update: bool = True) -> None:
         """Nuisance posterior, magnitude fit, tempers, Bayes factors and belief of every
         episode from its sums: one compiled call (:mod:`._iso_kernels`)."""
         s = self.sums
@@ -373,7 +361,8 @@ class BatchFaultIsolator:
                 self.theta_hat, self.temper, self.dispersion, self.rho, self.variant_temper,
                 self._lbf, self.belief,
             )  # fmt: skip
-        self._update_decisions()
+        if update:
+            self._update_decisions()
 
     def _onset_better(self, j: np.ndarray) -> np.ndarray:
         """Per episode: does the onset model of hypothesis j (index into HYPOTHESES, > 0)
@@ -383,24 +372,11 @@ class BatchFaultIsolator:
         lbf = self._lbf
         return np.asarray(self._log_w[1] + lbf[rows, _NK + jj] > self._log_w[0] + lbf[rows, jj])
 
-    def _decide(self, k: np.ndarray, mask: np.ndarray) -> None:
-        """Sequential decision: isolate once a fault's belief held >= confidence for
-        min_dwell samples after detection."""
-        b = self.belief
-        j = self._dec
-        conf = self.detected & (j > 0) & (b[np.arange(self.n), j] >= self.confidence)
-        dwell = np.where(conf & (j == self._dwell_h), self._dwell + 1, np.where(conf, 1, 0))
-        self._dwell = np.where(mask, dwell, self._dwell)
-        self._dwell_h = np.where(mask, np.where(conf, j, -1), self._dwell_h)
-        new = mask & (self.isolation_step < 0) & (self._dwell >= self.min_dwell)
-        self.isolation_step[new] = k[new]
-        self.isolated[new] = j[new]
-
     # ------------------------------------------------------------------ read
     def _update_decisions(self) -> None:
         b = self.belief
         top = b.max(axis=1, keepdims=True) * (1.0 - _TIE_RTOL)
-        self._dec = np.asarray((b >= top).argmax(axis=1))
+        self._dec[:] = (b >= top).argmax(axis=1)
 
     @property
     def decisions(self) -> np.ndarray:
