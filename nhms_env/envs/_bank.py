@@ -116,11 +116,16 @@ class ModelBank:
         self._n_params = params.as_array().size
         self._seg_t1 = np.zeros(1)
         self._rest_cache: dict[tuple[bytes, bytes], np.ndarray] = {}
-        self._templates, self._cells = [], []
+        self._fault_cache: dict[tuple[int, float, float], tuple[Fault, ...]] = {}
+        self._checked: set[tuple[int, float, bytes]] = set()
+        self._templates, self._cells, self._touched = [], [], []
         for j, kind in enumerate(SIMULATED):
             t, cells = self._template(kind, self.theta0[j] + NOMINAL.get(kind, 0.0))
             self._templates.append(t)
             self._cells.append(cells)
+            # parameters (not inputs) whose cells the kind sets: what check_row reads
+            c = np.zeros(0, dtype=np.int64) if cells is None else cells
+            self._touched.append(np.unique(c[c < 4 * self._n_params] // 4))
 
     def _template(self, kind: str, mags: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """Kind's one-segment schedule row and the cells that hold its magnitude (None: the
@@ -134,6 +139,8 @@ class ModelBank:
             if st.size != 1:
                 return self._identity, None
             rows.append(sv[0])
+        if np.any(rows[0][1 : 4 * (self._n_params + 2) : 2] != 0.0):
+            return self._identity, None  # a slope: the check would depend on the time
         cells = np.flatnonzero(rows[0] != self._identity)
         for mag, row in zip(mags, rows, strict=True):
             test = rows[0].copy()
@@ -231,38 +238,64 @@ class ModelBank:
             t_on = _NEVER if onset < 0 else onset * self.dt
             r = base + len(plain)
             for model, start in enumerate((0.0, t_on)):
+                t1 = snap(start, self.dt)
                 for j, kind in enumerate(SIMULATED):
+                    cells = self._cells[j]
                     for end in (0, 1):
                         mag = float(thetas[i][model, j, end]) + NOMINAL.get(kind, 0.0)
-                        fl = (make_fault(kind, mag, start),)
-                        st, sv = self._schedule(j, kind, mag, start, fl, pc)
-                        seg_t[r, : st.size] = st
-                        seg_v[r, : st.size] = sv
-                        nseg[r] = st.size
+                        fl = self._fault(j, kind, mag, start)
                         P[r] = pcv
-                        onset_row = start > 0.0 and st.size == 2
-                        state[r] = x_c if onset_row else self._rest(pcv, pc, sv[0])
                         params.append(pc)
                         faults.append(fl)
+                        seg = 0 if t1 == 0.0 else 1
+                        if (
+                            cells is None
+                            or mag == NOMINAL.get(kind, 0.0)
+                            or not (t1 == 0.0 or 0.0 < t1 < HORIZON)
+                        ):
+                            st, sv = compile_schedule(fl, self.dt, HORIZON, pc)
+                            seg_t[r, : st.size] = st
+                            seg_v[r, : st.size] = sv
+                            nseg[r] = st.size
+                            onset_row = start > 0.0 and st.size == 2
+                            state[r] = x_c if onset_row else self._rest(pcv, pc, sv[0])
+                        else:
+                            row = seg_v[r, seg]
+                            row[:] = self._templates[j]
+                            row[cells] = mag
+                            self._check(j, mag, row, pc, pcv, t1)
+                            if seg:
+                                seg_t[r, 1] = t1
+                                nseg[r] = 2
+                                state[r] = x_c
+                            else:
+                                state[r] = self._rest(pcv, pc, row)
                         r += 1
         return P, seg_t, seg_v, nseg, state, params, faults
 
-    def _schedule(
-        self, j: int, kind: str, mag: float, start: float, fl: tuple[Fault, ...],
-        p: NHMSParameters,
-    ) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
-        """``compile_schedule(fl, dt, HORIZON, p)`` of one copy's single fault of ``kind``
-        with magnitude ``mag`` from ``start``: from the kind's template when it has one."""
-        cells = self._cells[j]
-        t1 = snap(start, self.dt)
-        if cells is None or mag == NOMINAL.get(kind, 0.0) or not (t1 == 0.0 or 0.0 < t1 < HORIZON):
-            return compile_schedule(fl, self.dt, HORIZON, p)
-        row = self._templates[j].copy()
-        row[cells] = mag
+    def _fault(self, j: int, kind: str, mag: float, start: float) -> tuple[Fault, ...]:
+        """``(make_fault(kind, mag, start),)``, cached (the copies before a detection repeat)."""
+        key = (j, mag, start)
+        fl = self._fault_cache.get(key)
+        if fl is None:
+            fl = (make_fault(kind, mag, start),)
+            if len(self._fault_cache) > 4096:
+                self._fault_cache.clear()
+            self._fault_cache[key] = fl
+        return fl
+
+    def _check(
+        self, j: int, mag: float, row: np.ndarray, p: NHMSParameters, pv: np.ndarray, t1: float
+    ) -> None:
+        """The schedule's validation of a template row (``check_row``), once per magnitude and
+        values of the parameters the kind touches (all that the check reads)."""
+        key = (j, mag, pv[self._touched[j]].tobytes())
+        if key in self._checked:
+            return
         check_row(row, p, t1, HORIZON)
-        if t1 == 0.0:
-            return self._seg_t1, row[None]
-        return np.array([0.0, t1]), np.stack([self._identity, row])
+        if len(self._checked) > 4096:
+            self._checked.clear()
+        self._checked.add(key)
 
     def _rest(self, pv: np.ndarray, p: NHMSParameters, row0: np.ndarray) -> np.ndarray:
         """``rest_state`` at the operating point, cached by (parameter values, first segment)."""
