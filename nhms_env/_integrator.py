@@ -347,6 +347,11 @@ def _step_plant(
     fail_t[r] = tr
 
 
+#: One plant's step of :func:`step_kernel` (row ``r`` of its arrays), for kernels elsewhere
+#: that step plants in their own loops (the isolator's replay).
+step_plant = _step_plant
+
+
 @numba.njit(cache=True, parallel=True, error_model="numpy")
 def step_kernel(
     x: np.ndarray, k: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray,

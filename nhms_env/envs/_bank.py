@@ -28,10 +28,12 @@ import numpy as np
 from .._runner import ATOL, RTOL, raise_failure
 from .._schedule import check_row, compile_schedule, identity_row, snap
 from .._sim_inputs import rest_state
+from .._threads import launch
 from ..faults import BUILTIN_FAULTS, MEASUREMENTS, Fault
 from ..params import NHMSParameters
 from ..stepper import HORIZON, NHMSStepper
 from ._iso_step_kernels import replay as _replay
+from ._iso_step_kernels import replay_parallel as _replay_parallel
 from .fault_sampler import FAULT_KINDS, make_fault
 
 __all__ = ["NUISANCE_NAMES", "SIMULATED", "ModelBank"]
@@ -389,7 +391,8 @@ class ModelBank:
         fail_t = np.zeros(m * R)
         out = np.empty((n_samples, m, R, 2))
         # one compiled loop over the samples (the stepper's kernel; _iso_step_kernels.replay)
-        bad = _replay(
+        bad = launch(
+            _replay_parallel, _replay, m * R,
             x, k, np.ascontiguousarray(commands, dtype=np.float64), R, P, seg_t, seg_v, nseg,
             jseg, h, self.dt, RTOL, ATOL, status, fail_t, out,
         )  # fmt: skip
