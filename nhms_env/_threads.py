@@ -190,8 +190,10 @@ def launch(
 ) -> _T:
     """Call ``parallel(*args)`` on :func:`resolve_threads` threads, or ``serial(*args)`` when
     that is one thread or there is at most one item (``size``) to spread."""
+    if size <= 1:  # nothing to spread: skip resolving the thread count (a single env's step)
+        return serial(*args)
     n = resolve_threads(threads)
-    if n <= 1 or size <= 1:
+    if n <= 1:
         return serial(*args)
     if n == numba.get_num_threads():
         return parallel(*args)

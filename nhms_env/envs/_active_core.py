@@ -50,9 +50,9 @@ def isolator_nuisance(cfg: EnvConfig, given: Mapping[str, float] | None) -> dict
 
 
 def entropy(p: np.ndarray) -> np.ndarray:
-    """Entropy (nats) of each row of ``p``."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(p > 0, p * np.log(np.where(p > 0, p, 1.0)), 0.0)
+    """Entropy (nats) of each row of ``p`` (entries >= 0; 0 log 0 = 0: the log's argument is
+    1 there, so no warning can arise)."""
+    t = p * np.log(np.where(p > 0, p, 1.0))
     return np.asarray(-t.sum(axis=-1))
 
 
