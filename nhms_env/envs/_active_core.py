@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 
 from ._config import EnvConfig
@@ -47,6 +48,47 @@ def isolator_nuisance(cfg: EnvConfig, given: Mapping[str, float] | None) -> dict
     if pu is None:
         return {}
     return {k: float(pu.std[k]) for k in ("cL", "flow_gain", "beta") if pu.std.get(k, 0.0) > 0}
+
+
+@numba.njit(cache=True)
+def _finish(
+    b, dec, truth, rewards, k, horizon, info_weight, correct_reward, gamma, h_prev, phi_prev,
+    plant_obs, energy, budget, obs, r,
+):  # fmt: skip
+    """After the isolator's update: per episode the reward (entropy drop or, with ``gamma``
+    > 0, the potential-based shaping; the terminal bonus), the new entropy or potential, and
+    the observation row; the numpy code of :meth:`ActiveBatch.step` in its arithmetic order
+    (the logarithm is libm's, numpy's may differ by an ulp). ``budget`` <= 0: none."""
+    nh = b.shape[1]
+    for i in range(b.shape[0]):
+        s = 0.0
+        top = b[i, 0]
+        for h in range(nh):
+            p = b[i, h]
+            s += p * math.log(p if p > 0 else 1.0)
+            if p > top:
+                top = p
+        ent = -s
+        term = k[i] >= horizon
+        correct = 1.0 if dec[i] == truth[i] else 0.0
+        if gamma <= 0.0:
+            x = rewards[i] + info_weight * (h_prev[i] - ent)
+            r[i] = x + (correct_reward * correct if term else 0.0)
+            h_prev[i] = ent
+        else:
+            phi = -info_weight * ent + correct_reward * top
+            if term:
+                r[i] = rewards[i] + ((correct_reward * correct - info_weight * ent) - phi_prev[i])
+            else:
+                r[i] = rewards[i] + (gamma * phi - phi_prev[i])
+            phi_prev[i] = phi
+        for c in range(4):
+            obs[i, c] = plant_obs[i, c]
+        for h in range(nh):
+            obs[i, 4 + h] = b[i, h]
+        obs[i, 4 + nh] = k[i] / horizon
+        if budget > 0.0:
+            obs[i, 5 + nh] = max(budget - energy[i], 0.0) / budget
 
 
 def entropy(p: np.ndarray) -> np.ndarray:
@@ -207,22 +249,13 @@ class ActiveBatch:
         b = iso.observe(pl.obs[:, :2])
         self.k += 1
         st = self.st
-        term = self.k >= st.horizon
-        r = pl.rewards.copy()
-        correct = iso.decisions == self._truth
-        if st.shaping_gamma is None:
-            h = entropy(b)
-            r += st.info_weight * (self._h - h)
-            self._h = h
-            r += np.where(term, st.correct_reward * correct, 0.0)
-        else:
-            g = st.shaping_gamma
-            phi = self.potential(b)
-            final = st.correct_reward * correct - st.info_weight * entropy(b)
-            r += np.where(term, final - self._phi, g * phi - self._phi)
-            self._phi = phi
-        self._fill_obs(slice(None))
-        return r, term
+        r = np.empty(self.n)
+        _finish(
+            b, iso.decisions, self._truth, pl.rewards, self.k, st.horizon, st.info_weight,
+            st.correct_reward, st.shaping_gamma or 0.0, self._h, self._phi, pl.obs,
+            self.energy, st.energy_budget or 0.0, self.obs, r,
+        )  # fmt: skip
+        return r, self.k >= st.horizon
 
     def truth_index(self) -> np.ndarray:
         """Index into HYPOTHESES of every episode's true scenario (-1 if not a hypothesis)."""
