@@ -315,6 +315,10 @@ class ModelBank:
         (``check=False``: float64 commands the caller validated, see ``NHMSStepper.step``)."""
         self.stepper.step(np.repeat(valve, self.R), np.repeat(supply, self.R), check=check)
 
+    def step_rows(self, u1: np.ndarray, u2: np.ndarray, *, check: bool = True) -> None:
+        """:meth:`step` with the commands already repeated per row, ``u1``, ``u2`` (n R,)."""
+        self.stepper.step(u1, u2, check=check)
+
     def outputs(self) -> np.ndarray:
         """Current (y [m], pL [bar]) of every copy, shape (n, R, 2)."""
         x = self.stepper.state

@@ -72,6 +72,28 @@ def detect(
 
 
 @numba.njit(cache=True)
+def drive(v, s, k, u_hist, R, valve_limit, supply_limit, u1, u2):
+    """Store every episode's applied commands ``v`` (m), ``s`` (bar) in its history at sample
+    ``k - 1`` (the last slot for k = 0, as numpy's index -1) and repeat them for its ``R``
+    bank rows in ``u1``, ``u2``; returns whether all are finite and within the stepper's
+    limits (|v| <= valve_limit, 0 <= s <= supply_limit)."""
+    ok = True
+    cap = u_hist.shape[1]
+    for b in range(v.shape[0]):
+        x = v[b]
+        y = s[b]
+        if not (abs(x) <= valve_limit and 0.0 <= y <= supply_limit):
+            ok = False
+        j = k[b] - 1 if k[b] >= 1 else cap - 1
+        u_hist[b, j, 0] = x
+        u_hist[b, j, 1] = y
+        for r in range(R):
+            u1[b * R + r] = x
+            u2[b * R + r] = y
+    return ok
+
+
+@numba.njit(cache=True)
 def prepare(
     mask, y, c, N, k, yh, Nh, ch, w0, dsum, dn, fresh, pe, detected, rebuilds, max_rebuilds,
     dec, e, nv, watch,

@@ -204,7 +204,7 @@ class BatchFaultIsolator:
         self._e, self._nv = np.zeros((n, 2)), np.zeros((n, 2))
         self._watch = np.zeros(n, dtype=bool)
         self._todo = np.zeros(n, dtype=i64)
-        self._rows = np.arange(n)
+        self._u_rows = (np.zeros(n * self.bank.R), np.zeros(n * self.bank.R))
         self._dec = np.zeros(n, dtype=i64)
         self.reset()
 
@@ -256,14 +256,13 @@ class BatchFaultIsolator:
         k = self.n_samples
         if int(k.max()) >= self._cap:
             self._alloc(2 * self._cap)
-        # one cheap test of every command (NaN fails it); the bank's stepper then skips its
-        # own validation, which only runs (for its message) when this test fails
-        ok = bool((np.abs(v) <= VALVE_LIMIT).all() and ((s >= 0.0) & (s <= SUPPLY_LIMIT)).all())
-        u = self._h["u"]
-        u[:, :, 0][self._rows, k - 1] = v
-        u[:, :, 1][self._rows, k - 1] = s
+        # history, the bank rows' commands and one test of every command (NaN fails it) in
+        # one compiled call; the bank's stepper validates again (for its message) only if
+        # that test failed
+        u1, u2 = self._u_rows
+        ok = sk.drive(v, s, k, self._h["u"], self.bank.R, VALVE_LIMIT, SUPPLY_LIMIT, u1, u2)
         with self._threads:
-            self.bank.step(v, s, check=not ok)
+            self.bank.step_rows(u1, u2, check=not ok)
 
     def observe(self, y: np.ndarray) -> np.ndarray:
         """Score the measurements (n, 2) of the current sample; returns the beliefs (n, 7)."""
