@@ -46,6 +46,7 @@ The result is a quasi-Bayesian posterior; its calibration is measured, not prove
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Mapping
 
@@ -76,6 +77,7 @@ RELINEARISE_AFTER = (20, 60, 150, 400)  #: samples after a detection: signatures
 _TIE_RTOL = 1e-6  #: beliefs within this relative distance of the largest are a tie
 _NK = len(FAULT_KINDS)
 _HIST = ("y", "u", "N", "c")
+_SERIAL = contextlib.nullcontext()
 _RECENTRE = np.array(RECENTRE_AT, dtype=np.int64)
 _RELIN = np.array(RELINEARISE_AFTER, dtype=np.int64)
 
@@ -205,6 +207,8 @@ class BatchFaultIsolator:
         self._watch = np.zeros(n, dtype=bool)
         self._todo = np.zeros(n, dtype=i64)
         self._u_rows = (np.zeros(n * self.bank.R), np.zeros(n * self.bank.R))
+        self._all = np.ones(n, dtype=bool)
+        self._all.flags.writeable = False
         self._dec = np.zeros(n, dtype=i64)
         self.reset()
 
@@ -266,7 +270,7 @@ class BatchFaultIsolator:
 
     def observe(self, y: np.ndarray) -> np.ndarray:
         """Score the measurements (n, 2) of the current sample; returns the beliefs (n, 7)."""
-        return self.observe_rows(y, np.ones(self.n, dtype=bool))
+        return self.observe_rows(y, self._all)
 
     def observe_rows(self, y: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """As :meth:`observe` for the episodes in ``mask`` only (the others are unchanged)."""
@@ -348,7 +352,8 @@ class BatchFaultIsolator:
         s = self.sums
         bl = self._blocks
         used = int(self.n_samples.max()) // BLOCK + 1
-        with self._threads:
+        # one episode runs the serial kernel whatever the thread setting: no need to enter it
+        with self._threads if self.n > 1 else _SERIAL:
             launch(
                 ik.posterior_parallel, ik.posterior_serial, self.n,
                 s.E, s.be, s.A, s.b1, s.b2, s.a11, s.a12, s.a22, s.c1, s.c2, s.Lee, s.Le1, s.Le2,
