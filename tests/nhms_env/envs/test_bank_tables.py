@@ -78,3 +78,24 @@ def test_invalid_copy_magnitudes_still_raise() -> None:
         _configured(bank, np.zeros(0), 5, theta)
     with pytest.raises(ValueError, match="leakage coefficient negative"):
         bank.tables([np.zeros(0)], [5], theta[None])
+
+
+@pytest.mark.parametrize(
+    ("valve", "supply", "match"),
+    [
+        (np.nan, 80.0, "valve commands must be finite"),
+        (1e-4, -1.0, "supply commands must be finite and in"),
+        (0.5, 80.0, "x_v is in metres"),
+    ],
+)
+def test_isolator_step_refuses_bad_commands(valve: float, supply: float, match: str) -> None:
+    """The isolator tests its commands once (compiled) and lets the bank skip its own check;
+    a bad command still raises the stepper's ValueError, naming the command."""
+    from nhms_env import FaultIsolator
+    from nhms_env.simulator import SensorNoise
+
+    iso = FaultIsolator(NHMSParameters(), 1e-3, 1e-4, 80.0, SensorNoise(), nuisance={})
+    iso.observe(0.0, 0.0)
+    iso.step(1e-4, 80.0)  # a good one passes
+    with pytest.raises(ValueError, match=match):
+        iso.step(valve, supply)
