@@ -32,8 +32,8 @@ from .._threads import launch
 from ..faults import BUILTIN_FAULTS, MEASUREMENTS, Fault
 from ..params import NHMSParameters
 from ..stepper import HORIZON, NHMSStepper
-from ._iso_step_kernels import replay as _replay
-from ._iso_step_kernels import replay_parallel as _replay_parallel
+from ._replay_kernels import replay as _replay
+from ._replay_kernels import replay_parallel as _replay_parallel
 from .fault_sampler import FAULT_KINDS, make_fault
 
 __all__ = ["NUISANCE_NAMES", "SIMULATED", "ModelBank"]
@@ -394,7 +394,7 @@ class ModelBank:
         status = np.zeros(m * R, dtype=np.int64)
         fail_t = np.zeros(m * R)
         out = np.empty((n_samples, m, R, 2))
-        # one compiled loop over the samples (the stepper's kernel; _iso_step_kernels.replay)
+        # one compiled loop over the samples (the stepper's kernel; _replay_kernels)
         bad = launch(
             _replay_parallel, _replay, m * R,
             x, k, np.ascontiguousarray(commands, dtype=np.float64), R, P, seg_t, seg_v, nseg,
