@@ -116,7 +116,6 @@ class ModelBank:
         self._cache: dict[tuple[float, ...], NHMSParameters] = {}
         self._identity = identity_row()
         self._n_params = params.as_array().size
-        self._seg_t1 = np.zeros(1)
         self._rest_cache: dict[tuple[bytes, bytes], np.ndarray] = {}
         self._fault_cache: dict[tuple[int, float, float], tuple[Fault, ...]] = {}
         self._checked: set[tuple[int, float, bytes]] = set()
@@ -256,11 +255,16 @@ class ModelBank:
                             or not (t1 == 0.0 or 0.0 < t1 < HORIZON)
                         ):
                             st, sv = compile_schedule(fl, self.dt, HORIZON, pc)
+                            if st.size > seg_t.shape[1]:  # a kind with more segments
+                                grow = st.size - seg_t.shape[1]
+                                seg_t = np.pad(seg_t, ((0, 0), (0, grow)), constant_values=np.inf)
+                                seg_v = np.concatenate(
+                                    [seg_v, np.tile(self._identity, (m * R, grow, 1))], axis=1
+                                )
                             seg_t[r, : st.size] = st
                             seg_v[r, : st.size] = sv
                             nseg[r] = st.size
-                            onset_row = start > 0.0 and st.size == 2
-                            state[r] = x_c if onset_row else self._rest(pcv, pc, sv[0])
+                            state[r] = self._rest(pcv, pc, sv[0])
                         else:
                             row = seg_v[r, seg]
                             row[:] = self._templates[j]

@@ -99,3 +99,21 @@ def test_isolator_step_refuses_bad_commands(valve: float, supply: float, match: 
     iso.step(1e-4, 80.0)  # a good one passes
     with pytest.raises(ValueError, match=match):
         iso.step(valve, supply)
+
+
+def test_kinds_without_a_template_are_compiled_per_copy() -> None:
+    """A kind without a template (e.g. a ramp's several segments) takes the compiled path:
+    the tables still equal what configure compiles."""
+    bank = _bank(NUISANCE)
+    bank._cells = [None] * bank.K  # every kind through compile_schedule
+    c = np.array([0.1, 0.0, -0.05])
+    theta = bank.theta0[None].repeat(2, axis=0) * 1.3
+    ref = _configured(bank, c, 40, theta)
+    P, seg_t, seg_v, nseg, state, _, _ = bank.tables([c], [40], theta[None])
+    np.testing.assert_array_equal(P, ref.P)
+    np.testing.assert_array_equal(state, ref.state)
+    np.testing.assert_array_equal(nseg, ref._nseg)
+    for r in range(bank.R):
+        m = int(nseg[r])
+        np.testing.assert_array_equal(seg_t[r, :m], ref._seg_t[r, :m])
+        np.testing.assert_array_equal(seg_v[r, :m], ref._seg_v[r, :m])
