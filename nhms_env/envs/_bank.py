@@ -188,12 +188,21 @@ class ModelBank:
     def configure(self, b: int, centre: np.ndarray, onset: int) -> None:
         """(Re)start episode ``b``'s rows at sample 0 with this centre and onset model and
         the default copy parameters."""
-        self.centre[b] = centre
-        self.onset[b] = onset
-        self.theta[b] = self.theta0
-        t = self.tables([centre], [onset], self.theta0[None].repeat(2, axis=0)[None])
-        R = self.R
-        self.stepper.load(np.arange(b * R, (b + 1) * R), *t)
+        self.configure_many(np.array([b]), centre[None], np.array([onset]))
+
+    def configure_many(self, idx: np.ndarray, centres: np.ndarray, onsets: np.ndarray) -> None:
+        """:meth:`configure` of the episodes ``idx`` (centres (len, D), onsets (len,)) in one
+        table build and one load."""
+        idx = np.asarray(idx, dtype=np.int64)
+        if idx.size == 0:
+            return
+        self.centre[idx] = centres
+        self.onset[idx] = onsets
+        self.theta[idx] = self.theta0
+        thetas = np.broadcast_to(self.theta0, (idx.size, 2, *self.theta0.shape))
+        t = self.tables(centres, onsets, thetas)
+        rows = (idx[:, None] * self.R + np.arange(self.R)).ravel()
+        self.stepper.load(rows, *t)
 
     def tables(
         self,

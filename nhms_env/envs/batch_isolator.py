@@ -227,8 +227,7 @@ class BatchFaultIsolator:
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Restart the episodes in ``mask`` (default all) at the operating point."""
         idx = np.arange(self.n) if mask is None else np.flatnonzero(np.asarray(mask))
-        for b in idx:
-            self.bank.configure(int(b), np.zeros(self.D), 1)
+        self.bank.configure_many(idx, np.zeros((idx.size, self.D)), np.ones(idx.size, np.int64))
         self._cus[idx] = 0.0
         self.sums.clear_rows(idx)
         for arr in (*self._blocks.values(), *self._prev):
