@@ -384,6 +384,37 @@ def resum(
             N_h[b, k, i, 1] = N[0, i, 1]
 
 
+@numba.njit(cache=True)
+def observe(
+    mask, y, Y, steps, theta, k, onset, sim_index, channel, c, N, S1, S2, yh, Nh, ch, w0,
+    dsum, dn, fresh, detected, rebuilds, max_rebuilds, dec, e, nv, watch, dhat, M, cus,
+    last_zero, onset_step, detection_step, cusum_k, cusum_h, alarmed, w, pe, pN, p1, p2,
+    block, E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS,
+    LS1, LS2, bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2, n_samples, recentre_at,
+    relin_after, todo,
+):  # fmt: skip
+    """One sample of the isolator before its posterior, in one call: :func:`signatures` of
+    the bank's copies ``Y`` (n, R, 4) at samples ``k``, :func:`prepare`, :func:`detect`,
+    :func:`accumulate` into block ``k // block`` and :func:`due` (returns how many episodes
+    to rebuild, listed in ``todo``)."""
+    signatures(Y, 0, 2, steps, theta, k, onset, sim_index, channel, c, N, S1, S2)
+    prepare(
+        mask, y, c, N, k, yh, Nh, ch, w0, dsum, dn, fresh, pe, detected, rebuilds,
+        max_rebuilds, dec, e, nv, watch,
+    )  # fmt: skip
+    detect(
+        watch, e, N, dhat, M, nv, k, cus, last_zero, onset_step, detection_step, detected,
+        rebuilds, cusum_k, cusum_h, alarmed,
+    )  # fmt: skip
+    blk = k // block
+    accumulate(
+        mask, w, e, N, S1, S2, pe, pN, p1, p2, fresh, blk, E, be, A, b1, b2, a11, a12, a22, c1,
+        c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS, LS1, LS2, bbe, bA, bb1, bb2, ba11, ba12,
+        ba22, bc1, bc2,
+    )  # fmt: skip
+    return due(mask, n_samples, detection_step, detected, alarmed, recentre_at, relin_after, todo)
+
+
 def _salt_cache() -> None:
     # key the cached kernels by the numpy increments they reproduce too
     import sys

@@ -275,37 +275,22 @@ class BatchFaultIsolator:
         """As :meth:`observe` for the episodes in ``mask`` only (the others are unchanged)."""
         y = np.asarray(y, dtype=np.float64).reshape(self.n, 2)
         k = self.n_samples.copy()
-        bank = self.bank
-        c, N, S1, S2 = self._sig
-        sk.signatures(
-            bank.stepper.state.reshape(self.n, bank.R, 4), 0, 2, bank.steps, bank.theta, k,
-            bank.onset, SIM_INDEX, SENSOR_CHANNEL, c, N, S1, S2,
-        )  # fmt: skip
         if int(k.max()) >= self._cap:
             self._alloc(2 * self._cap)
-        e, nv, watch = self._e, self._nv, self._watch
-        h = self._h
-        sk.prepare(
-            mask, y, c, N, k, h["y"], h["N"], h["c"], self._w0, self._dsum, self._dn,
-            self._fresh, self._prev[0], self.detected, self.rebuilds, self.max_rebuilds,
-            self._dec, e, nv, watch,
-        )  # fmt: skip
-        sk.detect(
-            watch, e, N, self._dhat, self._M, nv, k, self._cus, self._last_zero,
-            self.onset_step, self.detection_step, self.detected, self.rebuilds, self.cusum[0],
-            self.cusum[1], self._alarmed,
-        )  # fmt: skip
-        s = self.sums
-        bl = self._blocks
+        bank = self.bank
+        c, N, S1, S2 = self._sig
+        h, s, bl = self._h, self.sums, self._blocks
         pe, pN, p1, p2 = self._prev
-        sk.accumulate(
-            mask, self._w, e, N, S1, S2, pe, pN, p1, p2, self._fresh, k // BLOCK,
+        m = sk.observe(
+            mask, y, bank.stepper.state.reshape(self.n, bank.R, 4), bank.steps, bank.theta, k,
+            bank.onset, SIM_INDEX, SENSOR_CHANNEL, c, N, S1, S2, h["y"], h["N"], h["c"],
+            self._w0, self._dsum, self._dn, self._fresh, self.detected, self.rebuilds,
+            self.max_rebuilds, self._dec, self._e, self._nv, self._watch, self._dhat, self._M,
+            self._cus, self._last_zero, self.onset_step, self.detection_step, self.cusum[0],
+            self.cusum[1], self._alarmed, self._w, pe, pN, p1, p2, BLOCK,
             s.E, s.be, s.A, s.b1, s.b2, s.a11, s.a12, s.a22, s.c1, s.c2, s.Lee, s.Le1, s.Le2,
             s.L11, s.L12, s.L22, s.LeS, s.LSS, s.LS1, s.LS2, bl["be"], bl["A"], bl["b1"],
-            bl["b2"], bl["a11"], bl["a12"], bl["a22"], bl["c1"], bl["c2"],
-        )  # fmt: skip
-        m = sk.due(
-            mask, self.n_samples, self.detection_step, self.detected, self._alarmed,
+            bl["b2"], bl["a11"], bl["a12"], bl["a22"], bl["c1"], bl["c2"], self.n_samples,
             _RECENTRE, _RELIN, self._todo,
         )  # fmt: skip
         if m:
