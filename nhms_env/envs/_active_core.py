@@ -169,20 +169,32 @@ def enforce_budget(a: np.ndarray, energy: np.ndarray, budget: float | None, hori
     A scaled action sets its episode's energy to the budget itself, so the reported energy
     never exceeds it by rounding; the applied action's cost equals the remainder to rounding.
     """
-    np.clip(a, -1.0, 1.0, out=a)
-    cost = 0.5 * (a * a).sum(axis=1) / horizon
-    if budget is None:
-        energy += cost
-        return
-    left = np.maximum(budget - energy, 0.0)
-    over = cost > left
-    if over.any():
-        with np.errstate(invalid="ignore", divide="ignore"):
-            scale = np.where(over, np.sqrt(left / np.where(over, cost, 1.0)), 1.0)
-        a *= scale[:, None]
-        energy[:] = np.where(over, budget, energy + cost)
-    else:
-        energy += cost
+    _budget_kernel(a, energy, -1.0 if budget is None else float(budget), horizon)
+
+
+@numba.njit(cache=True)
+def _budget_kernel(a, energy, budget, horizon):
+    """:func:`enforce_budget` per row (``budget`` < 0: none), in the numpy code's arithmetic:
+    clip, cost ``0.5 (a0^2 + a1^2) / horizon``, over budget: scale by ``sqrt(left / cost)``
+    and set the energy to the budget itself."""
+    for i in range(a.shape[0]):
+        for c in range(a.shape[1]):
+            a[i, c] = min(max(a[i, c], -1.0), 1.0)
+        sq = 0.0
+        for c in range(a.shape[1]):
+            sq += a[i, c] * a[i, c]
+        cost = 0.5 * sq / horizon
+        if budget < 0.0:
+            energy[i] += cost
+            continue
+        left = max(budget - energy[i], 0.0)
+        if cost > left:
+            scale = math.sqrt(left / cost)
+            for c in range(a.shape[1]):
+                a[i, c] *= scale
+            energy[i] = budget
+        else:
+            energy[i] += cost
 
 
 class ActiveBatch:
