@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
+import numba
 import numpy as np
 
 from ._config import EnvConfig
@@ -49,10 +50,51 @@ def isolator_nuisance(cfg: EnvConfig, given: Mapping[str, float] | None) -> dict
     return {k: float(pu.std[k]) for k in ("cL", "flow_gain", "beta") if pu.std.get(k, 0.0) > 0}
 
 
+@numba.njit(cache=True)
+def _finish(
+    b, dec, truth, rewards, k, horizon, info_weight, correct_reward, gamma, h_prev, phi_prev,
+    plant_obs, energy, budget, obs, r,
+):  # fmt: skip
+    """After the isolator's update: per episode the reward (entropy drop or, with ``gamma``
+    > 0, the potential-based shaping; the terminal bonus), the new entropy or potential, and
+    the observation row; the numpy code of :meth:`ActiveBatch.step` in its arithmetic order
+    (the logarithm is libm's, numpy's may differ by an ulp). ``budget`` <= 0: none."""
+    nh = b.shape[1]
+    for i in range(b.shape[0]):
+        s = 0.0
+        top = b[i, 0]
+        for h in range(nh):
+            p = b[i, h]
+            s += p * math.log(p if p > 0 else 1.0)
+            if p > top:
+                top = p
+        ent = -s
+        term = k[i] >= horizon
+        correct = 1.0 if dec[i] == truth[i] else 0.0
+        if gamma <= 0.0:
+            x = rewards[i] + info_weight * (h_prev[i] - ent)
+            r[i] = x + (correct_reward * correct if term else 0.0)
+            h_prev[i] = ent
+        else:
+            phi = -info_weight * ent + correct_reward * top
+            if term:
+                r[i] = rewards[i] + ((correct_reward * correct - info_weight * ent) - phi_prev[i])
+            else:
+                r[i] = rewards[i] + (gamma * phi - phi_prev[i])
+            phi_prev[i] = phi
+        for c in range(4):
+            obs[i, c] = plant_obs[i, c]
+        for h in range(nh):
+            obs[i, 4 + h] = b[i, h]
+        obs[i, 4 + nh] = k[i] / horizon
+        if budget > 0.0:
+            obs[i, 5 + nh] = max(budget - energy[i], 0.0) / budget
+
+
 def entropy(p: np.ndarray) -> np.ndarray:
-    """Entropy (nats) of each row of ``p``."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = np.where(p > 0, p * np.log(np.where(p > 0, p, 1.0)), 0.0)
+    """Entropy (nats) of each row of ``p`` (entries >= 0; 0 log 0 = 0: the log's argument is
+    1 there, so no warning can arise)."""
+    t = p * np.log(np.where(p > 0, p, 1.0))
     return np.asarray(-t.sum(axis=-1))
 
 
@@ -127,20 +169,32 @@ def enforce_budget(a: np.ndarray, energy: np.ndarray, budget: float | None, hori
     A scaled action sets its episode's energy to the budget itself, so the reported energy
     never exceeds it by rounding; the applied action's cost equals the remainder to rounding.
     """
-    np.clip(a, -1.0, 1.0, out=a)
-    cost = 0.5 * (a * a).sum(axis=1) / horizon
-    if budget is None:
-        energy += cost
-        return
-    left = np.maximum(budget - energy, 0.0)
-    over = cost > left
-    if over.any():
-        with np.errstate(invalid="ignore", divide="ignore"):
-            scale = np.where(over, np.sqrt(left / np.where(over, cost, 1.0)), 1.0)
-        a *= scale[:, None]
-        energy[:] = np.where(over, budget, energy + cost)
-    else:
-        energy += cost
+    _budget_kernel(a, energy, -1.0 if budget is None else float(budget), horizon)
+
+
+@numba.njit(cache=True)
+def _budget_kernel(a, energy, budget, horizon):
+    """:func:`enforce_budget` per row (``budget`` < 0: none), in the numpy code's arithmetic:
+    clip, cost ``0.5 (a0^2 + a1^2) / horizon``, over budget: scale by ``sqrt(left / cost)``
+    and set the energy to the budget itself."""
+    for i in range(a.shape[0]):
+        for c in range(a.shape[1]):
+            a[i, c] = min(max(a[i, c], -1.0), 1.0)
+        sq = 0.0
+        for c in range(a.shape[1]):
+            sq += a[i, c] * a[i, c]
+        cost = 0.5 * sq / horizon
+        if budget < 0.0:
+            energy[i] += cost
+            continue
+        left = max(budget - energy[i], 0.0)
+        if cost > left:
+            scale = math.sqrt(left / cost)
+            for c in range(a.shape[1]):
+                a[i, c] *= scale
+            energy[i] = budget
+        else:
+            energy[i] += cost
 
 
 class ActiveBatch:
@@ -207,22 +261,13 @@ class ActiveBatch:
         b = iso.observe(pl.obs[:, :2])
         self.k += 1
         st = self.st
-        term = self.k >= st.horizon
-        r = pl.rewards.copy()
-        correct = iso.decisions == self._truth
-        if st.shaping_gamma is None:
-            h = entropy(b)
-            r += st.info_weight * (self._h - h)
-            self._h = h
-            r += np.where(term, st.correct_reward * correct, 0.0)
-        else:
-            g = st.shaping_gamma
-            phi = self.potential(b)
-            final = st.correct_reward * correct - st.info_weight * entropy(b)
-            r += np.where(term, final - self._phi, g * phi - self._phi)
-            self._phi = phi
-        self._fill_obs(slice(None))
-        return r, term
+        r = np.empty(self.n)
+        _finish(
+            b, iso.decisions, self._truth, pl.rewards, self.k, st.horizon, st.info_weight,
+            st.correct_reward, st.shaping_gamma or 0.0, self._h, self._phi, pl.obs,
+            self.energy, st.energy_budget or 0.0, self.obs, r,
+        )  # fmt: skip
+        return r, self.k >= st.horizon
 
     def truth_index(self) -> np.ndarray:
         """Index into HYPOTHESES of every episode's true scenario (-1 if not a hypothesis)."""

@@ -9,7 +9,7 @@ One call each per step for all episodes, state in arrays passed explicitly:
 * :func:`accumulate` adds one sample's increments (:func:`._evidence.increments`, in the same
   arithmetic order) to the running sums and the current block's sums, and moves the lag
   state on; :func:`signatures` and :func:`resum` give the bank's signatures and re-sum a
-  replayed history, :func:`replay` steps a replay through its stored commands.
+  replayed history (the replay itself: :mod:`._replay_kernels`).
 
 Sums layout as in :mod:`._iso_kernels`.
 """
@@ -20,8 +20,6 @@ import math
 
 import numba
 import numpy as np
-
-from .._integrator import step_kernel_serial
 
 
 @numba.njit(cache=True)
@@ -68,6 +66,124 @@ def detect(
                 cus[b, i] = 0.0
                 last_zero[b, i] = k[b]
     return n_al
+
+
+@numba.njit(cache=True)
+def drive(v, s, k, u_hist, R, valve_limit, supply_limit, u1, u2):
+    """Store every episode's applied commands ``v`` (m), ``s`` (bar) in its history at sample
+    ``k - 1`` (the last slot for k = 0, as numpy's index -1) and repeat them for its ``R``
+    bank rows in ``u1``, ``u2``; returns whether all are finite and within the stepper's
+    limits (|v| <= valve_limit, 0 <= s <= supply_limit)."""
+    ok = True
+    cap = u_hist.shape[1]
+    for b in range(v.shape[0]):
+        x = v[b]
+        y = s[b]
+        if not (abs(x) <= valve_limit and 0.0 <= y <= supply_limit):
+            ok = False
+        j = k[b] - 1 if k[b] >= 1 else cap - 1
+        u_hist[b, j, 0] = x
+        u_hist[b, j, 1] = y
+        for r in range(R):
+            u1[b * R + r] = x
+            u2[b * R + r] = y
+    return ok
+
+
+@numba.njit(cache=True)
+def prepare(
+    mask, y, c, N, k, yh, Nh, ch, w0, dsum, dn, fresh, pe, detected, rebuilds, max_rebuilds,
+    dec, e, nv, watch,
+):  # fmt: skip
+    """Per masked episode: the innovation ``e = y - c``, the history at sample ``k`` (``yh``,
+    ``Nh``, ``ch``), the noise-variance update (``dsum``, ``dn``: ``(e - pe)^2 / 2``
+    winsorised at 16 x the current estimate, from the second sample on), the estimate after
+    it in ``nv`` (the nominal ``1 / w0`` until 20 differences are in) and which episodes
+    the detection CUSUMs ``watch`` (undetected, or a detection the data did not confirm while
+    rebuilds are left): the isolator's numpy bookkeeping before :func:`detect`, in its
+    arithmetic."""
+    D = N.shape[1]
+    for b in range(y.shape[0]):
+        watch[b] = False
+        if not mask[b]:
+            continue
+        kb = k[b]
+        for ch_ in range(2):
+            e[b, ch_] = y[b, ch_] - c[b, ch_]
+            yh[b, kb, ch_] = y[b, ch_]
+            ch[b, kb, ch_] = c[b, ch_]
+            for i in range(D):
+                Nh[b, kb, i, ch_] = N[b, i, ch_]
+        if not fresh[b]:
+            for ch_ in range(2):
+                cur = dsum[b, ch_] / dn[b] if dn[b] >= 20 else 1.0 / w0[ch_]
+                x = e[b, ch_] - pe[b, ch_]
+                d = 0.5 * (x * x)
+                lim = 16.0 * cur
+                dsum[b, ch_] += d if d < lim else lim
+            dn[b] += 1.0
+        for ch_ in range(2):
+            nv[b, ch_] = dsum[b, ch_] / dn[b] if dn[b] >= 20 else 1.0 / w0[ch_]
+        watch[b] = (not detected[b]) or (rebuilds[b] < max_rebuilds and dec[b] == 0)
+
+
+@numba.njit(cache=True)
+def due(mask, n_samples, detection_step, detected, alarmed, recentre_at, relin_after, out):
+    """Count the masked episodes' new sample and list (ascending, in ``out``) those to
+    rebuild now: an alarm, a re-centring sample while undetected, a re-linearisation sample
+    after a detection; returns how many."""
+    m = 0
+    for b in range(n_samples.shape[0]):
+        if not mask[b]:
+            if alarmed[b]:
+                out[m] = b
+                m += 1
+            continue
+        n_samples[b] += 1
+        ns = n_samples[b]
+        todo = alarmed[b]
+        if not detected[b]:
+            for r in recentre_at:
+                todo |= ns == r
+        else:
+            since = ns - detection_step[b] - 1
+            for r in relin_after:
+                todo |= since == r
+        if todo:
+            out[m] = b
+            m += 1
+    return m
+
+
+@numba.njit(cache=True)
+def decide(mask, belief, k, detected, confidence, min_dwell, tie_rtol, dec, dwell, dwell_h,
+           isolation_step, isolated):  # fmt: skip
+    """Every episode's most probable hypothesis ``dec`` (ties to the first within
+    ``tie_rtol``), and for the masked ones the sequential decision: isolate once a fault's
+    belief held >= ``confidence`` for ``min_dwell`` samples after detection."""
+    for b in range(belief.shape[0]):
+        top = belief[b, 0]
+        for h in range(1, belief.shape[1]):
+            if belief[b, h] > top:
+                top = belief[b, h]
+        top = top * (1.0 - tie_rtol)
+        j = 0
+        for h in range(belief.shape[1]):
+            if belief[b, h] >= top:
+                j = h
+                break
+        dec[b] = j
+        if not mask[b]:
+            continue
+        conf = detected[b] and j > 0 and belief[b, j] >= confidence
+        if conf and j == dwell_h[b]:
+            dwell[b] += 1
+        else:
+            dwell[b] = 1 if conf else 0
+        dwell_h[b] = j if conf else -1
+        if isolation_step[b] < 0 and dwell[b] >= min_dwell:
+            isolation_step[b] = k[b]
+            isolated[b] = j
 
 
 @numba.njit(cache=True)
@@ -269,33 +385,34 @@ def resum(
 
 
 @numba.njit(cache=True)
-def replay(x, k, commands, R, P, seg_t, seg_v, nseg, jseg, h, dt, rtol, atol, status, fail_t, out):
-    """Step the replay stepper's rows (``R`` per episode) through the stored ``commands``
-    (episodes, >= samples - 1, 2), recording (position, load pressure) of every row at every
-    sample in ``out`` (samples, episodes, R, 2): the stepper's own kernel, sample by sample,
-    without a Python call per sample (the commands were checked when first applied). Returns
-    the first failing row, or -1 (then every row is at the last sample)."""
-    n_rows = x.shape[0]
-    u1 = np.empty(n_rows)
-    u2 = np.empty(n_rows)
-    for r in range(n_rows):
-        out[0, r // R, r % R, 0] = x[r, 0]
-        out[0, r // R, r % R, 1] = x[r, 2]
-    for s in range(out.shape[0] - 1):
-        for r in range(n_rows):
-            u1[r] = commands[r // R, s, 0]
-            u2[r] = commands[r // R, s, 1]
-        step_kernel_serial(
-            x, k, u1, u2, P, seg_t, seg_v, nseg, jseg, h, dt, dt, rtol, atol, status, fail_t
-        )
-        for r in range(n_rows):
-            if status[r] != 0:
-                return r
-        for r in range(n_rows):
-            k[r] += 1
-            out[s + 1, r // R, r % R, 0] = x[r, 0]
-            out[s + 1, r // R, r % R, 1] = x[r, 2]
-    return -1
+def observe(
+    mask, y, Y, steps, theta, k, onset, sim_index, channel, c, N, S1, S2, yh, Nh, ch, w0,
+    dsum, dn, fresh, detected, rebuilds, max_rebuilds, dec, e, nv, watch, dhat, M, cus,
+    last_zero, onset_step, detection_step, cusum_k, cusum_h, alarmed, w, pe, pN, p1, p2,
+    block, E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS,
+    LS1, LS2, bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2, n_samples, recentre_at,
+    relin_after, todo,
+):  # fmt: skip
+    """One sample of the isolator before its posterior, in one call: :func:`signatures` of
+    the bank's copies ``Y`` (n, R, 4) at samples ``k``, :func:`prepare`, :func:`detect`,
+    :func:`accumulate` into block ``k // block`` and :func:`due` (returns how many episodes
+    to rebuild, listed in ``todo``)."""
+    signatures(Y, 0, 2, steps, theta, k, onset, sim_index, channel, c, N, S1, S2)
+    prepare(
+        mask, y, c, N, k, yh, Nh, ch, w0, dsum, dn, fresh, pe, detected, rebuilds,
+        max_rebuilds, dec, e, nv, watch,
+    )  # fmt: skip
+    detect(
+        watch, e, N, dhat, M, nv, k, cus, last_zero, onset_step, detection_step, detected,
+        rebuilds, cusum_k, cusum_h, alarmed,
+    )  # fmt: skip
+    blk = k // block
+    accumulate(
+        mask, w, e, N, S1, S2, pe, pN, p1, p2, fresh, blk, E, be, A, b1, b2, a11, a12, a22, c1,
+        c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS, LS1, LS2, bbe, bA, bb1, bb2, ba11, ba12,
+        ba22, bc1, bc2,
+    )  # fmt: skip
+    return due(mask, n_samples, detection_step, detected, alarmed, recentre_at, relin_after, todo)
 
 
 def _salt_cache() -> None:
@@ -304,10 +421,9 @@ def _salt_cache() -> None:
 
     from detectors._kernels import salt_module
 
-    from .. import _integrator, _schedule, model
     from . import _evidence
 
-    salt_module(sys.modules[__name__], _evidence, _integrator, model, _schedule)
+    salt_module(sys.modules[__name__], _evidence)
 
 
 _salt_cache()

@@ -46,6 +46,7 @@ The result is a quasi-Bayesian posterior; its calibration is measured, not prove
 
 from __future__ import annotations
 
+import contextlib
 import math
 from collections.abc import Mapping
 
@@ -53,6 +54,7 @@ import numpy as np
 
 from detectors import CUSUM
 
+from .._sim_inputs import SUPPLY_LIMIT, VALVE_LIMIT
 from .._threads import launch
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
@@ -75,14 +77,9 @@ RELINEARISE_AFTER = (20, 60, 150, 400)  #: samples after a detection: signatures
 _TIE_RTOL = 1e-6  #: beliefs within this relative distance of the largest are a tie
 _NK = len(FAULT_KINDS)
 _HIST = ("y", "u", "N", "c")
-
-
-def _among(x: np.ndarray, values: tuple[int, ...]) -> np.ndarray:
-    """``np.isin(x, values)`` for a few values, without its sorting."""
-    out = x == values[0]
-    for v in values[1:]:
-        out |= x == v
-    return out
+_SERIAL = contextlib.nullcontext()
+_RECENTRE = np.array(RECENTRE_AT, dtype=np.int64)
+_RELIN = np.array(RELINEARISE_AFTER, dtype=np.int64)
 
 
 def _most_probable(belief: np.ndarray) -> int:
@@ -205,6 +202,14 @@ class BatchFaultIsolator:
         self._dhat = np.zeros((n, self.D))
         self._pred = np.zeros((n, 2))
         self._fresh = np.ones(n, dtype=bool)
+        # scratch of observe_rows (the compiled bookkeeping's outputs)
+        self._e, self._nv = np.zeros((n, 2)), np.zeros((n, 2))
+        self._watch = np.zeros(n, dtype=bool)
+        self._todo = np.zeros(n, dtype=i64)
+        self._u_rows = (np.zeros(n * self.bank.R), np.zeros(n * self.bank.R))
+        self._all = np.ones(n, dtype=bool)
+        self._all.flags.writeable = False
+        self._dec = np.zeros(n, dtype=i64)
         self.reset()
 
     def _alloc(self, cap: int) -> None:
@@ -222,8 +227,7 @@ class BatchFaultIsolator:
     def reset(self, mask: np.ndarray | None = None) -> None:
         """Restart the episodes in ``mask`` (default all) at the operating point."""
         idx = np.arange(self.n) if mask is None else np.flatnonzero(np.asarray(mask))
-        for b in idx:
-            self.bank.configure(int(b), np.zeros(self.D), 1)
+        self.bank.configure_many(idx, np.zeros((idx.size, self.D)), np.ones(idx.size, np.int64))
         self._cus[idx] = 0.0
         self.sums.clear_rows(idx)
         for arr in (*self._blocks.values(), *self._prev):
@@ -255,70 +259,50 @@ class BatchFaultIsolator:
         k = self.n_samples
         if int(k.max()) >= self._cap:
             self._alloc(2 * self._cap)
-        rows = np.arange(self.n)
-        self._h["u"][rows, k - 1] = np.stack([v, s], axis=1)
+        # history, the bank rows' commands and one test of every command (NaN fails it) in
+        # one compiled call; the bank's stepper validates again (for its message) only if
+        # that test failed
+        u1, u2 = self._u_rows
+        ok = sk.drive(v, s, k, self._h["u"], self.bank.R, VALVE_LIMIT, SUPPLY_LIMIT, u1, u2)
         with self._threads:
-            self.bank.step(v, s)
+            self.bank.step_rows(u1, u2, check=not ok)
 
     def observe(self, y: np.ndarray) -> np.ndarray:
         """Score the measurements (n, 2) of the current sample; returns the beliefs (n, 7)."""
-        return self.observe_rows(y, np.ones(self.n, dtype=bool))
+        return self.observe_rows(y, self._all)
 
     def observe_rows(self, y: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """As :meth:`observe` for the episodes in ``mask`` only (the others are unchanged)."""
         y = np.asarray(y, dtype=np.float64).reshape(self.n, 2)
-        rows = np.flatnonzero(mask)
         k = self.n_samples.copy()
-        bank = self.bank
-        c, N, S1, S2 = self._sig
-        sk.signatures(
-            bank.stepper.state.reshape(self.n, bank.R, 4), 0, 2, bank.steps, bank.theta, k,
-            bank.onset, SIM_INDEX, SENSOR_CHANNEL, c, N, S1, S2,
-        )  # fmt: skip
-        e = y - c
         if int(k.max()) >= self._cap:
             self._alloc(2 * self._cap)
-        kr = k[rows]
-        for key, val in (("y", y), ("N", N), ("c", c)):
-            self._h[key][rows, kr] = val[rows]
-        self._noise_update(e, mask)
-        alarms = self._detect(e, N, k, mask)
-        s = self.sums
-        bl = self._blocks
+        bank = self.bank
+        c, N, S1, S2 = self._sig
+        h, s, bl = self._h, self.sums, self._blocks
         pe, pN, p1, p2 = self._prev
-        sk.accumulate(
-            mask, self._w, e, N, S1, S2, pe, pN, p1, p2, self._fresh, k // BLOCK,
+        m = sk.observe(
+            mask, y, bank.stepper.state.reshape(self.n, bank.R, 4), bank.steps, bank.theta, k,
+            bank.onset, SIM_INDEX, SENSOR_CHANNEL, c, N, S1, S2, h["y"], h["N"], h["c"],
+            self._w0, self._dsum, self._dn, self._fresh, self.detected, self.rebuilds,
+            self.max_rebuilds, self._dec, self._e, self._nv, self._watch, self._dhat, self._M,
+            self._cus, self._last_zero, self.onset_step, self.detection_step, self.cusum[0],
+            self.cusum[1], self._alarmed, self._w, pe, pN, p1, p2, BLOCK,
             s.E, s.be, s.A, s.b1, s.b2, s.a11, s.a12, s.a22, s.c1, s.c2, s.Lee, s.Le1, s.Le2,
             s.L11, s.L12, s.L22, s.LeS, s.LSS, s.LS1, s.LS2, bl["be"], bl["A"], bl["b1"],
-            bl["b2"], bl["a11"], bl["a12"], bl["a22"], bl["c1"], bl["c2"],
+            bl["b2"], bl["a11"], bl["a12"], bl["a22"], bl["c1"], bl["c2"], self.n_samples,
+            _RECENTRE, _RELIN, self._todo,
         )  # fmt: skip
-        self.n_samples[rows] += 1
-        ns = self.n_samples
-        since = ns - self.detection_step - 1
-        recentre = mask & ~self.detected & _among(ns, RECENTRE_AT)
-        relin = mask & self.detected & _among(since, RELINEARISE_AFTER)
-        todo = np.union1d(alarms, np.flatnonzero(recentre | relin)).astype(np.int64)
-        if todo.size:
-            self._rebuild(todo)
-        self._posterior()
-        self._decide(k, mask)
+        if m:
+            self._rebuild(self._todo[:m].copy())
+        self._posterior(update=False)
+        sk.decide(
+            mask, self.belief, k, self.detected, self.confidence, self.min_dwell, _TIE_RTOL,
+            self._dec, self._dwell, self._dwell_h, self.isolation_step, self.isolated,
+        )  # fmt: skip
         return self.belief.copy()
 
     # ------------------------------------------------------------- detection
-    def _detect(self, e: np.ndarray, N: np.ndarray, k: np.ndarray, mask: np.ndarray) -> np.ndarray:
-        """CUSUMs on the standardised innovations of the no-fault model, for the episodes
-        whose most probable hypothesis is no fault (before a detection, or after one the data
-        did not confirm); returns the episodes that alarmed now (compiled:
-        :func:`._iso_step_kernels.detect`)."""
-        again = self.rebuilds < self.max_rebuilds
-        watch = mask & (~self.detected | (again & (self._dec == 0)))
-        n_al = sk.detect(
-            watch, e, N, self._dhat, self._M, self.noise_variance, k, self._cus,
-            self._last_zero, self.onset_step, self.detection_step, self.detected,
-            self.rebuilds, self.cusum[0], self.cusum[1], self._alarmed,
-        )  # fmt: skip
-        return np.flatnonzero(self._alarmed) if n_al else np.zeros(0, dtype=np.int64)
-
     @property
     def noise_variance(self) -> np.ndarray:
         """Per episode, the sensor noise variances (m^2, bar^2) estimated from first
@@ -327,15 +311,6 @@ class BatchFaultIsolator:
         with np.errstate(invalid="ignore", divide="ignore"):
             est = self._dsum / self._dn[:, None]
         return np.where(self._dn[:, None] >= 20, est, 1.0 / self._w0)
-
-    def _noise_update(self, e: np.ndarray, mask: np.ndarray) -> None:
-        """Add each masked episode's (e_k - e_k-1)^2 / 2, winsorised at 16 x the current
-        estimate (a sensor-bias step is one large difference, not noise)."""
-        use = mask & ~self._fresh
-        d = 0.5 * (e - self._prev[0]) ** 2
-        d = np.minimum(d, 16.0 * self.noise_variance)
-        self._dsum[use] += d[use]
-        self._dn[use] += 1.0
 
     def _rebuild(self, idx: np.ndarray) -> None:
         """Re-centre and replay the banks of episodes ``idx`` (see :func:`_rebuild.rebuild`)."""
@@ -355,13 +330,14 @@ class BatchFaultIsolator:
         u[:, _NK:] = self.onset_prior < 1.0
         return u
 
-    def _posterior(self) -> None:
+    def _posterior(self, update: bool = True) -> None:
         """Nuisance posterior, magnitude fit, tempers, Bayes factors and belief of every
         episode from its sums: one compiled call (:mod:`._iso_kernels`)."""
         s = self.sums
         bl = self._blocks
         used = int(self.n_samples.max()) // BLOCK + 1
-        with self._threads:
+        # one episode runs the serial kernel whatever the thread setting: no need to enter it
+        with self._threads if self.n > 1 else _SERIAL:
             launch(
                 ik.posterior_parallel, ik.posterior_serial, self.n,
                 s.E, s.be, s.A, s.b1, s.b2, s.a11, s.a12, s.a22, s.c1, s.c2, s.Lee, s.Le1, s.Le2,
@@ -373,7 +349,8 @@ class BatchFaultIsolator:
                 self.theta_hat, self.temper, self.dispersion, self.rho, self.variant_temper,
                 self._lbf, self.belief,
             )  # fmt: skip
-        self._update_decisions()
+        if update:
+            self._update_decisions()
 
     def _onset_better(self, j: np.ndarray) -> np.ndarray:
         """Per episode: does the onset model of hypothesis j (index into HYPOTHESES, > 0)
@@ -383,24 +360,11 @@ class BatchFaultIsolator:
         lbf = self._lbf
         return np.asarray(self._log_w[1] + lbf[rows, _NK + jj] > self._log_w[0] + lbf[rows, jj])
 
-    def _decide(self, k: np.ndarray, mask: np.ndarray) -> None:
-        """Sequential decision: isolate once a fault's belief held >= confidence for
-        min_dwell samples after detection."""
-        b = self.belief
-        j = self._dec
-        conf = self.detected & (j > 0) & (b[np.arange(self.n), j] >= self.confidence)
-        dwell = np.where(conf & (j == self._dwell_h), self._dwell + 1, np.where(conf, 1, 0))
-        self._dwell = np.where(mask, dwell, self._dwell)
-        self._dwell_h = np.where(mask, np.where(conf, j, -1), self._dwell_h)
-        new = mask & (self.isolation_step < 0) & (self._dwell >= self.min_dwell)
-        self.isolation_step[new] = k[new]
-        self.isolated[new] = j[new]
-
     # ------------------------------------------------------------------ read
     def _update_decisions(self) -> None:
         b = self.belief
         top = b.max(axis=1, keepdims=True) * (1.0 - _TIE_RTOL)
-        self._dec = np.asarray((b >= top).argmax(axis=1))
+        self._dec[:] = (b >= top).argmax(axis=1)
 
     @property
     def decisions(self) -> np.ndarray:
