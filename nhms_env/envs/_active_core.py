@@ -15,6 +15,7 @@ from typing import Any
 import numba
 import numpy as np
 
+from .._validate import finite_non_negative, finite_positive, number, whole_number
 from ._config import EnvConfig
 from ._core import PlantBatch
 from .batch_isolator import BatchFaultIsolator
@@ -125,37 +126,22 @@ class ActiveSettings:
         normalize_obs: Any,
         energy_budget: Any = None,
     ) -> ActiveSettings:
-        if isinstance(horizon, bool) or not isinstance(horizon, int | np.integer) or horizon < 1:
-            raise ValueError(f"horizon must be a positive integer number of steps, got {horizon!r}")
+        whole_number("horizon", horizon, "a positive integer number of steps")
         for name, v in (("info_weight", info_weight), ("correct_reward", correct_reward)):
-            if (
-                isinstance(v, bool)
-                or not isinstance(v, int | float)
-                or not math.isfinite(v)
-                or v < 0
-            ):
-                raise ValueError(f"{name} must be a finite number >= 0, got {v!r}")
-        if shaping_gamma is not None and not (
-            isinstance(shaping_gamma, int | float)
-            and not isinstance(shaping_gamma, bool)
-            and 0.0 < shaping_gamma <= 1.0
-        ):
-            raise ValueError(
-                f"shaping_gamma must be None or the learner's discount in (0, 1], "
-                f"got {shaping_gamma!r}"
-            )
+            number(name, v, "a finite number >= 0", finite_non_negative)
+        if shaping_gamma is not None:
+            number(
+                "shaping_gamma", shaping_gamma, "None or the learner's discount in (0, 1]",
+                lambda g: 0.0 < g <= 1.0,
+            )  # fmt: skip
         if not isinstance(normalize_obs, bool):
             raise ValueError(f"normalize_obs must be True or False, got {normalize_obs!r}")
-        if energy_budget is not None and (
-            isinstance(energy_budget, bool)
-            or not isinstance(energy_budget, int | float | np.floating)
-            or not math.isfinite(energy_budget)
-            or energy_budget <= 0
-        ):
-            raise ValueError(
-                "energy_budget must be None (no budget) or a finite number > 0, the episode's "
-                f"allowed mean 0.5 ||a||^2 over the horizon, got {energy_budget!r}"
-            )
+        if energy_budget is not None:
+            number(
+                "energy_budget", energy_budget,
+                "None (no budget) or a finite number > 0, the episode's allowed mean "
+                "0.5 ||a||^2 over the horizon", finite_positive,
+            )  # fmt: skip
         g = None if shaping_gamma is None else float(shaping_gamma)
         e = None if energy_budget is None else float(energy_budget)
         return cls(int(horizon), float(info_weight), float(correct_reward), g, normalize_obs, e)

@@ -16,6 +16,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from .._validate import is_integer, whole_number
 from ._render import History, render_frame
 from .active_diagnosis import build_active
 from .fault_sampler import HYPOTHESES
@@ -45,18 +46,13 @@ class NHMSActiveDiagnosisVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]
     }
 
     def __init__(self, num_envs: int = 1, *, render_mode: str | None = None, **kwargs: Any) -> None:
-        if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
-            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        whole_number("num_envs", num_envs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         n = self.num_envs = int(num_envs)
         limit = kwargs.pop("max_episode_steps", None)
         self.config, self.settings, self._core, single = build_active(n, kwargs)
-        if limit is not None and not (
-            isinstance(limit, int | np.integer)
-            and not isinstance(limit, bool)
-            and limit >= self.settings.horizon
-        ):
+        if limit is not None and not (is_integer(limit) and limit >= self.settings.horizon):
             raise ValueError(
                 f"max_episode_steps must be None or >= horizon={self.settings.horizon} (the "
                 f"sub-envs terminate after horizon steps; a shorter limit would truncate before "
@@ -106,7 +102,7 @@ class NHMSActiveDiagnosisVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * n
-        elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
+        elif is_integer(seed):
             seeds = [int(seed) + i for i in range(n)]
             self._np_random, self._np_random_seed = seeding.np_random(int(seed))
         else:

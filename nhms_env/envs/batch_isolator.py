@@ -56,6 +56,7 @@ from detectors import CUSUM
 
 from .._sim_inputs import SUPPLY_LIMIT, VALVE_LIMIT
 from .._threads import launch
+from .._validate import whole_number
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
 from . import _evidence as ev
@@ -128,8 +129,7 @@ class BatchFaultIsolator:
         self.confidence = check_number("confidence", confidence, 0.5, 1.0 - 1e-12)
         self.onset_prior = check_number("onset_prior", onset_prior, 0.0, 1.0, open_lo=False)
         for name, v in (("min_dwell", min_dwell), ("max_rebuilds", max_rebuilds)):
-            if isinstance(v, bool) or not isinstance(v, int | np.integer) or v < 1:
-                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+            whole_number(name, v)
         if noise.position_std <= 0 or noise.pressure_std <= 0:
             raise ValueError(
                 "noise standard deviations must be > 0 for a likelihood-based isolator"
