@@ -115,3 +115,55 @@ class Gate(Shewhart):
                 while not (d / "open").exists():
                     time.sleep(0.05)
         return super().process(x, state)
+
+
+class Latch(Detector):
+    """Alarm from the first |x| > h on, never clearing: the statistic is the running maximum
+    of |x| (as River ADWIN's grid statistic is at h = inf), a level alarm without restart."""
+
+    threshold_param: ClassVar[str | None] = "h"
+    threshold_crossing = True
+
+    def __init__(self, h: float = 3.0) -> None:
+        self.h = h
+
+    def init_state(self) -> Any:
+        return np.zeros(1)
+
+    def process(self, x: np.ndarray, state: Any) -> tuple[np.ndarray, np.ndarray]:
+        stat = np.maximum.accumulate(np.maximum(np.abs(x), state[0])) if x.size else x.copy()
+        if x.size:
+            state[0] = stat[-1]
+        return stat, stat > self.h
+
+
+class RestartingLatch(Detector):
+    """The running maximum of |x| since the last alarm, alarming above h and restarting.
+
+    At h = inf it is :class:`Latch`; at a finite h it alarms exactly on the samples with
+    |x| > h (after a restart the maximum starts afresh), which is how the tests check the
+    benchmark's restart after a false alarm.
+    """
+
+    threshold_param: ClassVar[str | None] = "h"
+    threshold_crossing = True
+    restarts = True
+
+    def __init__(self, h: float = 3.0) -> None:
+        self.h = h
+
+    def init_state(self) -> Any:
+        return np.zeros(1)
+
+    def process(self, x: np.ndarray, state: Any) -> tuple[np.ndarray, np.ndarray]:
+        stat = np.empty(x.shape[0])
+        alarm = np.zeros(x.shape[0], dtype=bool)
+        m = float(state[0])
+        for i, v in enumerate(np.abs(x).tolist()):
+            m = max(m, v)
+            stat[i] = m
+            if m > self.h:
+                alarm[i] = True
+                m = 0.0
+        state[0] = m
+        return stat, alarm
