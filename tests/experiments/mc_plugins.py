@@ -167,3 +167,9 @@ class RestartingLatch(Detector):
                 m = 0.0
         state[0] = m
         return stat, alarm
+
+
+class RestartingLatchPerThreshold(RestartingLatch):
+    """The same detector, not claiming threshold_crossing: run once per grid threshold."""
+
+    threshold_crossing = False

@@ -20,9 +20,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pandas as pd
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from nhms_env.experiments.montecarlo import BenchmarkConfig, run_benchmark
 from nhms_env.experiments.montecarlo._chunk import segments, simulate_residuals
+from nhms_env.experiments.montecarlo._passes import first_rise
 
 if TYPE_CHECKING:
     from tests.conftest import NhmsRunner
@@ -50,7 +53,8 @@ def _expected(cfg: BenchmarkConfig, h: float) -> dict[str, list[float]]:
     seg = segments(cfg, j, res.shape[1])
     assert seg.k_on is not None and seg.k_end is not None
     dt = 1e-3
-    out: dict[str, list[float]] = {"false_alarm": [], "latch": [], "restarting": [], "edge": []}
+    keys = ("false_alarm", "latch", "restarting", "restarting_per_threshold", "edge")
+    out: dict[str, list[float]] = {k: [] for k in keys}
     for x in res:
         z = np.abs((x[10000:] - x[1000:10000].mean()) / x[1000:10000].std(ddof=1))
         z[: seg.warm] = -np.inf  # the warm-up every detector skips
@@ -62,6 +66,7 @@ def _expected(cfg: BenchmarkConfig, h: float) -> dict[str, list[float]]:
         out["latch"].append(np.nan if out["false_alarm"][-1] else first)
         # Restarted after each alarm, the restarting latch alarms on every |z| > h.
         out["restarting"].append(first)
+        out["restarting_per_threshold"].append(first)
         # A level alarm's detection is a new upward crossing: above now, not the sample before.
         rise = np.flatnonzero(above[seg.k_on : seg.k_end] & ~above[seg.k_on - 1 : seg.k_end - 1])
         out["edge"].append(rise[0] * dt if rise.size else np.nan)
@@ -73,10 +78,14 @@ def test_a_false_alarm_before_the_onset_is_not_a_detection(plugins, h: float) ->
     names = {
         "latch": f"mc_plugins:Latch@{h}",
         "restarting": f"mc_plugins:RestartingLatch@{h}",
+        "restarting_per_threshold": f"mc_plugins:RestartingLatchPerThreshold@{h}",
         "edge": f"mc_plugins:Shewhart@{h}",
     }
     cfg = BenchmarkConfig.from_names(
-        runs=RUNS, chunk_size=RUNS, scenarios=f"fault_free,{LEAK}", detectors=",".join(names.values())
+        runs=RUNS,
+        chunk_size=RUNS,
+        scenarios=f"fault_free,{LEAK}",
+        detectors=",".join(names.values()),
     )
     res = run_benchmark(cfg, workers=1, progress=False)
     runs = res.to_frame("runs")
@@ -123,3 +132,20 @@ def test_cli_scores_a_pre_onset_false_alarm_as_a_false_alarm(
     assert leak["delay_s"].isna().all()
     summary = pd.read_csv(out / "summary.csv").set_index("scenario")
     assert summary.loc[LEAK, "p_detect"] == 0.0
+
+
+@given(
+    level=st.lists(st.booleans(), max_size=40),
+    lo=st.integers(0, 45),
+    width=st.integers(0, 45),
+)
+def test_first_rise_is_the_first_sample_switching_on(level, lo, width) -> None:
+    a = np.asarray(level, dtype=bool)
+    hi = lo + width
+    got = first_rise(a, lo, hi)
+    want = -1
+    for i in range(lo, min(hi, a.size)):
+        if a[i] and not (i > 0 and a[i - 1]):
+            want = i - lo
+            break
+    assert got == want

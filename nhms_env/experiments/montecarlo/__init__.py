@@ -5,7 +5,10 @@ deviation on a training segment of the same run, and run every detector on the m
 segment. A detector with ``threshold_crossing`` runs once with its threshold at ``inf``; the
 first alarm at threshold ``c`` is then the first sample where the statistic exceeds ``c``, so
 one pass per run gives the whole threshold grid: ROC (P_D against P_FA), detection delay
-against false-alarm rate, in-control ARL, and, at the nominal threshold, reversion times.
+against false-alarm rate, in-control ARL, and, at the nominal threshold, reversion times. An
+alarm before the onset is a false alarm, never a detection: a restarting detector is
+restarted after it, a level alarm must rise anew after the onset (docs/benchmark.md, "How a
+run is scored").
 
 Any detector the registry can build runs here (:func:`detectors.make_detector`: a built-in
 name, ``"package.module:Class"``, an entry point of ``nhms.detectors``); see

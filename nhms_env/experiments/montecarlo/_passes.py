@@ -2,11 +2,21 @@
 
 For a detector with ``threshold_crossing`` one pass with its threshold at ``inf`` gives the
 statistic; the first alarm at threshold ``c`` is then the first sample whose statistic
-exceeds ``c`` (the detector is scored without restarts), so the whole grid costs one pass. A
-detector that reverts (a level alarm) gets a second pass at the nominal threshold for its
-alarm level after the fault, unless its statistic does not depend on the threshold at all
-(``threshold_free``: one pass at the nominal threshold gives both). A detector without
-``threshold_crossing`` is run once per grid threshold and scored on its own alarms.
+exceeds ``c``, so the whole grid's false alarms cost one pass. A detector that reverts (a
+level alarm) gets a second pass at the nominal threshold for its alarm level after the
+fault, unless its statistic does not depend on the threshold at all (``threshold_free``: one
+pass at the nominal threshold gives both). A detector without ``threshold_crossing`` is run
+once per grid threshold and scored on its own alarms.
+
+An alarm before the onset is a false alarm, never a detection (docs/benchmark.md, "How a
+run is scored"). The detection at threshold ``c`` is the first alarm *raised* at or after
+the onset: for a detector that restarts after an alarm (``restarts``), its first alarm at or
+after the onset once restarted after its false alarm (a fresh detector at ``c`` run from the
+sample after the false alarm, restarting after each of its alarms, as the ARL0's renewal
+assumes); for a level alarm, the first rising edge at or after the onset (for a
+threshold-crossing one: the statistic above ``c`` where the sample before was not). Without
+a pre-onset alarm both are the first crossing after the onset, so only thresholds that
+alarmed before the onset cost more than the one pass.
 
 Passes are shared: a detector whose ``input`` is another detector's statistic reuses that
 pass, and two specs that differ only in name, grid or nominal threshold share their statistic.
@@ -24,7 +34,7 @@ import numpy as np
 from ._resolve import Resolved
 from ._specs import DetectorSpec
 
-__all__ = ["RunStreams", "Segments", "first_crossings", "score"]
+__all__ = ["RunStreams", "Segments", "first_crossings", "first_rise", "score"]
 
 
 def first_crossings(stat: np.ndarray, grid: np.ndarray, start: int) -> np.ndarray:
@@ -40,6 +50,18 @@ def first_crossings(stat: np.ndarray, grid: np.ndarray, start: int) -> np.ndarra
 def _first_true(a: np.ndarray) -> int:
     hit = np.flatnonzero(a)
     return int(hit[0]) if hit.size else -1
+
+
+def first_rise(level: np.ndarray, lo: int, hi: int) -> int:
+    """Index (from ``lo``) of the first sample in ``[lo, hi)`` that is True while the sample
+    before it is False (before sample 0: False); -1 if none."""
+    seg = np.asarray(level[lo:hi], dtype=bool)
+    if seg.size == 0:
+        return -1
+    prev = np.empty_like(seg)
+    prev[0] = bool(level[lo - 1]) if lo > 0 else False
+    prev[1:] = seg[:-1]
+    return _first_true(seg & ~prev)
 
 
 @dataclass(frozen=True)
@@ -96,10 +118,12 @@ class RunStreams:
             return self._z
         return self._x
 
-    def _run(self, spec: DetectorSpec, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    def _run(
+        self, spec: DetectorSpec, threshold: float, start: int = 0, stop: int | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         r = self.resolved(spec)
         det = r.build(spec, threshold, self._mu, self._sigma)
-        x = self._input(spec, r.in_control)
+        x = self._input(spec, r.in_control)[start:stop]
         try:
             res = det.run(x)
         except Exception as exc:
@@ -114,11 +138,16 @@ class RunStreams:
                 f"detector {spec.name!r}: run() returned statistic/alarm of shapes "
                 f"{stat.shape}/{alarm.shape} for an input of shape {x.shape}"
             )
-        key = spec.identity()
-        if spec.threshold_free:
-            self._stat[key] = stat
-        self._level[(key, threshold)] = alarm
+        if start == 0 and stop is None:
+            key = spec.identity()
+            if spec.threshold_free:
+                self._stat[key] = stat
+            self._level[(key, threshold)] = alarm
         return stat, alarm
+
+    def restarted(self, spec: DetectorSpec, threshold: float, start: int, stop: int) -> np.ndarray:
+        """The alarms of a fresh detector at ``threshold`` fed samples ``[start, stop)``."""
+        return self._run(spec, threshold, start, stop)[1]
 
     def statistic(self, spec: DetectorSpec) -> np.ndarray:
         """The threshold-independent statistic (pass at ``inf``, or at nominal if free)."""
@@ -181,8 +210,18 @@ def _score_crossing(
     if not seg.faulty:
         return
     assert seg.k_on is not None and seg.k_end is not None
-    out["after"][row] = first_crossings(stat[: seg.k_end], grid, seg.k_on)
-    hit = _first_true(stat[seg.k_on : seg.k_end] > nom)
+    after = first_crossings(stat[: seg.k_end], grid, seg.k_on)
+    restarts = streams.resolved(spec).restarts and not spec.threshold_free
+    # Thresholds that alarmed before the onset: their crossing after it is not a detection.
+    for k in np.flatnonzero(out["before"][row] >= 0):
+        if restarts:
+            f = seg.warm + int(out["before"][row, k]) + 1
+            alarm = streams.restarted(spec, float(grid[k]), f, seg.k_end)
+            after[k] = _first_true(alarm[seg.k_on - f :])
+        else:
+            after[k] = first_rise(stat[: seg.k_end] > grid[k], seg.k_on, seg.k_end)
+    out["after"][row] = after
+    hit = int(after[spec.nominal_index])
     if hit >= 0:
         out["nominal"][row, 0] = hit * dt
         if streams.resolved(spec).reverts_of(spec):
@@ -197,11 +236,19 @@ def _score_per_threshold(
     out: Mapping[str, np.ndarray],
     row: int,
 ) -> None:
+    restarts = streams.resolved(spec).restarts
     for k, thr in enumerate(spec.grid):
         alarm = streams.level(spec, thr)
         out["before"][row, k] = _first_true(alarm[seg.warm : seg.end_pre])
-        if seg.faulty:
+        if not seg.faulty:
+            continue
+        assert seg.k_on is not None and seg.k_end is not None
+        if restarts:  # every alarm sample follows a restart: a new alarm
             out["after"][row, k] = _first_true(alarm[seg.k_on : seg.k_end])
+        else:  # a level alarm still on from before the onset is not raised anew
+            level = alarm.copy()
+            level[: seg.warm] = False
+            out["after"][row, k] = first_rise(level, seg.k_on, seg.k_end)
     k_nom = spec.nominal_index
     out["nominal"][row, 2] = float(out["before"][row, k_nom] >= 0)
     if seg.faulty and out["after"][row, k_nom] >= 0:

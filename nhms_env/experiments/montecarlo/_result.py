@@ -54,10 +54,10 @@ class BenchmarkResult:
         Per (scenario, run, detector) at the nominal threshold: ``delay_s``, ``reversion_s``,
         ``false_alarm`` (an alarm before the onset / in the whole monitored fault-free time).
     roc : DataFrame
-        Per (scenario, detector, threshold): ``p_detect`` (alarm between the onset and the
-        last fault end), ``p_false_alarm`` (fault-free runs with an alarm), ``mean_delay_s``,
-        ``false_alarms_per_hour`` and ``arl0_s`` (censored-exponential estimate from the
-        fault-free runs' first alarms).
+        Per (scenario, detector, threshold): ``p_detect`` (an alarm raised between the onset
+        and the last fault end, not one still on from before the onset), ``p_false_alarm``
+        (fault-free runs with an alarm), ``mean_delay_s``, ``false_alarms_per_hour`` and
+        ``arl0_s`` (censored-exponential estimate from the fault-free runs' first alarms).
     summary_table : DataFrame
         Per (scenario, detector) at the nominal threshold.
     arl : DataFrame
