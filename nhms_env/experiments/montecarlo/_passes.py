@@ -118,12 +118,10 @@ class RunStreams:
             return self._z
         return self._x
 
-    def _run(
-        self, spec: DetectorSpec, threshold: float, start: int = 0, stop: int | None = None
+    def _feed(
+        self, det: Any, spec: DetectorSpec, threshold: float, x: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
         r = self.resolved(spec)
-        det = r.build(spec, threshold, self._mu, self._sigma)
-        x = self._input(spec, r.in_control)[start:stop]
         try:
             res = det.run(x)
         except Exception as exc:
@@ -138,16 +136,40 @@ class RunStreams:
                 f"detector {spec.name!r}: run() returned statistic/alarm of shapes "
                 f"{stat.shape}/{alarm.shape} for an input of shape {x.shape}"
             )
-        if start == 0 and stop is None:
-            key = spec.identity()
-            if spec.threshold_free:
-                self._stat[key] = stat
-            self._level[(key, threshold)] = alarm
         return stat, alarm
 
-    def restarted(self, spec: DetectorSpec, threshold: float, start: int, stop: int) -> np.ndarray:
-        """The alarms of a fresh detector at ``threshold`` fed samples ``[start, stop)``."""
-        return self._run(spec, threshold, start, stop)[1]
+    def _run(self, spec: DetectorSpec, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+        r = self.resolved(spec)
+        det = r.build(spec, threshold, self._mu, self._sigma)
+        stat, alarm = self._feed(det, spec, threshold, self._input(spec, r.in_control))
+        key = spec.identity()
+        if spec.threshold_free:
+            self._stat[key] = stat
+        self._level[(key, threshold)] = alarm
+        return stat, alarm
+
+    def restarted(
+        self, spec: DetectorSpec, threshold: float, start: int, onset: int, stop: int
+    ) -> int:
+        """First alarm at or after ``onset`` (counted from it; -1 if none before ``stop``) of
+        a fresh detector at ``threshold`` fed the samples from ``start`` on.
+
+        The samples after the onset are fed in growing chunks, so that the pass stops soon
+        after the alarm (a restart is needed at low thresholds, where the alarm comes fast).
+        """
+        r = self.resolved(spec)
+        det = r.build(spec, threshold, self._mu, self._sigma)
+        x = self._input(spec, r.in_control)
+        if onset > start:
+            self._feed(det, spec, threshold, x[start:onset])
+        lo, size = max(onset, start), 256
+        while lo < stop:
+            hi = min(stop, lo + size)
+            hit = _first_true(self._feed(det, spec, threshold, x[lo:hi])[1])
+            if hit >= 0:
+                return lo + hit - onset
+            lo, size = hi, 2 * size
+        return -1
 
     def statistic(self, spec: DetectorSpec) -> np.ndarray:
         """The threshold-independent statistic (pass at ``inf``, or at nominal if free)."""
@@ -216,8 +238,7 @@ def _score_crossing(
     for k in np.flatnonzero(out["before"][row] >= 0):
         if restarts:
             f = seg.warm + int(out["before"][row, k]) + 1
-            alarm = streams.restarted(spec, float(grid[k]), f, seg.k_end)
-            after[k] = _first_true(alarm[seg.k_on - f :])
+            after[k] = streams.restarted(spec, float(grid[k]), f, seg.k_on, seg.k_end)
         else:
             after[k] = first_rise(stat[: seg.k_end] > grid[k], seg.k_on, seg.k_end)
     out["after"][row] = after
