@@ -13,7 +13,7 @@ import sys
 
 import pytest
 
-PACKAGES = ("detectors", "validation", "nhms_env")
+PACKAGES = ("detectors", "validation", "nhms_env", "nhms_env.experiments")
 #: Loaded only when used (benchmarks/imports.py prints which ones an eager import loads).
 HEAVY: tuple[str, ...] = ("gymnasium", "pandas", "scipy.stats", "statsmodels", "matplotlib")
 HEAVY += ("numba", "distributed", "faultdiagnosistoolbox")
@@ -73,3 +73,14 @@ def test_kernels_salted_when_a_detector_module_is_imported_directly() -> None:
         "print('detectors._kernels' in sys.modules)\n"
     )
     assert out.split() == ["True"]
+
+
+def test_experiments_reproduce_is_the_function_whatever_the_import_order() -> None:
+    """The submodule ``experiments.reproduce`` does not hide the function of that name."""
+    out = _run(
+        "import nhms_env.experiments.reproduce\n"
+        "from nhms_env.experiments import reproduce\n"
+        "import nhms_env.experiments as e\n"
+        "print(callable(reproduce), type(reproduce).__name__, e.reproduce is reproduce)\n"
+    )
+    assert out.split() == ["True", "function", "True"]
