@@ -13,10 +13,15 @@ from hypothesis import settings
 HERE = Path(__file__).resolve()
 
 
-def test_active_profile() -> None:
-    """Derandomised unless the explore profile was asked for (printed for the test below)."""
-    explore = os.environ.get("HYPOTHESIS_PROFILE") == "explore" or any(
-        a.endswith("explore") for a in sys.argv if "hypothesis-profile" in a
+def test_active_profile(pytestconfig: pytest.Config) -> None:
+    """Derandomised unless the explore profile was asked for (printed for the test below).
+
+    The option is read from pytest's config, not from ``sys.argv``: an xdist worker's
+    command line is not the user's.
+    """
+    explore = (
+        os.environ.get("HYPOTHESIS_PROFILE") == "explore"
+        or pytestconfig.getoption("--hypothesis-profile", None) == "explore"
     )
     current = settings.default
     assert current is not None
@@ -30,10 +35,14 @@ def test_active_profile() -> None:
         ({}, [], "derandomize=True"),
         ({"HYPOTHESIS_PROFILE": "explore"}, [], "derandomize=False"),
         ({}, ["--hypothesis-profile=explore"], "derandomize=False"),
+        # pytest-xdist (the README's test command): every worker loads the derandomised
+        # profile; the test itself fails in a worker that does not (its output is not shown).
+        ({}, ["-n", "2"], None),
+        ({"HYPOTHESIS_PROFILE": "explore"}, ["-n", "2"], None),
     ],
-    ids=["default", "env-explore", "option-explore"],
+    ids=["default", "env-explore", "option-explore", "xdist", "xdist-env-explore"],
 )
-def test_profile_without_ci(env: dict[str, str], args: list[str], expected: str) -> None:
+def test_profile_without_ci(env: dict[str, str], args: list[str], expected: str | None) -> None:
     base = {k: v for k, v in os.environ.items() if k not in ("CI", "HYPOTHESIS_PROFILE")}
     out = subprocess.run(
         [sys.executable, "-m", "pytest", "-q", "-s", "-p", "no:cacheprovider", *args,
@@ -41,4 +50,7 @@ def test_profile_without_ci(env: dict[str, str], args: list[str], expected: str)
         capture_output=True, text=True, env={**base, **env}, cwd=HERE.parent.parent, check=False,
     )  # fmt: skip
     assert out.returncode == 0, out.stdout + out.stderr
-    assert expected in out.stdout, out.stdout
+    if expected is None:
+        assert "1 passed" in out.stdout, out.stdout
+    else:
+        assert expected in out.stdout, out.stdout
