@@ -19,7 +19,7 @@ import sys
 
 from benchmarks._common import machine_header, ratio_row
 
-PACKAGES = ("detectors", "validation", "nhms_env")
+PACKAGES = ("detectors", "validation", "nhms_env", "nhms_env.experiments")
 TARGET_S = 0.5
 
 #: Libraries that ``import X`` must not load (tests/test_lazy_imports.py asserts the same).
