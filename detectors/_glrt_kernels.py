@@ -210,7 +210,9 @@ def scan_kernel(x, n0_min, n0_max, var_floor):
         n2 = n - n0
         v1 = max(pM[n0] * inv[n0], floor)
         v2 = max(sM[n0] * inv[n2], floor)
-        out[n0 - n0_min] = glr_value(n0, v1, n2, v2, v0)
+        # float(n0) as the windowed evaluation passes it: one compiled glr_value, the same
+        # product (numba converts the integer to float64 before multiplying anyway)
+        out[n0 - n0_min] = glr_value(float(n0), v1, n2, v2, v0)
     return out
 
 

@@ -86,7 +86,7 @@ def new_stream(w):
     meta = np.zeros(META_SIZE)
     meta[BEST] = -1.0
     meta[LAST_BIG] = -np.inf
-    set_scale(meta, 0)
+    set_scale(meta, np.int64(0))  # not a literal 0: one specialisation, as set_scale(meta, e)
     scr = np.zeros((NROWS, p))
     for q in range(p):
         t = q % b
