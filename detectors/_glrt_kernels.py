@@ -200,7 +200,7 @@ def scan_kernel(x, n0_min, n0_max, var_floor):
     sS = np.empty(n + 1)
     sM = np.empty(n + 1)
     inv, coef = tables(n)
-    _forward_backward(y, 0, n, n, n0_min, pS, pM, sS, sM, inv, coef)
+    _forward_backward(y, np.int64(0), n, n, n0_min, pS, pM, sS, sM, inv, coef)
     out = np.zeros(n0_max - n0_min + 1)
     v0 = pM[n] / n
     if not v0 > 0.0:

@@ -284,9 +284,9 @@ def _simulate_run(
     for i in range(4):
         out[i, r, 0] = x[i]
     h = h_max
-    # np.int64, not the literal 0: a literal start makes numba type the loop-carried j as
+    # not the literal 0: a literal start makes numba type the loop-carried j as
     # Literal[int](0) first and compile advance twice (about 30 s of a cold start)
-    j = np.int64(0)
+    j = int(np.int64(0))
     for k in range(n - 1):
         st, j, h, tr = advance(
             x, k * dt, (k + 1) * dt, u1[r, k], u2[r, k], P[r], seg_t[r], seg_v[r], nseg[r], j, h,
