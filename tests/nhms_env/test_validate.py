@@ -119,7 +119,7 @@ def test_whole_number_refuses_bool_float_and_what_the_predicate_refuses() -> Non
             "regulation_weight must be a finite number >= 0",
         ),
         (
-            lambda: envs.NHMSEnv(horizon=2.0),
+            lambda: envs.NHMSEnv(horizon=2.0),  # type: ignore[arg-type]
             "horizon must be None or a positive number of steps, got 2.0",
         ),
         (lambda: envs.NHMSVectorEnv(True), "num_envs must be a positive integer, got True"),
