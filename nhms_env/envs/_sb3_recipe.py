@@ -70,9 +70,8 @@ class PulseScheduleVecEnv(VecEnv):
 
     def _new_episodes(self) -> np.ndarray:
         n = self.num_envs
-        seeds = [
-            TRAIN_SEED_BASE + int(s) for s in self._seeds_rng.integers(TRAIN_SEED_BASE, size=n)
-        ]
+        draws = np.asarray(self._seeds_rng.integers(TRAIN_SEED_BASE, size=n), dtype=np.int64)
+        seeds = [TRAIN_SEED_BASE + int(s) for s in draws]
         self._raw, info = self.venv.reset(seed=seeds)
         self._truth = np.asarray(info["true_hypothesis"], dtype=np.int64)
         rngs = [np.random.default_rng([s, 0x5053]) for s in seeds]
