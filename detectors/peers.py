@@ -21,6 +21,7 @@ re-sampled at random, also depends on the threshold's alarms through River's res
 
 from __future__ import annotations
 
+import functools
 import importlib
 import math
 from typing import Any
@@ -28,6 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from . import _page_hinkley_kernels as _ph
 from ._checks import integer, positive, threshold
 from .base import Detector
 
@@ -118,10 +120,14 @@ class RiverPageHinkley(_Peer):
     Notes
     -----
     The statistic after a sample is River's test value, ``max(m_T - min m, max M - M_T)``
-    for ``"both"`` (0 before ``min_instances`` samples), read from River's running sums
-    after its ``update``: River compares exactly this with ``threshold``, and the alarm is
-    River's own ``drift_detected`` (the tests check that the two agree at several
-    thresholds, so a River release that changes its internals fails them).
+    for ``"both"`` (0 before ``min_instances`` samples): River compares exactly this with
+    ``threshold``. It is computed by a compiled copy of River's recursion, every
+    floating-point operation in River's order, so statistic and alarms are River's bit for
+    bit (the tests compare them with River's own ``update`` and ``drift_detected`` on random
+    streams with restarts; the first use in a process checks the installed River too). At
+    ~5 ns per sample instead of River's ~1 us, a one-hour ARL0 can be calibrated by direct
+    simulation, which this statistic needs: it never forgets the start of its run, so a
+    tail fit does not apply (docs/benchmark.md).
     """
 
     threshold_param = "threshold"
@@ -149,32 +155,46 @@ class RiverPageHinkley(_Peer):
         if alpha > 1.0:
             raise ValueError(f"alpha must be in (0, 1], got {self.alpha!r}")
         mode = _mode(self.mode, "mode", ("both", "up", "down"))
-        importlib.import_module("river.drift")
-        state: dict[str, Any] = {
-            "h": h,
-            "alarmed": False,
-            "make": lambda: river.drift.PageHinkley(
-                min_instances=n_min, delta=delta, threshold=h, alpha=alpha, mode=mode
-            ),
-            "mode": mode,
-            "n_min": n_min,
-        }
-        self._fresh(state)
-        return state
+        _check_recursion_is_rivers(river.__version__)
+        code = ("both", "up", "down").index(mode)
+        params = np.array([delta, alpha, h, float(n_min), float(code)])
+        return {"st": _ph.fresh_state(), "p": params}
 
-    def _fresh(self, state: dict[str, Any]) -> None:
-        state["ph"] = state["make"]()
+    def process_sample(self, v: float, state: Any) -> tuple[float, bool]:
+        s, alarm = _ph.page_hinkley_step(state["st"], v, state["p"])
+        return float(s), bool(alarm)
 
-    def _advance(self, v: float, state: dict[str, Any]) -> float:
-        ph = state["ph"]
-        ph.update(v)
-        if ph._x_mean.n < state["n_min"]:
-            return 0.0
-        up = ph._sum_increase - ph._min_increase
-        down = ph._max_decrease - ph._sum_decrease
-        return float(
-            up if state["mode"] == "up" else down if state["mode"] == "down" else max(up, down)
+    def process(self, x: NDArray, state: Any) -> tuple[NDArray, NDArray]:
+        stat = np.empty(x.shape[0])
+        alarm = np.empty(x.shape[0], dtype=bool)
+        _ph.page_hinkley_process(
+            np.ascontiguousarray(x, dtype=float), state["st"], state["p"], stat, alarm
         )
+        return stat, alarm
+
+
+@functools.cache
+def _check_recursion_is_rivers(version: str) -> None:
+    """Raise if the installed River's PageHinkley no longer runs the compiled recursion.
+
+    Once per River version and process: a River release that changed its update would
+    otherwise make ``river_page_hinkley`` silently another detector.
+    """
+    from river import drift
+
+    rng = np.random.default_rng(20261223)
+    x = rng.standard_normal(600) + np.repeat([0.0, 1.5, -1.5], 200)
+    ph, st = drift.PageHinkley(threshold=8.0), _ph.fresh_state()
+    p = np.array([0.005, 1.0 - 1e-4, 8.0, 30.0, 0.0])
+    for v in x.tolist():
+        ph.update(v)
+        _, alarm = _ph.page_hinkley_step(st, v, p)
+        if bool(alarm) != ph.drift_detected or st[2] != ph._sum_increase:
+            raise RuntimeError(
+                f"river {version}'s drift.PageHinkley no longer runs the Page-Hinkley "
+                "recursion nhms compiles for 'river_page_hinkley'; install the river "
+                "release nhms[peers] pins, or report it"
+            )
 
 
 class RiverADWIN(_Peer):

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from detectors import (
     calibrate_arl,
@@ -68,6 +70,47 @@ def test_page_hinkley_alarms_are_rivers(threshold: float, mode: str) -> None:
     theirs = _river_alarms(lambda: _drift().PageHinkley(threshold=threshold, mode=mode), x)
     assert list(ours.alarms) == theirs
     assert len(theirs) >= 1
+
+
+@needs_peers
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    threshold=st.floats(0.5, 60.0),
+    delta=st.sampled_from([0.0, 0.005, 0.3]),
+    min_instances=st.integers(1, 60),
+    alpha=st.sampled_from([1.0, 1.0 - 1e-4, 0.95]),
+    mode=st.sampled_from(["both", "up", "down"]),
+    shift=st.floats(-3.0, 3.0),
+)
+def test_page_hinkley_statistic_is_rivers_bit_for_bit(
+    seed: int,
+    threshold: float,
+    delta: float,
+    min_instances: int,
+    alpha: float,
+    mode: str,
+    shift: float,
+) -> None:
+    # the compiled recursion against River's own update, restarts included; in chunks and
+    # sample by sample (update) alike
+    x = np.random.default_rng(seed).standard_normal(1500) + np.repeat([0.0, shift, 0.0], 500)
+    kw = {"threshold": threshold, "delta": delta, "min_instances": min_instances}
+    kw |= {"alpha": alpha, "mode": mode}
+    ref, stat, alarms = _drift().PageHinkley(**kw), [], []
+    for v in x.tolist():
+        ref.update(v)
+        up = ref._sum_increase - ref._min_increase
+        down = ref._max_decrease - ref._sum_decrease
+        s = {"up": up, "down": down}.get(mode, max(up, down))
+        stat.append(s if ref._x_mean.n >= min_instances else 0.0)
+        alarms.append(ref.drift_detected)
+    det = RiverPageHinkley(**kw)
+    batch = det.run(x)
+    np.testing.assert_array_equal(batch.statistic, stat)
+    assert list(batch.alarms) == [i for i, a in enumerate(alarms) if a]
+    det.reset()
+    assert [det.update(v) for v in x[:300].tolist()] == stat[:300]
 
 
 @needs_peers
