@@ -329,6 +329,32 @@ def bench_stream(full):
     print(f"  peak RSS {peak_rss_mib():.0f} MiB; CUSUM alarms {alarms}")
 
 
+def bench_page_hinkley(rng):
+    """river_page_hinkley's compiled recursion against River's own PageHinkley.update."""
+    try:
+        from river import drift
+    except ImportError:
+        print("river not installed: river_page_hinkley against River skipped")
+        return
+    from detectors.peers import RiverPageHinkley
+
+    x = rng.normal(size=1_000_000)
+    det = RiverPageHinkley(threshold=np.inf)
+    det.run(x[:10])
+    _, c, _ = best_of(lambda: (det.reset(), det.run(x))[1].statistic, 5)
+    xs = x[:100_000].tolist()
+
+    def river():
+        ph = drift.PageHinkley(threshold=1e300)
+        for v in xs:
+            ph.update(v)
+        return ph._sum_increase
+
+    _, c_river, _ = best_of(river, 3)
+    row("river_page_hinkley.run vs River (CPU)", len(x) / c, len(xs) / c_river, "samples/s")
+    print(f"{'':44s} alternative: River's PageHinkley.update per sample (same statistic)")
+
+
 def main():
     ap = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -338,7 +364,17 @@ def main():
     )
     ap.add_argument(
         "--only",
-        choices=["scan", "windowed", "streaming", "cusum", "glr", "glr_day", "update", "stream"],
+        choices=[
+            "scan",
+            "windowed",
+            "streaming",
+            "cusum",
+            "glr",
+            "glr_day",
+            "update",
+            "stream",
+            "page_hinkley",
+        ],
         default=None,
     )
     args = ap.parse_args()
@@ -353,6 +389,7 @@ def main():
         "update": lambda: bench_update(rng),
         "glr_day": bench_glr_day,
         "stream": lambda: bench_stream(args.full),
+        "page_hinkley": lambda: bench_page_hinkley(rng),
     }
     for name, fn in parts.items():
         if args.only in (None, name):
