@@ -1,9 +1,7 @@
 """Entry point of the ``nhms`` console script: guards the imports against interrupts.
 
 Standard library only, so that its SIGINT/SIGTERM handler is in place milliseconds after the
-interpreter starts; :func:`nhms_env.cli.console_main` takes over the signal it recorded. The
-process ends with ``os._exit`` once the exit status is decided, so that no signal can arrive
-in a long interpreter shutdown (docs/safety.md).
+interpreter starts; :func:`nhms_env.cli.console_main` takes the signal it recorded over.
 """
 
 from __future__ import annotations
@@ -11,7 +9,6 @@ from __future__ import annotations
 import os
 import signal
 import sys
-from types import FrameType
 
 __all__ = ["run"]
 
@@ -21,13 +18,14 @@ class _ImportGuard:
 
     received: int | None = None
 
-    def __call__(self, signum: int, frame: FrameType | None) -> None:
+    def __call__(self, signum: int, frame: object) -> None:
         self.received = self.received or int(signum)
         raise KeyboardInterrupt
 
 
 def run() -> None:
-    """Run ``nhms`` with the process's arguments and exit with its status."""
+    """Run ``nhms`` with the process's arguments and end the process with its status at once
+    (``os._exit``), so that no signal can arrive in a long interpreter shutdown."""
     guard = _ImportGuard()
     for s in (signal.SIGINT, signal.SIGTERM):
         signal.signal(s, guard)
@@ -43,8 +41,7 @@ def run() -> None:
                 print(f"nhms: could not start: {type(exc).__name__}: {msg}", file=sys.stderr)
             else:
                 status = 128 + (guard.received or signal.SIGINT)
-                name = signal.Signals(status - 128).name
-                print(f"nhms: interrupted by {name}", file=sys.stderr, flush=True)
+                print(f"nhms: interrupted by {signal.Signals(status - 128).name}", file=sys.stderr)
         # what a normal exit releases and os._exit skips: logging, and multiprocessing's
         # finalizers (a pool's semaphores, which its resource tracker would report as leaked)
         if "logging" in sys.modules:
@@ -54,8 +51,7 @@ def run() -> None:
         for stream in (sys.stdout, sys.stderr):
             stream.flush()
     except BaseException:  # a second signal while the first was reported, or a closed stream
-        if guard.received is not None and status == 0:
-            status = 128 + guard.received
+        pass
     os._exit(status)
 
 

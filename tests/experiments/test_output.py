@@ -174,7 +174,7 @@ def test_write_json_non_finite(tmp_path: Path) -> None:
 
 
 def test_deletion_by_manifest_never_follows_a_swapped_in_link(tmp_path: Path) -> None:
-    from nhms_env.experiments._output import _delete_by_manifest
+    from nhms_env.experiments._output import _delete
 
     root = tmp_path / "old"
     with output_dir(root) as tmp:
@@ -190,31 +190,28 @@ def test_deletion_by_manifest_never_follows_a_swapped_in_link(tmp_path: Path) ->
     (root / "sub").symlink_to(elsewhere, target_is_directory=True)
     (root / "g.txt").write_text("edited")  # changed after the check
     with pytest.warns(RuntimeWarning, match="left in place"):
-        _delete_by_manifest(root)
+        _delete(root)
     assert (elsewhere / "f.txt").read_text() == "same"
     assert (root / "g.txt").read_text() == "edited"
 
 
-def test_fallback_swap_restores_out_when_the_second_rename_fails(
+def test_the_swap_restores_out_when_the_second_rename_fails(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from nhms_env.experiments import _output
-
     out = tmp_path / "r"
     _write(out, keep="v1")
-    monkeypatch.setattr(_output, "_exchange", lambda a, b: False)
-    real = Path.rename
+    real = os.rename
     calls = {"n": 0}
 
-    def flaky(self: Path, target: Any) -> Any:
+    def flaky(src: Any, dst: Any) -> Any:
         calls["n"] += 1
-        if calls["n"] == 2:  # the move of the new results into place
+        if calls["n"] == 2:  # the move of the new results into place, after the old went aside
             raise OSError("disk gone")
-        return real(self, target)
+        return real(src, dst)
 
-    monkeypatch.setattr(Path, "rename", flaky)
+    monkeypatch.setattr(os, "rename", flaky)
     with pytest.raises(OSError, match="disk gone"):
         _write(out, force=True, keep="v2")
-    monkeypatch.setattr(Path, "rename", real)
+    monkeypatch.setattr(os, "rename", real)
     assert (out / "keep").read_text() == "v1"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r"]

@@ -1,10 +1,8 @@
 """Checkpoints of finished chunks, so that a benchmark whose workers were lost can resume.
 
-``OUT.checkpoint/`` is an nhms results directory (with its manifest): one ``.npz`` of plain
-arrays per chunk (no pickles) and ``checkpoint.json`` with the fingerprint of everything that
-determines the results. ``--resume`` checks it whole before any work and computes only the
-missing chunks (seeded by run, so the results equal an uninterrupted run); the checkpoint is
-removed only once ``OUT`` is in place (``output_dir(consumes=...)``).
+``OUT.checkpoint/`` is an nhms results directory: one ``.npz`` of plain arrays per chunk and
+``checkpoint.json`` with the fingerprint of what determines them. :func:`write` and
+:func:`read` are the store, which the policy comparison uses too (docs/safety.md).
 """
 
 from __future__ import annotations
@@ -18,76 +16,38 @@ from typing import Any
 
 import numpy as np
 
+from .._output import nhms_version, output_dir, read_json, verify, write_json
 from ._config import BenchmarkConfig, tasks
 
-__all__ = ["check", "checkpoint_path", "fingerprint", "load", "save"]
+__all__ = ["check", "checkpoint_path", "digest", "fingerprint", "load", "read", "save", "write"]
 
-FORMAT = "nhms-benchmark-checkpoint"
-INDEX = "checkpoint.json"
-_KEYS = ("before", "after", "nominal")
+FORMAT, INDEX = "nhms-benchmark-checkpoint", "checkpoint.json"
+_KEYS, _SCALARS = ("before", "after", "nominal"), ("monitored_samples_pre", "fault_samples")
 
 
 def checkpoint_path(out: str | os.PathLike[str]) -> Path:
     """``OUT.checkpoint`` beside ``out``; for a name too long for that (255 bytes), its start
     and a hash of the whole, ``OUT-1234abcd.checkpoint``."""
     p = Path(os.path.abspath(Path(os.fspath(out)).expanduser()))
-    name = p.name
-    if len(os.fsencode(name + ".checkpoint")) > 255:
-        digest = hashlib.sha256(os.fsencode(name)).hexdigest()[:8]
-        while len(os.fsencode(name)) > 255 - 20:
-            name = name[:-1]
-        name += f"-{digest}"
-    return p.with_name(name + ".checkpoint")
+    name = os.fsencode(p.name)
+    if len(name) > 255 - len(".checkpoint"):
+        name = name[:200] + b"-" + hashlib.sha256(name).hexdigest()[:8].encode()
+    return p.with_name(os.fsdecode(name) + ".checkpoint")
 
 
-def _description(cfg: BenchmarkConfig) -> dict[str, Any]:
-    from .._output import nhms_version
-
-    unc = cfg.uncertainty
-    spread = None if unc is None else {"std": unc.std, "offset": unc.offset}
-    return {
-        "nhms": nhms_version(),
-        **{k: getattr(cfg, k) for k in ("runs", "seed", "chunk_size", "window")},
-        **{k: repr(getattr(cfg, k)) for k in ("valve", "duration", "train", "monitor_start")},
-        "scenarios": [repr(s) for s in cfg.scenarios],
-        "detectors": [d.describe() for d in cfg.specs],
-        "plant_uncertainty": spread
-        and {part: {k: repr(v) for k, v in sorted(d.items())} for part, d in spread.items()},
-        "in_control_from": cfg.in_control_from,
-        "plant_columns": list(cfg.plant_columns),
-    }
+def digest(description: dict[str, Any]) -> str:
+    """SHA-256 of a JSON-safe ``description`` and the nhms version."""
+    text = json.dumps({"nhms": nhms_version(), **description}, sort_keys=True)
+    return hashlib.sha256(text.encode()).hexdigest()
 
 
-def fingerprint(cfg: BenchmarkConfig) -> str:
-    """SHA-256 of everything that determines the chunks' results."""
-    desc = _description(cfg)
-    if cfg.arl0_s is not None:  # the calibrated thresholds are in the grids already
-        desc.update(arl0_s=repr(cfg.arl0_s), arl0_max_samples=repr(cfg.arl0_max_samples))
-    return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()
-
-
-def _chunk_file(scenario: int, lo: int, hi: int) -> str:
-    return f"chunk-s{scenario}-r{lo}-{hi}.npz"
-
-
-def save(path: Path, cfg: BenchmarkConfig, chunks: list[dict[str, Any]], given: Any = None) -> None:
-    """Write the finished ``chunks`` of ``cfg`` to ``path`` (replacing an earlier checkpoint
-    nhms wrote); ``given``: the configuration before calibration, checked before it."""
-    from .._output import output_dir, write_json
-
+def write(path: Path, fmt: str, chunks: dict[str, dict[str, Any]], **index: Any) -> None:
+    """Write ``chunks`` (file name: arrays) to ``path`` as a checkpoint of format ``fmt``,
+    replacing one nhms wrote there; ``index``: what else ``checkpoint.json`` records."""
     with output_dir(path, force=True, immediate=True) as tmp:
-        files = []
-        for c in sorted(chunks, key=lambda c: (c["scenario"], c["lo"])):
-            keys = ("scenario", "lo", "hi", "monitored_samples_pre", "fault_samples")
-            arrays = {"meta": np.array([c[k] for k in keys], dtype=np.int64)}
-            arrays["plants"] = np.asarray(c["plants"], dtype=float)
-            for i, spec in enumerate(cfg.specs):
-                arrays.update({f"d{i}_{k}": c["det"][spec.name][k] for k in _KEYS})
-            files.append(_chunk_file(c["scenario"], c["lo"], c["hi"]))
-            np.savez(tmp / files[-1], **arrays)  # type: ignore[arg-type]
-        index = {"format": FORMAT, "fingerprint": fingerprint(cfg), "finished_chunks": len(files)}
-        index |= {"total_chunks": len(tasks(cfg)), "chunks": files, "config": _description(cfg)}
-        index["given"] = fingerprint(cfg if given is None else given)
+        for name, arrays in chunks.items():
+            np.savez(tmp / name, **arrays)
+        index |= {"format": fmt, "chunks": sorted(chunks), "finished_chunks": len(chunks)}
         write_json(tmp / INDEX, index)
 
 
@@ -99,54 +59,95 @@ def _bad(path: Path, what: str) -> ValueError:
 
 
 def check(path: Path, fmt: str = FORMAT) -> tuple[dict[str, Any], list[str]]:
-    """The index and chunk files of the checkpoint at ``path`` if it is whole: every entry
-    what nhms wrote (its manifest), its index of format ``fmt``, each chunk listed once and
-    present; else ValueError naming the checkpoint. Every job's checkpoint is checked here."""
-    from .._output import read_json, verify
-
+    """The index and chunk files of the checkpoint at ``path`` if every entry is what nhms
+    wrote (:func:`verify`) and its index of format ``fmt`` lists exactly the chunks it holds;
+    else a ValueError naming the checkpoint."""
     label = f"checkpoint {str(path)!r}"
     if not (path / INDEX).is_file():
         raise ValueError(
             f"{label} does not exist: there is nothing to resume (run without --resume)"
         )
-    written = verify(path, label)
+    held = sorted(f for f, v in verify(path, label).items() if v and f.endswith(".npz"))
     data = read_json(path / INDEX, label)
-    files = data.get("chunks") if isinstance(data, dict) else None
-    if not (isinstance(files, list) and data.get("format") == fmt):
+    if not (isinstance(data, dict) and data.get("format") == fmt):
         raise _bad(path, f"has an unreadable {INDEX}")
-    if not all(isinstance(f, str) and f in written and f.endswith(".npz") for f in files):
-        raise _bad(path, f"has an {INDEX} naming files it does not hold")
-    if len(set(files)) < len(files) or data.get("finished_chunks") != len(files):
-        n = data.get("finished_chunks")
-        raise _bad(path, f"lists a chunk twice, or {len(files)} chunks as {n!r}")
-    return data, files
+    if data.get("chunks") != held or data.get("finished_chunks") != len(held):
+        raise _bad(path, f"has an {INDEX} that does not list its {len(held)} chunks exactly")
+    return data, held
+
+
+def read(
+    path: Path, fmt: str, fp: str, other: str, shapes: dict[str, dict[str, tuple[Any, ...]]]
+) -> dict[str, dict[str, np.ndarray]]:
+    """The chunks (file name: arrays) of the checkpoint at ``path`` if it is whole
+    (:func:`check`), has the fingerprint ``fp`` (else it is one of ``other``) and each chunk
+    holds numbers of exactly the arrays and shapes of its entry in ``shapes`` (where a shape
+    that ends in ``...`` allows any further dimensions); else a ValueError naming it."""
+    data, held = check(path, fmt)
+    if data.get("fingerprint") != fp:
+        raise _bad(path, f"was written for {other}")
+    out = {}
+    for name in held:
+        try:
+            with np.load(path / name, allow_pickle=False) as z:
+                out[name] = arrays = {k: np.array(z[k]) for k in z.files}
+        except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+            raise _bad(path, f"has an unreadable chunk {name!r} ({exc})") from None
+        want = shapes.get(name, {})
+        if arrays.keys() != want.keys() or not all(
+            a.dtype.kind in "biuf" and _fits(a.shape, want[k]) for k, a in arrays.items()
+        ):
+            raise _bad(path, f"has a chunk {name!r} that does not fit this configuration")
+    return out
+
+
+def _fits(shape: tuple[int, ...], want: tuple[Any, ...]) -> bool:
+    return shape == want or (want[-1:] == (...,) and shape[: len(want) - 1] == want[:-1])
+
+
+def _description(cfg: BenchmarkConfig) -> dict[str, Any]:
+    state = cfg.__getstate__()  # every field, the plant uncertainty as plain dicts
+    return {k: repr(v) for k, v in state.items()} | {"detectors": [d.describe() for d in cfg.specs]}
+
+
+def fingerprint(cfg: BenchmarkConfig) -> str:
+    """SHA-256 of everything that determines the chunks' results."""
+    return digest(_description(cfg))
+
+
+def _names(cfg: BenchmarkConfig) -> dict[tuple[int, int, int], str]:
+    return {(j, lo, hi): f"chunk-s{j}-r{lo}-{hi}.npz" for _, j, lo, hi in tasks(cfg)}
+
+
+def save(path: Path, cfg: BenchmarkConfig, chunks: list[dict[str, Any]], given: Any = None) -> None:
+    """Write the finished ``chunks`` of ``cfg`` to ``path`` (replacing an earlier checkpoint
+    nhms wrote); ``given``: the configuration before calibration, checked before it."""
+    names, arrays = _names(cfg), {}
+    for c in chunks:
+        a = {k: np.asarray(c[k]) for k in (*_SCALARS, "plants")}
+        a |= {f"d{i}_{k}": v for i, s in enumerate(cfg.specs) for k, v in c["det"][s.name].items()}
+        arrays[names[c["scenario"], c["lo"], c["hi"]]] = a
+    fp, given_fp = fingerprint(cfg), fingerprint(cfg if given is None else given)
+    index = {"fingerprint": fp, "given": given_fp, "config": _description(cfg)}
+    write(path, FORMAT, arrays, total_chunks=len(names), **index)
 
 
 def load(path: Path, cfg: BenchmarkConfig) -> list[dict[str, Any]]:
     """The finished chunks saved at ``path`` for ``cfg``; a ValueError naming the checkpoint
     if it is not whole (:func:`check`), is for another configuration, or a chunk misfits."""
-    data, files = check(path)
-    if data.get("fingerprint") != fingerprint(cfg):
-        why = "runs, seed, scenarios, detectors, plant uncertainty, chunk size or nhms version"
-        raise _bad(path, f"was written for another benchmark configuration ({why} differ)")
-    expected = {(j, lo, hi) for _, j, lo, hi in tasks(cfg)}
+    keys = {name: key for key, name in _names(cfg).items()}
+    shapes = {}
+    for name, (_, lo, hi) in keys.items():
+        shapes[name] = {"plants": (hi - lo, len(cfg.plant_columns)), **dict.fromkeys(_SCALARS, ())}
+        for i, s in enumerate(cfg.specs):
+            for k in _KEYS:
+                shapes[name][f"d{i}_{k}"] = (hi - lo, 3 if k == "nominal" else len(s.grid))
+    why = "runs, seed, scenarios, detectors, plant uncertainty, chunk size or nhms version"
+    other = f"another benchmark configuration ({why} differ)"
     out = []
-    for name in files:
-        try:
-            with np.load(path / name, allow_pickle=False) as z:
-                if z["meta"].shape != (5,) or z["meta"].dtype != np.int64:
-                    raise ValueError("no scenario and run range")
-                j, lo, hi, pre, fault = (int(v) for v in z["meta"])
-                plants = np.array(z["plants"])
-                det = {s.name: {k: np.array(z[f"d{i}_{k}"]) for k in _KEYS}
-                       for i, s in enumerate(cfg.specs)}  # fmt: skip
-        except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as exc:
-            raise _bad(path, f"has an unreadable chunk {name!r} ({exc})") from None
-        shapes = [plants.shape] + [det[s.name][k].shape for s in cfg.specs for k in _KEYS]
-        want = [(hi - lo, len(cfg.plant_columns))]
-        want += [(hi - lo, 3 if k == "nominal" else len(s.grid)) for s in cfg.specs for k in _KEYS]
-        if (j, lo, hi) not in expected or shapes != want or name != _chunk_file(j, lo, hi):
-            raise _bad(path, f"has a chunk {name!r} that does not fit this configuration")
-        out.append({"scenario": j, "lo": lo, "hi": hi, "det": det, "plants": plants,
-                    "monitored_samples_pre": pre, "fault_samples": fault})  # fmt: skip
+    for name, a in read(path, FORMAT, fingerprint(cfg), other, shapes).items():
+        c: dict[str, Any] = dict(zip(("scenario", "lo", "hi"), keys[name], strict=True))
+        c |= {k: int(a[k]) for k in _SCALARS} | {"plants": a["plants"]}
+        c["det"] = {s.name: {k: a[f"d{i}_{k}"] for k in _KEYS} for i, s in enumerate(cfg.specs)}
+        out.append(c)
     return out

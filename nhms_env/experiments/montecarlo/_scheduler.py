@@ -1,9 +1,8 @@
 """Connect to a Dask scheduler, or say in one line why not, within a bounded time.
 
-``distributed.Client`` waits without limit for whatever listens at the address (a silent
-server keeps it for minutes; an HTTP reply reads as an exabyte message length). A Dask
-scheduler writes its handshake at once, so a ``tcp://`` address is first probed with a plain
-socket: the first eight bytes must be a plausible frame length.
+``distributed.Client`` waits without limit for a silent server (and reads an HTTP reply as an
+exabyte message length). A Dask scheduler writes its handshake at once, so a ``tcp://``
+address is first probed with a plain socket: the first eight bytes must be a frame length.
 """
 
 from __future__ import annotations
@@ -23,35 +22,28 @@ def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
     ``distributed``); ValueError for a malformed address, else ConnectionError saying why."""
     from distributed.comm.addressing import parse_address, parse_host_port
 
-    if not isinstance(address, str) or not address.strip():
-        raise ValueError(f"scheduler must be an address such as tcp://host:8786, got {address!r}")
-    text = address.strip()
+    text = address.strip() if isinstance(address, str) else ""
     try:
         scheme, loc = parse_address(text)
-        if scheme != "tcp":
-            return
-        host, port = parse_host_port(loc)
+        host, port = parse_host_port(loc) if scheme == "tcp" else ("", 0)
     except (ValueError, TypeError) as exc:
         raise ValueError(
-            f"scheduler {text!r} is not an address such as tcp://host:8786 ({exc})"
+            f"scheduler must be an address such as tcp://host:8786, got {address!r} ({exc})"
         ) from None
-    head, why = b"", "the connection was closed without a Dask handshake"
+    if scheme != "tcp":
+        return
+    head, why = b"", f"no connection within {timeout:g} s"
     try:
-        sock = socket.create_connection((host, int(port)), timeout=timeout)
-    except TimeoutError:
-        why = f"no connection within {timeout:g} s"
-    except OSError as exc:
-        why = f"cannot connect ({exc.strerror or exc})"
-    else:
-        try:
-            with sock:
-                while len(head) < 8 and (part := sock.recv(8 - len(head))):
-                    head += part
-        except TimeoutError:
+        with socket.create_connection((host, int(port)), timeout=timeout) as sock:
             why = f"something listens there but sent nothing within {timeout:g} s; a Dask "
             why += "scheduler answers at once: is it one?"
-        except OSError as exc:
-            why = f"connection failed ({exc})"
+            while len(head) < 8 and (part := sock.recv(8 - len(head))):
+                head += part
+            why = "the connection was closed without a Dask handshake"
+    except TimeoutError:
+        pass
+    except OSError as exc:
+        why = f"cannot connect ({exc.strerror or exc})"
     if len(head) == 8 and 0 < struct.unpack("Q", head)[0] <= 1 << 20:  # a few hundred bytes
         return
     if len(head) == 8:
