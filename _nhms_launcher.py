@@ -1,7 +1,7 @@
 """Entry point of the ``nhms`` console script: guards the imports against interrupts.
 
-Standard library only, so that its SIGINT/SIGTERM handler is in place milliseconds after the
-interpreter starts; :func:`nhms_env.cli.console_main` takes the signal it recorded over.
+Standard library only, so that its handler is in place milliseconds after the interpreter
+starts; :func:`nhms_env.cli.console_main` takes the signal it recorded over (docs/safety.md).
 """
 
 from __future__ import annotations

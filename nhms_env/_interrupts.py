@@ -1,9 +1,5 @@
-"""SIGINT and SIGTERM of the ``nhms`` command line, and the short sections they must not cut.
-
-:class:`InterruptGuard` records the first signal and raises :class:`Interrupted`; inside
-:func:`deferred` sections it only records it, and :func:`raise_if_received` raises it later,
-even if a library swallowed the first one (docs/safety.md).
-"""
+"""SIGINT and SIGTERM of the ``nhms`` command line, and the short sections they must not cut
+(how and why: docs/safety.md, "Interrupts")."""
 
 from __future__ import annotations
 
@@ -28,9 +24,8 @@ class Interrupted(KeyboardInterrupt):
 class InterruptGuard:
     """Record SIGINT/SIGTERM and raise :class:`Interrupted` unless deferred (``depth`` > 0).
 
-    A context manager for the main thread; it takes over a signal that the handler before it
-    recorded (the console script's import guard). Once a signal has arrived, unraisable
-    exceptions (a ``__del__`` of an object the signal half built) print nothing.
+    For the main thread; it takes over a signal the console script's import guard recorded,
+    and once a signal has arrived, unraisable exceptions print nothing.
     """
 
     def __init__(self) -> None:

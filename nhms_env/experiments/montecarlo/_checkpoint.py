@@ -59,9 +59,8 @@ def _bad(path: Path, what: str) -> ValueError:
 
 
 def check(path: Path, fmt: str = FORMAT) -> tuple[dict[str, Any], list[str]]:
-    """The index and chunk files of the checkpoint at ``path`` if every entry is what nhms
-    wrote (:func:`verify`) and its index of format ``fmt`` lists exactly the chunks it holds;
-    else a ValueError naming the checkpoint."""
+    """The index and chunk files of the checkpoint at ``path`` if all is what nhms wrote
+    (:func:`verify`) and its index of format ``fmt`` lists exactly the chunks it holds."""
     label = f"checkpoint {str(path)!r}"
     if not (path / INDEX).is_file():
         raise ValueError(
@@ -79,10 +78,9 @@ def check(path: Path, fmt: str = FORMAT) -> tuple[dict[str, Any], list[str]]:
 def read(
     path: Path, fmt: str, fp: str, other: str, shapes: dict[str, dict[str, tuple[Any, ...]]]
 ) -> dict[str, dict[str, np.ndarray]]:
-    """The chunks (file name: arrays) of the checkpoint at ``path`` if it is whole
-    (:func:`check`), has the fingerprint ``fp`` (else it is one of ``other``) and each chunk
-    holds numbers of exactly the arrays and shapes of its entry in ``shapes`` (where a shape
-    that ends in ``...`` allows any further dimensions); else a ValueError naming it."""
+    """The chunks (file name: arrays) at ``path`` if it is whole (:func:`check`), has the
+    fingerprint ``fp`` (else it is one of ``other``), and each chunk holds numbers of exactly
+    the arrays and shapes ``shapes`` gives it (``...``: any further dimensions)."""
     data, held = check(path, fmt)
     if data.get("fingerprint") != fp:
         raise _bad(path, f"was written for {other}")

@@ -2,13 +2,12 @@
 
 ``distributed.Client`` waits without limit for a silent server (and reads an HTTP reply as an
 exabyte message length). A Dask scheduler writes its handshake at once, so a ``tcp://``
-address is first probed with a plain socket: the first eight bytes must be a frame length.
+address is first probed with a plain socket (docs/safety.md).
 """
 
 from __future__ import annotations
 
 import socket
-import struct
 from typing import Any
 
 __all__ = ["CONNECT_TIMEOUT", "connect_client", "probe_scheduler"]
@@ -37,17 +36,15 @@ def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
         with socket.create_connection((host, int(port)), timeout=timeout) as sock:
             why = f"something listens there but sent nothing within {timeout:g} s; a Dask "
             why += "scheduler answers at once: is it one?"
-            while len(head) < 8 and (part := sock.recv(8 - len(head))):
-                head += part
-            why = "the connection was closed without a Dask handshake"
+            head = sock.recv(8, socket.MSG_WAITALL)
+            why = f"it answered, but not as a Dask scheduler (it sent {head!r})"
     except TimeoutError:
         pass
     except OSError as exc:
         why = f"cannot connect ({exc.strerror or exc})"
-    if len(head) == 8 and 0 < struct.unpack("Q", head)[0] <= 1 << 20:  # a few hundred bytes
+    # a scheduler's first frame: the length of its handshake, a few hundred bytes
+    if len(head) == 8 and 0 < int.from_bytes(head, "little") <= 1 << 20:
         return
-    if len(head) == 8:
-        why = f"it answered, but not as a Dask scheduler (it sent {head!r})"
     raise ConnectionError(f"scheduler {text!r}: {why}")
 
 
