@@ -10,6 +10,7 @@ statistical: every try must hold, over many interrupt times.
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -85,18 +86,16 @@ def _interrupt_many(args: list[str], root: Path, tries: int, force_every: int) -
     _, err = p.communicate(timeout=HANG)
     assert p.returncode == 0, err
     span = time.monotonic() - ready
-    previous = _everything(out)
     outcomes: Counter[str] = Counter()
     late = []
     for i in range(tries):
         replace = i % force_every == 0
-        if not replace:
-            for rel in sorted(previous, reverse=True):  # start from an absent --out
-                q = out / rel
-                q.unlink() if q.is_file() else q.rmdir()
-            out.rmdir()
-        else:
-            assert _everything(out) == previous
+        # previous results for a --force try, an absent --out for the others; written only
+        # when the try before left none (an interrupted run leaves --out as it was)
+        if replace and not out.exists():
+            assert main([*args, "--out", str(out)]) == 0
+        elif not replace and out.exists():
+            shutil.rmtree(out)
         before = _everything(root)
         sig = signal.SIGINT if i % 2 == 0 else signal.SIGTERM
         delay = 1.1 * span * (i + 0.5) / tries
@@ -121,11 +120,6 @@ def _interrupt_many(args: list[str], root: Path, tries: int, force_every: int) -
             assert p.returncode == 128 + sig, (delay, p.returncode, stderr)
             assert len(lines) == 1 and f"interrupted by {sig.name}" in lines[0], stderr
             assert _everything(root) == before, (delay, sig.name, "--out or its folder changed")
-        if out.exists():
-            previous = _everything(out)
-        else:  # restore the previous results for the next --force try
-            assert main([*args, "--out", str(out)]) == 0
-            previous = _everything(out)
     assert outcomes["SIGINT"] + outcomes["SIGTERM"] >= tries // 2, outcomes
     # A process is still visible for a few ms while the kernel tears it down after its exit;
     # a signal sent then cannot change anything. More than one such try means a lost signal.

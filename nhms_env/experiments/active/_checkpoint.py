@@ -20,37 +20,18 @@ def fingerprint(cfg: ActiveConfig) -> str:
     return digest(cfg.describe())
 
 
-def _name(j: int, lo: int, hi: int) -> str:
-    return f"chunk-p{j}-e{lo}-{hi}.npz"
-
-
 def save(path: Path, cfg: ActiveConfig, chunks: list[dict[str, Any]], total: int) -> None:
     """Write the finished ``chunks`` to ``path`` (replacing an earlier checkpoint nhms wrote)."""
-    arrays = {
-        _name(c["policy"], c["lo"], c["hi"]): {k: c[k] for k in EPISODE_ARRAYS} for c in chunks
-    }
-    write(
-        path,
-        FORMAT,
-        arrays,
-        fingerprint=fingerprint(cfg),
-        total_chunks=total,
-        config=cfg.describe(),
-    )
+    arrays = {(c["policy"], c["lo"], c["hi"]): {k: c[k] for k in EPISODE_ARRAYS} for c in chunks}
+    index = {"fingerprint": fingerprint(cfg), "total_chunks": total, "config": cfg.describe()}
+    write(path, FORMAT, arrays, **index)
 
 
 def load(path: Path, cfg: ActiveConfig, expected: set[tuple[int, int, int]]) -> list[dict]:
     """The finished chunks saved at ``path`` for ``cfg`` (``expected``: its (j, lo, hi)); a
     ValueError naming the checkpoint if there is none, it is not one nhms wrote for this
     configuration, or a chunk does not fit it."""
-    keys = {_name(*t): t for t in expected}
-    shapes = {
-        name: {k: (hi - lo, ...) for k in EPISODE_ARRAYS} for name, (_, lo, hi) in keys.items()
-    }
+    shapes = {(j, lo, hi): dict.fromkeys(EPISODE_ARRAYS, (hi - lo, ...)) for j, lo, hi in expected}
     why = "policies, energy, episodes, plant, onset, magnitudes, seed, chunk size or nhms version"
     found = read(path, FORMAT, fingerprint(cfg), f"another comparison ({why} differ)", shapes)
-    out = []
-    for name, arrays in found.items():
-        j, lo, hi = keys[name]
-        out.append({"policy": j, "lo": lo, "hi": hi, **arrays})
-    return out
+    return [{"policy": j, "lo": lo, "hi": hi, **a} for (j, lo, hi), a in found.items()]

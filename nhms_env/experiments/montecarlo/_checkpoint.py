@@ -41,13 +41,18 @@ def digest(description: dict[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
-def write(path: Path, fmt: str, chunks: dict[str, dict[str, Any]], **index: Any) -> None:
-    """Write ``chunks`` (file name: arrays) to ``path`` as a checkpoint of format ``fmt``,
-    replacing one nhms wrote there; ``index``: what else ``checkpoint.json`` records."""
+def _file(key: tuple[int, ...]) -> str:
+    return f"chunk-{'-'.join(map(str, key))}.npz"
+
+
+def write(path: Path, fmt: str, chunks: dict[Any, dict[str, Any]], **index: Any) -> None:
+    """Write ``chunks`` (key such as (scenario, lo, hi): arrays) to ``path`` as a checkpoint
+    of format ``fmt``, replacing one nhms wrote; ``index``: what ``checkpoint.json`` adds."""
+    names = sorted(map(_file, chunks))
+    index |= {"format": fmt, "chunks": names, "finished_chunks": len(names)}
     with output_dir(path, force=True, immediate=True) as tmp:
-        for name, arrays in chunks.items():
-            np.savez(tmp / name, **arrays)
-        index |= {"format": fmt, "chunks": sorted(chunks), "finished_chunks": len(chunks)}
+        for key, arrays in chunks.items():
+            np.savez(tmp / _file(key), **arrays)
         write_json(tmp / INDEX, index)
 
 
@@ -76,26 +81,27 @@ def check(path: Path, fmt: str = FORMAT) -> tuple[dict[str, Any], list[str]]:
 
 
 def read(
-    path: Path, fmt: str, fp: str, other: str, shapes: dict[str, dict[str, tuple[Any, ...]]]
-) -> dict[str, dict[str, np.ndarray]]:
-    """The chunks (file name: arrays) at ``path`` if it is whole (:func:`check`), has the
-    fingerprint ``fp`` (else it is one of ``other``), and each chunk holds numbers of exactly
-    the arrays and shapes ``shapes`` gives it (``...``: any further dimensions)."""
+    path: Path, fmt: str, fp: str, other: str, shapes: dict[Any, dict[str, tuple[Any, ...]]]
+) -> dict[Any, dict[str, np.ndarray]]:
+    """The chunks (key: arrays) at ``path`` if it is whole (:func:`check`), has the fingerprint
+    ``fp`` (else it is one of ``other``), and each chunk holds numbers of exactly the arrays
+    and shapes that ``shapes`` gives its key (``...``: any further dimensions)."""
     data, held = check(path, fmt)
     if data.get("fingerprint") != fp:
         raise _bad(path, f"was written for {other}")
-    out = {}
+    keys, out = {_file(key): key for key in shapes}, {}
     for name in held:
         try:
             with np.load(path / name, allow_pickle=False) as z:
-                out[name] = arrays = {k: np.array(z[k]) for k in z.files}
+                arrays = {k: np.array(z[k]) for k in z.files}
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise _bad(path, f"has an unreadable chunk {name!r} ({exc})") from None
-        want = shapes.get(name, {})
+        want = shapes.get(keys.get(name), {})
         if arrays.keys() != want.keys() or not all(
             a.dtype.kind in "biuf" and _fits(a.shape, want[k]) for k, a in arrays.items()
         ):
             raise _bad(path, f"has a chunk {name!r} that does not fit this configuration")
+        out[keys[name]] = arrays
     return out
 
 
@@ -113,39 +119,35 @@ def fingerprint(cfg: BenchmarkConfig) -> str:
     return digest(_description(cfg))
 
 
-def _names(cfg: BenchmarkConfig) -> dict[tuple[int, int, int], str]:
-    return {(j, lo, hi): f"chunk-s{j}-r{lo}-{hi}.npz" for _, j, lo, hi in tasks(cfg)}
-
-
 def save(path: Path, cfg: BenchmarkConfig, chunks: list[dict[str, Any]], given: Any = None) -> None:
     """Write the finished ``chunks`` of ``cfg`` to ``path`` (replacing an earlier checkpoint
     nhms wrote); ``given``: the configuration before calibration, checked before it."""
-    names, arrays = _names(cfg), {}
+    arrays = {}
     for c in chunks:
         a = {k: np.asarray(c[k]) for k in (*_SCALARS, "plants")}
         a |= {f"d{i}_{k}": v for i, s in enumerate(cfg.specs) for k, v in c["det"][s.name].items()}
-        arrays[names[c["scenario"], c["lo"], c["hi"]]] = a
+        arrays[c["scenario"], c["lo"], c["hi"]] = a
     fp, given_fp = fingerprint(cfg), fingerprint(cfg if given is None else given)
     index = {"fingerprint": fp, "given": given_fp, "config": _description(cfg)}
-    write(path, FORMAT, arrays, total_chunks=len(names), **index)
+    write(path, FORMAT, arrays, total_chunks=len(tasks(cfg)), **index)
 
 
 def load(path: Path, cfg: BenchmarkConfig) -> list[dict[str, Any]]:
     """The finished chunks saved at ``path`` for ``cfg``; a ValueError naming the checkpoint
     if it is not whole (:func:`check`), is for another configuration, or a chunk misfits."""
-    keys = {name: key for key, name in _names(cfg).items()}
     shapes = {}
-    for name, (_, lo, hi) in keys.items():
-        shapes[name] = {"plants": (hi - lo, len(cfg.plant_columns)), **dict.fromkeys(_SCALARS, ())}
+    for _, j, lo, hi in tasks(cfg):
+        want = {"plants": (hi - lo, len(cfg.plant_columns)), **dict.fromkeys(_SCALARS, ())}
         for i, s in enumerate(cfg.specs):
             for k in _KEYS:
-                shapes[name][f"d{i}_{k}"] = (hi - lo, 3 if k == "nominal" else len(s.grid))
+                want[f"d{i}_{k}"] = (hi - lo, 3 if k == "nominal" else len(s.grid))
+        shapes[j, lo, hi] = want
     why = "runs, seed, scenarios, detectors, plant uncertainty, chunk size or nhms version"
     other = f"another benchmark configuration ({why} differ)"
     out = []
-    for name, a in read(path, FORMAT, fingerprint(cfg), other, shapes).items():
-        c: dict[str, Any] = dict(zip(("scenario", "lo", "hi"), keys[name], strict=True))
-        c |= {k: int(a[k]) for k in _SCALARS} | {"plants": a["plants"]}
+    for (j, lo, hi), a in read(path, FORMAT, fingerprint(cfg), other, shapes).items():
+        c = {"scenario": j, "lo": lo, "hi": hi, "plants": a["plants"]}
+        c |= {k: int(a[k]) for k in _SCALARS}
         c["det"] = {s.name: {k: a[f"d{i}_{k}"] for k in _KEYS} for i, s in enumerate(cfg.specs)}
         out.append(c)
     return out
