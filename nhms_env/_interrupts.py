@@ -18,7 +18,8 @@ class Interrupted(KeyboardInterrupt):
 
     def __init__(self, signum: int) -> None:
         super().__init__(signum)
-        self.name, self.exit_status = signal.Signals(signum).name, 128 + signum
+        self.name = signal.Signals(signum).name
+        self.exit_status = 128 + signum
 
 
 class InterruptGuard:

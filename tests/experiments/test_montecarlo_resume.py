@@ -26,6 +26,8 @@ if TYPE_CHECKING:
     from tests.conftest import NhmsRunner
 
 HERE = Path(__file__).parent
+# the plugins, then the tree under test: every process a test starts runs the same nhms code
+_PATH = os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])
 TABLES = ("summary", "runs", "roc", "arl")
 
 
@@ -132,8 +134,8 @@ def test_killed_scheduler_keeps_finished_chunks_and_resumes(
     nhms: NhmsRunner, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The scheduler killed mid-run ended in a FutureCancelledError traceback, all work lost."""
-    env = dict(os.environ, PYTHONPATH=str(HERE), NHMS_MC_GATE=f"block:{tmp_path}:3")
-    monkeypatch.setenv("PYTHONPATH", str(HERE))
+    env = dict(os.environ, PYTHONPATH=_PATH, NHMS_MC_GATE=f"block:{tmp_path}:3")
+    monkeypatch.setenv("PYTHONPATH", _PATH)
     out = tmp_path / "b"
     args = ["benchmark", "--out", str(out), "--runs", "6", "--chunk-size", "1", "--quiet"]
     args += ["--scenarios", "fault_free", "--detectors", "mc_plugins:Gate@2.2"]
@@ -181,7 +183,7 @@ def test_killed_scheduler_keeps_finished_chunks_and_resumes(
 @pytest.mark.slow
 def test_cluster_lost_during_the_calibration_is_one_line(tmp_path: Path) -> None:
     """A scheduler killed while --arl0 calibrated on it ended in a traceback (exit 1)."""
-    env = dict(os.environ, PYTHONPATH=str(HERE), NHMS_MC_GATE=f"block:{tmp_path}:3")
+    env = dict(os.environ, PYTHONPATH=_PATH, NHMS_MC_GATE=f"block:{tmp_path}:3")
     out = tmp_path / "b"
     args = ["benchmark", "--out", str(out), "--runs", "2", "--quiet", "--arl0", "0.05"]
     args += ["--arl0-samples", "2e5", "--scenarios", "fault_free"]
@@ -270,8 +272,7 @@ def _resume(out: Path, step: str | None = None) -> subprocess.CompletedProcess[s
     return subprocess.run(
         [sys.executable, "-c", script, "benchmark", "--out", str(out), *_ARGS, "--resume"],
         capture_output=True, text=True, timeout=300,
-        env=dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=os.pathsep.join(
-            [str(HERE), os.environ.get("PYTHONPATH", "")])),
+        env=dict(os.environ, MPLBACKEND="Agg", PYTHONPATH=_PATH),
         check=False,
     )  # fmt: skip
 
