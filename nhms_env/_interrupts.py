@@ -41,7 +41,7 @@ class InterruptGuard:
     def __enter__(self) -> InterruptGuard:
         global _active
         self._previous = {s: signal.signal(s, self) for s in (signal.SIGINT, signal.SIGTERM)}
-        self.received = getattr(self._previous[signal.SIGINT], "received", None)
+        self.received = self.received or getattr(self._previous[signal.SIGINT], "received", None)
         self._unraisable, sys.unraisablehook = sys.unraisablehook, self._hook
         _active = self
         return self
