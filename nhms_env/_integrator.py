@@ -45,6 +45,15 @@ _G1, _G2 = 0.5, 1.5
 _H_MIN = 1e-13  # s; below this the state is diverging
 _P_LIMIT = 1e5  # bar; a load pressure beyond this is a diverged state, not physics
 
+# Compile cost: numba's ``inline="always"`` inlines at the level of numba's IR, and every
+# inlined call is typed again inside its caller; with the model's helpers inlined at about 30
+# sites, compiling ``advance`` took 24 s of CPU (most of a cold ``nhms reproduce``'s
+# compilation). Called as ordinary compiled functions, LLVM inlines them anyway: the same
+# trajectories bit for bit, at the same speed, for 8 s. Only ``_steps`` stays inlined, into
+# its two specialisations below (a literal ``general`` removes the general ramp's code), and
+# ``_schedule.effective_value`` (called with literal target indices, which would otherwise
+# each compile a specialisation of its own).
+
 # Status codes returned by the kernels.
 OK, STEP_TOO_SMALL, NOT_FINITE = 0, 1, 2
 
@@ -64,7 +73,7 @@ def empty_rows(runs: int, n: int) -> np.ndarray:
     return np.empty((runs, n))
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def _w_solve(
     W: tuple[float, float, float, float, float, float, float, float, float, float],
     b0: float,
@@ -208,7 +217,7 @@ def _steps(
 
 # Two specialisations of one body: the plain one (only c_L may ramp) compiles without the
 # general ramp's code, which would otherwise slow every step by about 10 %.
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def _plain_steps(
     y: float, v: float, pL: float, z: float, t: float, b: float, h: float, ts: float,
     P: np.ndarray, sv: np.ndarray, u1: float, u2: float, seg: Any, rtol: float, atol: np.ndarray,
@@ -216,7 +225,7 @@ def _plain_steps(
     return _steps(False, y, v, pL, z, t, b, h, ts, P, sv, u1, u2, seg, rtol, atol)
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def _general_steps(
     y: float, v: float, pL: float, z: float, t: float, b: float, h: float, ts: float,
     P: np.ndarray, sv: np.ndarray, u1: float, u2: float, seg: Any, rtol: float, atol: np.ndarray,
@@ -272,7 +281,7 @@ def advance(
     return status, j, h, t
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def _simulate_run(
     r: int, x0: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray, seg_t: np.ndarray,
     seg_v: np.ndarray, nseg: np.ndarray, dt: float, h_max: float, rtol: float, atol: np.ndarray,
@@ -331,7 +340,7 @@ def simulate_kernel_serial(
         )
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def _step_plant(
     r: int, x: np.ndarray, k: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray,
     seg_t: np.ndarray, seg_v: np.ndarray, nseg: np.ndarray, jseg: np.ndarray, h: np.ndarray,

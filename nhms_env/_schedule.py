@@ -70,14 +70,14 @@ def effective_value(x: float, sv: np.ndarray, k: int, tau: float) -> float:
     return x * (sv[c] + sv[c + 1] * tau) + sv[c + 2] + sv[c + 3] * tau
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def effective_params(P: np.ndarray, sv: np.ndarray, tau: float, out: np.ndarray) -> None:
     """Effective parameter vector of nominal ``P`` under row ``sv``, ``tau`` s in, into ``out``."""
     for k in range(P.shape[0]):
         out[k] = effective_value(P[k], sv, k, tau)
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def effective_inputs(u1: float, u2: float, sv: np.ndarray, tau: float) -> tuple[float, float]:
     """Applied valve opening [m] and supply pressure [bar] of commands ``u1``, ``u2``."""
     return effective_value(u1, sv, I_VALVE, tau), effective_value(u2, sv, I_SUPPLY, tau)
@@ -90,7 +90,7 @@ def gain_and_bias(sv: np.ndarray, k: int, tau: float) -> tuple[float, float]:
     return sv[c] + sv[c + 1] * tau, sv[c + 2] + sv[c + 3] * tau
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def effective_tuple(P: np.ndarray, sv: np.ndarray, tau: float) -> tuple[float, ...]:
     """:func:`effective_params` as a tuple (no allocation; the model's functions take it)."""
     return (
@@ -116,7 +116,7 @@ def effective_tuple(P: np.ndarray, sv: np.ndarray, tau: float) -> tuple[float, .
 assert N_PARAMS == 16, "effective_tuple lists every parameter"
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def segment_targets(
     P: np.ndarray, sv: np.ndarray, tau: float, u1: float, u2: float
 ) -> tuple[Any, float, float, float, float, float, float, float]:
@@ -128,7 +128,7 @@ def segment_targets(
     return C, Pe[I_A], Pe[I_CL], Pe[I_FC], Pe[I_FS], Pe[I_S2], xv, p
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def segment_constants(
     P: np.ndarray, sv: np.ndarray, u1: float, u2: float, C0: Any
 ) -> tuple[bool, Any, float, float, float, float, float, float, float, float]:

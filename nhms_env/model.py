@@ -39,7 +39,7 @@ I_S0, I_S1, I_S2, I_FC, I_FS, I_VS = range(10, 16)
 _JAC_DP_FLOOR = 1e-300
 
 
-@numba.njit(cache=True, inline="always", error_model="numpy")
+@numba.njit(cache=True, error_model="numpy")
 def _sign(a: float) -> float:
     if a > 0.0:
         return 1.0
@@ -48,13 +48,13 @@ def _sign(a: float) -> float:
     return 0.0
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def flow_gain(P: np.ndarray) -> float:
     """``1e5 sqrt(10) Cd w / sqrt(rho)`` in cm^3/s per m per sqrt(bar) (Eq. 1 times 50/3)."""
     return 1e5 * math.sqrt(10.0) * P[I_CD] * P[I_W] / math.sqrt(P[I_RHO])
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def _valve_flow(xv: float, p: float, pL: float, kq: float) -> float:
     dp = p - _sign(xv) * pL
     return kq * xv * _sign(dp) * math.sqrt(abs(dp))
@@ -63,7 +63,7 @@ def _valve_flow(xv: float, p: float, pL: float, kq: float) -> float:
 Constants = tuple[float, float, float, float, float, float, float, float, float]
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def model_constants(P: np.ndarray) -> Constants:
     """Per-plant constants of the kernels, computed once per integration call.
 
@@ -84,7 +84,7 @@ def model_constants(P: np.ndarray) -> Constants:
     )
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def rhs_scalar(
     y: float,
     v: float,
@@ -115,7 +115,7 @@ def rhs_scalar(
     return v, vdot, pdot, zdot
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def jacobian_scalar(
     v: float,
     pL: float,
@@ -164,7 +164,7 @@ def jacobian_scalar(
     )
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def rhs_kernel(
     x: np.ndarray,
     xv: float,
@@ -182,7 +182,7 @@ def rhs_kernel(
         out[i] = f[i]
 
 
-@numba.njit(cache=True, error_model="numpy", inline="always")
+@numba.njit(cache=True, error_model="numpy")
 def jacobian_kernel(
     x: np.ndarray,
     xv: float,
