@@ -40,7 +40,7 @@ if TYPE_CHECKING:
     from ._analysis import CaseResult
     from ._experiment import ExperimentRun
 
-__all__ = ["CalibratedRun", "calibrated_experiment"]
+__all__ = ["CalibratedRun", "calibrated_experiment", "calibration_keys"]
 
 #: The calibration's own bound on g: large enough never to be reached, finite as h must be.
 _UNBOUNDED = 1e12
@@ -150,6 +150,7 @@ def calibrated_experiment(
     case: PaperCase = PAPER,
     workers: int | None = None,
     cache: str | os.PathLike[str] | None = None,
+    shipped: bool = False,
 ) -> list[CalibratedRun]:
     """Each run re-analysed at h1 calibrated on its first ``stretch`` seconds to ``arl0``.
 
@@ -179,31 +180,24 @@ def calibrated_experiment(
     cache : path, optional
         Directory of the calibration cache (:mod:`._experiment_cache`); None computes
         every calibration.
+    shipped : bool
+        With a ``cache``, also read the calibrations shipped with the package
+        (:mod:`._shipped_calibrations`) for what the cache misses; they are not copied into
+        the cache.
     """
     from . import _experiment_cache as cache_mod
+    from . import _shipped_calibrations
     from .montecarlo._backends import execute
 
-    if not (math.isfinite(stretch) and stretch > 0):
-        raise ValueError(f"stretch must be a positive number of seconds, got {stretch!r}")
-    for run in runs:
-        t0 = float(run.t[0])
-        if t0 + stretch > case.exp_fault_start:
-            raise ValueError(
-                f"stretch must end before the fault at {case.exp_fault_start} s: the record "
-                f"starts at {t0:g} s, so at most {case.exp_fault_start - t0:g} s, got {stretch}"
-            )
-    n_runs = _design_runs(max_samples)
+    tasks = _tasks(runs, mode, arl0, stretch, seed, max_samples, n_boot, case)
     n_workers = (os.cpu_count() or 1) if workers is None else positive_integer("workers", workers)
     directory = None if cache is None else Path(cache)
-    children = np.random.SeedSequence(seed).spawn(len(runs))
-    tasks = [
-        _Task(i, run, child, mode, arl0, stretch, n_runs, n_boot, case)
-        for i, (run, child) in enumerate(zip(runs, children, strict=True))
-    ]
     found: dict[int, Any] = {}
     keys = {t.index: t.key() for t in tasks} if directory is not None else {}
     for t in tasks:
         hit = cache_mod.load(directory, keys[t.index]) if directory is not None else None
+        if hit is None and shipped and directory is not None:
+            hit = _shipped_calibrations.load(keys[t.index])
         if hit is not None:
             found[t.index] = hit
     missing = [t for t in tasks if t.index not in found]
@@ -214,6 +208,49 @@ def calibrated_experiment(
             cache_mod.store(directory, keys[index], cal)
     computed = {t.index for t in missing}
     return [_finish(t, found[t.index], cached=t.index not in computed) for t in tasks]
+
+
+def calibration_keys(
+    runs: Sequence[ExperimentRun],
+    *,
+    mode: str,
+    arl0: float = 3600.0,
+    stretch: float = 10.0,
+    seed: int = 0,
+    max_samples: float = CALIBRATION_SAMPLES,
+    n_boot: int = 0,
+    case: PaperCase = PAPER,
+) -> list[str]:
+    """The cache keys of :func:`calibrated_experiment`'s calibrations of ``runs``, in order."""
+    tasks = _tasks(runs, mode, arl0, stretch, seed, max_samples, n_boot, case)
+    return [t.key() for t in tasks]
+
+
+def _tasks(
+    runs: Sequence[ExperimentRun],
+    mode: str,
+    arl0: float,
+    stretch: float,
+    seed: int,
+    max_samples: float,
+    n_boot: int,
+    case: PaperCase,
+) -> list[_Task]:
+    if not (math.isfinite(stretch) and stretch > 0):
+        raise ValueError(f"stretch must be a positive number of seconds, got {stretch!r}")
+    for run in runs:
+        t0 = float(run.t[0])
+        if t0 + stretch > case.exp_fault_start:
+            raise ValueError(
+                f"stretch must end before the fault at {case.exp_fault_start} s: the record "
+                f"starts at {t0:g} s, so at most {case.exp_fault_start - t0:g} s, got {stretch}"
+            )
+    n_runs = _design_runs(max_samples)
+    children = np.random.SeedSequence(seed).spawn(len(runs))
+    return [
+        _Task(i, run, child, mode, arl0, stretch, n_runs, n_boot, case)
+        for i, (run, child) in enumerate(zip(runs, children, strict=True))
+    ]
 
 
 def _design_runs(max_samples: float) -> int:

@@ -244,7 +244,7 @@ def reproduce(
     cal = calibrated_experiment(
         headline, mode=sr.best_mode, arl0=calibration_arl0, stretch=calibration_stretch,
         seed=seed, max_samples=calibration_samples, n_boot=calibration_refits,
-        cache=cache_dir,
+        cache=cache_dir, shipped=calibration_cache is True,
     )  # fmt: skip
     calibrated = calibrated_results(cal, calibration_stretch, calibration_arl0)
     bar.update(1)
