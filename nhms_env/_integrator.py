@@ -322,9 +322,11 @@ def simulate_kernel(
     the calling thread (see :mod:`nhms_env._threads` for which one runs).
     """
     for r in prange(u1.shape[0]):
+        # prange's index is unsigned: as an int64 the serial kernel's compiled run serves
         _simulate_run(
-            r, x0, u1, u2, P, seg_t, seg_v, nseg, dt, h_max, rtol, atol, out, status, fail_t
-        )
+            np.int64(r), x0, u1, u2, P, seg_t, seg_v, nseg, dt, h_max, rtol, atol, out, status,
+            fail_t,
+        )  # fmt: skip
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -377,8 +379,9 @@ def step_kernel(
     """
     for r in prange(x.shape[0]):
         _step_plant(
-            r, x, k, u1, u2, P, seg_t, seg_v, nseg, jseg, h, dt, h_max, rtol, atol, status, fail_t
-        )
+            np.int64(r), x, k, u1, u2, P, seg_t, seg_v, nseg, jseg, h, dt, h_max, rtol, atol,
+            status, fail_t,
+        )  # fmt: skip
 
 
 @numba.njit(cache=True, error_model="numpy")

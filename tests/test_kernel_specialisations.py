@@ -1,4 +1,4 @@
-"""No numba kernel is compiled for a literal argument type.
+"""No numba kernel is compiled for a literal argument type, nor the integrator's run twice.
 
 A literal argument (``f(x, 0)``, or a loop-carried variable that starts at a literal) makes
 numba compile the callee once for ``Literal[int](0)`` and again for ``int64``: for the
@@ -26,6 +26,7 @@ import detectors
 from nhms_env import simulate_batch
 
 simulate_batch(0.05, valve=1.6e-3, seeds=[0, 1])
+simulate_batch(0.05, valve=1.6e-3, seeds=[0, 1], num_threads=1)
 x = np.random.default_rng(0).standard_normal(400)
 detectors.WindowedGLRT(threshold=1e9, window=50).run(x)
 detectors.glrt_scan(x[:100])
@@ -38,6 +39,8 @@ for o in gc.get_objects():
         for sig in o.signatures:
             if any("Literal" in str(t) for t in sig):
                 bad.append(f"{o.py_func.__module__}.{o.py_func.__qualname__}{sig}")
+from nhms_env import _integrator
+print(len(_integrator._simulate_run.signatures))
 print(seen)
 print(bad)
 """
@@ -51,6 +54,9 @@ def test_no_kernel_is_specialised_on_a_literal(tmp_path: Path) -> None:
         check=False,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
-    seen, bad = out.stdout.strip().splitlines()[-2:]
+    runs, seen, bad = out.stdout.strip().splitlines()[-3:]
     assert int(seen) >= 10  # the workload reached the kernels
     assert bad == "[]", bad
+    # one run of the integrator's loop serves the parallel and the serial batch kernels
+    # (prange's unsigned index is passed as an int64)
+    assert int(runs) == 1, runs

@@ -213,7 +213,7 @@ def reproduce(
         else the user's cache directory), or False to simulate every calibration.
         ``results.json["calibration_cache_hits"]`` says how many were read.
     """
-    from tqdm.auto import tqdm
+    from . import _reproduce_warmup
 
     start = time.perf_counter()
     if out is not None:
@@ -223,6 +223,28 @@ def reproduce(
     experiment_seeds = integer("experiment_seeds", experiment_seeds, 2)
     vals, sps = _check_grid(valves, set_points)
     cache_dir = _cache_dir(calibration_cache)
+    # the analysis' kernels compile (or load) in a second process while this one simulates
+    warmup = _reproduce_warmup.start()
+    try:
+        return _run(
+            out, force, seed, search_seeds, vals, sps, validation_duration, experiment_seeds,
+            rig, progress, calibration_arl0, calibration_stretch, calibration_samples,
+            calibration_refits, calibration_cache, cache_dir, start,
+        )  # fmt: skip
+    finally:
+        _reproduce_warmup.stop(warmup)
+
+
+def _run(
+    out: str | os.PathLike[str] | None, force: bool, seed: int, search_seeds: int,
+    vals: list[float], sps: list[float], validation_duration: float, experiment_seeds: int,
+    rig: ExperimentRig | None, progress: bool, calibration_arl0: float,
+    calibration_stretch: float, calibration_samples: float, calibration_refits: int,
+    calibration_cache: Any, cache_dir: Path | None, start: float,
+) -> Reproduction:  # fmt: skip
+    """:func:`reproduce` once its arguments are checked."""
+    from tqdm.auto import tqdm
+
     seeds = list(range(seed, seed + search_seeds))
     bar = tqdm(total=len(vals) + 4, desc="reproduce", unit="step", disable=not progress)
     sr = search_operating_point(vals, seeds, bar)
