@@ -283,9 +283,9 @@ def advance(
 
 @numba.njit(cache=True, error_model="numpy")
 def _simulate_run(
-    r: int, x0: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray, seg_t: np.ndarray,
-    seg_v: np.ndarray, nseg: np.ndarray, dt: float, h_max: float, rtol: float, atol: np.ndarray,
-    out: np.ndarray, status: np.ndarray, fail_t: np.ndarray,
+    r: int | np.int64, x0: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray,
+    seg_t: np.ndarray, seg_v: np.ndarray, nseg: np.ndarray, dt: float, h_max: float, rtol: float,
+    atol: np.ndarray, out: np.ndarray, status: np.ndarray, fail_t: np.ndarray,
 ) -> None:  # fmt: skip
     """Run ``r`` of :func:`simulate_kernel`: all its samples, stopping at a failure."""
     n = u1.shape[1]
@@ -344,7 +344,7 @@ def simulate_kernel_serial(
 
 @numba.njit(cache=True, error_model="numpy")
 def _step_plant(
-    r: int, x: np.ndarray, k: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray,
+    r: int | np.int64, x: np.ndarray, k: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray,
     seg_t: np.ndarray, seg_v: np.ndarray, nseg: np.ndarray, jseg: np.ndarray, h: np.ndarray,
     dt: float, h_max: float, rtol: float, atol: np.ndarray, status: np.ndarray,
     fail_t: np.ndarray,
