@@ -210,8 +210,9 @@ def reproduce(
     calibration_cache : bool or path
         Directory of the calibration cache, or True for the default
         (:func:`~nhms_env.experiments._experiment_cache.default_cache_dir`: ``$NHMS_CACHE_DIR``,
-        else the user's cache directory), or False to simulate every calibration.
-        ``results.json["calibration_cache_hits"]`` says how many were read.
+        else the user's cache directory; the default run's calibrations shipped with the
+        package are read too, :mod:`._shipped_calibrations`), or False to simulate every
+        calibration. ``results.json["calibration_cache_hits"]`` says how many were read.
     """
     from . import _reproduce_warmup
 
