@@ -24,7 +24,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -150,7 +150,7 @@ def calibrated_experiment(
     case: PaperCase = PAPER,
     workers: int | None = None,
     cache: str | os.PathLike[str] | None = None,
-    shipped: bool = False,
+    shipped: Callable[[str], Any] | None = None,
 ) -> list[CalibratedRun]:
     """Each run re-analysed at h1 calibrated on its first ``stretch`` seconds to ``arl0``.
 
@@ -180,13 +180,13 @@ def calibrated_experiment(
     cache : path, optional
         Directory of the calibration cache (:mod:`._experiment_cache`); None computes
         every calibration.
-    shipped : bool
-        With a ``cache``, also read the calibrations shipped with the package
-        (:mod:`._shipped_calibrations`) for what the cache misses; they are not copied into
-        the cache.
+    shipped : callable, optional
+        With a ``cache``, the calibration stored under a key, or None: where the cache
+        misses, what it returns is used (``reproduce`` passes
+        :func:`._shipped_calibrations.load`, the calibrations shipped with the package);
+        it is not copied into the cache.
     """
     from . import _experiment_cache as cache_mod
-    from . import _shipped_calibrations
     from .montecarlo._backends import execute
 
     tasks = _tasks(runs, mode, arl0, stretch, seed, max_samples, n_boot, case)
@@ -196,8 +196,8 @@ def calibrated_experiment(
     keys = {t.index: t.key() for t in tasks} if directory is not None else {}
     for t in tasks:
         hit = cache_mod.load(directory, keys[t.index]) if directory is not None else None
-        if hit is None and shipped and directory is not None:
-            hit = _shipped_calibrations.load(keys[t.index])
+        if hit is None and shipped is not None and directory is not None:
+            hit = shipped(keys[t.index])
         if hit is not None:
             found[t.index] = hit
     missing = [t for t in tasks if t.index not in found]

@@ -27,13 +27,25 @@ from typing import TYPE_CHECKING, Any
 if TYPE_CHECKING:
     from ._experiment import ExperimentRun
 
-__all__ = ["SHIPPED_FILE", "SHIPPED_MODE", "SHIPPED_VALVE", "default_runs", "keys", "load", "write"]
+__all__ = [
+    "SHIPPED_FILE",
+    "SHIPPED_MODE",
+    "SHIPPED_SET_POINTS",
+    "SHIPPED_VALVE",
+    "default_runs",
+    "keys",
+    "load",
+    "write",
+]
 
 #: The shipped calibrations (a dict from cache key to the calibration), lzma-compressed.
 SHIPPED_FILE = Path(__file__).parent / "_data" / "reproduce_calibrations.pkl.xz"
 #: The operating point the default search chooses (docs/reproduction.md): 1.6 mm, growing.
 SHIPPED_VALVE = 1.6e-3
 SHIPPED_MODE = "growing"
+#: ``reproduce.DEFAULT_SET_POINTS`` (stepped together with the headline rigs; a test checks
+#: that they agree: importing ``reproduce`` here would close an import cycle).
+SHIPPED_SET_POINTS: tuple[float, ...] = (60.0,)
 
 
 @functools.cache
@@ -62,10 +74,9 @@ def default_runs() -> list[ExperimentRun]:
     the shipped operating point holds), simulated as ``reproduce`` simulates them (with the
     sensitivity set points, which are stepped together with them)."""
     from ._experiment import experiment_case, holding_pressure
-    from .reproduce import DEFAULT_SET_POINTS
 
     sp = holding_pressure(SHIPPED_VALVE)
-    runs = experiment_case([sp, *DEFAULT_SET_POINTS], list(range(6)), mode=SHIPPED_MODE)
+    runs = experiment_case([sp, *SHIPPED_SET_POINTS], list(range(6)), mode=SHIPPED_MODE)
     return [r for r in runs if r.set_point == sp]
 
 

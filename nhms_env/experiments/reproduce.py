@@ -24,6 +24,7 @@ import pandas as pd
 from .._validate import integer
 from ..residuals import leakage_residual
 from ..simulator import simulate
+from . import _shipped_calibrations
 from ._experiment_calibration import CALIBRATION_SAMPLES, calibrated_experiment
 from ._output import check_output_dir, output_dir
 from ._report import ReportInputs
@@ -267,7 +268,7 @@ def _run(
     cal = calibrated_experiment(
         headline, mode=sr.best_mode, arl0=calibration_arl0, stretch=calibration_stretch,
         seed=seed, max_samples=calibration_samples, n_boot=calibration_refits,
-        cache=cache_dir, shipped=calibration_cache is True,
+        cache=cache_dir, shipped=_shipped_calibrations.load if calibration_cache is True else None,
     )  # fmt: skip
     calibrated = calibrated_results(cal, calibration_stretch, calibration_arl0)
     bar.update(1)

@@ -24,6 +24,10 @@ def default_runs() -> list[Any]:
 def test_the_shipped_calibrations_are_the_default_runs(default_runs: list[Any]) -> None:
     """Fails when a change to detectors, the experiment-like case or numpy/scipy makes the
     shipped file stale (recompute it: ``python -m nhms_env.experiments._shipped_calibrations``)."""
+    from nhms_env.experiments.reproduce import DEFAULT_SET_POINTS, DEFAULT_VALVES
+
+    assert shipped.SHIPPED_SET_POINTS == DEFAULT_SET_POINTS
+    assert shipped.SHIPPED_VALVE in DEFAULT_VALVES
     assert [r.seed for r in default_runs] == list(range(6))
     keys = calibration_keys(default_runs, mode=shipped.SHIPPED_MODE)
     assert set(keys) == shipped.keys(), (
@@ -44,7 +48,7 @@ def test_shipped_calibrations_are_read_only_where_asked(
 ) -> None:
     cache = tmp_path / "cache"
     got = calibrated_experiment(
-        default_runs, mode=shipped.SHIPPED_MODE, cache=cache, shipped=True, workers=1
+        default_runs, mode=shipped.SHIPPED_MODE, cache=cache, shipped=shipped.load, workers=1
     )
     assert all(c.cached for c in got)
     assert not cache.exists()  # read from the package, nothing copied into the cache
