@@ -53,16 +53,19 @@ def test_shipped_calibrations_are_read_only_where_asked(
     assert all(c.cached for c in got)
     assert not cache.exists()  # read from the package, nothing copied into the cache
     for c, key in zip(got, calibration_keys(default_runs, mode=shipped.SHIPPED_MODE), strict=True):
-        assert c.calibration is shipped.load(key)
+        cal = shipped.load(key)
+        assert cal is not None and c.calibration is cal
         # the analysis at the shipped h1 is this run's own, and the claim holds
-        assert c.h1 == c.calibration.threshold > 10.0
+        assert c.h1 == cal.threshold > 10.0
         assert c.row()["false_alarms"] == 0
         low, high = c.row()["simulation_arl0_low_s"], c.row()["simulation_arl0_high_s"]
         assert low <= 3600.0 <= high
 
 
 def _fields(cal: Any) -> Any:
-    return dataclasses.asdict(cal) if dataclasses.is_dataclass(cal) else vars(cal)
+    if dataclasses.is_dataclass(cal) and not isinstance(cal, type):
+        return dataclasses.asdict(cal)
+    return vars(cal)
 
 
 @pytest.mark.slow
