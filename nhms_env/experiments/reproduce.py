@@ -24,6 +24,7 @@ import pandas as pd
 from .._validate import integer
 from ..residuals import leakage_residual
 from ..simulator import simulate
+from . import _shipped_calibrations
 from ._experiment_calibration import CALIBRATION_SAMPLES, calibrated_experiment
 from ._output import check_output_dir, output_dir
 from ._report import ReportInputs
@@ -210,10 +211,11 @@ def reproduce(
     calibration_cache : bool or path
         Directory of the calibration cache, or True for the default
         (:func:`~nhms_env.experiments._experiment_cache.default_cache_dir`: ``$NHMS_CACHE_DIR``,
-        else the user's cache directory), or False to simulate every calibration.
-        ``results.json["calibration_cache_hits"]`` says how many were read.
+        else the user's cache directory; the default run's calibrations shipped with the
+        package are read too, :mod:`._shipped_calibrations`), or False to simulate every
+        calibration. ``results.json["calibration_cache_hits"]`` says how many were read.
     """
-    from tqdm.auto import tqdm
+    from . import _reproduce_warmup
 
     start = time.perf_counter()
     if out is not None:
@@ -223,6 +225,28 @@ def reproduce(
     experiment_seeds = integer("experiment_seeds", experiment_seeds, 2)
     vals, sps = _check_grid(valves, set_points)
     cache_dir = _cache_dir(calibration_cache)
+    # the analysis' kernels compile (or load) in a second process while this one simulates
+    warmup = _reproduce_warmup.start()
+    try:
+        return _run(
+            out, force, seed, search_seeds, vals, sps, validation_duration, experiment_seeds,
+            rig, progress, calibration_arl0, calibration_stretch, calibration_samples,
+            calibration_refits, calibration_cache, cache_dir, start,
+        )  # fmt: skip
+    finally:
+        _reproduce_warmup.stop(warmup)
+
+
+def _run(
+    out: str | os.PathLike[str] | None, force: bool, seed: int, search_seeds: int,
+    vals: list[float], sps: list[float], validation_duration: float, experiment_seeds: int,
+    rig: ExperimentRig | None, progress: bool, calibration_arl0: float,
+    calibration_stretch: float, calibration_samples: float, calibration_refits: int,
+    calibration_cache: Any, cache_dir: Path | None, start: float,
+) -> Reproduction:  # fmt: skip
+    """:func:`reproduce` once its arguments are checked."""
+    from tqdm.auto import tqdm
+
     seeds = list(range(seed, seed + search_seeds))
     bar = tqdm(total=len(vals) + 4, desc="reproduce", unit="step", disable=not progress)
     sr = search_operating_point(vals, seeds, bar)
@@ -244,7 +268,7 @@ def reproduce(
     cal = calibrated_experiment(
         headline, mode=sr.best_mode, arl0=calibration_arl0, stretch=calibration_stretch,
         seed=seed, max_samples=calibration_samples, n_boot=calibration_refits,
-        cache=cache_dir,
+        cache=cache_dir, shipped=_shipped_calibrations.load if calibration_cache is True else None,
     )  # fmt: skip
     calibrated = calibrated_results(cal, calibration_stretch, calibration_arl0)
     bar.update(1)
