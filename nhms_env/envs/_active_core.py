@@ -260,24 +260,47 @@ class ActiveBatch:
         return self._truth.copy()
 
     def info_one(self, i: int) -> dict[str, Any]:
-        info = self.plant.info_one(i)
+        """Episode i's info: :meth:`PlantBatch.info_one`'s ground truth (the same keys and
+        values, built here in one dict: this runs every step of the single env), then the
+        isolator's state and the energy so far."""
+        pl = self.plant
+        st = pl.stepper
         iso = self.isolator
+        e = pl.eff[i].tolist()
         j = int(iso.isolated[i])
-        info.update(
-            belief=iso.belief[i].copy(),
-            hypotheses=HYPOTHESES,
-            true_hypothesis=self.plant.kind[i],
-            decision=HYPOTHESES[int(iso.decisions[i])],
-            detected=bool(iso.detected[i]),
-            detection_step=None if iso.detection_step[i] < 0 else int(iso.detection_step[i]),
-            onset_estimate=None
-            if iso.onset_step[i] < 0
-            else float(iso.onset_step[i] * self.cfg.dt),
-            isolated=None if j < 0 else HYPOTHESES[j],
-            isolation_step=None if iso.isolation_step[i] < 0 else int(iso.isolation_step[i]),
-            energy=float(self.energy[i]),
+        det, on, iso_k = (
+            int(iso.detection_step[i]),
+            int(iso.onset_step[i]),
+            int(iso.isolation_step[i]),
         )
-        return info
+        dt = float(self.cfg.dt)  # int * float as numpy's int64 * float64 (exact conversion), faster
+        return {
+            "t": int(st.k[i]) * dt,
+            "state": st.state[i].copy(),
+            "cL": e[0],
+            "Fc": e[1],
+            "Fs": e[2],
+            "sigma2": e[3],
+            "valve_gain": e[4],
+            "valve_bias": e[5],
+            "supply_gain": e[6],
+            "supply_bias": e[7],
+            "fault_active": pl.active_kinds[i].copy(),
+            "labels": pl.labels[i],
+            "faults": pl.active_faults[i],
+            "scenario": pl.kind[i],
+            "plant": pl.plant_info(i),
+            "belief": iso.belief[i].copy(),
+            "hypotheses": HYPOTHESES,
+            "true_hypothesis": pl.kind[i],
+            "decision": HYPOTHESES[iso.decision(i)],
+            "detected": bool(iso.detected[i]),
+            "detection_step": None if det < 0 else det,
+            "onset_estimate": None if on < 0 else on * dt,
+            "isolated": None if j < 0 else HYPOTHESES[j],
+            "isolation_step": None if iso_k < 0 else iso_k,
+            "energy": float(self.energy[i]),
+        }
 
     def info_arrays(self) -> dict[str, Any]:
         info = self.plant.info_arrays()

@@ -252,13 +252,29 @@ class PlantBatch:
             self._refresh(np.flatnonzero((k >= self._next_event) | self._ramp))
         self._left -= 1
         if self._left <= 0:
-            for i in np.flatnonzero(self._npos >= NOISE_BLOCK):
-                rng = self.rngs[int(i)]
-                assert rng is not None
-                self._noise[i] = rng.standard_normal((NOISE_BLOCK, 2)) * self._nscale[i]
-                self._npos[i] = 0
-            self._left = NOISE_BLOCK - int(self._npos.max())
+            self._refill()
         return self._a
+
+    def after_step(self) -> None:
+        """The Python part of :meth:`step` after its compiled call, for a caller that made
+        that call itself (the active env's one-call step): the ground truth at fault events
+        (and during ramps), and the next noise blocks of the plants that used theirs up."""
+        k = self.stepper.k
+        due = int(k[0]) >= self._next_event[0] if self.n == 1 else (k >= self._next_event).any()
+        if self._any_ramp or due:
+            self._refresh(np.flatnonzero((k >= self._next_event) | self._ramp))
+        self._left -= 1
+        if self._left <= 0:
+            self._refill()
+
+    def _refill(self) -> None:
+        """New noise blocks for the plants whose block is used up."""
+        for i in np.flatnonzero(self._npos >= NOISE_BLOCK):
+            rng = self.rngs[int(i)]
+            assert rng is not None
+            self._noise[i] = rng.standard_normal((NOISE_BLOCK, 2)) * self._nscale[i]
+            self._npos[i] = 0
+        self._left = NOISE_BLOCK - int(self._npos.max())
 
     def info_arrays(self) -> dict[str, Any]:
         """Ground truth of all plants as fresh arrays (one row per plant)."""

@@ -32,6 +32,8 @@ from numba import prange
 
 _LOG_2PI = math.log(2.0 * math.pi)
 _LN2 = math.log(2.0)
+#: below this, math.exp returns exactly +0.0 (its result underflows below 2^-1075)
+_EXP_ZERO = -800.0
 
 
 @numba.njit(cache=True, inline="always")
@@ -303,6 +305,7 @@ def _episode(  # noqa: C901
         vt_out[b, v] = T[v]
     # 6. log Bayes factors, onset mixture, moderated softmax
     lbf = np.empty(V)
+    scaled = np.empty(G)
     for v in range(V):
         if not usable[b, v]:
             lbf[v] = -np.inf
@@ -324,11 +327,15 @@ def _episode(  # noqa: C901
             mx = -np.inf
             for q in range(ng):
                 x = on_grid_poly[v, q] / Tv
+                scaled[q] = x
                 if x > mx:
                     mx = x
             acc = 0.0
             for q in range(ng):
-                acc += math.exp(on_grid_poly[v, q] / Tv - mx)
+                d = scaled[q] - mx
+                # exp(d) is exactly +0.0 below -745.2: adding it leaves acc unchanged
+                if not d < _EXP_ZERO:
+                    acc += math.exp(d)
             val = mx + math.log(acc / ng)
         lbf[v] = val
         lbf_out[b, v] = lbf[v]

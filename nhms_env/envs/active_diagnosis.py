@@ -14,6 +14,7 @@ from ..simulator import SensorNoise
 from ._active_core import ActiveBatch, ActiveSettings, _isolator_ranges, isolator_nuisance
 from ._config import EnvConfig
 from ._defaults import ACTIVE_DEFAULTS
+from ._fused import SingleStep
 from ._pid import PIDConfig
 from ._render import History, render_frame
 from .fault_sampler import HYPOTHESES, FaultSampler
@@ -225,10 +226,15 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         self._hist = History() if render_mode is not None else None
         self._ready = False
+        #: the step in one compiled call (None: the batch's step-by-step path, the same
+        #: results; kept for the tests that compare the two)
+        self._fast: SingleStep | None = SingleStep(self._core, self._off, self._scale)
 
     def _observation(self) -> np.ndarray:
         o = self._core.obs[0].copy()
-        o[:4] = (o[:4] - self._off) / self._scale
+        head = o[:4]
+        np.subtract(head, self._off, out=head)
+        np.divide(head, self._scale, out=head)  # (o - off) / scale, in place
         return o
 
     def reset(
@@ -247,15 +253,20 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         if not self._ready:
             raise RuntimeError("call reset() before step() (the episode has ended)")
-        a = check_action(action, (2,))
-        r, term = self._core.step(a[None, :])
+        if self._fast is not None:
+            reward, terminated = self._fast.step(action)
+            obs = self._fast.obs.copy()
+        else:
+            a = check_action(action, (2,))
+            r, term = self._core.step(a[None, :])
+            reward, terminated = float(r[0]), bool(term[0])
+            obs = self._observation()
         self._k += 1
-        terminated = bool(term[0])
         if terminated:
             self._ready = False
         if self._hist is not None:
             self._hist.push(self._k * self.dt, self._core.plant.obs[0])
-        return self._observation(), float(r[0]), terminated, False, self._core.info_one(0)
+        return obs, reward, terminated, False, self._core.info_one(0)
 
     def render(self) -> np.ndarray | None:
         if self.render_mode is None:

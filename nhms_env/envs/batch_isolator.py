@@ -366,6 +366,10 @@ class BatchFaultIsolator:
         top = b.max(axis=1, keepdims=True) * (1.0 - _TIE_RTOL)
         self._dec[:] = (b >= top).argmax(axis=1)
 
+    def decision(self, b: int) -> int:
+        """Index into :data:`HYPOTHESES` of episode ``b``'s most probable hypothesis."""
+        return int(self._dec[b])
+
     @property
     def decisions(self) -> np.ndarray:
         """Index into :data:`HYPOTHESES` of each episode's most probable hypothesis (a copy)."""
