@@ -168,6 +168,8 @@ class SingleStep:
     """
 
     def __init__(self, batch: ActiveBatch, off: np.ndarray, scale: np.ndarray) -> None:
+        if batch.n != 1:
+            raise ValueError(f"SingleStep steps a batch of one episode, got {batch.n}")
         self.b = batch
         self._off, self._scale = off, scale
         #: episode 0's observation after the last step, normalised by ``off``, ``scale``
@@ -182,14 +184,16 @@ class SingleStep:
         self._args: tuple[Any, ...] | None = None
         self._guard: tuple[Any, ...] = ()
 
-    def _watched(self) -> tuple[Any, ...]:
-        """The objects a rebuild, a reset or a history growth may rebind."""
+    def _watched(self) -> tuple[int, ...]:
+        """Identities of the objects a rebuild, a reset or a history growth may rebind (those
+        bound are held by :attr:`_held`, so their identities cannot be reused)."""
         b = self.b
         iso = b.isolator
         ps, bs = b.plant.stepper, iso.bank.stepper
         return (
-            b.plant._sf, ps._seg_t, ps._seg_v, bs._seg_t, bs._seg_v, bs.state, b.plant.obs,
-            b.plant.u, iso._h, iso._blocks, iso.sums, iso._M,
+            id(b.plant._sf), id(ps._seg_t), id(ps._seg_v), id(bs._seg_t), id(bs._seg_v),
+            id(bs.state), id(b.plant.obs), id(b.plant.u), id(iso._h), id(iso._blocks),
+            id(iso.sums), id(iso._M),
         )  # fmt: skip
 
     def bind(self) -> None:
@@ -246,18 +250,20 @@ class SingleStep:
         )  # fmt: skip
         self._args = (self._act, bud, plant, bankt, obsv, post, dec, fin, self._out)
         self._rest = (post, dec, fin, iso._all, self._kcopy, iso.n_samples, BLOCK)
-        self._guard = self._watched()
+        ps = pl.stepper
+        self._held = (pl._sf, ps._seg_t, ps._seg_v, bs._seg_t, bs._seg_v, bs.state, pl.obs, pl.u)
+        self._held += (h, bl, s, iso._M)
+        self._guard = tuple(map(id, self._held))
+        assert self._guard == self._watched()
 
     def step(self, action: Any) -> tuple[float, bool]:
         """Step under ``action`` (anything ``check_action`` takes; its errors)."""
         b = self.b
         iso = b.isolator
-        if int(iso.n_samples.max()) >= iso._cap:
+        if int(iso.n_samples[0]) >= iso._cap:  # one episode
             iso._alloc(2 * iso._cap)
             self._args = None
-        if self._args is None or any(
-            x is not y for x, y in zip(self._watched(), self._guard, strict=True)
-        ):
+        if self._args is None or self._watched() != self._guard:
             self.bind()
         assert self._args is not None
         if type(action) is np.ndarray and action.shape == (2,) and action.dtype in _FLOATS:
@@ -294,7 +300,7 @@ class SingleStep:
             raise_failure(int(bs._status[j]), float(bs._fail_t[j]), failed, j)
         # REBUILD: as BatchFaultIsolator.observe_rows, then the rest of the step
         iso._rebuild(iso._todo[:j].copy())
-        if any(x is not y for x, y in zip(self._watched(), self._guard, strict=True)):
+        if self._watched() != self._guard:
             self.bind()  # the replay's load grew a stepper's schedule tables
         step_rest(*self._rest)
 
