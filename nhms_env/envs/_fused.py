@@ -159,6 +159,23 @@ def step_rest(post, dec_args, fin, mask, kcopy, n_samples, block):
     _back(post, dec_args, fin, mask, kcopy, n_samples, block)
 
 
+def entry_point(dispatcher: Any, args: tuple[Any, ...]) -> Any:
+    """The compiled function of ``dispatcher`` for the types of ``args`` (compiled or loaded
+    from the cache if need be), to be called with these same objects.
+
+    A dispatcher call works out the numba type of every argument on every call: for the 170
+    leaves of :func:`step_all`'s arguments that was half the cost of the call (15 of 30 us on
+    the loaded 2-core test machine). The bound arguments keep their types (the same objects,
+    held by the caller), so their types are resolved once, here.
+    """
+    sig = tuple(numba.typeof(a) for a in args)
+    cres = dispatcher.overloads.get(sig)
+    if cres is None:
+        dispatcher.compile(sig)
+        cres = dispatcher.overloads[sig]
+    return cres.entry_point
+
+
 class SingleStep:
     """:meth:`ActiveBatch.step` of a batch in one compiled call (see the module docstring).
 
@@ -183,6 +200,19 @@ class SingleStep:
         self._saved_h = np.zeros(batch.n * R)
         self._args: tuple[Any, ...] | None = None
         self._guard: tuple[Any, ...] = ()
+
+    def __getstate__(self) -> dict[str, Any]:
+        # the bound arguments and the compiled entry point are rebuilt at the next step (a
+        # pickled or copied env gets its own arrays)
+        state = self.__dict__.copy()
+        for key in ("_args", "_rest", "_held", "_step_all"):
+            state.pop(key, None)
+        state["_guard"] = ()
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self._args = None
 
     def _watched(self) -> tuple[int, ...]:
         """Identities of the objects a rebuild, a reset or a history growth may rebind (those
@@ -249,6 +279,7 @@ class SingleStep:
             b.obs, self._r, self._off, self._scale, self.obs,
         )  # fmt: skip
         self._args = (self._act, bud, plant, bankt, obsv, post, dec, fin, self._out)
+        self._step_all = entry_point(step_all, self._args)
         self._rest = (post, dec, fin, iso._all, self._kcopy, iso.n_samples, BLOCK)
         ps = pl.stepper
         self._held = (pl._sf, ps._seg_t, ps._seg_v, bs._seg_t, bs._seg_v, bs.state, pl.obs, pl.u)
@@ -270,7 +301,7 @@ class SingleStep:
             self._act[0] = action  # check_action's float64 copy; the kernel tests for NaN
         else:
             self._act[0] = check_action(action, (2,))
-        code = step_all(*self._args)
+        code = self._step_all(*self._args)
         if code == NAN_ACTION:
             check_action(action, (2,))  # raises its ValueError
         if code != DONE:

@@ -12,8 +12,11 @@
 
 from __future__ import annotations
 
+import copy
 import importlib.util
 import json
+import pickle
+from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -174,3 +177,19 @@ def test_info_is_the_plant_info_and_the_isolator_state() -> None:
     assert info["decision"] == nhms_env.envs.HYPOTHESES[int(iso.decisions[0])]
     on = iso.onset_step[0]
     assert info["onset_estimate"] == (None if on < 0 else float(on * core.cfg.dt))
+
+
+@pytest.mark.parametrize("clone", [copy.deepcopy, lambda o: pickle.loads(pickle.dumps(o))])
+def test_a_clone_mid_episode_steps_on_its_own_arrays(clone: Callable[[Any], Any]) -> None:
+    env = gym.make("nhms_env/NHMSActiveDiagnosis-v0", plant_uncertainty=MISMATCH, horizon=300)
+    env.reset(seed=4)
+    for _ in range(150):
+        env.step(np.array([0.2, 0.1]))
+    twin = clone(env)
+    for _ in range(150):  # past the re-linearisation at sample 200 and the terminal step
+        for x, y in zip(
+            env.step(np.array([0.3, -0.1])), twin.step(np.array([0.3, -0.1])), strict=True
+        ):
+            _same(x, y)
+    a = env.unwrapped._core.isolator.sums.E
+    assert a is not twin.unwrapped._core.isolator.sums.E
