@@ -282,8 +282,8 @@ class SingleStep:
         self._step_all = entry_point(step_all, self._args)
         self._rest = (post, dec, fin, iso._all, self._kcopy, iso.n_samples, BLOCK)
         ps = pl.stepper
-        self._held = (pl._sf, ps._seg_t, ps._seg_v, bs._seg_t, bs._seg_v, bs.state, pl.obs, pl.u)
-        self._held += (h, bl, s, iso._M)
+        held: tuple[Any, ...] = (pl._sf, ps._seg_t, ps._seg_v, bs._seg_t, bs._seg_v, bs.state)
+        self._held = (*held, pl.obs, pl.u, h, bl, s, iso._M)
         self._guard = tuple(map(id, self._held))
         assert self._guard == self._watched()
 
