@@ -19,7 +19,7 @@ import pickle
 from collections.abc import Callable
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -27,6 +27,7 @@ import pytest
 
 import nhms_env
 from nhms_env import FaultSampler
+from nhms_env.envs import NHMSActiveDiagnosisEnv
 
 DATA = Path(__file__).with_name("data")
 
@@ -66,6 +67,10 @@ def test_the_recorded_episodes_rebuild() -> None:
     assert (got["ints"][:, 0] >= 0).any()
 
 
+def _raw(env: gym.Env) -> NHMSActiveDiagnosisEnv:
+    return cast(NHMSActiveDiagnosisEnv, env.unwrapped)
+
+
 def _pair(**kw: Any) -> tuple[gym.Env, gym.Env]:
     envs = []
     for fast in (True, False):
@@ -73,9 +78,9 @@ def _pair(**kw: Any) -> tuple[gym.Env, gym.Env]:
             "nhms_env/NHMSActiveDiagnosis-v0", fault_sampler=FaultSampler(onset=(0.0, 0.5)), **kw
         )
         if not fast:
-            env.unwrapped._fast = None
+            _raw(env)._fast = None
         envs.append(env)
-    assert envs[0].unwrapped._fast is not None
+    assert _raw(envs[0])._fast is not None
     return envs[0], envs[1]
 
 
@@ -99,7 +104,7 @@ def _same(a: Any, b: Any) -> None:
 
 
 def _isolator_state(env: gym.Env) -> list[np.ndarray]:
-    core = env.unwrapped._core
+    core = _raw(env)._core
     iso = core.isolator
     return [
         iso.belief, iso.theta_hat, iso.variant_temper, iso.sums.E, iso.sums.A, iso.sums.LS2,
@@ -167,7 +172,7 @@ def test_info_is_the_plant_info_and_the_isolator_state() -> None:
     env.reset(seed=3)
     for _ in range(250):
         *_, info = env.step(np.array([0.3, -0.2]))
-    core = env.unwrapped._core
+    core = _raw(env)._core
     iso = core.isolator
     plant = core.plant.info_one(0)
     assert list(info)[: len(plant)] == list(plant)
@@ -191,5 +196,5 @@ def test_a_clone_mid_episode_steps_on_its_own_arrays(clone: Callable[[Any], Any]
             env.step(np.array([0.3, -0.1])), twin.step(np.array([0.3, -0.1])), strict=True
         ):
             _same(x, y)
-    a = env.unwrapped._core.isolator.sums.E
-    assert a is not twin.unwrapped._core.isolator.sums.E
+    a = _raw(env)._core.isolator.sums.E
+    assert a is not _raw(twin)._core.isolator.sums.E
