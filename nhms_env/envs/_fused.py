@@ -2,11 +2,13 @@
 
 :meth:`ActiveBatch.step` for ``n`` episodes makes a dozen Python-level calls per step (budget,
 plant, bank commands, bank integration, the isolator's bookkeeping, posterior, decision,
-rewards and observation rows), each with its own argument unboxing and Python around it: for
-one episode that overhead was about twice the compiled work. :class:`SingleStep` makes the
-same calls, in the same order and on the same arrays, from inside one compiled function
-(:func:`step_all`), whose arguments are bound once per episode (and again after a rebuild or
-a growth of the history, which may rebind arrays). Only what was Python before stays Python:
+rewards and observation rows), each with its own argument typing and unboxing and Python
+around it: for one episode that overhead was about as large as the compiled work (~190 of
+~400 us a step, load ~4.5). :class:`SingleStep` makes the same calls, in the same order and
+on the same arrays, from inside one compiled function (:func:`step_all`), whose arguments are
+bound once (and again when a reset, a replay or a longer history rebinds one of the arrays:
+their identities are compared at every step) and typed once per binding
+(:func:`entry_point`). Only what was Python before stays Python:
 the rebuild (re-linearisation and replay, :mod:`._rebuild`), the plant's ground-truth
 refresh at fault events and the noise-block refill, and the error paths (which re-raise the
 errors of the step-by-step code, with its messages).
@@ -304,6 +306,7 @@ class SingleStep:
         code = self._step_all(*self._args)
         if code == NAN_ACTION:
             check_action(action, (2,))  # raises its ValueError
+            raise AssertionError(f"the kernel found a NaN that check_action did not: {action!r}")
         if code != DONE:
             self._slow(code)
         pl = b.plant
