@@ -88,77 +88,75 @@ def _back(post, dec_args, fin, mask, kcopy, n_samples, block):
 
 
 @numba.njit(cache=True)
-def step_all(act, bud, plant, bank, obsv, post, dec_args, fin, out):  # fmt: skip
+def step_all(act, bud, plant, bank, obsv, post, dec_args, fin, out):
     """One step of every episode (the single env: one) in the order of
     :meth:`ActiveBatch.step`; returns :data:`DONE` or the code of what Python must do
-    (``out[0]``: the failing row, or the number of episodes to rebuild)."""
-    for i in range(act.shape[0]):
-        for c in range(act.shape[1]):
-            if act[i, c] != act[i, c]:
-                return NAN_ACTION
-    energy, budget, horizon = bud
-    _budget_kernel(act, energy, budget, horizon)
+    (``out[0]``: the failing row, or the number of episodes to rebuild). With ``out[1]`` = 1
+    it resumes after the rebuild: posterior, decision, rewards and observation only (one
+    kernel for both, so its callees are linked and optimised once)."""
     (
-        cfg, pid, pobs, obs_low, obs_high, noise, npos, std, sf, pstate, pk, pP, pseg_t,
-        pseg_v, pnseg, pjseg, ph, rtol, atol, pu, pa, rewards, pstatus, pfail_t, pnew,
-    ) = plant  # fmt: skip
-    r = _k.env_step_serial(
-        act, cfg, pid, pobs, obs_low, obs_high, noise, npos, std, sf, pstate, pk, pP, pseg_t,
-        pseg_v, pnseg, pjseg, ph, rtol, atol, pu, pa, rewards, pstatus, pfail_t, pnew,
-    )  # fmt: skip
-    if r >= 0:
-        out[0] = r
-        return PLANT_FAILED
-    (
-        v, s, n_samples, u_hist, R, valve_limit, supply_limit, u1, u2, bx, bk, bP, bseg_t,
-        bseg_v, bnseg, bjseg, bh, dt, brtol, batol, bstatus, bfail_t, sx, sj, sh,
-    ) = bank  # fmt: skip
-    ok = sk.drive(v, s, n_samples, u_hist, R, valve_limit, supply_limit, u1, u2)
-    if not ok:
-        return BAD_COMMAND
-    sx[:] = bx
-    sj[:] = bjseg
-    sh[:] = bh
-    _ig.step_kernel_serial(
-        bx, bk, u1, u2, bP, bseg_t, bseg_v, bnseg, bjseg, bh, dt, dt, brtol, batol, bstatus,
-        bfail_t,
-    )  # fmt: skip
-    for j in range(bstatus.shape[0]):
-        if bstatus[j] != 0:
-            out[0] = j
-            return BANK_FAILED
-    for j in range(bk.shape[0]):
-        bk[j] += 1
-    (
-        mask, y, Y, steps, theta, kcopy, onset, sim_index, channel, c, N, S1, S2, yh, Nh, ch, w0,
-        dsum, dn, fresh, detected, rebuilds, max_rebuilds, dec, e, nv, watch, dhat, M, cus,
+        mask, y, Y, steps, theta, kcopy, onset, sim_index, channel, c, N, S1, S2, yh, Nh, ch,
+        w0, dsum, dn, fresh, detected, rebuilds, max_rebuilds, dec, e, nv, watch, dhat, M, cus,
         last_zero, onset_step, detection_step, cusum_k, cusum_h, alarmed, w, pe, pN, p1, p2,
         block, recentre_at, relin_after, todo,
     ) = obsv  # fmt: skip
     (
-        E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS, LS1,
-        LS2, bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2,
-    ) = post[:29]  # fmt: skip
-    kcopy[:] = n_samples
-    m = sk.observe(
-        mask, y, Y, steps, theta, kcopy, onset, sim_index,
-        channel, c, N, S1, S2, yh, Nh, ch, w0, dsum, dn, fresh, detected, rebuilds,
-        max_rebuilds, dec, e, nv, watch, dhat, M, cus, last_zero, onset_step, detection_step,
-        cusum_k, cusum_h, alarmed, w, pe, pN, p1, p2, block, E, be, A, b1, b2, a11, a12, a22,
-        c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS, LS1, LS2, bbe, bA, bb1, bb2, ba11,
-        ba12, ba22, bc1, bc2, n_samples, recentre_at, relin_after, todo,
-    )  # fmt: skip
-    if m:
-        out[0] = m
-        return REBUILD
+        v, s, n_samples, u_hist, R, valve_limit, supply_limit, u1, u2, bx, bk, bP, bseg_t,
+        bseg_v, bnseg, bjseg, bh, dt, brtol, batol, bstatus, bfail_t, sx, sj, sh,
+    ) = bank  # fmt: skip
+    if out[1] == 0:
+        for i in range(act.shape[0]):
+            for c_ in range(act.shape[1]):
+                if act[i, c_] != act[i, c_]:
+                    return NAN_ACTION
+        energy, budget, horizon = bud
+        _budget_kernel(act, energy, budget, horizon)
+        (
+            cfg, pid, pobs, obs_low, obs_high, noise, npos, std, sf, pstate, pk, pP, pseg_t,
+            pseg_v, pnseg, pjseg, ph, rtol, atol, pu, pa, rewards, pstatus, pfail_t, pnew,
+        ) = plant  # fmt: skip
+        r = _k.env_step_serial(
+            act, cfg, pid, pobs, obs_low, obs_high, noise, npos, std, sf, pstate, pk, pP,
+            pseg_t, pseg_v, pnseg, pjseg, ph, rtol, atol, pu, pa, rewards, pstatus, pfail_t,
+            pnew,
+        )  # fmt: skip
+        if r >= 0:
+            out[0] = r
+            return PLANT_FAILED
+        ok = sk.drive(v, s, n_samples, u_hist, R, valve_limit, supply_limit, u1, u2)
+        if not ok:
+            return BAD_COMMAND
+        sx[:] = bx
+        sj[:] = bjseg
+        sh[:] = bh
+        _ig.step_kernel_serial(
+            bx, bk, u1, u2, bP, bseg_t, bseg_v, bnseg, bjseg, bh, dt, dt, brtol, batol,
+            bstatus, bfail_t,
+        )  # fmt: skip
+        for j in range(bstatus.shape[0]):
+            if bstatus[j] != 0:
+                out[0] = j
+                return BANK_FAILED
+        for j in range(bk.shape[0]):
+            bk[j] += 1
+        (
+            E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS,
+            LS1, LS2, bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2,
+        ) = post[:29]  # fmt: skip
+        kcopy[:] = n_samples
+        m = sk.observe(
+            mask, y, Y, steps, theta, kcopy, onset, sim_index, channel, c, N, S1, S2, yh, Nh,
+            ch, w0, dsum, dn, fresh, detected, rebuilds, max_rebuilds, dec, e, nv, watch, dhat,
+            M, cus, last_zero, onset_step, detection_step, cusum_k, cusum_h, alarmed, w, pe,
+            pN, p1, p2, block, E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11,
+            L12, L22, LeS, LSS, LS1, LS2, bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2,
+            n_samples, recentre_at, relin_after, todo,
+        )  # fmt: skip
+        if m:
+            out[0] = m
+            return REBUILD
     _back(post, dec_args, fin, mask, kcopy, n_samples, block)
     return DONE
-
-
-@numba.njit(cache=True)
-def step_rest(post, dec_args, fin, mask, kcopy, n_samples, block):
-    """The part of :func:`step_all` after a rebuild (called from Python after it)."""
-    _back(post, dec_args, fin, mask, kcopy, n_samples, block)
 
 
 def entry_point(dispatcher: Any, args: tuple[Any, ...]) -> Any:
@@ -194,7 +192,7 @@ class SingleStep:
         #: episode 0's observation after the last step, normalised by ``off``, ``scale``
         self.obs = np.zeros(batch.st.obs_size)
         self._act = np.zeros((batch.n, 2))
-        self._out = np.zeros(1, dtype=np.int64)
+        self._out = np.zeros(2, dtype=np.int64)  # row or count; 1: resume after a rebuild
         self._r = np.zeros(batch.n)
         self._kcopy = np.zeros(batch.n, dtype=np.int64)
         R = batch.isolator.bank.R
@@ -207,7 +205,7 @@ class SingleStep:
         # the bound arguments and the compiled entry point are rebuilt at the next step (a
         # pickled or copied env gets its own arrays)
         state = self.__dict__.copy()
-        for key in ("_args", "_rest", "_held", "_step_all"):
+        for key in ("_args", "_held", "_step_all"):
             state.pop(key, None)
         state["_guard"] = ()
         return state
@@ -282,7 +280,6 @@ class SingleStep:
         )  # fmt: skip
         self._args = (self._act, bud, plant, bankt, obsv, post, dec, fin, self._out)
         self._step_all = entry_point(step_all, self._args)
-        self._rest = (post, dec, fin, iso._all, self._kcopy, iso.n_samples, BLOCK)
         ps = pl.stepper
         held: tuple[Any, ...] = (pl._sf, ps._seg_t, ps._seg_v, bs._seg_t, bs._seg_v, bs.state)
         self._held = (*held, pl.obs, pl.u, h, bl, s, iso._M)
@@ -336,7 +333,12 @@ class SingleStep:
         iso._rebuild(iso._todo[:j].copy())
         if self._watched() != self._guard:
             self.bind()  # the replay's load grew a stepper's schedule tables
-        step_rest(*self._rest)
+        assert self._args is not None
+        self._out[1] = 1
+        try:
+            self._step_all(*self._args)
+        finally:
+            self._out[1] = 0
 
 
 def _salt_cache() -> None:
