@@ -200,6 +200,7 @@ class SingleStep:
         self._saved_h = np.zeros(batch.n * R)
         self._args: tuple[Any, ...] | None = None
         self._guard: tuple[Any, ...] = ()
+        self._quick: tuple[int, int] = (0, 0)
 
     def __getstate__(self) -> dict[str, Any]:
         # the bound arguments and the compiled entry point are rebuilt at the next step (a
@@ -207,7 +208,7 @@ class SingleStep:
         state = self.__dict__.copy()
         for key in ("_args", "_held", "_step_all"):
             state.pop(key, None)
-        state["_guard"] = ()
+        state["_guard"], state["_quick"] = (), (0, 0)
         return state
 
     def __setstate__(self, state: dict[str, Any]) -> None:
@@ -284,7 +285,13 @@ class SingleStep:
         held: tuple[Any, ...] = (pl._sf, ps._seg_t, ps._seg_v, bs._seg_t, bs._seg_v, bs.state)
         self._held = (*held, pl.obs, pl.u, h, bl, s, iso._M)
         self._guard = tuple(map(id, self._held))
+        self._quick = (id(h), id(bs._seg_t))
         assert self._guard == self._watched()
+
+    def check_binding(self) -> None:
+        """Rebind if a reset (or anything else) rebound one of the bound arrays."""
+        if self._args is not None and self._watched() != self._guard:
+            self._args = None
 
     def step(self, action: Any) -> tuple[float, bool]:
         """Step under ``action`` (anything ``check_action`` takes; its errors)."""
@@ -293,7 +300,9 @@ class SingleStep:
         if int(iso.n_samples[0]) >= iso._cap:  # one episode
             iso._alloc(2 * iso._cap)
             self._args = None
-        if self._args is None or self._watched() != self._guard:
+        # the full identity check runs after resets and rebuilds (check_binding); between
+        # them only a history growth or a wider schedule table could rebind an array
+        if self._args is None or (id(iso._h), id(iso.bank.stepper._seg_t)) != self._quick:
             self.bind()
         assert self._args is not None
         if type(action) is np.ndarray and action.shape == (2,) and action.dtype in _FLOATS:

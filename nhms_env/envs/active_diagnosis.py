@@ -243,6 +243,8 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
         check_options(options, ())
         super().reset(seed=seed)
         self._core.reset(np.array([0]), [self.np_random])
+        if self._fast is not None:
+            self._fast.check_binding()  # a reset may grow (rebind) the plant's tables
         self._ready = True
         self._k = 0
         if self._hist is not None:
