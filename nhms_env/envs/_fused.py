@@ -169,11 +169,16 @@ def entry_point(dispatcher: Any, args: tuple[Any, ...]) -> Any:
     held by the caller), so their types are resolved once, here.
     """
     sig = tuple(numba.typeof(a) for a in args)
-    cres = dispatcher.overloads.get(sig)
-    if cres is None:
-        dispatcher.compile(sig)
-        cres = dispatcher.overloads[sig]
-    return cres.entry_point
+    try:
+        cres = dispatcher.overloads.get(sig)
+        if cres is None:
+            dispatcher.compile(sig)
+            cres = dispatcher.overloads[sig]
+        return cres.entry_point
+    except (AttributeError, KeyError):
+        # numba's internals moved (numba is not pinned): the dispatcher itself is the same
+        # function, only slower per call
+        return dispatcher
 
 
 class SingleStep:
