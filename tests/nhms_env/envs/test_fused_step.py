@@ -198,3 +198,14 @@ def test_a_clone_mid_episode_steps_on_its_own_arrays(clone: Callable[[Any], Any]
             _same(x, y)
     a = _raw(env)._core.isolator.sums.E
     assert a is not _raw(twin)._core.isolator.sums.E
+
+
+def test_entry_point_falls_back_to_the_dispatcher_without_numbas_internals() -> None:
+    from nhms_env.envs._fused import entry_point
+
+    class Bare:  # a dispatcher-like callable without numba's overloads table
+        def __call__(self, x: float) -> float:
+            return 2.0 * x
+
+    bare = Bare()
+    assert entry_point(bare, (1.0,)) is bare
