@@ -68,26 +68,41 @@ class ARNoise:
     phi: NDArray
     innovations: NDArray
 
+    def __post_init__(self) -> None:
+        # the filter's denominator and the burn-in length depend on phi only: computed once,
+        # not in every simulated run's start (a root finding per run was a third of the cost
+        # of a direct ARL0 measurement on short runs)
+        a = np.concatenate(([1.0], -np.asarray(self.phi, dtype=float)))
+        burn = 0
+        if a.size > 1:
+            root = float(np.abs(np.roots(a)).max())
+            burn = int(min(20_000, 20 + 20 * math.log(1e-8) / math.log(max(root, 1e-3))))
+        object.__setattr__(self, "_a", a)
+        object.__setattr__(self, "_burn", burn)
+
     def _filter(self, e: NDArray, past: NDArray | None) -> tuple[NDArray, NDArray]:
         p = self.phi.size
         if p == 0:
             return e, np.zeros(0)
-        a = np.concatenate(([1.0], -self.phi))
-        zi = signal.lfiltic([1.0], a, past[::-1]) if past is not None else None
-        if zi is None:
+        a: NDArray = self._a  # type: ignore[attr-defined]
+        if past is None:
             y = signal.lfilter([1.0], a, e)
         else:
+            # the initial state of the transposed direct form II for the past outputs (what
+            # scipy.signal.lfiltic([1], a, past[::-1]) computes, the same sums in the same
+            # order, without its per-call argument handling)
+            recent = np.concatenate((past[::-1], np.zeros(max(0, p - past.size))))
+            zi = np.zeros(p)
+            for m in range(p):
+                zi[m] -= np.sum(a[m + 1 :] * recent[: p - m], axis=0)
             y, _ = signal.lfilter([1.0], a, e, zi=zi)
         return y, y[-p:].copy()
 
     def start(self, rng: np.random.Generator) -> Any:
         """Past values from the stationary law (after a burn-in)."""
-        p = self.phi.size
-        if p == 0:
+        if self.phi.size == 0:
             return None
-        roots = np.abs(np.roots(np.concatenate(([1.0], -self.phi))))
-        burn = int(min(20_000, 20 + 20 * math.log(1e-8) / math.log(max(roots.max(), 1e-3))))
-        _, past = self._filter(rng.choice(self.innovations, burn), None)
+        _, past = self._filter(rng.choice(self.innovations, self._burn), None)  # type: ignore[attr-defined]
         return past
 
     def sample(self, rng: np.random.Generator, n: int, state: Any) -> tuple[NDArray, Any]:
