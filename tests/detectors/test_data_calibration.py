@@ -48,20 +48,37 @@ def test_calibrate_threshold_result_and_fit():
     assert res.threshold > 1.5 * cast(CUSUM, CUSUM().clone(h=1.0)).h
 
 
+#: Replicates of the AR(1) coverage check; the first ``REPS_PER_ORDER`` also serve as the
+#: order-1 replicates of the check across orders (the same null after standardisation).
+AR1_REPS = 16
+REPS_PER_ORDER = 6
+
+
+def _coverage_replicate(det, x, truth, r):
+    """Calibrate on stretch ``x`` (its 90 % interval), measure the ARL0 of the threshold on
+    the true process (fresh data, 2000 direct runs): (calibration, measured ARL0, covered)."""
+    res = calibrate_threshold(det, x, arl0=200, seed=r, n_boot=20, max_samples=5e5)
+    got = measure_arl0(
+        res.apply(det), seed=1000 + r, noise=truth, method="direct", n_runs=2000,
+        run_length=1600, max_samples=2000 * 1700,
+    )  # fmt: skip
+    return res, got.arl, res.arl0_low <= got.arl <= res.arl0_high
+
+
+@pytest.fixture(scope="module")
+def ar1_replicates():
+    """The AR(1) replicates, computed once: each a new 4000-sample stretch."""
+    det = EWMA(lam=0.2, mu0=MEAN, sigma=SIGMA_X)
+    return [_coverage_replicate(det, _ar1(4000, seed=100 + r), TRUTH, r) for r in range(AR1_REPS)]
+
+
 @pytest.mark.slow
-def test_calibrated_arl0_on_fresh_ar1_data_within_stated_interval():
+def test_calibrated_arl0_on_fresh_ar1_data_within_stated_interval(ar1_replicates):
     # each replicate: a new 4000-sample stretch, calibration with its 90% interval, and the
     # ARL0 of its threshold measured on the true AR(1) process (fresh data, 2000 runs)
-    det = EWMA(lam=0.2, mu0=MEAN, sigma=SIGMA_X)
-    reps, covered = 16, 0
-    for r in range(reps):
-        x = _ar1(4000, seed=100 + r)
-        res = calibrate_threshold(det, x, arl0=200, seed=r, n_boot=20, max_samples=5e5)
-        got = measure_arl0(
-            res.apply(det), seed=1000 + r, noise=TRUTH, method="direct", n_runs=2000,
-            run_length=1600, max_samples=2000 * 1700,
-        )  # fmt: skip
-        covered += res.arl0_low <= got.arl <= res.arl0_high
+    reps = len(ar1_replicates)
+    assert reps == AR1_REPS
+    covered = sum(c for _, _, c in ar1_replicates)
     # stated rate 0.9: fail only if the count is below the 1% quantile of Binomial(reps, 0.9)
     assert covered >= stats.binom.ppf(0.01, reps, 0.9), covered
 
@@ -107,11 +124,21 @@ def test_order_is_chosen_by_bic(order):
 
 
 @pytest.mark.slow
-def test_interval_covers_the_true_arl0_across_true_orders():
+def test_interval_covers_the_true_arl0_across_true_orders(ar1_replicates):
     # per replicate: a fresh 4000-sample stretch of a true AR(p), p = 0..3, calibrated with
-    # its 90 % interval; the threshold's ARL0 measured on the true process (2000 direct runs)
-    reps, covered, total = 6, 0, 0
+    # its 90 % interval; the threshold's ARL0 measured on the true process (2000 direct runs).
+    # Order 1 reuses the first 6 AR(1) replicates above: phi = 0.5 with the EWMA standardised
+    # by the process's sd is the same null as here (mean and scale aside), so 6 replicates per
+    # order still, none drawn twice.
+    reps, covered, total = REPS_PER_ORDER, 0, 0
     for order, phi in TRUE_PHIS.items():
+        if order == 1:
+            assert TRUE_PHIS[1] == [PHI]
+            shared = ar1_replicates[:reps]
+            assert all(res.ar_order == 1 for res, _, _ in shared)
+            covered += sum(c for _, _, c in shared)
+            total += len(shared)
+            continue
         a = np.r_[1.0, -np.asarray(phi, float)]
         impulse = signal.lfilter([1.0], a, np.r_[1.0, np.zeros(2000)])
         truth = ARNoise(
@@ -119,15 +146,11 @@ def test_interval_covers_the_true_arl0_across_true_orders():
         )
         det = EWMA(lam=0.2, mu0=0.0, sigma=float(np.sqrt(np.sum(impulse**2))))
         for r in range(reps):
-            x = _ar(phi, 4000, 1000 * order + r)
-            res = calibrate_threshold(det, x, arl0=200, seed=r, n_boot=20, max_samples=5e5)
+            res, _, c = _coverage_replicate(det, _ar(phi, 4000, 1000 * order + r), truth, r)
             assert res.ar_order == order
-            got = measure_arl0(
-                res.apply(det), seed=1000 + r, noise=truth, method="direct", n_runs=2000,
-                run_length=1600, max_samples=2000 * 1700,
-            )  # fmt: skip
-            covered += res.arl0_low <= got.arl <= res.arl0_high
+            covered += c
             total += 1
+    assert total == 4 * REPS_PER_ORDER
     # stated rate 0.9: fail only below the 1 % quantile of Binomial(total, 0.9)
     assert covered >= stats.binom.ppf(0.01, total, 0.9), (covered, total)
 
