@@ -17,7 +17,7 @@ from nhms_env.experiments import (
     reproduce,
     simulated_case,
 )
-from nhms_env.experiments._experiment_calibration import calibrated_experiment
+from nhms_env.experiments._experiment_calibration import CalibratedRun, calibrated_experiment
 from nhms_env.experiments.paper import (
     MODEL_EXACT_RIG,
     ExperimentRig,
@@ -211,13 +211,24 @@ def test_experiment_run_keeps_dict_access_with_a_deprecation_warning() -> None:
         assert "analysis" in run.keys()
 
 
+@pytest.fixture(scope="module")
+def growing_rigs() -> tuple[list[ExperimentRun], list[CalibratedRun]]:
+    """Rigs 0 and 1 at the chosen point (growing mode), each calibrated with seed 0.
+
+    Built once for the two tests below: rig 0's calibration is the same either way, since
+    rig ``i`` draws from the ``i``-th child of ``SeedSequence(seed)`` and its own rig seed.
+    """
+    runs = experiment_case([holding_pressure(CHOSEN_VALVE)], [0, 1], mode="growing")
+    return runs, calibrated_experiment(runs, mode="growing", seed=0)
+
+
 @pytest.mark.slow
-def test_calibrated_threshold_raises_no_false_alarm_on_the_rigs() -> None:
+def test_calibrated_threshold_raises_no_false_alarm_on_the_rigs(
+    growing_rigs: tuple[list[ExperimentRun], list[CalibratedRun]],
+) -> None:
     """h1 calibrated to ARL0 = 1 h on each rig's first 10 s: no false alarm on any rig, where
     the paper's h1 = 10 raises some on each (docs/reproduction.md)."""
-    sp = holding_pressure(CHOSEN_VALVE)
-    runs = experiment_case([sp], [0, 1], mode="growing")
-    cal = calibrated_experiment(runs, mode="growing", seed=0)
+    runs, cal = growing_rigs
     for c, r in zip(cal, runs, strict=True):
         assert c.stretch[1] <= PAPER.exp_fault_start
         assert c.calibration.n_samples == 10_000
@@ -277,15 +288,15 @@ def test_calibrated_experiment_refuses_a_budget_too_small_for_the_tail_fit() -> 
 
 
 @pytest.mark.slow
-def test_calibration_interval_covers_a_five_times_longer_measurement() -> None:
+def test_calibration_interval_covers_a_five_times_longer_measurement(
+    growing_rigs: tuple[list[ExperimentRun], list[CalibratedRun]],
+) -> None:
     """The 1.3e6-sample design's stated ARL0 interval (240 tail-fit blocks) holds the ARL0
     that 6.5e6 fresh samples (1200 blocks, an independent seed) measure at the calibrated h1
     under the same fitted model (docs/reproduction.md: 6 of 6 rigs)."""
     from detectors import measure_arl0
 
-    runs = experiment_case([holding_pressure(CHOSEN_VALVE)], [0], mode="growing")
-    c = calibrated_experiment(runs, mode="growing", seed=0, workers=1)[0]
-    cal = c.calibration
+    cal = growing_rigs[1][0].calibration  # rig 0, seed 0
     assert cal.calibration.n_runs == 24 and cal.calibration.run_length == 54_016
     det = cal.apply(AdaptiveGLRT(PAPER.delta, 1e12, PAPER.gamma0, 10.0, window=PAPER.window,
                                  n0_min=2, mode="growing"))  # fmt: skip

@@ -45,12 +45,29 @@ def test_joint_verdict_size_quick(rate_ci: RateCI) -> None:
     _check_sizes(_reports(200, 600, seed=1), rate_ci)
 
 
+#: N = 50: the 3000 reports of the small-n p-value test below (the same null, drawn once).
+SMALL_N, SMALL_N_REPS, SMALL_N_SEED = 50, 3000, 9
+
+
+@pytest.fixture(scope="module")
+def small_n_reports() -> list[ResidualReport]:
+    return _reports(SMALL_N, SMALL_N_REPS, seed=SMALL_N_SEED)
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize(
-    ("n", "reps"), [(20, 2000), (50, 2000), (100, 2000), (1000, 2000), (10_000, 800)]
+    ("n", "reps"), [(20, 2000), (SMALL_N, SMALL_N_REPS), (100, 2000), (1000, 2000), (10_000, 800)]
 )
-def test_every_verdict_has_size_at_most_alpha(n: int, reps: int, rate_ci: RateCI) -> None:
-    _check_sizes(_reports(n, reps, seed=10 + n), rate_ci)
+def test_every_verdict_has_size_at_most_alpha(
+    n: int, reps: int, rate_ci: RateCI, request: pytest.FixtureRequest
+) -> None:
+    # at N = 50 the reports are the p-value test's (3000, more than the 2000 of the others)
+    if n == SMALL_N:
+        reports = request.getfixturevalue("small_n_reports")
+    else:
+        reports = _reports(n, reps, seed=10 + n)
+    assert len(reports) == reps
+    _check_sizes(reports, rate_ci)
 
 
 def _pvalue_table(reports: list[ResidualReport]) -> dict[str, np.ndarray]:
@@ -84,12 +101,15 @@ def test_sizes_and_levels_at_1e5(rate_ci: RateCI) -> None:
 
 
 @pytest.mark.slow
-def test_pvalues_in_the_verdicts_hold_their_level_at_small_n(rate_ci: RateCI) -> None:
+def test_pvalues_in_the_verdicts_hold_their_level_at_small_n(
+    rate_ci: RateCI, small_n_reports: list[ResidualReport]
+) -> None:
     # Before: D'Agostino-Pearson rejected 2.0 % at a nominal 1 % and 3.5 % at 2.5 % (N = 50),
     # Jarque-Bera 1.4 % at 0.5 % and 1.8 % at 1 %.
     # Ljung-Box is held at alpha, where the verdicts use it; its chi-square tail is known to
     # be liberal at 1 % (1.2-1.3 % measured), which is documented, not hidden.
-    reports = _reports(50, 3000, seed=9)
+    reports = small_n_reports
+    assert len(reports) == 3000
     table = _pvalue_table(reports)
     reps = len(reports)
     for test, p in table.items():

@@ -88,14 +88,26 @@ def test_adapter_resets_in_the_same_step() -> None:
     assert len(venv.get_images()) == 3
 
 
+#: The training env of the short PPO run the tests below share.
+PPO_KW: dict[str, Any] = {"horizon": 64, "fault_sampler": FaultSampler(onset=(0.0, 0.03))}
+
+
+@pytest.fixture(scope="module")
+def ppo() -> Any:
+    """512 PPO timesteps on two envs, trained once for this module's tests."""
+    from nhms_env.envs.sb3 import train_ppo
+
+    return train_ppo(PPO_KW, total_timesteps=512, num_envs=2)
+
+
 @pytest.mark.slow
-def test_ppo_and_sac_train() -> None:
+def test_ppo_and_sac_train(ppo: Any) -> None:
     from stable_baselines3 import PPO, SAC
 
-    from nhms_env.envs.sb3 import evaluate_sb3_policy, train_ppo
+    from nhms_env.envs.sb3 import evaluate_sb3_policy
 
-    kw = {"horizon": 64, "fault_sampler": FaultSampler(onset=(0.0, 0.03))}
-    model = train_ppo(kw, total_timesteps=512, num_envs=2)
+    kw = PPO_KW
+    model = ppo
     assert isinstance(model, PPO)
     r = evaluate_sb3_policy(model, kw, [0, 1])
     assert r.truth.size == 2 and np.isfinite(r.returns).all()
@@ -104,12 +116,9 @@ def test_ppo_and_sac_train() -> None:
 
 
 @pytest.fixture(scope="module")
-def ppo_zip(tmp_path_factory: pytest.TempPathFactory) -> str:
-    from nhms_env.envs.sb3 import train_ppo
-
-    kw = {"horizon": 64, "fault_sampler": FaultSampler(onset=(0.0, 0.03))}
+def ppo_zip(ppo: Any, tmp_path_factory: pytest.TempPathFactory) -> str:
     path = tmp_path_factory.mktemp("sb3") / "ppo.zip"
-    train_ppo(kw, total_timesteps=512, num_envs=2).save(path)
+    ppo.save(path)
     return str(path)
 
 
