@@ -18,12 +18,127 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 import subprocess  # noqa: E402
 import sys  # noqa: E402
-from collections.abc import Callable  # noqa: E402
+from collections.abc import Callable, Iterator  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Protocol  # noqa: E402
 
 import pytest  # noqa: E402
+
+# --- scheduling on pytest-xdist workers ------------------------------------------------------
+#
+# The README's command runs ``-n auto`` with ``--dist loadgroup --no-loadscope-reorder``
+# (pyproject's addopts). Every test module is one work unit (an ``xdist_group``), so a
+# module's fixtures are built once, on one worker, and the units start longest first: a
+# worker that goes idle near the end waits for a short module, never for the interrupt or
+# calibration tests (greedy longest-first list scheduling). Outside xdist the order is
+# pytest's own.
+
+#: Seconds each module took (setup + call + teardown of its tests, ``pytest -n 2
+#: --durations=0`` at a088b91, 2026-12-23, on a shared machine at load 4-9, so about 3x a
+#: quiet machine's), rounded: only the order matters. A module not listed (under 15 s)
+#: counts ``DEFAULT_SECONDS_PER_TEST`` per test. tests/test_schedule.py checks the names.
+MODULE_SECONDS: dict[str, float] = {
+    "tests/validation/test_validation_size.py": 529,
+    "tests/detectors/test_data_calibration.py": 451,
+    "tests/test_lint.py": 437,
+    "tests/cli/test_cli_interrupts.py": 343,
+    "tests/experiments/test_reproduce.py": 319,
+    "tests/experiments/test_active.py": 305,
+    "tests/test_readme.py": 256,
+    "tests/nhms_env/envs/test_sb3.py": 186,
+    "tests/cli/test_cli.py": 177,
+    "tests/nhms_env/envs/test_active_regression.py": 175,
+    "tests/experiments/test_montecarlo_cli.py": 158,
+    "tests/test_kernel_specialisations.py": 153,
+    "tests/cli/test_cli_output_safety.py": 136,
+    "tests/cli/test_cli_edges.py": 128,
+    "tests/experiments/test_montecarlo_equal_arl.py": 120,
+    "tests/detectors/test_peers.py": 111,
+    "tests/detectors/test_thresholds.py": 105,
+    "tests/cli/test_detect_calibrate.py": 99,
+    "tests/detectors/test_calibration_check.py": 99,
+    "tests/nhms_env/envs/test_isolator.py": 97,
+    "tests/validation/test_validation_whiteness.py": 92,
+    "tests/experiments/test_montecarlo_resume.py": 90,
+    "tests/detectors/test_calibration.py": 72,
+    "tests/detectors/test_glrt.py": 71,
+    "tests/nhms_env/envs/test_policy_budget.py": 70,
+    "tests/nhms_env/test_threads.py": 67,
+    "tests/detectors/test_glr_exact.py": 63,
+    "tests/nhms_env/test_simulator.py": 62,
+    "tests/nhms_env/test_fault_kinds.py": 54,
+    "tests/detectors/test_cusum.py": 50,
+    "tests/cli/test_cli_fuzz.py": 49,
+    "tests/nhms_env/envs/test_rl_recipe.py": 48,
+    "tests/validation/test_validation_normality.py": 48,
+    "tests/experiments/test_montecarlo_plants.py": 44,
+    "tests/test_api_fuzz.py": 44,
+    "tests/test_hypothesis_profile.py": 41,
+    "tests/validation/test_validation_report.py": 38,
+    "tests/experiments/test_montecarlo.py": 37,
+    "tests/nhms_env/test_simulator_limits.py": 29,
+    "tests/detectors/test_protocol.py": 27,
+    "tests/nhms_env/envs/test_diagnoser.py": 23,
+    "tests/nhms_env/envs/test_envs.py": 22,
+    "tests/experiments/test_montecarlo_plugins.py": 22,
+    "tests/test_lazy_imports.py": 20,
+    "tests/detectors/test_metrics.py": 18,
+    "tests/nhms_env/envs/test_isolation_stop.py": 15,
+    "tests/experiments/test_recordings.py": 15,
+}
+DEFAULT_SECONDS_PER_TEST = 0.1
+
+
+def _module_of(item: pytest.Item) -> str:
+    return item.nodeid.split("::", 1)[0]
+
+
+def module_costs(items: list[pytest.Item]) -> dict[str, float]:
+    """Estimated seconds of each collected module (the table, else per-test default)."""
+    counts: dict[str, int] = {}
+    for item in items:
+        counts[_module_of(item)] = counts.get(_module_of(item), 0) + 1
+    return {m: MODULE_SECONDS.get(m, DEFAULT_SECONDS_PER_TEST * n) for m, n in counts.items()}
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
+    """With ``NHMS_TEST_CPU_LOG=PATH``: each test's CPU seconds (this process and the child
+    processes it waited for, setup to teardown) and wall seconds, one line per test appended
+    to ``PATH.<worker>`` (CPU time is what a loaded shared machine does not inflate)."""
+    path = os.environ.get("NHMS_TEST_CPU_LOG")
+    if not path:
+        yield
+        return
+    import resource
+    import time
+
+    def cpu() -> float:
+        own = time.process_time()
+        kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return own + kids.ru_utime + kids.ru_stime
+
+    c0, w0 = cpu(), time.perf_counter()
+    yield
+    c1, w1 = cpu(), time.perf_counter()
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+    with open(f"{path}.{worker}", "a", encoding="utf-8") as log:
+        log.write(f"{item.nodeid}\t{c1 - c0:.3f}\t{w1 - w0:.3f}\n")
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """One xdist group per module; on an xdist worker, the modules longest first."""
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(_module_of(item)))
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        cost = module_costs(items)
+        first: dict[str, int] = {}
+        for i, item in enumerate(items):
+            first.setdefault(_module_of(item), i)
+        # stable: the tests of a module keep pytest's order (its fixture-aware one)
+        items.sort(key=lambda item: (-cost[_module_of(item)], first[_module_of(item)]))
 
 
 @dataclass(frozen=True)
