@@ -127,9 +127,11 @@ def parse_column_map(items: Sequence[str] | None) -> dict[str, str]:
 
 
 def _kind(path: Path) -> str:
-    # One definition of the accepted suffixes, shared with validation.validate_file; imported
-    # here so that importing nhms_env.experiments does not load the statistics stack.
-    from validation._files import _CSV_SUFFIXES, _PARQUET_SUFFIXES
+    # One definition of the accepted suffixes, shared with validation.validate_file; from the
+    # reader's module, which needs only pandas: validation._files loads the statistics stack
+    # (scipy.stats, statsmodels), a second of start-up for every `nhms simulate`.
+    from validation._source import CSV_SUFFIXES as _CSV_SUFFIXES
+    from validation._source import PARQUET_SUFFIXES as _PARQUET_SUFFIXES
 
     name = path.name.lower()
     if name.endswith(_CSV_SUFFIXES):
