@@ -18,12 +18,126 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 import subprocess  # noqa: E402
 import sys  # noqa: E402
-from collections.abc import Callable  # noqa: E402
+from collections.abc import Callable, Iterator  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 from pathlib import Path  # noqa: E402
 from typing import Protocol  # noqa: E402
 
 import pytest  # noqa: E402
+
+# --- scheduling on pytest-xdist workers ------------------------------------------------------
+#
+# The README's command runs ``-n auto`` with ``--dist loadgroup --no-loadscope-reorder``
+# (pyproject's addopts). Every test module is one work unit (an ``xdist_group``), so a
+# module's fixtures are built once, on one worker, and the units start longest first: a
+# worker that goes idle near the end waits for a short module, never for the interrupt or
+# calibration tests (greedy longest-first list scheduling). Outside xdist the order is
+# pytest's own.
+
+#: CPU seconds of each module (setup + call + teardown of its tests, this process and the
+#: child processes it waited for: ``NHMS_TEST_CPU_LOG``, ``pytest -n 2`` at ddf169e,
+#: 2026-12-23, shared 2-core machine at load 2-6), rounded: only the order matters. A module
+#: not listed (under 5 s) counts ``DEFAULT_SECONDS_PER_TEST`` per test; tests/test_lint.py
+#: is its cold-cache mypy run (125 s CPU measured; 3 s with a warm .mypy_cache).
+#: tests/test_schedule.py checks the names.
+MODULE_SECONDS: dict[str, float] = {
+    "tests/test_lint.py": 125,
+    "tests/experiments/test_reproduce.py": 135,
+    "tests/validation/test_validation_size.py": 120,
+    "tests/test_readme.py": 115,
+    "tests/experiments/test_active.py": 112,
+    "tests/cli/test_cli_interrupts.py": 110,
+    "tests/experiments/test_montecarlo_equal_arl.py": 73,
+    "tests/experiments/test_montecarlo_cli.py": 64,
+    "tests/detectors/test_data_calibration.py": 61,
+    "tests/cli/test_cli_output_safety.py": 57,
+    "tests/test_kernel_specialisations.py": 55,
+    "tests/nhms_env/envs/test_sb3.py": 51,
+    "tests/cli/test_cli_edges.py": 44,
+    "tests/cli/test_detect_calibrate.py": 43,
+    "tests/detectors/test_peers.py": 39,
+    "tests/detectors/test_calibration_check.py": 39,
+    "tests/experiments/test_montecarlo_resume.py": 39,
+    "tests/nhms_env/envs/test_active_regression.py": 34,
+    "tests/cli/test_cli.py": 28,
+    "tests/detectors/test_thresholds.py": 27,
+    "tests/detectors/test_cusum.py": 23,
+    "tests/detectors/test_calibration.py": 23,
+    "tests/validation/test_validation_whiteness.py": 21,
+    "tests/detectors/test_glr_exact.py": 19,
+    "tests/experiments/test_montecarlo_plants.py": 19,
+    "tests/nhms_env/test_threads.py": 15,
+    "tests/experiments/test_montecarlo.py": 15,
+    "tests/validation/test_validation_report.py": 14,
+    "tests/experiments/test_recordings.py": 14,
+    "tests/nhms_env/test_simulator.py": 14,
+    "tests/test_hypothesis_profile.py": 13,
+    "tests/cli/test_cli_fuzz.py": 13,
+    "tests/nhms_env/envs/test_policy_budget.py": 13,
+    "tests/experiments/test_montecarlo_plugins.py": 12,
+    "tests/test_api_fuzz.py": 11,
+    "tests/nhms_env/envs/test_isolator.py": 10,
+    "tests/validation/test_validation_normality.py": 10,
+    "tests/nhms_env/test_fault_kinds.py": 8,
+    "tests/test_lazy_imports.py": 8,
+    "tests/nhms_env/test_simulator_limits.py": 8,
+    "tests/detectors/test_glrt.py": 7,
+    "tests/experiments/test_montecarlo_scoring.py": 7,
+    "tests/nhms_env/envs/test_diagnoser.py": 5,
+    "tests/detectors/test_calibration_family.py": 5,
+}
+DEFAULT_SECONDS_PER_TEST = 0.1
+
+
+def _module_of(item: pytest.Item) -> str:
+    return item.nodeid.split("::", 1)[0]
+
+
+def module_costs(items: list[pytest.Item]) -> dict[str, float]:
+    """Estimated seconds of each collected module (the table, else per-test default)."""
+    counts: dict[str, int] = {}
+    for item in items:
+        counts[_module_of(item)] = counts.get(_module_of(item), 0) + 1
+    return {m: MODULE_SECONDS.get(m, DEFAULT_SECONDS_PER_TEST * n) for m, n in counts.items()}
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> Iterator[None]:
+    """With ``NHMS_TEST_CPU_LOG=PATH``: each test's CPU seconds (this process and the child
+    processes it waited for, setup to teardown) and wall seconds, one line per test appended
+    to ``PATH.<worker>`` (CPU time is what a loaded shared machine does not inflate)."""
+    path = os.environ.get("NHMS_TEST_CPU_LOG")
+    if not path:
+        yield
+        return
+    import resource
+    import time
+
+    def cpu() -> float:
+        own = time.process_time()
+        kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return own + kids.ru_utime + kids.ru_stime
+
+    c0, w0 = cpu(), time.perf_counter()
+    yield
+    c1, w1 = cpu(), time.perf_counter()
+    worker = os.environ.get("PYTEST_XDIST_WORKER", "main")
+    with open(f"{path}.{worker}", "a", encoding="utf-8") as log:
+        log.write(f"{item.nodeid}\t{c1 - c0:.3f}\t{w1 - w0:.3f}\n")
+
+
+@pytest.hookimpl(trylast=True)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """One xdist group per module; on an xdist worker, the modules longest first."""
+    for item in items:
+        item.add_marker(pytest.mark.xdist_group(_module_of(item)))
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        cost = module_costs(items)
+        first: dict[str, int] = {}
+        for i, item in enumerate(items):
+            first.setdefault(_module_of(item), i)
+        # stable: the tests of a module keep pytest's order (its fixture-aware one)
+        items.sort(key=lambda item: (-cost[_module_of(item)], first[_module_of(item)]))
 
 
 @dataclass(frozen=True)
