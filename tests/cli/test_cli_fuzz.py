@@ -17,7 +17,6 @@ import contextlib
 import gzip
 import io
 import os
-import resource
 import signal
 import subprocess
 import sys
@@ -286,8 +285,19 @@ def hostile_file(kind: str, directory: Path) -> Path:
     return path
 
 
-def _capped() -> None:
-    resource.setrlimit(resource.RLIMIT_AS, (ADDRESS_SPACE, ADDRESS_SPACE))
+#: Starts nhms under the address-space cap and reports its exit status and peak RSS. A small
+#: process of its own, because a forked child starts with its parent's resident size as its
+#: high-water mark (Linux copies it at fork and keeps it over exec): forked straight from a
+#: pytest worker that has grown past 1 GiB, nhms would report the worker's size, not its own.
+_SPAWN = """
+import os, resource, subprocess, sys
+cap = int(sys.argv[1])
+def limit():
+    resource.setrlimit(resource.RLIMIT_AS, (cap, cap))
+p = subprocess.Popen(sys.argv[2:], stdout=subprocess.DEVNULL, preexec_fn=limit)
+_, status, usage = os.wait4(p.pid, 0)
+print(os.waitstatus_to_exitcode(status), usage.ru_maxrss * 1024)
+"""
 
 
 _LOWER_BUDGET = """
@@ -307,14 +317,14 @@ def _run_capped(args: list[str], tmp: Path, script: str | None) -> tuple[int, st
     if not script and not exe.exists():
         command = [sys.executable, "-m", "nhms_env.cli"]
     with open(tmp / "stderr", "w+") as err:
-        p = subprocess.Popen(
-            [*command, *args], stdout=subprocess.DEVNULL, stderr=err, preexec_fn=_capped,
+        out = subprocess.run(
+            [sys.executable, "-c", _SPAWN, str(ADDRESS_SPACE), *command, *args],
+            stdout=subprocess.PIPE, stderr=err, text=True, check=True,
             env=dict(os.environ, MPLBACKEND="Agg"),
         )  # fmt: skip
-        _, status, usage = os.wait4(p.pid, 0)
-        p.returncode = os.waitstatus_to_exitcode(status)
+        status, peak = (int(v) for v in out.stdout.split())
         err.seek(0)
-        return p.returncode, err.read(), usage.ru_maxrss * 1024
+        return status, err.read(), peak
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="RLIMIT_AS and wait4 as on Linux")

@@ -81,11 +81,18 @@ def recording(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def _interrupt_many(args: list[str], root: Path, tries: int, force_every: int) -> None:
     """Run ``nhms ARGS --out root/out`` ``tries`` times, each interrupted at its own moment."""
     out = root / "out"
-    # How long an uninterrupted run takes here, from the handler's installation to the exit.
-    p, ready = _start([*args, "--out", str(out)], root)
-    _, err = p.communicate(timeout=HANG)
-    assert p.returncode == 0, err
-    span = time.monotonic() - ready
+    # How long an uninterrupted run takes here, from the handler's installation to the exit:
+    # the shorter of two, as the first may compile numba's kernels into an empty cache (a
+    # fresh environment running this module first), which would put most tries after the exit.
+    spans = []
+    for _ in range(2):
+        if out.exists():
+            shutil.rmtree(out)
+        p, ready = _start([*args, "--out", str(out)], root)
+        _, err = p.communicate(timeout=HANG)
+        assert p.returncode == 0, err
+        spans.append(time.monotonic() - ready)
+    span = min(spans)
     outcomes: Counter[str] = Counter()
     late = []
     for i in range(tries):

@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -95,8 +96,8 @@ def test_page_hinkley_statistic_is_rivers_bit_for_bit(
     # the compiled recursion against River's own update, restarts included; in chunks and
     # sample by sample (update) alike
     x = np.random.default_rng(seed).standard_normal(1500) + np.repeat([0.0, shift, 0.0], 500)
-    kw = {"threshold": threshold, "delta": delta, "min_instances": min_instances}
-    kw |= {"alpha": alpha, "mode": mode}
+    kw: dict[str, Any] = {"threshold": threshold, "delta": delta, "alpha": alpha}
+    kw |= {"min_instances": min_instances, "mode": mode}
     ref, stat, alarms = _drift().PageHinkley(**kw), [], []
     for v in x.tolist():
         ref.update(v)
