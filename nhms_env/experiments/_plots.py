@@ -27,11 +27,22 @@ def _shade(ax: Any, t: np.ndarray, mask: np.ndarray, color: str, label: str | No
         )
 
 
-def residual_figure(t: np.ndarray, r: np.ndarray, fault: np.ndarray, title: str) -> Figure:
-    """Residual against time with the fault interval shaded (Figs. 6, 10)."""
+def _figure(width: float, height: float, *, wspace: float = 0.0, hspace: float = 0.0) -> Figure:
+    """A figure with fixed margins in inches (room for the tick labels, the axis labels and
+    a one-line title): a layout engine would draw each figure twice when it is saved."""
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(8, 3.2), layout="constrained")
+    fig = Figure(figsize=(width, height))
+    fig.subplots_adjust(
+        left=0.8 / width, right=1 - 0.15 / width, bottom=0.5 / height, top=1 - 0.3 / height,
+        wspace=wspace, hspace=hspace,
+    )  # fmt: skip
+    return fig
+
+
+def residual_figure(t: np.ndarray, r: np.ndarray, fault: np.ndarray, title: str) -> Figure:
+    """Residual against time with the fault interval shaded (Figs. 6, 10)."""
+    fig = _figure(8, 3.2)
     ax = fig.subplots()
     ax.plot(t, r, lw=0.4)
     _shade(ax, t, fault, "red", "fault active")
@@ -45,9 +56,7 @@ def residual_figure(t: np.ndarray, r: np.ndarray, fault: np.ndarray, title: str)
 
 def fig7(res: CaseResult, title: str) -> Figure:
     """Eq. (36) against the assumed jump time (Fig. 7)."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(7, 3.2), layout="constrained")
+    fig = _figure(7, 3.2)
     ax = fig.subplots()
     ax.plot(res.fig7_times, res.fig7_stat, lw=0.8)
     i = int(np.argmax(res.fig7_stat))
@@ -67,9 +76,7 @@ def fig7(res: CaseResult, title: str) -> Figure:
 
 def fig8(res: CaseResult, threshold: float, fig7_end: float, title: str) -> Figure:
     """Eq. (40) against the end time, with the fixed threshold (Fig. 8)."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8, 3.2), layout="constrained")
+    fig = _figure(8, 3.2)
     ax = fig.subplots()
     ax.plot(res.t, res.glrt, lw=0.6)
     ax.axhline(threshold, color="k", ls="--", lw=0.8, label=f"threshold {threshold:g}")
@@ -85,9 +92,7 @@ def fig8(res: CaseResult, threshold: float, fig7_end: float, title: str) -> Figu
 
 def fig9(res: CaseResult, h1: float, h2: float, title: str) -> Figure:
     """Eq. (41) with the hysteresis alarm (Figs. 9, 11)."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8, 4.5), layout="constrained")
+    fig = _figure(8, 4.5, hspace=0.08)
     ax, bx = fig.subplots(2, 1, sharex=True, height_ratios=(3, 1))
     ax.plot(res.t, res.g, lw=0.7, label="g_k (Eq. 41)")
     ax.axhline(h1, color="r", ls="--", lw=0.8, label=f"h1 = {h1:g}")
@@ -106,9 +111,7 @@ def fig9(res: CaseResult, h1: float, h2: float, title: str) -> Figure:
 
 def search_figure(frame: Any, chosen: float) -> Figure:
     """Operating-point search: Fig. 7 maximum and score against the valve opening."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(8, 3.5), layout="constrained")
+    fig = _figure(8, 3.5, wspace=0.3)
     ax, bx = fig.subplots(1, 2)
     for mode, grp in frame.groupby("mode"):
         g = grp.groupby("x_v").mean(numeric_only=True)
