@@ -21,16 +21,22 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import Any
 
 import numpy as np
 
 from .._runner import ATOL, RTOL, raise_failure
-from .._schedule import check_row, compile_schedule, identity_row, snap
-from .._sim_inputs import rest_state
+from .._schedule import (
+    check_row,
+    compile_schedule,
+    effective_inputs,
+    effective_params,
+    identity_row,
+    snap,
+)
 from .._threads import launch
 from ..faults import BUILTIN_FAULTS, MEASUREMENTS, Fault
-from ..params import NHMSParameters
+from ..model import I_A, I_CL, I_K, flow_gain, steady_pressure
+from ..params import PARAMETER_NAMES, NHMSParameters
 from ..stepper import HORIZON, NHMSStepper
 from ._replay_kernels import replay as _replay
 from ._replay_kernels import replay_parallel as _replay_parallel
@@ -116,6 +122,8 @@ class ModelBank:
         self._cache: dict[tuple[float, ...], NHMSParameters] = {}
         self._identity = identity_row()
         self._n_params = params.as_array().size
+        self._nominal_values = params.as_array()
+        self._values: dict[tuple[float, ...], np.ndarray] = {}
         self._rest_cache: dict[tuple[bytes, bytes], np.ndarray] = {}
         self._fault_cache: dict[tuple[int, float, float], tuple[Fault, ...]] = {}
         self._checked: set[tuple[int, float, bytes]] = set()
@@ -166,6 +174,22 @@ class ModelBank:
             self._cache[key] = p
         return p
 
+    def _values_at(self, logf: np.ndarray) -> np.ndarray:
+        """``_params_at(logf).as_array()``, without building the object: the same products of
+        the same floats, so the same values."""
+        key = tuple(float(v) for v in logf)
+        pv = self._values.get(key)
+        if pv is None:
+            pv = self._nominal_values.copy()
+            for k, v in zip(self.names, key, strict=True):
+                f = _field(k)
+                if v != 0.0:
+                    pv[PARAMETER_NAMES.index(f)] = getattr(self.params, f) * math.exp(v)
+            if len(self._values) > 4096:
+                self._values.clear()
+            self._values[key] = pv
+        return pv
+
     def row_specs(
         self, centre: np.ndarray, onset: int, theta: np.ndarray
     ) -> list[tuple[NHMSParameters, tuple]]:
@@ -200,24 +224,31 @@ class ModelBank:
         self.onset[idx] = onsets
         self.theta[idx] = self.theta0
         thetas = np.broadcast_to(self.theta0, (idx.size, 2, *self.theta0.shape))
-        t = self.tables(centres, onsets, thetas)
+        t = self.arrays(centres, onsets, thetas)
         rows = (idx[:, None] * self.R + np.arange(self.R)).ravel()
-        self.stepper.load(rows, *t)
+        self.stepper.load(rows, *t, *self._references(rows.size))
 
-    def tables(
+    def _references(self, m: int) -> tuple[list[NHMSParameters], list[tuple[Fault, ...]]]:
+        # the stepper's per-row objects are for reference only: the bank's rows hold the
+        # nominal ones (a row's own are row_specs of its episode's centre, onset and theta;
+        # building them at every re-linearisation was a third of its Python time)
+        return [self.params] * m, [()] * m
+
+    def arrays(
         self,
         centres: Sequence[np.ndarray] | np.ndarray,
         onsets: Sequence[int] | np.ndarray,
         thetas: np.ndarray,
-    ) -> tuple[Any, ...]:
-        """The stepper's tables of the rows of episodes with these centres, onsets and copy
-        parameters (len, 2, K, 2), for :meth:`NHMSStepper.load`: ``P``, ``seg_t``, ``seg_v``,
-        ``nseg``, ``state``, ``params``, ``faults``.
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """The stepper's arrays of the rows of episodes with these centres, onsets and copy
+        parameters (len, 2, K, 2): ``P``, ``seg_t``, ``seg_v``, ``nseg``, ``state``.
 
-        The same tables as ``NHMSStepper.configure`` with :meth:`row_specs` (tested equal),
+        The same arrays as ``NHMSStepper.configure`` with :meth:`row_specs` (tested equal),
         without compiling a schedule per row: a fault row is its kind's template row
         (compiled once) with the magnitude cells set to the copy's magnitude, checked by the
-        schedule's own validation; rest states are cached by (parameters, first segment).
+        schedule's own validation; the parameter values are computed as the parameter
+        objects would hold them, without building the objects; rest states are cached by
+        (parameters, first segment).
         """
         m, R = len(centres), self.R
         P = np.empty((m * R, self._n_params))
@@ -226,24 +257,19 @@ class ModelBank:
         seg_v = np.tile(self._identity, (m * R, 2, 1))
         nseg = np.ones(m * R, dtype=np.int64)
         state = np.empty((m * R, 4))
-        params: list[NHMSParameters] = []
-        faults: list[tuple[Fault, ...]] = []
         for i in range(m):
             centre = np.asarray(centres[i], dtype=np.float64)
             onset = int(onsets[i])
-            pc = self._params_at(centre)
-            plain = [pc]
+            plain = [self._values_at(centre)]
             for j in range(self.D):
                 c = centre.copy()
                 c[j] += self.steps[j]
-                plain.append(self._params_at(c))
+                plain.append(self._values_at(c))
             base = i * R
-            for r, p in enumerate(plain):
-                P[base + r] = p.as_array()
-                state[base + r] = self._rest(P[base + r], p, self._identity)
-                params.append(p)
-                faults.append(())
-            pcv = P[base]
+            for r, pv in enumerate(plain):
+                P[base + r] = pv
+                state[base + r] = self._rest(pv, self._identity)
+            pcv = plain[0]
             x_c = state[base]
             t_on = _NEVER if onset < 0 else onset * self.dt
             r = base + len(plain)
@@ -253,16 +279,15 @@ class ModelBank:
                     cells = self._cells[j]
                     for end in (0, 1):
                         mag = float(thetas[i][model, j, end]) + NOMINAL.get(kind, 0.0)
-                        fl = self._fault(j, kind, mag, start)
                         P[r] = pcv
-                        params.append(pc)
-                        faults.append(fl)
                         seg = 0 if t1 == 0.0 else 1
                         if (
                             cells is None
                             or mag == NOMINAL.get(kind, 0.0)
                             or not (t1 == 0.0 or 0.0 < t1 < HORIZON)
                         ):
+                            fl = self._fault(j, kind, mag, start)
+                            pc = self._params_at(centre)
                             st, sv = compile_schedule(fl, self.dt, HORIZON, pc)
                             if st.size > seg_t.shape[1]:  # a kind with more segments
                                 grow = st.size - seg_t.shape[1]
@@ -273,20 +298,20 @@ class ModelBank:
                             seg_t[r, : st.size] = st
                             seg_v[r, : st.size] = sv
                             nseg[r] = st.size
-                            state[r] = self._rest(pcv, pc, sv[0])
+                            state[r] = self._rest(pcv, sv[0])
                         else:
                             row = seg_v[r, seg]
                             row[:] = self._templates[j]
                             row[cells] = mag
-                            self._check(j, mag, row, pc, pcv, t1)
+                            self._check(j, mag, row, centre, pcv, t1)
                             if seg:
                                 seg_t[r, 1] = t1
                                 nseg[r] = 2
                                 state[r] = x_c
                             else:
-                                state[r] = self._rest(pcv, pc, row)
+                                state[r] = self._rest(pcv, row)
                         r += 1
-        return P, seg_t, seg_v, nseg, state, params, faults
+        return P, seg_t, seg_v, nseg, state
 
     def _fault(self, j: int, kind: str, mag: float, start: float) -> tuple[Fault, ...]:
         """``(make_fault(kind, mag, start),)``, cached (the copies before a detection repeat)."""
@@ -300,24 +325,32 @@ class ModelBank:
         return fl
 
     def _check(
-        self, j: int, mag: float, row: np.ndarray, p: NHMSParameters, pv: np.ndarray, t1: float
+        self, j: int, mag: float, row: np.ndarray, centre: np.ndarray, pv: np.ndarray, t1: float
     ) -> None:
-        """The schedule's validation of a template row (``check_row``), once per magnitude and
-        values of the parameters the kind touches (all that the check reads)."""
+        """The schedule's validation of a template row (``check_row``) against the parameters
+        at ``centre`` (values ``pv``), once per magnitude and values of the parameters the
+        kind touches (all that the check reads)."""
         key = (j, mag, pv[self._touched[j]].tobytes())
         if key in self._checked:
             return
-        check_row(row, p, t1, HORIZON)
+        check_row(row, self._params_at(centre), t1, HORIZON)
         if len(self._checked) > 4096:
             self._checked.clear()
         self._checked.add(key)
 
-    def _rest(self, pv: np.ndarray, p: NHMSParameters, row0: np.ndarray) -> np.ndarray:
-        """``rest_state`` at the operating point, cached by (parameter values, first segment)."""
+    def _rest(self, pv: np.ndarray, row0: np.ndarray) -> np.ndarray:
+        """``rest_state`` at the operating point of the parameter values ``pv`` under first
+        segment ``row0`` (its formula on the values, without the parameter object), cached by
+        (parameter values, first segment)."""
         key = (pv.tobytes(), row0.tobytes())
         x = self._rest_cache.get(key)
         if x is None:
-            x = rest_state(None, self.valve, self.supply, p, row0)
+            Pe = np.empty(pv.size)
+            effective_params(pv, row0, 0.0, Pe)
+            xv, p = effective_inputs(float(self.valve), float(self.supply), row0, 0.0)
+            pL = steady_pressure(xv, p, Pe[I_CL], flow_gain(Pe))
+            y = Pe[I_A] * pL / (10.0 * Pe[I_K]) if Pe[I_K] > 0 else 0.0
+            x = np.array([y, 0.0, pL, 0.0])
             if len(self._rest_cache) > 4096:
                 self._rest_cache.clear()
             self._rest_cache[key] = x
@@ -331,11 +364,6 @@ class ModelBank:
     def step_rows(self, u1: np.ndarray, u2: np.ndarray, *, check: bool = True) -> None:
         """:meth:`step` with the commands already repeated per row, ``u1``, ``u2`` (n R,)."""
         self.stepper.step(u1, u2, check=check)
-
-    def outputs(self) -> np.ndarray:
-        """Current (y [m], pL [bar]) of every copy, shape (n, R, 2)."""
-        x = self.stepper.state
-        return x[:, [0, 2]].reshape(self.n, self.R, 2)
 
     # ------------------------------------------------------------ signatures
     def signatures(
@@ -400,7 +428,7 @@ class ModelBank:
             self.centre[b] = centres[i]
             self.onset[b] = onsets[i]
             self.theta[b] = thetas[i]
-        P, seg_t, seg_v, nseg, x, params, faults = self.tables(centres, onsets, thetas)
+        P, seg_t, seg_v, nseg, x = self.arrays(centres, onsets, thetas)
         k = np.zeros(m * R, dtype=np.int64)
         jseg = np.zeros(m * R, dtype=np.int64)
         h = np.full(m * R, self.dt)
@@ -416,5 +444,6 @@ class ModelBank:
         if bad >= 0:
             raise_failure(int(status[bad]), float(fail_t[bad]), x[bad], bad)
         rows = (np.asarray(episodes)[:, None] * R + np.arange(R)).ravel()
-        self.stepper.load(rows, P, seg_t, seg_v, nseg, x, params, faults, k=k, h=h, jseg=jseg)
+        refs = self._references(rows.size)
+        self.stepper.load(rows, P, seg_t, seg_v, nseg, x, *refs, k=k, h=h, jseg=jseg)
         return out

@@ -42,7 +42,7 @@ def test_tables_equal_the_compiled_configuration(
     c = np.array(centre[: bank.D])
     theta = bank.theta0[None].repeat(2, axis=0) * np.reshape(scale, (2, bank.K, 2))
     ref = _configured(bank, c, onset, theta)
-    P, seg_t, seg_v, nseg, state, params, faults = bank.tables([c], [onset], theta[None])
+    P, seg_t, seg_v, nseg, state = bank.arrays([c], [onset], theta[None])
     np.testing.assert_array_equal(P, ref.P)
     np.testing.assert_array_equal(nseg, ref._nseg)
     np.testing.assert_array_equal(state, ref.state)
@@ -51,7 +51,6 @@ def test_tables_equal_the_compiled_configuration(
         np.testing.assert_array_equal(seg_t[r, :m], ref._seg_t[r, :m])
         np.testing.assert_array_equal(seg_v[r, :m], ref._seg_v[r, :m])
         assert np.isinf(seg_t[r, m:]).all()
-    assert params == ref.params and [tuple(f) for f in faults] == ref.faults
 
 
 def test_a_configured_bank_steps_as_a_compiled_one() -> None:
@@ -77,7 +76,7 @@ def test_invalid_copy_magnitudes_still_raise() -> None:
     with pytest.raises(ValueError, match="leakage coefficient negative"):
         _configured(bank, np.zeros(0), 5, theta)
     with pytest.raises(ValueError, match="leakage coefficient negative"):
-        bank.tables([np.zeros(0)], [5], theta[None])
+        bank.arrays([np.zeros(0)], [5], theta[None])
 
 
 @pytest.mark.parametrize(
@@ -109,7 +108,7 @@ def test_kinds_without_a_template_are_compiled_per_copy() -> None:
     c = np.array([0.1, 0.0, -0.05])
     theta = bank.theta0[None].repeat(2, axis=0) * 1.3
     ref = _configured(bank, c, 40, theta)
-    P, seg_t, seg_v, nseg, state, _, _ = bank.tables([c], [40], theta[None])
+    P, seg_t, seg_v, nseg, state = bank.arrays([c], [40], theta[None])
     np.testing.assert_array_equal(P, ref.P)
     np.testing.assert_array_equal(state, ref.state)
     np.testing.assert_array_equal(nseg, ref._nseg)
