@@ -53,6 +53,9 @@ from .policies import Policy
 
 __all__ = ["AdaptiveDesignPolicy"]
 
+#: The open-loop pulsed design's pulse time (:func:`.pulsed_at`), s: the earliest first pulse.
+_PULSED_START = 0.6
+
 _NO_FAULT = 4 + HYPOTHESES.index("no_fault")
 _FRICTION = 4 + HYPOTHESES.index("friction")
 
@@ -98,12 +101,13 @@ class AdaptiveDesignPolicy(Policy):
     """
 
     energy: float
-    pulse_share: float = 0.45
+    pulse_share: float = 0.3
     late_share: float = 0.15
     pulse_width: int = 5
-    pulse_start: float = 0.6
-    late_pulse: float = 0.85
+    pulse_start: float | None = None
+    late_pulse: float | None = None
     latest_onset: float = 0.5
+    onset_margin: float = 0.05
     in_play: float = 0.5
     split: float = 0.5
     period: int = 50
@@ -123,21 +127,31 @@ class AdaptiveDesignPolicy(Policy):
         for name in ("pulse_width", "period", "horizon"):
             positive_integer(name, getattr(self, name))
         number("dt", self.dt, "a positive time step in s", finite_positive)
-        self._k1 = round(self.pulse_start / self.dt)
-        self._k2 = round(self.late_pulse / self.dt)
-        if not 0 <= self._k1 < self._k2 or self._k1 + self.pulse_width > self._k2:
-            raise ValueError(
-                "need 0 <= pulse_start < late_pulse (s) with the first pulse ending before the "
-                f"late one, got {self.pulse_start!r}, {self.late_pulse!r}"
-            )
-        if self._k2 + self.pulse_width > self.horizon:
-            raise ValueError(
-                f"the late pulse ends after the horizon ({self.horizon} steps): move late_pulse"
-            )
         lo = self.latest_onset
         number("latest_onset", lo, "a time >= 0 in s", finite_non_negative)
+        number("onset_margin", self.onset_margin, "a time >= 0 in s", finite_non_negative)
+        after = lo + self.onset_margin  # the first time every fault has started, s
+        t1 = max(_PULSED_START, after) if self.pulse_start is None else self.pulse_start
+        number("pulse_start", t1, "a time >= 0 in s", finite_non_negative)
+        self._k1 = round(t1 / self.dt)
+        if self._k1 + self.pulse_width > self.horizon:
+            raise ValueError(
+                f"the first pulse ({t1!r} s) ends after the horizon ({self.horizon} steps): "
+                "lower latest_onset or onset_margin, or set pulse_start"
+            )
         # the reserve pulse only where a fault can start after the first one
-        self._late = float(self.late_share) if lo > self.pulse_start else 0.0
+        self._late = float(self.late_share) if lo > t1 else 0.0
+        t2 = max(after, t1 + self.pulse_width * self.dt) if self.late_pulse is None else None
+        t2 = self.late_pulse if t2 is None else t2
+        self._k2 = round(t2 / self.dt)
+        if (self._late > 0 or self.late_pulse is not None) and (
+            self._k1 + self.pulse_width > self._k2 or self._k2 + self.pulse_width > self.horizon
+        ):
+            raise ValueError(
+                "late_pulse: the reserve pulse must start after the first one ends "
+                f"({t1!r} s + {self.pulse_width} steps) and end within the horizon "
+                f"({self.horizon} steps), got {t2!r} s"
+            )
         self._total = float(e) * self.horizon  # the budget as a sum of 0.5 ||a||^2
         for name in ("pulse_share", "late_share"):
             per_step = getattr(self, name) * self._total / self.pulse_width
@@ -192,7 +206,7 @@ class AdaptiveDesignPolicy(Policy):
         self._k = k
         if k == self._k1:
             self._decide_pulse(obs, self.pulse_share)
-        elif k == self._k2:
+        elif k == self._k2 and self._late > 0:
             self._decide_pulse(obs, self._late)
         if k < self._pulse_end:
             a = self._sign * self._pulse_amp
