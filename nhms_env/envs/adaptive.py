@@ -4,17 +4,21 @@
 :data:`HYPOTHESES` order, present with and without ``normalize_obs``) and decides, at each
 of a few decision times, where the rest of its budget goes:
 
-* the friction pulse (a short strong force that reaches breakaway, :mod:`.pulsed`) fires only
-  while the belief still gives friction a chance (friction at rest is invisible, so the
-  belief then sits on no_fault / friction); once the belief has settled on a flow or sensor
-  fault, the pulse's energy goes to the carrier, which excites the pressure dynamics that
-  separate leakage, valve gain and supply bias;
-* a second, reserve pulse at ``late_pulse`` s probes a fault that may have started after
-  the first pulse: it is planned only when ``latest_onset`` (the latest onset the policy must
-  cover) is after ``pulse_start``, and fires only when the belief still says no_fault or
-  friction is in play, else its energy also goes to the carrier (with ``latest_onset <=
-  pulse_start`` its share is the carrier's from the start: a pulse on a no-fault plant is
-  sometimes read as friction, so a pulse that cannot find a fault is not fired);
+* it waits for the fault: the friction pulse (a short strong force that reaches breakaway,
+  :mod:`.pulsed`) is fired once, at ``pulse_start``, by default ``max(0.6 s, latest_onset +
+  onset_margin)``: after the latest onset the policy must cover, so that whatever fault the
+  plant has is active when it fires (0.6 s, the pulsed design's time, for onsets up to
+  0.5 s; 0.85 s for onsets up to 0.8 s). One pulse, not two: a pulse on a healthy plant
+  under mismatch is sometimes read as friction, so every extra pulse is an extra chance of
+  that misread;
+* the pulse fires only while the belief still gives friction a chance (friction at rest is
+  invisible, so the belief then sits on no_fault / friction); once the belief has settled on
+  a flow or sensor fault, the pulse's energy goes to the carrier, which excites the pressure
+  dynamics that separate leakage, valve gain and supply bias;
+* a reserve pulse at ``late_pulse`` s exists only when the caller puts the first pulse
+  before ``latest_onset`` (``pulse_start`` given): it probes a fault that may have started
+  after the first pulse, and fires only while no_fault / friction is still in play, else
+  its energy also goes to the carrier;
 * the carrier (two-channel PRBS, bits of ``period`` steps) is re-planned at every bit so that
   the budget still planned for it is spread evenly over the steps left.
 
@@ -29,9 +33,14 @@ Approximations (stated, not proven):
   ``b_no_fault + b_friction >= in_play``, not an expected-information computation;
 * the value of the pulse and the carrier is taken from the open-loop design (pulse for
   friction, carrier for the flow trio) rather than recomputed per episode from the
-  hypotheses' predicted outputs;
-* the decision times are fixed (``pulse_start``, ``late_pulse``): the policy does not estimate
-  the onset itself, it only knows the latest onset it should cover.
+  hypotheses' predicted outputs; the shares (30 % of the budget in the pulse, 70 % in the
+  carrier) were chosen on training seeds (benchmarks/results/active_diagnosis.md, "Closed
+  loop"), not optimised per budget or per plant;
+* the decision times are fixed by the onset prior's support (``latest_onset``), not by an
+  estimate of the onset in this episode: the policy waits as long as the prior says a fault
+  may still start, and the isolator then has ``1 s - pulse_start`` to read the pulse
+  (0.15 s for onsets up to 0.8 s; measured enough: friction reaches belief ~1 within 50 ms
+  of the pulse).
 """
 
 from __future__ import annotations
@@ -71,16 +80,21 @@ class AdaptiveDesignPolicy(Policy):
     pulse_share : float
         Share of the budget planned for the first pulse, in [0, 1].
     late_share : float
-        Share planned for the reserve (late) pulse, in [0, 1 - pulse_share].
+        Share planned for the reserve pulse, in [0, 1 - pulse_share]; used only when the
+        first pulse is before ``latest_onset``.
     pulse_width : int
         Steps per pulse (>= 1); the pulses must fit within amplitude 1.
-    pulse_start : float
-        Time of the first pulse, s.
-    late_pulse : float
-        Time of the reserve pulse, s (> ``pulse_start``; the pulse must end within the horizon).
+    pulse_start : float, optional
+        Time of the first pulse, s; default ``max(0.6, latest_onset + onset_margin)``. It
+        must end within the horizon.
+    late_pulse : float, optional
+        Time of the reserve pulse, s (after the first pulse ends, ending within the horizon);
+        default ``latest_onset + onset_margin`` (or right after the first pulse).
     latest_onset : float
         Latest fault onset the policy should cover, s (>= 0): 0.5 for the benchmark's
-        onsets U(0, 0.5) s. The reserve pulse is planned only when it is > ``pulse_start``.
+        onsets U(0, 0.5) s, 0.8 for U(0, 0.8) s.
+    onset_margin : float
+        Time between ``latest_onset`` and the default pulse, s (>= 0).
     in_play : float
         The pulses fire only while ``b_no_fault + b_friction >= in_play``, in [0, 1].
     split : float
@@ -141,8 +155,10 @@ class AdaptiveDesignPolicy(Policy):
             )
         # the reserve pulse only where a fault can start after the first one
         self._late = float(self.late_share) if lo > t1 else 0.0
-        t2 = max(after, t1 + self.pulse_width * self.dt) if self.late_pulse is None else None
-        t2 = self.late_pulse if t2 is None else t2
+        if self.late_pulse is None:
+            t2 = max(after, t1 + self.pulse_width * self.dt)
+        else:
+            t2 = number("late_pulse", self.late_pulse, "a time >= 0 in s", finite_non_negative)
         self._k2 = round(t2 / self.dt)
         if (self._late > 0 or self.late_pulse is not None) and (
             self._k1 + self.pulse_width > self._k2 or self._k2 + self.pulse_width > self.horizon

@@ -90,7 +90,8 @@ def _adaptive(energy: float) -> Any:
     from .adaptive import AdaptiveDesignPolicy
 
     # the narrowest pulse of at least 5 steps within amplitude 1, as pulsed_at chooses
-    width = max(5, math.ceil(0.45 * energy * 1000 - 1e-9))
+    share = max(AdaptiveDesignPolicy.pulse_share, AdaptiveDesignPolicy.late_share)
+    width = max(5, math.ceil(share * energy * 1000 - 1e-9))
     return AdaptiveDesignPolicy(energy, pulse_width=width)
 
 

@@ -34,10 +34,15 @@ def _energy(a: np.ndarray, horizon: int) -> float:
     energy=st.floats(1e-4, 0.01),
     seed=st.integers(0, 2**31 - 1),
     switches=st.lists(st.integers(0, 999), max_size=6),
+    reserve=st.booleans(),
 )
-def test_never_over_budget_whatever_the_belief(energy, seed, switches):
+def test_never_over_budget_whatever_the_belief(energy, seed, switches, reserve):
+    # reserve: a first pulse at 0.6 s before the latest onset, so the reserve pulse is planned
     pol = AdaptiveDesignPolicy(
-        energy, pulse_width=max(5, int(np.ceil(0.5 * energy * 1000))), latest_onset=0.8
+        energy,
+        pulse_width=max(5, int(np.ceil(0.5 * energy * 1000))),
+        latest_onset=0.8,
+        pulse_start=0.6 if reserve else None,
     )
     flips = sorted(switches)
     a = _roll(pol, lambda k: LEAK if sum(k >= s for s in flips) % 2 else NF, seed)
@@ -57,8 +62,26 @@ def test_spends_its_budget_and_is_deterministic():
     assert 0.95 * 0.006 <= _energy(a1, 1000) <= 0.006
 
 
+def test_the_pulse_waits_for_the_latest_onset():
+    # one pulse, at max(0.6 s, latest_onset + onset_margin): after every onset the policy
+    # covers, so a fault is active when it fires, and no second pulse on a healthy plant
+    w = AdaptiveDesignPolicy(0.006).pulse_width
+    early = _roll(AdaptiveDesignPolicy(0.006, latest_onset=0.5), lambda k: NF)
+    late = _roll(AdaptiveDesignPolicy(0.006, latest_onset=0.8), lambda k: NF)
+    later = _roll(AdaptiveDesignPolicy(0.006, latest_onset=0.8, onset_margin=0.1), lambda k: NF)
+    assert np.abs(early[600 : 600 + w]).min() > 0.5
+    assert np.abs(late[850 : 850 + w]).min() > 0.5
+    assert np.abs(later[900 : 900 + w]).min() > 0.5
+    # outside the pulse, only the carrier (a PRBS at a level far below the pulse's)
+    for a, k in ((early, 600), (late, 850), (later, 900)):
+        rest = np.delete(np.abs(a), np.s_[k : k + w], axis=0)
+        assert rest.max() < 0.2
+        assert 0.95 * 0.006 <= _energy(a, 1000) <= 0.006
+
+
 def test_pulses_fire_only_while_friction_is_in_play():
-    pol = AdaptiveDesignPolicy(0.006, latest_onset=0.8)
+    # an explicit first pulse at 0.6 s before the latest onset (0.8 s): a reserve at 0.85 s
+    pol = AdaptiveDesignPolicy(0.006, latest_onset=0.8, pulse_start=0.6)
     quiet = _roll(pol, lambda k: NF)  # belief on no_fault: both pulses fire
     found = _roll(pol, lambda k: LEAK)  # settled on leakage: no pulse, the carrier gets it
     k1, k2, w = 600, 850, pol.pulse_width
@@ -74,20 +97,10 @@ def test_pulses_fire_only_while_friction_is_in_play():
 
 def test_late_pulse_waits_for_the_belief_after_the_first():
     # no_fault until 0.7 s, then leakage: the first pulse fires, the reserve does not
-    pol = AdaptiveDesignPolicy(0.006, latest_onset=0.8)
+    pol = AdaptiveDesignPolicy(0.006, latest_onset=0.8, pulse_start=0.6)
     a = _roll(pol, lambda k: NF if k < 700 else LEAK)
     assert np.abs(a[600:605]).min() > 0.5
     assert np.abs(a[850:855]).max() < 0.3
-
-
-def test_no_reserve_pulse_when_no_fault_can_start_after_the_first():
-    # onsets end at 0.5 s, before the first pulse: a no_fault belief at 0.85 s is no_fault,
-    # so the reserve is not fired (it could only misread a healthy plant as friction)
-    early = _roll(AdaptiveDesignPolicy(0.006, latest_onset=0.5), lambda k: NF)
-    late = _roll(AdaptiveDesignPolicy(0.006, latest_onset=0.8), lambda k: NF)
-    assert np.abs(early[850:855]).max() < 0.3 < np.abs(late[850:855]).min()
-    assert np.abs(early[600:605]).min() > 0.5
-    assert 0.95 * 0.006 <= _energy(early, 1000) <= 0.006
 
 
 @pytest.mark.parametrize(
@@ -106,6 +119,13 @@ def test_no_reserve_pulse_when_no_fault_can_start_after_the_first():
         ({"energy": 0.006, "dt": 0.0}, "dt"),
         ({"energy": 0.006, "latest_onset": -0.1}, "latest_onset"),
         ({"energy": 0.006, "latest_onset": float("inf")}, "latest_onset"),
+        ({"energy": 0.006, "latest_onset": 0.99}, "latest_onset"),
+        ({"energy": 0.006, "onset_margin": -0.01}, "onset_margin"),
+        ({"energy": 0.006, "pulse_start": -0.1}, "pulse_start"),
+        (
+            {"energy": 0.006, "latest_onset": 0.8, "pulse_start": 0.6, "late_pulse": 0.6},
+            "late_pulse",
+        ),
     ],
 )
 def test_bad_arguments_are_named(kwargs, name):
@@ -113,8 +133,13 @@ def test_bad_arguments_are_named(kwargs, name):
         AdaptiveDesignPolicy(**kwargs)
 
 
-def test_within_budget_in_env_episodes():
+def test_within_budget_and_bit_identical_in_env_episodes():
     kw = {"fault_sampler": FaultSampler(onset=(0.0, 0.8)), "energy_budget": 0.006}
-    r = run_episodes(kw, AdaptiveDesignPolicy(0.006, latest_onset=0.8), list(range(7)))
+    pol = AdaptiveDesignPolicy(0.006, latest_onset=0.8)
+    r = run_episodes(kw, pol, list(range(7)))
     assert np.all(r.energy <= 0.006 * (1 + 1e-12))
     assert np.all(r.energy > 0.9 * 0.006)
+    # the same seeds again (other batching): the same episodes, bit for bit
+    again = run_episodes(kw, pol, list(range(7)), batch=3)
+    for field in ("decision", "belief", "energy", "isolation_step"):
+        np.testing.assert_array_equal(getattr(r, field), getattr(again, field))
