@@ -143,3 +143,21 @@ def test_within_budget_and_bit_identical_in_env_episodes():
     again = run_episodes(kw, pol, list(range(7)), batch=3)
     for field in ("decision", "belief", "energy", "isolation_step"):
         np.testing.assert_array_equal(getattr(r, field), getattr(again, field))
+
+
+@pytest.mark.slow
+def test_waiting_for_the_latest_onset_finds_friction_that_starts_after_0_6_s():
+    # friction starting U(0.6, 0.8) s, 30 seeded episodes: measured 30 / 30 isolated with the
+    # pulse at 0.85 s (latest_onset=0.8), 2 / 30 with it at 0.6 s (latest_onset=0.5: before
+    # the fault, friction at rest is invisible). Bounds from the measured rates' 95 %
+    # Clopper-Pearson ends (0.884, 0.221): P(<= 22 of 30) = 0.018, P(>= 13 of 30) = 0.008.
+    kw = {
+        "fault_sampler": FaultSampler(kinds=("friction",), onset=(0.6, 0.8)),
+        "energy_budget": 0.006,
+    }
+    seeds = list(range(500, 530))
+    waits = run_episodes(kw, AdaptiveDesignPolicy(0.006, latest_onset=0.8), seeds)
+    early = run_episodes(kw, AdaptiveDesignPolicy(0.006, latest_onset=0.5), seeds)
+    assert int(waits.correct.sum()) >= 23
+    assert int(early.correct.sum()) <= 12
+    assert np.all(waits.energy <= 0.006 * (1 + 1e-12))
