@@ -86,13 +86,13 @@ def _designed(energy: float) -> Any:
     return copy.deepcopy(_designed_at(float(energy)))
 
 
-def _adaptive(energy: float) -> Any:
+def _adaptive(energy: float, latest_onset: float = 0.5) -> Any:
     from .adaptive import AdaptiveDesignPolicy
 
     # the narrowest pulse of at least 5 steps within amplitude 1, as pulsed_at chooses
     share = max(AdaptiveDesignPolicy.pulse_share, AdaptiveDesignPolicy.late_share)
     width = max(5, math.ceil(share * energy * 1000 - 1e-9))
-    return AdaptiveDesignPolicy(energy, pulse_width=width)
+    return AdaptiveDesignPolicy(energy, pulse_width=width, latest_onset=latest_onset)
 
 
 _BUILTINS: dict[str, Callable[..., Any]] = {

@@ -161,3 +161,16 @@ def test_waiting_for_the_latest_onset_finds_friction_that_starts_after_0_6_s():
     assert int(waits.correct.sum()) >= 23
     assert int(early.correct.sum()) <= 12
     assert np.all(waits.energy <= 0.006 * (1 + 1e-12))
+
+
+def test_registry_builds_it_for_the_onset_range():
+    from nhms_env.envs import make_policy
+
+    assert make_policy("adaptive", energy=0.006).pulse_start is None
+    for latest, k in ((0.5, 600), (0.8, 850)):
+        pol = make_policy("adaptive", energy=0.006, latest_onset=latest)
+        assert pol.latest_onset == latest
+        a = _roll(pol, lambda k: NF)
+        assert np.abs(a[k : k + pol.pulse_width]).min() > 0.5
+    with pytest.raises(ValueError, match="latest_onset"):
+        make_policy("adaptive", energy=0.006, latest_onset=-1.0)
