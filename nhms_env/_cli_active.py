@@ -71,7 +71,11 @@ def add_parser(sub: Any, add_out: Callable[[argparse.ArgumentParser], None]) -> 
         "cL=0.1,flow_gain=0.05,beta=0.1,pressure_std=0.2 (default: the nominal plant)",
     )
     p.add_argument(
-        "--onset", type=_onset, default=(0.0, 0.5), metavar="LO:HI", help="s (default 0:0.5)"
+        "--onset",
+        type=_onset,
+        default=(0.0, 0.5),
+        metavar="LO:HI",
+        help="s (default 0:0.5); a policy factory with a latest_onset parameter gets HI",
     )
     p.add_argument(
         "--magnitude-scale", type=positive, default=1.0, metavar="S", help="fault sizes x S"

@@ -130,6 +130,26 @@ def test_magnitude_scale_scales_additive_ranges_and_deviations_from_one() -> Non
     assert m["friction"] == pytest.approx((1 + 0.5 * (lo - 1), 1 + 0.5 * (hi - 1)))
 
 
+def test_factories_taking_latest_onset_get_the_end_of_the_onset_range() -> None:
+    from nhms_env.experiments.active._chunk import build
+
+    seen: list[float | None] = []
+
+    def waits(energy: float, latest_onset: float = -1.0) -> PassivePolicy:
+        seen.append(latest_onset)
+        return PassivePolicy()
+
+    def plain(energy: float) -> PassivePolicy:
+        seen.append(None)
+        return PassivePolicy()
+
+    cfg = ActiveConfig(["adaptive", "pulsed"], E, onset=(0.1, 0.8))
+    build(cfg, 0, waits)
+    build(cfg, 1, plain)
+    assert seen == [0.8, None]
+    assert build(cfg, 0, None).latest_onset == 0.8  # the built-in adaptive waits for it
+
+
 # --- the run and its tables -----------------------------------------------------------------
 
 

@@ -27,11 +27,22 @@ EPISODE_ARRAYS = (
 
 
 def build(cfg: ActiveConfig, j: int, factory: Callable[..., Any] | None) -> Any:
-    """Policy ``j`` of ``cfg`` at its energy (``factory``: resolved by the caller, or None)."""
+    """Policy ``j`` of ``cfg`` at its energy (``factory``: resolved by the caller, or None).
+
+    A factory with a parameter named ``latest_onset`` is told the end of ``cfg.onset``, s
+    (the built-in ``adaptive`` waits for it)."""
+    import inspect
+
     from ...envs.policy_registry import build_policy, resolve_policy
 
     spec = cfg.policies[j]
-    return build_policy(spec, factory or resolve_policy(spec), cfg.energy)
+    factory = factory or resolve_policy(spec)
+    try:
+        takes_onset = "latest_onset" in inspect.signature(factory).parameters
+    except (TypeError, ValueError):  # a callable without a signature
+        takes_onset = False
+    params = {"latest_onset": cfg.onset[1]} if takes_onset else {}
+    return build_policy(spec, factory, cfg.energy, **params)
 
 
 def run_chunk(task: tuple[ActiveConfig, int, int, int, Any, list[int]]) -> dict[str, Any]:
