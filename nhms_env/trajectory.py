@@ -165,6 +165,16 @@ class Trajectory:
         return plot_signals(self.t, [self], self.fault_active, ax=ax)
 
 
+def _derived(name: str, doc: str) -> functools.cached_property[np.ndarray]:
+    """The batch's derived signal ``name`` (one of :data:`DERIVED`) as a cached property."""
+
+    def get(self: BatchTrajectory) -> np.ndarray:
+        return self._derived_arrays[name]
+
+    get.__doc__ = doc
+    return functools.cached_property(get)
+
+
 @dataclass(frozen=True)
 class BatchTrajectory:
     """Many independent runs; every signal is shaped (runs, samples). ``run(i)`` gives one.
@@ -220,35 +230,12 @@ class BatchTrajectory:
         per_run = [distinct[id(p)] for p in self._preps]
         return {k: stack_rows([d[k] for d in per_run], shared=False) for k in DERIVED}
 
-    @functools.cached_property
-    def x_v(self) -> np.ndarray:
-        """Valve opening applied to the plant (after actuator faults), m."""
-        return self._derived_arrays["x_v"]
-
-    @functools.cached_property
-    def p(self) -> np.ndarray:
-        """Supply pressure applied to the plant (after actuator faults), bar."""
-        return self._derived_arrays["p"]
-
-    @functools.cached_property
-    def cL(self) -> np.ndarray:
-        """Active leakage coefficient, cm^3/s/bar."""
-        return self._derived_arrays["cL"]
-
-    @functools.cached_property
-    def Fc(self) -> np.ndarray:
-        """Active Coulomb friction, N."""
-        return self._derived_arrays["Fc"]
-
-    @functools.cached_property
-    def Fs(self) -> np.ndarray:
-        """Active stiction, N."""
-        return self._derived_arrays["Fs"]
-
-    @functools.cached_property
-    def sigma2(self) -> np.ndarray:
-        """Active viscous friction, N s/m."""
-        return self._derived_arrays["sigma2"]
+    x_v = _derived("x_v", "Valve opening applied to the plant (after actuator faults), m.")
+    p = _derived("p", "Supply pressure applied to the plant (after actuator faults), bar.")
+    cL = _derived("cL", "Active leakage coefficient, cm^3/s/bar.")
+    Fc = _derived("Fc", "Active Coulomb friction, N.")
+    Fs = _derived("Fs", "Active stiction, N.")
+    sigma2 = _derived("sigma2", "Active viscous friction, N s/m.")
 
     @functools.cached_property
     def fault_active(self) -> np.ndarray:
