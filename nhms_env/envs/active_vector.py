@@ -20,7 +20,7 @@ from .._validate import is_integer, whole_number
 from ._render import History, render_frame
 from .active_diagnosis import build_active
 from .fault_sampler import HYPOTHESES
-from .nhms import check_action, check_options, normalizer
+from .nhms import check_action, normalizer, vector_reset_args
 
 __all__ = ["NHMSActiveDiagnosisVectorEnv"]
 
@@ -98,26 +98,9 @@ class NHMSActiveDiagnosisVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]
         seed: int | Sequence[int | None] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        check_options(options, ("reset_mask",))
-        n = self.num_envs
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif is_integer(seed):
-            seeds = [int(seed) + i for i in range(n)]
+        seeds, rows = vector_reset_args(seed, options, self.num_envs)
+        if is_integer(seed):
             self._np_random, self._np_random_seed = seeding.np_random(int(seed))
-        else:
-            seeds = list(seed)  # type: ignore[arg-type]
-            if len(seeds) != n:
-                raise ValueError(f"seed must be None, an int or {n} seeds, got {len(seeds)} seeds")
-        mask = np.ones(n, dtype=bool)
-        if options is not None and "reset_mask" in options:
-            mask = np.asarray(options["reset_mask"])
-            if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
-                raise ValueError(
-                    f"options['reset_mask'] must be a bool array of shape ({n},) with at least "
-                    f"one True, got {options['reset_mask']!r}"
-                )
-        rows = np.flatnonzero(mask)
         self._reset_rows(rows, [seeds[int(i)] for i in rows])
         self._ready = True
         return self._obs(), self._infos()

@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .._validate import finite_non_negative, number, whole_number
+from .._validate import finite_non_negative, is_integer, number, whole_number
 from ..faults import Fault
 from ..model import steady_pressure
 from ..params import NHMSParameters
@@ -64,6 +64,33 @@ def check_options(options: Any, allowed: tuple[str, ...]) -> None:
     if bad:
         what = f"allowed: {list(allowed)}" if allowed else "this env takes no reset options"
         raise ValueError(f"unknown reset option(s) {bad}; {what}")
+
+
+def vector_reset_args(
+    seed: int | Sequence[int | None] | None, options: Any, n: int
+) -> tuple[list[int | None], np.ndarray]:
+    """The seed of each of ``n`` sub-envs and the rows to reset, from a vector ``reset``'s
+    ``seed`` (None, an int ``s`` for ``s + i``, or ``n`` seeds) and ``options``
+    (``reset_mask``: a bool array of shape ``(n,)`` with at least one True; default all).
+    """
+    check_options(options, ("reset_mask",))
+    if seed is None:
+        seeds: list[int | None] = [None] * n
+    elif is_integer(seed):
+        seeds = [int(seed) + i for i in range(n)]
+    else:
+        seeds = list(seed)  # type: ignore[arg-type]
+        if len(seeds) != n:
+            raise ValueError(f"seed must be None, an int or {n} seeds, got {len(seeds)} seeds")
+    mask = np.ones(n, dtype=bool)
+    if options is not None and "reset_mask" in options:
+        mask = np.asarray(options["reset_mask"])
+        if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
+            raise ValueError(
+                f"options['reset_mask'] must be a bool array of shape ({n},) with at least "
+                f"one True, got {options['reset_mask']!r}"
+            )
+    return seeds, np.flatnonzero(mask)
 
 
 def regulation_scale(cfg: EnvConfig) -> float:

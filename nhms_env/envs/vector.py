@@ -14,7 +14,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .._validate import is_integer, positive_integer, whole_number
+from .._validate import positive_integer, whole_number
 from ..faults import Fault
 from ..params import NHMSParameters
 from ..simulator import SensorNoise
@@ -23,7 +23,7 @@ from ._defaults import VECTOR_DEFAULTS
 from ._pid import PIDConfig
 from ._render import History, render_frame
 from .fault_sampler import FaultSampler
-from .nhms import _UNSET, build_config, check_action, check_options, normalizer, plant_rewards
+from .nhms import _UNSET, build_config, check_action, normalizer, plant_rewards, vector_reset_args
 
 __all__ = ["NHMSVectorEnv"]
 
@@ -152,28 +152,11 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         seed: int | Sequence[int | None] | None = None,
         options: dict[str, Any] | None = None,
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        n = self.num_envs
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif is_integer(seed):
-            seeds = [int(seed) + i for i in range(n)]
-        else:
-            seeds = list(seed)  # type: ignore[arg-type]
-            if len(seeds) != n:
-                raise ValueError(f"seed must be None, an int or {n} seeds, got {len(seeds)} seeds")
+        seeds, rows = vector_reset_args(seed, options, self.num_envs)
         if seed is not None:
             # VectorEnv.np_random is for the vector env itself (e.g. user sampling).
             self._np_random, self._np_random_seed = seeding.np_random(seeds[0])
-        check_options(options, ("reset_mask",))
-        mask = np.ones(n, dtype=bool)
-        if options is not None and "reset_mask" in options:
-            mask = np.asarray(options["reset_mask"])
-            if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
-                raise ValueError(
-                    f"options['reset_mask'] must be a bool array of shape ({n},) with at least "
-                    f"one True, got {options['reset_mask']!r}"
-                )
-        for i in np.flatnonzero(mask):
+        for i in rows:
             # An explicit seed (or a first reset) starts a new Generator; otherwise it continues.
             self._reset_one(int(i), seeds[int(i)] if not (seed is None and self._rngs[i]) else None)
         self._ready = True
