@@ -25,6 +25,7 @@ padded; ``gsize`` (K,) its length.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -372,40 +373,41 @@ def _episode(  # noqa: C901
             M_out[b, i, j] = M[i, j]
 
 
-@numba.njit(cache=True)
-def posterior_serial(
-    E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS, LS1, LS2,
-    bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2, used, centre, p0_inv, grids, gsize, spacing,
-    usable, n_samples, temperature, log_w, log_prior, evidence_error, chi2_upper,
-    M_out, d0_out, theta_out, temper_out, disp_out, rho_out, vt_out, lbf_out, belief_out,
-):  # fmt: skip
-    """The posterior of every episode (see the module docstring); outputs in ``*_out``."""
-    for b in range(E.shape[0]):
-        _episode(
-            b, E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS,
-            LS1, LS2, bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2, used, centre, p0_inv, grids,
-            gsize, spacing, usable, n_samples, temperature, log_w, log_prior, evidence_error,
-            chi2_upper, M_out, d0_out, theta_out, temper_out, disp_out, rho_out, vt_out,
-            lbf_out, belief_out,
-        )  # fmt: skip
+def _posterior(parallel: bool) -> Any:
+    """``posterior_serial`` or ``posterior_parallel``: one body, compiled with or without threads.
+
+    Renamed before it is compiled so that numba caches the two builds in two files (its
+    cache key holds neither the ``parallel`` flag nor the defining scope).
+    """
+
+    def posterior(
+        E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS, LS1,
+        LS2, bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2, used, centre, p0_inv, grids, gsize,
+        spacing, usable, n_samples, temperature, log_w, log_prior, evidence_error, chi2_upper,
+        M_out, d0_out, theta_out, temper_out, disp_out, rho_out, vt_out, lbf_out, belief_out,
+    ):  # fmt: skip
+        for b in prange(E.shape[0]):  # a plain range when compiled without parallel
+            _episode(
+                b, E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS,
+                LSS, LS1, LS2, bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2, used, centre,
+                p0_inv, grids, gsize, spacing, usable, n_samples, temperature, log_w, log_prior,
+                evidence_error, chi2_upper, M_out, d0_out, theta_out, temper_out, disp_out,
+                rho_out, vt_out, lbf_out, belief_out,
+            )  # fmt: skip
+
+    posterior.__name__ = posterior.__qualname__ = (
+        "posterior_parallel" if parallel else "posterior_serial"
+    )
+    posterior.__doc__ = (
+        "As :func:`posterior_serial`, episodes spread over numba's threads."
+        if parallel
+        else "The posterior of every episode (see the module docstring); outputs in ``*_out``."
+    )
+    return numba.njit(cache=True, parallel=parallel)(posterior)
 
 
-@numba.njit(cache=True, parallel=True)
-def posterior_parallel(
-    E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS, LS1, LS2,
-    bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2, used, centre, p0_inv, grids, gsize, spacing,
-    usable, n_samples, temperature, log_w, log_prior, evidence_error, chi2_upper,
-    M_out, d0_out, theta_out, temper_out, disp_out, rho_out, vt_out, lbf_out, belief_out,
-):  # fmt: skip
-    """As :func:`posterior_serial`, episodes spread over numba's threads."""
-    for b in prange(E.shape[0]):
-        _episode(
-            b, E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS, LSS,
-            LS1, LS2, bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2, used, centre, p0_inv, grids,
-            gsize, spacing, usable, n_samples, temperature, log_w, log_prior, evidence_error,
-            chi2_upper, M_out, d0_out, theta_out, temper_out, disp_out, rho_out, vt_out,
-            lbf_out, belief_out,
-        )  # fmt: skip
+posterior_serial = _posterior(False)
+posterior_parallel = _posterior(True)
 
 
 def _salt_cache() -> None:
