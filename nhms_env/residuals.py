@@ -164,6 +164,28 @@ def _as_array(name: str, value: object, n: int | None = None) -> np.ndarray:
     return np.atleast_1d(arr)
 
 
+def _residual(
+    values: np.ndarray,
+    ratio: np.ndarray,
+    reason: np.ndarray,
+    unit: str,
+    name: str,
+    taxis: np.ndarray | None,
+    t_unit: str,
+) -> Residual:
+    """A :class:`Residual`, valid where ``reason`` (why a sample is invalid) is empty."""
+    return Residual(
+        values=np.asarray(values, dtype=np.float64),
+        valid=np.asarray(reason == ""),
+        validity_ratio=np.asarray(ratio),
+        unit=unit,
+        name=name,
+        invalid_reason=reason.astype(str),
+        t=_NO_TIME if taxis is None else taxis,
+        t_unit=t_unit,
+    )
+
+
 def leakage_residual(
     y2: np.ndarray,
     u1: np.ndarray | float,
@@ -258,17 +280,7 @@ def leakage_residual(
     reason[ratio > max_ratio] = "noise_std/(p - y2) above max_ratio"
     reason[dp <= 0] = "y2 >= p (no forward orifice flow)"
     reason[x == 0] = "valve closed (residual carries no leakage information)"
-    valid = reason == ""
-    return Residual(
-        values=np.asarray(values, dtype=np.float64),
-        valid=np.asarray(valid),
-        validity_ratio=np.asarray(ratio),
-        unit="cm^3/s",
-        name="leakage residual",
-        invalid_reason=reason.astype(str),
-        t=_NO_TIME if taxis is None else taxis,
-        t_unit=t_unit,
-    )
+    return _residual(values, ratio, reason, "cm^3/s", "leakage residual", taxis, t_unit)
 
 
 def estimate_velocity(
@@ -364,13 +376,4 @@ def friction_residual(
     with np.errstate(divide="ignore"):
         ratio = v_min / np.abs(v)
     reason = np.where(np.abs(v) < v_min, "|v| < v_min (stiction: friction undetermined)", "")
-    return Residual(
-        values=np.asarray(values),
-        valid=np.asarray(reason == ""),
-        validity_ratio=np.asarray(ratio),
-        unit="N",
-        name="friction residual",
-        invalid_reason=reason.astype(str),
-        t=_NO_TIME if taxis is None else taxis,
-        t_unit=t_unit,
-    )
+    return _residual(values, ratio, reason, "N", "friction residual", taxis, t_unit)
