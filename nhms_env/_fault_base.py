@@ -31,16 +31,25 @@ def finite(owner: str, name: str, value: object, unit: str) -> float:
     return real_number(f"{owner}.{name}", value, unit)
 
 
-def check_interval(owner: str, start: object, end: object) -> tuple[float, float | None]:
+def set_interval(fault: object, owner: str, start: object, end: object) -> None:
+    """Check a fault's ``start`` and ``end`` (s; ``end`` None: to the end of the run) and store
+    them on the frozen ``fault``."""
     s = finite(owner, "start", start, "s")
     if s < 0.0:
         raise ValueError(f"{owner}.start must be >= 0 s, got {s}")
-    if end is None:
-        return s, None
-    e = finite(owner, "end", end, "s")
-    if e <= s:
+    e = None if end is None else finite(owner, "end", end, "s")
+    if e is not None and e <= s:
         raise ValueError(f"{owner}.end ({e} s) must be later than start ({s} s)")
-    return s, e
+    object.__setattr__(fault, "start", s)
+    object.__setattr__(fault, "end", e)
+
+
+def non_negative(owner: str, name: str, value: object) -> float:
+    """``value`` as a finite float >= 0 (a dimensionless factor), or a ValueError."""
+    v = finite(owner, name, value, "")
+    if v < 0.0:
+        raise ValueError(f"{owner}.{name} must be >= 0, got {v}")
+    return v
 
 
 def _check_ramp(owner: str, ramp: object) -> float:
@@ -137,9 +146,7 @@ class Fault:
         owner = type(self).__name__
         if not hasattr(type(self), "target"):
             raise TypeError(f"{owner} declares no target: set the class attributes target, mode")
-        s, e = check_interval(owner, start, end)
-        object.__setattr__(self, "start", s)
-        object.__setattr__(self, "end", e)
+        set_interval(self, owner, start, end)
         object.__setattr__(self, "magnitude", _check_magnitude(type(self), magnitude))
         object.__setattr__(self, "ramp", _check_ramp(owner, ramp))
 

@@ -33,8 +33,9 @@ from ._fault_base import (
     Effect,
     Fault,
     FaultKind,
-    check_interval,
     finite,
+    non_negative,
+    set_interval,
 )
 
 __all__ = [
@@ -131,9 +132,7 @@ class FrictionFault(Fault):
     viscous: float = 1.0
 
     def __post_init__(self) -> None:
-        s, e = check_interval("FrictionFault", self.start, self.end)
-        object.__setattr__(self, "start", s)
-        object.__setattr__(self, "end", e)
+        set_interval(self, "FrictionFault", self.start, self.end)
         for name in ("coulomb", "stiction", "viscous"):
             v = finite("FrictionFault", name, getattr(self, name), "")
             if v <= 0.0 and name != "viscous":
@@ -187,15 +186,11 @@ class SensorFault(Fault):
     def __post_init__(self) -> None:
         if self.sensor not in SENSORS:
             raise ValueError(f"SensorFault.sensor must be one of {SENSORS}, got {self.sensor!r}")
-        s, e = check_interval("SensorFault", self.start, self.end)
-        object.__setattr__(self, "start", s)
-        object.__setattr__(self, "end", e)
+        set_interval(self, "SensorFault", self.start, self.end)
         unit = "m" if self.sensor == "position" else "bar"
         object.__setattr__(self, "bias", finite("SensorFault", "bias", self.bias, unit))
         object.__setattr__(self, "drift", finite("SensorFault", "drift", self.drift, unit + "/s"))
-        ns = finite("SensorFault", "noise_scale", self.noise_scale, "")
-        if ns < 0.0:
-            raise ValueError(f"SensorFault.noise_scale must be >= 0, got {ns}")
+        ns = non_negative("SensorFault", "noise_scale", self.noise_scale)
         object.__setattr__(self, "noise_scale", ns)
 
     @property
@@ -257,15 +252,10 @@ class ActuatorFault(Fault):
             raise ValueError(
                 f"ActuatorFault.actuator must be one of {ACTUATORS}, got {self.actuator!r}"
             )
-        s, e = check_interval("ActuatorFault", self.start, self.end)
-        object.__setattr__(self, "start", s)
-        object.__setattr__(self, "end", e)
+        set_interval(self, "ActuatorFault", self.start, self.end)
         unit = "m" if self.actuator == "valve" else "bar"
         object.__setattr__(self, "bias", finite("ActuatorFault", "bias", self.bias, unit))
-        g = finite("ActuatorFault", "gain", self.gain, "")
-        if g < 0.0:
-            raise ValueError(f"ActuatorFault.gain must be >= 0, got {g}")
-        object.__setattr__(self, "gain", g)
+        object.__setattr__(self, "gain", non_negative("ActuatorFault", "gain", self.gain))
 
     @property
     def label(self) -> str:
