@@ -71,13 +71,14 @@ def _leak_faults(specs: Sequence[str]) -> list[Any]:
 
 
 def _cmd_simulate(a: argparse.Namespace) -> int:
+    from .experiments._output import check_output_dir, output_dir
+
+    check_output_dir(a.out, a.force)  # before the heavy imports: a refused --out costs ~0.1 s
     import numpy as np
 
     from . import NHMSParameters, SensorNoise, simulate
-    from .experiments._output import check_output_dir, output_dir
     from .experiments.recordings import write_recording
 
-    check_output_dir(a.out, a.force)
     tr = simulate(
         a.duration,
         dt=a.dt,
@@ -282,9 +283,13 @@ def _report(exc: BaseException, command: str, guard: Any) -> int:
         left = "; --out was left as it was" if command else ""
         _say(f"{prefix}: interrupted by {sig.name}{left}")
         return sig.exit_status
-    from .simulator import SimulationError
-
-    if isinstance(exc, ValueError | OSError | SimulationError):
+    # SimulationError can only have been raised if its module was loaded; importing it here
+    # would load numba (~0.5 s) into every refused command line
+    user_errors: tuple[type[BaseException], ...] = (ValueError, OSError)
+    runner = sys.modules.get(f"{__package__}._runner")
+    if runner is not None:
+        user_errors += (runner.SimulationError,)
+    if isinstance(exc, user_errors):
         _say(f"{prefix}: error: {_one_line(exc)}")
         return 2
     if isinstance(exc, MemoryError):

@@ -173,9 +173,10 @@ Snapshot = Callable[[Path], dict[str, bytes]]
 """The type of the ``snapshot`` fixture."""
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def nhms() -> NhmsRunner:
-    """Run ``nhms ARGS`` in a subprocess (the installed entry point), headless."""
+    """Run ``nhms ARGS`` in a subprocess (the installed entry point), headless; it reads the
+    environment at each call (session-scoped so that module fixtures can share one run)."""
 
     def run(*args: str, cwd: Path | None = None, timeout: float = 300.0) -> CLIRun:
         import os
@@ -204,7 +205,7 @@ def tree_snapshot(root: Path) -> dict[str, bytes]:
     }
 
 
-@pytest.fixture
+@pytest.fixture(scope="session")
 def snapshot() -> Snapshot:
     """:func:`tree_snapshot` as a fixture."""
     return tree_snapshot

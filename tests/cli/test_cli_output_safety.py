@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -12,6 +13,22 @@ import pytest
 
 if TYPE_CHECKING:
     from tests.conftest import NhmsRunner, Snapshot
+
+
+@pytest.fixture(scope="module")
+def simulated(nhms: NhmsRunner, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """One ``nhms simulate --duration 1`` result, written once: the tests that need previous
+    nhms results to start from copy it (its manifest names files and hashes, not places)."""
+    out = tmp_path_factory.mktemp("sim") / "s"
+    r = nhms("simulate", "--out", str(out), "--duration", "1", "--quiet")
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def _results_at(simulated: Path, out: Path) -> Path:
+    """nhms's results (``simulated``'s copy) at ``out``, as a previous run would leave them."""
+    shutil.copytree(simulated, out)
+    return out
 
 
 def test_force_on_empty_out_keeps_the_users_files(
@@ -28,11 +45,9 @@ def test_force_on_empty_out_keeps_the_users_files(
 
 
 def test_force_never_deletes_the_input(
-    tmp_path: Path, nhms: NhmsRunner, snapshot: Snapshot
+    tmp_path: Path, nhms: NhmsRunner, snapshot: Snapshot, simulated: Path
 ) -> None:
-    d = tmp_path / "d"
-    r = nhms("simulate", "--out", str(d), "--duration", "2", "--quiet")
-    assert r.returncode == 0, r.stderr
+    d = _results_at(simulated, tmp_path / "d")
     before = snapshot(tmp_path)
     for cmd in ("validate", "detect"):
         r = nhms(cmd, str(d / "recording.csv"), "--out", str(d), "--force", "--quiet")
@@ -62,10 +77,10 @@ def test_force_replaces_only_unchanged_nhms_results(
     tmp_path: Path,
     nhms: NhmsRunner,
     snapshot: Snapshot,
+    simulated: Path,
     change: str,
 ) -> None:
-    out = tmp_path / "s"
-    assert nhms("simulate", "--out", str(out), "--duration", "1", "--quiet").returncode == 0
+    out = _results_at(simulated, tmp_path / "s")
     first = (out / "recording.csv").read_bytes()
     r = nhms("simulate", "--out", str(out), "--duration", "1", "--seed", "3", "--force", "--quiet")
     assert r.returncode == 0, r.stderr
@@ -132,10 +147,10 @@ def _unprivileged(*args: str) -> subprocess.CompletedProcess[str]:
 
 
 @pytest.mark.skipif(sys.platform != "linux", reason="capabilities and prctl are Linux's")
-def test_force_is_all_or_nothing_without_roots_permission_override(tmp_path: Path) -> None:
-    out = tmp_path / "s"
-    r = _unprivileged("simulate", "--out", str(out), "--duration", "1", "--quiet")
-    assert r.returncode == 0, r.stderr
+def test_force_is_all_or_nothing_without_roots_permission_override(
+    tmp_path: Path, simulated: Path
+) -> None:
+    out = _results_at(simulated, tmp_path / "s")
     out.chmod(0o555)  # the user's own results, made read-only
     try:
         probe = subprocess.run(
