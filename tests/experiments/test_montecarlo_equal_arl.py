@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -47,19 +48,36 @@ CLI += ["--detectors", "cusum,mc_plugins:Shewhart", "--arl0", "0.5", "--arl0-sam
 Z999 = float(stats.norm.ppf(0.9995))
 
 
+#: the plugins, then the tree under test: the processes a test starts run the same nhms code
+_PATH = os.pathsep.join(p for p in (str(HERE), os.environ.get("PYTHONPATH", "")) if p)
+
+
 @pytest.fixture
 def plugins(monkeypatch):
     monkeypatch.syspath_prepend(str(HERE))
-    monkeypatch.setenv("PYTHONPATH", str(HERE))
+    monkeypatch.setenv("PYTHONPATH", _PATH)
     import mc_plugins
 
     return mc_plugins
 
 
-def test_columns_files_and_a_third_party_row(nhms, plugins, tmp_path: Path) -> None:
-    out = tmp_path / "b"
-    run = nhms("benchmark", "--out", str(out), *CLI)
-    assert run.returncode == 0, run.stderr
+@pytest.fixture(scope="module")
+def seeded_cli_runs(nhms, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """The small CLI benchmark at seeds 3, 3 and 4 (``--out`` a, b, c), run once for the two
+    tests below: the table and files of a run, and what its seed fixes."""
+    root = tmp_path_factory.mktemp("seeded")
+    outs = {}
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("PYTHONPATH", _PATH)
+        for name, seed in (("a", "3"), ("b", "3"), ("c", "4")):
+            run = nhms("benchmark", "--out", str(root / name), *CLI, "--seed", seed)
+            assert run.returncode == 0, run.stderr
+            outs[name] = root / name
+    return outs
+
+
+def test_columns_files_and_a_third_party_row(seeded_cli_runs: dict[str, Path]) -> None:
+    out = seeded_cli_runs["a"]
     csv = pd.read_csv(out / "equal_arl.csv")
     parquet = pd.read_parquet(out / "equal_arl.parquet")
     assert list(csv.columns[:9]) == COLUMNS == EQUAL_ARL_COLUMNS
@@ -81,12 +99,8 @@ def test_columns_files_and_a_third_party_row(nhms, plugins, tmp_path: Path) -> N
         assert len(hit) == 1 and hit.p_detect.iloc[0] == r.detection_probability
 
 
-def test_same_seed_identical_table_other_seed_not(nhms, plugins, tmp_path: Path) -> None:
-    tables = []
-    for name, seed in (("a", "3"), ("b", "3"), ("c", "4")):
-        run = nhms("benchmark", "--out", str(tmp_path / name), *CLI, "--seed", seed)
-        assert run.returncode == 0, run.stderr
-        tables.append((tmp_path / name / "equal_arl.csv").read_bytes())
+def test_same_seed_identical_table_other_seed_not(seeded_cli_runs: dict[str, Path]) -> None:
+    tables = [(seeded_cli_runs[n] / "equal_arl.csv").read_bytes() for n in ("a", "b", "c")]
     assert tables[0] == tables[1]
     assert tables[0] != tables[2]  # Shewhart's simulated calibration follows the seed
 
