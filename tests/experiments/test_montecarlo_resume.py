@@ -131,7 +131,7 @@ def _start_cluster(env: dict[str, str]) -> tuple[subprocess.Popen[str], str]:
 
 @pytest.mark.slow
 def test_killed_scheduler_keeps_finished_chunks_and_resumes(
-    nhms: NhmsRunner, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+    nhms: NhmsRunner, plugins, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """The scheduler killed mid-run ended in a FutureCancelledError traceback, all work lost."""
     env = dict(os.environ, PYTHONPATH=_PATH, NHMS_MC_GATE=f"block:{tmp_path}:3")
@@ -170,13 +170,10 @@ def test_killed_scheduler_keeps_finished_chunks_and_resumes(
             c.kill()
             c.wait()
     assert not (tmp_path / "b.checkpoint").exists()
-    env_ref = dict(env, NHMS_MC_GATE="")
-    ref = subprocess.run(
-        [sys.executable, "-m", "nhms_env.cli", *args[:2], str(tmp_path / "ref"), *args[3:],
-         "--workers", "1"],
-        capture_output=True, text=True, env=dict(env_ref, MPLBACKEND="Agg"), timeout=300,
-    )  # fmt: skip
-    assert ref.returncode == 0, ref.stderr
+    # the reference, from scratch in this process (the gate is not set here): the CLI's
+    # arguments above are _cfg(6), as the other resume tests' references
+    monkeypatch.delenv("NHMS_MC_GATE", raising=False)
+    run_benchmark(_cfg(6), out=tmp_path / "ref", workers=1, progress=False)
     _same_tables(out, tmp_path / "ref")
 
 
