@@ -28,59 +28,60 @@ import pytest  # noqa: E402
 # --- scheduling on pytest-xdist workers ------------------------------------------------------
 #
 # The README's command runs ``-n auto`` with ``--dist loadgroup --no-loadscope-reorder``
-# (pyproject's addopts). Every test module is one work unit (an ``xdist_group``), so a
-# module's fixtures are built once, on one worker, and the units start longest first: a
+# (pyproject's addopts). Every test module is one work unit (an ``xdist_group``; modules that
+# set the same ``XDIST_GROUP`` share one), so a module's fixtures (and a group's session
+# fixtures) are built once, on one worker, and the units start longest first: a
 # worker that goes idle near the end waits for a short module, never for the interrupt or
 # calibration tests (greedy longest-first list scheduling). Outside xdist the order is
 # pytest's own.
 
 #: CPU seconds of each module (setup + call + teardown of its tests, this process and the
-#: child processes it waited for: ``NHMS_TEST_CPU_LOG``, ``pytest -n 2`` at ddf169e,
-#: 2026-12-23, shared 2-core machine at load 2-6), rounded: only the order matters. A module
-#: not listed (under 5 s) counts ``DEFAULT_SECONDS_PER_TEST`` per test; tests/test_lint.py
-#: is its cold-cache mypy run (125 s CPU measured; 3 s with a warm .mypy_cache).
-#: tests/test_schedule.py checks the names.
+#: child processes it waited for: ``NHMS_TEST_CPU_LOG``, ``pytest -n 2`` at a8d3516 on a
+#: shared 2-core machine at load 6-8, 2026-12-23, then the modules this branch changed
+#: measured again alone), rounded: only the order matters. A module not listed (under 5 s)
+#: counts ``DEFAULT_SECONDS_PER_TEST`` per test; tests/test_lint.py is its cold-cache mypy
+#: run (113 s CPU measured on a fresh cache; 20 s with a warm .mypy_cache). A group of
+#: modules (``XDIST_GROUP``) costs the sum of its modules. tests/test_schedule.py checks the
+#: names.
 MODULE_SECONDS: dict[str, float] = {
-    "tests/test_lint.py": 125,
-    "tests/experiments/test_reproduce.py": 135,
-    "tests/validation/test_validation_size.py": 120,
-    "tests/test_readme.py": 115,
-    "tests/experiments/test_active.py": 112,
-    "tests/cli/test_cli_interrupts.py": 110,
-    "tests/experiments/test_montecarlo_equal_arl.py": 73,
-    "tests/experiments/test_montecarlo_cli.py": 64,
-    "tests/detectors/test_data_calibration.py": 61,
-    "tests/cli/test_cli_output_safety.py": 57,
-    "tests/test_kernel_specialisations.py": 55,
-    "tests/nhms_env/envs/test_sb3.py": 51,
-    "tests/cli/test_cli_edges.py": 44,
-    "tests/cli/test_detect_calibrate.py": 43,
-    "tests/detectors/test_peers.py": 39,
-    "tests/detectors/test_calibration_check.py": 39,
-    "tests/experiments/test_montecarlo_resume.py": 39,
-    "tests/nhms_env/envs/test_active_regression.py": 34,
+    "tests/validation/test_validation_size.py": 117,
+    "tests/test_lint.py": 115,
+    "tests/experiments/test_reproduce.py": 111,
+    "tests/test_readme.py": 108,
+    "tests/experiments/test_montecarlo_equal_arl.py": 80,
+    "tests/cli/test_cli_interrupts.py": 72,
+    "tests/nhms_env/envs/test_sb3.py": 68,
+    "tests/detectors/test_data_calibration.py": 67,
+    "tests/experiments/test_montecarlo_cli.py": 60,
+    "tests/cli/test_detect_calibrate.py": 56,
+    "tests/experiments/test_montecarlo_resume.py": 52,
+    "tests/detectors/test_calibration_check.py": 50,
+    "tests/cli/test_cli_edges.py": 48,
+    "tests/experiments/test_active.py": 47,
+    "tests/detectors/test_cusum.py": 38,
+    "tests/detectors/test_peers.py": 36,
+    "tests/test_kernel_specialisations.py": 32,
+    "tests/cli/test_cli_output_safety.py": 30,
+    "tests/detectors/test_thresholds.py": 30,
     "tests/cli/test_cli.py": 28,
-    "tests/detectors/test_thresholds.py": 27,
-    "tests/detectors/test_cusum.py": 23,
-    "tests/detectors/test_calibration.py": 23,
+    "tests/experiments/test_montecarlo_plants.py": 27,
+    "tests/detectors/test_calibration.py": 27,
+    "tests/detectors/test_glr_exact.py": 22,
+    "tests/validation/test_validation_report.py": 22,
+    "tests/nhms_env/envs/test_policy_budget.py": 21,
     "tests/validation/test_validation_whiteness.py": 21,
-    "tests/detectors/test_glr_exact.py": 19,
-    "tests/experiments/test_montecarlo_plants.py": 19,
-    "tests/nhms_env/test_threads.py": 15,
-    "tests/experiments/test_montecarlo.py": 15,
-    "tests/validation/test_validation_report.py": 14,
+    "tests/nhms_env/test_threads.py": 21,
+    "tests/test_hypothesis_profile.py": 20,
+    "tests/experiments/test_montecarlo.py": 20,
+    "tests/cli/test_cli_fuzz.py": 18,
+    "tests/nhms_env/test_simulator.py": 18,
     "tests/experiments/test_recordings.py": 14,
-    "tests/nhms_env/test_simulator.py": 14,
-    "tests/test_hypothesis_profile.py": 13,
-    "tests/cli/test_cli_fuzz.py": 13,
-    "tests/nhms_env/envs/test_policy_budget.py": 13,
-    "tests/experiments/test_montecarlo_plugins.py": 12,
-    "tests/test_api_fuzz.py": 11,
-    "tests/nhms_env/envs/test_isolator.py": 10,
+    "tests/experiments/test_montecarlo_plugins.py": 14,
     "tests/validation/test_validation_normality.py": 10,
-    "tests/nhms_env/test_fault_kinds.py": 8,
+    "tests/detectors/test_protocol.py": 10,
     "tests/test_lazy_imports.py": 8,
     "tests/nhms_env/test_simulator_limits.py": 8,
+    "tests/nhms_env/test_fault_kinds.py": 8,
     "tests/detectors/test_glrt.py": 7,
     "tests/experiments/test_montecarlo_scoring.py": 7,
     "tests/nhms_env/envs/test_diagnoser.py": 5,
@@ -93,12 +94,29 @@ def _module_of(item: pytest.Item) -> str:
     return item.nodeid.split("::", 1)[0]
 
 
+def group_of(item: pytest.Item) -> str:
+    """The item's xdist work unit: its module, or the module's ``XDIST_GROUP`` (modules that
+    share a session fixture, such as one Monte Carlo draw, name the same group so that the
+    draw is made on one worker, once)."""
+    group = getattr(getattr(item, "module", None), "XDIST_GROUP", None)
+    return str(group) if group else _module_of(item)
+
+
 def module_costs(items: list[pytest.Item]) -> dict[str, float]:
     """Estimated seconds of each collected module (the table, else per-test default)."""
     counts: dict[str, int] = {}
     for item in items:
         counts[_module_of(item)] = counts.get(_module_of(item), 0) + 1
     return {m: MODULE_SECONDS.get(m, DEFAULT_SECONDS_PER_TEST * n) for m, n in counts.items()}
+
+
+def group_costs(items: list[pytest.Item]) -> dict[str, float]:
+    """Estimated seconds of each work unit: the sum of its modules' costs."""
+    modules = module_costs(items)
+    groups: dict[str, float] = {}
+    for m, g in {_module_of(item): group_of(item) for item in items}.items():
+        groups[g] = groups.get(g, 0.0) + modules[m]
+    return groups
 
 
 @pytest.hookimpl(hookwrapper=True)
@@ -128,16 +146,17 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
 
 @pytest.hookimpl(trylast=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """One xdist group per module; on an xdist worker, the modules longest first."""
+    """One xdist group per module (or per ``XDIST_GROUP``); on an xdist worker, the groups
+    longest first."""
     for item in items:
-        item.add_marker(pytest.mark.xdist_group(_module_of(item)))
+        item.add_marker(pytest.mark.xdist_group(group_of(item)))
     if os.environ.get("PYTEST_XDIST_WORKER"):
-        cost = module_costs(items)
+        cost = group_costs(items)
         first: dict[str, int] = {}
         for i, item in enumerate(items):
-            first.setdefault(_module_of(item), i)
+            first.setdefault(group_of(item), i)
         # stable: the tests of a module keep pytest's order (its fixture-aware one)
-        items.sort(key=lambda item: (-cost[_module_of(item)], first[_module_of(item)]))
+        items.sort(key=lambda item: (-cost[group_of(item)], first[group_of(item)]))
 
 
 @dataclass(frozen=True)

@@ -25,6 +25,7 @@ def conftest(pytestconfig: pytest.Config) -> ModuleType:
 @dataclass
 class _Item:
     nodeid: str
+    module: ModuleType | None = None
 
 
 def test_every_timed_module_exists(conftest: ModuleType) -> None:
@@ -48,6 +49,31 @@ def test_module_costs_use_the_table_else_the_per_test_default(conftest: ModuleTy
         timed: conftest.MODULE_SECONDS[timed],
         "x.py": 3 * conftest.DEFAULT_SECONDS_PER_TEST,
     }
+
+
+def test_modules_naming_one_xdist_group_are_one_unit_costing_their_sum(
+    conftest: ModuleType,
+) -> None:
+    a, b = list(conftest.MODULE_SECONDS)[:2]
+    shared = ModuleType("shared")
+    shared.XDIST_GROUP = "g"  # type: ignore[attr-defined]
+    items = [_Item(f"{a}::t", shared), _Item(f"{b}::t", shared), _Item("x.py::t")]
+    assert [conftest.group_of(i) for i in items] == ["g", "g", "x.py"]
+    assert conftest.group_costs(items) == {
+        "g": conftest.MODULE_SECONDS[a] + conftest.MODULE_SECONDS[b],
+        "x.py": conftest.DEFAULT_SECONDS_PER_TEST,
+    }
+
+
+def test_the_white_noise_modules_share_one_unit() -> None:
+    # test_validation_whiteness reads test_validation_size's draws (white_noise_reports)
+    groups = []
+    for name in ("test_validation_size", "test_validation_whiteness"):
+        path = ROOT / "tests" / "validation" / f"{name}.py"
+        text = path.read_text()
+        line = next(ln for ln in text.splitlines() if ln.startswith("XDIST_GROUP = "))
+        groups.append(line)
+    assert groups[0] == groups[1], groups
 
 
 def test_collected_items_are_grouped_by_module(request: pytest.FixtureRequest) -> None:

@@ -14,7 +14,10 @@ import pytest
 from validation import ResidualReport, validate_residual
 
 RateCI = Callable[..., tuple[float, float]]
+WhiteNoiseReports = Callable[[int, int, int], list[ResidualReport]]
 ALPHA = 0.05
+#: one xdist unit with test_validation_whiteness, which reads the N = 50 and N = 1000 draws
+XDIST_GROUP = "white-noise reports"
 
 
 def _reports(n: int, reps: int, seed: int) -> list[ResidualReport]:
@@ -47,11 +50,13 @@ def test_joint_verdict_size_quick(rate_ci: RateCI) -> None:
 
 #: N = 50: the 3000 reports of the small-n p-value test below (the same null, drawn once).
 SMALL_N, SMALL_N_REPS, SMALL_N_SEED = 50, 3000, 9
+#: (n, reps, seed) of the draws test_validation_whiteness reads too (white_noise_reports)
+SHARED = {SMALL_N: (SMALL_N, SMALL_N_REPS, SMALL_N_SEED), 1000: (1000, 2000, 1010)}
 
 
 @pytest.fixture(scope="module")
-def small_n_reports() -> list[ResidualReport]:
-    return _reports(SMALL_N, SMALL_N_REPS, seed=SMALL_N_SEED)
+def small_n_reports(white_noise_reports: WhiteNoiseReports) -> list[ResidualReport]:
+    return white_noise_reports(*SHARED[SMALL_N])
 
 
 @pytest.mark.slow
@@ -59,11 +64,12 @@ def small_n_reports() -> list[ResidualReport]:
     ("n", "reps"), [(20, 2000), (SMALL_N, SMALL_N_REPS), (100, 2000), (1000, 2000), (10_000, 800)]
 )
 def test_every_verdict_has_size_at_most_alpha(
-    n: int, reps: int, rate_ci: RateCI, request: pytest.FixtureRequest
+    n: int, reps: int, rate_ci: RateCI, white_noise_reports: WhiteNoiseReports
 ) -> None:
-    # at N = 50 the reports are the p-value test's (3000, more than the 2000 of the others)
-    if n == SMALL_N:
-        reports = request.getfixturevalue("small_n_reports")
+    # at N = 50 the reports are the p-value test's (3000, more than the 2000 of the others);
+    # at N = 50 and 1000 the whiteness module's rate check reads the same draw
+    if n in SHARED:
+        reports = white_noise_reports(*SHARED[n])
     else:
         reports = _reports(n, reps, seed=10 + n)
     assert len(reports) == reps

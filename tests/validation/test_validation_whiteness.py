@@ -12,9 +12,12 @@ from statsmodels.stats.diagnostic import acorr_ljungbox
 from statsmodels.tsa.stattools import acf as sm_acf
 
 import validation
-from validation import WhitenessResult, cumulative_periodogram_test, whiteness
+from validation import ResidualReport, WhitenessResult, cumulative_periodogram_test, whiteness
 
 RateCI = Callable[..., tuple[float, float]]
+WhiteNoiseReports = Callable[[int, int, int], list[ResidualReport]]
+#: one xdist unit with test_validation_size, whose white-noise draws the rate check reads
+XDIST_GROUP = "white-noise reports"
 
 
 def ar1(phi: float, n: int, rng: np.random.Generator) -> np.ndarray:
@@ -170,10 +173,16 @@ def test_cumulative_periodogram_detects_a_weak_sinusoid() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("n", "reps"), [(50, 1500), (1000, 1500)])
-def test_white_noise_accepted_at_nominal_rate(n: int, reps: int, rate_ci: RateCI) -> None:
-    rng = np.random.default_rng(200 + n)
-    rejected = sum(not single(rng.standard_normal(n)).is_white for _ in range(reps))
+@pytest.mark.parametrize(("n", "reps", "seed"), [(50, 3000, 9), (1000, 2000, 1010)])
+def test_white_noise_accepted_at_nominal_rate(
+    n: int, reps: int, seed: int, rate_ci: RateCI, white_noise_reports: WhiteNoiseReports
+) -> None:
+    # The whiteness verdicts of test_validation_size's white-noise draws at these N (the same
+    # null, drawn once: 3000 and 2000 series where this test drew 1500 of its own); whiteness
+    # is affine-invariant, so N(3, 0.1) series are standard normal noise to it.
+    reports = white_noise_reports(n, reps, seed)
+    assert len(reports) == reps and all(r.whiteness.n == n for r in reports)
+    rejected = sum(not r.whiteness.is_white for r in reports)
     lo, hi = rate_ci(rejected, reps)
     # Simes keeps the size at most alpha; "close" means not below alpha / 2.
     assert lo <= 0.05, (rejected, lo, hi)
