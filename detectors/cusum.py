@@ -23,6 +23,7 @@ from numpy.typing import NDArray
 
 from . import _cusum_kernels, _glr_hull, _kernels  # noqa: F401  (_kernels salts numba's cache stamps before any kernel runs)
 from ._checks import as_sample, finite, positive, threshold, window_length
+from ._kernel_state import SharesKernels
 from .base import Detector
 
 __all__ = ["CUSUM", "EWMA", "GLRCUSUM", "VarianceCUSUM"]
@@ -73,7 +74,7 @@ def _refused(v: float, mu0: float, sigma: float) -> None:
 
 
 @dataclass(slots=True)
-class _ScalarState:
+class _ScalarState(SharesKernels):
     """Validated parameters and the compiled engine's array ``a = [s0, s1, *params]``.
 
     ``update`` is one call of the compiled ``*_update(v, a)`` kernel: the recursion's two
@@ -334,7 +335,7 @@ class EWMA(_Scalar2State):
 
 
 @dataclass(slots=True)
-class _GlrState:
+class _GlrState(SharesKernels):
     """Parameters and the compiled engine's arrays: ``buf`` (the window's standardised
     samples, or the two convex hulls when ``window`` is None) and ``a`` (scalars and
     parameters, see :mod:`detectors._glr_hull` and ``_cusum_kernels.glr_window_step``)."""
