@@ -39,6 +39,12 @@ def white_noise_draw(n: int, reps: int, seed: int) -> list[ResidualReport]:
 
 
 @pytest.fixture(scope="session")
+def draw_white_noise() -> WhiteNoiseReports:
+    """:func:`white_noise_draw` itself, for a draw no other test reads (not kept)."""
+    return white_noise_draw
+
+
+@pytest.fixture(scope="session")
 def white_noise_reports() -> WhiteNoiseReports:
     """:func:`white_noise_draw`, each ``(n, reps, seed)`` drawn once per session: the size of
     every verdict (test_validation_size) and the whiteness verdict's rate

@@ -11,23 +11,13 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-from validation import ResidualReport, validate_residual
+from validation import ResidualReport
 
 RateCI = Callable[..., tuple[float, float]]
 WhiteNoiseReports = Callable[[int, int, int], list[ResidualReport]]
 ALPHA = 0.05
 #: one xdist unit with test_validation_whiteness, which reads the N = 50 and N = 1000 draws
 XDIST_GROUP = "white-noise reports"
-
-
-def _reports(n: int, reps: int, seed: int) -> list[ResidualReport]:
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(reps):
-        r = validate_residual(rng.normal(3.0, 0.1, n), 1000.0)
-        assert isinstance(r, ResidualReport)
-        out.append(r)
-    return out
 
 
 def _check_sizes(reports: list[ResidualReport], rate_ci: RateCI) -> None:
@@ -43,9 +33,9 @@ def _check_sizes(reports: list[ResidualReport], rate_ci: RateCI) -> None:
         assert hi >= ALPHA / 2, (verdict, k, reps, lo, hi)
 
 
-def test_joint_verdict_size_quick(rate_ci: RateCI) -> None:
+def test_joint_verdict_size_quick(rate_ci: RateCI, draw_white_noise: WhiteNoiseReports) -> None:
     # Before: is_white and is_normal, each at alpha, joined by "and": 0.085-0.093 measured.
-    _check_sizes(_reports(200, 600, seed=1), rate_ci)
+    _check_sizes(draw_white_noise(200, 600, 1), rate_ci)
 
 
 #: N = 50: the 3000 reports of the small-n p-value test below (the same null, drawn once).
@@ -64,14 +54,18 @@ def small_n_reports(white_noise_reports: WhiteNoiseReports) -> list[ResidualRepo
     ("n", "reps"), [(20, 2000), (SMALL_N, SMALL_N_REPS), (100, 2000), (1000, 2000), (10_000, 800)]
 )
 def test_every_verdict_has_size_at_most_alpha(
-    n: int, reps: int, rate_ci: RateCI, white_noise_reports: WhiteNoiseReports
+    n: int,
+    reps: int,
+    rate_ci: RateCI,
+    white_noise_reports: WhiteNoiseReports,
+    draw_white_noise: WhiteNoiseReports,
 ) -> None:
     # at N = 50 the reports are the p-value test's (3000, more than the 2000 of the others);
     # at N = 50 and 1000 the whiteness module's rate check reads the same draw
     if n in SHARED:
         reports = white_noise_reports(*SHARED[n])
     else:
-        reports = _reports(n, reps, seed=10 + n)
+        reports = draw_white_noise(n, reps, 10 + n)
     assert len(reports) == reps
     _check_sizes(reports, rate_ci)
 
@@ -99,9 +93,9 @@ def _check_levels(
 
 
 @pytest.mark.slow
-def test_sizes_and_levels_at_1e5(rate_ci: RateCI) -> None:
+def test_sizes_and_levels_at_1e5(rate_ci: RateCI, draw_white_noise: WhiteNoiseReports) -> None:
     # Before: Lilliefors (statsmodels' table approximation) had P(p <= 0.10) = 0.17 here.
-    reports = _reports(100_000, 300, seed=8)
+    reports = draw_white_noise(100_000, 300, 8)
     _check_sizes(reports, rate_ci)
     _check_levels(reports, (0.05, 0.10, 0.20), rate_ci)
 
