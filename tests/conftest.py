@@ -47,7 +47,6 @@ MODULE_SECONDS: dict[str, float] = {
     "tests/validation/test_validation_size.py": 117,
     "tests/test_lint.py": 115,
     "tests/experiments/test_reproduce.py": 111,
-    "tests/test_readme.py": 108,
     "tests/experiments/test_reproduce_cache.py": 84,
     "tests/experiments/test_montecarlo_equal_arl.py": 80,
     "tests/cli/test_cli_interrupts.py": 72,
@@ -81,6 +80,7 @@ MODULE_SECONDS: dict[str, float] = {
     "tests/experiments/test_recordings.py": 14,
     "tests/validation/test_validation_normality.py": 13,
     "tests/nhms_env/envs/test_rl_recipe.py": 12,
+    "tests/test_readme.py": 12,  # its compare script no longer calibrates a windowed GLRT
     "tests/test_api_fuzz.py": 11,
     "tests/nhms_env/test_fault_kinds.py": 10,
     "tests/detectors/test_protocol.py": 10,

@@ -41,8 +41,8 @@ def test_the_compare_detectors_script_runs(tmp_path: Path) -> None:
     run = _run(["compare.py"], tmp_path)
     assert run.returncode == 0, run.stderr
     assert "every detector calibrated to ARL0 = 5 s" in run.stdout, run.stdout
-    for name in ("cusum", "glr_cusum_exact", "adaptive_glrt"):
-        assert re.search(rf"{name}: h1? = [\d.]+ .*measured ARL0", run.stdout), (name, run.stdout)
+    for name in ("cusum", "glr_cusum_exact", "ewma"):
+        assert re.search(rf"{name}: (h|L) = [\d.]+ .*measured ARL0", run.stdout), (name, run.stdout)
 
 
 def _property_tests(tmp_path: Path, detector_code: str) -> subprocess.CompletedProcess[str]:
