@@ -285,8 +285,15 @@ def steady_pressure(x_v: float, p: float, cL: float, kq: float) -> float:
     if x_v == 0.0:
         return 0.0
     a = kq * abs(x_v)
-    # hypot, not sqrt(a^2 + b^2): tiny openings and leakages must not underflow to 0/0.
-    u = 2.0 * cL * p / (a + math.hypot(a, 2.0 * cL * math.sqrt(p)))
+    if a == 0.0 and cL == 0.0:
+        return 0.0  # no valve flow and no leakage: the limit of cL -> 0 at kq = 0
+    # Both coefficients scaled by the power of two nearest the larger one, so that a huge
+    # leakage (2 cL p) or valve gain cannot overflow to inf/inf; scaling by a power of two is
+    # exact, so every other input gives the bits of the unscaled formula. hypot keeps tiny
+    # coefficients from underflowing to 0/0.
+    e = -math.frexp(max(a, cL))[1]
+    a, c = math.ldexp(a, e), math.ldexp(cL, e)
+    u = 2.0 * c * p / (a + math.hypot(a, 2.0 * c * math.sqrt(p)))
     u = min(u, math.sqrt(p))
     return math.copysign(p - u * u, x_v)
 

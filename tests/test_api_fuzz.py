@@ -732,6 +732,20 @@ def test_steady_state_at_extreme_pressure_is_finite() -> None:
     assert math.isfinite(y) and y == pytest.approx(prm.A / (10.0 * prm.k) * p_l)
 
 
+@pytest.mark.parametrize("cL", [1e300, 1e307, 1e308])
+def test_steady_state_with_a_huge_leakage_holds_no_pressure(cL: float) -> None:
+    # 2 cL p overflowed to inf/inf = NaN, and the error blamed the rest position
+    _, _, p_l, _ = E.steady_state(2e-4, 80.0, E.NHMSParameters(cL=cL))
+    assert 0.0 <= p_l < 1e-12
+
+
+@pytest.mark.parametrize("kq", [1e300, 1e308])
+def test_steady_state_with_a_huge_valve_gain_holds_the_supply(kq: float) -> None:
+    from nhms_env.model import steady_pressure
+
+    assert steady_pressure(2e-4, 80.0, 1e-11, kq) == pytest.approx(80.0, rel=1e-12)
+
+
 def test_tiny_alpha_gives_an_unbounded_interval_not_a_zero_division() -> None:
     rep = V.validate_residual(STREAM - STREAM.mean(), alpha=5e-324)
     assert isinstance(rep, V.ResidualReport)
