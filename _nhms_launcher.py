@@ -1,7 +1,7 @@
-"""Entry point of the ``nhms`` console script: guards the imports against interrupts.
+"""Entry point of the ``nhms`` console script (standard library only; docs/safety.md).
 
-Standard library only, so that its handler is in place milliseconds after the interpreter
-starts; :func:`nhms_env.cli.console_main` takes the signal it recorded over (docs/safety.md).
+Its first act blocks SIGINT and SIGTERM, so that the kernel holds a signal that arrives during
+the imports; :func:`nhms_env.cli.console_main` unblocks them once its guard is in place.
 """
 
 from __future__ import annotations
@@ -13,35 +13,19 @@ import sys
 __all__ = ["run"]
 
 
-class _ImportGuard:
-    """Record the first signal, then stop the imports (``received`` is read by the CLI)."""
-
-    received: int | None = None
-
-    def __call__(self, signum: int, frame: object) -> None:
-        self.received = self.received or int(signum)
-        raise KeyboardInterrupt
-
-
 def run() -> None:
     """Run ``nhms`` with the process's arguments and end the process with its status at once
     (``os._exit``), so that no signal can arrive in a long interpreter shutdown."""
-    guard = _ImportGuard()
-    for s in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(s, guard)
+    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     status = 1
     try:
         try:
             from nhms_env.cli import console_main
-
+        except Exception as exc:  # a broken installation
+            msg = " ".join(str(exc).split())
+            print(f"nhms: could not start: {type(exc).__name__}: {msg}", file=sys.stderr)
+        else:
             status = console_main()
-        except BaseException as exc:  # an interrupt, or an import it cut (numpy: ImportError)
-            if guard.received is None and not isinstance(exc, KeyboardInterrupt):
-                msg = " ".join(str(exc).split())  # a broken installation
-                print(f"nhms: could not start: {type(exc).__name__}: {msg}", file=sys.stderr)
-            else:
-                status = 128 + (guard.received or signal.SIGINT)
-                print(f"nhms: interrupted by {signal.Signals(status - 128).name}", file=sys.stderr)
         # what a normal exit releases and os._exit skips: logging, and multiprocessing's
         # finalizers (a pool's semaphores, which its resource tracker would report as leaked)
         if "logging" in sys.modules:

@@ -10,7 +10,9 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["InterruptGuard", "Interrupted", "deferred", "raise_if_received"]
+__all__ = ["SIGNALS", "InterruptGuard", "Interrupted", "deferred", "raise_if_received"]
+
+SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 class Interrupted(KeyboardInterrupt):
@@ -25,8 +27,7 @@ class Interrupted(KeyboardInterrupt):
 class InterruptGuard:
     """Record SIGINT/SIGTERM and raise :class:`Interrupted` unless deferred (``depth`` > 0).
 
-    For the main thread; it takes over a signal the console script's import guard recorded,
-    and once a signal has arrived, unraisable exceptions print nothing.
+    For the main thread; once a signal has arrived, unraisable exceptions print nothing.
     """
 
     def __init__(self) -> None:
@@ -40,8 +41,7 @@ class InterruptGuard:
 
     def __enter__(self) -> InterruptGuard:
         global _active
-        self._previous = {s: signal.signal(s, self) for s in (signal.SIGINT, signal.SIGTERM)}
-        self.received = self.received or getattr(self._previous[signal.SIGINT], "received", None)
+        self._previous = {s: signal.signal(s, self) for s in SIGNALS}
         self._unraisable, sys.unraisablehook = sys.unraisablehook, self._hook
         _active = self
         return self

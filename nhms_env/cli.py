@@ -14,7 +14,7 @@ that function returns. Exit status and standard error follow one contract:
 Results are written into a hidden temporary directory and moved into place only after the
 command has printed its last line and no interrupt was received
 (:func:`nhms_env.experiments._output.staged_outputs`). The console script enters through
-:func:`console_main` (from the small ``_nhms_launcher`` module, which guards the imports).
+:func:`console_main` (from ``_nhms_launcher``, which holds signals back during the imports).
 """
 
 from __future__ import annotations
@@ -363,12 +363,16 @@ def console_main() -> int:
     interrupt the process between its last decision and its exit; the launcher then ends the
     process at once (``os._exit``) with the returned status.
     """
-    from ._interrupts import InterruptGuard
+    import signal
+
+    from ._interrupts import SIGNALS, InterruptGuard, deferred
 
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):
             stream.reconfigure(errors="backslashreplace")  # type: ignore[union-attr]
     guard = InterruptGuard().__enter__()
+    with deferred():  # a signal the launcher held back during the imports: recorded, then raised
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, SIGNALS)
     status = _run(None, guard)
     guard.finish()
     return status

@@ -1,28 +1,24 @@
-"""Results directories that never lose a user's data and are never left half-written.
-
-A command writes into a hidden sibling of ``--out``, adds a manifest (:data:`MARKER`: size and
-SHA-256 of every file) and renames it into place, or with :func:`staged_outputs` waits for
-``commit()``. A directory is replaced or deleted only if :func:`verify` finds exactly what its
-manifest lists (docs/safety.md).
-"""
+"""Results directories that never lose a user's data and are never left half-written: written
+into a hidden sibling of ``--out`` with a manifest (:data:`MARKER`: size and SHA-256 of every
+file), renamed into place (inside :func:`staged_outputs`, at ``commit()``), and replaced or
+deleted only if :func:`verify` finds exactly what the manifest lists (docs/safety.md)."""
 
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import shutil
 import stat
 import tempfile
 import warnings
-from collections.abc import Iterable, Iterator
-from contextlib import contextmanager
-from dataclasses import dataclass
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager, suppress
+from functools import partial
 from pathlib import Path, PurePosixPath
 from typing import Any
 
 from .._interrupts import deferred, raise_if_received
-from ._json import write_json
+from ._json import read_json, write_json
 
 __all__ = ["MARKER", "OutputExistsError", "StagedOutputs", "check_name", "check_output_dir"]
 __all__ += ["nhms_version", "output_dir", "read_json", "remove", "staged_outputs", "verify"]
@@ -30,67 +26,36 @@ __all__ += ["write_json"]
 
 #: Name of the manifest nhms writes into every results directory.
 MARKER = ".nhms-output.json"
-_FORMAT, _JSON_LIMIT = "nhms-output", 16 << 20  # bytes
+_FORMAT, _READ = "nhms-output", os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK  # no wait on a FIFO
+_PathArg = str | os.PathLike[str]
 
 
 class OutputExistsError(ValueError):
     """The output directory already holds results and ``force`` was not given."""
 
 
-def read_json(path: Path, label: str) -> Any:
-    """A JSON file nhms wrote; anything else (over 16 MiB, a key twice, NaN, nested beyond the
-    recursion limit, not UTF-8, unreadable) is a ValueError naming ``label``."""
-
-    def pairs(items: list[tuple[str, Any]]) -> dict[str, Any]:
-        if len(d := dict(items)) < len(items):
-            raise ValueError("a key appears twice")
-        return d
-
-    def constant(name: str) -> Any:
-        raise ValueError(f"{name} is not JSON")
-
-    try:
-        with open(path, "rb") as f:
-            text = f.read(_JSON_LIMIT + 1)
-        if len(text) > _JSON_LIMIT:
-            raise ValueError("larger than 16 MiB")
-        return json.loads(text, object_pairs_hook=pairs, parse_constant=constant)
-    except (OSError, ValueError, RecursionError) as exc:
-        why = " ".join(str(exc).split())[:120]
-        raise ValueError(f"{label} has an unreadable or foreign {path.name} ({why})") from None
-
-
-def _digest(path: Path) -> dict[str, Any] | bool:
-    """Size and SHA-256 of a regular file, following no link; False for anything else."""
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK)  # no wait on a FIFO
-    except OSError:
-        return False
-    with os.fdopen(fd, "rb") as f:
-        if not stat.S_ISREG(os.fstat(fd).st_mode):
-            return False
-        return {"sha256": hashlib.file_digest(f, "sha256").hexdigest(), "size": f.tell()}
-
-
 def _scan(root: Path) -> dict[str, Any]:
-    """Each entry under ``root``: :func:`_digest` of a file, None for a directory."""
-    found = {}
+    """Each entry under ``root``: None for a directory, size and SHA-256 for a regular file
+    (opened following no link), False for anything else."""
+    found: dict[str, Any] = {}
     for base, dirnames, filenames in os.walk(root):
         for p in (Path(base, name) for name in dirnames + filenames):
-            real_dir = p.is_dir() and not p.is_symlink()
-            found[p.relative_to(root).as_posix()] = None if real_dir else _digest(p)
+            rel = p.relative_to(root).as_posix()
+            found[rel] = None if p.is_dir() and not p.is_symlink() else False
+            if found[rel] is False:
+                with suppress(OSError), open(os.open(p, _READ), "rb") as f:
+                    if stat.S_ISREG(os.fstat(f.fileno()).st_mode):
+                        sha = hashlib.file_digest(f, "sha256").hexdigest()
+                        found[rel] = {"sha256": sha, "size": f.tell()}
     return found
 
 
 def verify(path: Path, label: str) -> dict[str, Any]:
     """Each file under ``path`` (:func:`_scan`) if all are exactly what its manifest lists and
     every directory lets this user delete from it; else a ValueError naming ``label``."""
-    if not (path / MARKER).is_file():
-        raise ValueError(
-            f"{label} holds files that nhms did not write (it has no {MARKER}); nhms only "
-            "replaces results it wrote itself: move them away or choose another directory"
-        )
-    data = read_json(path / MARKER, label)
+    data = {"format": _FORMAT, "files": {}}  # without a manifest, every entry is foreign
+    if (path / MARKER).is_file():
+        data = read_json(path / MARKER, label)
     listed = data.get("files") if isinstance(data, dict) and data.get("format") == _FORMAT else 0
     # each entry a plain relative path, so that none can name anything outside ``path``
     if not isinstance(listed, dict) or any(
@@ -127,10 +92,7 @@ def check_name(path: Path, label: str) -> None:
 
 
 def check_output_dir(
-    out: str | os.PathLike[str],
-    force: bool = False,
-    *,
-    inputs: Iterable[str | os.PathLike[str]] = (),
+    out: _PathArg, force: bool = False, *, inputs: Iterable[_PathArg] = ()
 ) -> Path:
     """Check an output directory before any work; returns its absolute path.
 
@@ -152,9 +114,8 @@ def check_output_dir(
             "real directory: give the link's target or a new directory"
         )
     path = given.parent.resolve() / given.name if given.name else given.resolve()
-    if path == Path(path.anchor):
-        raise ValueError(f"{label} is the file-system root; choose a new directory")
-    for what, d in (("current", Path.cwd().resolve()), ("home", Path.home().resolve())):
+    cwd, home = Path.cwd().resolve(), Path.home().resolve()
+    for what, d in (("file-system root", Path(path.anchor)), ("current", cwd), ("home", home)):
         if d.is_relative_to(path):
             rel = f"the {what} directory" if d == path else f"an ancestor of the {what} directory"
             raise ValueError(f"{label} is {rel}; choose a new directory for the results")
@@ -183,74 +144,69 @@ def _delete(root: Path) -> None:
     try:
         if any(root.iterdir()):
             verify(root, repr(str(root)))
-            shutil.rmtree(root)  # follows no link
-        else:
-            root.rmdir()
-    except ValueError as exc:
+        shutil.rmtree(root)  # follows no link
+    except (OSError, ValueError) as exc:
         warnings.warn(f"{str(root)!r} was left in place: {exc}", RuntimeWarning, stacklevel=3)
 
 
+def _swap(path: Path, new: Path | None) -> None:
+    """Put ``new`` (None: nothing) in ``path``'s place: what was there goes aside whole, then
+    ``new`` is renamed in (if that fails, the old is moved back), then the old is deleted
+    (:func:`_delete`). Callers hold interrupts back (:func:`deferred`)."""
+    old = _sibling(path) if path.is_dir() and not path.is_symlink() else None
+    try:
+        if old is not None:  # results verified, or an empty directory
+            os.rename(path, old)  # onto the empty directory just made
+        if new is not None:
+            os.rename(new, path)
+    except BaseException:
+        if old is not None and not path.exists():
+            os.rename(old, path)
+        elif old is not None:
+            old.rmdir()
+        raise
+    if old is not None:
+        _delete(old)
+
+
 def remove(path: Path) -> None:
-    """Remove a directory nhms wrote: renamed aside in one step (whole or gone at every
-    moment), then deleted (:func:`_delete`); interrupts wait."""
+    """Remove a directory nhms wrote, whole or gone at every moment (:func:`_swap`)."""
     with deferred():
-        if path.is_dir() and not path.is_symlink():
-            aside = _sibling(path)
-            os.rename(path, aside)  # onto the empty directory just made
-            _delete(aside)
+        _swap(path, None)
 
 
-@dataclass(frozen=True)
-class _Staged:
-    tmp: Path
-    path: Path
-    force: bool
-    inputs: tuple[Any, ...]
-    consumes: tuple[Path, ...]
-
-    def place(self) -> None:
-        """Rename ``tmp`` to ``path`` (raising only before that, ``path`` as it was), then
-        delete the results it replaced and remove the directories it supersedes."""
-        check_output_dir(self.path, self.force, inputs=self.inputs)
-        old, there = _sibling(self.path), self.path.exists()
-        try:
-            if there:  # the results just verified, or an empty directory: set aside whole
-                os.rename(self.path, old)
-            os.rename(self.tmp, self.path)
-        except BaseException:
-            if there and not self.path.exists():
-                os.rename(old, self.path)
-            else:
-                old.rmdir()
-            raise
-        try:
-            _delete(old)
-            for p in self.consumes:
-                remove(p)
-        except OSError as exc:  # the results are in place: say what is left, do not fail
-            warnings.warn(f"the results are in place, but {exc}", RuntimeWarning, stacklevel=2)
+def _place(tmp: Path, path: Path, force: bool, inputs: tuple[Any, ...], consumes: Any) -> None:
+    """Check ``path`` again and :func:`_swap` ``tmp`` in (raising only before the rename:
+    ``path`` as it was), then :func:`remove` the directories the results supersede."""
+    check_output_dir(path, force, inputs=inputs)
+    _swap(path, tmp)
+    try:
+        for p in consumes:
+            remove(p)
+    except OSError as exc:  # the results are in place: say what is left, do not fail
+        warnings.warn(f"the results are in place, but {exc}", RuntimeWarning, stacklevel=2)
 
 
 def nhms_version() -> str:
     """The installed nhms version, recorded in every manifest and checkpoint."""
     from importlib import metadata
 
-    try:
+    with suppress(metadata.PackageNotFoundError):  # pragma: no branch
         return metadata.version("nhms")
-    except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
-        return "unknown"
+    return "unknown"  # pragma: no cover - running from a source tree
 
 
-class StagedOutputs(list[_Staged]):
-    """Finished results waiting to be moved into place; see :func:`staged_outputs`."""
+class StagedOutputs(dict[Path, Callable[[], None]]):
+    """Finished results (temporary directory: how to place it); see :func:`staged_outputs`."""
 
     def commit(self) -> None:
         """Place every staged result; a signal the guard recorded raises instead."""
         with deferred():
             raise_if_received()
             while self:
-                self[0].place()
-                del self[0]
+                tmp = next(iter(self))
+                self[tmp]()
+                del self[tmp]
 
 
 _staging: StagedOutputs | None = None
@@ -258,10 +214,10 @@ _staging: StagedOutputs | None = None
 
 @contextmanager
 def output_dir(
-    out: str | os.PathLike[str],
+    out: _PathArg,
     force: bool = False,
     *,
-    inputs: Iterable[str | os.PathLike[str]] = (),
+    inputs: Iterable[_PathArg] = (),
     immediate: bool = False,
     consumes: Iterable[Path] = (),
 ) -> Iterator[Path]:
@@ -284,15 +240,14 @@ def output_dir(
         raise_if_received()
         yield tmp
         files = {rel: v for rel, v in _scan(tmp).items() if v}  # the regular files
-        manifest = {"format": _FORMAT, "nhms": nhms_version(), "files": files}
-        (tmp / MARKER).write_text(json.dumps(manifest, indent=1) + "\n")
+        write_json(tmp / MARKER, {"format": _FORMAT, "nhms": nhms_version(), "files": files})
         raise_if_received()
         with deferred():
-            item = _Staged(tmp, path, force, inputs, tuple(consumes))
+            place = partial(_place, tmp, path, force, inputs, tuple(consumes))
             if _staging is None or immediate:
-                item.place()
+                place()
             else:
-                _staging.append(item)
+                _staging[tmp] = place
             tmp = None  # handed over
     finally:
         if tmp is not None:  # it holds only what this block wrote
@@ -313,5 +268,5 @@ def staged_outputs() -> Iterator[StagedOutputs]:
     finally:
         _staging = None
         with deferred():
-            for item in staged:
-                shutil.rmtree(item.tmp, ignore_errors=True)
+            for tmp in staged:
+                shutil.rmtree(tmp, ignore_errors=True)

@@ -68,9 +68,7 @@ def check(path: Path, fmt: str = FORMAT) -> tuple[dict[str, Any], list[str]]:
     (:func:`verify`) and its index of format ``fmt`` lists exactly the chunks it holds."""
     label = f"checkpoint {str(path)!r}"
     if not (path / INDEX).is_file():
-        raise ValueError(
-            f"{label} does not exist: there is nothing to resume (run without --resume)"
-        )
+        raise ValueError(f"{label} does not exist: nothing to resume (run without --resume)")
     held = sorted(f for f, v in verify(path, label).items() if v and f.endswith(".npz"))
     data = read_json(path / INDEX, label)
     if not (isinstance(data, dict) and data.get("format") == fmt):
@@ -85,7 +83,7 @@ def read(
 ) -> dict[Any, dict[str, np.ndarray]]:
     """The chunks (key: arrays) at ``path`` if it is whole (:func:`check`), has the fingerprint
     ``fp`` (else it is one of ``other``), and each chunk holds numbers of exactly the arrays
-    and shapes that ``shapes`` gives its key (``...``: any further dimensions)."""
+    and shapes that ``shapes`` gives its key (``...`` ending a shape: any further dimensions)."""
     data, held = check(path, fmt)
     if data.get("fingerprint") != fp:
         raise _bad(path, f"was written for {other}")

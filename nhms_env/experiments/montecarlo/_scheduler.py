@@ -1,7 +1,7 @@
 """Connect to a Dask scheduler, or say in one line why not, within a bounded time.
 
 ``distributed.Client`` waits without limit for a silent server (and reads an HTTP reply as an
-exabyte message length). A Dask scheduler writes its handshake at once, so a ``tcp://``
+exabyte message length); a Dask scheduler writes its handshake at once, so a ``tcp://``
 address is first probed with a plain socket (docs/safety.md).
 """
 
@@ -10,15 +10,34 @@ from __future__ import annotations
 import socket
 from typing import Any
 
-__all__ = ["CONNECT_TIMEOUT", "connect_client", "probe_scheduler"]
+__all__ = ["CONNECT_TIMEOUT", "connect_client"]
 
 #: Seconds to wait for a scheduler to accept a connection and answer.
 CONNECT_TIMEOUT = 10.0
 
 
-def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
-    """Check that a Dask scheduler answers at a ``tcp://`` address (others are left to
-    ``distributed``); ValueError for a malformed address, else ConnectionError saying why."""
+def _silence(host: str, port: int, timeout: float) -> str | None:
+    """Why no Dask scheduler answers at ``host:port`` within ``timeout`` s; None if one does."""
+    head, why = b"", f"no connection within {timeout:g} s"
+    try:
+        with socket.create_connection((host, port), timeout=timeout) as sock:
+            why = f"something listens there but sent nothing within {timeout:g} s; a Dask "
+            why += "scheduler answers at once: is it one?"
+            head = sock.recv(8, socket.MSG_WAITALL)
+            why = f"it answered, but not as a Dask scheduler (it sent {head!r})"
+    except TimeoutError:
+        pass
+    except OSError as exc:
+        why = f"cannot connect ({exc.strerror or exc})"
+    # a scheduler's first frame: the length of its handshake, a few hundred bytes
+    return None if len(head) == 8 and 0 < int.from_bytes(head, "little") <= 1 << 20 else why
+
+
+def connect_client(address: str, timeout: float = CONNECT_TIMEOUT) -> Any:
+    """A ``distributed.Client`` for ``address`` (a ``tcp://`` one probed first); ValueError for
+    a malformed address, else a one-line ConnectionError saying why not."""
+    import dask
+    from distributed import Client
     from distributed.comm.addressing import parse_address, parse_host_port
 
     text = address.strip() if isinstance(address, str) else ""
@@ -29,34 +48,10 @@ def probe_scheduler(address: str, timeout: float = CONNECT_TIMEOUT) -> None:
         raise ValueError(
             f"scheduler must be an address such as tcp://host:8786, got {address!r} ({exc})"
         ) from None
-    if scheme != "tcp":
-        return
-    head, why = b"", f"no connection within {timeout:g} s"
-    try:
-        with socket.create_connection((host, int(port)), timeout=timeout) as sock:
-            why = f"something listens there but sent nothing within {timeout:g} s; a Dask "
-            why += "scheduler answers at once: is it one?"
-            head = sock.recv(8, socket.MSG_WAITALL)
-            why = f"it answered, but not as a Dask scheduler (it sent {head!r})"
-    except TimeoutError:
-        pass
-    except OSError as exc:
-        why = f"cannot connect ({exc.strerror or exc})"
-    # a scheduler's first frame: the length of its handshake, a few hundred bytes
-    if len(head) == 8 and 0 < int.from_bytes(head, "little") <= 1 << 20:
-        return
-    raise ConnectionError(f"scheduler {text!r}: {why}")
-
-
-def connect_client(address: str, timeout: float = CONNECT_TIMEOUT) -> Any:
-    """A ``distributed.Client`` for ``address``, or a one-line ``ConnectionError``."""
-    import dask
-    from distributed import Client
-
-    probe_scheduler(address, timeout)
+    if scheme == "tcp" and (why := _silence(host, int(port), timeout)):
+        raise ConnectionError(f"scheduler {text!r}: {why}")
     with dask.config.set({"distributed.comm.timeouts.connect": f"{timeout}s"}):
         try:
-            return Client(address.strip(), timeout=timeout, set_as_default=False)
+            return Client(text, timeout=timeout, set_as_default=False)
         except (OSError, TimeoutError) as exc:
-            msg = " ".join(str(exc).split())
-            raise ConnectionError(f"scheduler {address!r}: {msg}") from None
+            raise ConnectionError(f"scheduler {text!r}: {' '.join(str(exc).split())}") from None
