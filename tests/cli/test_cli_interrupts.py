@@ -237,6 +237,37 @@ def test_a_destructor_failing_after_the_interrupt_prints_nothing(
     assert _everything(tmp_path) == before
 
 
+_DURING_IMPORTS = """
+import os, signal, sys
+
+class Hit:
+    # a signal while the launcher imports the command line: the kernel holds it until the
+    # CLI's guard is in place, which then ends the run
+    def find_spec(self, name, path=None, target=None):
+        if name == "nhms_env.cli":
+            os.kill(os.getpid(), signal.{sig})
+        return None
+
+sys.meta_path.insert(0, Hit())
+sys.argv = ["nhms", *sys.argv[1:]]
+from _nhms_launcher import run
+run()
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_a_signal_during_the_imports_ends_the_run(
+    tmp_path: Path, recording: Path, sig: str
+) -> None:
+    out = tmp_path / "out"
+    before = _everything(tmp_path)
+    r = _run_script(_DURING_IMPORTS.replace("{sig}", sig), recording, out)
+    assert r.returncode == 128 + getattr(signal, sig), (r.returncode, r.stderr)
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and f"interrupted by {sig}" in lines[0], r.stderr
+    assert _everything(tmp_path) == before
+
+
 def test_in_process_main_restores_the_signal_handlers(tmp_path: Path) -> None:
     handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     assert main(["simulate", "--duration", "-1", "--out", str(tmp_path / "x")]) == 2
