@@ -16,7 +16,8 @@ __all__ = ["run"]
 def run() -> None:
     """Run ``nhms`` with the process's arguments and end the process with its status at once
     (``os._exit``), so that no signal can arrive in a long interpreter shutdown."""
-    signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    if hasattr(signal, "pthread_sigmask"):  # POSIX
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     status = 1
     try:
         try:

@@ -371,8 +371,9 @@ def console_main() -> int:
         with contextlib.suppress(Exception):
             stream.reconfigure(errors="backslashreplace")  # type: ignore[union-attr]
     guard = InterruptGuard().__enter__()
-    with deferred():  # a signal the launcher held back during the imports: recorded, then raised
-        signal.pthread_sigmask(signal.SIG_UNBLOCK, SIGNALS)
+    if hasattr(signal, "pthread_sigmask"):  # one the launcher held: recorded, raised in _execute
+        with deferred():
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, SIGNALS)
     status = _run(None, guard)
     guard.finish()
     return status
