@@ -102,6 +102,24 @@ def test_no_package_module_is_over_the_size_limit() -> None:
     assert not long, f"modules over {MAX_LINES} lines (split by concept): {long}"
 
 
+#: The run-safety layer as docs/ARCHITECTURE.md names its files (section 7, "Measured").
+SAFETY_LAYER = {
+    "_nhms_launcher.py": "_nhms_launcher.py",
+    "_interrupts.py": "nhms_env/_interrupts.py",
+    "experiments/_output.py": "nhms_env/experiments/_output.py",
+    "montecarlo/_checkpoint.py": "nhms_env/experiments/montecarlo/_checkpoint.py",
+    "_scheduler.py": "nhms_env/experiments/montecarlo/_scheduler.py",
+}
+
+
+def test_the_safety_layer_is_the_size_the_architecture_doc_states() -> None:
+    doc = " ".join((ROOT / "docs" / "ARCHITECTURE.md").read_text().split())
+    sizes = {name: len((ROOT / p).read_text().splitlines()) for name, p in SAFETY_LAYER.items()}
+    stated = ", ".join(f"`{name}` {n}" for name, n in sizes.items())
+    assert f"{sum(sizes.values())} now ({stated})" in doc, (sum(sizes.values()), stated)
+    assert f"| {sum(sizes.values())} (goal 500" in doc
+
+
 def test_no_import_cycle_between_modules_of_one_package() -> None:
     assert _cycles(_same_package_graph()) == []
 
