@@ -64,12 +64,6 @@ def verify(path: Path, label: str) -> dict[str, Any]:
     ):
         raise ValueError(f"{label} has an unreadable or foreign {MARKER}; nhms will not replace it")
     found = _scan(path)
-    for d in [".", *(rel for rel, v in found.items() if v is None)]:  # now: all or nothing
-        if not os.access(path / d, os.W_OK | os.X_OK):
-            raise ValueError(
-                f"{label} cannot be replaced: its directory {d!r} is not writable, so the old "
-                "results could not be deleted; make it writable"
-            )
     expected = {p.as_posix(): None for rel in listed for p in PurePosixPath(rel).parents}
     expected |= listed | {MARKER: found.get(MARKER)}
     if foreign := [rel for rel, v in found.items() if v is False or expected.get(rel, ...) != v]:
@@ -78,6 +72,12 @@ def verify(path: Path, label: str) -> dict[str, Any]:
             f"{', '.join(foreign[:5])}{' ...' if len(foreign) > 5 else ''}; nhms only replaces "
             "results it wrote itself: move them away or choose another directory"
         )
+    for d in [".", *(rel for rel, v in found.items() if v is None)]:  # now: all or nothing
+        if not os.access(path / d, os.W_OK | os.X_OK):
+            raise ValueError(
+                f"{label} cannot be replaced: its directory {d!r} is not writable, so the old "
+                "results could not be deleted; make it writable"
+            )
     return found
 
 
@@ -140,7 +140,8 @@ def _sibling(path: Path) -> Path:
 
 
 def _delete(root: Path) -> None:
-    """Delete ``root`` if it is empty or :func:`verify` finds what nhms wrote; else warn."""
+    """Delete ``root`` if it is empty or :func:`verify` finds what nhms wrote; else, or if the
+    deletion fails, warn."""
     try:
         if any(root.iterdir()):
             verify(root, repr(str(root)))
@@ -191,9 +192,10 @@ def nhms_version() -> str:
     """The installed nhms version, recorded in every manifest and checkpoint."""
     from importlib import metadata
 
-    with suppress(metadata.PackageNotFoundError):  # pragma: no branch
+    try:
         return metadata.version("nhms")
-    return "unknown"  # pragma: no cover - running from a source tree
+    except metadata.PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return "unknown"
 
 
 class StagedOutputs(dict[Path, Callable[[], None]]):
