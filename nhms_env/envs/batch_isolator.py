@@ -6,8 +6,13 @@ Approximations, in the order they enter (docs/envs.md, "The isolator", says why 
    beta, Gaussian prior with the given relative sds) enter the predicted outputs linearly,
    through finite-difference sensitivities of bank copies around a *centre*. The centre is
    moved to the no-fault nuisance estimate (re-linearisation, the bank replayed from sample
-   0) at samples 100, 200 and 400 while nothing is detected, and at each detection from the
-   samples before the estimated onset.
+   0) at samples 100, 200, 400, 700, 800 and 900 while nothing is detected, and at each
+   detection from the samples before the estimated onset. The late ones follow a probing
+   pulse (0.6-0.85 s in the pulsed and adaptive designs): a strong pulse drives a mismatched
+   healthy plant into a regime (breakaway) where the near-rest linearisation is poor, and
+   without them the no-fault model's linearisation error was read as friction (13 of 150
+   healthy plants of the headline cell, 2 with them: benchmarks/results/active_diagnosis.md,
+   "Closed loop, third version").
 2. **Additive fault signatures.** Each fault kind's output shift is a quadratic in its
    magnitude, fitted through two copies at the centre parameters, added to the nuisance
    effect (no fault x nuisance cross terms).
@@ -73,7 +78,10 @@ __all__ = ["DEFAULT_NUISANCE", "BatchFaultIsolator"]
 
 _GRID = 101
 BLOCK = 20  #: samples per block of the sandwich temper
-RECENTRE_AT = (100, 200, 400)  #: samples at which an undetected episode is re-linearised
+#: samples at which an undetected episode is re-linearised: early, while the nuisance is being
+#: learnt near rest, and again late (700-900), after the probing pulses of the pulsed and
+#: adaptive designs (0.6-0.85 s) have moved the plant far from where it was linearised
+RECENTRE_AT = (100, 200, 400, 700, 800, 900)
 RELINEARISE_AFTER = (20, 60, 150, 400)  #: samples after a detection: signatures re-linearised
 _TIE_RTOL = 1e-6  #: beliefs within this relative distance of the largest are a tie
 _NK = len(FAULT_KINDS)
