@@ -14,7 +14,7 @@ env, also zero (plant at rest).
 
 Active env (issue 18): NHMSActiveDiagnosis-v0 in the benchmark's headline cell (full plant
 mismatch c_L 10 %, flow gain 5 %, beta 10 %, pressure noise 20 %; onset U(0, 0.5) s; a
-1000-step episode, so the isolator's re-linearisations at samples 100, 200, 400 and at each
+1000-step episode, so the isolator's re-linearisations at samples 100-900 and at each
 detection are inside the timed steps) under a small two-tone perturbation, through
 gymnasium.make and as the native vector env, each next to NHMS-v0 measured in the same run;
 the ratios are the targets (>= 0.25x single, >= 0.1x vector).

@@ -8,9 +8,9 @@ of a few decision times, where the rest of its budget goes:
   :mod:`.pulsed`) is fired once, at ``pulse_start``, by default ``max(0.6 s, latest_onset +
   onset_margin)``: after the latest onset the policy must cover, so that whatever fault the
   plant has is active when it fires (0.6 s, the pulsed design's time, for onsets up to
-  0.5 s; 0.85 s for onsets up to 0.8 s). One pulse, not two: a pulse on a healthy plant
-  under mismatch is sometimes read as friction, so every extra pulse is an extra chance of
-  that misread;
+  0.5 s; 0.85 s for onsets up to 0.8 s). One pulse, not two: a confirmatory second pulse
+  while friction leads was tried and gained nothing (benchmarks/results/active_diagnosis.md,
+  "Closed loop, third version");
 * the pulse fires only while the belief still gives friction a chance (friction at rest is
   invisible, so the belief then sits on no_fault / friction); once the belief has settled on
   a flow or sensor fault, the pulse's energy goes to the carrier, which excites the pressure
@@ -40,7 +40,16 @@ Approximations (stated, not proven):
   estimate of the onset in this episode: the policy waits as long as the prior says a fault
   may still start, and the isolator then has ``1 s - pulse_start`` to read the pulse
   (0.15 s for onsets up to 0.8 s; measured enough: friction reaches belief ~1 within 50 ms
-  of the pulse).
+  of the pulse);
+* the policy relies on the isolator re-linearising an undetected episode after the pulse
+  (samples 700, 800 and 900, :mod:`.batch_isolator`): the pulse drives a mismatched healthy
+  plant into breakaway, where the linearisation learnt near rest is poor, and before those
+  re-centres existed that error was read as friction in about 1 healthy plant in 11 of the
+  headline cell (benchmarks/results/active_diagnosis.md, "Closed loop, third version"). A
+  pulse after 0.9 s (``pulse_start`` or ``late_pulse``) gets no re-centre after it;
+* the policy does not separate leakage from valve gain: at rest the two are the same c_L
+  change, and no input within E = 0.006 separates them by itself (``design_input``'s
+  separation <= 3.1); the carrier only keeps the pressure dynamics excited for the isolator.
 """
 
 from __future__ import annotations
