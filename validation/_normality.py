@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
+import scipy.special
 import scipy.stats
 from numpy.typing import ArrayLike, NDArray
 from statsmodels.stats.diagnostic import normal_ad
@@ -137,14 +138,21 @@ class NormalityResult:
 
 
 def _estimates(std: Standardised, alpha: float) -> tuple[Estimate, Estimate, float]:
-    """Mean and sigma with their intervals, in the series' units, and the zero-mean p-value."""
+    """Mean and sigma with their intervals, in the series' units, and the zero-mean p-value.
+
+    The quantiles are the special functions behind ``scipy.stats.t`` and ``chi2`` (their
+    ``_ppf`` and ``_sf``), called directly: the same numbers bit for bit, without the ~0.1 ms
+    of argument handling per call of the distribution objects (a Monte Carlo of thousands of
+    reports pays it five times per report; tests/validation/test_validation_fast_path.py).
+    """
     n = std.z.size
+    df = n - 1
     # In the scaled units u (|u| < 1) nothing overflows; the results are scaled back exactly.
     s_u = std.sd_u * float(np.sqrt(n / (n - 1.0)))
-    t = float(scipy.stats.t.ppf(1.0 - alpha / 2.0, n - 1))
+    t = float(scipy.special.stdtrit(df, 1.0 - alpha / 2.0))
     half_u = t * s_u / np.sqrt(n)
-    chi_lo = float(scipy.stats.chi2.ppf(alpha / 2.0, n - 1))
-    chi_hi = float(scipy.stats.chi2.ppf(1.0 - alpha / 2.0, n - 1))
+    chi_lo = _chi2_ppf(alpha / 2.0, df)
+    chi_hi = _chi2_ppf(1.0 - alpha / 2.0, df)
     sigma = Estimate(
         value=std.to_units(s_u),
         low=std.to_units(s_u * np.sqrt((n - 1) / chi_hi)),
@@ -158,22 +166,49 @@ def _estimates(std: Standardised, alpha: float) -> tuple[Estimate, Estimate, flo
         high=std.to_units(std.mean_u + half_u),
         confidence=1.0 - alpha,
     )
-    mean_p = float(2.0 * scipy.stats.t.sf(abs(std.mean_u) / (s_u / np.sqrt(n)), n - 1))
+    mean_p = float(2.0 * scipy.special.stdtr(df, -(abs(std.mean_u) / (s_u / np.sqrt(n)))))
     return mean, sigma, mean_p
 
 
+def _chi2_ppf(p: float, df: int) -> float:
+    """``scipy.stats.chi2.ppf(p, df)`` for p in [0, 1] (its ``_ppf``, and its ends)."""
+    if p <= 0.0:
+        return 0.0
+    if p >= 1.0:
+        return math.inf
+    return float(2.0 * scipy.special.gammaincinv(df / 2.0, p))
+
+
+def _moments(z: NDArray[np.float64]) -> tuple[float, float]:
+    """Skewness and excess kurtosis of ``z``: ``scipy.stats.skew`` and ``kurtosis`` (biased,
+    Fisher), by the same operations in the same order (the same floats), without their
+    ~0.5 ms each of axis and NaN handling."""
+    mean = float(np.mean(z))
+    d = z - mean
+    d2 = d**2
+    m2 = float(np.mean(d2))
+    m3 = float(np.mean(d2 * d))
+    m4 = float(np.mean(d2**2))
+    if m2 <= (np.finfo(np.float64).eps * mean) ** 2:
+        return math.nan, math.nan
+    return m3 / m2**1.5, m4 / m2**2.0 - 3.0
+
+
 def _test_table(z: NDArray[np.float64]) -> pd.DataFrame:
-    rows: dict[str, tuple[float, float]] = {}
+    names = ["Anderson-Darling"]
     # statsmodels' normal_ad gives a continuous p-value (Stephens' case of estimated mean
     # and variance); scipy.stats.anderson only interpolates a table clipped at 0.15.
     ad_stat, ad_p = normal_ad(z)
-    rows["Anderson-Darling"] = (float(ad_stat), float(ad_p))
+    values = [(float(ad_stat), float(ad_p))]
     if z.size <= SHAPIRO_MAX_N:
         sw = scipy.stats.shapiro(z)
-        rows["Shapiro-Wilk"] = (float(sw.statistic), float(sw.pvalue))
-    table = pd.DataFrame.from_dict(rows, orient="index", columns=["statistic", "pvalue"])
-    table.index.name = "test"
-    return table
+        names.append("Shapiro-Wilk")
+        values.append((float(sw.statistic), float(sw.pvalue)))
+    return pd.DataFrame(
+        np.array(values, dtype=np.float64),
+        index=pd.Index(names, name="test"),
+        columns=["statistic", "pvalue"],
+    )
 
 
 def _normality_1d(
@@ -184,6 +219,7 @@ def _normality_1d(
     table = _test_table(z)
     combined = simes_pvalue(table["pvalue"].to_list())
     mean, sigma, mean_p = _estimates(std, alpha)
+    skewness, excess_kurtosis = _moments(z)
     return NormalityResult(
         name=name,
         n=int(z.size),
@@ -194,8 +230,8 @@ def _normality_1d(
         mean=mean,
         sigma=sigma,
         mean_pvalue=mean_p,
-        skewness=float(scipy.stats.skew(z)),
-        excess_kurtosis=float(scipy.stats.kurtosis(z)),
+        skewness=skewness,
+        excess_kurtosis=excess_kurtosis,
         samples=col,
     )
 

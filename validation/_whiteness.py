@@ -8,7 +8,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 import pandas as pd
-import scipy.stats
+import scipy.special
 from numpy.typing import ArrayLike, NDArray
 from statsmodels.tsa.stattools import acf as sm_acf
 from statsmodels.tsa.stattools import q_stat
@@ -168,13 +168,15 @@ def _whiteness_1d(
     # recompute it by one dot product per lag, O(N * lags).
     r = np.asarray(sm_acf(z, nlags=n_acf, fft=True), dtype=np.float64)
     q, q_p = q_stat(r[1 : max_lag + 1], n)
+    lb_p = np.asarray(q_p)[lb_lags - 1]
     ljung_box = pd.DataFrame(
-        {"lb_stat": np.asarray(q)[lb_lags - 1], "lb_pvalue": np.asarray(q_p)[lb_lags - 1]},
+        {"lb_stat": np.asarray(q)[lb_lags - 1], "lb_pvalue": lb_p},
         index=pd.Index(lb_lags, name="lag"),
     )
-    band = float(scipy.stats.norm.ppf(1.0 - alpha / 2.0)) / np.sqrt(n)
+    # scipy.stats.norm.ppf is ndtri (its _ppf) behind ~0.1 ms of argument handling
+    band = float(scipy.special.ndtri(1.0 - alpha / 2.0)) / np.sqrt(n)
     cp = periodogram_test(z, fs, alpha)
-    combined = simes_pvalue([float(ljung_box["lb_pvalue"].loc[max_lag]), cp.pvalue])
+    combined = simes_pvalue([float(lb_p[-1]), cp.pvalue])
     return WhitenessResult(
         name=name,
         n=n,
