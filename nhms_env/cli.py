@@ -108,14 +108,20 @@ def _cmd_simulate(a: argparse.Namespace) -> int:
 
 
 def _cmd_validate(a: argparse.Namespace) -> int:
-    from .experiments.recordings import parse_column_map, validate_recording
+    from .experiments._output import check_output_dir
+    from .experiments._recording_args import parse_column_map
+
+    # validate_recording's first checks, before its heavy imports: a refusal costs ~0.1 s
+    columns = parse_column_map(a.columns)
+    check_output_dir(a.out, a.force, inputs=[a.file])
+    from .experiments.recordings import validate_recording
 
     res = validate_recording(
         a.file,
         a.out,
         column=a.column,
         fs=a.fs,
-        columns=parse_column_map(a.columns),
+        columns=columns,
         force=a.force,
         alpha=a.alpha,
     )
@@ -124,12 +130,19 @@ def _cmd_validate(a: argparse.Namespace) -> int:
 
 
 def _cmd_detect(a: argparse.Namespace) -> int:
-    from .experiments.recordings import detect_recording, parse_column_map
+    from .experiments._output import check_output_dir
+    from .experiments._recording_args import check_calibration_request, parse_column_map
+
+    # detect_recording's first checks, before its heavy imports: a refusal costs ~0.1 s
+    columns = parse_column_map(a.columns)
+    check_output_dir(a.out, a.force, inputs=[a.file])
+    check_calibration_request(a.calibrate, a.arl0, a.calibrate_for, a.threshold, a.h1)
+    from .experiments.recordings import detect_recording
 
     res = detect_recording(
         a.file,
         a.out,
-        columns=parse_column_map(a.columns),
+        columns=columns,
         fs=a.fs,
         force=a.force,
         window=a.window,
@@ -155,6 +168,10 @@ def _cmd_detect(a: argparse.Namespace) -> int:
 def _cmd_benchmark(a: argparse.Namespace) -> int:
     import logging
 
+    # the checks that need no simulator, before its imports (numba, pandas: ~1 s)
+    if a.arl0_samples is not None and a.arl0 is None:
+        raise ValueError("--arl0-samples applies to the equal-ARL comparison: give --arl0 too")
+    plant_uncertainty = _plant_uncertainty(a.plant_uncertainty, a.plant_offset)
     from .experiments.montecarlo import BenchmarkConfig, run_benchmark
 
     if a.scheduler is not None:
@@ -166,8 +183,6 @@ def _cmd_benchmark(a: argparse.Namespace) -> int:
             if name.split(".")[0] == "distributed":
                 logging.getLogger(name).setLevel(logging.CRITICAL)
         logging.getLogger("distributed").setLevel(logging.CRITICAL)
-    if a.arl0_samples is not None and a.arl0 is None:
-        raise ValueError("--arl0-samples applies to the equal-ARL comparison: give --arl0 too")
     cfg = BenchmarkConfig.from_names(
         runs=a.runs,
         seed=a.seed,
@@ -175,7 +190,7 @@ def _cmd_benchmark(a: argparse.Namespace) -> int:
         detectors=a.detectors,
         valve=a.valve,
         chunk_size=a.chunk_size,
-        plant_uncertainty=_plant_uncertainty(a.plant_uncertainty, a.plant_offset),
+        plant_uncertainty=plant_uncertainty,
         in_control_from=a.in_control_from,
         arl0_s=a.arl0,
         **({} if a.arl0_samples is None else {"arl0_max_samples": a.arl0_samples}),

@@ -84,3 +84,34 @@ def test_experiments_reproduce_is_the_function_whatever_the_import_order() -> No
         "print(callable(reproduce), type(reproduce).__name__, e.reproduce is reproduce)\n"
     )
     assert out.split() == ["True", "function", "True"]
+
+
+#: Command lines refused before any data is read or simulated: the refusal needs none of
+#: the heavy libraries, so a typo costs ~0.1 s, not the ~1 s of loading them (nhms_env/cli.py).
+REFUSED_EARLY = [
+    ["validate", "{rec}", "--out", "{dir}"],  # --out holds the input
+    ["validate", "{rec}", "--out", "{dir}/o", "--columns", "p"],
+    ["detect", "{rec}", "--out", "{dir}"],
+    ["detect", "{rec}", "--out", "{dir}/o", "--calibrate", "2:1", "--arl0", "1"],
+    ["detect", "{rec}", "--out", "{dir}/o", "--arl0", "1"],
+    ["benchmark", "--out", "{dir}/o", "--arl0-samples", "1e6"],
+    ["benchmark", "--out", "{dir}/o", "--plant-uncertainty", "cL=-1"],
+    ["benchmark", "--out", "{dir}/o", "--plant-offset", "cL"],
+    ["simulate", "--out", "{dir}"],  # not empty
+]
+
+
+@pytest.mark.parametrize(
+    "argv", REFUSED_EARLY, ids=[" ".join(a[:1] + a[3:]) for a in REFUSED_EARLY]
+)
+def test_a_refused_command_line_loads_no_heavy_library(argv: list[str], tmp_path) -> None:
+    rec = tmp_path / "rec.csv"
+    rec.write_text("time,position,pressure,valve,supply\n")
+    args = [a.format(rec=rec, dir=tmp_path) for a in argv]
+    out = _run(
+        "import sys\n"
+        "from nhms_env.cli import main\n"
+        f"status = main({args!r})\n"
+        f"print(status, ' '.join(m for m in {HEAVY!r} if m in sys.modules) or '-')\n"
+    )
+    assert out.split("\n")[0] == "2 -", out

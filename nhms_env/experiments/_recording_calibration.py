@@ -24,13 +24,11 @@ if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 __all__ = [
-    "CALIBRATE_FOR",
     "MAX_ARL0_SAMPLES",
     "MIN_CALIBRATION_SAMPLES",
     "RecordingCalibration",
     "calibrate_recording",
     "check_arl0",
-    "parse_stretch",
 ]
 
 #: Fewest samples :func:`detectors.calibrate_threshold` fits its AR model on.
@@ -38,44 +36,8 @@ MIN_CALIBRATION_SAMPLES = 200
 #: Longest ARL0 [samples] the calibration is asked for: beyond it the tail fit extrapolates
 #: over more orders of magnitude than its simulated runs support (3.6e6 is an hour at 1 kHz).
 MAX_ARL0_SAMPLES = 1e10
-#: Which detectors of ``nhms detect`` a calibration applies to.
-CALIBRATE_FOR = ("both", "adaptive", "fixed")
 #: The detectors' column names and their threshold options.
 _OPTIONS = {"fixed_alarm": "--threshold", "adaptive_alarm": "--h1"}
-
-
-def parse_stretch(text: Any) -> tuple[float, float]:
-    """``"START:END"`` (or a pair of numbers) as ``(start, end)`` seconds, ``end > start``.
-
-    Raises
-    ------
-    ValueError
-        Not two finite numbers separated by one ``:``, or ``END <= START``.
-    """
-    if isinstance(text, str):
-        parts = text.split(":")
-        if len(parts) != 2:
-            raise ValueError(
-                f"--calibrate expects START:END in seconds of the recording, got {text!r}"
-            )
-        try:
-            start, end = (float(p) for p in parts)
-        except ValueError:
-            raise ValueError(
-                f"--calibrate expects START:END as two numbers of seconds, got {text!r}"
-            ) from None
-    else:
-        try:
-            start, end = (float(v) for v in text)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"calibrate must be 'START:END' or a (start, end) pair of seconds, got {text!r}"
-            ) from None
-    if not (math.isfinite(start) and math.isfinite(end)):
-        raise ValueError(f"--calibrate START:END must be finite seconds, got {text!r}")
-    if not end > start:
-        raise ValueError(f"--calibrate END must be after START, got {start:g}:{end:g}")
-    return start, end
 
 
 def check_arl0(arl0: Any, dt: float) -> float:

@@ -1,5 +1,5 @@
-"""Reading a user's recording (CSV or Parquet) and computing its leakage residual: the
-documented column names, ``--columns`` renames, and the residual with its validity.
+"""Reading a user's recording (CSV or Parquet) and computing its leakage residual with its
+validity (the documented column names and ``--columns`` renames: :mod:`._recording_args`).
 
 :mod:`.recordings` runs the ``validate`` and ``detect`` commands on what this returns.
 """
@@ -17,6 +17,7 @@ import pandas as pd
 
 from ..params import NHMSParameters
 from ..residuals import leakage_residual
+from ._recording_args import COLUMNS, parse_column_map
 
 __all__ = [
     "COLUMNS",
@@ -31,8 +32,6 @@ __all__ = [
     "write_recording",
 ]
 
-COLUMNS = ("time", "position", "pressure", "valve", "supply")
-
 
 @dataclass(frozen=True)
 class Recording:
@@ -46,84 +45,6 @@ class Recording:
     @property
     def t(self) -> np.ndarray:
         return self.data["time"]
-
-
-_TARGETS = (*COLUMNS, "fault_active", "residual")
-
-
-def _split_unquoted(text: str, sep: str, where: str) -> list[str]:
-    """Split at ``sep`` outside double quotes (quotes are kept for :func:`_unquote`)."""
-    parts: list[str] = []
-    cur: list[str] = []
-    quoted = False
-    for ch in text:
-        if ch == '"':
-            quoted = not quoted
-        if ch == sep and not quoted:
-            parts.append("".join(cur))
-            cur = []
-        else:
-            cur.append(ch)
-    if quoted:
-        raise ValueError(f"--columns {where!r} has an unterminated double quote")
-    parts.append("".join(cur))
-    return parts
-
-
-def _unquote(token: str, where: str) -> str:
-    t = token.strip()
-    if not t.startswith('"'):
-        if '"' in t:
-            raise ValueError(f'--columns {where!r}: quote the whole name, as in "my name"=new')
-        return t
-    if len(t) < 2 or not t.endswith('"') or '"' in t[1:-1].replace('""', ""):
-        raise ValueError(f'--columns {where!r}: quote the whole name, as in "my name"=new')
-    return t[1:-1].replace('""', '"')
-
-
-def parse_column_map(items: Sequence[str] | None) -> dict[str, str]:
-    """Parse ``--columns`` values into ``{name in the file: documented name}``.
-
-    Each item holds one or more comma-separated ``OLD=NEW`` pairs. ``NEW`` must be a documented
-    name (:data:`COLUMNS`, ``fault_active`` or ``residual``). ``OLD`` is the column's name as
-    the file spells it; spaces around an unquoted name are dropped, and a name in double quotes
-    is kept exactly, spaces, commas and ``=`` included (``""`` inside quotes is one quote):
-    ``--columns '"Pressure, load [bar]"=pressure'``.
-
-    Raises
-    ------
-    ValueError
-        A pair without ``=``, an empty or unterminated name, an undocumented ``NEW``, one file
-        column mapped twice, or two file columns mapped to the same name.
-    """
-    out: dict[str, str] = {}
-    for it in items or ():
-        for part in _split_unquoted(it, ",", it):
-            if not part.strip():
-                continue
-            pieces = _split_unquoted(part, "=", part)
-            if len(pieces) != 2:
-                raise ValueError(
-                    f"--columns expects OLD=NEW pairs, got {part.strip()!r} (double-quote a name "
-                    'that holds "=" or ",")'
-                )
-            old, new = (_unquote(x, part) for x in pieces)
-            if not old:
-                raise ValueError(f"--columns {part.strip()!r}: the file's column name is empty")
-            if new not in _TARGETS:
-                raise ValueError(
-                    f"--columns {part.strip()!r}: the new name must be one of {_TARGETS}"
-                )
-            if old in out and out[old] != new:
-                raise ValueError(f"--columns maps the column {old!r} twice ({out[old]}, {new})")
-            if new in out.values() and out.get(old) != new:
-                first = next(k for k, v in out.items() if v == new)
-                raise ValueError(
-                    f"--columns maps both {first!r} and {old!r} to {new!r}; a name can be given "
-                    "to one column only"
-                )
-            out[old] = new
-    return out
 
 
 def _kind(path: Path) -> str:

@@ -33,13 +33,8 @@ import pandas as pd
 from .._validate import finite_positive, number
 from ..params import NHMSParameters
 from ._output import output_dir, write_json
-from ._recording_calibration import (
-    CALIBRATE_FOR,
-    RecordingCalibration,
-    calibrate_recording,
-    check_arl0,
-    parse_stretch,
-)
+from ._recording_args import check_calibration_request
+from ._recording_calibration import RecordingCalibration, calibrate_recording, check_arl0
 from ._recording_io import (
     COLUMNS,
     LowValidityWarning,
@@ -139,32 +134,6 @@ DEFAULT_H1 = 30.0
 #: Simulated samples per calibrated detector, and bootstrap refits (calibrate_threshold's).
 DEFAULT_CALIBRATION_SAMPLES = 15_000_000
 DEFAULT_CALIBRATION_REFITS = 40
-
-
-def _check_calibration_request(
-    calibrate: Any, arl0: Any, calibrate_for: str, threshold: Any, h1: Any
-) -> tuple[float, float] | None:
-    """The stretch, after the checks that need no data: the options come together and do not
-    contradict an explicit threshold."""
-    if calibrate is None and arl0 is None:
-        return None
-    if calibrate is None:
-        raise ValueError("--arl0 needs --calibrate START:END (the fault-free stretch to use)")
-    if arl0 is None:
-        raise ValueError("--calibrate needs --arl0 SECONDS (the in-control ARL0 to calibrate to)")
-    if calibrate_for not in CALIBRATE_FOR:
-        raise ValueError(f"--calibrate-for must be one of {CALIBRATE_FOR}, got {calibrate_for!r}")
-    if threshold is not None and calibrate_for in ("both", "fixed"):
-        raise ValueError(
-            "--threshold cannot be given with --calibrate, which sets it (use --calibrate-for "
-            "adaptive to calibrate only h1)"
-        )
-    if h1 is not None and calibrate_for in ("both", "adaptive"):
-        raise ValueError(
-            "--h1 cannot be given with --calibrate, which sets it (use --calibrate-for fixed "
-            "to calibrate only the fixed threshold)"
-        )
-    return parse_stretch(calibrate)
 
 
 def _window_samples(window: Any, dt: float, n: int) -> int:
@@ -273,7 +242,7 @@ def detect_recording(
     from ._output import check_output_dir
 
     check_output_dir(out, force, inputs=[path])
-    stretch = _check_calibration_request(calibrate, arl0, calibrate_for, threshold, h1)
+    stretch = check_calibration_request(calibrate, arl0, calibrate_for, threshold, h1)
     rec = read_for_residual(Path(path), dict(columns or {}), fs)
     w = _window_samples(window, rec.dt, rec.t.size)
     arl0_s = None if stretch is None else check_arl0(arl0, rec.dt)
