@@ -40,12 +40,15 @@ import pytest  # noqa: E402
 #: shared 2-core machine at load 6-8, 2026-12-23, then the modules this branch changed
 #: measured again alone), rounded: only the order matters. A module not listed (under 5 s)
 #: counts ``DEFAULT_SECONDS_PER_TEST`` per test; tests/test_lint.py is its cold-cache mypy
-#: run (113 s CPU measured on a fresh cache; 20 s with a warm .mypy_cache). A group of
+#: run (113 s CPU measured on a fresh cache, 83 s once mypy skipped torch: 85 -> 61 s in one
+#: comparison; 20 s with a warm .mypy_cache). The white-noise modules scaled by their
+#: measured 100 -> 61 s and 15 -> 11 s when validate_residual left the scipy.stats wrappers
+#: (2026-12-24). A group of
 #: modules (``XDIST_GROUP``) costs the sum of its modules. tests/test_schedule.py checks the
 #: names.
 MODULE_SECONDS: dict[str, float] = {
-    "tests/validation/test_validation_size.py": 117,
-    "tests/test_lint.py": 115,
+    "tests/validation/test_validation_size.py": 71,
+    "tests/test_lint.py": 83,
     "tests/experiments/test_reproduce.py": 111,
     "tests/experiments/test_reproduce_cache.py": 84,
     "tests/experiments/test_montecarlo_equal_arl.py": 80,
@@ -71,7 +74,7 @@ MODULE_SECONDS: dict[str, float] = {
     "tests/nhms_env/envs/test_policy_budget.py": 21,
     "tests/nhms_env/test_threads.py": 21,
     "tests/experiments/test_montecarlo.py": 20,
-    "tests/validation/test_validation_whiteness.py": 20,
+    "tests/validation/test_validation_whiteness.py": 15,
     "tests/test_hypothesis_profile.py": 20,
     "tests/detectors/test_glr_exact.py": 19,
     "tests/nhms_env/test_simulator.py": 18,
@@ -84,7 +87,7 @@ MODULE_SECONDS: dict[str, float] = {
     "tests/test_api_fuzz.py": 11,
     "tests/nhms_env/test_fault_kinds.py": 10,
     "tests/detectors/test_protocol.py": 10,
-    "tests/test_lazy_imports.py": 8,
+    "tests/test_lazy_imports.py": 10,
     "tests/nhms_env/envs/test_isolator.py": 7,
     "tests/detectors/test_glrt.py": 7,
     "tests/experiments/test_montecarlo_scoring.py": 7,
