@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
-from scipy import linalg, special, stats
+from scipy import linalg, special
 
 from ._checks import _real, _real_array, finite, integer, positive
 
@@ -298,6 +298,10 @@ def arl_interval(
         raise ValueError("censored must have the same shape as run_lengths")
     if np.any(rl[~cens] <= w):
         raise ValueError(f"every alarmed run length must exceed warmup = {w}")
+    # here, not at module level: importing scipy.stats costs ~0.7 s, which `nhms detect`
+    # (detection metrics, no interval) would pay in every run
+    from scipy import stats
+
     alpha = 1.0 - c
     n = rl.size
     d = int(np.count_nonzero(~cens))

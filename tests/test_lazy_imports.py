@@ -115,3 +115,21 @@ def test_a_refused_command_line_loads_no_heavy_library(argv: list[str], tmp_path
         f"print(status, ' '.join(m for m in {HEAVY!r} if m in sys.modules) or '-')\n"
     )
     assert out.split("\n")[0] == "2 -", out
+
+
+def test_detection_metrics_and_a_detector_run_load_no_scipy_stats() -> None:
+    # what `nhms detect` computes on a recording: scipy.stats (~0.7 s to import) is needed
+    # only for an ARL interval (detectors.arl_interval), which detect does not compute
+    out = _run(
+        "import sys\n"
+        "import numpy as np\n"
+        "from detectors import CUSUM, arl_interval, detection_metrics\n"
+        "x = np.random.default_rng(0).standard_normal(500)\n"
+        "res = CUSUM().run(x)\n"
+        "fault = np.arange(500) >= 250\n"
+        "detection_metrics(res.alarm, fault, dt=1e-3)\n"
+        "print('scipy.stats' in sys.modules)\n"
+        "arl_interval([10.0, 20.0, 30.0])\n"
+        "print('scipy.stats' in sys.modules)\n"
+    )
+    assert out.split() == ["False", "True"]
