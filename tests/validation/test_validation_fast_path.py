@@ -12,10 +12,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 import scipy.stats
 
-from validation import ResidualReport, validate_residual
+from validation import ResidualReport, simes_pvalue, validate_residual
 from validation._scale import standardise
 
 
@@ -80,12 +81,15 @@ def _check(x: np.ndarray, alpha: float) -> ResidualReport:
     cp = r.whiteness.cumulative_periodogram
     ks = scipy.stats.kstest(cp.cumulative[:-1], "uniform")
     assert (cp.statistic, cp.pvalue) == (float(ks.statistic), float(ks.pvalue))
+    # the table as it was built before (a dict of rows), and the verdicts' combinations
     table = r.normality.table
-    assert list(table.columns) == ["statistic", "pvalue"] and table.index.name == "test"
-    assert table.dtypes.tolist() == [np.float64, np.float64]
-    assert r.whiteness.ljung_box_pvalue == float(
-        r.whiteness.ljung_box["lb_pvalue"].loc[r.whiteness.ljung_box_lag]
-    )
+    rows = {str(k): (float(v.statistic), float(v.pvalue)) for k, v in table.iterrows()}
+    before = pd.DataFrame.from_dict(rows, orient="index", columns=["statistic", "pvalue"])
+    before.index.name = "test"
+    pd.testing.assert_frame_equal(table, before)
+    white = r.whiteness
+    assert white.pvalue == simes_pvalue([white.ljung_box_pvalue, cp.pvalue])
+    assert r.normality.pvalue == simes_pvalue(table["pvalue"].to_list())
     return r
 
 
