@@ -81,7 +81,7 @@ MODULE_SECONDS: dict[str, float] = {
     "tests/cli/test_cli_fuzz.py": 18,
     "tests/experiments/test_montecarlo_plugins.py": 14,
     "tests/experiments/test_recordings.py": 14,
-    "tests/validation/test_validation_normality.py": 13,
+    "tests/validation/test_validation_normality.py": 9,
     "tests/nhms_env/envs/test_rl_recipe.py": 12,
     "tests/test_readme.py": 12,  # its compare script no longer calibrates a windowed GLRT
     "tests/test_api_fuzz.py": 11,

@@ -66,14 +66,15 @@ def test_modules_naming_one_xdist_group_are_one_unit_costing_their_sum(
 
 
 def test_the_white_noise_modules_share_one_unit() -> None:
-    # test_validation_whiteness reads test_validation_size's draws (white_noise_reports)
+    # test_validation_whiteness and _normality read test_validation_size's draws
+    # (white_noise_reports)
     groups = []
-    for name in ("test_validation_size", "test_validation_whiteness"):
+    for name in ("test_validation_size", "test_validation_whiteness", "test_validation_normality"):
         path = ROOT / "tests" / "validation" / f"{name}.py"
         text = path.read_text()
         line = next(ln for ln in text.splitlines() if ln.startswith("XDIST_GROUP = "))
         groups.append(line)
-    assert groups[0] == groups[1], groups
+    assert len(set(groups)) == 1, groups
 
 
 def test_collected_items_are_grouped_by_module(request: pytest.FixtureRequest) -> None:

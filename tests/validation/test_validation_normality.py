@@ -9,11 +9,17 @@ import pytest
 import scipy.stats
 from statsmodels.stats.diagnostic import normal_ad
 
-from validation import NormalityResult, normality, simes_pvalue
+from validation import NormalityResult, ResidualReport, normality, simes_pvalue
 
 TESTS = ["Anderson-Darling", "Shapiro-Wilk"]
 
 RateCI = Callable[..., tuple[float, float]]
+WhiteNoiseReports = Callable[[int, int, int], list[ResidualReport]]
+#: one xdist unit with test_validation_size, whose N = 1000 white-noise draw the rate check
+#: reads (tests/validation/conftest.py, white_noise_reports)
+XDIST_GROUP = "white-noise reports"
+#: (n, reps, seed) of test_validation_size's N = 1000 draw
+SHARED_1000 = (1000, 2000, 1010)
 
 
 def single(x: np.ndarray, **kwargs: object) -> NormalityResult:
@@ -71,10 +77,22 @@ def test_simes_pvalue() -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("n", "reps"), [(30, 1000), (1000, 1000), (8000, 400)])
-def test_gaussian_noise_accepted_at_nominal_rate(n: int, reps: int, rate_ci: RateCI) -> None:
-    rng = np.random.default_rng(300 + n)
-    rejected = sum(not single(rng.normal(2.0, 0.1, n)).is_normal for _ in range(reps))
+@pytest.mark.parametrize(("n", "reps"), [(30, 1000), SHARED_1000[:2], (8000, 400)])
+def test_gaussian_noise_accepted_at_nominal_rate(
+    n: int, reps: int, rate_ci: RateCI, white_noise_reports: WhiteNoiseReports
+) -> None:
+    if (n, reps) == SHARED_1000[:2]:
+        # the normality verdicts of the size test's draw (the same null, drawn once: 2000
+        # series where this test drew 1000 of its own); a report's normality is
+        # normality() of its series, and affine-invariant
+        reports = white_noise_reports(*SHARED_1000)
+        assert all(r.normality.n == n for r in reports)
+        verdicts = [r.normality.is_normal for r in reports]
+    else:
+        rng = np.random.default_rng(300 + n)
+        verdicts = [single(rng.normal(2.0, 0.1, n)).is_normal for _ in range(reps)]
+    assert len(verdicts) == reps
+    rejected = sum(not v for v in verdicts)
     lo, hi = rate_ci(rejected, reps)
     # Simes keeps the size at most alpha; "close" means not below alpha / 2.
     assert lo <= 0.05, (rejected, lo, hi)

@@ -40,7 +40,8 @@ def test_joint_verdict_size_quick(rate_ci: RateCI, draw_white_noise: WhiteNoiseR
 
 #: N = 50: the 3000 reports of the small-n p-value test below (the same null, drawn once).
 SMALL_N, SMALL_N_REPS, SMALL_N_SEED = 50, 3000, 9
-#: (n, reps, seed) of the draws test_validation_whiteness reads too (white_noise_reports)
+#: (n, reps, seed) of the draws test_validation_whiteness (and, at N = 1000,
+#: test_validation_normality) reads too (white_noise_reports)
 SHARED = {SMALL_N: (SMALL_N, SMALL_N_REPS, SMALL_N_SEED), 1000: (1000, 2000, 1010)}
 
 
