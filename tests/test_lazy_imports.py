@@ -133,3 +133,19 @@ def test_detection_metrics_and_a_detector_run_load_no_scipy_stats() -> None:
         "print('scipy.stats' in sys.modules)\n"
     )
     assert out.split() == ["False", "True"]
+
+
+@pytest.mark.parametrize("command", ["validate", "detect"])
+def test_a_recording_refused_while_reading_loads_no_numba(command: str, tmp_path) -> None:
+    # the reader needs pandas; the residual and the detectors (numba) come after the checks
+    rec = tmp_path / "rec.csv"
+    rec.write_text("time,position,pressure,valve,supply\n0,1,2,3,abc\n")
+    args = [command, str(rec), "--out", str(tmp_path / "o")]
+    out = _run(
+        "import sys\n"
+        "from nhms_env.cli import main\n"
+        f"status = main({args!r})\n"
+        "print(status, ' '.join(m for m in ('numba', 'scipy.stats', 'matplotlib')"
+        " if m in sys.modules) or '-')\n"
+    )
+    assert out.split("\n")[0] == "2 -", out

@@ -16,7 +16,6 @@ import numpy as np
 import pandas as pd
 
 from ..params import NHMSParameters
-from ..residuals import leakage_residual
 from ._recording_args import COLUMNS, parse_column_map
 
 __all__ = [
@@ -222,6 +221,9 @@ class ComputedResidual:
 def residual_of(rec: Recording, params: NHMSParameters, noise_std: float) -> ComputedResidual:
     if "residual" in rec.data:
         return ComputedResidual(rec.data["residual"], None, None)
+    # imported here: it loads numba (~0.4 s), which a file refused while reading never needs
+    from ..residuals import leakage_residual
+
     r = leakage_residual(
         rec.data["pressure"], rec.data["valve"], rec.data["supply"], params, noise_std=noise_std
     )

@@ -237,8 +237,6 @@ def detect_recording(
     RecordingDetection
         Its ``to_frame()`` is the per-sample table, ``calibration`` the calibration (or None).
     """
-    from detectors import AdaptiveGLRT, WindowedGLRT
-
     from ._output import check_output_dir
 
     check_output_dir(out, force, inputs=[path])
@@ -246,6 +244,9 @@ def detect_recording(
     rec = read_for_residual(Path(path), dict(columns or {}), fs)
     w = _window_samples(window, rec.dt, rec.t.size)
     arl0_s = None if stretch is None else check_arl0(arl0, rec.dt)
+    # after the checks of the file and the options: the detectors load numba (~0.4 s)
+    from detectors import AdaptiveGLRT, WindowedGLRT
+
     comp = residual_of(rec, params or NHMSParameters.with_base_leakage(), noise_std)
     comp.warn_if_low()
     x = comp.values
