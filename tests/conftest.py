@@ -94,6 +94,7 @@ MODULE_SECONDS: dict[str, float] = {
     "tests/nhms_env/test_simulator_limits.py": 6,
     "tests/nhms_env/envs/test_diagnoser.py": 6,
     "tests/validation/test_validation_scale.py": 5,
+    "tests/validation/test_validation_fast_path.py": 6,
     "tests/detectors/test_metrics.py": 5,
     "tests/detectors/test_calibration_family.py": 5,
     "tests/nhms_env/envs/test_envs.py": 5,
