@@ -84,3 +84,68 @@ def test_experiments_reproduce_is_the_function_whatever_the_import_order() -> No
         "print(callable(reproduce), type(reproduce).__name__, e.reproduce is reproduce)\n"
     )
     assert out.split() == ["True", "function", "True"]
+
+
+#: Command lines refused before any data is read or simulated: the refusal needs none of
+#: the heavy libraries, so a typo costs ~0.1 s, not the ~1 s of loading them (nhms_env/cli.py).
+REFUSED_EARLY = [
+    ["validate", "{rec}", "--out", "{dir}"],  # --out holds the input
+    ["validate", "{rec}", "--out", "{dir}/o", "--columns", "p"],
+    ["detect", "{rec}", "--out", "{dir}"],
+    ["detect", "{rec}", "--out", "{dir}/o", "--calibrate", "2:1", "--arl0", "1"],
+    ["detect", "{rec}", "--out", "{dir}/o", "--arl0", "1"],
+    ["benchmark", "--out", "{dir}/o", "--arl0-samples", "1e6"],
+    ["benchmark", "--out", "{dir}/o", "--plant-uncertainty", "cL=-1"],
+    ["benchmark", "--out", "{dir}/o", "--plant-offset", "cL"],
+    ["simulate", "--out", "{dir}"],  # not empty
+]
+
+
+@pytest.mark.parametrize(
+    "argv", REFUSED_EARLY, ids=[" ".join(a[:1] + a[3:]) for a in REFUSED_EARLY]
+)
+def test_a_refused_command_line_loads_no_heavy_library(argv: list[str], tmp_path) -> None:
+    rec = tmp_path / "rec.csv"
+    rec.write_text("time,position,pressure,valve,supply\n")
+    args = [a.format(rec=rec, dir=tmp_path) for a in argv]
+    out = _run(
+        "import sys\n"
+        "from nhms_env.cli import main\n"
+        f"status = main({args!r})\n"
+        f"print(status, ' '.join(m for m in {HEAVY!r} if m in sys.modules) or '-')\n"
+    )
+    assert out.split("\n")[0] == "2 -", out
+
+
+def test_detection_metrics_and_a_detector_run_load_no_scipy_stats() -> None:
+    # what `nhms detect` computes on a recording: scipy.stats (~0.7 s to import) is needed
+    # only for an ARL interval (detectors.arl_interval), which detect does not compute
+    out = _run(
+        "import sys\n"
+        "import numpy as np\n"
+        "from detectors import CUSUM, arl_interval, detection_metrics\n"
+        "x = np.random.default_rng(0).standard_normal(500)\n"
+        "res = CUSUM().run(x)\n"
+        "fault = np.arange(500) >= 250\n"
+        "detection_metrics(res.alarm, fault, dt=1e-3)\n"
+        "print('scipy.stats' in sys.modules)\n"
+        "arl_interval([10.0, 20.0, 30.0])\n"
+        "print('scipy.stats' in sys.modules)\n"
+    )
+    assert out.split() == ["False", "True"]
+
+
+@pytest.mark.parametrize("command", ["validate", "detect"])
+def test_a_recording_refused_while_reading_loads_no_numba(command: str, tmp_path) -> None:
+    # the reader needs pandas; the residual and the detectors (numba) come after the checks
+    rec = tmp_path / "rec.csv"
+    rec.write_text("time,position,pressure,valve,supply\n0,1,2,3,abc\n")
+    args = [command, str(rec), "--out", str(tmp_path / "o")]
+    out = _run(
+        "import sys\n"
+        "from nhms_env.cli import main\n"
+        f"status = main({args!r})\n"
+        "print(status, ' '.join(m for m in ('numba', 'scipy.stats', 'matplotlib')"
+        " if m in sys.modules) or '-')\n"
+    )
+    assert out.split("\n")[0] == "2 -", out
