@@ -184,9 +184,14 @@ def test_swallowed_interrupt_still_ends_the_run(
     recording: Path,
     sig: str,
 ) -> None:
-    out = tmp_path / "out"
+    _ends_the_run(_SWALLOW, sig, tmp_path, recording)
+
+
+def _ends_the_run(script: str, sig: str, tmp_path: Path, recording: Path) -> None:
+    """``script`` (a launcher run with ``{sig}`` in it) ends with one line and 128 + sig,
+    leaving ``tmp_path`` as it was."""
     before = _everything(tmp_path)
-    r = _run_script(_SWALLOW.replace("{sig}", sig), recording, out)
+    r = _run_script(script.replace("{sig}", sig), recording, tmp_path / "out")
     assert r.returncode == 128 + getattr(signal, sig), (r.returncode, r.stderr)
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and f"interrupted by {sig}" in lines[0], r.stderr
@@ -259,13 +264,7 @@ run()
 def test_a_signal_during_the_imports_ends_the_run(
     tmp_path: Path, recording: Path, sig: str
 ) -> None:
-    out = tmp_path / "out"
-    before = _everything(tmp_path)
-    r = _run_script(_DURING_IMPORTS.replace("{sig}", sig), recording, out)
-    assert r.returncode == 128 + getattr(signal, sig), (r.returncode, r.stderr)
-    lines = r.stderr.strip().splitlines()
-    assert len(lines) == 1 and f"interrupted by {sig}" in lines[0], r.stderr
-    assert _everything(tmp_path) == before
+    _ends_the_run(_DURING_IMPORTS, sig, tmp_path, recording)
 
 
 def test_in_process_main_restores_the_signal_handlers(tmp_path: Path) -> None:
