@@ -208,11 +208,16 @@ def _terminate(ex: Any) -> None:
     # With the workers gone nothing reads the task queue: its feeder thread must not wait to
     # flush it. Waiting for the manager thread then lets the queues (and their named
     # semaphores) be freed before the CLI's os._exit, instead of being reported as leaked
-    # by multiprocessing's resource tracker.
+    # by multiprocessing's resource tracker; but a bounded wait, since a worker terminated
+    # while it held a queue's lock can leave that thread waiting for ever (a Ctrl-C once
+    # hung a benchmark this way).
     queue = getattr(ex, "_call_queue", None)
     if queue is not None:
         queue.cancel_join_thread()
-    ex.shutdown(wait=True, cancel_futures=True)
+    manager = getattr(ex, "_executor_manager_thread", None)
+    ex.shutdown(wait=False, cancel_futures=True)
+    if manager is not None:
+        manager.join(timeout=5.0)
 
 
 def _processes(
