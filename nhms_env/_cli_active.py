@@ -51,7 +51,7 @@ def add_parser(sub: Any, add_out: Callable[[argparse.ArgumentParser], None]) -> 
         required=True,
         metavar="SPEC[,SPEC...]",
         help="comma-separated policies, each once: passive, random, sinusoid, prbs, pulsed, "
-        "designed, package.module:Class, an nhms.policies entry point, or sb3:PATH.zip",
+        "designed, adaptive, package.module:Class, an nhms.policies entry point, or sb3:PATH.zip",
     )
     positive = _number(float, lambda v: math.isfinite(v) and v > 0, "a positive number")
     count = _number(int, lambda v: v >= 1, "a positive integer")

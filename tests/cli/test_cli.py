@@ -32,6 +32,15 @@ def test_subcommand_help(name: str, capsys: pytest.CaptureFixture[str]) -> None:
     assert "--out" in capsys.readouterr().out
 
 
+def test_active_help_lists_every_built_in_policy(capsys: pytest.CaptureFixture[str]) -> None:
+    from nhms_env.envs import policy_names
+
+    assert main(["active", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    missing = [n for n in policy_names() if f" {n}," not in text]
+    assert not missing, f"`nhms active --help` does not list {missing}"
+
+
 def test_usage_error_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["simulate", "--duration", "-1", "--out", "x"]) == 2
     err = capsys.readouterr().err.strip()
