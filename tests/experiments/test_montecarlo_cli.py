@@ -1,5 +1,6 @@
 """``nhms benchmark`` at its edges, through the real entry point: Ctrl-C, services that are
-not Dask schedulers, absurd sizes, a one-run benchmark, repeated names."""
+not Dask schedulers, absurd sizes, a one-run benchmark, repeated names. The Ctrl-C test's
+children run with faulthandler on and print their stacks if they hang (tests/_child_stacks.py)."""
 
 from __future__ import annotations
 
@@ -19,6 +20,7 @@ import numpy as np
 import pandas as pd
 import psutil
 import pytest
+from _child_stacks import communicate, env
 
 if TYPE_CHECKING:
     from tests.conftest import NhmsRunner
@@ -52,7 +54,7 @@ def test_ctrl_c_stops_at_once_and_writes_nothing(tmp_path: Path, target: str, wo
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
-        env=dict(os.environ, MPLBACKEND="Agg"),
+        env=env(MPLBACKEND="Agg"),
     )
     try:
         parent = psutil.Process(p.pid)
@@ -74,7 +76,7 @@ def test_ctrl_c_stops_at_once_and_writes_nothing(tmp_path: Path, target: str, wo
             os.killpg(p.pid, signal.SIGINT)
         else:
             p.send_signal(signal.SIGINT)
-        _, err = p.communicate(timeout=60)
+        _, err = communicate(p, 60)
         elapsed = time.monotonic() - t0
     finally:
         if p.poll() is None:
