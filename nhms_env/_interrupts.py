@@ -10,25 +10,15 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-__all__ = ["SIGNALS", "InterruptGuard", "Interrupted", "deferred", "raise_if_received"]
+__all__ = ["SIGNALS", "InterruptGuard", "deferred", "raise_if_received"]
 
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
-class Interrupted(KeyboardInterrupt):
-    """The run was interrupted by ``signum``; ``name`` e.g. "SIGINT", ``exit_status`` 128+n."""
-
-    def __init__(self, signum: int) -> None:
-        super().__init__(signum)
-        self.name = signal.Signals(signum).name
-        self.exit_status = 128 + signum
-
-
 class InterruptGuard:
-    """Record SIGINT/SIGTERM and raise :class:`Interrupted` unless deferred (``depth`` > 0).
-
-    For the main thread; once a signal has arrived, unraisable exceptions print nothing.
-    """
+    """Record the first SIGINT/SIGTERM (``received``: its number) and raise KeyboardInterrupt
+    unless deferred (``depth`` > 0). For the main thread; once a signal has arrived,
+    unraisable exceptions print nothing."""
 
     def __init__(self) -> None:
         self.received: int | None = None
@@ -37,7 +27,7 @@ class InterruptGuard:
     def __call__(self, signum: int, frame: object) -> None:
         self.received = self.received or int(signum)
         if self.depth == 0:
-            raise Interrupted(signum)
+            raise KeyboardInterrupt(self.received)
 
     def __enter__(self) -> InterruptGuard:
         global _active
@@ -56,11 +46,6 @@ class InterruptGuard:
         if self.received is None and not isinstance(unraisable.exc_value, KeyboardInterrupt):
             self._unraisable(unraisable)
 
-    def check(self) -> None:
-        """Raise :class:`Interrupted` if a signal has been received (even if swallowed)."""
-        if self.received is not None:
-            raise Interrupted(self.received)
-
     def finish(self) -> None:
         """From now on only record signals: the run has decided its outcome."""
         self.depth += 1
@@ -70,9 +55,9 @@ _active: InterruptGuard | None = None
 
 
 def raise_if_received() -> None:
-    """Raise :class:`Interrupted` if the active guard has recorded a signal."""
-    if _active is not None:
-        _active.check()
+    """Raise KeyboardInterrupt if the active guard has recorded a signal (even one swallowed)."""
+    if _active is not None and _active.received is not None:
+        raise KeyboardInterrupt(_active.received)
 
 
 @contextmanager
@@ -83,7 +68,8 @@ def deferred() -> Iterator[None]:
     if guard is None and threading.current_thread() is threading.main_thread():
         with InterruptGuard() as guard, deferred():
             yield
-        guard.check()
+        if guard.received is not None:
+            raise KeyboardInterrupt(guard.received)
     elif guard is None:
         yield
     else:

@@ -283,7 +283,7 @@ def _warning_line(command: str, w: warnings.WarningMessage) -> str:
 
 def _report(exc: BaseException, command: str, guard: Any) -> int:
     """The exit status for ``exc``, after one line on stderr."""
-    from ._interrupts import Interrupted
+    import signal
 
     prefix = f"nhms {command}" if command else "nhms"
     if os.environ.get("NHMS_DEBUG") and not isinstance(exc, KeyboardInterrupt):
@@ -294,10 +294,10 @@ def _report(exc: BaseException, command: str, guard: Any) -> int:
     # extension module interrupted inside its initialisation reports ImportError, not
     # KeyboardInterrupt (numpy and numba load lazily, inside the command).
     if isinstance(exc, KeyboardInterrupt) or isinstance(received, int):
-        sig = exc if isinstance(exc, Interrupted) else Interrupted(received or 2)
+        signum = received or signal.SIGINT  # the guard records the signal it raises
         left = "; --out was left as it was" if command else ""
-        _say(f"{prefix}: interrupted by {sig.name}{left}")
-        return sig.exit_status
+        _say(f"{prefix}: interrupted by {signal.Signals(signum).name}{left}")
+        return 128 + signum
     # SimulationError can only have been raised if its module was loaded; importing it here
     # would load numba (~0.5 s) into every refused command line
     user_errors: tuple[type[BaseException], ...] = (ValueError, OSError)
@@ -319,11 +319,10 @@ def _report(exc: BaseException, command: str, guard: Any) -> int:
 
 
 def _execute(argv: Sequence[str] | None, guard: Any, state: dict[str, str]) -> int:
-    from ._interrupts import deferred
+    from ._interrupts import deferred, raise_if_received
     from .experiments._output import staged_outputs
 
-    if guard is not None:
-        guard.check()  # a signal during the imports that something swallowed
+    raise_if_received()  # a signal during the imports that something swallowed
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2, its line already printed)

@@ -21,7 +21,7 @@ from .._interrupts import deferred, raise_if_received
 from ._json import read_json, write_json
 
 __all__ = ["MARKER", "OutputExistsError", "StagedOutputs", "check_name", "check_output_dir"]
-__all__ += ["nhms_version", "output_dir", "read_json", "remove", "staged_outputs", "verify"]
+__all__ += ["nhms_version", "output_dir", "read_json", "staged_outputs", "swap", "verify"]
 __all__ += ["write_json"]
 
 #: Name of the manifest nhms writes into every results directory.
@@ -150,42 +150,37 @@ def _delete(root: Path) -> None:
         warnings.warn(f"{str(root)!r} was left in place: {exc}", RuntimeWarning, stacklevel=3)
 
 
-def _swap(path: Path, new: Path | None) -> None:
-    """Put ``new`` (None: nothing) in ``path``'s place: what was there goes aside whole, then
-    ``new`` is renamed in (if that fails, the old is moved back), then the old is deleted
-    (:func:`_delete`). Callers hold interrupts back (:func:`deferred`)."""
-    old = _sibling(path) if path.is_dir() and not path.is_symlink() else None
-    try:
-        if old is not None:  # results verified, or an empty directory
-            os.rename(path, old)  # onto the empty directory just made
-        if new is not None:
-            os.rename(new, path)
-    except BaseException:
-        if old is not None and not path.exists():
-            os.rename(old, path)
-        elif old is not None:
-            old.rmdir()
-        raise
-    if old is not None:
-        _delete(old)
-
-
-def remove(path: Path) -> None:
-    """Remove a directory nhms wrote, whole or gone at every moment (:func:`_swap`)."""
+def swap(path: Path, new: Path | None = None) -> None:
+    """Put ``new`` (None: nothing) in ``path``'s place, signals held back (:func:`deferred`):
+    what was there goes aside whole, then ``new`` is renamed in (if that fails, the old is
+    moved back), then the old is deleted (:func:`_delete`)."""
     with deferred():
-        _swap(path, None)
+        old = _sibling(path) if path.is_dir() and not path.is_symlink() else None
+        try:
+            if old is not None:  # results verified, or an empty directory
+                os.rename(path, old)  # onto the empty directory just made
+            if new is not None:
+                os.rename(new, path)
+        except BaseException:
+            if old is not None and not path.exists():
+                os.rename(old, path)
+            elif old is not None:
+                old.rmdir()
+            raise
+        if old is not None:
+            _delete(old)
 
 
 def _place(tmp: Path, path: Path, force: bool, inputs: tuple[Any, ...], consumes: Any) -> None:
-    """Check ``path`` again and :func:`_swap` ``tmp`` in (raising only before the rename:
-    ``path`` as it was), then :func:`remove` the directories the results supersede."""
+    """Check ``path`` again and :func:`swap` ``tmp`` in (raising only before the rename: ``path``
+    as it was), then remove the directories the results supersede."""
     check_output_dir(path, force, inputs=inputs)
-    _swap(path, tmp)
-    try:
-        for p in consumes:
-            remove(p)
-    except OSError as exc:  # the results are in place: say what is left, do not fail
-        warnings.warn(f"the results are in place, but {exc}", RuntimeWarning, stacklevel=2)
+    swap(path, tmp)
+    for p in consumes:
+        try:
+            swap(p)
+        except OSError as exc:  # the results are in place: say what is left, do not fail
+            warnings.warn(f"the results are in place, but {exc}", RuntimeWarning, stacklevel=2)
 
 
 def nhms_version() -> str:
@@ -205,10 +200,9 @@ class StagedOutputs(dict[Path, Callable[[], None]]):
         """Place every staged result; a signal the guard recorded raises instead."""
         with deferred():
             raise_if_received()
-            while self:
-                tmp = next(iter(self))
+            for tmp in list(self):
                 self[tmp]()
-                del self[tmp]
+                del self[tmp]  # placed: no longer this block's to clean up
 
 
 _staging: StagedOutputs | None = None
@@ -228,7 +222,7 @@ def output_dir(
     ``out``, ``force``, ``inputs``: as :func:`check_output_dir`, run before the block and
     again before the rename. Inside :func:`staged_outputs` the result waits for ``commit()``
     unless ``immediate`` (recovery data that must outlive the error ending the command).
-    Once it is in place, the nhms directories ``consumes`` are removed (:func:`remove`). An
+    Once it is in place, the nhms directories ``consumes`` are removed (:func:`swap`). An
     exception or interrupt removes the temporary directory and nothing else.
     """
     inputs = tuple(inputs)

@@ -1,12 +1,12 @@
-"""Finished chunks of a policy comparison kept for ``resume``, in the detector benchmark's
-checkpoint store (:mod:`nhms_env.experiments.montecarlo._checkpoint`, by the same rules)."""
+"""A policy comparison's finished chunks, kept for ``resume`` in the checkpoint store
+(:mod:`nhms_env.experiments._checkpoint`), by the detector benchmark's rules."""
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Any
 
-from ..montecarlo._checkpoint import checkpoint_path, digest, read, write
+from .._checkpoint import checkpoint_path, digest, read, write
 from ._chunk import EPISODE_ARRAYS
 from ._config import ActiveConfig
 

@@ -65,7 +65,7 @@ def _prior(
         if ckpt is None:
             raise ValueError("resume needs a checkpoint: give out (or checkpoint)")
         if whole_only:  # before calibrating: the configuration as given must match too
-            data, _ = _checkpoint.check(ckpt)
+            data, _ = _checkpoint.check(ckpt, _checkpoint.FORMAT)
             if data.get("given") != _checkpoint.fingerprint(cfg):
                 _checkpoint.load(ckpt, cfg)  # raises, naming what differs
             return []
@@ -129,7 +129,7 @@ def run_benchmark(
     KeyboardInterrupt
         At once on Ctrl-C (workers stopped, nothing written).
     """
-    from .._output import check_name, check_output_dir, output_dir, remove
+    from .._output import check_name, check_output_dir, output_dir, swap
 
     if not isinstance(config, BenchmarkConfig):
         raise ValueError(f"config must be a BenchmarkConfig, got {config!r}")
@@ -199,5 +199,5 @@ def run_benchmark(
         with output_dir(out, force, consumes=consumed) as tmp:
             res.write(tmp)
     elif resume and ckpt is not None:
-        remove(ckpt)
+        swap(ckpt)  # removed, whole or gone at every moment
     return res
