@@ -14,7 +14,8 @@ that function returns. Exit status and standard error follow one contract:
 Results are written into a hidden temporary directory and moved into place only after the
 command has printed its last line and no interrupt was received
 (:func:`nhms_env.experiments._output.staged_outputs`). The console script enters through
-:func:`console_main` (from ``_nhms_launcher``, which holds signals back during the imports).
+:func:`console_main` (from ``_nhms_launcher``, whose interrupt guard is in place before the
+imports).
 """
 
 from __future__ import annotations
@@ -319,7 +320,8 @@ def _report(exc: BaseException, command: str, guard: Any) -> int:
 
 
 def _execute(argv: Sequence[str] | None, guard: Any, state: dict[str, str]) -> int:
-    from ._interrupts import deferred, raise_if_received
+    from _nhms_launcher import deferred, raise_if_received
+
     from .experiments._output import staged_outputs
 
     raise_if_received()  # a signal during the imports that something swallowed
@@ -362,7 +364,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     Called in the main thread, it handles SIGINT and SIGTERM while it runs (and restores the
     previous handlers when it returns).
     """
-    from ._interrupts import InterruptGuard
+    from _nhms_launcher import InterruptGuard
 
     if threading.current_thread() is not threading.main_thread():
         return _run(argv, None)
@@ -370,24 +372,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run(argv, guard)
 
 
-def console_main() -> int:
-    """The console script's body: like :func:`main`, but the handlers stay for the exit.
+def console_main(guard: Any) -> int:
+    """The console script's body: like :func:`main`, under the launcher's ``guard``, which
+    stays for the exit.
 
-    After the results are in place the handlers only record signals, so that nothing can
+    After the results are in place the guard only records signals, so that nothing can
     interrupt the process between its last decision and its exit; the launcher then ends the
     process at once (``os._exit``) with the returned status.
     """
-    import signal
-
-    from ._interrupts import SIGNALS, InterruptGuard, deferred
-
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):
             stream.reconfigure(errors="backslashreplace")  # type: ignore[union-attr]
-    guard = InterruptGuard().__enter__()
-    if hasattr(signal, "pthread_sigmask"):  # one the launcher held: recorded, raised in _execute
-        with deferred():
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, SIGNALS)
     status = _run(None, guard)
     guard.finish()
     return status

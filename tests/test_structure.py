@@ -102,12 +102,13 @@ def test_no_package_module_is_over_the_size_limit() -> None:
     assert not long, f"modules over {MAX_LINES} lines (split by concept): {long}"
 
 
-#: The run-safety layer as docs/ARCHITECTURE.md names its files (section 7, "Measured").
+#: The run-safety layer as docs/ARCHITECTURE.md names its files (section 7, "Measured"): the
+#: launcher with the interrupt guard, the output directories, the chunk store, the scheduler
+#: probe (the chunk encodings, montecarlo/ and active/_checkpoint.py, are each run's own).
 SAFETY_LAYER = {
     "_nhms_launcher.py": "_nhms_launcher.py",
-    "_interrupts.py": "nhms_env/_interrupts.py",
     "experiments/_output.py": "nhms_env/experiments/_output.py",
-    "montecarlo/_checkpoint.py": "nhms_env/experiments/montecarlo/_checkpoint.py",
+    "experiments/_checkpoint.py": "nhms_env/experiments/_checkpoint.py",
     "_scheduler.py": "nhms_env/experiments/montecarlo/_scheduler.py",
 }
 

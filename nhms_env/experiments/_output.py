@@ -17,7 +17,8 @@ from functools import partial
 from pathlib import Path, PurePosixPath
 from typing import Any
 
-from .._interrupts import deferred, raise_if_received
+from _nhms_launcher import deferred, raise_if_received
+
 from ._json import read_json, write_json
 
 __all__ = ["MARKER", "OutputExistsError", "StagedOutputs", "check_name", "check_output_dir"]
