@@ -324,7 +324,7 @@ def _execute(argv: Sequence[str] | None, guard: Any, state: dict[str, str]) -> i
 
     from .experiments._output import staged_outputs
 
-    raise_if_received()  # a signal during the imports that something swallowed
+    raise_if_received()  # a signal the guard recorded during the imports, or one swallowed
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2, its line already printed)

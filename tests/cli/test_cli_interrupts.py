@@ -244,8 +244,8 @@ _DURING_IMPORTS = """
 import os, signal, sys
 
 class Hit:
-    # a signal while the launcher imports the command line: the kernel holds it until the
-    # CLI's guard is in place, which then ends the run
+    # a signal while the launcher imports the command line: its guard, entered first,
+    # records it, and the command line then ends the run
     def find_spec(self, name, path=None, target=None):
         if name == "nhms_env.cli":
             os.kill(os.getpid(), signal.{sig})
