@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import signal
 import sys
-import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -69,6 +68,8 @@ def raise_if_received() -> None:
 def deferred() -> Iterator[None]:
     """Only record SIGINT/SIGTERM while a short section runs (nestable). Without a guard (nhms
     as a library) a guard is entered for the section, and raises the signal when it ends."""
+    import threading  # here, not at the top: this module loads before the guard is in place
+
     guard = _active
     if guard is None and threading.current_thread() is threading.main_thread():
         with InterruptGuard() as guard, deferred():
