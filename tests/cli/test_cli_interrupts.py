@@ -11,6 +11,8 @@ that a rare crash or hang says where it was.
 
 from __future__ import annotations
 
+import os
+import resource
 import shutil
 import signal
 import subprocess
@@ -50,6 +52,17 @@ def _handles_sigterm(pid: int) -> bool:
     return False
 
 
+def _cpu(pid: int | None = None) -> float:
+    """CPU seconds (user + system) that ``pid`` has used so far (/proc/PID/stat), or without
+    ``pid``, that the children this process has waited for used."""
+    if pid is None:
+        r = resource.getrusage(resource.RUSAGE_CHILDREN)
+        return r.ru_utime + r.ru_stime
+    with open(f"/proc/{pid}/stat") as f:
+        utime, stime = f.read().rpartition(")")[2].split()[11:13]
+    return (int(utime) + int(stime)) / os.sysconf("SC_CLK_TCK")
+
+
 def _nhms_command() -> list[str]:
     exe = Path(sys.executable).with_name("nhms")  # as the conftest's nhms fixture runs it
     return [str(exe)] if exe.exists() else [sys.executable, "-m", "nhms_env.cli"]
@@ -85,15 +98,17 @@ def _interrupt_many(args: list[str], root: Path, tries: int, force_every: int) -
     # How long an uninterrupted run takes here, from the handler's installation to the exit:
     # the shorter of two, as the first may compile numba's kernels into an empty cache (a
     # fresh environment running this module first), which would put most tries after the exit.
-    spans = []
+    spans, cpus = [], []
     for _ in range(2):
         if out.exists():
             shutil.rmtree(out)
+        cpu0 = _cpu()
         p, ready = _start([*args, "--out", str(out)], root)
         _, err = communicate(p, HANG)
         assert p.returncode == 0, err
         spans.append(time.monotonic() - ready)
-    span = min(spans)
+        cpus.append(_cpu() - cpu0)
+    span, cpu_run = min(spans), min(cpus)
     complete = _everything(root)  # the folder after an uninterrupted run: --out alone, whole
     outcomes: Counter[str] = Counter()
     for i in range(tries):
@@ -108,10 +123,12 @@ def _interrupt_many(args: list[str], root: Path, tries: int, force_every: int) -
         sig = signal.SIGINT if i % 2 == 0 else signal.SIGTERM
         delay = 1.1 * span * (i + 0.5) / tries
         extra = ["--force"] if replace else []
+        cpu0 = _cpu()
         p, ready = _start([*args, "--out", str(out), *extra], root)
         time.sleep(max(0.0, ready + delay - time.monotonic()))
         sent = p.poll() is None
         if sent:
+            cpu_at_signal = _cpu(p.pid)  # a zombie's too: it is reaped only below
             p.send_signal(sig)
         stdout, stderr = communicate(p, HANG)
         lines = stderr.strip().splitlines()
@@ -123,13 +140,18 @@ def _interrupt_many(args: list[str], root: Path, tries: int, force_every: int) -
             outcomes["finished before the signal" if not sent else "signal after the commit"] += 1
             assert p.returncode == 0 and "wrote" in stdout, (p.returncode, stdout, stderr)
             assert _everything(root) == complete, (delay, sig.name, "--out is not whole")
+            # ... and only if the signal came after the run's last decision: then it used next
+            # to no CPU after it (the commit and the exit: about 0.04 s measured), whereas a
+            # signal lost during the work would leave the rest of the work after it. CPU time,
+            # unlike the wall clock, does not stretch on a loaded machine.
+            after = _cpu() - cpu0 - cpu_at_signal if sent else 0.0
+            assert after < 0.05 + 0.1 * cpu_run, (delay, sig.name, after, cpu_run, "signal lost")
         else:
             outcomes[sig.name] += 1
             assert p.returncode == 128 + sig, (delay, p.returncode, stderr)
             assert len(lines) == 1 and f"interrupted by {sig.name}" in lines[0], stderr
             assert _everything(root) == before, (delay, sig.name, "--out or its folder changed")
-    # A signal lost during the work would end that run normally too: the tries are spread so
-    # that most fall in the work, and those must all end in 130 / 143.
+    # the tries are spread so that most fall in the work, and those must end in 130 / 143
     assert outcomes["SIGINT"] + outcomes["SIGTERM"] >= tries // 2, outcomes
 
 
