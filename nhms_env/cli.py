@@ -14,7 +14,8 @@ that function returns. Exit status and standard error follow one contract:
 Results are written into a hidden temporary directory and moved into place only after the
 command has printed its last line and no interrupt was received
 (:func:`nhms_env.experiments._output.staged_outputs`). The console script enters through
-:func:`console_main` (from ``_nhms_launcher``, which holds signals back during the imports).
+:func:`console_main` (from ``_nhms_launcher``, whose interrupt guard is in place before the
+imports).
 """
 
 from __future__ import annotations
@@ -283,7 +284,7 @@ def _warning_line(command: str, w: warnings.WarningMessage) -> str:
 
 def _report(exc: BaseException, command: str, guard: Any) -> int:
     """The exit status for ``exc``, after one line on stderr."""
-    from ._interrupts import Interrupted
+    import signal
 
     prefix = f"nhms {command}" if command else "nhms"
     if os.environ.get("NHMS_DEBUG") and not isinstance(exc, KeyboardInterrupt):
@@ -294,10 +295,10 @@ def _report(exc: BaseException, command: str, guard: Any) -> int:
     # extension module interrupted inside its initialisation reports ImportError, not
     # KeyboardInterrupt (numpy and numba load lazily, inside the command).
     if isinstance(exc, KeyboardInterrupt) or isinstance(received, int):
-        sig = exc if isinstance(exc, Interrupted) else Interrupted(received or 2)
+        signum = received or signal.SIGINT  # the guard records the signal it raises
         left = "; --out was left as it was" if command else ""
-        _say(f"{prefix}: interrupted by {sig.name}{left}")
-        return sig.exit_status
+        _say(f"{prefix}: interrupted by {signal.Signals(signum).name}{left}")
+        return 128 + signum
     # SimulationError can only have been raised if its module was loaded; importing it here
     # would load numba (~0.5 s) into every refused command line
     user_errors: tuple[type[BaseException], ...] = (ValueError, OSError)
@@ -319,11 +320,11 @@ def _report(exc: BaseException, command: str, guard: Any) -> int:
 
 
 def _execute(argv: Sequence[str] | None, guard: Any, state: dict[str, str]) -> int:
-    from ._interrupts import deferred
+    from _nhms_launcher import deferred, raise_if_received
+
     from .experiments._output import staged_outputs
 
-    if guard is not None:
-        guard.check()  # a signal during the imports that something swallowed
+    raise_if_received()  # a signal the guard recorded during the imports, or one swallowed
     try:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2, its line already printed)
@@ -363,7 +364,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     Called in the main thread, it handles SIGINT and SIGTERM while it runs (and restores the
     previous handlers when it returns).
     """
-    from ._interrupts import InterruptGuard
+    from _nhms_launcher import InterruptGuard
 
     if threading.current_thread() is not threading.main_thread():
         return _run(argv, None)
@@ -371,24 +372,17 @@ def main(argv: Sequence[str] | None = None) -> int:
         return _run(argv, guard)
 
 
-def console_main() -> int:
-    """The console script's body: like :func:`main`, but the handlers stay for the exit.
+def console_main(guard: Any) -> int:
+    """The console script's body: like :func:`main`, under the launcher's ``guard``, which
+    stays for the exit.
 
-    After the results are in place the handlers only record signals, so that nothing can
+    After the results are in place the guard only records signals, so that nothing can
     interrupt the process between its last decision and its exit; the launcher then ends the
     process at once (``os._exit``) with the returned status.
     """
-    import signal
-
-    from ._interrupts import SIGNALS, InterruptGuard, deferred
-
     for stream in (sys.stdout, sys.stderr):
         with contextlib.suppress(Exception):
             stream.reconfigure(errors="backslashreplace")  # type: ignore[union-attr]
-    guard = InterruptGuard().__enter__()
-    if hasattr(signal, "pthread_sigmask"):  # one the launcher held: recorded, raised in _execute
-        with deferred():
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, SIGNALS)
     status = _run(None, guard)
     guard.finish()
     return status
