@@ -156,6 +156,25 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem: pytest.Item | None) -> 
         log.write(f"{item.nodeid}\t{c1 - c0:.3f}\t{w1 - w0:.3f}\n")
 
 
+def _torch_on_one_thread() -> None:
+    """torch (the optional rl extra) on one intra-op thread in the test process.
+
+    The suite runs one xdist worker per core, so a second torch thread only contends with
+    the other worker; for the tests' small MLPs, OpenMP's spin-waiting then cost 4.5 ms of
+    CPU per 64-unit ``Linear`` call against 19 us on one thread (load 3.8, 2 cores,
+    2026-12-24), most of tests/nhms_env/envs/test_sb3.py. The tests compare runs made
+    under the same setting (seeded reproducibility), never with a count. torch is imported at
+    collection (the sb3 modules import stable_baselines3), so setting it before each test
+    covers every torch test; nhms itself never changes torch's count (test_threads.py)."""
+    torch = sys.modules.get("torch")
+    if torch is not None and torch.get_num_threads() != 1:
+        torch.set_num_threads(1)
+
+
+def pytest_runtest_setup(item: pytest.Item) -> None:
+    _torch_on_one_thread()
+
+
 @pytest.hookimpl(trylast=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """One xdist group per module (or per ``XDIST_GROUP``); on an xdist worker, the groups
