@@ -64,14 +64,24 @@ def plugins(monkeypatch):
 @pytest.fixture(scope="module")
 def seeded_cli_runs(nhms, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """The small CLI benchmark at seeds 3, 3 and 4 (``--out`` a, b, c), run once for the two
-    tests below: the table and files of a run, and what its seed fixes."""
+    tests below: the table and files of a run, and what its seed fixes. Run ``a`` goes
+    through the real ``nhms`` console script; ``b`` and ``c`` through the same command line
+    in this process (``nhms_env.cli.main``), which skips two interpreter start-ups, and
+    makes the same-seed check compare the installed entry point with the in-process one."""
+    from nhms_env.cli import main
+
     root = tmp_path_factory.mktemp("seeded")
     outs = {}
     with pytest.MonkeyPatch.context() as mp:
         mp.setenv("PYTHONPATH", _PATH)
+        mp.syspath_prepend(str(HERE))
         for name, seed in (("a", "3"), ("b", "3"), ("c", "4")):
-            run = nhms("benchmark", "--out", str(root / name), *CLI, "--seed", seed)
-            assert run.returncode == 0, run.stderr
+            args = ["benchmark", "--out", str(root / name), *CLI, "--seed", seed]
+            if name == "a":
+                run = nhms(*args)
+                assert run.returncode == 0, run.stderr
+            else:
+                assert main(args) == 0
             outs[name] = root / name
     return outs
 
