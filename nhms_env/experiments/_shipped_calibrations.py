@@ -25,6 +25,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from collections.abc import Mapping, Sequence
+
     from ._experiment import ExperimentRun
 
 __all__ = [
@@ -32,6 +34,7 @@ __all__ = [
     "SHIPPED_MODE",
     "SHIPPED_SET_POINTS",
     "SHIPPED_VALVE",
+    "compute",
     "default_runs",
     "keys",
     "load",
@@ -80,14 +83,23 @@ def default_runs() -> list[ExperimentRun]:
     return [r for r in runs if r.set_point == sp]
 
 
-def write(path: Path = SHIPPED_FILE) -> dict[str, Any]:
-    """Simulate the default run's six calibrations and store them in ``path``; return them."""
+def compute(runs: Sequence[ExperimentRun] | None = None) -> dict[str, Any]:
+    """Simulate the default run's six calibrations: cache key -> calibration.
+
+    ``runs`` are :func:`default_runs`'s, when the caller has simulated them already (the
+    tests share one simulation of them); by default they are simulated here.
+    """
     from ._experiment_calibration import calibrated_experiment, calibration_keys
 
-    runs = default_runs()
+    runs = default_runs() if runs is None else list(runs)
     found = calibrated_experiment(runs, mode=SHIPPED_MODE, cache=None)
     names = calibration_keys(runs, mode=SHIPPED_MODE)
-    data = {k: c.calibration for k, c in zip(names, found, strict=True)}
+    return {k: c.calibration for k, c in zip(names, found, strict=True)}
+
+
+def write(path: Path = SHIPPED_FILE, data: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """Store ``data`` (default: :func:`compute`'s, simulated now) in ``path``; return it."""
+    data = compute() if data is None else dict(data)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     with lzma.open(tmp, "wb", preset=9) as f:

@@ -4,6 +4,7 @@ checked against tolerances from our own seed-to-seed spread (docs/reproduction.m
 from __future__ import annotations
 
 import json
+from typing import Any
 
 import numpy as np
 import pytest
@@ -17,7 +18,12 @@ from nhms_env.experiments import (
     reproduce,
     simulated_case,
 )
-from nhms_env.experiments._experiment_calibration import CalibratedRun, calibrated_experiment
+from nhms_env.experiments._experiment_calibration import (
+    CalibratedRun,
+    calibrated_experiment,
+    calibration_keys,
+)
+from nhms_env.experiments._shipped_calibrations import SHIPPED_MODE, SHIPPED_VALVE
 from nhms_env.experiments.paper import (
     MODEL_EXACT_RIG,
     ExperimentRig,
@@ -30,6 +36,9 @@ from nhms_env.experiments.reproduce import CALIBRATED_KEYS, RESULT_KEYS
 
 #: The operating point `nhms reproduce` selects with its default grid (docs/reproduction.md).
 CHOSEN_VALVE = 1.6e-3
+#: one xdist unit with test_reproduce_cache: ``growing_rigs`` reads two of the six
+#: calibrations it simulates (``default_calibrations``, tests/experiments/conftest.py)
+XDIST_GROUP = "default reproduce calibrations"
 
 
 @pytest.mark.parametrize("mode", ["sliding", "growing"])
@@ -212,14 +221,29 @@ def test_experiment_run_keeps_dict_access_with_a_deprecation_warning() -> None:
 
 
 @pytest.fixture(scope="module")
-def growing_rigs() -> tuple[list[ExperimentRun], list[CalibratedRun]]:
+def growing_rigs(
+    default_runs: list[ExperimentRun],
+    default_calibrations: dict[str, Any],
+    tmp_path_factory: pytest.TempPathFactory,
+) -> tuple[list[ExperimentRun], list[CalibratedRun]]:
     """Rigs 0 and 1 at the chosen point (growing mode), each calibrated with seed 0.
 
-    Built once for the two tests below: rig 0's calibration is the same either way, since
-    rig ``i`` draws from the ``i``-th child of ``SeedSequence(seed)`` and its own rig seed.
+    Built once for the two tests below. They are the default run's rigs 0 and 1 (the chosen
+    point is the shipped one), and their calibrations are the ones the session simulated for
+    all six (``default_calibrations``; test_reproduce_cache checks them bit for bit), handed
+    to :func:`calibrated_experiment` as its ``shipped`` source: rig ``i`` draws from the
+    ``i``-th child of ``SeedSequence(seed)`` and its own rig seed, so rigs 0 and 1 calibrated
+    alone would be the same calibrations, under the same keys.
     """
-    runs = experiment_case([holding_pressure(CHOSEN_VALVE)], [0, 1], mode="growing")
-    return runs, calibrated_experiment(runs, mode="growing", seed=0)
+    fresh = default_calibrations
+    assert CHOSEN_VALVE == SHIPPED_VALVE and SHIPPED_MODE == "growing"
+    runs = default_runs[:2]
+    assert [r.seed for r in runs] == [0, 1]
+    assert set(calibration_keys(runs, mode="growing", seed=0)) <= set(fresh)
+    cal = calibrated_experiment(
+        runs, mode="growing", seed=0, cache=tmp_path_factory.mktemp("cal"), shipped=fresh.get
+    )
+    return runs, cal
 
 
 @pytest.mark.slow

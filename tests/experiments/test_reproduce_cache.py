@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import lzma
+import pickle
 from pathlib import Path
 from typing import Any
 
@@ -15,10 +17,9 @@ import pytest
 from nhms_env.experiments import _shipped_calibrations as shipped
 from nhms_env.experiments._experiment_calibration import calibrated_experiment, calibration_keys
 
-
-@pytest.fixture(scope="module")
-def default_runs() -> list[Any]:
-    return shipped.default_runs()
+#: one xdist unit with test_reproduce, which reads two of the six fresh calibrations
+#: (``default_calibrations``, tests/experiments/conftest.py)
+XDIST_GROUP = "default reproduce calibrations"
 
 
 def test_the_shipped_calibrations_are_the_default_runs(default_runs: list[Any]) -> None:
@@ -70,12 +71,21 @@ def _fields(cal: Any) -> Any:
 
 @pytest.mark.slow
 def test_simulating_the_shipped_calibrations_again_gives_them_bit_for_bit(
-    tmp_path: Path,
+    default_calibrations: dict[str, Any], tmp_path: Path
 ) -> None:
-    fresh = shipped.write(tmp_path / "again.pkl.xz")
+    """The six calibrations simulated again (:func:`shipped.compute`, once per session)
+    equal the shipped ones, and :func:`shipped.write` stores them as they are."""
+    fresh = default_calibrations
     assert set(fresh) == shipped.keys()
     for key, cal in fresh.items():
         np.testing.assert_equal(_fields(cal), _fields(shipped.load(key)))
+    path = tmp_path / "again.pkl.xz"
+    assert shipped.write(path, fresh) == fresh
+    with lzma.open(path, "rb") as f:
+        stored = pickle.load(f)
+    assert set(stored) == set(fresh)
+    for key, cal in stored.items():
+        np.testing.assert_equal(_fields(cal), _fields(fresh[key]))
 
 
 @pytest.mark.slow
