@@ -43,17 +43,19 @@ import pytest  # noqa: E402
 #: run (113 s CPU measured on a fresh cache, 83 s once mypy skipped torch: 85 -> 61 s in one
 #: comparison; 20 s with a warm .mypy_cache). The white-noise modules scaled by their
 #: measured 100 -> 61 s and 15 -> 11 s when validate_residual left the scipy.stats wrappers
-#: (2026-12-24). A group of
+#: (2026-12-24); the torch modules, the equal-ARL module and the default-calibration group
+#: (test_reproduce, test_reproduce_cache) measured again alone after their changes
+#: (2026-12-24, load 3-4). A group of
 #: modules (``XDIST_GROUP``) costs the sum of its modules. tests/test_schedule.py checks the
 #: names.
 MODULE_SECONDS: dict[str, float] = {
     "tests/validation/test_validation_size.py": 71,
     "tests/test_lint.py": 83,
-    "tests/experiments/test_reproduce.py": 111,
-    "tests/experiments/test_reproduce_cache.py": 84,
-    "tests/experiments/test_montecarlo_equal_arl.py": 80,
+    "tests/experiments/test_reproduce.py": 148,  # holds the six default calibrations
+    "tests/experiments/test_reproduce_cache.py": 23,
+    "tests/experiments/test_montecarlo_equal_arl.py": 76,
     "tests/cli/test_cli_interrupts.py": 72,
-    "tests/nhms_env/envs/test_sb3.py": 68,
+    "tests/nhms_env/envs/test_sb3.py": 9,  # torch on one thread
     "tests/detectors/test_data_calibration.py": 67,
     "tests/experiments/test_montecarlo_cli.py": 60,
     "tests/cli/test_detect_calibrate.py": 56,
@@ -82,7 +84,7 @@ MODULE_SECONDS: dict[str, float] = {
     "tests/experiments/test_montecarlo_plugins.py": 14,
     "tests/experiments/test_recordings.py": 14,
     "tests/validation/test_validation_normality.py": 9,
-    "tests/nhms_env/envs/test_rl_recipe.py": 12,
+    "tests/nhms_env/envs/test_rl_recipe.py": 6,
     "tests/test_readme.py": 12,  # its compare script no longer calibrates a windowed GLRT
     "tests/test_api_fuzz.py": 11,
     "tests/nhms_env/test_fault_kinds.py": 10,

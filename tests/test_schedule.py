@@ -65,13 +65,29 @@ def test_modules_naming_one_xdist_group_are_one_unit_costing_their_sum(
     }
 
 
-def test_the_white_noise_modules_share_one_unit() -> None:
+#: modules that read one session fixture's draw, so must be one xdist unit (else each
+#: worker that runs one of them draws it again)
+SHARED_UNITS = {
     # test_validation_whiteness and _normality read test_validation_size's draws
     # (white_noise_reports)
+    "white noise": (
+        "validation/test_validation_size.py",
+        "validation/test_validation_whiteness.py",
+        "validation/test_validation_normality.py",
+    ),
+    # the six default-run calibrations (tests/experiments/conftest.py)
+    "default calibrations": (
+        "experiments/test_reproduce.py",
+        "experiments/test_reproduce_cache.py",
+    ),
+}
+
+
+@pytest.mark.parametrize("modules", SHARED_UNITS.values(), ids=list(SHARED_UNITS))
+def test_modules_sharing_a_draw_are_one_unit(modules: tuple[str, ...]) -> None:
     groups = []
-    for name in ("test_validation_size", "test_validation_whiteness", "test_validation_normality"):
-        path = ROOT / "tests" / "validation" / f"{name}.py"
-        text = path.read_text()
+    for name in modules:
+        text = (ROOT / "tests" / name).read_text()
         line = next(ln for ln in text.splitlines() if ln.startswith("XDIST_GROUP = "))
         groups.append(line)
     assert len(set(groups)) == 1, groups
