@@ -58,7 +58,7 @@ def add_parser(sub: Any, add_out: Callable[[argparse.ArgumentParser], None]) -> 
     p.add_argument(
         "--energy",
         required=True,
-        type=_number(float, lambda v: math.isfinite(v) and v >= 0, "a number >= 0"),
+        type=positive,  # the env refuses a zero budget: say so as the flag, before any work
         metavar="E",
         help="energy budget: mean 0.5 ||a||^2 of the normalised action per step (e.g. 0.006)",
     )

@@ -297,6 +297,21 @@ def test_bad_policy_is_one_line_exit_2_nothing_written(
     assert not (tmp_path / "a.checkpoint").exists()
 
 
+@pytest.mark.parametrize("energy", ["0", "-1", "nan"])
+def test_energy_must_be_positive_named_as_the_flag(
+    nhms: NhmsRunner, tmp_path: Path, snapshot: Snapshot, energy: str
+) -> None:
+    before = snapshot(tmp_path)
+    run = nhms(
+        "active", "--out", str(tmp_path / "a"), "--policies", "passive", "--energy", energy,
+        "--episodes-per-class", "1", "--workers", "1", "--quiet", cwd=tmp_path,
+    )  # fmt: skip
+    lines = run.stderr.strip().splitlines()
+    assert run.returncode == 2 and len(lines) == 1, run.stderr
+    assert "argument --energy" in lines[0] and "positive" in lines[0], lines[0]
+    assert snapshot(tmp_path) == before
+
+
 def _readme_example() -> tuple[str, str]:
     text = README.read_text()
     section = text.split("## Your own policy in `nhms active`", 1)[1].split("\n## ", 1)[0]
