@@ -106,6 +106,8 @@ def test_bad_config() -> None:
         ({"policies": ["prbs", "prbs"]}, "once"),
         ({"policies": "prbs"}, "sequence"),
         ({"energy": -1.0}, "energy"),
+        ({"energy": 0.0}, "energy must be a finite number > 0"),
+        ({"onset": (0.0, 1.0)}, "onset must end before the episode does"),
         ({"episodes_per_class": 0}, "episodes_per_class"),
         ({"onset": (0.5, 0.1)}, "onset"),
         ({"magnitude_scale": 0.0}, "magnitude_scale"),

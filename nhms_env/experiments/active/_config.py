@@ -42,7 +42,7 @@ class ActiveConfig:
     policies : sequence of str
         Policy specs (:func:`nhms_env.envs.make_policy`), each once.
     energy : float
-        Energy budget, mean 0.5 ||a||^2 of the normalised action per step, >= 0; every
+        Energy budget, mean 0.5 ||a||^2 of the normalised action per step, > 0; every
         policy runs within it (the env's rule: an overspending action is scaled down to
         what is left, then zero).
     episodes_per_class : int
@@ -51,7 +51,8 @@ class ActiveConfig:
         The true plant per episode (``"cL=0.1,flow_gain=0.05,beta=0.1,pressure_std=0.2"``
         is the benchmark's full mismatch); None: the nominal plant.
     onset : (float, float)
-        Fault onset range, s (uniform on the sample grid).
+        Fault onset range, s (uniform on the sample grid); it must end before the episode
+        (1 s at the env's defaults).
     magnitude_scale : float
         Scale of the fault magnitudes (> 0): additive kinds scale their range, the
         multiplicative ones (friction, valve gain) their deviation from 1.
@@ -85,8 +86,8 @@ class ActiveConfig:
             raise ValueError(f"policies must each be given once; repeated: {', '.join(twice)}")
         object.__setattr__(self, "policies", specs)
         e = real_number("energy", self.energy)
-        if e < 0 or not math.isfinite(e):
-            raise ValueError(f"energy must be a finite number >= 0 (mean 0.5 ||a||^2), got {e!r}")
+        if not (e > 0 and math.isfinite(e)):  # the env refuses a zero budget
+            raise ValueError(f"energy must be a finite number > 0 (mean 0.5 ||a||^2), got {e!r}")
         object.__setattr__(self, "energy", e)
         n = positive_integer("episodes_per_class", self.episodes_per_class)
         if n > MAX_EPISODES_PER_CLASS:
@@ -107,6 +108,12 @@ class ActiveConfig:
             ) from None
         if not 0 <= lo <= hi:
             raise ValueError(f"onset must satisfy 0 <= low <= high (s), got {self.onset!r}")
+        end = _episode_seconds()
+        if hi >= end:
+            raise ValueError(
+                f"onset must end before the episode does ({end:g} s), got {self.onset!r}: "
+                "a fault that starts later is never seen, yet its episode is scored"
+            )
         object.__setattr__(self, "onset", (lo, hi))
         object.__setattr__(self, "plant_uncertainty", _plant(self.plant_uncertainty))
         nus = {
@@ -165,6 +172,14 @@ class ActiveConfig:
             "chunk_size": self.chunk_size,
             "isolator_nuisance": {k: repr(v) for k, v in sorted(self.isolator_nuisance.items())},
         }
+
+
+def _episode_seconds() -> float:
+    """Length of the env's episodes at its defaults, s (``horizon`` steps of ``dt``)."""
+    from ...envs import NHMSActiveDiagnosisEnv
+
+    p = inspect.signature(NHMSActiveDiagnosisEnv).parameters
+    return float(p["horizon"].default * p["dt"].default)
 
 
 def env_enforces_budget(env_class: type) -> bool:
