@@ -161,6 +161,21 @@ class SB3Policy(Policy):
         return a if self._budget is None else self._budget.take(a, k)
 
 
+def _without_log_folder(model: Any) -> Any:
+    """Give ``model`` a logger that writes nothing, unless it logs to TensorBoard.
+
+    Without a logger of its own, SB3 makes a fresh ``tempdir/SB3-<date-time>`` folder at every
+    ``learn()``, even at ``verbose=0`` with nothing to write: one stray folder per training in
+    the user's temporary directory. ``algorithm_kwargs={"tensorboard_log": ...}`` keeps SB3's
+    own logger, which writes there.
+    """
+    if getattr(model, "tensorboard_log", None) is None:
+        from stable_baselines3.common.logger import Logger
+
+        model.set_logger(Logger(folder=None, output_formats=[]))
+    return model
+
+
 def train_ppo(
     env_kwargs: Mapping[str, Any],
     *,
@@ -179,7 +194,7 @@ def train_ppo(
     venv = SB3VecEnv(NHMSActiveDiagnosisVectorEnv(num_envs, **kw))
     venv.seed(10**7 + seed)
     model = PPO("MlpPolicy", venv, gamma=shaping_gamma, n_steps=256, seed=seed, verbose=0)
-    model.learn(total_timesteps=total_timesteps)
+    _without_log_folder(model).learn(total_timesteps=total_timesteps)
     return model
 
 
@@ -345,7 +360,7 @@ def train_recipe(
 
         with torch.no_grad():  # start by holding the pulse: its timing is then explored
             model.policy.action_net.bias[0] += hold_bias
-    model.learn(total_timesteps=total_timesteps, callback=callback)
+    _without_log_folder(model).learn(total_timesteps=total_timesteps, callback=callback)
     model.nhms_recipe = {k: v for k, v in sched.items() if k != "energy"}  # saved with it
     return PulseSchedulePolicy(
         model, energy=e, horizon=horizon, deterministic=deterministic, **model.nhms_recipe

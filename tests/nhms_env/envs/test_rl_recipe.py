@@ -5,6 +5,7 @@ episode within its budget, is seed-reproducible, and its reward telescopes as do
 from __future__ import annotations
 
 import copy
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -30,8 +31,15 @@ def _params(pol: PulseSchedulePolicy) -> list[np.ndarray]:
     return [v.detach().numpy().copy() for v in pol.model.policy.state_dict().values()]
 
 
-def test_recipe_trains_within_budget_and_is_seed_reproducible(tmp_path: Path) -> None:
+def test_recipe_trains_within_budget_and_is_seed_reproducible(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    tempdir = tmp_path / "tempdir"  # SB3's default logger would leave SB3-<time> folders here
+    tempdir.mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", str(tempdir))
+    monkeypatch.delenv("SB3_LOGDIR", raising=False)
     a, b, c = _train(0), _train(0), _train(1)
+    assert list(tempdir.glob("SB3-*")) == []  # (torch may keep its one cache folder there)
     for x, y in zip(_params(a), _params(b), strict=True):
         np.testing.assert_array_equal(x, y)  # same seed, same model
     assert any(not np.array_equal(x, y) for x, y in zip(_params(a), _params(c), strict=True))

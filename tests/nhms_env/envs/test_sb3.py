@@ -4,7 +4,9 @@
 from __future__ import annotations
 
 import pickle
+import tempfile
 import warnings
+from pathlib import Path
 from typing import Any, cast
 
 import gymnasium as gym
@@ -19,6 +21,7 @@ sb3 = pytest.importorskip("stable_baselines3", reason="optional extra nhms[rl] n
 
 from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: E402
 from stable_baselines3.common.env_util import make_vec_env  # noqa: E402
+from stable_baselines3.common.logger import Logger  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv  # noqa: E402
 
 from nhms_env.envs.sb3 import SB3VecEnv  # noqa: E402
@@ -93,11 +96,31 @@ PPO_KW: dict[str, Any] = {"horizon": 64, "fault_sampler": FaultSampler(onset=(0.
 
 
 @pytest.fixture(scope="module")
-def ppo() -> Any:
-    """512 PPO timesteps on two envs, trained once for this module's tests."""
+def ppo_in_own_tempdir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Any, Path]:
+    """512 PPO timesteps on two envs, trained once for this module's tests, with the
+    temporary directory pointed at an empty folder of its own."""
     from nhms_env.envs.sb3 import train_ppo
 
-    return train_ppo(PPO_KW, total_timesteps=512, num_envs=2)
+    tmp = tmp_path_factory.mktemp("tempdir")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(tempfile, "tempdir", str(tmp))
+        mp.delenv("SB3_LOGDIR", raising=False)
+        model = train_ppo(PPO_KW, total_timesteps=512, num_envs=2)
+    return model, tmp
+
+
+@pytest.fixture(scope="module")
+def ppo(ppo_in_own_tempdir: tuple[Any, Path]) -> Any:
+    return ppo_in_own_tempdir[0]
+
+
+@pytest.mark.slow
+def test_training_leaves_no_folder_in_the_temporary_directory(
+    ppo_in_own_tempdir: tuple[Any, Path],
+) -> None:
+    """SB3's default logger makes a ``tempdir/SB3-<time>`` folder at every ``learn()``; the
+    user's temporary directory must not fill up with them."""
+    assert list(ppo_in_own_tempdir[1].glob("SB3-*")) == []  # (torch may keep its cache there)
 
 
 @pytest.mark.slow
@@ -112,7 +135,9 @@ def test_ppo_and_sac_train(ppo: Any) -> None:
     r = evaluate_sb3_policy(model, kw, [0, 1])
     assert r.truth.size == 2 and np.isfinite(r.returns).all()
     env = gym.make("nhms_env/NHMS-v0", horizon=50)
-    SAC("MlpPolicy", env, learning_starts=50, seed=0, verbose=0).learn(120)
+    sac = SAC("MlpPolicy", env, learning_starts=50, seed=0, verbose=0)
+    sac.set_logger(Logger(folder=None, output_formats=[]))  # no SB3-* folder in the tempdir
+    sac.learn(120)
 
 
 @pytest.fixture(scope="module")
