@@ -105,7 +105,8 @@ def adaptive_update(xv, raw, meta, scr, blk, tab, ad, p):
     return g
 
 
-@numba.njit(cache=True)
+# nogil: nhms_env.experiments analyses several records at once, one thread each
+@numba.njit(cache=True, nogil=True)
 def adaptive_process(
     x, raw, meta, scr, blk, tab, ad, w, lo, hi, growing, vf, delta, h, h1, h2, stat, alarm, glrt
 ):

@@ -7,7 +7,10 @@ analyse their residuals here.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -15,7 +18,7 @@ from detectors import AdaptiveGLRT, detection_metrics, glrt_scan
 
 from .scenarios import PAPER, PaperCase
 
-__all__ = ["MODES", "CaseResult", "analyse_residual"]
+__all__ = ["MODES", "CaseResult", "analyse_residual", "analyse_residuals"]
 
 MODES = ("sliding", "growing")
 
@@ -125,3 +128,22 @@ def analyse_residual(
     return CaseResult(
         numbers, t, x, t0 + times, scan.statistic, glrt, res.statistic, res.alarm, fault_active
     )
+
+
+def analyse_residuals(jobs: Sequence[Mapping[str, Any]]) -> list[CaseResult]:
+    """:func:`analyse_residual` of each job's keyword arguments, in order, on up to two
+    threads.
+
+    The adaptive GLRT's kernel (most of an analysis' time) releases the GIL, so two records
+    are analysed at once on two cores; each analysis has its own detector, so the results are
+    those of the serial loop, bit for bit. The thread count follows nhms's kernel policy
+    (:func:`nhms_env._threads.resolve_threads`: one thread inside ``NumbaThreads(1)`` or off
+    numba's TBB layer).
+    """
+    from .._threads import resolve_threads
+
+    n = min(2, len(jobs), resolve_threads())
+    if n <= 1:
+        return [analyse_residual(**job) for job in jobs]
+    with ThreadPoolExecutor(max_workers=n, thread_name_prefix="nhms-analysis") as pool:
+        return list(pool.map(lambda job: analyse_residual(**job), jobs))

@@ -19,7 +19,7 @@ from ..model import steady_state
 from ..params import NHMSParameters
 from ..residuals import leakage_residual
 from ..stepper import NHMSStepper
-from ._analysis import MODES, CaseResult, analyse_residual
+from ._analysis import MODES, CaseResult, analyse_residuals
 from .scenarios import PAPER, PaperCase, plant_parameters
 
 if TYPE_CHECKING:
@@ -346,36 +346,34 @@ def experiment_case(
     t = np.arange(n) * case.dt
     active = fault.active(t)
     fig7_end = case.exp_fault_start + (case.fig7_end - case.fault_start) - k0 * case.dt
-    out = []
-    for c in range(m):
-        y2 = pl[:, c] + w2[:, c]
-        r = leakage_residual(y2[k0:], u[k0:, c], case.supply, nominal, noise_std=case.pressure_std)
-        res = analyse_residual(
-            r.values,
+    y2s = [pl[:, c] + w2[:, c] for c in range(m)]
+    rs = [
+        leakage_residual(y2s[c][k0:], u[k0:, c], case.supply, nominal, noise_std=case.pressure_std)
+        for c in range(m)
+    ]
+    analysed = analyse_residuals(
+        [
+            {"x": r.values, "fault_active": active[k0:], "mode": mode, "case": case,
+             "h1": case.exp_h1, "fig7_end": fig7_end, "valid": r.valid,
+             "validity": r.validity_ratio, "t0": k0 * case.dt}
+            for r in rs
+        ]
+    )  # fmt: skip
+    return [
+        ExperimentRun(
+            seed_list[c // ns],
+            sps[c % ns],
+            plants[c],
+            t[k0:],
+            (y[:, c] + w1[:, c])[k0:],
+            y2s[c][k0:],
+            u[k0:, c],
+            rs[c].values,
             active[k0:],
-            mode=mode,
-            case=case,
-            h1=case.exp_h1,
-            fig7_end=fig7_end,
-            valid=r.valid,
-            validity=r.validity_ratio,
-            t0=k0 * case.dt,
+            analysed[c],
         )
-        out.append(
-            ExperimentRun(
-                seed_list[c // ns],
-                sps[c % ns],
-                plants[c],
-                t[k0:],
-                (y[:, c] + w1[:, c])[k0:],
-                y2[k0:],
-                u[k0:, c],
-                r.values,
-                active[k0:],
-                res,
-            )
-        )
-    return out
+        for c in range(m)
+    ]
 
 
 def _pi_loop(
@@ -407,6 +405,8 @@ def _pi_loop(
         cmd = u_ff + kp * e + ki * integ + kd * (e - e_prev) / dt
         e_prev = e
         u[k] = np.clip(cmd, 0.0, 1e-2)
-        state = stepper.step(np.clip(u[k] + wv[k], 0.0, 1e-2), supply)
+        # clipped into the valve's range, from a finite state (a diverging one raises) and
+        # finite noise: valid contiguous float64 commands, so the per-sample check is skipped
+        state = stepper.step(np.clip(u[k] + wv[k], 0.0, 1e-2), supply, check=False)
         if progress is not None and k % 1000 == 999:
             progress(1000)

@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 from ..model import steady_state
 from ..params import NHMSParameters
 from ..residuals import leakage_residual
 from ..simulator import simulate_batch
-from ._analysis import MODES, CaseResult, analyse_residual
+from ._analysis import MODES, CaseResult, analyse_residual, analyse_residuals
 
 # The experiment-like case lives in its own module; its names stay importable from here.
 from ._experiment import (
@@ -83,21 +84,19 @@ def simulated_case(
         noise=case.noise,
         seeds=list(seeds),
     )
-    out: dict[tuple[str, int], CaseResult] = {}
+    keys: list[tuple[str, int]] = []
+    jobs: list[dict[str, Any]] = []
     for i, s in enumerate(seeds):
         r = leakage_residual(
             batch.y2[i], batch.u1[i], batch.u2[i], prm, noise_std=case.pressure_std
         )
         for m in modes:
-            out[(m, int(s))] = analyse_residual(
-                r.values,
-                batch.fault_active[i],
-                mode=m,
-                case=case,
-                valid=r.valid,
-                validity=r.validity_ratio,
-            )
-    return out
+            keys.append((m, int(s)))
+            jobs.append(
+                {"x": r.values, "fault_active": batch.fault_active[i], "mode": m, "case": case,
+                 "valid": r.valid, "validity": r.validity_ratio}
+            )  # fmt: skip
+    return dict(zip(keys, analyse_residuals(jobs), strict=True))
 
 
 def score(numbers: dict[str, float], dt: float = PAPER.dt) -> float:
