@@ -154,45 +154,20 @@ def _after_blocks(y, gs, gm, blk, bs, bk, b, nblk, p, w, inv, tn, tmean, tm):
 
 
 @numba.njit(cache=True)
-def _prefix_block(fs, fm, nbf, invb, invn, out, q0, c0, cnt, na, amean, am, floor):
-    # prefix = merge(A, within-block forward part); invn[c0 + t] = 1/(prefix length)
+def _merged_block(s, m, nf, ib, iv, i0, out, q0, c0, cnt, n, mean, mm, floor):
+    # Variance of the Chan merge of each within-block part (sum s[q], M2 m[q], count
+    # nf[q] = 1/ib[q]) with one aggregate (count n, mean, M2 mm), iv[i0 + t] the reciprocal
+    # merged length: a candidate's prefix (part, then A_b) and its suffix (T_b, then part)
+    # alike, for the sign of d and the order of a commutative sum or product change no bit.
     uq = np.uint64(q0)
     uc = np.uint64(c0)
+    ui = np.uint64(i0)
     for t in range(np.uint64(cnt)):
         q = uq + t
-        c = uc + t
-        d = fs[q] * invb[q] - amean
-        ic = invn[c]
-        v = (am + fm[q] + d * d * (na * nbf[q] * ic)) * ic
-        out[c] = v if v > floor else floor
-
-
-@numba.njit(cache=True)
-def _prefix_block_g(fs, fm, nbf, invb, rinv, out, q0, c0, cnt, na, amean, am, floor):
-    # growing mode: the prefix length is the absolute index j, 1/j kept per slot
-    uq = np.uint64(q0)
-    uc = np.uint64(c0)
-    for t in range(np.uint64(cnt)):
-        q = uq + t
-        c = uc + t
-        d = fs[q] * invb[q] - amean
-        ic = rinv[q]
-        v = (am + fm[q] + d * d * (na * nbf[q] * ic)) * ic
-        out[c] = v if v > floor else floor
-
-
-@numba.njit(cache=True)
-def _suffix_block(gs, gm, ngf, invg, inv2, out, q0, c0, cnt, nt, tmean, tm, floor):
-    # suffix = merge(within-block backward part, T); inv2[c] = 1/(suffix length)
-    uq = np.uint64(q0)
-    uc = np.uint64(c0)
-    for t in range(np.uint64(cnt)):
-        q = uq + t
-        c = uc + t
-        d = tmean - gs[q] * invg[q]
-        ic = inv2[c]
-        v = (gm[q] + tm + d * d * (ngf[q] * nt * ic)) * ic
-        out[c] = v if v > floor else floor
+        d = s[q] * ib[q] - mean
+        ic = iv[ui + t]
+        v = (mm + m[q] + d * d * (n * nf[q] * ic)) * ic
+        out[uc + t] = v if v > floor else floor
 
 
 @numba.njit(cache=True, inline="always")
@@ -227,10 +202,15 @@ def _prefix_variances(rows, blk, s, bs, bk, b, nblk, lo, hi, growing, inv, floor
         na = blk[AN, bq]
         amean = blk[AMEAN, bq]
         am = blk[AM, bq]
+        # 1/(prefix length): per slot q in growing mode (the absolute index), else per c
         if growing:
-            _prefix_block_g(fs, fm, nbf, invb, rinv, v1a, q0, j0 - s, j1 - j0, na, amean, am, floor)
+            _merged_block(
+                fs, fm, nbf, invb, rinv, q0, v1a, q0, j0 - s, j1 - j0, na, amean, am, floor
+            )
         else:
-            _prefix_block(fs, fm, nbf, invb, inv, v1a, q0, j0 - s, j1 - j0, na, amean, am, floor)
+            _merged_block(
+                fs, fm, nbf, invb, inv, j0 - s, v1a, q0, j0 - s, j1 - j0, na, amean, am, floor
+            )
 
 
 @numba.njit(cache=True, inline="always")
@@ -247,7 +227,8 @@ def _suffix_variances(rows, blk, s, bs, bk, b, nblk, lo, hi, inv2, floor):
         nt = blk[TN, bq]
         tmean = blk[TMEAN, bq]
         tm = blk[TM, bq]
-        _suffix_block(gs, gm, ngf, invg, inv2, v2a, q0, j0 - s, j1 - j0, nt, tmean, tm, floor)
+        c0 = j0 - s
+        _merged_block(gs, gm, ngf, invg, inv2, c0, v2a, q0, c0, j1 - j0, nt, tmean, tm, floor)
 
 
 @numba.njit(cache=True)
