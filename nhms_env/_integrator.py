@@ -34,6 +34,7 @@ import numpy as np
 from numba import prange
 
 from ._schedule import segment_constants, segment_targets
+from ._threads import compile_twice
 from .model import jacobian_scalar, model_constants, rhs_scalar
 
 # Rodas3 (Sandu et al. 1997): order 3, embedded order 2, L-stable and stiffly accurate, in the
@@ -310,8 +311,7 @@ def _simulate_run(
             break
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def simulate_kernel(
+def _simulate_kernel(
     x0: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray, seg_t: np.ndarray,
     seg_v: np.ndarray, nseg: np.ndarray, dt: float, h_max: float, rtol: float, atol: np.ndarray,
     out: np.ndarray, status: np.ndarray, fail_t: np.ndarray,
@@ -322,24 +322,19 @@ def simulate_kernel(
     the calling thread (see :mod:`nhms_env._threads` for which one runs).
     """
     for r in prange(u1.shape[0]):
-        # prange's index is unsigned: as an int64 the serial kernel's compiled run serves
+        # prange's index is unsigned: as an int64 both builds call one compiled run
         _simulate_run(
             np.int64(r), x0, u1, u2, P, seg_t, seg_v, nseg, dt, h_max, rtol, atol, out, status,
             fail_t,
         )  # fmt: skip
 
 
-@numba.njit(cache=True, error_model="numpy")
-def simulate_kernel_serial(
-    x0: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray, seg_t: np.ndarray,
-    seg_v: np.ndarray, nseg: np.ndarray, dt: float, h_max: float, rtol: float, atol: np.ndarray,
-    out: np.ndarray, status: np.ndarray, fail_t: np.ndarray,
-) -> None:  # fmt: skip
-    """:func:`simulate_kernel` on the calling thread (starts no threading layer)."""
-    for r in range(u1.shape[0]):
-        _simulate_run(
-            r, x0, u1, u2, P, seg_t, seg_v, nseg, dt, h_max, rtol, atol, out, status, fail_t
-        )
+simulate_kernel, simulate_kernel_serial = compile_twice(
+    _simulate_kernel,
+    ("simulate_kernel", "simulate_kernel_serial"),
+    ":func:`simulate_kernel` on the calling thread (starts no threading layer).",
+    error_model="numpy",
+)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -365,8 +360,7 @@ def _step_plant(
 step_plant = _step_plant
 
 
-@numba.njit(cache=True, parallel=True, error_model="numpy")
-def step_kernel(
+def _step_kernel(
     x: np.ndarray, k: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray,
     seg_t: np.ndarray, seg_v: np.ndarray, nseg: np.ndarray, jseg: np.ndarray, h: np.ndarray,
     dt: float, h_max: float, rtol: float, atol: np.ndarray, status: np.ndarray,
@@ -384,18 +378,12 @@ def step_kernel(
         )  # fmt: skip
 
 
-@numba.njit(cache=True, error_model="numpy")
-def step_kernel_serial(
-    x: np.ndarray, k: np.ndarray, u1: np.ndarray, u2: np.ndarray, P: np.ndarray,
-    seg_t: np.ndarray, seg_v: np.ndarray, nseg: np.ndarray, jseg: np.ndarray, h: np.ndarray,
-    dt: float, h_max: float, rtol: float, atol: np.ndarray, status: np.ndarray,
-    fail_t: np.ndarray,
-) -> None:  # fmt: skip
-    """:func:`step_kernel` on the calling thread (starts no threading layer)."""
-    for r in range(x.shape[0]):
-        _step_plant(
-            r, x, k, u1, u2, P, seg_t, seg_v, nseg, jseg, h, dt, h_max, rtol, atol, status, fail_t
-        )
+step_kernel, step_kernel_serial = compile_twice(
+    _step_kernel,
+    ("step_kernel", "step_kernel_serial"),
+    ":func:`step_kernel` on the calling thread (starts no threading layer).",
+    error_model="numpy",
+)
 
 
 def _salt_cache() -> None:

@@ -36,13 +36,21 @@ import importlib
 import importlib.metadata
 import importlib.util
 import sys
+import types
 import warnings
 from collections.abc import Callable
 from typing import Any, TypeVar
 
 import numba
 
-__all__ = ["NumbaThreads", "launch", "parallel_is_safe", "resolve_threads", "threading_layer"]
+__all__ = [
+    "NumbaThreads",
+    "compile_twice",
+    "launch",
+    "parallel_is_safe",
+    "resolve_threads",
+    "threading_layer",
+]
 
 _T = TypeVar("_T")
 #: The thread count requested by the innermost enclosing :class:`NumbaThreads` block.
@@ -199,6 +207,30 @@ def launch(
         return parallel(*args)
     with NumbaThreads(n):
         return parallel(*args)
+
+
+def compile_twice(
+    body: Callable[..., Any], names: tuple[str, str], serial_doc: str, **options: Any
+) -> tuple[Any, Any]:
+    """The pair ``(parallel, serial)`` for :func:`launch`: one ``prange`` loop ``body``
+    compiled by ``numba.njit(cache=True, **options)`` with and without ``parallel``.
+
+    Without ``parallel`` a ``prange`` is a plain ``range``, so both builds run the same code
+    per item and give the same bits. Each build is a copy of ``body`` under its own name
+    (``names``: parallel, serial; the parallel one keeps ``body``'s docstring), because
+    numba's cache index keys a function by its file, qualified name, line and bytecode but
+    not by its ``parallel`` flag (numba issue 6845): under one name the build compiled first
+    would be loaded for both.
+    """
+    out = []
+    for name, parallel, doc in ((names[0], True, body.__doc__), (names[1], False, serial_doc)):
+        f = types.FunctionType(
+            body.__code__, body.__globals__, name, body.__defaults__, body.__closure__
+        )
+        f.__qualname__ = name
+        f.__doc__ = doc
+        out.append(numba.njit(cache=True, parallel=parallel, **options)(f))
+    return out[0], out[1]
 
 
 _make_tbb_loadable()

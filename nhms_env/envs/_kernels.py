@@ -20,13 +20,12 @@ and end sample, magnitude, rate [unit/s], ramp [s], sensor (0 position, 1 pressu
 
 from __future__ import annotations
 
-from typing import Any
-
 import numba
 import numpy as np
 from numba import prange
 
 from .._integrator import OK, advance
+from .._threads import compile_twice
 
 N_CFG = 13
 (
@@ -245,59 +244,50 @@ def _commit(
     return -1
 
 
-def _env_step(parallel: bool) -> Any:
-    """``env_step_serial`` or ``env_step_parallel``: one body, compiled with or without threads.
-
-    Renamed before it is compiled so that numba caches the two builds in two files (its
-    cache key holds neither the ``parallel`` flag nor the defining scope).
-    """
-
-    def step(
-        action: np.ndarray,
-        cfg: np.ndarray,
-        pid: np.ndarray,
-        obs: np.ndarray,
-        obs_low: np.ndarray,
-        obs_high: np.ndarray,
-        noise: np.ndarray,
-        npos: np.ndarray,
-        std: np.ndarray,
-        sf: np.ndarray,
-        state: np.ndarray,
-        k: np.ndarray,
-        P: np.ndarray,
-        seg_t: np.ndarray,
-        seg_v: np.ndarray,
-        nseg: np.ndarray,
-        jseg: np.ndarray,
-        h: np.ndarray,
-        rtol: float,
-        atol: np.ndarray,
-        u: np.ndarray,
-        a_out: np.ndarray,
-        reward: np.ndarray,
-        status: np.ndarray,
-        fail_t: np.ndarray,
-        new: np.ndarray,
-    ) -> int:
-        for i in prange(state.shape[0]):  # a plain range when compiled without parallel
-            _plant_step(
-                i, action, cfg, pid, obs, obs_low, obs_high, noise, npos, std, sf, state, k, P,
-                seg_t, seg_v, nseg, jseg, h, rtol, atol, status, fail_t, new,
-            )  # fmt: skip
-        return _commit(pid, obs, npos, state, k, jseg, h, u, a_out, reward, status, new)
-
-    step.__name__ = step.__qualname__ = "env_step_parallel" if parallel else "env_step_serial"
-    step.__doc__ = (
-        "As :func:`env_step_serial`, plants spread over numba's threads."
-        if parallel
-        else "Step every plant on this thread; returns the first failing plant or -1 (committed)."
-    )
-    return numba.njit(cache=True, error_model="numpy", parallel=parallel)(step)
+def _env_step(
+    action: np.ndarray,
+    cfg: np.ndarray,
+    pid: np.ndarray,
+    obs: np.ndarray,
+    obs_low: np.ndarray,
+    obs_high: np.ndarray,
+    noise: np.ndarray,
+    npos: np.ndarray,
+    std: np.ndarray,
+    sf: np.ndarray,
+    state: np.ndarray,
+    k: np.ndarray,
+    P: np.ndarray,
+    seg_t: np.ndarray,
+    seg_v: np.ndarray,
+    nseg: np.ndarray,
+    jseg: np.ndarray,
+    h: np.ndarray,
+    rtol: float,
+    atol: np.ndarray,
+    u: np.ndarray,
+    a_out: np.ndarray,
+    reward: np.ndarray,
+    status: np.ndarray,
+    fail_t: np.ndarray,
+    new: np.ndarray,
+) -> int:
+    """Step every plant, spread over numba's threads; returns the first failing plant or -1
+    (committed)."""
+    for i in prange(state.shape[0]):  # a plain range when compiled without parallel
+        _plant_step(
+            i, action, cfg, pid, obs, obs_low, obs_high, noise, npos, std, sf, state, k, P,
+            seg_t, seg_v, nseg, jseg, h, rtol, atol, status, fail_t, new,
+        )  # fmt: skip
+    return _commit(pid, obs, npos, state, k, jseg, h, u, a_out, reward, status, new)
 
 
-env_step_serial = _env_step(False)
-env_step_parallel = _env_step(True)
+env_step_parallel, env_step_serial = compile_twice(
+    _env_step,
+    ("env_step_parallel", "env_step_serial"),
+    "As :func:`env_step_parallel`, on this thread (starts no threading layer).",
+    error_model="numpy",
+)
 
 
 def _salt_cache() -> None:

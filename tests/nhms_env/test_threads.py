@@ -230,3 +230,44 @@ def test_num_threads_is_checked() -> None:
         simulate_batch(0.05, valve=2e-4, n_runs=2, num_threads=0)
     with pytest.raises(ValueError, match="num_threads"):
         simulate_batch(0.05, valve=2e-4, n_runs=2, num_threads=cast(Any, True))
+
+
+_TWINS = """
+from numba import prange
+from numba.np.ufunc import parallel as layer
+from nhms_env._threads import compile_twice
+
+
+def _fill(out):
+    for i in prange(out.shape[0]):
+        out[i] = 2.0 * i + 1.0
+
+
+fill, fill_serial = compile_twice(_fill, ("fill", "fill_serial"), "serial")
+"""
+
+_USE_TWINS = """
+    import sys, numpy as np
+    sys.path.insert(0, {where!r})
+    from twins import fill, fill_serial, layer
+    a, b = np.zeros(64), np.zeros(64)
+    fill_serial(a)
+    started_by_serial = bool(layer._is_initialized)
+    fill(b)
+    hits = [sum(k.stats.cache_hits.values()) for k in (fill, fill_serial)]
+    print(started_by_serial, bool(layer._is_initialized), hits, (a == b).all())
+"""
+
+
+def test_compile_twice_keeps_the_two_builds_apart_in_numbas_cache(tmp_path: Any) -> None:
+    # numba's cache index has no key for the parallel flag (numba issue 6845): without its
+    # own name, the build cached first would be loaded for both in the next process
+    (tmp_path / "twins.py").write_text(_TWINS)
+    code = _USE_TWINS.format(where=str(tmp_path))
+    env = {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "NUMBA_NUM_THREADS": "2"}
+    cold, warm = _run(code, **env), _run(code, **env)
+    assert cold.returncode == 0 and warm.returncode == 0, cold.stderr + warm.stderr
+    # only the parallel build starts a threading layer, also when both load from the cache
+    assert cold.stdout.split() == ["False", "True", "[0,", "0]", "True"]
+    assert warm.stdout.split() == ["False", "True", "[1,", "1]", "True"]
+    assert len(list((tmp_path / "cache").rglob("*.nbi"))) == 2
