@@ -329,12 +329,7 @@ def _simulate_kernel(
         )  # fmt: skip
 
 
-simulate_kernel, simulate_kernel_serial = compile_twice(
-    _simulate_kernel,
-    ("simulate_kernel", "simulate_kernel_serial"),
-    ":func:`simulate_kernel` on the calling thread (starts no threading layer).",
-    error_model="numpy",
-)
+simulate_kernel, simulate_kernel_serial = compile_twice(_simulate_kernel, error_model="numpy")
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -378,12 +373,7 @@ def _step_kernel(
         )  # fmt: skip
 
 
-step_kernel, step_kernel_serial = compile_twice(
-    _step_kernel,
-    ("step_kernel", "step_kernel_serial"),
-    ":func:`step_kernel` on the calling thread (starts no threading layer).",
-    error_model="numpy",
-)
+step_kernel, step_kernel_serial = compile_twice(_step_kernel, error_model="numpy")
 
 
 def _salt_cache() -> None:

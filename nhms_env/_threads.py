@@ -209,25 +209,25 @@ def launch(
         return parallel(*args)
 
 
-def compile_twice(
-    body: Callable[..., Any], names: tuple[str, str], serial_doc: str, **options: Any
-) -> tuple[Any, Any]:
-    """The pair ``(parallel, serial)`` for :func:`launch`: one ``prange`` loop ``body``
-    compiled by ``numba.njit(cache=True, **options)`` with and without ``parallel``.
+def compile_twice(body: Callable[..., Any], **options: Any) -> tuple[Any, Any]:
+    """The pair ``(parallel, serial)`` for :func:`launch`: one ``prange`` loop ``body``,
+    named ``_NAME``, compiled by ``numba.njit(cache=True, **options)`` with and without
+    ``parallel`` as ``NAME`` (``body``'s docstring) and ``NAME_serial``.
 
     Without ``parallel`` a ``prange`` is a plain ``range``, so both builds run the same code
-    per item and give the same bits. Each build is a copy of ``body`` under its own name
-    (``names``: parallel, serial; the parallel one keeps ``body``'s docstring), because
-    numba's cache index keys a function by its file, qualified name, line and bytecode but
-    not by its ``parallel`` flag (numba issue 6845): under one name the build compiled first
-    would be loaded for both.
+    per item and give the same bits. Each build is a copy of ``body`` under its own name,
+    because numba's cache index keys a function by its file, qualified name, line and
+    bytecode but not by its ``parallel`` flag (numba issue 6845): under one name the build
+    compiled first would be loaded for both.
     """
+    name = body.__name__.lstrip("_")
+    serial_doc = f":func:`{name}` on the calling thread (starts no threading layer)."
     out = []
-    for name, parallel, doc in ((names[0], True, body.__doc__), (names[1], False, serial_doc)):
+    for parallel, suffix, doc in ((True, "", body.__doc__), (False, "_serial", serial_doc)):
         f = types.FunctionType(
-            body.__code__, body.__globals__, name, body.__defaults__, body.__closure__
+            body.__code__, body.__globals__, name + suffix, body.__defaults__, body.__closure__
         )
-        f.__qualname__ = name
+        f.__qualname__ = name + suffix
         f.__doc__ = doc
         out.append(numba.njit(cache=True, parallel=parallel, **options)(f))
     return out[0], out[1]

@@ -235,7 +235,7 @@ class PlantBatch:
         st = self.stepper
         with self._threads:
             r = launch(
-                _k.env_step_parallel,
+                _k.env_step,
                 _k.env_step_serial,
                 self.n,
                 action, self._cfg, self.pid, self.obs, cfg.obs_low, cfg.obs_high, self._noise,

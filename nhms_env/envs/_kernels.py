@@ -282,12 +282,7 @@ def _env_step(
     return _commit(pid, obs, npos, state, k, jseg, h, u, a_out, reward, status, new)
 
 
-env_step_parallel, env_step_serial = compile_twice(
-    _env_step,
-    ("env_step_parallel", "env_step_serial"),
-    "As :func:`env_step_parallel`, on this thread (starts no threading layer).",
-    error_model="numpy",
-)
+env_step, env_step_serial = compile_twice(_env_step, error_model="numpy")
 
 
 def _salt_cache() -> None:

@@ -243,7 +243,7 @@ def _fill(out):
         out[i] = 2.0 * i + 1.0
 
 
-fill, fill_serial = compile_twice(_fill, ("fill", "fill_serial"), "serial")
+fill, fill_serial = compile_twice(_fill)
 """
 
 _USE_TWINS = """
