@@ -189,46 +189,24 @@ def _head_prefix(v1a, hsa, hma, rinv, s, es, p, lo, hi, growing, hist, inv, floo
 
 
 @numba.njit(cache=True, inline="always")
-def _prefix_variances(rows, blk, s, bs, bk, b, nblk, lo, hi, growing, inv, floor):
-    # prefix variances of the candidates in the blocks after the head: one merge each
-    fs, fm, nbf, invb, rinv, v1a = rows
-    for bb in range(bs + 1, bk + 1):
+def _block_variances(rows, agg, blk, s, b_first, bk, b, nblk, lo, hi, iv, by_slot, floor):
+    # variances of the candidates in blocks b_first..bk, one merge each of a candidate's
+    # within-block part (rows: sums, M2, counts, 1/counts, out) with its block's aggregate
+    # (rows agg of blk: A_b for prefixes, T_b for suffixes); iv = 1/(merged length) per
+    # candidate, or per slot q when by_slot (growing mode's prefixes: the absolute index)
+    ps, pm, pnf, pib, out = rows
+    cn, cmean, cm = agg
+    for bb in range(b_first, bk + 1):
         j0 = max(bb * b, s + lo)
         j1 = min(bb * b + b - 1, s + hi) + 1
         if j0 >= j1:
             continue
         bq = bb % nblk
         q0 = bq * b + (j0 - bb * b)
-        na = blk[AN, bq]
-        amean = blk[AMEAN, bq]
-        am = blk[AM, bq]
-        # 1/(prefix length): per slot q in growing mode (the absolute index), else per c
-        if growing:
-            _merged_block(
-                fs, fm, nbf, invb, rinv, q0, v1a, q0, j0 - s, j1 - j0, na, amean, am, floor
-            )
-        else:
-            _merged_block(
-                fs, fm, nbf, invb, inv, j0 - s, v1a, q0, j0 - s, j1 - j0, na, amean, am, floor
-            )
-
-
-@numba.njit(cache=True, inline="always")
-def _suffix_variances(rows, blk, s, bs, bk, b, nblk, lo, hi, inv2, floor):
-    # suffix variances of every candidate: one merge each
-    gs, gm, ngf, invg, v2a = rows
-    for bb in range(bs, bk + 1):
-        j0 = max(bb * b, s + lo)
-        j1 = min(bb * b + b - 1, s + hi) + 1
-        if j0 >= j1:
-            continue
-        bq = bb % nblk
-        q0 = bq * b + (j0 - bb * b)
-        nt = blk[TN, bq]
-        tmean = blk[TMEAN, bq]
-        tm = blk[TM, bq]
         c0 = j0 - s
-        _merged_block(gs, gm, ngf, invg, inv2, c0, v2a, q0, c0, j1 - j0, nt, tmean, tm, floor)
+        n, mean, mm = blk[cn, bq], blk[cmean, bq], blk[cm, bq]
+        i0 = q0 if by_slot else c0
+        _merged_block(ps, pm, pnf, pib, iv, i0, out, q0, c0, j1 - j0, n, mean, mm, floor)
 
 
 @numba.njit(cache=True)
@@ -342,10 +320,16 @@ def evaluate(k, scr, blk, meta, inv, coef, inv2, w, lo, hi, growing, var_floor):
         y, gs, gm, blk, bs, bk, b, nblk, p, w, inv, tn, tmean + (xk - y[(kb - 1) % p]), tm
     )
     _head_prefix(v1a, hsa, hma, rinv, s, es, p, lo, hi, growing, hist, inv, floor)
-    prefix_rows = (scr[FS], scr[FM], scr[NBF], scr[INVB], rinv, v1a)
-    _prefix_variances(prefix_rows, blk, s, bs, bk, b, nblk, lo, hi, growing, inv, floor)
+    # prefixes of the candidates in the blocks after the head; suffixes of every candidate
+    prefix_rows = (scr[FS], scr[FM], scr[NBF], scr[INVB], v1a)
+    iv1 = rinv if growing else inv
+    _block_variances(
+        prefix_rows, (AN, AMEAN, AM), blk, s, bs + 1, bk, b, nblk, lo, hi, iv1, growing, floor
+    )
     suffix_rows = (gs, gm, scr[NGF], scr[INVG], v2a)
-    _suffix_variances(suffix_rows, blk, s, bs, bk, b, nblk, lo, hi, inv2, floor)
+    _block_variances(
+        suffix_rows, (TN, TMEAN, TM), blk, s, bs, bk, b, nblk, lo, hi, inv2, False, floor
+    )
     ub = scr[UB]
     pr = scr[PR]
     hn = hist[0]
