@@ -36,6 +36,15 @@ def tables(n):
     return inv, coef
 
 
+@numba.njit(cache=True, inline="always")
+def youngs_cramer(v, s, m, inv_n, coef_n):
+    """One sample ``v`` into the sum ``s`` and squared deviations ``m`` of n samples:
+    ``(s + v, m + (v - s/n)**2 * n/(n+1))``, ``inv_n`` = 1/n and ``coef_n`` = n/(n+1) from
+    :func:`tables`."""
+    d = v - s * inv_n
+    return s + v, m + d * d * coef_n
+
+
 @numba.njit(cache=True)
 def _forward(y, start, stop, pS, pM, inv, coef):
     # pS[j], pM[j]: sum and squared deviations of y[start:start+j]
@@ -44,10 +53,7 @@ def _forward(y, start, stop, pS, pM, inv, coef):
     pS[0] = 0.0
     pM[0] = 0.0
     for j in range(stop - start):
-        v = y[start + j]
-        d = v - s * inv[j]
-        m += d * d * coef[j]
-        s += v
+        s, m = youngs_cramer(y[start + j], s, m, inv[j], coef[j])
         pS[j + 1] = s
         pM[j + 1] = m
 
@@ -59,10 +65,7 @@ def _backward(y, start, stop, lo, sS, sM, inv, coef):
     m = 0.0
     n = 0
     for j in range(stop - start - 1, lo - 1, -1):
-        v = y[start + j]
-        d = v - s * inv[n]
-        m += d * d * coef[n]
-        s += v
+        s, m = youngs_cramer(y[start + j], s, m, inv[n], coef[n])
         n += 1
         sS[j] = s
         sM[j] = m
@@ -82,32 +85,20 @@ def _forward_backward(y, start, w, fstop, blo, pS, pM, sS, sM, inv, coef):
     nb = w - blo
     common = min(fstop, nb)
     for i in range(common):
-        v = y[start + i]
-        d = v - fs * inv[i]
-        fm += d * d * coef[i]
-        fs += v
+        fs, fm = youngs_cramer(y[start + i], fs, fm, inv[i], coef[i])
         pS[i + 1] = fs
         pM[i + 1] = fm
         j = w - 1 - i
-        u = y[start + j]
-        e = u - bs * inv[i]
-        bm += e * e * coef[i]
-        bs += u
+        bs, bm = youngs_cramer(y[start + j], bs, bm, inv[i], coef[i])
         sS[j] = bs
         sM[j] = bm
     for i in range(common, fstop):
-        v = y[start + i]
-        d = v - fs * inv[i]
-        fm += d * d * coef[i]
-        fs += v
+        fs, fm = youngs_cramer(y[start + i], fs, fm, inv[i], coef[i])
         pS[i + 1] = fs
         pM[i + 1] = fm
     for i in range(common, nb):
         j = w - 1 - i
-        u = y[start + j]
-        e = u - bs * inv[i]
-        bm += e * e * coef[i]
-        bs += u
+        bs, bm = youngs_cramer(y[start + j], bs, bm, inv[i], coef[i])
         sS[j] = bs
         sM[j] = bm
 

@@ -37,6 +37,8 @@ import math
 import numba
 import numpy as np
 
+from ._glrt_kernels import youngs_cramer
+
 # Layout of ``meta``.
 N_SEEN, R0, HN, HS, HM, BEST, SCALE, BIG_LO, BIG_HI, LAST_BIG, CN, CS, CM = range(13)
 META_SIZE = 13
@@ -148,10 +150,7 @@ def backward(scr, first, last, p, inv, coef):
     c = 0
     for i in range(last, first - 1, -1):
         q = i % p
-        v = y[q] - ref
-        d = v - s * inv[c]
-        m += d * d * coef[c]
-        s += v
+        s, m = youngs_cramer(y[q] - ref, s, m, inv[c], coef[c])
         c += 1
         gs[q] = s
         gm[q] = m
@@ -175,9 +174,7 @@ def push(xs, i, scr, blk, meta, b, nblk, p, inv, coef):
     y = xs - scr[YR, (i - i % b) % p]
     scr[FS, q] = meta[CS]
     scr[FM, q] = meta[CM]
-    d = y - meta[CS] * inv[c]
-    meta[CM] += d * d * coef[c]
-    meta[CS] += y
+    meta[CS], meta[CM] = youngs_cramer(y, meta[CS], meta[CM], inv[c], coef[c])
     meta[CN] = c + 1.0
     if c + 1 == b:
         bq = (i // b) % nblk

@@ -29,7 +29,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ._glrt_kernels import glr_value
+from ._glrt_kernels import glr_value, youngs_cramer
 from ._window_blocks import (
     AM,
     AMEAN,
@@ -91,10 +91,7 @@ def _head(y, hsa, hma, s, es, p, inv, coef):
     for c in range(es - s):
         hsa[c] = hsum
         hma[c] = hmm
-        v = y[(s + c) % p] - xs
-        d = v - hsum * inv[c]
-        hmm += d * d * coef[c]
-        hsum += v
+        hsum, hmm = youngs_cramer(y[(s + c) % p] - xs, hsum, hmm, inv[c], coef[c])
     return hsum, hmm
 
 
