@@ -46,36 +46,11 @@ def youngs_cramer(v, s, m, inv_n, coef_n):
 
 
 @numba.njit(cache=True)
-def _forward(y, start, stop, pS, pM, inv, coef):
-    # pS[j], pM[j]: sum and squared deviations of y[start:start+j]
-    s = 0.0
-    m = 0.0
-    pS[0] = 0.0
-    pM[0] = 0.0
-    for j in range(stop - start):
-        s, m = youngs_cramer(y[start + j], s, m, inv[j], coef[j])
-        pS[j + 1] = s
-        pM[j + 1] = m
-
-
-@numba.njit(cache=True)
-def _backward(y, start, stop, lo, sS, sM, inv, coef):
-    # sS[j], sM[j]: sum and squared deviations of y[start+j:stop], for j >= lo
-    s = 0.0
-    m = 0.0
-    n = 0
-    for j in range(stop - start - 1, lo - 1, -1):
-        s, m = youngs_cramer(y[start + j], s, m, inv[n], coef[n])
-        n += 1
-        sS[j] = s
-        sM[j] = m
-
-
-@numba.njit(cache=True)
 def _forward_backward(y, start, w, fstop, blo, pS, pM, sS, sM, inv, coef):
-    # _forward(y, start, start+fstop) and _backward(y, start, start+w, blo),
-    # interleaved: two independent dependency chains per iteration run in
-    # parallel on the CPU. Same operations in the same order as the two passes.
+    # pS[j], pM[j]: sum and squared deviations of y[start:start+j], j <= fstop; sS[j],
+    # sM[j]: those of y[start+j:start+w], j >= blo. The forward and the backward pass
+    # interleaved: two independent dependency chains per iteration run in parallel on the
+    # CPU, each in the order of its own pass.
     fs = 0.0
     fm = 0.0
     bs = 0.0
