@@ -20,15 +20,6 @@ from ._check_stream import stream_checks
 from ._check_support import CheckData, DetectorCheckError
 from ._checks import integer
 
-__all__ = [
-    "CheckResult",
-    "DetectorCheck",
-    "DetectorCheckError",
-    "DetectorCheckReport",
-    "check_detector",
-    "detector_checks",
-]
-
 _ON_FAIL = ("raise", "warn", None)
 
 
