@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.stats
 from numpy.typing import NDArray
 
 if TYPE_CHECKING:
+    from collections.abc import Callable
+
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure, SubFigure
 
@@ -214,19 +216,32 @@ def report_figure(report: ReportView, ax: object = None) -> Figure:
     return fig
 
 
+def _one_test_figure(
+    ax: object,
+    cols: int,
+    width: float,
+    draw: Callable[[list[Axes], Any], None],
+    view: WhitenessView | NormalityView,
+    test: str,
+    verdict: str,
+) -> Figure:
+    # one family's panels in a row, titled with its verdict and Simes p-value
+    fig, axes, container = panel_axes(ax, 1, cols, width, 4.5)
+    draw(axes, view)
+    _title(
+        container,
+        f"{test} of {view.name!r}: {verdict} (Simes p = {view.pvalue:.3g}), N = {view.n}",
+    )
+    return fig
+
+
 def whiteness_figure(w: WhitenessView, ax: object = None) -> Figure:
     """Build the three-panel figure of a :class:`WhitenessResult`."""
-    fig, axes, container = panel_axes(ax, 1, 3, 15.0, 4.5)
-    _draw_whiteness(axes, w)
     verdict = "white" if w.is_white else "NOT white"
-    _title(container, f"Whiteness of {w.name!r}: {verdict} (Simes p = {w.pvalue:.3g}), N = {w.n}")
-    return fig
+    return _one_test_figure(ax, 3, 15.0, _draw_whiteness, w, "Whiteness", verdict)
 
 
 def normality_figure(z: NormalityView, ax: object = None) -> Figure:
     """Build the two-panel figure of a :class:`NormalityResult`."""
-    fig, axes, container = panel_axes(ax, 1, 2, 10.0, 4.5)
-    _draw_normality(axes, z)
     verdict = "Gaussian" if z.is_normal else "NOT Gaussian"
-    _title(container, f"Normality of {z.name!r}: {verdict} (Simes p = {z.pvalue:.3g}), N = {z.n}")
-    return fig
+    return _one_test_figure(ax, 2, 10.0, _draw_normality, z, "Normality", verdict)
