@@ -18,8 +18,10 @@ class History:
         self.n = 0
         self.size = size
 
-    def clear(self) -> None:
+    def restart(self, obs: np.ndarray) -> None:
+        """Forget every sample and start again with the reset observation ``obs`` at t = 0."""
         self.n = 0
+        self.push(0.0, obs)
 
     def push(self, t: float, obs: np.ndarray) -> None:
         self.buf[self.n % self.size, 0] = t

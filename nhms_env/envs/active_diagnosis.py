@@ -248,8 +248,7 @@ class NHMSActiveDiagnosisEnv(gym.Env[np.ndarray, np.ndarray]):
         self._ready = True
         self._k = 0
         if self._hist is not None:
-            self._hist.clear()
-            self._hist.push(0.0, self._core.plant.obs[0])
+            self._hist.restart(self._core.plant.obs[0])
         return self._observation(), self._core.info_one(0)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:

@@ -89,8 +89,7 @@ class NHMSActiveDiagnosisVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]
         self._autoreset[rows] = False
         if self._hists is not None:
             for i in rows:
-                self._hists[int(i)].clear()
-                self._hists[int(i)].push(0.0, self._core.plant.obs[int(i)])
+                self._hists[int(i)].restart(self._core.plant.obs[int(i)])
 
     def reset(
         self,

@@ -307,8 +307,7 @@ class NHMSEnv(gym.Env[np.ndarray, np.ndarray]):
         self._ready = True
         self._k = 0
         if self._hist is not None:
-            self._hist.clear()
-            self._hist.push(0.0, self._plant.obs[0])
+            self._hist.restart(self._plant.obs[0])
         return (self._plant.obs[0] - self._off) / self._scale, self._plant.info_one(0)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:

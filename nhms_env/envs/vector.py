@@ -143,8 +143,7 @@ class NHMSVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self._steps[i] = 0
         self._autoreset[i] = False
         if self._hists is not None:
-            self._hists[i].clear()
-            self._hists[i].push(0.0, self._plant.obs[i])
+            self._hists[i].restart(self._plant.obs[i])
 
     def reset(
         self,
