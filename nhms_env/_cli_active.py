@@ -36,8 +36,13 @@ def _onset(s: str) -> tuple[float, float]:
     return a, b
 
 
-def add_parser(sub: Any, add_out: Callable[[argparse.ArgumentParser], None]) -> None:
-    """Add the ``active`` subcommand to ``sub`` (``add_out``: the CLI's --out/--force/--quiet)."""
+def add_parser(
+    sub: Any,
+    add_out: Callable[[argparse.ArgumentParser], None],
+    add_run: Callable[[argparse.ArgumentParser, int, str, str], None],
+) -> None:
+    """Add the ``active`` subcommand to ``sub`` (``add_out``: the CLI's --out/--force/--quiet;
+    ``add_run``: its --workers, --chunk-size, --scheduler, --scheduler-timeout, --resume)."""
     p = sub.add_parser(
         "active",
         help="compare active-diagnosis policies at equal perturbation energy",
@@ -81,26 +86,16 @@ def add_parser(sub: Any, add_out: Callable[[argparse.ArgumentParser], None]) -> 
         "--magnitude-scale", type=positive, default=1.0, metavar="S", help="fault sizes x S"
     )
     p.add_argument("--seed", type=_number(int, lambda v: v >= 0, "an integer >= 0"), default=0)
-    p.add_argument("--workers", type=count, default=None, help="local processes (default: CPUs)")
-    p.add_argument("--chunk-size", type=count, default=64, help="episodes per task")
-    p.add_argument("--scheduler", default=None, metavar="ADDRESS", help="a Dask scheduler")
-    p.add_argument("--scheduler-timeout", type=positive, default=10.0, metavar="SECONDS")
-    p.add_argument("--resume", action="store_true", help="finish a run whose workers were lost")
+    add_run(p, 64, "episodes", "finish a run whose workers were lost")
 
 
-def command(a: argparse.Namespace, say: Callable[[str], None]) -> int:
-    """Run ``nhms active``; ``say`` prints the summary and the closing line."""
-    import logging
-    from pathlib import Path
-
+def command(
+    a: argparse.Namespace, run: Callable[[Callable[..., Any], Any, argparse.Namespace], int]
+) -> int:
+    """Run ``nhms active``: ``run(run_active, config, a)`` runs it with the run options of
+    ``a`` and reports (``nhms_env.cli._run_and_report``)."""
     from .experiments.active import ActiveConfig, run_active
 
-    if a.scheduler is not None:  # a lost cluster is one line, not a log of reconnections
-        import distributed  # noqa: F401  (configures its loggers, which are then silenced)
-
-        for name in list(logging.root.manager.loggerDict):
-            if name.split(".")[0] == "distributed":
-                logging.getLogger(name).setLevel(logging.CRITICAL)
     specs = [s.strip() for s in a.policies.split(",")]
     if not all(specs):
         raise ValueError(f"--policies: give comma-separated specs, got {a.policies!r}")
@@ -114,16 +109,4 @@ def command(a: argparse.Namespace, say: Callable[[str], None]) -> int:
         seed=a.seed,
         chunk_size=a.chunk_size,
     )
-    res = run_active(
-        cfg,
-        out=a.out,
-        force=a.force,
-        workers=a.workers,
-        scheduler=a.scheduler,
-        progress=not a.quiet,
-        resume=a.resume,
-        scheduler_timeout=a.scheduler_timeout,
-    )
-    say(res.summary())
-    say(f"wrote {Path(a.out)} in {res.elapsed:.1f} s")
-    return 0
+    return run(run_active, cfg, a)

@@ -121,6 +121,29 @@ def _add_out(p: argparse.ArgumentParser, default: str | None = None) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def _add_run(p: argparse.ArgumentParser, chunk_size: int, unit: str, resume: str) -> None:
+    """The options of a command run on local processes or a Dask cluster (``benchmark``,
+    ``active``), which ``nhms_env.cli._run_options`` hands to its runner."""
+    p.add_argument(
+        "--workers", type=_positive(int), default=None, help="local processes (default: CPU count)"
+    )
+    p.add_argument("--chunk-size", type=_positive(int), default=chunk_size, help=f"{unit} per task")
+    p.add_argument(
+        "--scheduler",
+        default=None,
+        metavar="ADDRESS",
+        help="run on an existing Dask cluster (e.g. tcp://host:8786)",
+    )
+    p.add_argument(
+        "--scheduler-timeout",
+        type=_positive(),
+        default=10.0,
+        metavar="SECONDS",
+        help="how long to wait for the scheduler to answer (default 10)",
+    )
+    p.add_argument("--resume", action="store_true", help=resume)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``nhms`` (exposed for documentation and tests)."""
     parser = _Parser(
@@ -363,30 +386,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="simulated in-control samples per detector for the calibration, and again for "
         "the measurement (default 1e7; more narrows the intervals at linear cost)",
     )
-    p.add_argument(
-        "--workers", type=_positive(int), default=None, help="local processes (default: CPU count)"
-    )
-    p.add_argument("--chunk-size", type=_positive(int), default=25, help="runs per task")
-    p.add_argument(
-        "--scheduler",
-        default=None,
-        metavar="ADDRESS",
-        help="run on an existing Dask cluster (e.g. tcp://host:8786)",
-    )
-    p.add_argument(
-        "--scheduler-timeout",
-        type=_positive(),
-        default=10.0,
-        metavar="SECONDS",
-        help="how long to wait for the scheduler to answer (default 10)",
-    )
-    p.add_argument(
-        "--resume",
-        action="store_true",
-        help="finish a benchmark whose workers or cluster were lost: load the finished runs "
-        "kept in OUT.checkpoint, compute only the missing ones",
+    _add_run(
+        p,
+        25,
+        "runs",
+        "finish a benchmark whose workers or cluster were lost: load the finished runs kept "
+        "in OUT.checkpoint, compute only the missing ones",
     )
     from ._cli_active import add_parser
 
-    add_parser(sub, _add_out)
+    add_parser(sub, _add_out, _add_run)
     return parser

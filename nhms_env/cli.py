@@ -27,7 +27,7 @@ import sys
 import threading
 import traceback
 import warnings
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -166,24 +166,48 @@ def _cmd_detect(a: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_benchmark(a: argparse.Namespace) -> int:
-    import logging
-
-    # the checks that need no simulator, before its imports (numba, pandas: ~1 s)
-    if a.arl0_samples is not None and a.arl0 is None:
-        raise ValueError("--arl0-samples applies to the equal-ARL comparison: give --arl0 too")
-    plant_uncertainty = _plant_uncertainty(a.plant_uncertainty, a.plant_offset)
-    from .experiments.montecarlo import BenchmarkConfig, run_benchmark
-
+def _run_options(a: argparse.Namespace) -> dict[str, Any]:
+    """The runner's keywords from ``--out``, ``--force``, ``--quiet`` and the run options of
+    ``benchmark`` and ``active`` (``_cli_parser._add_run``). With ``--scheduler``, Dask's
+    loggers are silenced first: a lost cluster is reported in one line, where the client
+    would log a traceback for every failed reconnection (distributed sets levels per logger).
+    """
     if a.scheduler is not None:
-        # A lost cluster is reported in one line; the Dask client would also log a
-        # traceback for every failed reconnection (distributed sets levels per logger).
+        import logging
+
         import distributed  # noqa: F401  (configures its loggers, which are then silenced)
 
         for name in list(logging.root.manager.loggerDict):
             if name.split(".")[0] == "distributed":
                 logging.getLogger(name).setLevel(logging.CRITICAL)
         logging.getLogger("distributed").setLevel(logging.CRITICAL)
+    return {
+        "out": a.out,
+        "force": a.force,
+        "workers": a.workers,
+        "scheduler": a.scheduler,
+        "scheduler_timeout": a.scheduler_timeout,
+        "resume": a.resume,
+        "progress": not a.quiet,
+    }
+
+
+def _run_and_report(run: Callable[..., Any], cfg: Any, a: argparse.Namespace) -> int:
+    """``run(cfg)`` (``run_benchmark``, ``run_active``) with :func:`_run_options`; print its
+    summary and where it wrote."""
+    res = run(cfg, **_run_options(a))
+    _print(res.summary())
+    _print(f"wrote {Path(a.out)} in {res.elapsed:.1f} s")
+    return 0
+
+
+def _cmd_benchmark(a: argparse.Namespace) -> int:
+    # the checks that need no simulator, before its imports (numba, pandas: ~1 s)
+    if a.arl0_samples is not None and a.arl0 is None:
+        raise ValueError("--arl0-samples applies to the equal-ARL comparison: give --arl0 too")
+    plant_uncertainty = _plant_uncertainty(a.plant_uncertainty, a.plant_offset)
+    from .experiments.montecarlo import BenchmarkConfig, run_benchmark
+
     cfg = BenchmarkConfig.from_names(
         runs=a.runs,
         seed=a.seed,
@@ -196,25 +220,13 @@ def _cmd_benchmark(a: argparse.Namespace) -> int:
         arl0_s=a.arl0,
         **({} if a.arl0_samples is None else {"arl0_max_samples": a.arl0_samples}),
     )
-    res = run_benchmark(
-        cfg,
-        out=a.out,
-        force=a.force,
-        workers=a.workers,
-        scheduler=a.scheduler,
-        scheduler_timeout=a.scheduler_timeout,
-        resume=a.resume,
-        progress=not a.quiet,
-    )
-    _print(res.summary())
-    _print(f"wrote {Path(a.out)} in {res.elapsed:.1f} s")
-    return 0
+    return _run_and_report(run_benchmark, cfg, a)
 
 
 def _cmd_active(a: argparse.Namespace) -> int:
     from ._cli_active import command
 
-    return command(a, _print)
+    return command(a, _run_and_report)
 
 
 def _plant_uncertainty(std: str | None, offset: str | None) -> Any:
