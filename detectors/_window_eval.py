@@ -29,7 +29,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ._glrt_kernels import glr_value
+from ._glrt_kernels import glr_value, youngs_cramer
 from ._window_blocks import (
     AM,
     AMEAN,
@@ -91,10 +91,7 @@ def _head(y, hsa, hma, s, es, p, inv, coef):
     for c in range(es - s):
         hsa[c] = hsum
         hma[c] = hmm
-        v = y[(s + c) % p] - xs
-        d = v - hsum * inv[c]
-        hmm += d * d * coef[c]
-        hsum += v
+        hsum, hmm = youngs_cramer(y[(s + c) % p] - xs, hsum, hmm, inv[c], coef[c])
     return hsum, hmm
 
 
@@ -154,45 +151,20 @@ def _after_blocks(y, gs, gm, blk, bs, bk, b, nblk, p, w, inv, tn, tmean, tm):
 
 
 @numba.njit(cache=True)
-def _prefix_block(fs, fm, nbf, invb, invn, out, q0, c0, cnt, na, amean, am, floor):
-    # prefix = merge(A, within-block forward part); invn[c0 + t] = 1/(prefix length)
+def _merged_block(s, m, nf, ib, iv, i0, out, q0, c0, cnt, n, mean, mm, floor):
+    # Variance of the Chan merge of each within-block part (sum s[q], M2 m[q], count
+    # nf[q] = 1/ib[q]) with one aggregate (count n, mean, M2 mm), iv[i0 + t] the reciprocal
+    # merged length: a candidate's prefix (part, then A_b) and its suffix (T_b, then part)
+    # alike, for the sign of d and the order of a commutative sum or product change no bit.
     uq = np.uint64(q0)
     uc = np.uint64(c0)
+    ui = np.uint64(i0)
     for t in range(np.uint64(cnt)):
         q = uq + t
-        c = uc + t
-        d = fs[q] * invb[q] - amean
-        ic = invn[c]
-        v = (am + fm[q] + d * d * (na * nbf[q] * ic)) * ic
-        out[c] = v if v > floor else floor
-
-
-@numba.njit(cache=True)
-def _prefix_block_g(fs, fm, nbf, invb, rinv, out, q0, c0, cnt, na, amean, am, floor):
-    # growing mode: the prefix length is the absolute index j, 1/j kept per slot
-    uq = np.uint64(q0)
-    uc = np.uint64(c0)
-    for t in range(np.uint64(cnt)):
-        q = uq + t
-        c = uc + t
-        d = fs[q] * invb[q] - amean
-        ic = rinv[q]
-        v = (am + fm[q] + d * d * (na * nbf[q] * ic)) * ic
-        out[c] = v if v > floor else floor
-
-
-@numba.njit(cache=True)
-def _suffix_block(gs, gm, ngf, invg, inv2, out, q0, c0, cnt, nt, tmean, tm, floor):
-    # suffix = merge(within-block backward part, T); inv2[c] = 1/(suffix length)
-    uq = np.uint64(q0)
-    uc = np.uint64(c0)
-    for t in range(np.uint64(cnt)):
-        q = uq + t
-        c = uc + t
-        d = tmean - gs[q] * invg[q]
-        ic = inv2[c]
-        v = (gm[q] + tm + d * d * (ngf[q] * nt * ic)) * ic
-        out[c] = v if v > floor else floor
+        d = s[q] * ib[q] - mean
+        ic = iv[ui + t]
+        v = (mm + m[q] + d * d * (n * nf[q] * ic)) * ic
+        out[uc + t] = v if v > floor else floor
 
 
 @numba.njit(cache=True, inline="always")
@@ -214,40 +186,24 @@ def _head_prefix(v1a, hsa, hma, rinv, s, es, p, lo, hi, growing, hist, inv, floo
 
 
 @numba.njit(cache=True, inline="always")
-def _prefix_variances(rows, blk, s, bs, bk, b, nblk, lo, hi, growing, inv, floor):
-    # prefix variances of the candidates in the blocks after the head: one merge each
-    fs, fm, nbf, invb, rinv, v1a = rows
-    for bb in range(bs + 1, bk + 1):
+def _block_variances(rows, agg, blk, s, b_first, bk, b, nblk, lo, hi, iv, by_slot, floor):
+    # variances of the candidates in blocks b_first..bk, one merge each of a candidate's
+    # within-block part (rows: sums, M2, counts, 1/counts, out) with its block's aggregate
+    # (rows agg of blk: A_b for prefixes, T_b for suffixes); iv = 1/(merged length) per
+    # candidate, or per slot q when by_slot (growing mode's prefixes: the absolute index)
+    ps, pm, pnf, pib, out = rows
+    cn, cmean, cm = agg
+    for bb in range(b_first, bk + 1):
         j0 = max(bb * b, s + lo)
         j1 = min(bb * b + b - 1, s + hi) + 1
         if j0 >= j1:
             continue
         bq = bb % nblk
         q0 = bq * b + (j0 - bb * b)
-        na = blk[AN, bq]
-        amean = blk[AMEAN, bq]
-        am = blk[AM, bq]
-        if growing:
-            _prefix_block_g(fs, fm, nbf, invb, rinv, v1a, q0, j0 - s, j1 - j0, na, amean, am, floor)
-        else:
-            _prefix_block(fs, fm, nbf, invb, inv, v1a, q0, j0 - s, j1 - j0, na, amean, am, floor)
-
-
-@numba.njit(cache=True, inline="always")
-def _suffix_variances(rows, blk, s, bs, bk, b, nblk, lo, hi, inv2, floor):
-    # suffix variances of every candidate: one merge each
-    gs, gm, ngf, invg, v2a = rows
-    for bb in range(bs, bk + 1):
-        j0 = max(bb * b, s + lo)
-        j1 = min(bb * b + b - 1, s + hi) + 1
-        if j0 >= j1:
-            continue
-        bq = bb % nblk
-        q0 = bq * b + (j0 - bb * b)
-        nt = blk[TN, bq]
-        tmean = blk[TMEAN, bq]
-        tm = blk[TM, bq]
-        _suffix_block(gs, gm, ngf, invg, inv2, v2a, q0, j0 - s, j1 - j0, nt, tmean, tm, floor)
+        c0 = j0 - s
+        n, mean, mm = blk[cn, bq], blk[cmean, bq], blk[cm, bq]
+        i0 = q0 if by_slot else c0
+        _merged_block(ps, pm, pnf, pib, iv, i0, out, q0, c0, j1 - j0, n, mean, mm, floor)
 
 
 @numba.njit(cache=True)
@@ -361,10 +317,16 @@ def evaluate(k, scr, blk, meta, inv, coef, inv2, w, lo, hi, growing, var_floor):
         y, gs, gm, blk, bs, bk, b, nblk, p, w, inv, tn, tmean + (xk - y[(kb - 1) % p]), tm
     )
     _head_prefix(v1a, hsa, hma, rinv, s, es, p, lo, hi, growing, hist, inv, floor)
-    prefix_rows = (scr[FS], scr[FM], scr[NBF], scr[INVB], rinv, v1a)
-    _prefix_variances(prefix_rows, blk, s, bs, bk, b, nblk, lo, hi, growing, inv, floor)
+    # prefixes of the candidates in the blocks after the head; suffixes of every candidate
+    prefix_rows = (scr[FS], scr[FM], scr[NBF], scr[INVB], v1a)
+    iv1 = rinv if growing else inv
+    _block_variances(
+        prefix_rows, (AN, AMEAN, AM), blk, s, bs + 1, bk, b, nblk, lo, hi, iv1, growing, floor
+    )
     suffix_rows = (gs, gm, scr[NGF], scr[INVG], v2a)
-    _suffix_variances(suffix_rows, blk, s, bs, bk, b, nblk, lo, hi, inv2, floor)
+    _block_variances(
+        suffix_rows, (TN, TMEAN, TM), blk, s, bs, bk, b, nblk, lo, hi, inv2, False, floor
+    )
     ub = scr[UB]
     pr = scr[PR]
     hn = hist[0]
