@@ -161,7 +161,9 @@ def compare_plants(nominal: Path, mismatch: Path) -> None:
         a, b = g.false_alarm_nom, g.false_alarm_mis
         print(
             f"{det:<15} {_ci(int(a.sum()), n):<22} {_ci(int(b.sum()), n):<22} "
-            f"{_paired(a, b):<16} {_arl(arl['nom'].loc[det])} -> {_arl(arl['mis'].loc[det])}"
+            # str(det): the groupby key's type made mypy try every overload of .loc (4 s)
+            f"{_paired(a, b):<16} {_arl(arl['nom'].loc[str(det)])} -> "
+            f"{_arl(arl['mis'].loc[str(det)])}"
         )
     print("\nDetection probability at the nominal threshold (P_D nominal -> mismatch, paired)")
     for (sc, name), g in both[both.scenario != "fault_free"].groupby(
