@@ -11,9 +11,8 @@ import shutil
 import stat
 import tempfile
 import warnings
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from contextlib import contextmanager, suppress
-from functools import partial
 from pathlib import Path, PurePosixPath
 from typing import Any
 
@@ -172,18 +171,6 @@ def swap(path: Path, new: Path | None = None) -> None:
             _delete(old)
 
 
-def _place(tmp: Path, path: Path, force: bool, inputs: tuple[Any, ...], consumes: Any) -> None:
-    """Check ``path`` again and :func:`swap` ``tmp`` in (raising only before the rename: ``path``
-    as it was), then remove the directories the results supersede."""
-    check_output_dir(path, force, inputs=inputs)
-    swap(path, tmp)
-    for p in consumes:
-        try:
-            swap(p)
-        except OSError as exc:  # the results are in place: say what is left, do not fail
-            warnings.warn(f"the results are in place, but {exc}", RuntimeWarning, stacklevel=2)
-
-
 def nhms_version() -> str:
     """The installed nhms version, recorded in every manifest and checkpoint."""
     from importlib import metadata
@@ -194,16 +181,26 @@ def nhms_version() -> str:
         return "unknown"
 
 
-class StagedOutputs(dict[Path, Callable[[], None]]):
-    """Finished results (temporary directory: how to place it); see :func:`staged_outputs`."""
+class StagedOutputs(dict[Path, tuple[Path, bool, tuple[Any, ...], tuple[Path, ...]]]):
+    """Finished results: temporary directory -> ``out``, ``force``, ``inputs`` and
+    ``consumes`` of its :func:`output_dir` block; see :func:`staged_outputs`."""
 
     def commit(self) -> None:
-        """Place every staged result; a signal the guard recorded raises instead."""
+        """Place every staged result (a signal the guard recorded raises instead): ``out``
+        checked again and :func:`swap`ped in (raising only before the rename: ``out`` as it
+        was), then the directories the results supersede removed."""
         with deferred():
             raise_if_received()
-            for tmp in list(self):
-                self[tmp]()
+            for tmp, (path, force, inputs, consumes) in list(self.items()):
+                check_output_dir(path, force, inputs=inputs)
+                swap(path, tmp)
                 del self[tmp]  # placed: no longer this block's to clean up
+                for p in consumes:  # the results are in place: say what is left, do not fail
+                    try:
+                        swap(p)
+                    except OSError as exc:
+                        msg = f"the results are in place, but {exc}"
+                        warnings.warn(msg, RuntimeWarning, stacklevel=2)
 
 
 _staging: StagedOutputs | None = None
@@ -238,13 +235,11 @@ def output_dir(
         yield tmp
         files = {rel: v for rel, v in _scan(tmp).items() if v}  # the regular files
         write_json(tmp / MARKER, {"format": _FORMAT, "nhms": nhms_version(), "files": files})
-        raise_if_received()
-        with deferred():
-            place = partial(_place, tmp, path, force, inputs, tuple(consumes))
-            if _staging is None or immediate:
-                place()
-            else:
-                _staging[tmp] = place
+        with deferred():  # commit() raises a signal recorded (or swallowed) by now, placing nothing
+            staged = StagedOutputs() if _staging is None or immediate else _staging
+            staged[tmp] = (path, force, inputs, tuple(consumes))
+            if staged is not _staging:  # placed now, the temporary directory still its own
+                staged.commit()
             tmp = None  # handed over
     finally:
         if tmp is not None:  # it holds only what this block wrote
