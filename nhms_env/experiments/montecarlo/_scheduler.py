@@ -36,7 +36,6 @@ def _silence(host: str, port: int, timeout: float) -> str | None:
 def connect_client(address: str, timeout: float = CONNECT_TIMEOUT) -> Any:
     """A ``distributed.Client`` for ``address`` (a ``tcp://`` one probed first); ValueError for
     a malformed address, else a one-line ConnectionError saying why not."""
-    import dask
     from distributed import Client
     from distributed.comm.addressing import parse_address, parse_host_port
 
@@ -50,8 +49,7 @@ def connect_client(address: str, timeout: float = CONNECT_TIMEOUT) -> Any:
         ) from None
     if scheme == "tcp" and (why := _silence(host, int(port), timeout)):
         raise ConnectionError(f"scheduler {text!r}: {why}")
-    with dask.config.set({"distributed.comm.timeouts.connect": f"{timeout}s"}):
-        try:
-            return Client(text, timeout=timeout, set_as_default=False)
-        except (OSError, TimeoutError) as exc:
-            raise ConnectionError(f"scheduler {text!r}: {' '.join(str(exc).split())}") from None
+    try:  # the client gives its timeout to every connection it makes
+        return Client(text, timeout=timeout, set_as_default=False)
+    except (OSError, TimeoutError) as exc:
+        raise ConnectionError(f"scheduler {text!r}: {' '.join(str(exc).split())}") from None
