@@ -12,7 +12,7 @@ import os
 import signal
 import sys
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 
 __all__ = ["SIGNALS", "InterruptGuard", "deferred", "raise_if_received", "run"]
 
@@ -92,7 +92,7 @@ def run() -> None:
     interpreter shutdown."""
     guard = InterruptGuard().__enter__()
     status = 1
-    try:
+    with suppress(BaseException):  # a closed stream, or whatever escaped the report
         try:
             with deferred():  # a signal now is recorded; the command line ends the run with it
                 from nhms_env.cli import console_main
@@ -109,8 +109,6 @@ def run() -> None:
             sys.modules["multiprocessing.util"]._run_finalizers(0)
         for stream in (sys.stdout, sys.stderr):
             stream.flush()
-    except BaseException:  # a closed stream, or whatever escaped the command line's report
-        pass
     os._exit(status)
 
 
