@@ -93,7 +93,7 @@ def read(
                 arrays = {k: np.array(z[k]) for k in z.files}
         except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
             raise _bad(path, f"has an unreadable chunk {name!r} ({exc})") from None
-        want = shapes.get(keys.get(name), {})
+        want = shapes.get(keys.get(name), {None: ()})  # not this configuration's: fits nothing
         if arrays.keys() != want.keys() or not all(
             a.dtype.kind in "biuf" and _fits(a.shape, want[k]) for k, a in arrays.items()
         ):

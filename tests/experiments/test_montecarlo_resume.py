@@ -405,3 +405,14 @@ def test_an_arl0_checkpoint_for_another_configuration_is_refused_before_calibrat
                       resume=True)  # fmt: skip
     with pytest.raises(AssertionError, match="calibrating"):  # the same one passes the check
         run_benchmark(given, out=tmp_path / "b", workers=1, progress=False, resume=True)
+
+
+def test_a_chunk_of_another_configuration_is_refused_even_when_empty(tmp_path: Path) -> None:
+    """A chunk with no arrays under a name this configuration has no chunk for (index and
+    manifest agreeing): a ValueError naming it, not a KeyError."""
+    from nhms_env.experiments import _checkpoint as store
+
+    path = tmp_path / "x.checkpoint"
+    store.write(path, "fmt", {(9, 0, 1): {}}, fingerprint="fp")
+    with pytest.raises(ValueError, match=r"'chunk-9-0-1\.npz' that does not fit"):
+        store.read(path, "fmt", "fp", "another", {(0, 0, 1): {"a": (1,)}})
