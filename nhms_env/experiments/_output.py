@@ -113,7 +113,7 @@ def check_output_dir(
             f"{label} is a symbolic link (to {os.readlink(given)!r}); nhms writes only into a "
             "real directory: give the link's target or a new directory"
         )
-    path = given.parent.resolve() / given.name if given.name else given.resolve()
+    path = given.parent.resolve() / given.name  # the root too: its name is ""
     cwd, home = Path.cwd().resolve(), Path.home().resolve()
     for what, d in (("file-system root", Path(path.anchor)), ("current", cwd), ("home", home)):
         if d.is_relative_to(path):
@@ -186,9 +186,8 @@ class StagedOutputs(dict[Path, tuple[Path, bool, tuple[Any, ...], tuple[Path, ..
     ``consumes`` of its :func:`output_dir` block; see :func:`staged_outputs`."""
 
     def commit(self) -> None:
-        """Place every staged result (a signal the guard recorded raises instead): ``out``
-        checked again and :func:`swap`ped in (raising only before the rename: ``out`` as it
-        was), then the directories the results supersede removed."""
+        """Place every staged result: ``out`` checked again (a refusal leaves it as it was),
+        :func:`swap`ped in, then what it supersedes removed; a recorded signal raises instead."""
         with deferred():
             raise_if_received()
             for tmp, (path, force, inputs, consumes) in list(self.items()):
