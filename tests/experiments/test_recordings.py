@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -25,6 +25,12 @@ def _frame(n: int = 50) -> pd.DataFrame:
 @pytest.fixture(params=["csv", "parquet"])
 def kind(request: pytest.FixtureRequest) -> str:
     return str(request.param)
+
+
+def _set(frame: pd.DataFrame, rows: Any, column: str, value: Any) -> None:
+    """``frame.loc[rows, column] = value``, written once: mypy resolves pandas-stubs' ``.loc``
+    overloads at every call site (about 0.15 s each)."""
+    frame.loc[rows, column] = value
 
 
 def _write(tmp_path: Path, frame: pd.DataFrame, kind: str) -> Path:
@@ -52,7 +58,7 @@ def test_missing_column_is_named(tmp_path, kind: str) -> None:
 
 def test_text_in_numeric_column_names_row(tmp_path) -> None:
     f = _frame().astype({"pressure": object})
-    f.loc[7, "pressure"] = "oops"
+    _set(f, 7, "pressure", "oops")
     p = _write(tmp_path, f, "csv")
     with pytest.raises(ValueError, match=r"column 'pressure'.*row 7 \(CSV line 9\).*'oops'"):
         read_recording(p)
@@ -60,7 +66,7 @@ def test_text_in_numeric_column_names_row(tmp_path) -> None:
 
 def test_nan_names_column_and_row(tmp_path, kind: str) -> None:
     f = _frame()
-    f.loc[11, "valve"] = np.nan
+    _set(f, 11, "valve", np.nan)
     p = _write(tmp_path, f, kind)
     with pytest.raises(ValueError, match=r"column 'valve'.*first at row 11"):
         read_recording(p)
@@ -68,7 +74,7 @@ def test_nan_names_column_and_row(tmp_path, kind: str) -> None:
 
 def test_non_monotonic_time(tmp_path, kind: str) -> None:
     f = _frame()
-    f.loc[20, "time"] = f["time"].to_numpy()[18]
+    _set(f, 20, "time", f["time"].to_numpy()[18])
     p = _write(tmp_path, f, kind)
     with pytest.raises(ValueError, match=r"'time' must be strictly increasing.*row 20"):
         read_recording(p)
@@ -76,7 +82,7 @@ def test_non_monotonic_time(tmp_path, kind: str) -> None:
 
 def test_non_uniform_time(tmp_path, kind: str) -> None:
     f = _frame()
-    f.loc[30:, "time"] += 0.0005
+    _set(f, slice(30, None), "time", f["time"].to_numpy()[30:] + 0.0005)
     p = _write(tmp_path, f, kind)
     with pytest.raises(ValueError, match=r"uniformly sampled.*row 30"):
         read_recording(p)
@@ -118,7 +124,7 @@ def test_datetime_and_iso_time_columns(tmp_path, kind: str) -> None:
 
 def test_na_spellings_are_missing_values(tmp_path) -> None:
     f = _frame().astype({"pressure": object})
-    f.loc[6, "pressure"] = "n/a"
+    _set(f, 6, "pressure", "n/a")
     with pytest.raises(ValueError, match=r"'pressure' has 1 missing .*row 6 \(CSV line 8\)"):
         read_recording(_write(tmp_path, f, "csv"))
 
@@ -192,7 +198,7 @@ def test_residual_column_found_without_reading_errors(tmp_path) -> None:
 
     f = _frame()
     f["residual"] = 0.1 * np.sin(np.arange(50.0))
-    f.loc[9, "residual"] = np.nan
+    _set(f, 9, "residual", np.nan)
     p = _write(tmp_path, f, "csv")
     with pytest.raises(ValueError, match=r"'residual' has 1 missing.*row 9"):
         read_for_residual(p, {}, None)

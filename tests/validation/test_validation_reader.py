@@ -13,6 +13,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -37,6 +38,12 @@ def frame() -> pd.DataFrame:
             "residual": rng.standard_normal(N),
         }
     )
+
+
+def _set(frame: pd.DataFrame, rows: Any, column: str, value: Any) -> None:
+    """``frame.loc[rows, column] = value``, written once: mypy resolves pandas-stubs' ``.loc``
+    overloads at every call site (about 0.15 s each, 2.2 s for this module's cold check)."""
+    frame.loc[rows, column] = value
 
 
 def _write(frame: pd.DataFrame, path: Path, **csv: object) -> Path:
@@ -135,7 +142,7 @@ def test_datetime_time_columns(
 def test_bad_datetime_cell_is_named(frame: pd.DataFrame, tmp_path: Path) -> None:
     f = frame.copy()
     f["time"] = (pd.Timestamp("2024-05-01") + pd.to_timedelta(f["time"], unit="s")).astype(str)
-    f.loc[17, "time"] = "2024-05-01 noon"
+    _set(f, 17, "time", "2024-05-01 noon")
     path = _write(f, tmp_path / "rec.csv")
     with pytest.raises(
         ValueError, match=r"time column 'time' holds datetimes, but row 17 \(CSV line 19\)"
@@ -263,7 +270,7 @@ def test_flag_spellings(frame: pd.DataFrame, tmp_path: Path, cells: list, suffix
 def test_bad_flags_are_named(frame: pd.DataFrame, tmp_path: Path, bad: str) -> None:
     f = frame.copy().astype({"supply": object})
     f["fault_active"] = "0"
-    f.loc[33, "fault_active"] = bad
+    _set(f, 33, "fault_active", bad)
     path = _write(f, tmp_path / "rec.csv")
     with pytest.raises(
         ValueError, match=r"column 'fault_active' is a flag column .*row 33 \(CSV line 35\)"
@@ -275,7 +282,7 @@ def test_bad_flags_are_named(frame: pd.DataFrame, tmp_path: Path, bad: str) -> N
 def test_missing_value_spellings(frame: pd.DataFrame, tmp_path: Path, token: str) -> None:
     # Before: read_recording called "n/a" text ("must hold numbers"), validate_file missing.
     f = frame.astype({"residual": object})
-    f.loc[[5, 9], "residual"] = token
+    _set(f, [5, 9], "residual", token)
     path = _write(f, tmp_path / "rec.csv")
     for read in (
         lambda: read_columns(path, ["residual"]),
@@ -296,8 +303,8 @@ def test_missing_value_spellings(frame: pd.DataFrame, tmp_path: Path, token: str
 def test_missing_values_in_parquet_text_and_nulls(frame: pd.DataFrame, tmp_path: Path) -> None:
     f = frame.astype({"residual": object, "pressure": "Float64"})
     f["residual"] = f["residual"].astype(str)
-    f.loc[3, "residual"] = "n/a"
-    f.loc[4, "pressure"] = pd.NA
+    _set(f, 3, "residual", "n/a")
+    _set(f, 4, "pressure", pd.NA)
     path = _write(f, tmp_path / "rec.parquet")
     rec = read_columns(path, ["residual", "pressure"], missing="nan")
     assert rec.n_missing == {"residual": 1, "pressure": 1}
@@ -307,11 +314,11 @@ def test_missing_values_in_parquet_text_and_nulls(frame: pd.DataFrame, tmp_path:
 
 def test_text_and_infinity_are_named(frame: pd.DataFrame, tmp_path: Path) -> None:
     f = frame.astype({"residual": object})
-    f.loc[30, "residual"] = "True"
+    _set(f, 30, "residual", "True")
     with pytest.raises(ValueError, match=r"row 30 \(CSV line 32\) holds 'True' \(a boolean\)"):
         read_columns(_write(f, tmp_path / "bool.csv"), ["residual"])
-    f.loc[30, "residual"] = 0.5
-    f.loc[12, "residual"] = "1.2.3"
+    _set(f, 30, "residual", 0.5)
+    _set(f, 12, "residual", "1.2.3")
     path = _write(f, tmp_path / "rec.csv")
     with pytest.raises(
         ValueError,
@@ -319,7 +326,7 @@ def test_text_and_infinity_are_named(frame: pd.DataFrame, tmp_path: Path) -> Non
         r"holds '1.2.3' \(not a number\)",
     ):
         read_columns(path, ["residual"])
-    f.loc[12, "residual"] = "-inf"
+    _set(f, 12, "residual", "-inf")
     path = _write(f, tmp_path / "inf.csv")
     with pytest.raises(
         ValueError, match=r"1 missing or non-finite value\(s\).*row 12 \(CSV line 14\) \(-inf\)"
@@ -329,11 +336,11 @@ def test_text_and_infinity_are_named(frame: pd.DataFrame, tmp_path: Path) -> Non
 
 def test_time_column_problems_are_named(frame: pd.DataFrame, tmp_path: Path) -> None:
     f = frame.astype({"time": object})
-    f.loc[8, "time"] = ""
+    _set(f, 8, "time", "")
     with pytest.raises(ValueError, match=r"time column 'time' is missing a value at row 8"):
         read_columns(_write(f, tmp_path / "a.csv"), ["residual"])
     f = frame.copy()
-    f.loc[20, "time"] = f["time"].to_numpy()[18]
+    _set(f, 20, "time", f["time"].to_numpy()[18])
     with pytest.raises(
         ValueError, match=r"time column 'time' must be strictly increasing, but row 20 has"
     ):
