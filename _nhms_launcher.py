@@ -22,7 +22,9 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 class InterruptGuard:
     """Record the first SIGINT/SIGTERM (``received``: its number) and raise KeyboardInterrupt
     unless deferred (``depth`` > 0). For the main thread; once a signal has arrived,
-    unraisable exceptions print nothing."""
+    unraisable exceptions print nothing, nor does a KeyboardInterrupt that C code prints
+    (numpy's ``import_array``, in every extension module's init, prints a failed import with
+    ``PyErr_Print``, which calls ``sys.excepthook``)."""
 
     def __init__(self) -> None:
         self.received: int | None = None
@@ -37,18 +39,23 @@ class InterruptGuard:
         global _active
         self._previous = {s: signal.signal(s, self) for s in SIGNALS}
         self._unraisable, sys.unraisablehook = sys.unraisablehook, self._hook
+        self._excepthook, sys.excepthook = sys.excepthook, self._print
         _active = self
         return self
 
     def __exit__(self, *exc: object) -> None:
         global _active
-        _active, sys.unraisablehook = None, self._unraisable
+        _active, sys.unraisablehook, sys.excepthook = None, self._unraisable, self._excepthook
         for s, old in self._previous.items():
             signal.signal(s, signal.SIG_DFL if old is None else old)
 
     def _hook(self, unraisable: sys.UnraisableHookArgs) -> None:
         if self.received is None and not isinstance(unraisable.exc_value, KeyboardInterrupt):
             self._unraisable(unraisable)
+
+    def _print(self, kind: type[BaseException], value: BaseException, tb: object) -> None:
+        if self.received is None or not isinstance(value, KeyboardInterrupt):
+            self._excepthook(kind, value, tb)  # type: ignore[arg-type]
 
     def finish(self) -> None:
         """From now on only record signals: the run has decided its outcome."""

@@ -262,6 +262,38 @@ def test_a_destructor_failing_after_the_interrupt_prints_nothing(
     assert _everything(tmp_path) == before
 
 
+_PRINTED_BY_C = """
+import ctypes, sys
+
+class Hit:
+    # C code that runs Python and prints what it raised: numpy's import_array (in every
+    # extension module's init) prints a failed import with PyErr_Print, and so does
+    # PyRun_SimpleString; the signal lands inside it, during the command's work
+    def find_spec(self, name, path=None, target=None):
+        if name == "matplotlib.figure":
+            sys.meta_path.remove(self)
+            ctypes.pythonapi.PyRun_SimpleString(
+                b"import os, signal\\nos.kill(os.getpid(), signal.{sig})\\n[0 for _ in range(9999)]"
+            )
+        return None
+
+sys.meta_path.insert(0, Hit())
+sys.argv = ["nhms", *sys.argv[1:]]
+from _nhms_launcher import run
+run()
+"""
+
+
+@pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
+def test_an_interrupt_that_c_code_prints_prints_nothing(
+    tmp_path: Path, recording: Path, sig: str
+) -> None:
+    """Seen once in a clean-clone run: SIGINT during an import printed a traceback ending in
+    the guard's KeyboardInterrupt before the one-line message (a C extension's init printed
+    it through sys.excepthook)."""
+    _ends_the_run(_PRINTED_BY_C, sig, tmp_path, recording)
+
+
 _DURING_IMPORTS = """
 import os, signal, sys
 
