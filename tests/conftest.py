@@ -7,6 +7,24 @@ clone happens to draw. Exploring new examples is opt-in: ``HYPOTHESIS_PROFILE=ex
 """
 
 import os
+from pathlib import Path
+
+# numba at optimisation level 1 unless the caller chose one: a fresh clone compiles every
+# kernel from an empty cache, and level 1 takes about a third less CPU to compile them (the
+# active env, the simulator and the GLRT kernels: 73 s against 107 s) for the same results,
+# bit for bit (LLVM's passes keep IEEE semantics without fast-math; the digest, regression
+# and shipped-calibration tests compare with numbers computed at level 3). Its cache is the
+# suite's own: numba's cache index does not record the level, so level-1 code in the tree's
+# __pycache__ would be loaded by a later benchmark run. Subprocesses inherit both settings.
+os.environ.setdefault("NUMBA_OPT", "1")
+os.environ.setdefault(
+    "NUMBA_CACHE_DIR",
+    str(
+        Path(__file__).resolve().parent.parent
+        / ".pytest_cache"
+        / f"numba-opt{os.environ['NUMBA_OPT']}"
+    ),
+)
 
 from hypothesis import settings
 
@@ -20,7 +38,6 @@ import subprocess  # noqa: E402
 import sys  # noqa: E402
 from collections.abc import Callable, Iterator  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
-from pathlib import Path  # noqa: E402
 from typing import Protocol  # noqa: E402
 
 import pytest  # noqa: E402
