@@ -53,6 +53,16 @@ def _fmt(v: Any, nd: int = 3) -> str:
     return str(v)
 
 
+def _md_row(*cells: str) -> str:
+    """One row of a Markdown table."""
+    return "| " + " | ".join(cells) + " |"
+
+
+def _cells(row: Any, **specs: str) -> list[str]:
+    """``row[name]`` formatted by its format spec, for each ``name=spec``, in order."""
+    return [format(row[name], spec) for name, spec in specs.items()]
+
+
 def _headline(inp: ReportInputs) -> list[str]:
     results = inp.results
     best_mode = inp.best_mode
@@ -155,11 +165,8 @@ def _operating_point(inp: ReportInputs) -> list[str]:
 
 
 def _search_table(inp: ReportInputs) -> list[str]:
-    results = inp.results
-    search = inp.search
-    results["experiment"]
     lines: list[str] = []
-    agg = search.groupby(["x_v", "mode"]).mean(numeric_only=True).reset_index()
+    agg = inp.search.groupby(["x_v", "mode"]).mean(numeric_only=True).reset_index()
     lines.append(
         "| x_v [mm] | reading | validity ratio | Fig. 7 max | fixed delay [s] | "
         "adaptive delay [s] | reversion [s] | false alarms (fixed/adaptive) | score |"
@@ -167,10 +174,15 @@ def _search_table(inp: ReportInputs) -> list[str]:
     lines.append("|---|---|---|---|---|---|---|---|---|")
     for _, r in agg.iterrows():
         lines.append(
-            f"| {r['x_v'] * 1e3:g} | {r['mode']} | {r['validity_ratio']:.3g} | "
-            f"{r['glrt_max']:.1f} | {_fmt(r['fixed_threshold_delay'])} | "
-            f"{_fmt(r['adaptive_detection_delay'])} | {_fmt(r['adaptive_reversion_time'])} | "
-            f"{r['fixed_false_alarms']:.1f}/{r['adaptive_false_alarms']:.1f} | {r['score']:.2f} |"
+            _md_row(
+                f"{r['x_v'] * 1e3:g}",
+                *_cells(r, mode="", validity_ratio=".3g", glrt_max=".1f"),
+                _fmt(r["fixed_threshold_delay"]),
+                _fmt(r["adaptive_detection_delay"]),
+                _fmt(r["adaptive_reversion_time"]),
+                f"{r['fixed_false_alarms']:.1f}/{r['adaptive_false_alarms']:.1f}",
+                f"{r['score']:.2f}",
+            )
         )
     return lines
 
@@ -216,22 +228,21 @@ def _experiment(inp: ReportInputs) -> list[str]:
     ]
     for r in ex["runs"]:
         lines.append(
-            f"| {r['seed']} | {r['set_point']:.3f} | {r['flow_gain_ratio']:.3f} | "
-            f"{r['leakage_ratio']:.3f} | {r['residual_std_pre_fault']:.2f} | "
-            f"{r['glrt_max_pre_fault']:.1f} | {_fmt(r['detection_delay'])} | "
-            f"{_fmt(r['reversion_time'])} | {r['false_alarms']} "
-            f"({r['false_alarms_pre_fault']} / {r['false_alarms_post_fault']}) |"
+            _md_row(
+                *_cells(r, seed="", set_point=".3f", flow_gain_ratio=".3f", leakage_ratio=".3f"),
+                *_cells(r, residual_std_pre_fault=".2f", glrt_max_pre_fault=".1f"),
+                _fmt(r["detection_delay"]),
+                _fmt(r["reversion_time"]),
+                f"{r['false_alarms']} "
+                f"({r['false_alarms_pre_fault']} / {r['false_alarms_post_fault']})",
+            )
         )
     return lines
 
 
 def _validation(inp: ReportInputs) -> list[str]:
-    results = inp.results
-    reports = inp.reports
-    results["experiment"]
-    lines: list[str] = []
-    lines += ["", "## Residual validation (Figs. 3-5)", ""]
-    for label, (xv, r, rep) in reports.items():
+    lines = ["", "## Residual validation (Figs. 3-5)", ""]
+    for label, (xv, r, rep) in inp.reports.items():
         lines.append(
             f"* {label} operating point x_v = {xv * 1e3:g} mm (validity ratio "
             f"{validity_ratio(xv):.3g}, {100 * r.valid_fraction:.1f} % valid samples): "

@@ -36,6 +36,9 @@ from ._specs import DetectorSpec
 
 __all__ = ["RunStreams", "Segments", "first_crossings", "first_rise", "score"]
 
+#: A chunk's outputs: ``before``, ``after`` (first alarm per threshold) and ``nominal``.
+_Out = Mapping[str, np.ndarray]
+
 
 def first_crossings(stat: np.ndarray, grid: np.ndarray, start: int) -> np.ndarray:
     """Index (from ``start``) of the first sample exceeding each threshold; -1 if none."""
@@ -202,9 +205,14 @@ def score(
     ``out["nominal"][row]`` is (detection delay s, reversion time s, false alarm 0/1).
     """
     if streams.resolved(spec).threshold_crossing:
-        _score_crossing(streams, spec, seg, dt, out, row)
+        _first_alarms_crossing(streams, spec, seg, out, row)
     else:
-        _score_per_threshold(streams, spec, seg, dt, out, row)
+        _first_alarms_per_threshold(streams, spec, seg, out, row)
+    hit = out["after"][row, spec.nominal_index]
+    if seg.faulty and hit >= 0:
+        out["nominal"][row, 0] = hit * dt
+        if streams.resolved(spec).reverts_of(spec):
+            out["nominal"][row, 1] = _reversion(streams, spec, seg, dt)
 
 
 def _reversion(streams: RunStreams, spec: DetectorSpec, seg: Segments, dt: float) -> float:
@@ -213,14 +221,10 @@ def _reversion(streams: RunStreams, spec: DetectorSpec, seg: Segments, dt: float
     return float(off[0] * dt) if off.size else math.inf
 
 
-def _score_crossing(
-    streams: RunStreams,
-    spec: DetectorSpec,
-    seg: Segments,
-    dt: float,
-    out: Mapping[str, np.ndarray],
-    row: int,
+def _first_alarms_crossing(
+    streams: RunStreams, spec: DetectorSpec, seg: Segments, out: _Out, row: int
 ) -> None:
+    """``score``'s first alarms and nominal false alarm of a threshold-crossing detector."""
     grid = spec.thresholds
     # GLRT warm-up samples carry a statistic of 0; every detector is scored from their end.
     stat = streams.statistic(spec).copy()
@@ -242,21 +246,12 @@ def _score_crossing(
         else:
             after[k] = first_rise(stat[: seg.k_end] > grid[k], seg.k_on, seg.k_end)
     out["after"][row] = after
-    hit = int(after[spec.nominal_index])
-    if hit >= 0:
-        out["nominal"][row, 0] = hit * dt
-        if streams.resolved(spec).reverts_of(spec):
-            out["nominal"][row, 1] = _reversion(streams, spec, seg, dt)
 
 
-def _score_per_threshold(
-    streams: RunStreams,
-    spec: DetectorSpec,
-    seg: Segments,
-    dt: float,
-    out: Mapping[str, np.ndarray],
-    row: int,
+def _first_alarms_per_threshold(
+    streams: RunStreams, spec: DetectorSpec, seg: Segments, out: _Out, row: int
 ) -> None:
+    """``score``'s first alarms and nominal false alarm of a detector run at each threshold."""
     restarts = streams.resolved(spec).restarts
     for k, thr in enumerate(spec.grid):
         alarm = streams.level(spec, thr)
@@ -270,9 +265,4 @@ def _score_per_threshold(
             level = alarm.copy()
             level[: seg.warm] = False
             out["after"][row, k] = first_rise(level, seg.k_on, seg.k_end)
-    k_nom = spec.nominal_index
-    out["nominal"][row, 2] = float(out["before"][row, k_nom] >= 0)
-    if seg.faulty and out["after"][row, k_nom] >= 0:
-        out["nominal"][row, 0] = out["after"][row, k_nom] * dt
-        if streams.resolved(spec).reverts_of(spec):
-            out["nominal"][row, 1] = _reversion(streams, spec, seg, dt)
+    out["nominal"][row, 2] = float(out["before"][row, spec.nominal_index] >= 0)
