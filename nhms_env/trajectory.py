@@ -78,7 +78,30 @@ def _plant_text(plant: PlantDraw | None) -> str:
 
 
 @dataclass(frozen=True)
-class Trajectory:
+class _RunSignals:
+    """The fields every run has first: time, true states, measurements and commands.
+
+    Their meaning and units are in :class:`Trajectory`; :class:`BatchTrajectory` holds them
+    with a leading runs axis.
+    """
+
+    t: np.ndarray
+    y: np.ndarray
+    v: np.ndarray
+    pL: np.ndarray
+    z: np.ndarray
+    y1: np.ndarray
+    y2: np.ndarray
+    u1: np.ndarray
+    u2: np.ndarray
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.t.size)
+
+
+@dataclass(frozen=True)
+class Trajectory(_RunSignals):
     """One simulated run. Arrays have one entry per sample.
 
     Attributes
@@ -94,15 +117,6 @@ class Trajectory:
     labels : per-sample label string, faults joined with "+" ("" when fault-free).
     """
 
-    t: np.ndarray
-    y: np.ndarray
-    v: np.ndarray
-    pL: np.ndarray
-    z: np.ndarray
-    y1: np.ndarray
-    y2: np.ndarray
-    u1: np.ndarray
-    u2: np.ndarray
     x_v: np.ndarray
     p: np.ndarray
     cL: np.ndarray
@@ -115,10 +129,6 @@ class Trajectory:
     dt: float
     fault_names: tuple[str, ...] = field(default=())
     plant: PlantDraw | None = None
-
-    @property
-    def n_samples(self) -> int:
-        return int(self.t.size)
 
     @property
     def duration(self) -> float:
@@ -176,7 +186,7 @@ def _derived(name: str, doc: str) -> functools.cached_property[np.ndarray]:
 
 
 @dataclass(frozen=True)
-class BatchTrajectory:
+class BatchTrajectory(_RunSignals):
     """Many independent runs; every signal is shaped (runs, samples). ``run(i)`` gives one.
 
     Same names as :class:`Trajectory` with a leading runs axis; ``faults``, ``fault_names``,
@@ -187,15 +197,6 @@ class BatchTrajectory:
     reads.
     """
 
-    t: np.ndarray
-    y: np.ndarray
-    v: np.ndarray
-    pL: np.ndarray
-    z: np.ndarray
-    y1: np.ndarray
-    y2: np.ndarray
-    u1: np.ndarray
-    u2: np.ndarray
     faults: tuple[tuple[Fault, ...], ...]
     params: tuple[NHMSParameters, ...]
     dt: float
@@ -205,10 +206,6 @@ class BatchTrajectory:
     @property
     def n_runs(self) -> int:
         return int(self.y.shape[0])
-
-    @property
-    def n_samples(self) -> int:
-        return int(self.t.size)
 
     @property
     def duration(self) -> float:
