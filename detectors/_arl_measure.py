@@ -11,7 +11,7 @@ import numpy as np
 
 from . import _arl_sim as sim
 from . import _arl_tail as tail
-from ._checks import _real, integer, positive
+from ._checks import _real, confidence_level, integer, positive
 from ._random import seed_sequence
 from .arl import ARLEstimate, arl_interval, cusum_arl
 
@@ -96,9 +96,7 @@ def measure_arl0(
     name = threshold_name(detector)
     if method not in _MEASURE_METHODS:
         raise ValueError(f"method must be one of {_MEASURE_METHODS}, got {method!r}")
-    conf = _real(confidence, "confidence", "a number in (0, 1)")
-    if not 0.0 < conf < 1.0:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    conf = confidence_level(confidence)
     budget = positive(max_samples, "max_samples")
     h = current_threshold(detector, name)
     if method in ("auto", "markov-chain") and noise is None and is_plain_cusum(detector):

@@ -25,7 +25,7 @@ from scipy import stats
 
 from . import _arl_sim as sim
 from ._arl_measure import measure_arl0
-from ._checks import _real, integer, positive
+from ._checks import confidence_level, integer, positive
 from ._random import generator
 from .proportion import clopper_pearson
 
@@ -113,13 +113,6 @@ def _log_se(low: float, high: float, conf: float) -> float:
     return (math.log(high) - math.log(low)) / (2.0 * z)
 
 
-def _confidence(confidence: Any) -> float:
-    conf = _real(confidence, "confidence", "a number in (0, 1)")
-    if not 0.0 < conf < 1.0:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
-    return conf
-
-
 class ThresholdCalibration:
     """Base of the calibration results: a threshold, what it was calibrated for, a check.
 
@@ -194,7 +187,7 @@ class ThresholdCalibration:
             One row; ``passed`` when the realised figure is consistent with the nominal one
             given the calibration's interval and the measurement's.
         """
-        conf = _confidence(confidence)
+        conf = confidence_level(confidence)
         runs = integer(n_runs, "n_runs", minimum=100)
         budget = positive(max_samples, "max_samples")
         if self.figure == "pfa":

@@ -122,6 +122,14 @@ def positive(value: Any, name: str, *, allow_zero: bool = False) -> float:
     return v
 
 
+def confidence_level(value: Any) -> float:
+    """Validate a ``confidence`` argument: a level strictly between 0 and 1."""
+    c = _real(value, "confidence", "a number in (0, 1)")
+    if not 0.0 < c < 1.0:
+        raise ValueError(f"confidence must be a number in (0, 1), got {value!r}")
+    return c
+
+
 def threshold(value: Any, name: str) -> float:
     """Validate an alarm threshold: a positive number, or ``inf`` (the alarm never rises)."""
     v = _real(value, name, "a positive number or inf")

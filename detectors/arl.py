@@ -34,7 +34,7 @@ import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 from scipy import linalg, special
 
-from ._checks import _real, _real_array, finite, integer, positive
+from ._checks import _real, _real_array, confidence_level, finite, integer, positive
 
 __all__ = [
     "ARLEstimate",
@@ -289,9 +289,7 @@ def arl_interval(
         raise ValueError(f"run_lengths must be a non-empty 1-D array, got shape {rl.shape}")
     if not np.all(np.isfinite(rl)) or np.any(rl < 1):
         raise ValueError("run_lengths must be finite and >= 1 (samples up to the alarm)")
-    c = _real(confidence, "confidence", "a number in (0, 1)")
-    if not 0.0 < c < 1.0:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    c = confidence_level(confidence)
     w = positive(warmup, "warmup", allow_zero=True)
     cens = np.zeros(rl.shape, bool) if censored is None else np.asarray(censored, dtype=bool)
     if cens.shape != rl.shape:

@@ -56,7 +56,7 @@ from ._arl_measure import (
     threshold_name,
 )
 from ._calibration_result import ThresholdCalibration
-from ._checks import _real, integer, positive
+from ._checks import confidence_level, integer, positive
 from ._random import seed_sequence
 from .arl import ARLEstimate, arl_interval
 
@@ -380,9 +380,7 @@ def calibrate_arl(
     target = check_arl0(arl0)
     if method not in _METHODS:
         raise ValueError(f"method must be one of {_METHODS}, got {method!r}")
-    conf = _real(confidence, "confidence", "a number in (0, 1)")
-    if not 0.0 < conf < 1.0:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    conf = confidence_level(confidence)
     budget = positive(max_samples, "max_samples")
     root = seed_sequence(seed)
     if method == "markov-chain" or (

@@ -34,7 +34,7 @@ from scipy import stats
 from . import _arl_sim as sim
 from ._arl_measure import threshold_name
 from ._calibration_result import COLUMNS, CalibrationCheck
-from ._checks import _real, integer, positive
+from ._checks import _real, confidence_level, integer, positive
 from ._random import seed_sequence
 from .calibration import calibrate_arl
 from .proportion import clopper_pearson
@@ -134,9 +134,7 @@ def check_calibration(
         ``summary()`` (str), ``to_frame()``, ``passed``.
     """
     name = threshold_name(detector)
-    conf = _real(confidence, "confidence", "a number in (0, 1)")
-    if not 0.0 < conf < 1.0:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    conf = confidence_level(confidence)
     budget = positive(max_samples, "max_samples")
     runs = integer(n_runs, "n_runs", minimum=100)
     root = seed_sequence(seed)

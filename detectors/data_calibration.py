@@ -42,7 +42,7 @@ from scipy import signal, stats
 
 from . import _arl_sim as sim
 from ._calibration_result import ThresholdCalibration
-from ._checks import _real, as_signal, integer, positive
+from ._checks import as_signal, confidence_level, integer, positive
 from ._random import seed_sequence
 from .arl import arl0_samples
 from .calibration import DEFAULT_MAX_SAMPLES, calibrate_arl, measure_arl0
@@ -302,9 +302,7 @@ def calibrate_threshold(
     target = arl0_samples(arl0, rate) if rate else positive(arl0, "arl0")
     order_cap = integer(max_order, "max_order", minimum=0)
     boots = integer(n_boot, "n_boot", minimum=0)
-    conf = _real(confidence, "confidence", "a number in (0, 1)")
-    if not 0.0 < conf < 1.0:
-        raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
+    conf = confidence_level(confidence)
     budget = positive(max_samples, "max_samples")
     root = seed_sequence(seed)
     noise, order = _fit_ar(x, min(order_cap, x.size // 10))

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-from ._checks import _real, integer
+from ._checks import confidence_level, integer
 
 __all__ = ["clopper_pearson"]
 
@@ -76,9 +76,7 @@ def _check(k: Any, n: Any, confidence: Any, side: Any) -> tuple[int, int, float]
     kk = integer(k, "k", minimum=0)
     if kk > nn:
         raise ValueError(f"k must be an integer in [0, n] = [0, {nn}], got {kk}")
-    c = _real(confidence, "confidence", "a number in (0, 1)")
-    if not 0.0 < c < 1.0:
-        raise ValueError(f"confidence must be a number in (0, 1), got {confidence!r}")
+    c = confidence_level(confidence)
     if side not in _SIDES:
         raise ValueError(f"side must be one of {', '.join(map(repr, _SIDES))}, got {side!r}")
     return kk, nn, c
