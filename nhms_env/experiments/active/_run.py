@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import os
-import pickle
 import time
 from pathlib import Path
 from typing import Any
 
-from ..._validate import finite_positive, number, positive_integer
 from ..montecarlo import CONNECT_TIMEOUT
 from ..montecarlo._backends import execute_kept
+from ..montecarlo._run import by_reference, check_run_args, refuse_unresumed, write_out
 from . import _checkpoint
 from ._chunk import build, run_chunk
 from ._config import ActiveConfig, tasks
@@ -36,10 +35,7 @@ def _factories(cfg: ActiveConfig, parallel: bool) -> list[Any]:
         factory: Any = resolve_policy(spec)
         build(cfg, j, factory)
         if parallel:
-            try:
-                pickle.dumps(factory)
-            except Exception:  # not importable by reference: workers resolve the spec
-                factory = None
+            factory = by_reference(factory)
         out.append(factory)
     return out
 
@@ -49,11 +45,7 @@ def _prior(cfg: ActiveConfig, ckpt: Path | None, resume: bool, expected: set) ->
         if ckpt is None:
             raise ValueError("resume needs a checkpoint: give out")
         return _checkpoint.load(ckpt, cfg, expected)
-    if ckpt is not None and ckpt.exists():
-        raise ValueError(
-            f"checkpoint {str(ckpt)!r} holds the finished episodes of an incomplete comparison: "
-            "add --resume to finish it, or delete it to start afresh"
-        )
+    refuse_unresumed(ckpt, "the finished episodes of an incomplete comparison")
     return []
 
 
@@ -102,16 +94,7 @@ def run_active(
     BenchmarkIncompleteError
         If the workers or the cluster were lost; the finished chunks are kept for ``resume``.
     """
-    from .._output import check_output_dir, output_dir
-
-    if not isinstance(config, ActiveConfig):
-        raise ValueError(f"config must be an ActiveConfig, got {config!r}")
-    if out is not None:
-        check_output_dir(out, force)
-    nw = (os.cpu_count() or 1) if workers is None else positive_integer("workers", workers)
-    t = number(
-        "scheduler_timeout", scheduler_timeout, "a positive number of seconds", finite_positive
-    )
+    nw, t = check_run_args(config, ActiveConfig, out, force, workers, scheduler_timeout)
     t0 = time.perf_counter()
     factories = _factories(config, scheduler is not None or nw > 1)
     seeds = config.episode_seeds()
@@ -149,8 +132,5 @@ def run_active(
         reliability_frame(episodes),
         time.perf_counter() - t0,
     )
-    if out is not None:  # the checkpoint goes only once the results are in place
-        consumes = (ckpt,) if resume and ckpt is not None else ()
-        with output_dir(out, force, consumes=consumes) as tmp:
-            res.write(tmp)
+    write_out(res, out, force, ckpt, bool(resume))
     return res

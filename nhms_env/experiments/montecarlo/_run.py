@@ -26,6 +26,57 @@ from ._tables import build_tables
 __all__ = ["BenchmarkIncompleteError", "run_benchmark"]
 
 
+def check_run_args(
+    config: Any, kind: type, out: Any, force: bool, workers: Any, scheduler_timeout: Any
+) -> tuple[int, float]:
+    """The checks a run (``run_benchmark``, ``run_active``) makes before any work: a
+    ``config`` of type ``kind``, a usable ``out``; returns (local processes, timeout s)."""
+    from .._output import check_output_dir
+
+    if not isinstance(config, kind):
+        article = "an" if kind.__name__[0] in "AEIOU" else "a"
+        raise ValueError(f"config must be {article} {kind.__name__}, got {config!r}")
+    if out is not None:
+        check_output_dir(out, force)
+    nw = (os.cpu_count() or 1) if workers is None else positive_integer("workers", workers)
+    timeout = number(
+        "scheduler_timeout", scheduler_timeout, "a positive number of seconds", finite_positive
+    )
+    return nw, timeout
+
+
+def by_reference(factory: Any) -> Any:
+    """``factory`` if it pickles (workers get it by reference), else None (they resolve the
+    spec themselves: a class defined in ``__main__`` or a closure does not pickle)."""
+    try:
+        pickle.dumps(factory)
+    except Exception:
+        return None
+    return factory
+
+
+def refuse_unresumed(ckpt: Path | None, held: str) -> None:
+    """A checkpoint at ``ckpt`` (holding ``held``) is not run over without ``--resume``."""
+    if ckpt is not None and ckpt.exists():
+        raise ValueError(
+            f"checkpoint {str(ckpt)!r} holds {held}: "
+            "add --resume to finish it, or delete it to start afresh"
+        )
+
+
+def write_out(res: Any, out: Any, force: bool, ckpt: Path | None, resume: bool) -> None:
+    """``res`` written into ``out`` (when given); the checkpoint a resumed run read goes only
+    once ``out`` is in place (at the command line's commit)."""
+    from .._output import output_dir, swap
+
+    if out is not None:
+        consumed = (ckpt,) if resume and ckpt is not None else ()
+        with output_dir(out, force, consumes=consumed) as tmp:
+            res.write(tmp)
+    elif resume and ckpt is not None:
+        swap(ckpt)  # removed, whole or gone at every moment
+
+
 def _with_factories(cfg: BenchmarkConfig, parallel: bool) -> BenchmarkConfig:
     """``cfg`` with every registry spec replaced by the factory resolved here.
 
@@ -38,10 +89,7 @@ def _with_factories(cfg: BenchmarkConfig, parallel: bool) -> BenchmarkConfig:
         factory = resolve_detector(spec.detector) if isinstance(spec.detector, str) else None
         inp = None if spec.input is None else fix(spec.input)
         if parallel and factory is not None:
-            try:
-                pickle.dumps(factory)
-            except Exception:  # not importable by reference: workers resolve the name
-                factory = None
+            factory = by_reference(factory)
         return replace(spec, detector=factory or spec.detector, input=inp)
 
     return replace(cfg, detectors=tuple(fix(s) for s in cfg.specs))
@@ -70,11 +118,7 @@ def _prior(
                 _checkpoint.load(ckpt, cfg)  # raises, naming what differs
             return []
         return _checkpoint.load(ckpt, cfg)
-    if ckpt is not None and ckpt.exists():
-        raise ValueError(
-            f"checkpoint {str(ckpt)!r} holds the finished runs of an incomplete benchmark: "
-            "add --resume to finish it, or delete it to start afresh"
-        )
+    refuse_unresumed(ckpt, "the finished runs of an incomplete benchmark")
     return []
 
 
@@ -129,16 +173,9 @@ def run_benchmark(
     KeyboardInterrupt
         At once on Ctrl-C (workers stopped, nothing written).
     """
-    from .._output import check_name, check_output_dir, output_dir, swap
+    from .._output import check_name
 
-    if not isinstance(config, BenchmarkConfig):
-        raise ValueError(f"config must be a BenchmarkConfig, got {config!r}")
-    if out is not None:
-        check_output_dir(out, force)
-    nw = (os.cpu_count() or 1) if workers is None else positive_integer("workers", workers)
-    timeout = number(
-        "scheduler_timeout", scheduler_timeout, "a positive number of seconds", finite_positive
-    )
+    nw, timeout = check_run_args(config, BenchmarkConfig, out, force, workers, scheduler_timeout)
     ckpt = _checkpoint_dir(out, checkpoint)
     if ckpt is not None:
         check_name(ckpt, f"checkpoint {str(ckpt)!r} (kept if the workers are lost)")
@@ -193,11 +230,5 @@ def run_benchmark(
     res = BenchmarkResult(
         runs, roc, summary, arl, config, elapsed, plants_frame(config, chunks), equal
     )
-    if out is not None:
-        # the checkpoint goes only once out is in place (at the command line's commit)
-        consumed = (ckpt,) if resume and ckpt is not None else ()
-        with output_dir(out, force, consumes=consumed) as tmp:
-            res.write(tmp)
-    elif resume and ckpt is not None:
-        swap(ckpt)  # removed, whole or gone at every moment
+    write_out(res, out, force, ckpt, bool(resume))
     return res
