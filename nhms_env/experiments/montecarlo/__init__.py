@@ -61,7 +61,8 @@ The modules, one job each:
     measured (:func:`calibrate_detectors`, through :func:`detectors.calibrate_arl` and
     :func:`detectors.measure_arl0`) / its table, text and figure (:class:`EqualARL`);
 ``_run``
-    :func:`run_benchmark`, which ties them together.
+    :func:`run_benchmark`, which ties them together, and the steps it shares with
+    ``active.run_active`` (the checks before any work, the checkpoint's refusal, the write-out).
 
 At equal ARL the calibrated thresholds are added to the detectors' grids, so the runs give
 their first alarms from the same passes as every grid threshold's (docs/benchmark.md).
