@@ -136,6 +136,35 @@ def http_server(tmp_path: Path) -> Iterator[str]:
 
 
 @pytest.fixture
+def banner_server() -> Iterator[str]:
+    """A TCP server that speaks first, as SSH does, but is no Dask scheduler."""
+    srv = socket.create_server(("127.0.0.1", 0))
+    held: list[socket.socket] = []
+
+    def serve() -> None:
+        while True:
+            try:
+                held.append(conn := srv.accept()[0])
+                conn.sendall(b"SSH-2.0-OpenSSH_9.6\r\n")
+            except OSError:
+                return
+
+    t = threading.Thread(target=serve, daemon=True)
+    t.start()
+    yield f"tcp://127.0.0.1:{srv.getsockname()[1]}"
+    srv.close()
+    t.join(5)
+    for c in held:
+        c.close()
+
+
+@pytest.fixture
+def tls_unconfigured(silent_server: str) -> str:
+    """A ``tls://`` address with no TLS configuration in dask's config."""
+    return silent_server.replace("tcp://", "tls://")
+
+
+@pytest.fixture
 def refused() -> str:
     """An address on 127.0.0.1 where nothing listens."""
     with socket.create_server(("127.0.0.1", 0)) as s:
@@ -149,6 +178,8 @@ def refused() -> str:
         ("silent_server", "sent nothing within 10 s"),
         ("http_server", "sent nothing within 10 s"),
         ("refused", "cannot connect"),
+        ("banner_server", "it answered, but not as a Dask scheduler (it sent b'SSH-2.0-')"),
+        ("tls_unconfigured", "check your TLS configuration"),
     ],
 )
 def test_scheduler_that_is_not_dask(

@@ -51,5 +51,5 @@ def connect_client(address: str, timeout: float = CONNECT_TIMEOUT) -> Any:
         raise ConnectionError(f"scheduler {text!r}: {why}")
     try:  # the client gives its timeout to every connection it makes
         return Client(text, timeout=timeout, set_as_default=False)
-    except (OSError, TimeoutError) as exc:
+    except (OSError, TimeoutError, TypeError) as exc:  # TypeError: tls:// without TLS settings
         raise ConnectionError(f"scheduler {text!r}: {' '.join(str(exc).split())}") from None
