@@ -196,6 +196,72 @@ def test_scheduler_that_is_not_dask(
     assert not out.exists()
 
 
+_TLS = Path(__file__).parent / "data"
+
+
+@pytest.fixture
+def tls_config(monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
+    """dask's TLS settings (a self-signed test certificate), in the environment the ``nhms``
+    fixture passes on, and as the dask config keys they set."""
+    cert, key = str(_TLS / "tls-test-cert.pem"), str(_TLS / "tls-test-key.pem")
+    keys = {"ca-file": cert, "client.cert": cert, "client.key": key}
+    for k, v in keys.items():
+        name = "DASK_DISTRIBUTED__COMM__TLS__" + k.upper().replace("-", "_").replace(".", "__")
+        monkeypatch.setenv(name, v)
+    return {f"distributed.comm.tls.{k}": v for k, v in keys.items()}
+
+
+def test_a_tls_service_that_is_not_dask_is_named_in_bounded_time(
+    nhms: NhmsRunner, tmp_path: Path, tls_config: dict[str, str]
+) -> None:
+    """An HTTPS server at a tls:// address: the client hung for good (still waiting after
+    25 s with a 3 s timeout); it is probed over TLS as a tcp:// address is."""
+    import ssl
+
+    class Quiet(http.server.ThreadingHTTPServer):
+        def handle_error(self, request, client_address) -> None:
+            pass
+
+    srv = Quiet(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    ctx = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+    ctx.load_cert_chain(_TLS / "tls-test-cert.pem", _TLS / "tls-test-key.pem")
+    srv.socket = ctx.wrap_socket(srv.socket, server_side=True)
+    t = threading.Thread(target=srv.serve_forever, daemon=True)
+    t.start()
+    address = f"tls://127.0.0.1:{srv.server_address[1]}"
+    try:
+        out = tmp_path / "b"
+        args = ["--runs", "1", "--scheduler", address, "--scheduler-timeout", "2"]
+        run = nhms("benchmark", "--out", str(out), *args, timeout=60)
+    finally:
+        srv.shutdown()
+        srv.server_close()
+        t.join(5)
+    run.assert_user_error("nhms benchmark: error: scheduler", address, "sent nothing within 2 s")
+    assert not out.exists()
+
+
+def test_a_tls_scheduler_passes_the_probe(tls_config: dict[str, str]) -> None:
+    """A real Dask scheduler over TLS answers the probe at once, and the client connects."""
+    import dask
+    from distributed import LocalCluster
+    from distributed.security import Security
+
+    from nhms_env.experiments.montecarlo._scheduler import connect_client
+
+    cert, key = str(_TLS / "tls-test-cert.pem"), str(_TLS / "tls-test-key.pem")
+    sec = Security(
+        tls_ca_file=cert, tls_client_cert=cert, tls_client_key=key, tls_scheduler_cert=cert,
+        tls_scheduler_key=key, tls_worker_cert=cert, tls_worker_key=key, require_encryption=True,
+    )  # fmt: skip
+    with (
+        dask.config.set(tls_config),
+        LocalCluster(n_workers=1, processes=False, protocol="tls", security=sec) as cluster,
+        connect_client(cluster.scheduler_address, 10) as client,
+    ):
+        assert client.submit(sum, [1, 2]).result() == 3
+
+
 def test_absurd_size_is_refused_up_front(nhms: NhmsRunner, tmp_path: Path) -> None:
     """--runs 1e12 grew to GBs before failing: now a one-line refusal naming size and limit."""
     out = tmp_path / "b"
