@@ -60,3 +60,51 @@ def test_no_kernel_is_specialised_on_a_literal(tmp_path: Path) -> None:
     # one run of the integrator's loop serves the parallel and the serial batch kernels
     # (prange's unsigned index is passed as an int64)
     assert int(runs) == 1, runs
+
+
+_ENV_CODE = """
+import gc, pickle
+import numpy as np, gymnasium as gym
+from numba.core.dispatcher import Dispatcher
+import nhms_env
+
+env = gym.make("nhms_env/NHMSActiveDiagnosis-v0")
+env.reset(seed=0)
+for _ in range(120):
+    env.step(np.zeros(2, dtype=np.float32))
+copy = pickle.loads(pickle.dumps(env.unwrapped))
+copy.reset(seed=1)
+for _ in range(120):
+    copy.step(np.zeros(2))
+venv = gym.make_vec(
+    "nhms_env/NHMSActiveDiagnosis-v0", num_envs=3, vectorization_mode="vector_entry_point"
+)
+venv.reset(seed=0)
+for _ in range(120):
+    venv.step(np.zeros((3, 2)))
+# the model's constants are compiled for the parameter array and for the effective tuple
+ON_PURPOSE = {"nhms_env.model.flow_gain", "nhms_env.model.model_constants"}
+twice = []
+for o in gc.get_objects():
+    if isinstance(o, Dispatcher) and o.py_func.__module__.startswith("nhms_env"):
+        name = f"{o.py_func.__module__}.{o.py_func.__qualname__}"
+        if len(o.signatures) > 1 and name not in ON_PURPOSE:
+            twice.append(f"{name}: {[str(s) for s in o.signatures]}")
+print(twice)
+"""
+
+
+def test_the_active_envs_compile_each_kernel_once() -> None:
+    """The single env (float32 actions), a pickled copy of it and the native vector env call
+    every compiled kernel with one argument type. A read-only mask (the isolator's "all
+    episodes" array, which a pickled copy gets back writable), a column view of the
+    observations or of the commands each made numba compile the isolator's kernels again:
+    67 s of CPU for this workload on an empty cache at level 1, 41 s with one type each.
+    Run on the suite's cache, where a top-level kernel lists the signatures it was called
+    with."""
+    out = subprocess.run(
+        [sys.executable, "-c", _ENV_CODE], capture_output=True, text=True, timeout=900,
+        check=False, env=dict(os.environ, MPLBACKEND="Agg"),
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip().splitlines()[-1] == "[]", out.stdout

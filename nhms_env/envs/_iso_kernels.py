@@ -387,12 +387,13 @@ def _posterior(parallel: bool) -> Any:
         M_out, d0_out, theta_out, temper_out, disp_out, rho_out, vt_out, lbf_out, belief_out,
     ):  # fmt: skip
         for b in prange(E.shape[0]):  # a plain range when compiled without parallel
+            # prange's index is unsigned: as an int64 both builds call one compiled _episode
             _episode(
-                b, E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12, L22, LeS,
-                LSS, LS1, LS2, bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2, used, centre,
-                p0_inv, grids, gsize, spacing, usable, n_samples, temperature, log_w, log_prior,
-                evidence_error, chi2_upper, M_out, d0_out, theta_out, temper_out, disp_out,
-                rho_out, vt_out, lbf_out, belief_out,
+                np.int64(b), E, be, A, b1, b2, a11, a12, a22, c1, c2, Lee, Le1, Le2, L11, L12,
+                L22, LeS, LSS, LS1, LS2, bbe, bA, bb1, bb2, ba11, ba12, ba22, bc1, bc2, used,
+                centre, p0_inv, grids, gsize, spacing, usable, n_samples, temperature, log_w,
+                log_prior, evidence_error, chi2_upper, M_out, d0_out, theta_out, temper_out,
+                disp_out, rho_out, vt_out, lbf_out, belief_out,
             )  # fmt: skip
 
     posterior.__name__ = posterior.__qualname__ = (

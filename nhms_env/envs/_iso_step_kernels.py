@@ -365,9 +365,12 @@ def resum(
     on = np.full(1, onset, dtype=np.int64)
     blk = np.zeros(1, dtype=np.int64)
     s = slice(b, b + 1)
+    # int64, not the literals 0 and 1: observe passes 0 and 2, and literal arguments would
+    # make numba compile signatures once per call site
+    cy, cp = np.int64(0), np.int64(1)
     for k in range(Y.shape[0]):
         kk[0] = k
-        signatures(Y[k : k + 1], 0, 1, steps, theta, kk, on, sim_index, channel, c, N, S1, S2)
+        signatures(Y[k : k + 1], cy, cp, steps, theta, kk, on, sim_index, channel, c, N, S1, S2)
         e[0, 0] = yh[k, 0] - c[0, 0]
         e[0, 1] = yh[k, 1] - c[0, 1]
         blk[0] = k // block
@@ -397,7 +400,8 @@ def observe(
     the bank's copies ``Y`` (n, R, 4) at samples ``k``, :func:`prepare`, :func:`detect`,
     :func:`accumulate` into block ``k // block`` and :func:`due` (returns how many episodes
     to rebuild, listed in ``todo``)."""
-    signatures(Y, 0, 2, steps, theta, k, onset, sim_index, channel, c, N, S1, S2)
+    cy, cp = np.int64(0), np.int64(2)  # position and load pressure; int64: see resum
+    signatures(Y, cy, cp, steps, theta, k, onset, sim_index, channel, c, N, S1, S2)
     prepare(
         mask, y, c, N, k, yh, Nh, ch, w0, dsum, dn, fresh, pe, detected, rebuilds,
         max_rebuilds, dec, e, nv, watch,

@@ -63,9 +63,9 @@ def replay_parallel(
         for s in range(S - 1):
             u1[r] = commands[r // R, s, 0]
             u2[r] = commands[r // R, s, 1]
-            step_plant(
-                r, x, k, u1, u2, P, seg_t, seg_v, nseg, jseg, h, dt, dt, rtol, atol, status,
-                fail_t,
+            step_plant(  # int64 like step_kernel's: one compiled step_plant for both
+                np.int64(r), x, k, u1, u2, P, seg_t, seg_v, nseg, jseg, h, dt, dt, rtol, atol,
+                status, fail_t,
             )  # fmt: skip
             if status[r] != 0:
                 failed_at[r] = s

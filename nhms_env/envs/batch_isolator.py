@@ -216,7 +216,6 @@ class BatchFaultIsolator:
         self._todo = np.zeros(n, dtype=i64)
         self._u_rows = (np.zeros(n * self.bank.R), np.zeros(n * self.bank.R))
         self._all = np.ones(n, dtype=bool)
-        self._all.flags.writeable = False
         self._dec = np.zeros(n, dtype=i64)
         self.reset()
 
@@ -262,8 +261,9 @@ class BatchFaultIsolator:
 
     def step(self, valve: np.ndarray, supply: np.ndarray) -> None:
         """Advance every episode's bank by one sample under its applied commands (m, bar)."""
-        v = np.asarray(valve, dtype=np.float64).reshape(self.n)
-        s = np.asarray(supply, dtype=np.float64).reshape(self.n)
+        # contiguous: one compiled type whether the commands are a column view or not
+        v = np.ascontiguousarray(valve, dtype=np.float64).reshape(self.n)
+        s = np.ascontiguousarray(supply, dtype=np.float64).reshape(self.n)
         k = self.n_samples
         if int(k.max()) >= self._cap:
             self._alloc(2 * self._cap)
@@ -281,7 +281,12 @@ class BatchFaultIsolator:
 
     def observe_rows(self, y: np.ndarray, mask: np.ndarray) -> np.ndarray:
         """As :meth:`observe` for the episodes in ``mask`` only (the others are unchanged)."""
-        y = np.asarray(y, dtype=np.float64).reshape(self.n, 2)
+        y = np.ascontiguousarray(y, dtype=np.float64).reshape(self.n, 2)
+        # one array type for the kernels: a read-only or strided mask or a strided y (a
+        # column view of the plant's observations) would compile them all again
+        mask = np.asarray(mask, dtype=np.bool_)
+        if not (mask.flags.writeable and mask.flags.c_contiguous):
+            mask = mask.copy()
         k = self.n_samples.copy()
         if int(k.max()) >= self._cap:
             self._alloc(2 * self._cap)
