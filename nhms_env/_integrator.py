@@ -290,6 +290,9 @@ def _simulate_run(
 ) -> None:  # fmt: skip
     """Run ``r`` of :func:`simulate_kernel`: all its samples, stopping at a failure."""
     n = u1.shape[1]
+    # a command shared by every run is passed as one row (see _runner._kernel_rows)
+    r1 = r if u1.shape[0] > 1 else 0
+    r2 = r if u2.shape[0] > 1 else 0
     x = x0[r].copy()
     for i in range(4):
         out[i, r, 0] = x[i]
@@ -299,8 +302,8 @@ def _simulate_run(
     j = int(np.int64(0))
     for k in range(n - 1):
         st, j, h, tr = advance(
-            x, k * dt, (k + 1) * dt, u1[r, k], u2[r, k], P[r], seg_t[r], seg_v[r], nseg[r], j, h,
-            rtol, atol,
+            x, k * dt, (k + 1) * dt, u1[r1, k], u2[r2, k], P[r], seg_t[r], seg_v[r], nseg[r],
+            j, h, rtol, atol,
         )  # fmt: skip
         h = min(h, h_max)
         for i in range(4):
@@ -316,12 +319,13 @@ def _simulate_kernel(
     seg_v: np.ndarray, nseg: np.ndarray, dt: float, h_max: float, rtol: float, atol: np.ndarray,
     out: np.ndarray, status: np.ndarray, fail_t: np.ndarray,
 ) -> None:  # fmt: skip
-    """Simulate R runs of n samples: ``out[state, run, sample]`` (state at t_k = k dt).
+    """Simulate R runs of n samples: ``out[state, run, sample]`` (state at t_k = k dt); the
+    commands ``u1``, ``u2`` are (R, n), or (1, n) for one shared by every run.
 
     Runs are spread over numba's threads; :func:`simulate_kernel_serial` is the same loop on
     the calling thread (see :mod:`nhms_env._threads` for which one runs).
     """
-    for r in prange(u1.shape[0]):
+    for r in prange(x0.shape[0]):
         # prange's index is unsigned: as an int64 both builds call one compiled run
         _simulate_run(
             np.int64(r), x0, u1, u2, P, seg_t, seg_v, nseg, dt, h_max, rtol, atol, out, status,

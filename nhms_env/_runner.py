@@ -55,6 +55,17 @@ def _schedules(preps: Sequence[Prepared]) -> tuple[np.ndarray, np.ndarray, np.nd
     return seg_t, seg_v, nseg
 
 
+def _kernel_rows(u: np.ndarray) -> np.ndarray:
+    """Commands (runs, samples) as the simulation kernel takes them, always one array type
+    (read-only, C-contiguous), so that numba compiles it once: a row broadcast over the runs
+    is passed as that one row, (1, samples)."""
+    if u.shape[0] > 1 and u.strides[0] == 0:
+        u = u[:1]
+    v = np.ascontiguousarray(u, dtype=np.float64).view()
+    v.flags.writeable = False
+    return v
+
+
 def run_kernel(
     preps: Sequence[Prepared],
     dt: float,
@@ -74,6 +85,7 @@ def run_kernel(
     if u1 is None or u2 is None:
         u1 = np.stack([p.u1 for p in preps])
         u2 = np.stack([p.u2 for p in preps])
+    u1, u2 = _kernel_rows(u1), _kernel_rows(u2)
     P = np.stack([p.params.as_array() for p in preps])
     x0 = np.stack([p.x0 for p in preps])
     out = _ig.empty_states(R, n)

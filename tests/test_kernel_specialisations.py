@@ -23,10 +23,14 @@ import gc
 import numpy as np
 from numba.core.dispatcher import Dispatcher
 import detectors
-from nhms_env import simulate_batch
+from nhms_env import simulate, simulate_batch
 
 simulate_batch(0.05, valve=1.6e-3, seeds=[0, 1])
 simulate_batch(0.05, valve=1.6e-3, seeds=[0, 1], num_threads=1)
+# per-run commands, one of them shared, and a single run: the same compiled kernels
+simulate_batch(0.05, valve=[1.6e-3, 1.5e-3], seeds=[0, 1])
+simulate_batch(0.05, valve=[1.6e-3, 1.5e-3], seeds=[0, 1], num_threads=1)
+simulate(0.05, valve=1.6e-3, seed=0)
 x = np.random.default_rng(0).standard_normal(400)
 detectors.WindowedGLRT(threshold=1e9, window=50).run(x)
 detectors.glrt_scan(x[:100])
@@ -41,6 +45,7 @@ for o in gc.get_objects():
                 bad.append(f"{o.py_func.__module__}.{o.py_func.__qualname__}{sig}")
 from nhms_env import _integrator
 print(len(_integrator._simulate_run.signatures))
+print(len(_integrator.simulate_kernel.signatures), len(_integrator.simulate_kernel_serial.signatures))
 print(seen)
 print(bad)
 """
@@ -54,12 +59,14 @@ def test_no_kernel_is_specialised_on_a_literal(tmp_path: Path) -> None:
         check=False,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr
-    runs, seen, bad = out.stdout.strip().splitlines()[-3:]
+    runs, kernels, seen, bad = out.stdout.strip().splitlines()[-4:]
     assert int(seen) >= 10  # the workload reached the kernels
     assert bad == "[]", bad
     # one run of the integrator's loop serves the parallel and the serial batch kernels
     # (prange's unsigned index is passed as an int64)
     assert int(runs) == 1, runs
+    # a shared command row (a read-only broadcast) and per-run rows are one argument type
+    assert kernels == "1 1", kernels
 
 
 _ENV_CODE = """
