@@ -45,7 +45,8 @@ for o in gc.get_objects():
                 bad.append(f"{o.py_func.__module__}.{o.py_func.__qualname__}{sig}")
 from nhms_env import _integrator
 print(len(_integrator._simulate_run.signatures))
-print(len(_integrator.simulate_kernel.signatures), len(_integrator.simulate_kernel_serial.signatures))
+kernels = (_integrator.simulate_kernel, _integrator.simulate_kernel_serial)
+print(*(len(k.signatures) for k in kernels))
 print(seen)
 print(bad)
 """

@@ -140,22 +140,30 @@ def banner_server() -> Iterator[str]:
     """A TCP server that speaks first, as SSH does, but is no Dask scheduler."""
     srv = socket.create_server(("127.0.0.1", 0))
     held: list[socket.socket] = []
+    stop = threading.Event()
 
     def serve() -> None:
-        while True:
+        # a timed accept: closing the socket does not wake a blocked accept() on Linux, so
+        # the thread would outlive the test (and the join would wait its full 5 s)
+        srv.settimeout(0.2)
+        while not stop.is_set():
             try:
                 held.append(conn := srv.accept()[0])
                 conn.sendall(b"SSH-2.0-OpenSSH_9.6\r\n")
+            except TimeoutError:
+                continue
             except OSError:
                 return
 
     t = threading.Thread(target=serve, daemon=True)
     t.start()
     yield f"tcp://127.0.0.1:{srv.getsockname()[1]}"
-    srv.close()
+    stop.set()
     t.join(5)
+    assert not t.is_alive()
     for c in held:
         c.close()
+    srv.close()
 
 
 @pytest.fixture
