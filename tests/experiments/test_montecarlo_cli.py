@@ -4,6 +4,7 @@ children run with faulthandler on and print their stacks if they hang (tests/_ch
 
 from __future__ import annotations
 
+import contextlib
 import http.server
 import os
 import signal
@@ -90,9 +91,11 @@ def test_ctrl_c_stops_at_once_and_writes_nothing(tmp_path: Path, target: str, wo
     assert not any(w.is_running() and w.status() != psutil.STATUS_ZOMBIE for w in workers_seen)
 
 
-@pytest.fixture
-def silent_server() -> Iterator[str]:
-    """A TCP server on 127.0.0.1 that accepts connections and never says a word."""
+@contextlib.contextmanager
+def _tcp_server(greeting: bytes = b"") -> Iterator[str]:
+    """A TCP server on 127.0.0.1 that accepts connections, sends ``greeting`` (if any) and
+    then says nothing; it stops with the block. The accept is timed: closing the socket does
+    not wake a blocked accept() on Linux, so the thread would outlive the test."""
     srv = socket.create_server(("127.0.0.1", 0))
     held: list[socket.socket] = []
     stop = threading.Event()
@@ -101,7 +104,9 @@ def silent_server() -> Iterator[str]:
         srv.settimeout(0.2)
         while not stop.is_set():
             try:
-                held.append(srv.accept()[0])
+                held.append(conn := srv.accept()[0])
+                if greeting:
+                    conn.sendall(greeting)
             except TimeoutError:
                 continue
             except OSError:
@@ -109,12 +114,22 @@ def silent_server() -> Iterator[str]:
 
     t = threading.Thread(target=serve, daemon=True)
     t.start()
-    yield f"tcp://127.0.0.1:{srv.getsockname()[1]}"
-    stop.set()
-    t.join(5)
-    for c in held:
-        c.close()
-    srv.close()
+    try:
+        yield f"tcp://127.0.0.1:{srv.getsockname()[1]}"
+    finally:
+        stop.set()
+        t.join(5)
+        for c in held:
+            c.close()
+        srv.close()
+    assert not t.is_alive()
+
+
+@pytest.fixture
+def silent_server() -> Iterator[str]:
+    """A TCP server on 127.0.0.1 that accepts connections and never says a word."""
+    with _tcp_server() as address:
+        yield address
 
 
 @pytest.fixture
@@ -138,32 +153,8 @@ def http_server(tmp_path: Path) -> Iterator[str]:
 @pytest.fixture
 def banner_server() -> Iterator[str]:
     """A TCP server that speaks first, as SSH does, but is no Dask scheduler."""
-    srv = socket.create_server(("127.0.0.1", 0))
-    held: list[socket.socket] = []
-    stop = threading.Event()
-
-    def serve() -> None:
-        # a timed accept: closing the socket does not wake a blocked accept() on Linux, so
-        # the thread would outlive the test (and the join would wait its full 5 s)
-        srv.settimeout(0.2)
-        while not stop.is_set():
-            try:
-                held.append(conn := srv.accept()[0])
-                conn.sendall(b"SSH-2.0-OpenSSH_9.6\r\n")
-            except TimeoutError:
-                continue
-            except OSError:
-                return
-
-    t = threading.Thread(target=serve, daemon=True)
-    t.start()
-    yield f"tcp://127.0.0.1:{srv.getsockname()[1]}"
-    stop.set()
-    t.join(5)
-    assert not t.is_alive()
-    for c in held:
-        c.close()
-    srv.close()
+    with _tcp_server(b"SSH-2.0-OpenSSH_9.6\r\n") as address:
+        yield address
 
 
 @pytest.fixture
