@@ -26,6 +26,15 @@ os.environ.setdefault(
     ),
 )
 
+# Child processes (the ``nhms`` console script, ``python -c``) import this checkout, as the
+# tests themselves do, not an installed copy: an edit is tested without reinstalling, and
+# numba's cache, keyed by each source file's path, is shared by the tests and their children
+# (after a non-editable ``pip install .`` the children compiled every kernel a second time,
+# for the copy in site-packages).
+os.environ["PYTHONPATH"] = os.pathsep.join(
+    p for p in (str(Path(__file__).resolve().parent.parent), os.environ.get("PYTHONPATH")) if p
+)
+
 from hypothesis import settings
 
 settings.register_profile("deterministic", derandomize=True, print_blob=True)
