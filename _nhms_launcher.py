@@ -22,9 +22,9 @@ SIGNALS = (signal.SIGINT, signal.SIGTERM)
 class InterruptGuard:
     """Record the first SIGINT/SIGTERM (``received``: its number) and raise KeyboardInterrupt
     unless deferred (``depth`` > 0). For the main thread; once a signal has arrived,
-    unraisable exceptions print nothing, nor does a KeyboardInterrupt that C code prints
-    (numpy's ``import_array``, in every extension module's init, prints a failed import with
-    ``PyErr_Print``, which calls ``sys.excepthook``)."""
+    unraisable exceptions print nothing, nor does what C code prints (numpy's ``import_array``,
+    in every extension module's init, prints a failed import, the interrupt or an ImportError
+    made of it, with ``PyErr_Print``, which calls ``sys.excepthook``)."""
 
     def __init__(self) -> None:
         self.received: int | None = None
@@ -54,7 +54,7 @@ class InterruptGuard:
             self._unraisable(unraisable)
 
     def _print(self, kind: type[BaseException], value: BaseException, tb: object) -> None:
-        if self.received is None or not isinstance(value, KeyboardInterrupt):
+        if self.received is None:
             self._excepthook(kind, value, tb)  # type: ignore[arg-type]
 
     def finish(self) -> None:

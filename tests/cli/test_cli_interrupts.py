@@ -274,6 +274,10 @@ class Hit:
             sys.meta_path.remove(self)
             ctypes.pythonapi.PyRun_SimpleString(
                 b"import os, signal\\nos.kill(os.getpid(), signal.{sig})\\n[0 for _ in range(9999)]"
+                if {as_import_error} is False else
+                b"import os, signal\\ntry:\\n os.kill(os.getpid(), signal.{sig})\\n"
+                b" [0 for _ in range(9999)]\\nexcept KeyboardInterrupt:\\n"
+                b" raise ImportError('PyCapsule_Import could not import module')"
             )
         return None
 
@@ -284,14 +288,17 @@ run()
 """
 
 
+@pytest.mark.parametrize("as_import_error", [False, True])
 @pytest.mark.parametrize("sig", ["SIGINT", "SIGTERM"])
 def test_an_interrupt_that_c_code_prints_prints_nothing(
-    tmp_path: Path, recording: Path, sig: str
+    tmp_path: Path, recording: Path, sig: str, as_import_error: bool
 ) -> None:
-    """Seen once in a clean-clone run: SIGINT during an import printed a traceback ending in
-    the guard's KeyboardInterrupt before the one-line message (a C extension's init printed
-    it through sys.excepthook)."""
-    _ends_the_run(_PRINTED_BY_C, sig, tmp_path, recording)
+    """Seen in clean-clone runs: SIGINT during an import printed a traceback ending in the
+    guard's KeyboardInterrupt, and once numba's init printed 'ImportError: PyCapsule_Import
+    could not import module "numba"', before the one-line message (C code printing through
+    sys.excepthook)."""
+    script = _PRINTED_BY_C.replace("{as_import_error}", str(as_import_error))
+    _ends_the_run(script, sig, tmp_path, recording)
 
 
 _DURING_IMPORTS = """
