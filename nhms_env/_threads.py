@@ -64,6 +64,7 @@ _LAYER_MODULES = {
     "workqueue": "numba.np.ufunc.workqueue",
 }
 _IS_LINUX = sys.platform.startswith("linux")
+_CHUNKS_PER_THREAD = 8
 _predicted: str | None = None
 
 
@@ -203,9 +204,16 @@ def launch(
     n = resolve_threads(threads)
     if n <= 1:
         return serial(*args)
+    # Chunks of ~1/8 of a thread's share, taken as threads come free: numba's default splits
+    # the range into one equal block per thread, and the items' costs differ (an episode after
+    # its detection, a stiff bank copy), so one thread idled while the other finished its
+    # block (posterior of 256 episodes on 2 threads: 1.4x the speed of one, 1.9x in chunks).
+    # Every item is computed on its own, so the chunking changes no result.
+    chunk = max(1, size // (_CHUNKS_PER_THREAD * n))
     if n == numba.get_num_threads():
-        return parallel(*args)
-    with NumbaThreads(n):
+        with numba.parallel_chunksize(chunk):
+            return parallel(*args)
+    with NumbaThreads(n), numba.parallel_chunksize(chunk):
         return parallel(*args)
 
 

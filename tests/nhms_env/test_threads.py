@@ -209,6 +209,24 @@ def test_launch_picks_serial_for_one_thread_or_one_item() -> None:
         assert calls[-1] == "par"
 
 
+def test_launch_hands_out_items_in_chunks_as_threads_come_free() -> None:
+    """A parallel launch runs in chunks of about 1/8 of a thread's share (numba's default is
+    one block per thread, which left a thread idle while the other finished the costlier
+    episodes), and leaves the caller's chunk size as it was."""
+    if resolve_threads(2) < 2:
+        pytest.skip("numba's thread pool has one thread here: there is no parallel run")
+    seen: list[int] = []
+
+    def parallel() -> None:
+        seen.append(numba.get_parallel_chunksize())
+
+    before = numba.get_parallel_chunksize()
+    for size in (256, 5120, 40, 2):
+        launch(parallel, lambda: None, size, threads=2)
+    assert seen == [16, 320, 2, 1]
+    assert numba.get_parallel_chunksize() == before
+
+
 def test_serial_and_parallel_kernels_give_identical_results() -> None:
     if resolve_threads(2) < 2:
         pytest.skip("numba's thread pool has one thread here: there is no parallel run")
