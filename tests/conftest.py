@@ -45,6 +45,7 @@ settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 
 import subprocess  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 from collections.abc import Callable, Iterator  # noqa: E402
 from dataclasses import dataclass  # noqa: E402
 from typing import Protocol  # noqa: E402
@@ -201,6 +202,29 @@ def _torch_on_one_thread() -> None:
 
 def pytest_runtest_setup(item: pytest.Item) -> None:
     _torch_on_one_thread()
+
+
+_SESSION_START = time.time()
+
+
+def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
+    """Fail the run if a process compiled kernels for a copy of the code other than this
+    checkout (tests/_kernel_caches.py): it tested that copy, not the checkout."""
+    if hasattr(session.config, "workerinput"):  # an xdist worker: the controller checks
+        return
+    from _kernel_caches import foreign_caches
+
+    root = Path(__file__).resolve().parent.parent
+    found = foreign_caches(Path(os.environ["NUMBA_CACHE_DIR"]), root, _SESSION_START - 1.0)
+    if found:
+        tr = session.config.pluginmanager.get_plugin("terminalreporter")
+        msg = (
+            f"a child process imported a copy of nhms other than {root} (numba cache "
+            f"{', '.join(found)}): a test replaced PYTHONPATH instead of prepending to it"
+        )
+        if tr is not None:
+            tr.write_line(f"\nERROR: {msg}", red=True)
+        session.exitstatus = pytest.ExitCode.TESTS_FAILED
 
 
 @pytest.hookimpl(trylast=True)

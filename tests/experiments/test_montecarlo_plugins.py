@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import re
 import shlex
 from dataclasses import replace
@@ -60,7 +61,10 @@ def test_readme_detector_end_to_end(
     words = shlex.split(cmd)
     while "=" in words[0]:  # leading VAR=value assignments of the shell line
         name, _, value = words.pop(0).partition("=")
-        monkeypatch.setenv(name, str((tmp_path / value).resolve()) if value == "." else value)
+        value = str((tmp_path / value).resolve()) if value == "." else value
+        # in front of the suite's own PYTHONPATH (the checkout, tests/conftest.py), which it
+        # replaced: the child then imported the site-packages copy and compiled its kernels
+        monkeypatch.setenv(name, os.pathsep.join([value, os.environ.get(name, "")]))
     assert words[:2] == ["nhms", "benchmark"]
     before = snapshot(tmp_path)
     run = nhms(*words[1:], cwd=tmp_path)
