@@ -24,12 +24,12 @@ def _sha1(path: str) -> str:
 
 def foreign_caches(cache_dir: Path, checkout: Path, since: float) -> list[str]:
     """Cache directories modified at or after ``since`` (a time stamp, s) whose name is one of
-    ``checkout``'s package directories' but whose hash is of no path to it (as given or
-    resolved: a child may reach the checkout through either)."""
+    ``checkout``'s (sub)packages' but whose hash is of no path to it (as given or resolved: a
+    child may reach the checkout through either)."""
     ours: dict[str, set[str]] = {}
     for root in {Path(os.path.abspath(checkout)), checkout.resolve()}:
         for pkg in PACKAGES:
-            for d in [root / pkg, *(p for p in (root / pkg).rglob("*") if p.is_dir())]:
+            for d in {root / pkg, *(p.parent for p in (root / pkg).rglob("__init__.py"))}:
                 ours.setdefault(d.name, set()).add(_sha1(str(d)))
     if not cache_dir.is_dir():
         return []

@@ -36,12 +36,15 @@ def test_a_cache_for_another_copy_of_the_code_is_found(tmp_path: Path) -> None:
     checkout, other, cache = tmp_path / "nhms", tmp_path / "site-packages", tmp_path / "cache"
     for root in (checkout, other):
         (root / "nhms_env" / "envs").mkdir(parents=True)
+        (root / "nhms_env" / "envs" / "__init__.py").touch()
+        (root / "nhms_env" / "envs" / "data").mkdir()
     cache.mkdir()
     names = {
         "own": f"envs_{_sha1(str(checkout / 'nhms_env' / 'envs'))}",
         "copy": f"envs_{_sha1(str(other / 'nhms_env' / 'envs'))}",
         "old copy": f"nhms_env_{_sha1(str(other / 'nhms_env'))}",
         "another project": f"twins_{_sha1(str(tmp_path))}",
+        "a data folder of the same name": f"data_{_sha1(str(tmp_path / 'data'))}",
     }
     for name in names.values():
         (cache / name).mkdir()
