@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import os
 import re
-import shlex
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -29,6 +28,7 @@ from nhms_env.experiments.active import POLICY_COLUMNS, ActiveConfig, run_active
 
 if TYPE_CHECKING:
     from tests.conftest import NhmsRunner, Snapshot
+    from tests.experiments.conftest import ShellLine
 
 HERE = Path(__file__).parent
 README = HERE.parents[1] / "README.md"
@@ -324,18 +324,14 @@ def _readme_example() -> tuple[str, str]:
 
 
 def test_readme_policy_end_to_end(
-    nhms: NhmsRunner, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, snapshot: Snapshot
+    nhms: NhmsRunner, tmp_path: Path, snapshot: Snapshot, shell_line: ShellLine
 ) -> None:
     """README's policy and command through the real ``nhms`` entry point (1 episode per
     class instead of README's 30, one worker)."""
     code, cmd = _readme_example()
     assert len(code.strip().splitlines()) <= 15
     (tmp_path / "chirp.py").write_text(code)
-    words = shlex.split(cmd)
-    while "=" in words[0]:  # leading VAR=value assignments of the shell line
-        name, _, value = words.pop(0).partition("=")
-        value = str(tmp_path) if value == "." else value
-        monkeypatch.setenv(name, os.pathsep.join([value, os.environ.get(name, "")]))
+    words = shell_line(cmd)
     assert words[:2] == ["nhms", "active"]
     words[words.index("--episodes-per-class") + 1] = "1"
     before = snapshot(tmp_path)

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import os
 import re
-import shlex
 from dataclasses import replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, cast
@@ -31,6 +29,7 @@ from nhms_env.experiments.montecarlo._resolve import resolve_all
 
 if TYPE_CHECKING:
     from tests.conftest import NhmsRunner, Snapshot
+    from tests.experiments.conftest import ShellLine
 
 HERE = Path(__file__).parent
 README = HERE.parents[1] / "README.md"
@@ -53,18 +52,16 @@ def test_readme_example_is_short_and_complete() -> None:
 
 
 def test_readme_detector_end_to_end(
-    nhms: NhmsRunner, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, snapshot: Snapshot
+    nhms: NhmsRunner,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+    snapshot: Snapshot,
+    shell_line: ShellLine,
 ) -> None:
     """Exactly README's detector and command, through the real ``nhms`` entry point."""
     code, cmd = _readme_example()
     (tmp_path / "shewhart.py").write_text(code)
-    words = shlex.split(cmd)
-    while "=" in words[0]:  # leading VAR=value assignments of the shell line
-        name, _, value = words.pop(0).partition("=")
-        value = str((tmp_path / value).resolve()) if value == "." else value
-        # in front of the suite's own PYTHONPATH (the checkout, tests/conftest.py), which it
-        # replaced: the child then imported the site-packages copy and compiled its kernels
-        monkeypatch.setenv(name, os.pathsep.join([value, os.environ.get(name, "")]))
+    words = shell_line(cmd)
     assert words[:2] == ["nhms", "benchmark"]
     before = snapshot(tmp_path)
     run = nhms(*words[1:], cwd=tmp_path)
